@@ -1,0 +1,5 @@
+file(GLOB IPRESS_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_executable(ipress_cli ${IPRESS_APP_SOURCES})
+set_target_properties(ipress_cli PROPERTIES OUTPUT_NAME ipress RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+target_link_libraries(ipress_cli PRIVATE ipress::ipress CLI11::CLI11 nlohmann_json::nlohmann_json ipress_flags)
+install(TARGETS ipress_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

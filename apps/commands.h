@@ -1,0 +1,11 @@
+#pragma once
+// Each subcommand lives in its own file apps/<name>.cpp and registers itself here.
+// A subcommand parses flags and calls one library function (thin tools, thick library).
+#include <CLI/CLI.hpp>
+
+namespace ipress::apps {
+
+/// Commands that are not built yet: they are listed in --help and exit non-zero when run.
+void add_not_built_commands(CLI::App& app);
+
+}  // namespace ipress::apps

@@ -1,0 +1,27 @@
+// ipress: one binary, one file per subcommand under apps/.
+#include <cstdio>
+#include <exception>
+
+#include "commands.h"
+#include "ipress/core/error.h"
+#include "ipress/core/version.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"ipress: instrumented learning of gentle button presses (simulated UR3e cell, "
+               "fingertip audio, Diffusion Policy)"};
+  app.set_version_flag("--version", "ipress " + ipress::version_string());
+  app.require_subcommand(1);
+  ipress::apps::add_not_built_commands(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const ipress::Error& e) {
+    std::fprintf(stderr, "ipress: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "ipress: unexpected error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,46 @@
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+
+namespace ipress::apps {
+namespace {
+
+struct PlannedCommand {
+  const char* name;
+  const char* summary;
+  const char* issue;
+};
+
+// Remove a line here when the command gets its own apps/<name>.cpp.
+const std::vector<PlannedCommand> kPlanned = {
+    {"collect", "gather expert demonstrations in the simulated cell -> demos.h5", "#4"},
+    {"inspect", "summarise and validate a dataset or evaluation file", "#4"},
+    {"export", "write one episode's camera video and microphone audio", "#4"},
+    {"spectrogram", "compute the AST input of a WAV recording", "#3"},
+    {"pretrain-ast", "train the generic audio encoder -> ast_generic.safetensors", "#5"},
+    {"finetune-ast", "fine-tune the AST click detector on button-state labels", "#5"},
+    {"features", "cache AST embeddings, logits and predicted state per step", "#5"},
+    {"train-policy", "train a Diffusion Policy with an integration strategy", "#6"},
+    {"evaluate", "closed-loop rollouts of a policy -> eval.h5", "#7"},
+    {"wasserstein-report", "rank policies by W1 distance of peak force to the expert", "#7"},
+    {"pipeline", "the whole experiment, resumable", "#7"},
+};
+
+}  // namespace
+
+void add_not_built_commands(CLI::App& app) {
+  for (const PlannedCommand& c : kPlanned) {
+    CLI::App* sub = app.add_subcommand(c.name, std::string(c.summary) + " [not built yet]");
+    sub->allow_extras();
+    const std::string name = c.name, issue = c.issue;
+    sub->callback([name, issue]() {
+      std::fprintf(stderr, "ipress %s: not built yet (tracked in issue %s)\n", name.c_str(), issue.c_str());
+      std::exit(2);
+    });
+  }
+}
+
+}  // namespace ipress::apps

@@ -1,0 +1,36 @@
+# One GoogleTest executable per test file: tests/unit/<area>_<name>_test.cpp,
+# tests/golden/*_test.cpp (against PyTorch/torchaudio/scipy fixtures in tests/fixtures/) and
+# tests/integration/*_test.cpp (drive the ipress tool end to end).
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(ipress_test_support INTERFACE)
+target_include_directories(ipress_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(ipress_test_support INTERFACE ipress::ipress GTest::gtest_main ipress_flags)
+target_compile_definitions(ipress_test_support INTERFACE
+  IPRESS_FIXTURES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
+  IPRESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  IPRESS_BINARY="$<TARGET_FILE:ipress_cli>")
+
+foreach(kind unit golden integration)
+  file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${kind}/*_test.cpp)
+  foreach(src ${test_sources})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE ipress_test_support)
+    if(kind STREQUAL "integration")
+      add_dependencies(${name} ipress_cli)
+    endif()
+    gtest_discover_tests(${name} PROPERTIES LABELS ${kind} DISCOVERY_TIMEOUT 60
+                         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  endforeach()
+endforeach()
+
+# The package as another project sees it: install to a temporary prefix, build a consumer
+# against find_package(ipress), run it.
+add_test(NAME consumer_find_package
+  COMMAND ${CMAKE_COMMAND} -DIPRESS_BUILD_DIR=${PROJECT_BINARY_DIR}
+          -DCONSUMER_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+          -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+set_tests_properties(consumer_find_package PROPERTIES LABELS integration TIMEOUT 600)

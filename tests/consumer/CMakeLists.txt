@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.25)
+project(ipress_consumer LANGUAGES CXX)
+find_package(ipress 0.1 REQUIRED)
+add_executable(consumer main.cpp)
+target_link_libraries(consumer PRIVATE ipress::ipress)
