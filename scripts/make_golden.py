@@ -1,8 +1,8 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Writes the golden fixtures of ipress's tests into tests/fixtures/ (dev-time only).
 
 Needs Debian's python3-torch, python3-torchaudio, python3-torchvision, python3-scipy
-(`IPRESS_WITH_PYTHON=1 scripts/install-deps.sh`). The fixtures are committed; the C++ tests
+(`IPRESS_WITH_PYTHON=1 scripts/install-deps.sh`); run with Debian's /usr/bin/python3. The fixtures are committed; the C++ tests
 read them and never run Python. Each area lives in scripts/golden/<area>.py and exposes
 generate(out_dir); run all areas or name some: scripts/make_golden.py [area ...].
 """
