@@ -1,0 +1,101 @@
+#include "ipress/core/allocator.h"
+
+#include <cstdlib>
+#include <mutex>
+#include <unordered_map>
+#include <vector>
+
+#include "ipress/core/error.h"
+
+namespace ipress {
+namespace {
+
+constexpr size_t kAlignment = 64;
+
+struct Cache {
+  std::mutex mutex;
+  std::unordered_map<size_t, std::vector<void*>> free_lists;
+  AllocatorStats stats;
+};
+
+// Leaked on purpose: tensors with static storage duration may be freed after main returns.
+Cache& cache() {
+  static Cache* c = new Cache();
+  return *c;
+}
+
+void release_locked(Cache& c) {
+  for (auto& entry : c.free_lists) {
+    for (void* p : entry.second) std::free(p);
+  }
+  c.free_lists.clear();
+  c.stats.bytes_cached = 0;
+}
+
+}  // namespace
+
+size_t allocator_round_size(size_t bytes) {
+  if (bytes <= 4 * kAlignment) return ((bytes + kAlignment - 1) / kAlignment) * kAlignment;
+  // 4 classes per power of two: step = 2^floor(log2(bytes-1)) / 4.
+  size_t top = 1;
+  while ((top << 1) <= bytes - 1) top <<= 1;
+  const size_t step = top / 4;
+  return ((bytes + step - 1) / step) * step;
+}
+
+void* cached_allocate(size_t bytes) {
+  const size_t size = allocator_round_size(bytes == 0 ? 1 : bytes);
+  Cache& c = cache();
+  {
+    std::lock_guard<std::mutex> lock(c.mutex);
+    ++c.stats.allocations;
+    auto it = c.free_lists.find(size);
+    if (it != c.free_lists.end() && !it->second.empty()) {
+      void* p = it->second.back();
+      it->second.pop_back();
+      ++c.stats.cache_hits;
+      c.stats.bytes_cached -= static_cast<int64_t>(size);
+      c.stats.bytes_in_use += static_cast<int64_t>(size);
+      return p;
+    }
+  }
+  void* p = std::aligned_alloc(kAlignment, size);
+  if (p == nullptr) {
+    // Cached blocks of other sizes may be what stands between us and success.
+    {
+      std::lock_guard<std::mutex> lock(c.mutex);
+      release_locked(c);
+    }
+    p = std::aligned_alloc(kAlignment, size);
+    if (p == nullptr) {
+      throw Error("allocator: out of memory allocating " + std::to_string(size) + " bytes");
+    }
+  }
+  std::lock_guard<std::mutex> lock(c.mutex);
+  c.stats.bytes_in_use += static_cast<int64_t>(size);
+  return p;
+}
+
+void cached_free(void* ptr, size_t bytes) {
+  if (ptr == nullptr) return;
+  const size_t size = allocator_round_size(bytes == 0 ? 1 : bytes);
+  Cache& c = cache();
+  std::lock_guard<std::mutex> lock(c.mutex);
+  c.free_lists[size].push_back(ptr);
+  c.stats.bytes_in_use -= static_cast<int64_t>(size);
+  c.stats.bytes_cached += static_cast<int64_t>(size);
+}
+
+void release_cached_memory() {
+  Cache& c = cache();
+  std::lock_guard<std::mutex> lock(c.mutex);
+  release_locked(c);
+}
+
+AllocatorStats allocator_stats() {
+  Cache& c = cache();
+  std::lock_guard<std::mutex> lock(c.mutex);
+  return c.stats;
+}
+
+}  // namespace ipress
