@@ -1,0 +1,36 @@
+#pragma once
+// Single-precision matrix products on raw row-major buffers (Eigen underneath).
+//   C (M,N) = alpha * op(A) * op(B) + beta * C
+// op(A) is (M,K): A is (M,K) row-major with row stride lda, or (K,M) if trans_a.
+// op(B) is (K,N): B is (K,N) with row stride ldb, or (N,K) if trans_b.
+// As in BLAS, C is not read when beta == 0 (so it may hold garbage or NaN).
+// Strides are in elements; lda >= number of columns of the stored A (likewise ldb, ldc).
+// C must not alias A or B. Bad sizes or strides throw ipress::Error.
+#include <cstdint>
+
+namespace ipress::kernels {
+
+void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+          const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+          int64_t ldc);
+/// Plain triple loop with double accumulation, single thread: the reference for gemm.
+void gemm_naive(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                int64_t ldc);
+
+/// count independent gemms; matrix i uses A + i*stride_a, B + i*stride_b, C + i*stride_c.
+void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t N, int64_t K,
+                  float alpha, const float* A, int64_t lda, int64_t stride_a, const float* B,
+                  int64_t ldb, int64_t stride_b, float beta, float* C, int64_t ldc,
+                  int64_t stride_c);
+void gemm_batched_naive(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t N,
+                        int64_t K, float alpha, const float* A, int64_t lda, int64_t stride_a,
+                        const float* B, int64_t ldb, int64_t stride_b, float beta, float* C,
+                        int64_t ldc, int64_t stride_c);
+
+/// Single-threaded gemm for use inside a caller's own parallel region (no nested threading).
+void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                 const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                 int64_t ldc);
+
+}  // namespace ipress::kernels
