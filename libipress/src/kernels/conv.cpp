@@ -1,29 +1,275 @@
-// Fast convolutions (to be replaced by im2col + gemm): currently the reference loops.
+// Fast convolutions: im2col + gemm.
+// Batching: images are processed in groups of bg so that each gemm has about kTargetCols output
+// columns (deep ResNet stages have only 63-252 output pixels per image, too few for an
+// efficient gemm on their own). Threading: when the groups split evenly over the threads, each
+// thread runs whole groups with serial gemms (no synchronisation inside); otherwise (batch 1,
+// odd batches) groups run one after another with im2col and gemm parallel inside.
+// Weight gradients are summed per thread and reduced in thread order: deterministic for a given
+// thread count, equal to other thread counts up to float rounding.
+#include <omp.h>
+
+#include <algorithm>
+#include <cstring>
+
+#include "im2col.h"
 #include "ipress/kernels/conv.h"
+#include "ipress/kernels/gemm.h"
+#include "parallel.h"
+#include "parallel_sum.h"
+#include "workspace.h"
 
 namespace ipress::kernels {
+namespace {
 
-void conv2d_forward(const Conv2dShape& s, const float* x, const float* w, const float* b, float* y) {
-  conv2d_forward_naive(s, x, w, b, y);
+using detail::ColGeom;
+using detail::Slot;
+using detail::workspace;
+
+constexpr int64_t kTargetCols = 512;
+
+struct Plan {
+  int nt = 1;        // threads for the whole call
+  int64_t bg = 1;    // images per group
+  int64_t groups = 1;
+  bool parallel_groups = false;  // true: threads own whole groups
+};
+
+Plan make_plan(int64_t N, int64_t cols, double flops_per_image) {
+  Plan p;
+  p.nt = omp_in_parallel() ? 1 : detail::threads_for(flops_per_image * N, 4.0e6);
+  const int64_t want = std::min<int64_t>(std::max<int64_t>(1, (kTargetCols + cols - 1) / cols),
+                                         std::max<int64_t>(1, N / p.nt));
+  p.bg = want;
+  if (p.nt > 1) {
+    for (int64_t b = want; b >= 1; --b)
+      if (((N + b - 1) / b) % p.nt == 0) {
+        p.bg = b;
+        break;
+      }
+  }
+  p.groups = (N + p.bg - 1) / p.bg;
+  p.parallel_groups = p.nt > 1 && (p.groups % p.nt == 0 || p.groups >= 4 * p.nt);
+  return p;
 }
-void conv2d_backward(const Conv2dShape& s, const float* x, const float* w, const float* dy,
-                     float* dx, float* dw, float* db) {
-  conv2d_backward_naive(s, x, w, dy, dx, dw, db);
+
+void gemm_nt(int nt, bool ta, bool tb, int64_t M, int64_t N, int64_t K, const float* A,
+             int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  if (nt <= 1) gemm_serial(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, beta, C, ldc);
+  else gemm(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, beta, C, ldc);
 }
-void conv1d_forward(const Conv1dShape& s, const float* x, const float* w, const float* b, float* y) {
-  conv1d_forward_naive(s, x, w, b, y);
+
+// Column matrix of images [b0, b0+nb) with row stride nb*cols; x itself for a 1x1/stride-1
+// convolution of a single image.
+const float* columns(const ColGeom& g, const float* x, int64_t b0, int64_t nb, int inner) {
+  const int64_t cols = g.cols(), in_size = g.c * g.h * g.w;
+  if (nb == 1 && g.identity()) return x + b0 * in_size;
+  float* col = workspace(Slot::kCol, static_cast<std::size_t>(g.rows() * nb * cols));
+  for (int64_t b = 0; b < nb; ++b) {
+    const float* xb = x + (b0 + b) * in_size;
+    detail::parallel_for(inner, g.c, [&](int64_t c) {
+      detail::im2col(g, xb, col + b * cols, nb * cols, c, c + 1);
+    });
+  }
+  return col;
 }
-void conv1d_backward(const Conv1dShape& s, const float* x, const float* w, const float* dy,
-                     float* dx, float* dw, float* db) {
-  conv1d_backward_naive(s, x, w, dy, dx, dw, db);
+
+// y (N, cout, cols) for a convolution with column geometry g and weight (cout, g.rows()).
+void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
+                  const float* bias, float* y) {
+  const int64_t cols = g.cols(), rows = g.rows();
+  const Plan p = make_plan(N, cols, 2.0 * cout * rows * cols);
+  auto group = [&](int64_t gi, int inner) {
+    const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
+    const float* col = columns(g, x, b0, nb, inner);
+    if (nb == 1) {
+      float* yn = y + b0 * cout * cols;
+      if (bias)
+        detail::parallel_for(inner, cout, [&](int64_t co) {
+          std::fill(yn + co * cols, yn + (co + 1) * cols, bias[co]);
+        });
+      gemm_nt(inner, false, false, cout, cols, rows, weight, rows, col, ld, bias ? 1.0f : 0.0f,
+              yn, cols);
+      return;
+    }
+    float* tmp = workspace(Slot::kTemp, static_cast<std::size_t>(cout * ld));
+    gemm_nt(inner, false, false, cout, ld, rows, weight, rows, col, ld, 0.0f, tmp, ld);
+    detail::parallel_for(inner, cout, [&](int64_t co) {
+      const float bv = bias ? bias[co] : 0.0f;
+      for (int64_t b = 0; b < nb; ++b) {
+        const float* s = tmp + co * ld + b * cols;
+        float* d = y + ((b0 + b) * cout + co) * cols;
+        for (int64_t i = 0; i < cols; ++i) d[i] = s[i] + bv;
+      }
+    });
+  };
+  if (p.parallel_groups) {
+    detail::parallel_for(p.nt, p.groups, [&](int64_t gi) { group(gi, 1); });
+  } else {
+    for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, p.nt);
+  }
 }
-void conv_transpose1d_forward(const ConvTranspose1dShape& s, const float* x, const float* w,
-                              const float* b, float* y) {
-  conv_transpose1d_forward_naive(s, x, w, b, y);
+
+void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
+                   const float* dy, float* dx, float* dweight, float* dbias) {
+  const int64_t cols = g.cols(), rows = g.rows(), in_size = g.c * g.h * g.w;
+  const Plan p = make_plan(N, cols, 4.0 * cout * rows * cols);
+  if (dbias) {
+    detail::parallel_for(p.nt, cout, [&](int64_t co) {
+      double acc = 0.0;
+      for (int64_t n = 0; n < N; ++n) {
+        const float* d = dy + (n * cout + co) * cols;
+        float s = 0.0f;
+        for (int64_t i = 0; i < cols; ++i) s += d[i];
+        acc += s;
+      }
+      dbias[co] = static_cast<float>(acc);
+    });
+  }
+  if (!dx && !dweight) return;
+  auto group = [&](int64_t gi, float* dw_part, bool first, int inner) {
+    const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
+    const float* dyg = dy + b0 * cout * cols;
+    if (nb > 1) {  // gather dy of the group into (cout, nb*cols)
+      float* t = workspace(Slot::kTemp, static_cast<std::size_t>(cout * ld));
+      detail::parallel_for(inner, cout, [&](int64_t co) {
+        for (int64_t b = 0; b < nb; ++b)
+          std::memcpy(t + co * ld + b * cols, dy + ((b0 + b) * cout + co) * cols,
+                      sizeof(float) * cols);
+      });
+      dyg = t;
+    }
+    if (dweight) {
+      const float* col = columns(g, x, b0, nb, inner);
+      gemm_nt(inner, false, true, cout, rows, ld, dyg, ld, col, ld, first ? 0.0f : 1.0f, dw_part,
+              rows);
+    }
+    if (dx) {
+      if (nb == 1 && g.identity()) {
+        gemm_nt(inner, true, false, rows, cols, cout, weight, rows, dyg, ld, 0.0f,
+                dx + b0 * in_size, cols);
+        return;
+      }
+      float* dcol = workspace(Slot::kGrad, static_cast<std::size_t>(rows * ld));
+      gemm_nt(inner, true, false, rows, ld, cout, weight, rows, dyg, ld, 0.0f, dcol, ld);
+      for (int64_t b = 0; b < nb; ++b) {
+        float* dxb = dx + (b0 + b) * in_size;
+        detail::parallel_for(inner, g.c, [&](int64_t c) {
+          std::fill(dxb + c * g.h * g.w, dxb + (c + 1) * g.h * g.w, 0.0f);
+          detail::col2im_add(g, dcol + b * cols, ld, dxb, c, c + 1);
+        });
+      }
+    }
+  };
+  if (p.parallel_groups) {
+    detail::parallel_sum(p.nt, p.groups, dweight, cout * rows,
+                         [&](int64_t gi, float* part, bool first) { group(gi, part, first, 1); });
+  } else {
+    for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, dweight, gi == 0, p.nt);
+  }
 }
-void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x, const float* w,
-                               const float* dy, float* dx, float* dw, float* db) {
-  conv_transpose1d_backward_naive(s, x, w, dy, dx, dw, db);
+
+ColGeom geom(const Conv2dShape& s) {
+  return {s.c_in,   s.h,     s.w,     s.kh,    s.kw,      s.stride_h, s.stride_w,
+          s.pad_h,  s.pad_w, s.dil_h, s.dil_w, s.out_h(), s.out_w()};
+}
+
+Conv2dShape as_2d(const Conv1dShape& s) {
+  Conv2dShape t{s.n, s.c_in, 1, s.l, s.c_out, 1, s.k};
+  t.stride_w = s.stride;
+  t.pad_w = s.pad;
+  t.dil_w = s.dil;
+  return t;
+}
+
+// Column geometry of a transposed convolution seen from its output: im2col of y (Cout,1,OL)
+// with the forward-convolution parameters has L columns, one per input position.
+ColGeom transpose_geom(const ConvTranspose1dShape& s) {
+  return {s.c_out, 1, s.out_l(), 1, s.k, 1, s.stride, 0, s.pad, 1, s.dil, 1, s.l};
+}
+
+}  // namespace
+
+void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, const float* bias,
+                    float* y) {
+  check_shape(s, "conv2d_forward");
+  conv_forward(geom(s), s.n, s.c_out, x, weight, bias, y);
+}
+
+void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, const float* dy,
+                     float* dx, float* dweight, float* dbias) {
+  check_shape(s, "conv2d_backward");
+  conv_backward(geom(s), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
+}
+
+void conv1d_forward(const Conv1dShape& s, const float* x, const float* weight, const float* bias,
+                    float* y) {
+  check_shape(s, "conv1d_forward");
+  conv_forward(geom(as_2d(s)), s.n, s.c_out, x, weight, bias, y);
+}
+
+void conv1d_backward(const Conv1dShape& s, const float* x, const float* weight, const float* dy,
+                     float* dx, float* dweight, float* dbias) {
+  check_shape(s, "conv1d_backward");
+  conv_backward(geom(as_2d(s)), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
+}
+
+// Transposed convolution = the data-gradient of a convolution: per image,
+// col (Cout*K, L) = weight^T x_n, then col2im onto y_n (plus bias).
+void conv_transpose1d_forward(const ConvTranspose1dShape& s, const float* x, const float* weight,
+                              const float* bias, float* y) {
+  check_shape(s, "conv_transpose1d_forward");
+  const ColGeom g = transpose_geom(s);
+  const int64_t rows = g.rows(), OL = s.out_l();
+  const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * rows * s.c_in * s.l * s.n, 4.0e6);
+  const bool per_image = nt > 1 && s.n >= nt;
+  auto image = [&](int64_t n, int inner) {
+    float* col = workspace(Slot::kCol, static_cast<std::size_t>(rows * s.l));
+    gemm_nt(inner, true, false, rows, s.l, s.c_in, weight, rows, x + n * s.c_in * s.l, s.l, 0.0f,
+            col, s.l);
+    float* yn = y + n * s.c_out * OL;
+    detail::parallel_for(inner, s.c_out, [&](int64_t co) {
+      std::fill(yn + co * OL, yn + (co + 1) * OL, bias ? bias[co] : 0.0f);
+      detail::col2im_add(g, col, s.l, yn, co, co + 1);
+    });
+  };
+  if (per_image) detail::parallel_for(nt, s.n, [&](int64_t n) { image(n, 1); });
+  else for (int64_t n = 0; n < s.n; ++n) image(n, nt);
+}
+
+void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x,
+                               const float* weight, const float* dy, float* dx, float* dweight,
+                               float* dbias) {
+  check_shape(s, "conv_transpose1d_backward");
+  const ColGeom g = transpose_geom(s);
+  const int64_t rows = g.rows(), OL = s.out_l();
+  const int nt = omp_in_parallel() ? 1 : detail::threads_for(4.0 * rows * s.c_in * s.l * s.n, 4.0e6);
+  if (dbias) {
+    detail::parallel_for(nt, s.c_out, [&](int64_t co) {
+      double acc = 0.0;
+      for (int64_t n = 0; n < s.n; ++n)
+        for (int64_t i = 0; i < OL; ++i) acc += dy[(n * s.c_out + co) * OL + i];
+      dbias[co] = static_cast<float>(acc);
+    });
+  }
+  if (!dx && !dweight) return;
+  auto image = [&](int64_t n, float* dw_part, bool first, int inner) {
+    float* col = workspace(Slot::kCol, static_cast<std::size_t>(rows * s.l));
+    const float* dyn = dy + n * s.c_out * OL;
+    detail::parallel_for(inner, s.c_out,
+                         [&](int64_t co) { detail::im2col(g, dyn, col, s.l, co, co + 1); });
+    if (dx)
+      gemm_nt(inner, false, false, s.c_in, s.l, rows, weight, rows, col, s.l, 0.0f,
+              dx + n * s.c_in * s.l, s.l);
+    if (dweight)
+      gemm_nt(inner, false, true, s.c_in, rows, s.l, x + n * s.c_in * s.l, s.l, col, s.l,
+              first ? 0.0f : 1.0f, dw_part, rows);
+  };
+  if (nt > 1 && s.n >= nt) {
+    detail::parallel_sum(nt, s.n, dweight, s.c_in * rows,
+                         [&](int64_t n, float* part, bool first) { image(n, part, first, 1); });
+  } else {
+    for (int64_t n = 0; n < s.n; ++n) image(n, dweight, n == 0, nt);
+  }
 }
 
 }  // namespace ipress::kernels

@@ -1,0 +1,23 @@
+#pragma once
+// im2col / col2im for one image (private to libipress/src/kernels).
+// Geometry: input (C,H,W), kernel KHxKW, output OHxOW. The column matrix has C*KH*KW rows
+// ((c*KH + i)*KW + j) and OH*OW columns (oh*OW + ow), row r starting at col + r*ld.
+#include <cstdint>
+
+namespace ipress::kernels::detail {
+
+struct ColGeom {
+  int64_t c, h, w, kh, kw, sh, sw, ph, pw, dh, dw, oh, ow;
+  int64_t rows() const { return c * kh * kw; }
+  int64_t cols() const { return oh * ow; }
+  bool identity() const {  // 1x1, stride 1, no padding: the column matrix IS the image
+    return kh == 1 && kw == 1 && sh == 1 && sw == 1 && ph == 0 && pw == 0 && oh == h && ow == w;
+  }
+};
+
+/// Fills the column matrix for channels [c0, c1) of x (C,H,W).
+void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1);
+/// Adds the column matrix back into channels [c0, c1) of x (C,H,W) (x is accumulated into).
+void col2im_add(const ColGeom& g, const float* col, int64_t ld, float* x, int64_t c0, int64_t c1);
+
+}  // namespace ipress::kernels::detail

@@ -1,0 +1,210 @@
+// conv2d / conv1d / conv_transpose1d fast kernels against their naive twins on odd shapes
+// (stride, padding, dilation, non-square, batch 1 and 3, 1x1), with and without bias and with
+// gradients skipped; and 1 thread against 2 threads.
+#include "ipress/kernels/conv.h"
+
+#include "ipress/core/error.h"
+#include "unit/kernels_test_util.h"
+
+namespace ipress::kernels {
+namespace {
+using test::all_close;
+using test::random_vec;
+
+// float32 im2col+gemm vs double-accumulating loops: rtol 1e-4 plus 1e-4 of the largest value.
+constexpr double kRtol = 1e-4, kAtolRel = 1e-4;
+
+Conv2dShape shape2d(int64_t n, int64_t ci, int64_t h, int64_t w, int64_t co, int64_t kh,
+                    int64_t kw, int64_t sh, int64_t sw, int64_t ph, int64_t pw, int64_t dh,
+                    int64_t dw) {
+  Conv2dShape s{n, ci, h, w, co, kh, kw};
+  s.stride_h = sh;
+  s.stride_w = sw;
+  s.pad_h = ph;
+  s.pad_w = pw;
+  s.dil_h = dh;
+  s.dil_w = dw;
+  return s;
+}
+
+struct Conv2dResult {
+  std::vector<float> y, dx, dw, db;
+};
+
+Conv2dResult run2d(const Conv2dShape& s, bool naive, bool with_bias, uint64_t seed) {
+  const int64_t OH = s.out_h(), OW = s.out_w();
+  const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed);
+  const auto w = random_vec(s.c_out * s.c_in * s.kh * s.kw, seed + 1);
+  const auto b = random_vec(s.c_out, seed + 2);
+  const auto dy = random_vec(s.n * s.c_out * OH * OW, seed + 3);
+  Conv2dResult r;
+  r.y.assign(s.n * s.c_out * OH * OW, -7.0f);
+  r.dx.assign(x.size(), -7.0f);  // garbage: backward must overwrite, not accumulate
+  r.dw.assign(w.size(), -7.0f);
+  r.db.assign(b.size(), -7.0f);
+  const float* bp = with_bias ? b.data() : nullptr;
+  if (naive) {
+    conv2d_forward_naive(s, x.data(), w.data(), bp, r.y.data());
+    conv2d_backward_naive(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
+  } else {
+    conv2d_forward(s, x.data(), w.data(), bp, r.y.data());
+    conv2d_backward(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
+  }
+  return r;
+}
+
+void expect_close(const Conv2dResult& a, const Conv2dResult& b, const std::string& what) {
+  EXPECT_TRUE(all_close(a.y, b.y, kRtol, kAtolRel)) << what << " y";
+  EXPECT_TRUE(all_close(a.dx, b.dx, kRtol, kAtolRel)) << what << " dx";
+  EXPECT_TRUE(all_close(a.dw, b.dw, kRtol, kAtolRel)) << what << " dweight";
+  EXPECT_TRUE(all_close(a.db, b.db, kRtol, kAtolRel)) << what << " dbias";
+}
+
+const Conv2dShape kShapes[] = {
+    shape2d(1, 3, 11, 13, 5, 3, 3, 1, 1, 1, 1, 1, 1),  // 3x3 same padding
+    shape2d(3, 4, 12, 9, 6, 3, 2, 2, 1, 1, 0, 1, 1),   // stride 2x1, non-square kernel
+    shape2d(3, 2, 15, 14, 3, 3, 3, 1, 2, 2, 1, 2, 3),  // dilation, asymmetric stride/pad
+    shape2d(2, 5, 8, 10, 7, 1, 1, 1, 1, 0, 0, 1, 1),   // 1x1 (gemm on the input directly)
+    shape2d(3, 6, 9, 7, 4, 1, 1, 2, 2, 0, 0, 1, 1),    // 1x1 stride 2 (ResNet downsample)
+    shape2d(1, 3, 21, 17, 4, 7, 7, 2, 2, 3, 3, 1, 1),  // ResNet stem 7x7/2 pad 3
+    shape2d(3, 2, 5, 4, 3, 5, 4, 1, 1, 2, 1, 1, 1),    // kernel as large as the padded input
+};
+
+TEST(KernelsConv2d, MatchesNaive) {
+  uint64_t seed = 100;
+  for (const auto& s : kShapes)
+    for (bool bias : {true, false}) {
+      const auto fast = run2d(s, false, bias, seed);
+      const auto ref = run2d(s, true, bias, seed);
+      expect_close(fast, ref, "shape #" + std::to_string(&s - kShapes) + " bias " +
+                                  std::to_string(bias));
+      seed += 10;
+    }
+}
+
+TEST(KernelsConv2d, SkippedGradientsAndBadShapes) {
+  const auto s = shape2d(3, 4, 10, 9, 5, 3, 3, 2, 2, 1, 1, 1, 1);
+  const auto x = random_vec(s.n * s.c_in * s.h * s.w, 1), w = random_vec(5 * 4 * 9, 2);
+  const auto dy = random_vec(s.n * 5 * s.out_h() * s.out_w(), 3);
+  std::vector<float> dw(w.size()), dw_ref(w.size()), dx(x.size()), dx_ref(x.size());
+  conv2d_backward(s, x.data(), w.data(), dy.data(), nullptr, dw.data(), nullptr);
+  conv2d_backward(s, x.data(), w.data(), dy.data(), dx.data(), nullptr, nullptr);
+  conv2d_backward_naive(s, x.data(), w.data(), dy.data(), dx_ref.data(), dw_ref.data(), nullptr);
+  EXPECT_TRUE(all_close(dw, dw_ref, kRtol, kAtolRel));
+  EXPECT_TRUE(all_close(dx, dx_ref, kRtol, kAtolRel));
+  auto bad = s;
+  bad.kh = 30;  // larger than the padded input: empty output
+  EXPECT_THROW(conv2d_forward(bad, x.data(), w.data(), nullptr, dx.data()), Error);
+  bad = s;
+  bad.stride_w = 0;
+  EXPECT_THROW(conv2d_backward(bad, x.data(), w.data(), dy.data(), dx.data(), nullptr, nullptr),
+               Error);
+}
+
+// Shapes big enough (> 8e6 FLOP, twice the per-thread minimum) that the 2-thread run really splits work: batch 4 takes the
+// "threads own whole image groups" path, batch 1 and 3 the "parallel inside each gemm" path.
+// Forward and data gradients agree to rounding (the image grouping, hence gemm sizes, depends on
+// the thread count); a repeated run at the same thread count is bitwise identical.
+TEST(KernelsConv2d, OneThreadEqualsTwoThreads) {
+  for (int64_t n : {1, 3, 4}) {
+    const auto s = shape2d(n, 32, 24, 26, 32, 3, 3, 1, 1, 1, 1, 1, 1);
+    Conv2dResult one, two, two_again;
+    test::with_threads(1, [&] { one = run2d(s, false, true, 7); });
+    test::with_threads(2, [&] {
+      two = run2d(s, false, true, 7);
+      two_again = run2d(s, false, true, 7);
+    });
+    expect_close(two, one, "batch " + std::to_string(n) + " 2 vs 1 threads");
+    EXPECT_TRUE(test::bitwise_equal(two.y, two_again.y));
+    EXPECT_TRUE(test::bitwise_equal(two.dx, two_again.dx));
+    EXPECT_TRUE(test::bitwise_equal(two.dw, two_again.dw));
+    EXPECT_TRUE(test::bitwise_equal(two.db, two_again.db));
+  }
+}
+
+TEST(KernelsConv1d, MatchesNaive) {
+  struct C1 {
+    int64_t n, ci, l, co, k, stride, pad, dil;
+  };
+  const C1 cases[] = {{1, 3, 17, 4, 5, 1, 2, 1}, {3, 4, 16, 5, 3, 2, 1, 1},
+                      {3, 2, 19, 3, 3, 1, 2, 2}, {2, 6, 9, 4, 1, 1, 0, 1},
+                      {3, 8, 40, 16, 5, 1, 2, 1}};
+  uint64_t seed = 300;
+  for (const auto& c : cases) {
+    Conv1dShape s{c.n, c.ci, c.l, c.co, c.k, c.stride, c.pad, c.dil};
+    const int64_t OL = s.out_l();
+    const auto x = random_vec(s.n * s.c_in * s.l, seed), w = random_vec(s.c_out * s.c_in * s.k, seed + 1);
+    const auto b = random_vec(s.c_out, seed + 2), dy = random_vec(s.n * s.c_out * OL, seed + 3);
+    std::vector<float> y(s.n * s.c_out * OL), y_ref(y.size()), dx(x.size(), 9.0f),
+        dx_ref(x.size()), dw(w.size(), 9.0f), dw_ref(w.size()), db(b.size(), 9.0f),
+        db_ref(b.size());
+    conv1d_forward(s, x.data(), w.data(), b.data(), y.data());
+    conv1d_forward_naive(s, x.data(), w.data(), b.data(), y_ref.data());
+    conv1d_backward(s, x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data());
+    conv1d_backward_naive(s, x.data(), w.data(), dy.data(), dx_ref.data(), dw_ref.data(),
+                          db_ref.data());
+    EXPECT_TRUE(all_close(y, y_ref, kRtol, kAtolRel));
+    EXPECT_TRUE(all_close(dx, dx_ref, kRtol, kAtolRel));
+    EXPECT_TRUE(all_close(dw, dw_ref, kRtol, kAtolRel));
+    EXPECT_TRUE(all_close(db, db_ref, kRtol, kAtolRel));
+    seed += 10;
+  }
+}
+
+TEST(KernelsConvTranspose1d, MatchesNaive) {
+  struct CT {
+    int64_t n, ci, l, co, k, stride, pad, output_pad, dil;
+  };
+  const CT cases[] = {{1, 3, 8, 4, 4, 2, 1, 0, 1},  {3, 4, 7, 5, 3, 2, 1, 1, 1},
+                      {3, 2, 9, 3, 3, 1, 2, 0, 2},  {2, 5, 6, 3, 1, 1, 0, 0, 1},
+                      {3, 3, 5, 2, 3, 1, 0, 1, 2},  // output_pad < dil (allowed by PyTorch)
+                      {4, 32, 16, 24, 4, 2, 1, 0, 1}};
+  uint64_t seed = 500;
+  for (const auto& c : cases) {
+    ConvTranspose1dShape s{c.n, c.ci, c.l, c.co, c.k, c.stride, c.pad, c.output_pad, c.dil};
+    const int64_t OL = s.out_l();
+    const auto x = random_vec(s.n * s.c_in * s.l, seed), w = random_vec(s.c_in * s.c_out * s.k, seed + 1);
+    const auto b = random_vec(s.c_out, seed + 2), dy = random_vec(s.n * s.c_out * OL, seed + 3);
+    std::vector<float> y(s.n * s.c_out * OL), y_ref(y.size()), dx(x.size(), 9.0f),
+        dx_ref(x.size()), dw(w.size(), 9.0f), dw_ref(w.size()), db(b.size(), 9.0f),
+        db_ref(b.size());
+    conv_transpose1d_forward(s, x.data(), w.data(), b.data(), y.data());
+    conv_transpose1d_forward_naive(s, x.data(), w.data(), b.data(), y_ref.data());
+    conv_transpose1d_backward(s, x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data());
+    conv_transpose1d_backward_naive(s, x.data(), w.data(), dy.data(), dx_ref.data(),
+                                    dw_ref.data(), db_ref.data());
+    const std::string what = "case #" + std::to_string(&c - cases);
+    EXPECT_TRUE(all_close(y, y_ref, kRtol, kAtolRel)) << what;
+    EXPECT_TRUE(all_close(dx, dx_ref, kRtol, kAtolRel)) << what;
+    EXPECT_TRUE(all_close(dw, dw_ref, kRtol, kAtolRel)) << what;
+    EXPECT_TRUE(all_close(db, db_ref, kRtol, kAtolRel)) << what;
+    seed += 10;
+  }
+  ConvTranspose1dShape bad{1, 2, 4, 2, 3, 2, 0, 2, 1};  // output_pad >= stride and >= dil
+  std::vector<float> buf(64);
+  EXPECT_THROW(conv_transpose1d_forward(bad, buf.data(), buf.data(), nullptr, buf.data()), Error);
+}
+
+TEST(KernelsConvTranspose1d, OneThreadEqualsTwoThreads) {
+  ConvTranspose1dShape s{4, 64, 128, 64, 4, 2, 1, 0, 1};  // > 8e6 FLOP: really 2 threads
+  const auto x = random_vec(s.n * s.c_in * s.l, 1), w = random_vec(s.c_in * s.c_out * s.k, 2);
+  const auto dy = random_vec(s.n * s.c_out * s.out_l(), 3);
+  std::vector<float> y1(s.n * s.c_out * s.out_l()), y2(y1.size()), dx1(x.size()), dx2(x.size()),
+      dw1(w.size()), dw2(w.size());
+  test::with_threads(1, [&] {
+    conv_transpose1d_forward(s, x.data(), w.data(), nullptr, y1.data());
+    conv_transpose1d_backward(s, x.data(), w.data(), dy.data(), dx1.data(), dw1.data(), nullptr);
+  });
+  test::with_threads(2, [&] {
+    conv_transpose1d_forward(s, x.data(), w.data(), nullptr, y2.data());
+    conv_transpose1d_backward(s, x.data(), w.data(), dy.data(), dx2.data(), dw2.data(), nullptr);
+  });
+  // Per-image work is identical at both thread counts (serial gemm per image): y and dx are
+  // bitwise equal; dweight sums per-thread partials, so it agrees to rounding.
+  EXPECT_TRUE(test::bitwise_equal(y1, y2));
+  EXPECT_TRUE(test::bitwise_equal(dx1, dx2));
+  EXPECT_TRUE(all_close(dw2, dw1, 1e-5, 1e-5));
+}
+
+}  // namespace
+}  // namespace ipress::kernels

@@ -1,0 +1,120 @@
+// gemm / gemm_batched against the double-accumulating naive twin, every transpose combination,
+// odd sizes, padded leading dimensions, alpha/beta; thread-count consistency.
+#include "ipress/kernels/gemm.h"
+
+#include <cmath>
+#include <limits>
+
+#include "ipress/core/error.h"
+#include "unit/kernels_test_util.h"
+
+namespace ipress::kernels {
+namespace {
+using test::all_close;
+using test::random_vec;
+
+struct Case {
+  int64_t M, N, K;
+};
+
+void run_case(bool ta, bool tb, Case c, float alpha, float beta, int64_t pad, uint64_t seed) {
+  const int64_t lda = (ta ? c.M : c.K) + pad, ldb = (tb ? c.K : c.N) + pad, ldc = c.N + pad;
+  const auto A = random_vec((ta ? c.K : c.M) * lda, seed);
+  const auto B = random_vec((tb ? c.N : c.K) * ldb, seed + 1);
+  auto C = random_vec(c.M * ldc, seed + 2);
+  auto C_ref = C;
+  gemm(ta, tb, c.M, c.N, c.K, alpha, A.data(), lda, B.data(), ldb, beta, C.data(), ldc);
+  gemm_naive(ta, tb, c.M, c.N, c.K, alpha, A.data(), lda, B.data(), ldb, beta, C_ref.data(), ldc);
+  // float32 sums of K products of values in [-1,1]: 1e-4 relative to the largest entry.
+  EXPECT_TRUE(all_close(C, C_ref, 1e-4, 1e-4))
+      << "ta=" << ta << " tb=" << tb << " M=" << c.M << " N=" << c.N << " K=" << c.K
+      << " alpha=" << alpha << " beta=" << beta << " pad=" << pad;
+}
+
+TEST(KernelsGemm, MatchesNaiveAllTransposes) {
+  const Case cases[] = {{1, 1, 1}, {7, 5, 3}, {33, 17, 65}, {64, 130, 31}, {129, 67, 257}};
+  uint64_t seed = 1;
+  for (bool ta : {false, true})
+    for (bool tb : {false, true})
+      for (const Case& c : cases) {
+        run_case(ta, tb, c, 1.0f, 0.0f, 0, seed++);
+        run_case(ta, tb, c, -0.5f, 1.0f, 3, seed++);
+        run_case(ta, tb, c, 2.0f, 0.25f, 1, seed++);
+      }
+}
+
+TEST(KernelsGemm, BetaZeroIgnoresGarbageInC) {
+  const int64_t M = 9, N = 11, K = 13;
+  const auto A = random_vec(M * K, 5), B = random_vec(K * N, 6);
+  std::vector<float> C(M * N, std::numeric_limits<float>::quiet_NaN()), C_ref(M * N, 0.0f);
+  gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, C.data(), N);
+  gemm_naive(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, C_ref.data(), N);
+  EXPECT_TRUE(all_close(C, C_ref, 1e-5, 1e-5));
+}
+
+TEST(KernelsGemm, ZeroKScalesC) {
+  std::vector<float> C = {1, 2, 3, 4};
+  gemm(false, false, 2, 2, 0, 1.0f, nullptr, 1, nullptr, 2, 0.5f, C.data(), 2);
+  EXPECT_EQ(C, (std::vector<float>{0.5f, 1.0f, 1.5f, 2.0f}));
+}
+
+TEST(KernelsGemm, BadStridesThrow) {
+  std::vector<float> a(16), b(16), c(16);
+  EXPECT_THROW(gemm(false, false, 4, 4, 4, 1.0f, a.data(), 3, b.data(), 4, 0.0f, c.data(), 4),
+               Error);
+  EXPECT_THROW(gemm(false, false, -1, 4, 4, 1.0f, a.data(), 4, b.data(), 4, 0.0f, c.data(), 4),
+               Error);
+}
+
+TEST(KernelsGemm, BatchedMatchesNaive) {
+  for (int64_t count : {1, 3, 8}) {
+    const int64_t M = 19, N = 23, K = 29;
+    for (bool ta : {false, true})
+      for (bool tb : {false, true}) {
+        const int64_t sa = M * K + 5, sb = K * N + 7, sc = M * N + 2;
+        const auto A = random_vec(count * sa, 11), B = random_vec(count * sb, 12);
+        auto C = random_vec(count * sc, 13);
+        auto C_ref = C;
+        gemm_batched(ta, tb, count, M, N, K, 0.75f, A.data(), ta ? M : K, sa, B.data(),
+                     tb ? K : N, sb, 0.5f, C.data(), N, sc);
+        gemm_batched_naive(ta, tb, count, M, N, K, 0.75f, A.data(), ta ? M : K, sa, B.data(),
+                           tb ? K : N, sb, 0.5f, C_ref.data(), N, sc);
+        EXPECT_TRUE(all_close(C, C_ref, 1e-4, 1e-4)) << "count " << count;
+      }
+  }
+}
+
+// Large enough (2*M*N*K >> 4e6 FLOP) that gemm really uses 2 threads. Eigen's blocking depends
+// on the thread count, so 1 vs 2 threads agree to rounding; a repeated run at the same thread
+// count is bitwise identical.
+TEST(KernelsGemm, ThreadCounts) {
+  const int64_t M = 160, N = 150, K = 300;
+  const auto A = random_vec(M * K, 21), B = random_vec(K * N, 22);
+  std::vector<float> c1(M * N), c2(M * N), c2b(M * N);
+  test::with_threads(1, [&] {
+    gemm(false, true, M, N, K, 1.0f, A.data(), K, B.data(), K, 0.0f, c1.data(), N);
+  });
+  test::with_threads(2, [&] {
+    gemm(false, true, M, N, K, 1.0f, A.data(), K, B.data(), K, 0.0f, c2.data(), N);
+    gemm(false, true, M, N, K, 1.0f, A.data(), K, B.data(), K, 0.0f, c2b.data(), N);
+  });
+  EXPECT_TRUE(all_close(c2, c1, 1e-5, 1e-5));
+  EXPECT_TRUE(test::bitwise_equal(c2, c2b));
+  // batched, parallel over matrices: each matrix is one serial product whatever the thread
+  // count, so here 1 and 2 threads are bitwise equal.
+  const int64_t count = 6, m = 64, n = 64, k = 128;
+  const auto Ab = random_vec(count * m * k, 23), Bb = random_vec(count * k * n, 24);
+  std::vector<float> d1(count * m * n), d2(count * m * n);
+  test::with_threads(1, [&] {
+    gemm_batched(false, false, count, m, n, k, 1.0f, Ab.data(), k, m * k, Bb.data(), n, k * n,
+                 0.0f, d1.data(), n, m * n);
+  });
+  test::with_threads(2, [&] {
+    gemm_batched(false, false, count, m, n, k, 1.0f, Ab.data(), k, m * k, Bb.data(), n, k * n,
+                 0.0f, d2.data(), n, m * n);
+  });
+  EXPECT_TRUE(test::bitwise_equal(d1, d2));
+}
+
+}  // namespace
+}  // namespace ipress::kernels

@@ -1,0 +1,65 @@
+#pragma once
+// Helpers shared by the kernels_*_test.cpp files: seeded random buffers, closeness checks that
+// report the worst element, and running a kernel at a given thread count.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "ipress/core/rng.h"
+#include "ipress/core/threads.h"
+
+namespace ipress::kernels::test {
+
+inline std::vector<float> random_vec(int64_t n, uint64_t seed, double lo = -1.0, double hi = 1.0) {
+  Generator g(seed);
+  std::vector<float> v(static_cast<std::size_t>(n));
+  for (auto& x : v) x = static_cast<float>(g.uniform(lo, hi));
+  return v;
+}
+
+/// |a - b| <= atol + rtol * |b| elementwise, with atol = atol_rel * max|b| (so the tolerance
+/// scales with the magnitude of the reference, as float round-off of long sums does).
+inline ::testing::AssertionResult all_close(const std::vector<float>& a,
+                                            const std::vector<float>& b, double rtol,
+                                            double atol_rel) {
+  if (a.size() != b.size()) return ::testing::AssertionFailure() << "size mismatch";
+  double scale = 0.0;
+  for (float v : b) scale = std::max(scale, double(std::fabs(v)));
+  const double atol = atol_rel * std::max(scale, 1e-30);
+  std::size_t worst = 0;
+  double worst_excess = -1.0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const double d = std::fabs(double(a[i]) - double(b[i]));
+    const double excess = d - (atol + rtol * std::fabs(double(b[i])));
+    if (std::isnan(a[i]) != std::isnan(b[i])) return ::testing::AssertionFailure() << "NaN at " << i;
+    if (excess > worst_excess) {
+      worst_excess = excess;
+      worst = i;
+    }
+  }
+  if (worst_excess > 0.0)
+    return ::testing::AssertionFailure()
+           << "element " << worst << ": " << a[worst] << " vs reference " << b[worst]
+           << " (rtol " << rtol << ", atol " << atol << ", max|ref| " << scale << ")";
+  return ::testing::AssertionSuccess();
+}
+
+inline bool bitwise_equal(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+/// Runs f with the library thread count set to n, restoring the previous count.
+template <class F>
+void with_threads(int n, F&& f) {
+  const int prev = num_threads();
+  set_num_threads(n);
+  f();
+  set_num_threads(prev);
+}
+
+}  // namespace ipress::kernels::test
