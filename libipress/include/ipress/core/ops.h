@@ -51,7 +51,7 @@ inline Tensor operator*(float s, const Tensor& a) { return mul(a, s); }
 inline Tensor operator/(float s, const Tensor& a) { return rdiv(a, s); }
 inline Tensor operator-(const Tensor& a) { return neg(a); }
 
-// ---- activations (src/core/ops_activation.cpp) -------------------------------------------
+// ---- activations (src/core/ops_elementwise.cpp) ------------------------------------------
 Tensor relu(const Tensor& x);
 Tensor gelu(const Tensor& x);  // exact: x * Phi(x) with erf
 Tensor mish(const Tensor& x);  // x * tanh(softplus(x))

@@ -1,0 +1,126 @@
+// matmul (2-D, batched, batched @ 2-D) and linear, on kernels::gemm.
+#include "ipress/core/ops.h"
+#include "ipress/kernels/gemm.h"
+#include "ops_util.h"
+
+namespace ipress {
+
+using detail::check_input;
+
+Tensor matmul(const Tensor& a, const Tensor& b) {
+  check_input("matmul", a, "first input");
+  check_input("matmul", b, "second input");
+  const Shape& sa = a.shape();
+  const Shape& sb = b.shape();
+  auto fail = [&](const char* why) {
+    return Error("matmul: shapes " + sa.str() + " and " + sb.str() + " " + why);
+  };
+  if (sa.size() < 2 || sb.size() < 2) throw fail("need at least 2 dims each");
+  const int64_t M = sa[sa.size() - 2], K = sa.back();
+  const int64_t K2 = sb[sb.size() - 2], N = sb.back();
+  if (K != K2) throw fail("have mismatched inner dims");
+  Shape so;
+  for (int64_t i = 0; i + 2 < sa.size(); ++i) so.push_back(sa[i]);
+  so.push_back(M);
+  so.push_back(N);
+  const bool b_shared = sb.size() == 2;  // (..., M, K) @ (K, N)
+  int64_t batch = 1;
+  if (!b_shared) {
+    if (sa.size() != sb.size()) throw fail("need equal leading dims (or a 2-D second input)");
+    for (int64_t i = 0; i + 2 < sa.size(); ++i) {
+      if (sa[i] != sb[i]) throw fail("need equal leading dims (or a 2-D second input)");
+      batch *= sa[i];
+    }
+  } else {
+    for (int64_t i = 0; i + 2 < sa.size(); ++i) batch *= sa[i];
+  }
+  Tensor out = empty(so);
+  if (b_shared) {
+    kernels::gemm(false, false, batch * M, N, K, 1.f, a.data(), K, b.data(), N, 0.f, out.data(), N);
+  } else {
+    kernels::gemm_batched(false, false, batch, M, N, K, 1.f, a.data(), K, M * K, b.data(), N,
+                          K * N, 0.f, out.data(), N, M * N);
+  }
+  if (needs_grad({&a, &b})) {
+    const bool need_a = a.requires_grad(), need_b = b.requires_grad();
+    Tensor as = a.detach(), bs = b.detach();
+    record_op("matmul", out, {a, b},
+              [as, bs, need_a, need_b, b_shared, batch, M, N, K](const Tensor& g) {
+                Tensor ga, gb;
+                if (need_a) {  // dA = dC B^T
+                  ga = empty(as.shape());
+                  if (b_shared) {
+                    kernels::gemm(false, true, batch * M, K, N, 1.f, g.data(), N, bs.data(), N,
+                                  0.f, ga.data(), K);
+                  } else {
+                    kernels::gemm_batched(false, true, batch, M, K, N, 1.f, g.data(), N, M * N,
+                                          bs.data(), N, K * N, 0.f, ga.data(), K, M * K);
+                  }
+                }
+                if (need_b) {  // dB = A^T dC
+                  gb = empty(bs.shape());
+                  if (b_shared) {
+                    kernels::gemm(true, false, K, N, batch * M, 1.f, as.data(), K, g.data(), N,
+                                  0.f, gb.data(), N);
+                  } else {
+                    kernels::gemm_batched(true, false, batch, K, N, M, 1.f, as.data(), K, M * K,
+                                          g.data(), N, M * N, 0.f, gb.data(), N, K * N);
+                  }
+                }
+                return std::vector<Tensor>{ga, gb};
+              });
+  }
+  return out;
+}
+
+Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias) {
+  check_input("linear", x);
+  check_input("linear", weight, "weight");
+  const Shape& sx = x.shape();
+  const Shape& sw = weight.shape();
+  if (sw.size() != 2 || sx.size() < 1 || sx.back() != sw[1]) {
+    throw Error("linear: input " + sx.str() + " and weight " + sw.str() +
+                " do not fit (need input (..., in) and weight (out, in))");
+  }
+  const int64_t in = sw[1], outf = sw[0];
+  if (bias.defined() && (bias.ndim() != 1 || bias.numel() != outf)) {
+    throw Error("linear: bias " + bias.shape().str() + " for weight " + sw.str() +
+                " (need (" + std::to_string(outf) + "))");
+  }
+  const int64_t rows = x.numel() / in;
+  Shape so = sx;
+  so[so.size() - 1] = outf;
+  Tensor out = empty(so);
+  float* po = out.data();
+  if (bias.defined()) {
+    const float* pb = bias.data();
+    for (int64_t r = 0; r < rows; ++r)
+      for (int64_t j = 0; j < outf; ++j) po[r * outf + j] = pb[j];
+  }
+  kernels::gemm(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in,
+                bias.defined() ? 1.f : 0.f, po, outf);
+  if (needs_grad({&x, &weight, &bias})) {
+    const bool need_x = x.requires_grad(), need_w = weight.requires_grad();
+    const bool need_b = bias.defined() && bias.requires_grad();
+    Tensor xs = x.detach(), ws = weight.detach();
+    record_op("linear", out, {x, weight, bias},
+              [xs, ws, need_x, need_w, need_b, rows, in, outf](const Tensor& g) {
+                Tensor gx, gw, gb;
+                if (need_x) {  // dx = dy W
+                  gx = empty(xs.shape());
+                  kernels::gemm(false, false, rows, in, outf, 1.f, g.data(), outf, ws.data(), in,
+                                0.f, gx.data(), in);
+                }
+                if (need_w) {  // dW = dy^T x
+                  gw = empty(ws.shape());
+                  kernels::gemm(true, false, outf, in, rows, 1.f, g.data(), outf, xs.data(), in,
+                                0.f, gw.data(), in);
+                }
+                if (need_b) gb = detail::sum_to(reshape(g, Shape{rows, outf}), Shape{outf});
+                return std::vector<Tensor>{gx, gw, gb};
+              });
+  }
+  return out;
+}
+
+}  // namespace ipress
