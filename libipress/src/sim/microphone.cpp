@@ -45,11 +45,15 @@ struct Biquad {
   }
 };
 
-// Chamberlin state-variable filter: band-pass output, centre frequency may change every sample.
+// Chamberlin state-variable filter (band-pass output). coefficient() is 2 sin(pi fc / fs), evaluated
+// by its Taylor series (fc <= fs/6, error < 1e-7), cheap enough to follow a moving centre per sample.
 struct Svf {
   double low = 0, band = 0;
-  double process(double x, double center_hz, double rate_hz, double damping) {
-    const double f = 2.0 * std::sin(M_PI * std::min(center_hz, rate_hz / 6.0) / rate_hz);
+  static double coefficient(double center_hz, double rate_hz) {
+    const double x = M_PI * std::min(center_hz, rate_hz / 6.0) / rate_hz, x2 = x * x;
+    return 2.0 * x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
+  }
+  double process(double x, double f, double damping) {
     low += f * band;
     const double high = x - low - damping * band;
     band += f * high;
@@ -182,7 +186,7 @@ struct Microphone::Impl {
   double room_lp = 0;
   double motor_level = 0, motor_f0 = 0, motor_phase = 0;
   Svf motor_svf, rub_svf;
-  double rub_level = 0;
+  double rub_level = 0, rub_coef = 0;
 
   // discrete sources
   std::vector<Voice> voices;  // sorted by start_s (ties keep insertion order)
@@ -225,6 +229,7 @@ struct Microphone::Impl {
     room_lp_norm = std::sqrt((2.0 - room_lp_a) / room_lp_a);  // unit variance of the low-passed noise
     smooth_a = 1.0 - std::exp(-1.0 / (fs * 0.005));
     motor_f0 = cfg.motor_base_hz * motor_pitch;
+    rub_coef = Svf::coefficient(cfg.rub_center_hz, fs);
     hp = Biquad::make(true, cfg.highpass_hz, fs, M_SQRT1_2);
     lp = Biquad::make(false, cfg.lowpass_hz, fs, M_SQRT1_2);
     if (cfg.distractor_rate_hz > 0) next_distractor_s = draw_interarrival();
@@ -339,8 +344,10 @@ struct Microphone::Impl {
         ps.push_back({f, 0.0, w, g.uniform(0.0, kTwoPi)});
         total += w;
       }
-      for (Partial& p : ps) p.amplitude *= gain / std::max(total, 1e-12) * 2.0;
-      v.partials = std::move(ps);
+      double w_max = 0;
+      for (const Partial& p : ps) w_max = std::max(w_max, p.amplitude);
+      for (Partial& p : ps)
+        if (p.amplitude > 0.02 * w_max) v.partials.push_back({p.freq_hz, 0.0, p.amplitude * gain / total * 2.0, p.phase});
       insert_voice(std::move(v));
     }
     distractor_abs_s.push_back(start_abs);
@@ -379,17 +386,19 @@ struct Microphone::Impl {
       motor_f0 += smooth_a * (target_f0 - motor_f0);
       motor_phase += kTwoPi * motor_f0 / fs;
       if (motor_phase > kTwoPi) motor_phase -= kTwoPi;
-      const double hum = std::sin(motor_phase) + 0.5 * std::sin(2 * motor_phase) + 0.33 * std::sin(3 * motor_phase) +
-                         0.25 * std::sin(4 * motor_phase);
-      const double mnoise = motor_svf.process(motor_rng.normal(), cfg.motor_noise_center_hz * (0.6 + 0.8 * motor_level),
-                                              fs, 0.7);
+      // harmonics 1..4 from sin/cos of the fundamental (multiple-angle identities)
+      const double s1 = std::sin(motor_phase), c1 = std::cos(motor_phase);
+      const double s2 = 2 * s1 * c1, c2 = 1 - 2 * s1 * s1;
+      const double hum = s1 + 0.5 * s2 + 0.33 * s1 * (3 - 4 * s1 * s1) + 0.25 * 2 * s2 * c2;
+      const double mnoise = motor_svf.process(
+          motor_rng.normal(), Svf::coefficient(cfg.motor_noise_center_hz * (0.6 + 0.8 * motor_level), fs), 0.7);
       x += motor_level * (cfg.motor_hum_gain * hum + cfg.motor_noise_gain * mnoise);
 
       // rubbing: band-passed noise ~ sliding speed x contact force
       const double rub_target =
           have_state ? cfg.rub_gain * std::max(0.0, state.sliding_speed_mps) * std::max(0.0, state.contact_force_n) : 0.0;
       rub_level += smooth_a * (rub_target - rub_level);
-      x += rub_level * rub_svf.process(rub_rng.normal(), cfg.rub_center_hz, fs, 0.5);
+      x += rub_level * rub_svf.process(rub_rng.normal(), rub_coef, 0.5);
 
       // discrete sources (sorted by start; a voice not yet started contributes nothing)
       for (Voice& v : voices) {

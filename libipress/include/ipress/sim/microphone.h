@@ -92,11 +92,11 @@ struct MicrophoneConfig {
   double motor_noise_gain = 0.002;
   double motor_noise_center_hz = 1500;
   // rubbing: band-passed noise, RMS = rub_gain * sliding speed [m/s] * contact force [N]
-  double rub_gain = 0.02;
+  double rub_gain = 0.1;
   double rub_center_hz = 3000;
   // distractors: Poisson process (events per second), kinds drawn uniformly: click / knock / voice
   double distractor_rate_hz = 0.05;
-  double distractor_gain = 0.05;  // typical peak
+  double distractor_gain = 0.08;  // typical peak (x 0.3..1.5 per distractor)
   // mic response
   double highpass_hz = 50;
   double lowpass_hz = 20000;
