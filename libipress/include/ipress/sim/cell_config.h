@@ -1,0 +1,62 @@
+#pragma once
+// Every parameter of the simulated cell (sim/sim_cell.h), with the defaults of the reference cell.
+// Frames: the cell frame has z up, the panel surface at z = 0 and the button centred at button_xy_m.
+// The end-effector (EEF) frame keeps the cell frame's orientation (fixed orientation, tool pointing
+// down), its origin is the TCP = the undeflected fingertip point. Units: SI (m, N, s, kg).
+#include <array>
+#include <string>
+
+#include "ipress/sim/microphone.h"
+
+namespace ipress::sim {
+
+struct CellConfig {
+  std::string button_type = "tactile_12mm";  // datasets/buttons/<name>.json
+  std::array<double, 2> button_xy_m = {0.0, 0.0};
+
+  // physics and control
+  double timestep_s = 0.001;      // 1 kHz physics
+  double control_rate_hz = 10.0;  // actions and observations
+  double max_step_m = 0.02;       // actions longer than this are scaled down to it (per tick)
+
+  // robot: 3 Cartesian slide axes with stiff position servos, gravity compensated
+  double robot_stiffness_n_per_m = 20000;
+  double robot_mass_kg = 1.0;
+  double robot_damping_ns_per_m = 280;  // ~critical for the defaults
+
+  // compliant fingertip (slide along the tool axis between the F/T sensor and the contact geom)
+  double fingertip_stiffness_n_per_m = 3000;
+  double fingertip_damping_ns_per_m = 3.0;
+  double fingertip_mass_kg = 0.02;
+  double fingertip_radius_m = 0.008;   // rubber-tipped finger, about a human fingertip
+  double fingertip_length_m = 0.07;    // tip point to the F/T sensor
+  double fingertip_max_compression_m = 0.012;
+
+  // F/T sensor (tared at reset; then a per-episode bias and white noise are added)
+  double ft_force_noise_n = 0.02;
+  double ft_torque_noise_nm = 0.0005;
+  double ft_force_bias_n = 0.1;  // standard deviation of the per-episode bias per axis
+  double ft_torque_bias_nm = 0.002;
+  double protective_stop_force_n = 30.0;  // |F| above this stops the robot and ends the episode
+
+  // wrist camera
+  int image_height = 240;
+  int image_width = 320;
+  bool render = true;             // false: images are all zero (physics-only runs)
+  bool randomize_visuals = true;  // per-episode light, colours and panel texture
+  double camera_fovy_deg = 58.0;
+  std::array<double, 3> camera_pos_m = {0.0, -0.04, 0.06};      // in the EEF frame
+  std::array<double, 3> camera_target_m = {0.0, 0.0, -0.03};    // point it looks at, EEF frame
+
+  // microphone
+  bool synthesize_audio = true;  // false: mic streams are silent (all zero)
+  double mic_preroll_s = 3.0;    // idle audio before step 0 (>= 3 s: the first 3-s window is full)
+  MicrophoneConfig mic;
+};
+
+/// Throws ipress::Error naming the first invalid parameter.
+void validate_cell_config(const CellConfig& config);
+/// All parameters as a JSON object (for the dataset's /data attrs), keys = field names.
+std::string cell_config_json(const CellConfig& config);
+
+}  // namespace ipress::sim
