@@ -37,6 +37,25 @@ void accumulate_leaf(detail::TensorImpl& leaf, const Tensor& g) {
 
 }  // namespace
 
+detail::Node::~Node() {
+  std::vector<std::shared_ptr<Node>> pending;
+  auto collect = [&pending](std::vector<Tensor>& ins) {
+    for (Tensor& t : ins) {
+      if (t.defined() && t.impl().use_count() == 1 && t.impl()->grad_fn &&
+          t.impl()->grad_fn.use_count() == 1) {
+        pending.push_back(std::move(t.impl()->grad_fn));
+      }
+    }
+    ins.clear();
+  };
+  collect(inputs);
+  while (!pending.empty()) {
+    std::shared_ptr<Node> n = std::move(pending.back());
+    pending.pop_back();
+    collect(n->inputs);
+  }  // each n dies with empty inputs, so destruction never recurses
+}
+
 bool grad_enabled() { return g_grad_enabled; }
 
 NoGradGuard::NoGradGuard() : previous_(g_grad_enabled) { g_grad_enabled = false; }

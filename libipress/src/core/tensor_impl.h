@@ -23,6 +23,11 @@ struct Node {
   const char* name = "";
   std::vector<Tensor> inputs;  // undefined where the input needs no gradient
   BackwardFn backward;
+  Node() = default;
+  // Frees a long chain of nodes iteratively (the default would recurse once per op).
+  ~Node();
+  Node(const Node&) = delete;
+  Node& operator=(const Node&) = delete;
 };
 
 struct TensorImpl {

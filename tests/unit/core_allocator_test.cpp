@@ -1,0 +1,66 @@
+// Caching allocator: size classes, alignment, reuse of freed blocks, thread safety.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <thread>
+#include <vector>
+
+#include "ipress/core/allocator.h"
+#include "ipress/core/tensor.h"
+
+using namespace ipress;
+
+TEST(Allocator, SizeClassesBoundSlack) {
+  EXPECT_EQ(allocator_round_size(1), 64u);
+  EXPECT_EQ(allocator_round_size(64), 64u);
+  EXPECT_EQ(allocator_round_size(65), 128u);
+  for (size_t b : {300u, 1000u, 4097u, 1000000u, 123456789u}) {
+    const size_t r = allocator_round_size(b);
+    EXPECT_GE(r, b);
+    EXPECT_LE(double(r), 1.25 * double(b) + 64) << b;  // at most 25 % slack above 256 B
+    EXPECT_EQ(r % 64, 0u);
+    EXPECT_EQ(allocator_round_size(r), r);  // classes are fixed points
+  }
+}
+
+TEST(Allocator, FreedBlocksAreReused) {
+  const size_t bytes = 3 << 20;
+  void* p = cached_allocate(bytes);
+  ASSERT_NE(p, nullptr);
+  EXPECT_EQ(reinterpret_cast<uintptr_t>(p) % 64, 0u);
+  cached_free(p, bytes);
+  const AllocatorStats before = allocator_stats();
+  void* q = cached_allocate(bytes - 100);  // same size class
+  const AllocatorStats after = allocator_stats();
+  EXPECT_EQ(q, p);
+  EXPECT_EQ(after.cache_hits, before.cache_hits + 1);
+  cached_free(q, bytes - 100);
+}
+
+TEST(Allocator, TensorLoopReusesMemory) {
+  { Tensor warm = empty({1000, 1000}); }
+  const AllocatorStats before = allocator_stats();
+  for (int i = 0; i < 10; ++i) {
+    Tensor t = empty({1000, 1000});
+    t.data()[0] = 1.f;
+  }
+  const AllocatorStats after = allocator_stats();
+  EXPECT_EQ(after.allocations - before.allocations, 10);
+  EXPECT_EQ(after.cache_hits - before.cache_hits, 10);
+}
+
+TEST(Allocator, ConcurrentUseIsSafe) {
+  auto work = [] {
+    for (int i = 0; i < 2000; ++i) {
+      const size_t b = 64 * (1 + (i * 7919) % 300);
+      void* p = cached_allocate(b);
+      static_cast<char*>(p)[0] = 1;
+      cached_free(p, b);
+    }
+  };
+  std::vector<std::thread> ts;
+  for (int t = 0; t < 4; ++t) ts.emplace_back(work);
+  for (auto& t : ts) t.join();
+  release_cached_memory();
+  EXPECT_EQ(allocator_stats().bytes_cached, 0);
+}

@@ -1,0 +1,115 @@
+// The tape: accumulation, shared subexpressions, detach, NoGradGuard and misuse messages.
+#include <gtest/gtest.h>
+
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+
+using namespace ipress;
+
+#define EXPECT_ERROR_CONTAINS(statement, text)                                   \
+  do {                                                                           \
+    try {                                                                        \
+      statement;                                                                 \
+      ADD_FAILURE() << "no ipress::Error thrown by " #statement;                 \
+    } catch (const ipress::Error& e) {                                           \
+      EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what(); \
+    }                                                                            \
+  } while (0)
+
+TEST(Autograd, LeafFlagsAndOpOutputs) {
+  Tensor x = from_vector({1, 2, 3}).set_requires_grad();
+  EXPECT_TRUE(x.is_leaf());
+  EXPECT_TRUE(x.requires_grad());
+  Tensor y = mul(x, 2.f);
+  EXPECT_FALSE(y.is_leaf());
+  EXPECT_TRUE(y.requires_grad());
+  EXPECT_EQ(y.op_name(), "mul_scalar");
+  Tensor c = from_vector({1, 2, 3});
+  EXPECT_FALSE(add(c, c).requires_grad());
+  EXPECT_TRUE(add(c, c).is_leaf());
+}
+
+TEST(Autograd, GradientsAccumulateAcrossBackwardCalls) {
+  Tensor x = from_vector({1, 2, 3}).set_requires_grad();
+  Tensor loss = sum(mul(x, x));  // d/dx = 2x
+  loss.backward();
+  EXPECT_EQ(x.grad().to_vector(), (std::vector<float>{2, 4, 6}));
+  loss.backward();  // the graph is kept: gradients add up, as PyTorch with retain_graph
+  EXPECT_EQ(x.grad().to_vector(), (std::vector<float>{4, 8, 12}));
+  sum(mul(x, 3.f)).backward();  // a second graph adds 3
+  EXPECT_EQ(x.grad().to_vector(), (std::vector<float>{7, 11, 15}));
+  x.zero_grad();
+  EXPECT_FALSE(x.grad().defined());
+  sum(x).backward();
+  EXPECT_EQ(x.grad().to_vector(), (std::vector<float>{1, 1, 1}));
+}
+
+TEST(Autograd, SharedSubexpressionsSumTheirGradients) {
+  // y = a * b, z = y + y * a  ->  dz/da = b + 2ab, dz/db = a + a^2
+  Tensor a = from_vector({2.f}).set_requires_grad();
+  Tensor b = from_vector({3.f}).set_requires_grad();
+  Tensor y = mul(a, b);
+  Tensor z = add(y, mul(y, a));
+  z.backward();
+  EXPECT_FLOAT_EQ(a.grad().item(), 3.f + 2 * 2 * 3);
+  EXPECT_FLOAT_EQ(b.grad().item(), 2.f + 4.f);
+}
+
+TEST(Autograd, GradientBuffersDoNotAlias) {
+  // add() hands the same gradient to both inputs; accumulating into one must not change the other.
+  Tensor a = from_vector({1, 1}).set_requires_grad();
+  Tensor b = from_vector({1, 1}).set_requires_grad();
+  sum(add(a, b)).backward();
+  sum(mul(a, 5.f)).backward();
+  EXPECT_EQ(a.grad().to_vector(), (std::vector<float>{6, 6}));
+  EXPECT_EQ(b.grad().to_vector(), (std::vector<float>{1, 1}));
+}
+
+TEST(Autograd, DetachAndNoGradGuardStopGradients) {
+  Tensor x = from_vector({1, 2}).set_requires_grad();
+  Tensor d = x.detach();
+  EXPECT_FALSE(d.requires_grad());
+  EXPECT_TRUE(d.shares_storage(x));
+  Tensor y = add(mul(x, 2.f), mul(d, 10.f));  // only the first term reaches x
+  sum(y).backward();
+  EXPECT_EQ(x.grad().to_vector(), (std::vector<float>{2, 2}));
+  {
+    NoGradGuard guard;
+    EXPECT_FALSE(grad_enabled());
+    Tensor z = mul(x, 3.f);
+    EXPECT_FALSE(z.requires_grad());
+    {
+      NoGradGuard nested;
+    }
+    EXPECT_FALSE(grad_enabled());
+  }
+  EXPECT_TRUE(grad_enabled());
+  EXPECT_TRUE(mul(x, 3.f).requires_grad());
+}
+
+TEST(Autograd, BackwardWithExplicitGradient) {
+  Tensor x = from_vector({1, 2, 3}).set_requires_grad();
+  Tensor y = mul(x, x);
+  y.backward(from_vector({1, 0, -1}));
+  EXPECT_EQ(x.grad().to_vector(), (std::vector<float>{2, 0, -6}));
+}
+
+TEST(Autograd, DeepChainDoesNotOverflow) {
+  Tensor x = from_vector({1.f}).set_requires_grad();
+  Tensor y = x;
+  for (int i = 0; i < 20000; ++i) y = add(y, 1e-4f);
+  y.backward();
+  EXPECT_FLOAT_EQ(x.grad().item(), 1.f);
+}
+
+TEST(Autograd, MisuseMessages) {
+  Tensor x = ones({2, 3}).set_requires_grad();
+  Tensor y = mul(x, 2.f);
+  EXPECT_ERROR_CONTAINS(y.backward(),
+                        "backward: output has shape (2,3); pass a gradient for non-scalar outputs");
+  EXPECT_ERROR_CONTAINS(y.backward(ones({3})), "backward: gradient has shape (3)");
+  EXPECT_ERROR_CONTAINS(sum(ones({2})).backward(), "does not require grad");
+  EXPECT_ERROR_CONTAINS(y.set_requires_grad(false), "not a leaf");
+  EXPECT_ERROR_CONTAINS(x.set_grad(ones({3})), "set_grad: gradient shape (3)");
+}
