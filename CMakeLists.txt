@@ -66,3 +66,5 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/ipressConfigVersion.cmake
   COMPATIBILITY SameMinorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/ipressConfig.cmake ${PROJECT_BINARY_DIR}/ipressConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ipress)
+# Button types of the simulated cell (found at run time in <prefix>/share/ipress/buttons).
+install(DIRECTORY datasets/buttons/ DESTINATION ${CMAKE_INSTALL_DATADIR}/ipress/buttons FILES_MATCHING PATTERN "*.json")
