@@ -113,3 +113,31 @@ TEST(Autograd, MisuseMessages) {
   EXPECT_ERROR_CONTAINS(y.set_requires_grad(false), "not a leaf");
   EXPECT_ERROR_CONTAINS(x.set_grad(ones({3})), "set_grad: gradient shape (3)");
 }
+
+#include "support/gradcheck.h"
+
+// The checker itself must be able to fail: an op whose backward is off by 10 % is caught, and
+// record_op carries a custom backward exactly.
+TEST(Autograd, GradcheckCatchesAWrongBackward) {
+  auto cube = [](float factor) {
+    return [factor](const std::vector<Tensor>& v) {
+      const Tensor& x = v[0];
+      Tensor out = empty(x.shape());
+      for (int64_t i = 0; i < x.numel(); ++i) out.data()[i] = x.data()[i] * x.data()[i] * x.data()[i];
+      if (needs_grad({&x})) {
+        Tensor xs = x.detach();
+        record_op("cube", out, {x}, [xs, factor](const Tensor& g) {
+          Tensor dx = empty(xs.shape());
+          for (int64_t i = 0; i < xs.numel(); ++i)
+            dx.data()[i] = factor * 3.f * xs.data()[i] * xs.data()[i] * g.data()[i];
+          return std::vector<Tensor>{dx};
+        });
+      }
+      return out;
+    };
+  };
+  Generator gen(3);
+  Tensor x = uniform({3, 5, 7}, 0.5f, 2.f, gen);
+  EXPECT_TRUE(ipress::testing::gradcheck(cube(1.f), {x}));
+  EXPECT_FALSE(ipress::testing::gradcheck(cube(1.1f), {x}));
+}
