@@ -35,19 +35,19 @@ SceneLook default_look(const ButtonType& button) {
 SceneLook random_look(const ButtonType& button, Generator& g) {
   SceneLook look = default_look(button);
   const double az = g.uniform(0.0, 2.0 * M_PI);
-  const double tilt = g.uniform(0.0, 0.6);  // up to ~31 degrees off vertical
+  const double tilt = g.uniform(0.2, 0.7);  // 11 to 40 degrees off vertical
   look.light_dir = {std::sin(tilt) * std::cos(az), std::sin(tilt) * std::sin(az), -std::cos(tilt)};
   look.light_diffuse = g.uniform(0.45, 0.85);
   look.headlight_diffuse = g.uniform(0.2, 0.45);
   look.ambient = g.uniform(0.15, 0.35);
-  static const char* kBuiltins[3] = {"checker", "gradient", "flat"};
+  static const char* kBuiltins[3] = {"checker", "gradient", "speckle"};
   look.panel_builtin = kBuiltins[g.uniform_int(3)];
   // panel: light-to-mid greys with a slight random tint, two nearby shades
   const double base = g.uniform(0.35, 0.8);
   for (int i = 0; i < 3; ++i) look.panel_rgb1[i] = std::clamp(base + g.uniform(-0.08, 0.08), 0.0, 1.0);
   const double delta = g.uniform(0.04, 0.15) * (g.bernoulli(0.5) ? 1 : -1);
   for (int i = 0; i < 3; ++i) look.panel_rgb2[i] = std::clamp(look.panel_rgb1[i] + delta, 0.0, 1.0);
-  look.panel_texrepeat = g.uniform(4.0, 20.0);
+  look.panel_texrepeat = look.panel_builtin == "gradient" ? g.uniform(1.0, 3.0) : g.uniform(4.0, 20.0);
   look.cap_rgb = jitter_rgb(look.cap_rgb, g, 0.15);
   look.housing_rgb = jitter_rgb(look.housing_rgb, g, 0.3);
   look.finger_rgb = jitter_rgb(look.finger_rgb, g, 0.2);
@@ -90,9 +90,12 @@ std::string cell_mjcf(const CellConfig& c, const ButtonType& b, const SceneLook&
     << look.headlight_diffuse << "\" specular=\"0.05 0.05 0.05\"/>\n"
     << "  </visual>\n"
     << "  <asset>\n"
-    << "    <texture name=\"panel_tex\" type=\"2d\" builtin=\"" << look.panel_builtin
-    << "\" rgb1=\"" << v3(look.panel_rgb1) << "\" rgb2=\"" << v3(look.panel_rgb2)
-    << "\" width=\"128\" height=\"128\"/>\n"
+    << "    <texture name=\"panel_tex\" type=\"2d\" builtin=\""
+    << (look.panel_builtin == "speckle" ? "flat" : look.panel_builtin) << "\" rgb1=\""
+    << v3(look.panel_rgb1) << "\" rgb2=\"" << v3(look.panel_rgb2) << "\" width=\"128\" height=\"128\""
+    << (look.panel_builtin == "speckle" ? " mark=\"random\" random=\"0.08\" markrgb=\"" + v3(look.panel_rgb2) + "\""
+                                        : std::string())
+    << "/>\n"
     << "    <material name=\"panel_mat\" texture=\"panel_tex\" texrepeat=\"" << look.panel_texrepeat
     << ' ' << look.panel_texrepeat << "\" specular=\"0.15\" shininess=\"0.2\"/>\n"
     << "  </asset>\n"

@@ -15,13 +15,13 @@ struct SceneLook {
   double light_diffuse = 0.65;
   double headlight_diffuse = 0.35;
   double ambient = 0.25;
-  std::string panel_builtin = "checker";  // checker | gradient | flat
+  std::string panel_builtin = "checker";  // checker | gradient | speckle (flat + random marks)
   std::array<double, 3> panel_rgb1 = {0.62, 0.63, 0.65};
   std::array<double, 3> panel_rgb2 = {0.55, 0.56, 0.58};
   double panel_texrepeat = 12;
   std::array<double, 3> cap_rgb = {0.86, 0.10, 0.08};
   std::array<double, 3> housing_rgb = {0.08, 0.08, 0.09};
-  std::array<double, 3> finger_rgb = {0.20, 0.21, 0.23};
+  std::array<double, 3> finger_rgb = {0.30, 0.31, 0.34};
 };
 
 /// The defaults of the cell with the button's own colours (randomisation off).

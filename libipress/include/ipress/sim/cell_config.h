@@ -45,8 +45,8 @@ struct CellConfig {
   bool render = true;             // false: images are all zero (physics-only runs)
   bool randomize_visuals = true;  // per-episode light, colours and panel texture
   double camera_fovy_deg = 58.0;
-  std::array<double, 3> camera_pos_m = {0.0, -0.04, 0.06};      // in the EEF frame
-  std::array<double, 3> camera_target_m = {0.0, 0.0, -0.03};    // point it looks at, EEF frame
+  std::array<double, 3> camera_pos_m = {0.0, -0.032, 0.07};     // in the EEF frame
+  std::array<double, 3> camera_target_m = {0.0, 0.005, -0.03};  // point it looks at, EEF frame
 
   // microphone
   bool synthesize_audio = true;  // false: mic streams are silent (all zero)
