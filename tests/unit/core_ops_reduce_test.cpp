@@ -15,6 +15,15 @@ Tensor rnd(const Shape& s, uint64_t seed) {
   Generator g(seed);
   return uniform(s, -2.f, 2.f, g);
 }
+// Distinct values 0.01 apart in random order, so max has no near-ties within 2h.
+Tensor distinct(const Shape& s, uint64_t seed) {
+  Generator g(seed);
+  const int64_t n = s.numel();
+  std::vector<float> v(n);
+  for (int64_t i = 0; i < n; ++i) v[i] = 0.01f * (i - n / 2);
+  for (int64_t i = n - 1; i > 0; --i) std::swap(v[i], v[g.uniform_int(i + 1)]);
+  return from_vector(v, s);
+}
 }  // namespace
 
 TEST(OpsReduce, ValuesMatchLoops) {
@@ -47,8 +56,9 @@ TEST(OpsReduce, Gradients) {
   EXPECT_TRUE(gradcheck([](const V& v) { return mean(v[0]); }, {x}));
   EXPECT_TRUE(gradcheck([](const V& v) { return sum(v[0], {0, 2}); }, {x}));
   EXPECT_TRUE(gradcheck([](const V& v) { return mean(v[0], {1}, true); }, {x}));
-  EXPECT_TRUE(gradcheck([](const V& v) { return max(v[0], 1); }, {x}));
-  EXPECT_TRUE(gradcheck([](const V& v) { return max(v[0], -1, true); }, {x}));
+  Tensor d = distinct({3, 5, 7}, 3);
+  EXPECT_TRUE(gradcheck([](const V& v) { return max(v[0], 1); }, {d}));
+  EXPECT_TRUE(gradcheck([](const V& v) { return max(v[0], -1, true); }, {d}));
 }
 
 TEST(OpsReduce, Errors) {
