@@ -5,5 +5,8 @@ foreach(src ${bench_sources})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ipress::ipress benchmark::benchmark ipress_flags)
+  # OpenMP so the reference measurements (plain Eigen products, the FMA peak loop) can use
+  # the same threads as the library.
+  target_link_libraries(${name} PRIVATE OpenMP::OpenMP_CXX)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()

@@ -22,13 +22,14 @@ inline std::vector<float> random_vec(int64_t n, uint64_t seed, double lo = -1.0,
   return v;
 }
 
-/// |a - b| <= atol + rtol * |b| elementwise, with atol = atol_rel * max|b| (so the tolerance
-/// scales with the magnitude of the reference, as float round-off of long sums does).
+/// |a - b| <= atol + rtol * |b| elementwise, with atol = atol_rel * max(max|b|, floor) (so the
+/// tolerance scales with the magnitude of the reference, as float round-off of long sums does;
+/// floor is the magnitude of the terms when the exact result cancels to ~0).
 inline ::testing::AssertionResult all_close(const std::vector<float>& a,
                                             const std::vector<float>& b, double rtol,
-                                            double atol_rel) {
+                                            double atol_rel, double floor = 0.0) {
   if (a.size() != b.size()) return ::testing::AssertionFailure() << "size mismatch";
-  double scale = 0.0;
+  double scale = floor;
   for (float v : b) scale = std::max(scale, double(std::fabs(v)));
   const double atol = atol_rel * std::max(scale, 1e-30);
   std::size_t worst = 0;

@@ -1,0 +1,98 @@
+// GEMM: ipress::kernels::gemm next to a plain Eigen product (the reference "Eigen's own GEMM
+// rate", same threads, same run) on 2048^3 and model shapes, linear forward+backward on AST
+// token shapes, and the naive twin on a small shape. Args: M, N, K, threads.
+// gcc 12 reports false (maybe-)uninitialized warnings inside its AVX-512 intrinsics used by Eigen.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include <Eigen/Core>
+#include <omp.h>
+
+#include "bench_util.h"
+#include "ipress/core/threads.h"
+#include "ipress/kernels/gemm.h"
+
+namespace {
+using ipress::bench::random_vec;
+using ipress::bench::report_gflops;
+using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+void BM_gemm_ipress(benchmark::State& state) {
+  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
+  ipress::set_num_threads(static_cast<int>(state.range(3)));
+  const auto A = random_vec(M * K, 1), B = random_vec(K * N, 2);
+  std::vector<float> C(M * N);
+  for (auto _ : state) {
+    ipress::kernels::gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, C.data(), N);
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 2.0 * M * N * K);
+}
+
+// Reference: Eigen's product as a user would write it, threads via the OpenMP ICV.
+void BM_gemm_eigen(benchmark::State& state) {
+  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
+  omp_set_num_threads(static_cast<int>(state.range(3)));
+  RowMat A = RowMat::Random(M, K), B = RowMat::Random(K, N), C(M, N);
+  for (auto _ : state) {
+    C.noalias() = A * B;
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 2.0 * M * N * K);
+}
+
+void BM_gemm_naive(benchmark::State& state) {
+  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
+  const auto A = random_vec(M * K, 1), B = random_vec(K * N, 2);
+  std::vector<float> C(M * N);
+  for (auto _ : state) {
+    ipress::kernels::gemm_naive(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f,
+                                C.data(), N);
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 2.0 * M * N * K);
+}
+
+// Linear layer y = x W^T + (bias elsewhere) with x (R, in), W (out, in): forward, then
+// backward dx = dy W and dW = dy^T x; 6 R in out FLOP per iteration. Args: R, in, out, threads.
+void BM_linear_fwd_bwd(benchmark::State& state) {
+  const int64_t R = state.range(0), I = state.range(1), O = state.range(2);
+  ipress::set_num_threads(static_cast<int>(state.range(3)));
+  const auto x = random_vec(R * I, 1), W = random_vec(O * I, 2), dy = random_vec(R * O, 3);
+  std::vector<float> y(R * O), dx(R * I), dW(O * I);
+  using ipress::kernels::gemm;
+  for (auto _ : state) {
+    gemm(false, true, R, O, I, 1.0f, x.data(), I, W.data(), I, 0.0f, y.data(), O);
+    gemm(false, false, R, I, O, 1.0f, dy.data(), O, W.data(), I, 0.0f, dx.data(), I);
+    gemm(true, false, O, I, R, 1.0f, dy.data(), O, x.data(), I, 0.0f, dW.data(), I);
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 6.0 * R * I * O);
+}
+
+void gemm_shapes(benchmark::internal::Benchmark* b) {
+  for (int t : {1, 2}) {
+    b->Args({2048, 2048, 2048, t});
+    b->Args({1400, 768, 768, t});    // AST projections, 4 x 350 tokens
+    b->Args({1400, 3072, 768, t});   // AST MLP up
+    b->Args({1400, 768, 3072, t});   // AST MLP down
+    b->Args({64, 3888, 576, t});     // ResNet layer1 3x3 conv as gemm (one image)
+    b->Args({512, 504, 4608, t});    // ResNet layer4 3x3 conv, 8 images of 7x9
+  }
+}
+
+BENCHMARK(BM_gemm_eigen)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_naive)->Args({128, 128, 128, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_ipress)->Args({128, 128, 128, 1})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_linear_fwd_bwd)
+    ->Args({350, 768, 768, 2})
+    ->Args({1400, 768, 768, 2})
+    ->Args({1400, 768, 3072, 2})
+    ->Args({1400, 3072, 768, 2})
+    ->Args({1400, 768, 768, 1})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,59 @@
+// FMA peak of the cores: independent chains of AVX-512 (or AVX2) fused multiply-adds, enough
+// chains to hide the FMA latency on two ports. The ceiling every other bench is compared with.
+#include <benchmark/benchmark.h>
+#include <immintrin.h>
+#include <omp.h>
+
+namespace {
+
+constexpr int kChains = 16;
+constexpr long kIters = 1 << 20;
+
+#if defined(__AVX512F__)
+constexpr int kLanes = 16;
+double fma_loop(float seed) {
+  __m512 acc[kChains];
+  for (int c = 0; c < kChains; ++c) acc[c] = _mm512_set1_ps(seed + c);
+  const __m512 a = _mm512_set1_ps(0.999999f), b = _mm512_set1_ps(1e-7f);
+  for (long i = 0; i < kIters; ++i)
+    for (int c = 0; c < kChains; ++c) acc[c] = _mm512_fmadd_ps(acc[c], a, b);
+  __m512 s = acc[0];
+  for (int c = 1; c < kChains; ++c) s = _mm512_add_ps(s, acc[c]);
+  return _mm512_reduce_add_ps(s);
+}
+#else
+constexpr int kLanes = 8;
+double fma_loop(float seed) {
+  __m256 acc[kChains];
+  for (int c = 0; c < kChains; ++c) acc[c] = _mm256_set1_ps(seed + c);
+  const __m256 a = _mm256_set1_ps(0.999999f), b = _mm256_set1_ps(1e-7f);
+  for (long i = 0; i < kIters; ++i)
+    for (int c = 0; c < kChains; ++c) acc[c] = _mm256_fmadd_ps(acc[c], a, b);
+  __m256 s = acc[0];
+  for (int c = 1; c < kChains; ++c) s = _mm256_add_ps(s, acc[c]);
+  alignas(32) float out[8];
+  _mm256_store_ps(out, s);
+  double r = 0;
+  for (float v : out) r += v;
+  return r;
+}
+#endif
+
+void BM_fma_peak(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    double sink = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : sink)
+    sink += fma_loop(static_cast<float>(omp_get_thread_num()));
+    benchmark::DoNotOptimize(sink);
+  }
+  const double flops = 2.0 * kLanes * kChains * double(kIters) * threads;
+  state.counters["GFLOPS"] =
+      benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+  state.SetLabel(kLanes == 16 ? "AVX-512" : "AVX2");
+}
+BENCHMARK(BM_fma_peak)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
