@@ -117,6 +117,7 @@ TEST(DataHdf5, AttributesRoundTrip) {
     g.set_attr("total", int64_t{42});
     g.set_attr("rate_hz", 48000.0);
     g.set_attr("success", true);
+    g.set_attr("seed", uint64_t{0xFEDCBA9876543210ull});
     g.set_attr("names", std::vector<std::string>{"demo_0", "demo_10", "x"});
     g.set_attr("total", int64_t{43});  // overwrite
     file.write_strings("mask/train", {"demo_0", "demo_2"});
@@ -128,10 +129,11 @@ TEST(DataHdf5, AttributesRoundTrip) {
   EXPECT_EQ(g.attr_double("total"), 43.0);
   EXPECT_EQ(g.attr_double("rate_hz"), 48000.0);
   EXPECT_TRUE(g.attr_bool("success"));
+  EXPECT_EQ(g.attr_uint("seed"), 0xFEDCBA9876543210ull);
   EXPECT_EQ(g.attr_strings("names"), (std::vector<std::string>{"demo_0", "demo_10", "x"}));
   EXPECT_TRUE(g.has_attr("env"));
   EXPECT_FALSE(g.has_attr("nope"));
-  EXPECT_EQ(g.attr_names().size(), 5u);
+  EXPECT_EQ(g.attr_names().size(), 6u);
   EXPECT_EQ(file.open_dataset("mask/train").read_strings(), (std::vector<std::string>{"demo_0", "demo_2"}));
   EXPECT_EQ(file.open_dataset("mask/train").dtype(), DType::String);
 

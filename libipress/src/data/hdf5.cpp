@@ -36,6 +36,7 @@ hid_t native_type() {
   if constexpr (std::is_same_v<T, uint8_t>) return H5T_NATIVE_UINT8;
   if constexpr (std::is_same_v<T, int32_t>) return H5T_NATIVE_INT32;
   if constexpr (std::is_same_v<T, int64_t>) return H5T_NATIVE_INT64;
+  if constexpr (std::is_same_v<T, uint64_t>) return H5T_NATIVE_UINT64;
   if constexpr (std::is_same_v<T, float>) return H5T_NATIVE_FLOAT;
   if constexpr (std::is_same_v<T, double>) return H5T_NATIVE_DOUBLE;
 }
@@ -186,6 +187,11 @@ void Node::set_attr(const std::string& name, int64_t value) {
   Handle s(H5Screate(H5S_SCALAR), kSpace);
   write_attr(*this, where(), name, H5T_STD_I64LE, H5T_NATIVE_INT64, s.id(), &value);
 }
+void Node::set_attr(const std::string& name, uint64_t value) {
+  silence();
+  Handle s(H5Screate(H5S_SCALAR), kSpace);
+  write_attr(*this, where(), name, H5T_STD_U64LE, H5T_NATIVE_UINT64, s.id(), &value);
+}
 void Node::set_attr(const std::string& name, bool value) {
   silence();
   Handle s(H5Screate(H5S_SCALAR), kSpace);
@@ -240,6 +246,7 @@ std::vector<std::string> Node::attr_strings(const std::string& name) const {
 }
 double Node::attr_double(const std::string& name) const { return read_scalar_attr<double>(*this, where(), name); }
 int64_t Node::attr_int(const std::string& name) const { return read_scalar_attr<int64_t>(*this, where(), name); }
+uint64_t Node::attr_uint(const std::string& name) const { return read_scalar_attr<uint64_t>(*this, where(), name); }
 bool Node::attr_bool(const std::string& name) const { return read_scalar_attr<int64_t>(*this, where(), name) != 0; }
 
 // ---- Dataset -----------------------------------------------------------------------------------

@@ -71,6 +71,7 @@ class Node {
   void set_attr(const std::string& name, double value);
   void set_attr(const std::string& name, int64_t value);
   void set_attr(const std::string& name, int value) { set_attr(name, static_cast<int64_t>(value)); }
+  void set_attr(const std::string& name, uint64_t value);  // stored as uint64 (seeds)
   void set_attr(const std::string& name, bool value);  // stored as uint8 0/1 (numpy bool-compatible)
   void set_attr(const std::string& name, const std::vector<std::string>& values);
   /// Readers throw ipress::Error naming the file, object and attribute if it is missing or of
@@ -78,6 +79,7 @@ class Node {
   std::string attr_string(const std::string& name) const;
   double attr_double(const std::string& name) const;
   int64_t attr_int(const std::string& name) const;
+  uint64_t attr_uint(const std::string& name) const;
   bool attr_bool(const std::string& name) const;
   std::vector<std::string> attr_strings(const std::string& name) const;
 

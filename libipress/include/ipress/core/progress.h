@@ -1,0 +1,43 @@
+#pragma once
+// Progress of a long stage on stderr: a bar with count, rate and ETA redrawn in place (at most
+// ~10 times a second) when stderr is a terminal; nothing while running otherwise. finish() prints
+// one summary line in both cases ("collect: 20 episodes in 41.2 s, 29.1/min").
+// advance() is thread-safe. Timing is wall-clock and only ever printed, never part of results.
+#include <chrono>
+#include <cstdint>
+#include <mutex>
+#include <string>
+
+namespace ipress {
+
+class ProgressBar {
+ public:
+  enum class Mode { Auto, Terminal, Quiet };  // Auto: Terminal iff isatty(stderr)
+  /// label: printed first ("collect"); unit: plural noun of the items ("episodes").
+  ProgressBar(std::string label, int64_t total, std::string unit = "items", Mode mode = Mode::Auto);
+  ~ProgressBar();  // clears an unfinished bar line
+  ProgressBar(const ProgressBar&) = delete;
+  ProgressBar& operator=(const ProgressBar&) = delete;
+
+  /// Counts n more items done (also those skipped, e.g. resumed: pass counted_in_rate = false so
+  /// the rate and ETA reflect only the work done now).
+  void advance(int64_t n = 1, bool counted_in_rate = true);
+  /// Prints the summary line (once), extra appended after a comma if not empty.
+  void finish(const std::string& extra = "");
+
+  bool terminal() const { return terminal_; }
+  int64_t done() const;
+  /// "12.3 s", "4 min 05 s", "1 h 02 min"
+  static std::string format_duration(double seconds);
+
+ private:
+  void draw_locked(bool force);
+
+  std::string label_, unit_;
+  int64_t total_ = 0, done_ = 0, skipped_ = 0;
+  bool terminal_ = false, finished_ = false;
+  std::chrono::steady_clock::time_point start_, last_draw_;
+  mutable std::mutex mu_;
+};
+
+}  // namespace ipress

@@ -1,0 +1,98 @@
+#include "ipress/data/summary.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "ipress/data/dataset.h"
+
+namespace ipress::data {
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+DatasetSummary summarize_dataset(const std::string& path) {
+  validate_dataset(path);
+  const DatasetReader r(path);
+  DatasetSummary s;
+  s.path = path;
+  s.kind = kind_name(r.info().kind);
+  s.ipress_version = r.info().ipress_version;
+  s.schema_version = r.info().schema_version;
+  s.control_rate_hz = r.info().control_rate_hz;
+  s.mic_rate_hz = r.info().mic_rate_hz;
+  s.ft_rate_hz = r.info().ft_rate_hz;
+  s.train = static_cast<int64_t>(r.mask("train").size());
+  s.valid = static_cast<int64_t>(r.mask("valid").size());
+  std::vector<double> peaks;
+  for (const std::string& name : r.episodes()) {
+    const EpisodeMeta m = r.meta(name);
+    if (s.episodes == 0) {
+      s.image_height = m.image_height;
+      s.image_width = m.image_width;
+      s.preroll_seconds = static_cast<double>(m.mic_preroll_samples) / s.mic_rate_hz;
+    }
+    ++s.episodes;
+    s.steps += m.num_samples;
+    s.protective_stops += m.protective_stop ? 1 : 0;
+    s.timeouts += m.timeout ? 1 : 0;
+    if (m.success) {
+      ++s.successes;
+      peaks.push_back(m.peak_fz_n);
+    }
+    ++s.button_types[m.button_type];
+    s.audio_seconds += static_cast<double>(m.mic_samples) / s.mic_rate_hz;
+  }
+  if (!peaks.empty()) {
+    s.peak_fz_q25_n = quantile(peaks, 0.25);
+    s.peak_fz_median_n = quantile(peaks, 0.5);
+    s.peak_fz_q75_n = quantile(peaks, 0.75);
+    s.peak_fz_min_n = *std::min_element(peaks.begin(), peaks.end());
+    s.peak_fz_max_n = *std::max_element(peaks.begin(), peaks.end());
+  }
+  return s;
+}
+
+std::string format_summary(const DatasetSummary& s) {
+  std::string out;
+  char buf[512];
+  auto line = [&](const char* fmt, auto... args) {
+    std::snprintf(buf, sizeof buf, fmt, args...);
+    out += buf;
+    out += "\n";
+  };
+  line("file:            %s", s.path.c_str());
+  line("kind:            %s (schema version %d, written by ipress %s)", s.kind.c_str(), s.schema_version,
+       s.ipress_version.c_str());
+  line("episodes:        %lld (train %lld, valid %lld)", static_cast<long long>(s.episodes),
+       static_cast<long long>(s.train), static_cast<long long>(s.valid));
+  line("steps:           %lld (%.1f per episode, %.1f s at %g Hz)", static_cast<long long>(s.steps),
+       s.episodes ? static_cast<double>(s.steps) / s.episodes : 0.0,
+       s.episodes ? static_cast<double>(s.steps) / s.episodes / s.control_rate_hz : 0.0, s.control_rate_hz);
+  line("success:         %lld/%lld (%.1f %%), protective stops %lld, timeouts %lld", static_cast<long long>(s.successes),
+       static_cast<long long>(s.episodes), s.episodes ? 100.0 * s.successes / s.episodes : 0.0,
+       static_cast<long long>(s.protective_stops), static_cast<long long>(s.timeouts));
+  if (s.successes > 0)
+    line("peak Fz [N]:     median %.2f, quartiles %.2f / %.2f, range %.2f .. %.2f (successful episodes)",
+         s.peak_fz_median_n, s.peak_fz_q25_n, s.peak_fz_q75_n, s.peak_fz_min_n, s.peak_fz_max_n);
+  else
+    line("peak Fz [N]:     - (no successful episode)");
+  std::string types;
+  for (const auto& [name, n] : s.button_types) types += (types.empty() ? "" : ", ") + name + " (" + std::to_string(n) + ")";
+  line("button types:    %s", types.c_str());
+  line("wrist camera:    %lldx%lld RGB", static_cast<long long>(s.image_height), static_cast<long long>(s.image_width));
+  line("microphone:      %.1f s at %g Hz in total (pre-roll %.2f s per episode)", s.audio_seconds, s.mic_rate_hz,
+       s.preroll_seconds);
+  line("F/T sensor:      %g Hz", s.ft_rate_hz);
+  line("schema check:    ok");
+  return out;
+}
+
+}  // namespace ipress::data
