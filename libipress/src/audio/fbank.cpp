@@ -196,6 +196,7 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
     const float* x = samples + (first + l) * frame_shift_;
     double mean = 0.0;
     if (config_.remove_dc_offset) {
+#pragma omp simd reduction(+ : mean)
       for (int j = 0; j < frame_length_; ++j) mean += x[j];
       mean /= frame_length_;
     }
@@ -219,10 +220,11 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
     for (int start = 0; start < half; start += m) {
       for (int j = 0; j < h; ++j) {
         const double wr = twiddle_re_[j * step], wi = twiddle_im_[j * step];
-        double* ar = re + static_cast<size_t>(start + j) * kLanes;
-        double* ai = im + static_cast<size_t>(start + j) * kLanes;
-        double* br = re + static_cast<size_t>(start + j + h) * kLanes;
-        double* bi = im + static_cast<size_t>(start + j + h) * kLanes;
+        double* __restrict ar = re + static_cast<size_t>(start + j) * kLanes;
+        double* __restrict ai = im + static_cast<size_t>(start + j) * kLanes;
+        double* __restrict br = re + static_cast<size_t>(start + j + h) * kLanes;
+        double* __restrict bi = im + static_cast<size_t>(start + j + h) * kLanes;
+#pragma omp simd
         for (int l = 0; l < kLanes; ++l) {
           const double tr = wr * br[l] - wi * bi[l];
           const double ti = wr * bi[l] + wi * br[l];
@@ -240,11 +242,12 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
   for (int k = 0; k < half; ++k) {
     const int nk = (half - k) & (half - 1);
     const double wr = real_tw_re_[k], wi = real_tw_im_[k];
-    const double* zr = re + static_cast<size_t>(k) * kLanes;
-    const double* zi = im + static_cast<size_t>(k) * kLanes;
-    const double* yr = re + static_cast<size_t>(nk) * kLanes;
-    const double* yi = im + static_cast<size_t>(nk) * kLanes;
-    double* pk = pw + static_cast<size_t>(k) * kLanes;
+    const double* __restrict zr = re + static_cast<size_t>(k) * kLanes;
+    const double* __restrict zi = im + static_cast<size_t>(k) * kLanes;
+    const double* __restrict yr = re + static_cast<size_t>(nk) * kLanes;
+    const double* __restrict yi = im + static_cast<size_t>(nk) * kLanes;
+    double* __restrict pk = pw + static_cast<size_t>(k) * kLanes;
+#pragma omp simd
     for (int l = 0; l < kLanes; ++l) {
       const double er = 0.5 * (zr[l] + yr[l]), ei = 0.5 * (zi[l] - yi[l]);
       const double orr = 0.5 * (zi[l] + yi[l]), oi = -0.5 * (zr[l] - yr[l]);
@@ -261,7 +264,8 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
     const double* w = mel_values_.data() + mel_offset_[b];
     for (int k = mel_begin_[b]; k < mel_end_[b]; ++k) {
       const double wk = w[k - mel_begin_[b]];
-      const double* pk = pw + static_cast<size_t>(k) * kLanes;
+      const double* __restrict pk = pw + static_cast<size_t>(k) * kLanes;
+#pragma omp simd
       for (int l = 0; l < kLanes; ++l) acc[l] += wk * pk[l];
     }
     for (int l = 0; l < count; ++l) {
