@@ -208,3 +208,20 @@ TEST(Module, BatchNormEvalUsesRunningStatsAndDropoutOnlyInTraining) {
   drop.eval();
   EXPECT_EQ(drop.forward(ones_in).to_vector(), ones_in.to_vector());
 }
+
+TEST(Module, ModuleListNamesAndFreezing) {
+  Generator gen(4);
+  nn::ModuleList blocks;
+  blocks.push_back(std::make_shared<nn::Linear>(2, 2, gen));
+  blocks.push_back(std::make_shared<nn::LayerNorm>(2));
+  EXPECT_EQ(keys(blocks.named_parameters()),
+            (std::vector<std::string>{"0.weight", "0.bias", "1.weight", "1.bias"}));
+  EXPECT_EQ(blocks.at<nn::Linear>(0).options().in_features, 2);
+  EXPECT_THROW(blocks.at(2), Error);
+  blocks.requires_grad_(false);
+  for (const Tensor& p : blocks.parameters()) EXPECT_FALSE(p.requires_grad());
+  Tensor y = blocks.at<nn::Linear>(0).forward(ones({1, 2}));
+  EXPECT_FALSE(y.requires_grad());
+  blocks.requires_grad_(true);
+  EXPECT_TRUE(blocks.at<nn::Linear>(0).weight.requires_grad());
+}

@@ -132,6 +132,15 @@ void Module::zero_grad() {
   for (auto& p : named_parameters()) p.second.zero_grad();
 }
 
+void Module::requires_grad_(bool on) {
+  for (auto& p : named_parameters()) p.second.set_requires_grad(on);
+}
+
+void ModuleList::check_index(size_t i) const {
+  if (i >= items_.size())
+    throw Error("ModuleList: index " + std::to_string(i) + " out of range (size " + std::to_string(items_.size()) + ")");
+}
+
 int64_t Module::num_parameters() const {
   int64_t n = 0;
   for (const auto& p : named_parameters()) n += p.second.numel();

@@ -56,6 +56,8 @@ class Module {
 
   /// Drops the gradients of all parameters.
   void zero_grad();
+  /// Marks every parameter trainable or frozen (frozen ones get no gradient; EMA copies them).
+  void requires_grad_(bool on);
   /// Total number of parameter elements.
   int64_t num_parameters() const;
 
@@ -85,6 +87,29 @@ class UnaryModule : public Module {
  public:
   virtual Tensor forward(const Tensor& x) = 0;
   Tensor operator()(const Tensor& x) { return forward(x); }
+};
+
+/// Children named "0", "1", ... without a forward of its own (torch.nn.ModuleList), for blocks
+/// a model calls itself. at(i) is bounds checked and returns the child as its type.
+class ModuleList : public Module {
+ public:
+  std::string type_name() const override { return "ModuleList"; }
+  template <class M>
+  std::shared_ptr<M> push_back(std::shared_ptr<M> module) {
+    register_module(std::to_string(items_.size()), module);
+    items_.push_back(module);
+    return module;
+  }
+  size_t size() const { return items_.size(); }
+  template <class M = Module>
+  M& at(size_t i) const {
+    check_index(i);
+    return static_cast<M&>(*items_[i]);
+  }
+
+ private:
+  void check_index(size_t i) const;
+  std::vector<std::shared_ptr<Module>> items_;
 };
 
 }  // namespace ipress::nn
