@@ -28,7 +28,7 @@ struct CellConfig {
   double fingertip_stiffness_n_per_m = 3000;
   double fingertip_damping_ns_per_m = 3.0;
   double fingertip_mass_kg = 0.02;
-  double fingertip_radius_m = 0.008;   // rubber-tipped finger, about a human fingertip
+  double fingertip_radius_m = 0.009;   // rubber-tipped finger, about a human fingertip
   double fingertip_length_m = 0.07;    // tip point to the F/T sensor
   double fingertip_max_compression_m = 0.012;
 

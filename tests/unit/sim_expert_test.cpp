@@ -1,0 +1,143 @@
+// The automated expert over many seeds, what the wrist camera sees, and determinism of the record.
+#include "ipress/sim/expert.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "ipress/sim/sim_cell.h"
+
+using namespace ipress::sim;
+
+namespace {
+
+// Pixels of the cap's colour family (the default cap is red; randomisation keeps the hue).
+int red_pixels(const uint8_t* rgb, int n_pixels) {
+  int n = 0;
+  for (int i = 0; i < n_pixels; ++i) {
+    const int r = rgb[3 * i], g = rgb[3 * i + 1], b = rgb[3 * i + 2];
+    n += (r > 90 && r > 2 * g && r > 2 * b) ? 1 : 0;
+  }
+  return n;
+}
+
+}  // namespace
+
+TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
+  CellConfig c;
+  c.render = false;  // this test is about the motion and the forces
+  c.synthesize_audio = false;
+  ExpertConfig e;
+  SimCell cell(c);
+  const auto top = cell.button_top_pos();
+  std::vector<double> peaks;
+  for (uint64_t seed = 100; seed < 124; ++seed) {
+    const EpisodeRecord r = run_expert_episode(cell, e, seed);
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    ASSERT_TRUE(r.success);
+    EXPECT_TRUE(r.pressed && r.retracted);
+    EXPECT_FALSE(r.protective_stop || r.timeout);
+    const size_t T = r.actions.size();
+    ASSERT_GT(r.press_step, 0);
+    ASSERT_LT(static_cast<size_t>(r.press_step), T);
+    // the instrumented state: 0 before the press, 1 at press_step
+    for (int t = 0; t < r.press_step; ++t) EXPECT_EQ(r.button_state[t], 0);
+    EXPECT_EQ(r.button_state[r.press_step], 1);
+    // start inside the box
+    EXPECT_LE(std::abs(r.eef_pos[0][0] - top[0]), e.start_half_xy_m + 1e-4);
+    EXPECT_LE(std::abs(r.eef_pos[0][1] - top[1]), e.start_half_xy_m + 1e-4);
+    EXPECT_GE(r.eef_pos[0][2] - top[2], e.start_min_height_m - 1e-3);
+    EXPECT_LE(r.eef_pos[0][2] - top[2], e.start_max_height_m + 1e-3);
+    // slow final descent: the tick before the press moved down at most the max descent speed
+    const double vz = (r.eef_pos[r.press_step][2] - r.eef_pos[r.press_step - 1][2]) * r.control_rate_hz;
+    EXPECT_LT(std::abs(vz), e.descent_speed_max_mps + 0.002);
+    // retract at the press tick, then the TCP ends well above the button
+    EXPECT_GT(r.actions[r.press_step][2], 0.0f);
+    EXPECT_GT(r.eef_pos.back()[2] - top[2], e.rollout.retract_height_m);
+    // every action within the expert's max step
+    for (const auto& a : r.actions)
+      EXPECT_LE(std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), e.max_step_m + 1e-6);
+    // streams cover the T control periods
+    EXPECT_EQ(r.wrench.size(), T * 100);
+    EXPECT_EQ(r.mic.size(), static_cast<size_t>(r.mic_preroll_samples) + T * 4800);
+    EXPECT_GE(r.mic_preroll_samples, 3 * 48000);
+    EXPECT_EQ(r.wrist_rgb.size(), T * r.image_height * r.image_width * 3);
+    peaks.push_back(r.peak_fz_n);
+  }
+  std::sort(peaks.begin(), peaks.end());
+  const double median = 0.5 * (peaks[11] + peaks[12]);
+  std::printf("expert peak Fz over 24 seeds: min %.3f median %.3f max %.3f N (paper 3.41 N)\n", peaks.front(),
+              median, peaks.back());
+  EXPECT_GT(median, 2.5);
+  EXPECT_LT(median, 4.5);
+}
+
+TEST(SimExpert, TheArcadeButtonNeedsMoreForce) {
+  CellConfig c;
+  c.render = false;
+  c.synthesize_audio = false;
+  c.button_type = "arcade_24mm";
+  const EpisodeRecord r = run_expert_episode(c, ExpertConfig{}, 5);
+  EXPECT_TRUE(r.success);
+  EXPECT_EQ(r.button_type, "arcade_24mm");
+  EXPECT_GT(r.peak_fz_n, 3.6);  // its actuation force is 4.2 N (tactile: 3.0 N)
+}
+
+TEST(SimExpert, ImagesChangeOnApproachAndTheFingertipHidesTheCapAtContact) {
+  CellConfig c;
+  c.synthesize_audio = false;
+  c.image_height = 120;
+  c.image_width = 160;
+  for (uint64_t seed : {1, 2}) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    const EpisodeRecord r = run_expert_episode(c, ExpertConfig{}, seed);
+    ASSERT_TRUE(r.success);
+    const int px = r.image_height * r.image_width;
+    auto frame = [&](int t) { return r.wrist_rgb.data() + static_cast<size_t>(t) * px * 3; };
+    const int p = r.press_step;
+    // the cap in view during the approach: its largest apparent size before the press
+    int approach_max = 0;
+    for (int t = 0; t < p; ++t) approach_max = std::max(approach_max, red_pixels(frame(t), px));
+    const int first = red_pixels(frame(0), px);
+    const int at_contact = red_pixels(frame(p), px);
+    std::printf("seed %d: cap pixels at start %d, approach max %d, at the press %d\n", static_cast<int>(seed),
+                first, approach_max, at_contact);
+    EXPECT_GT(approach_max, 30);               // the cap is visible on the way down
+    EXPECT_GT(approach_max, first);            // and grows as the camera approaches
+    EXPECT_LT(at_contact, approach_max / 4);   // the fingertip hides it at contact
+    // the images change as the camera moves: mean |difference| between start and pre-contact frame
+    double diff = 0;
+    for (int i = 0; i < px * 3; ++i) diff += std::abs(int(frame(0)[i]) - int(frame(p - 5)[i]));
+    EXPECT_GT(diff / (px * 3), 5.0);
+  }
+}
+
+TEST(SimExpert, SameSeedSameRecordDifferentSeedsDiffer) {
+  CellConfig c;
+  c.image_height = 24;
+  c.image_width = 32;
+  const ExpertConfig e;
+  const EpisodeRecord a = run_expert_episode(c, e, 42);
+  const EpisodeRecord b = run_expert_episode(c, e, 42);
+  const EpisodeRecord d = run_expert_episode(c, e, 43);
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.wrist_rgb, b.wrist_rgb);
+  EXPECT_EQ(a.button_state, b.button_state);
+  EXPECT_EQ(a.eef_pos, b.eef_pos);
+  EXPECT_EQ(a.mic, b.mic);
+  EXPECT_EQ(a.wrench, b.wrench);
+  EXPECT_EQ(a.peak_fz_n, b.peak_fz_n);
+  EXPECT_EQ(a.press_step, b.press_step);
+  EXPECT_NE(a.actions, d.actions);
+  EXPECT_NE(a.wrench, d.wrench);
+  EXPECT_NE(a.mic, d.mic);
+  EXPECT_NE(a.wrist_rgb, d.wrist_rgb);
+  // a reused cell gives the same record as a fresh one
+  SimCell cell(c);
+  run_expert_episode(cell, e, 7);
+  const EpisodeRecord again = run_expert_episode(cell, e, 42);
+  EXPECT_EQ(again.wrench, a.wrench);
+  EXPECT_EQ(again.wrist_rgb, a.wrist_rgb);
+  EXPECT_EQ(again.mic, a.mic);
+}
