@@ -439,6 +439,12 @@ Dataset Group::write_strings(const std::string& name, const std::vector<std::str
   return Dataset(std::move(d), file_, child_path(name));
 }
 
+void Group::remove(const std::string& name) {
+  silence();
+  if (!exists(name)) throw Error(file_ + ": " + child_path(name) + ": not found (remove)");
+  check(H5Ldelete(id(), name.c_str(), H5P_DEFAULT), file_ + ": " + child_path(name) + ": cannot remove");
+}
+
 void Group::copy_from(const Group& src_parent, const std::string& src_name, const std::string& dst_name) {
   silence();
   if (!src_parent.exists(src_name))

@@ -139,6 +139,8 @@ class Group : public Node {
   }
   /// 1-d dataset of fixed-length strings (numpy "S"), e.g. robomimic's /mask/train.
   Dataset write_strings(const std::string& name, const std::vector<std::string>& values);
+  /// Unlinks a child (group or dataset); throws if it does not exist.
+  void remove(const std::string& name);
   /// Copies an object (group with everything below it, or dataset) from another file/group.
   void copy_from(const Group& src_parent, const std::string& src_name, const std::string& dst_name);
 
