@@ -23,6 +23,7 @@ CellConfig quiet_config() {
   c.ft_torque_noise_nm = 0;
   c.ft_force_bias_n = 0;
   c.ft_torque_bias_nm = 0;
+  c.button_force_jitter = 0;
   return c;
 }
 
@@ -192,6 +193,25 @@ TEST(SimCell, TwoRenderersInTwoThreadsGiveTheSerialImages) {
   EXPECT_NE(serial_a, serial_b);
 }
 
+TEST(SimCell, ButtonForcesVaryPerEpisodeByTheConfiguredJitter) {
+  CellConfig c = quiet_config();
+  c.button_force_jitter = 0.04;
+  SimCell cell(c);
+  const double nominal = cell.button().mechanics.actuation_force_n;
+  double sum = 0, sq = 0;
+  const int n = 40;
+  for (int seed = 0; seed < n; ++seed) {
+    cell.reset(seed, {0, 0, 0.05});
+    const double rel = cell.episode_mechanics().actuation_force_n / nominal - 1.0;
+    EXPECT_NEAR(cell.episode_mechanics().snap_force_n / cell.button().mechanics.snap_force_n - 1.0, rel, 1e-12);
+    sum += rel;
+    sq += rel * rel;
+  }
+  const double sd = std::sqrt(sq / n - (sum / n) * (sum / n));
+  EXPECT_NEAR(sd, 0.04, 0.015);  // 40 draws: the sd estimate is within ~+-25 % at 2 sigma
+  EXPECT_NEAR(sum / n, 0.0, 0.02);
+}
+
 TEST(SimCell, BadInputIsRejected) {
   CellConfig c = quiet_config();
   c.button_type = "no_such_button";
@@ -218,5 +238,5 @@ TEST(SimCell, ConfigJsonHoldsEveryParameter) {
   EXPECT_EQ(j.at("fingertip_stiffness_n_per_m"), 4321);
   EXPECT_EQ(j.at("protective_stop_force_n"), 30);
   EXPECT_EQ(j.at("mic").at("sample_rate_hz"), 48000);
-  EXPECT_GE(j.size(), 29u);
+  EXPECT_GE(j.size(), 30u);
 }

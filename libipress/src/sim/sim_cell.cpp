@@ -29,6 +29,7 @@ int require_id(const mjModel* m, mjtObj type, const char* name) {
 struct SimCell::Impl {
   CellConfig cfg;
   ButtonType button;
+  ButtonMechanics mech;  // this episode's (jittered) mechanics
   int steps_per_tick = 100;
 
   mjModel* m = nullptr;
@@ -82,7 +83,7 @@ struct SimCell::Impl {
   }
 
   void apply_forces() {
-    d->qfrc_applied[cap_v] = button_force_n(button.mechanics, travel());
+    d->qfrc_applied[cap_v] = button_force_n(mech, travel());
     d->qfrc_applied[robot_v[2]] = gravity_comp_n;
   }
 
@@ -143,8 +144,6 @@ struct SimCell::Impl {
     ++physics_steps;
     const double dt = cfg.timestep_s;
     const double t = physics_steps * dt;
-    const ButtonMechanics& mech = button.mechanics;
-
     double raw[6];
     read_raw(raw);
     double w[6];
@@ -260,6 +259,13 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
   const detail::SceneLook look = s.cfg.randomize_visuals ? detail::random_look(s.button, look_gen)
                                                           : detail::default_look(s.button);
   s.load(detail::cell_mjcf(s.cfg, s.button, look));
+  s.mech = s.button.mechanics;
+  Generator mech_gen = Generator::derive(seed, 104);
+  const double scale = std::clamp(1.0 + s.cfg.button_force_jitter * mech_gen.normal(), 0.8, 1.2);
+  s.mech.preload_n *= scale;
+  s.mech.actuation_force_n *= scale;
+  s.mech.snap_force_n *= scale;
+  s.mech.bottom_force_n *= scale;
 
   for (int i = 0; i < 3; ++i) s.d->qpos[s.robot_q[i]] = start_pos[i];
   s.set_target(start_pos);
@@ -278,7 +284,7 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
   s.stopped = false;
   s.tick = 0;
   s.physics_steps = 0;
-  s.sw = ButtonSwitch(s.button.mechanics);
+  s.sw = ButtonSwitch(s.mech);
   s.mcu_sample = s.sw.update(s.travel());
   s.snapped = false;
   s.bottomed = false;
@@ -357,6 +363,7 @@ std::array<double, 3> SimCell::button_top_pos() const {
 }
 const CellConfig& SimCell::config() const { return impl_->cfg; }
 const ButtonType& SimCell::button() const { return impl_->button; }
+const ButtonMechanics& SimCell::episode_mechanics() const { return impl_->mech; }
 const std::vector<PhysicsSample>& SimCell::last_trace() const { return impl_->trace; }
 const std::string& SimCell::model_xml() const { return impl_->xml; }
 

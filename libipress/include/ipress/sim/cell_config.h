@@ -13,6 +13,9 @@ namespace ipress::sim {
 struct CellConfig {
   std::string button_type = "tactile_12mm";  // datasets/buttons/<name>.json
   std::array<double, 2> button_xy_m = {0.0, 0.0};
+  // per-episode variation of the button's forces (dome tolerance, wear, temperature): all force
+  // knots of the curve are scaled by 1 + jitter * N(0,1), clamped to [0.8, 1.2]
+  double button_force_jitter = 0.04;
 
   // physics and control
   double timestep_s = 0.001;      // 1 kHz physics

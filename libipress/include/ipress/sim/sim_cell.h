@@ -46,7 +46,9 @@ class SimCell : public Cell {
   std::array<double, 3> button_top_pos() const override;
 
   const CellConfig& config() const;
+  /// The nominal button type; episode_mechanics() = its mechanics with this episode's force jitter.
   const ButtonType& button() const;
+  const ButtonMechanics& episode_mechanics() const;
   /// Physics steps of the last step() call (empty after reset).
   const std::vector<PhysicsSample>& last_trace() const;
   /// The MJCF of the current episode's model.
