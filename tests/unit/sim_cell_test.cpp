@@ -212,6 +212,38 @@ TEST(SimCell, ButtonForcesVaryPerEpisodeByTheConfiguredJitter) {
   EXPECT_NEAR(sum / n, 0.0, 0.02);
 }
 
+TEST(SimCell, TheMicrophoneHearsTheSnapWhereThePhysicsSnaps) {
+  CellConfig c = quiet_config();
+  c.synthesize_audio = true;
+  c.mic.distractor_rate_hz = 0;  // nothing but the cell's own sounds
+  SimCell cell(c);
+  const ButtonMechanics& m = cell.button().mechanics;
+  const auto top = cell.button_top_pos();
+  const Observation first = cell.reset(9, {top[0], top[1], top[2] + 0.002});
+  const size_t preroll = first.mic.size();
+  EXPECT_EQ(preroll, 144000u);
+  std::vector<float> mic = first.mic;
+  double t_snap = -1;
+  for (int i = 0; i < 60; ++i) {
+    const Observation obs = cell.step({0, 0, -1e-4});
+    ASSERT_EQ(obs.mic.size(), 4800u);
+    mic.insert(mic.end(), obs.mic.begin(), obs.mic.end());
+    for (const auto& p : cell.last_trace())
+      if (t_snap < 0 && p.cap_travel_m >= m.actuation_travel_m) t_snap = p.time_s;
+  }
+  ASSERT_GT(t_snap, 0.5);
+  auto rms = [&](double t0, double t1) {
+    const size_t a = preroll + static_cast<size_t>(t0 * 48000), b = preroll + static_cast<size_t>(t1 * 48000);
+    double e = 0;
+    for (size_t i = a; i < b; ++i) e += double(mic[i]) * mic[i];
+    return std::sqrt(e / (b - a));
+  };
+  const double click = rms(t_snap - 0.002, t_snap + 0.010);
+  const double before = rms(t_snap - 0.3, t_snap - 0.1);
+  std::printf("mic RMS: 12 ms at the snap %.2e, 200 ms before %.2e\n", click, before);
+  EXPECT_GT(click, 5 * before);  // the click stands > 14 dB above the slow-pressing background
+}
+
 TEST(SimCell, BadInputIsRejected) {
   CellConfig c = quiet_config();
   c.button_type = "no_such_button";
