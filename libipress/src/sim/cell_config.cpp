@@ -37,6 +37,8 @@ void validate_cell_config(const CellConfig& c) {
   require(c.protective_stop_force_n > 0, "protective_stop_force_n", "must be > 0");
   require(c.image_height >= 8 && c.image_width >= 8 && c.image_height <= 4096 && c.image_width <= 4096,
           "image_height/image_width", "must be in [8, 4096]");
+  require(c.render_msaa_samples >= 0 && c.render_msaa_samples <= 16, "render_msaa_samples",
+          "must be in [0, 16]");
   require(c.camera_fovy_deg > 1 && c.camera_fovy_deg < 170, "camera_fovy_deg", "must be in (1, 170)");
   require(c.mic_preroll_s >= 0, "mic_preroll_s", "must be >= 0");
   require(c.mic.sample_rate_hz > 0, "mic.sample_rate_hz", "must be > 0");
@@ -68,6 +70,8 @@ std::string cell_config_json(const CellConfig& c) {
   j["image_width"] = c.image_width;
   j["render"] = c.render;
   j["randomize_visuals"] = c.randomize_visuals;
+  j["render_shadows"] = c.render_shadows;
+  j["render_msaa_samples"] = c.render_msaa_samples;
   j["camera_fovy_deg"] = c.camera_fovy_deg;
   j["camera_pos_m"] = c.camera_pos_m;
   j["camera_target_m"] = c.camera_target_m;

@@ -83,7 +83,7 @@ std::string cell_mjcf(const CellConfig& c, const ButtonType& b, const SceneLook&
     << "  <statistic extent=\"0.3\" center=\"0 0 0\"/>\n"
     << "  <visual>\n"
     << "    <global offwidth=\"" << c.image_width << "\" offheight=\"" << c.image_height << "\"/>\n"
-    << "    <quality shadowsize=\"1024\" offsamples=\"4\"/>\n"
+    << "    <quality shadowsize=\"1024\" offsamples=\"" << c.render_msaa_samples << "\"/>\n"
     << "    <map znear=\"0.013\" zfar=\"10\"/>\n"
     << "    <headlight ambient=\"" << look.ambient << ' ' << look.ambient << ' ' << look.ambient
     << "\" diffuse=\"" << look.headlight_diffuse << ' ' << look.headlight_diffuse << ' '
@@ -100,7 +100,7 @@ std::string cell_mjcf(const CellConfig& c, const ButtonType& b, const SceneLook&
     << ' ' << look.panel_texrepeat << "\" specular=\"0.15\" shininess=\"0.2\"/>\n"
     << "  </asset>\n"
     << "  <worldbody>\n"
-    << "    <light name=\"key\" directional=\"true\" castshadow=\"true\" pos=\"0 0 1\" dir=\""
+    << "    <light name=\"key\" directional=\"true\" castshadow=\"" << (c.render_shadows ? "true" : "false") << "\" pos=\"0 0 1\" dir=\""
     << v3(look.light_dir) << "\" diffuse=\"" << look.light_diffuse << ' ' << look.light_diffuse
     << ' ' << look.light_diffuse << "\" specular=\"0.2 0.2 0.2\"/>\n"
     // panel: contype 1 / conaffinity 0 so static geoms never collide with each other or the cap;

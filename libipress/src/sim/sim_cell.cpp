@@ -366,5 +366,12 @@ const ButtonType& SimCell::button() const { return impl_->button; }
 const ButtonMechanics& SimCell::episode_mechanics() const { return impl_->mech; }
 const std::vector<PhysicsSample>& SimCell::last_trace() const { return impl_->trace; }
 const std::string& SimCell::model_xml() const { return impl_->xml; }
+void SimCell::render(std::vector<uint8_t>& rgb) {
+  if (!impl_->m) throw Error("SimCell::render called before reset");
+  if (impl_->renderer)
+    impl_->renderer->render(impl_->m, impl_->d, impl_->camera, rgb);
+  else
+    rgb.assign(static_cast<size_t>(impl_->cfg.image_height) * impl_->cfg.image_width * 3, 0);
+}
 
 }  // namespace ipress::sim

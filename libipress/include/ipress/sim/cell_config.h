@@ -47,6 +47,8 @@ struct CellConfig {
   int image_width = 320;
   bool render = true;             // false: images are all zero (physics-only runs)
   bool randomize_visuals = true;  // per-episode light, colours and panel texture
+  bool render_shadows = true;     // shadow of the key light (an extra pass per frame)
+  int render_msaa_samples = 0;    // multisample anti-aliasing (0 = off; 4 costs ~2x per frame)
   double camera_fovy_deg = 58.0;
   std::array<double, 3> camera_pos_m = {0.0, -0.032, 0.07};     // in the EEF frame
   std::array<double, 3> camera_target_m = {0.0, 0.005, -0.03};  // point it looks at, EEF frame
