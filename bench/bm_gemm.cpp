@@ -1,12 +1,6 @@
 // GEMM: ipress::kernels::gemm next to a plain Eigen product (the reference "Eigen's own GEMM
 // rate", same threads, same run) on 2048^3 and model shapes, linear forward+backward on AST
 // token shapes, and the naive twin on a small shape. Args: M, N, K, threads.
-// gcc 12 reports false (maybe-)uninitialized warnings inside its AVX-512 intrinsics used by Eigen.
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#include <Eigen/Core>
-#include <omp.h>
-
 #include "bench_util.h"
 #include "ipress/core/threads.h"
 #include "ipress/kernels/gemm.h"
@@ -14,7 +8,7 @@
 namespace {
 using ipress::bench::random_vec;
 using ipress::bench::report_gflops;
-using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using ipress::bench::BM_eigen_gemm;
 
 void BM_gemm_ipress(benchmark::State& state) {
   const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
@@ -23,18 +17,6 @@ void BM_gemm_ipress(benchmark::State& state) {
   std::vector<float> C(M * N);
   for (auto _ : state) {
     ipress::kernels::gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, C.data(), N);
-    benchmark::ClobberMemory();
-  }
-  report_gflops(state, 2.0 * M * N * K);
-}
-
-// Reference: Eigen's product as a user would write it, threads via the OpenMP ICV.
-void BM_gemm_eigen(benchmark::State& state) {
-  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
-  omp_set_num_threads(static_cast<int>(state.range(3)));
-  RowMat A = RowMat::Random(M, K), B = RowMat::Random(K, N), C(M, N);
-  for (auto _ : state) {
-    C.noalias() = A * B;
     benchmark::ClobberMemory();
   }
   report_gflops(state, 2.0 * M * N * K);
@@ -80,7 +62,7 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
   }
 }
 
-BENCHMARK(BM_gemm_eigen)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_naive)->Args({128, 128, 128, 1})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress)->Args({128, 128, 128, 1})->UseRealTime()->Unit(benchmark::kMillisecond);

@@ -64,10 +64,16 @@ const Conv2dShape kShapes[] = {
     shape2d(1, 3, 11, 13, 5, 3, 3, 1, 1, 1, 1, 1, 1),  // 3x3 same padding
     shape2d(3, 4, 12, 9, 6, 3, 2, 2, 1, 1, 0, 1, 1),   // stride 2x1, non-square kernel
     shape2d(3, 2, 15, 14, 3, 3, 3, 1, 2, 2, 1, 2, 3),  // dilation, asymmetric stride/pad
+    shape2d(3, 2, 15, 14, 3, 3, 3, 1, 1, 2, 1, 2, 3),  // dilation, stride 1 (dx as a conv)
     shape2d(2, 5, 8, 10, 7, 1, 1, 1, 1, 0, 0, 1, 1),   // 1x1 (gemm on the input directly)
     shape2d(3, 6, 9, 7, 4, 1, 1, 2, 2, 0, 0, 1, 1),    // 1x1 stride 2 (ResNet downsample)
     shape2d(1, 3, 21, 17, 4, 7, 7, 2, 2, 3, 3, 1, 1),  // ResNet stem 7x7/2 pad 3
     shape2d(3, 2, 5, 4, 3, 5, 4, 1, 1, 2, 1, 1, 1),    // kernel as large as the padded input
+    // large images are split into column tiles that do not start at row boundaries:
+    shape2d(1, 4, 80, 81, 3, 3, 3, 1, 1, 1, 1, 1, 1),   // 6480 columns -> 2 tiles of 3240
+    shape2d(3, 114, 20, 21, 2, 3, 3, 1, 1, 1, 1, 1, 1), // 1026 rows -> 256-column tiles
+    shape2d(1, 40, 61, 99, 2, 3, 3, 2, 2, 1, 1, 1, 1),  // stride 2, 31x50 columns, 3 tiles
+    shape2d(1, 1100, 20, 20, 2, 1, 1, 1, 1, 0, 0, 1, 1), // 1x1 tiled: gemm on input slices
 };
 
 TEST(KernelsConv2d, MatchesNaive) {

@@ -25,27 +25,38 @@ using detail::ColGeom;
 using detail::Slot;
 using detail::workspace;
 
-constexpr int64_t kTargetCols = 512;
+constexpr int64_t kTargetCols = 512;       // gemm columns to aim for when batching images
+constexpr int64_t kTileFloats = 256 * 1024;  // column-tile budget (1 MiB): stays in L2
 
 struct Plan {
   int nt = 1;        // threads for the whole call
   int64_t bg = 1;    // images per group
   int64_t groups = 1;
+  int64_t tile = 1;  // columns per tile when a group is one image (tile == cols: untiled)
   bool parallel_groups = false;  // true: threads own whole groups
 };
 
-Plan make_plan(int64_t N, int64_t cols, double flops_per_image) {
+Plan make_plan(int64_t N, int64_t cols, int64_t rows, double flops_per_image) {
   Plan p;
   p.nt = omp_in_parallel() ? 1 : detail::threads_for(flops_per_image * N, 4.0e6);
-  const int64_t want = std::min<int64_t>(std::max<int64_t>(1, (kTargetCols + cols - 1) / cols),
-                                         std::max<int64_t>(1, N / p.nt));
-  p.bg = want;
-  if (p.nt > 1) {
-    for (int64_t b = want; b >= 1; --b)
-      if (((N + b - 1) / b) % p.nt == 0) {
-        p.bg = b;
-        break;
-      }
+  const int64_t tile_cols = std::clamp<int64_t>(kTileFloats / rows, 256, 4096);
+  if (cols > tile_cols + tile_cols / 2) {
+    // Large images: one image per group, its columns in cache-sized tiles.
+    const int64_t tiles = (cols + tile_cols - 1) / tile_cols;
+    p.tile = (cols + tiles - 1) / tiles;
+    p.bg = 1;
+  } else {
+    p.tile = cols;
+    const int64_t want = std::min<int64_t>(std::max<int64_t>(1, (kTargetCols + cols - 1) / cols),
+                                           std::max<int64_t>(1, N / p.nt));
+    p.bg = want;
+    if (p.nt > 1) {
+      for (int64_t b = want; b >= 1; --b)
+        if (((N + b - 1) / b) % p.nt == 0) {
+          p.bg = b;
+          break;
+        }
+    }
   }
   p.groups = (N + p.bg - 1) / p.bg;
   p.parallel_groups = p.nt > 1 && (p.groups % p.nt == 0 || p.groups >= 4 * p.nt);
@@ -58,11 +69,9 @@ void gemm_nt(int nt, bool ta, bool tb, int64_t M, int64_t N, int64_t K, const fl
   else gemm(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, beta, C, ldc);
 }
 
-// Column matrix of images [b0, b0+nb) with row stride nb*cols; x itself for a 1x1/stride-1
-// convolution of a single image.
-const float* columns(const ColGeom& g, const float* x, int64_t b0, int64_t nb, int inner) {
+// Column matrix of whole images [b0, b0+nb) with row stride nb*cols.
+float* columns(const ColGeom& g, const float* x, int64_t b0, int64_t nb, int inner) {
   const int64_t cols = g.cols(), in_size = g.c * g.h * g.w;
-  if (nb == 1 && g.identity()) return x + b0 * in_size;
   float* col = workspace(Slot::kCol, static_cast<std::size_t>(g.rows() * nb * cols));
   for (int64_t b = 0; b < nb; ++b) {
     const float* xb = x + (b0 + b) * in_size;
@@ -73,24 +82,44 @@ const float* columns(const ColGeom& g, const float* x, int64_t b0, int64_t nb, i
   return col;
 }
 
+// Column tile [p0, p1) of one image xn; returns the matrix and sets its row stride ld.
+// For a 1x1/stride-1 convolution the image itself is the column matrix.
+const float* column_tile(const ColGeom& g, const float* xn, int64_t p0, int64_t p1, int inner,
+                         int64_t& ld) {
+  if (g.identity()) {
+    ld = g.cols();
+    return xn + p0;
+  }
+  ld = p1 - p0;
+  float* col = workspace(Slot::kCol, static_cast<std::size_t>(g.rows() * ld));
+  detail::parallel_for(inner, g.c,
+                       [&](int64_t c) { detail::im2col(g, xn, col, ld, c, c + 1, p0, p1); });
+  return col;
+}
+
 // y (N, cout, cols) for a convolution with column geometry g and weight (cout, g.rows()).
 void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
                   const float* bias, float* y) {
-  const int64_t cols = g.cols(), rows = g.rows();
-  const Plan p = make_plan(N, cols, 2.0 * cout * rows * cols);
+  const int64_t cols = g.cols(), rows = g.rows(), in_size = g.c * g.h * g.w;
+  const Plan p = make_plan(N, cols, rows, 2.0 * cout * rows * cols);
   auto group = [&](int64_t gi, int inner) {
     const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
-    const float* col = columns(g, x, b0, nb, inner);
     if (nb == 1) {
       float* yn = y + b0 * cout * cols;
       if (bias)
         detail::parallel_for(inner, cout, [&](int64_t co) {
           std::fill(yn + co * cols, yn + (co + 1) * cols, bias[co]);
         });
-      gemm_nt(inner, false, false, cout, cols, rows, weight, rows, col, ld, bias ? 1.0f : 0.0f,
-              yn, cols);
+      for (int64_t p0 = 0; p0 < cols; p0 += p.tile) {
+        const int64_t p1 = std::min(cols, p0 + p.tile);
+        int64_t ldc;
+        const float* col = column_tile(g, x + b0 * in_size, p0, p1, inner, ldc);
+        gemm_nt(inner, false, false, cout, p1 - p0, rows, weight, rows, col, ldc,
+                bias ? 1.0f : 0.0f, yn + p0, cols);
+      }
       return;
     }
+    const float* col = columns(g, x, b0, nb, inner);
     float* tmp = workspace(Slot::kTemp, static_cast<std::size_t>(cout * ld));
     gemm_nt(inner, false, false, cout, ld, rows, weight, rows, col, ld, 0.0f, tmp, ld);
     detail::parallel_for(inner, cout, [&](int64_t co) {
@@ -112,7 +141,7 @@ void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, con
 void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
                    const float* dy, float* dx, float* dweight, float* dbias) {
   const int64_t cols = g.cols(), rows = g.rows(), in_size = g.c * g.h * g.w;
-  const Plan p = make_plan(N, cols, 4.0 * cout * rows * cols);
+  const Plan p = make_plan(N, cols, rows, 4.0 * cout * rows * cols);
   if (dbias) {
     detail::parallel_for(p.nt, cout, [&](int64_t co) {
       double acc = 0.0;
@@ -128,27 +157,49 @@ void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, co
   if (!dx && !dweight) return;
   auto group = [&](int64_t gi, float* dw_part, bool first, int inner) {
     const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
-    const float* dyg = dy + b0 * cout * cols;
-    if (nb > 1) {  // gather dy of the group into (cout, nb*cols)
-      float* t = workspace(Slot::kTemp, static_cast<std::size_t>(cout * ld));
-      detail::parallel_for(inner, cout, [&](int64_t co) {
-        for (int64_t b = 0; b < nb; ++b)
-          std::memcpy(t + co * ld + b * cols, dy + ((b0 + b) * cout + co) * cols,
-                      sizeof(float) * cols);
-      });
-      dyg = t;
+    if (nb == 1) {
+      const float* xn = x + b0 * in_size;
+      const float* dyn = dy + b0 * cout * cols;
+      float* dxn = dx ? dx + b0 * in_size : nullptr;
+      if (dxn && !g.identity())
+        detail::parallel_for(inner, g.c, [&](int64_t c) {
+          std::fill(dxn + c * g.h * g.w, dxn + (c + 1) * g.h * g.w, 0.0f);
+        });
+      for (int64_t p0 = 0; p0 < cols; p0 += p.tile) {
+        const int64_t p1 = std::min(cols, p0 + p.tile), pc = p1 - p0;
+        if (dweight) {
+          int64_t ldc;
+          const float* col = column_tile(g, xn, p0, p1, inner, ldc);
+          gemm_nt(inner, false, true, cout, rows, pc, dyn + p0, cols, col, ldc,
+                  first && p0 == 0 ? 0.0f : 1.0f, dw_part, rows);
+        }
+        if (!dxn) continue;
+        if (g.identity()) {
+          gemm_nt(inner, true, false, rows, pc, cout, weight, rows, dyn + p0, cols, 0.0f,
+                  dxn + p0, cols);
+          continue;
+        }
+        float* dcol = workspace(Slot::kGrad, static_cast<std::size_t>(rows * pc));
+        gemm_nt(inner, true, false, rows, pc, cout, weight, rows, dyn + p0, cols, 0.0f, dcol, pc);
+        detail::parallel_for(inner, g.c, [&](int64_t c) {
+          detail::col2im_add(g, dcol, pc, dxn, c, c + 1, p0, p1);
+        });
+      }
+      return;
     }
+    // Several whole images: gather dy of the group into (cout, nb*cols).
+    float* dyg = workspace(Slot::kTemp, static_cast<std::size_t>(cout * ld));
+    detail::parallel_for(inner, cout, [&](int64_t co) {
+      for (int64_t b = 0; b < nb; ++b)
+        std::memcpy(dyg + co * ld + b * cols, dy + ((b0 + b) * cout + co) * cols,
+                    sizeof(float) * cols);
+    });
     if (dweight) {
       const float* col = columns(g, x, b0, nb, inner);
       gemm_nt(inner, false, true, cout, rows, ld, dyg, ld, col, ld, first ? 0.0f : 1.0f, dw_part,
               rows);
     }
     if (dx) {
-      if (nb == 1 && g.identity()) {
-        gemm_nt(inner, true, false, rows, cols, cout, weight, rows, dyg, ld, 0.0f,
-                dx + b0 * in_size, cols);
-        return;
-      }
       float* dcol = workspace(Slot::kGrad, static_cast<std::size_t>(rows * ld));
       gemm_nt(inner, true, false, rows, ld, cout, weight, rows, dyg, ld, 0.0f, dcol, ld);
       for (int64_t b = 0; b < nb; ++b) {
@@ -195,9 +246,40 @@ void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, c
   conv_forward(geom(s), s.n, s.c_out, x, weight, bias, y);
 }
 
+// For stride 1 the data gradient is itself a convolution: dx = conv(dy, w') with w' the
+// weight with in/out channels swapped and taps flipped, padding dil*(k-1) - pad. Running it
+// through the forward path (cache tiles, batched gemm with K = Cout*KH*KW) avoids the col2im
+// scatter and the short-K gemm (K = Cout) of the im2col data gradient.
+bool dx_as_conv(const Conv2dShape& s) {
+  return s.stride_h == 1 && s.stride_w == 1 && s.pad_h <= s.dil_h * (s.kh - 1) &&
+         s.pad_w <= s.dil_w * (s.kw - 1);
+}
+
+void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const float* dy,
+                              float* dx) {
+  const int64_t K = s.kh * s.kw;
+  float* wt = workspace(Slot::kWeight, static_cast<std::size_t>(s.c_in * s.c_out * K));
+  for (int64_t ci = 0; ci < s.c_in; ++ci)
+    for (int64_t co = 0; co < s.c_out; ++co) {
+      const float* src = weight + (co * s.c_in + ci) * K;
+      float* dst = wt + (ci * s.c_out + co) * K;
+      for (int64_t t = 0; t < K; ++t) dst[t] = src[K - 1 - t];
+    }
+  const ColGeom g{s.c_out,   s.out_h(), s.out_w(), s.kh,     s.kw,
+                  1,         1,         s.dil_h * (s.kh - 1) - s.pad_h,
+                  s.dil_w * (s.kw - 1) - s.pad_w,
+                  s.dil_h,   s.dil_w,   s.h,       s.w};
+  conv_forward(g, s.n, s.c_in, dy, wt, nullptr, dx);
+}
+
 void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias) {
   check_shape(s, "conv2d_backward");
+  if (dx && dx_as_conv(s) && !(s.kh == 1 && s.kw == 1)) {
+    conv_backward(geom(s), s.n, s.c_out, x, weight, dy, nullptr, dweight, dbias);
+    conv2d_data_grad_as_conv(s, weight, dy, dx);
+    return;
+  }
   conv_backward(geom(s), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
 }
 
@@ -210,7 +292,13 @@ void conv1d_forward(const Conv1dShape& s, const float* x, const float* weight, c
 void conv1d_backward(const Conv1dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias) {
   check_shape(s, "conv1d_backward");
-  conv_backward(geom(as_2d(s)), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
+  const Conv2dShape s2 = as_2d(s);
+  if (dx && dx_as_conv(s2) && s.k > 1) {
+    conv_backward(geom(s2), s.n, s.c_out, x, weight, dy, nullptr, dweight, dbias);
+    conv2d_data_grad_as_conv(s2, weight, dy, dx);
+    return;
+  }
+  conv_backward(geom(s2), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
 }
 
 // Transposed convolution = the data-gradient of a convolution: per image,

@@ -15,9 +15,21 @@ struct ColGeom {
   }
 };
 
-/// Fills the column matrix for channels [c0, c1) of x (C,H,W).
-void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1);
-/// Adds the column matrix back into channels [c0, c1) of x (C,H,W) (x is accumulated into).
-void col2im_add(const ColGeom& g, const float* col, int64_t ld, float* x, int64_t c0, int64_t c1);
+/// Fills the column matrix for channels [c0, c1) of x (C,H,W) and output columns [p0, p1)
+/// (column p goes to col[row*ld + p - p0]).
+void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1,
+            int64_t p0, int64_t p1);
+/// Adds the column matrix (columns [p0, p1)) back into channels [c0, c1) of x (C,H,W).
+void col2im_add(const ColGeom& g, const float* col, int64_t ld, float* x, int64_t c0, int64_t c1,
+                int64_t p0, int64_t p1);
+
+inline void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0,
+                   int64_t c1) {
+  im2col(g, x, col, ld, c0, c1, 0, g.cols());
+}
+inline void col2im_add(const ColGeom& g, const float* col, int64_t ld, float* x, int64_t c0,
+                       int64_t c1) {
+  col2im_add(g, col, ld, x, c0, c1, 0, g.cols());
+}
 
 }  // namespace ipress::kernels::detail

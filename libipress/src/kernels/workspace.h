@@ -7,7 +7,7 @@
 
 namespace ipress::kernels::detail {
 
-enum class Slot { kCol = 0, kTemp = 1, kGrad = 2, kPartial = 3, kCount = 4 };
+enum class Slot { kCol = 0, kTemp = 1, kGrad = 2, kPartial = 3, kWeight = 4, kCount = 5 };
 
 inline float* workspace(Slot slot, std::size_t n) {
   thread_local std::vector<float> buffers[static_cast<int>(Slot::kCount)];
