@@ -7,5 +7,7 @@ namespace ipress::apps {
 
 /// Commands that are not built yet: they are listed in --help and exit non-zero when run.
 void add_not_built_commands(CLI::App& app);
+/// apps/spectrogram.cpp
+void add_spectrogram_command(CLI::App& app);
 
 }  // namespace ipress::apps

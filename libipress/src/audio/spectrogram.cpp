@@ -1,0 +1,149 @@
+#include "ipress/audio/spectrogram.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+
+#include "ipress/audio/fbank.h"
+#include "ipress/audio/resample.h"
+#include "ipress/core/error.h"
+#include "ipress/data/hdf5.h"
+
+namespace ipress::audio {
+namespace {
+
+constexpr double kAstRateHz = 16000.0;
+
+void rename_or_throw(const std::string& tmp, const std::string& path, const char* op) {
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw Error(std::string(op) + ": cannot rename '" + tmp + "' to '" + path + "'");
+  }
+}
+
+std::vector<uint8_t> encode_png(const Spectrogram& s) {
+  if (s.frames <= 0 || s.bins <= 0 || s.values.size() != static_cast<size_t>(s.frames) * s.bins) {
+    throw Error("write_spectrogram_png: empty or inconsistent spectrogram (" + std::to_string(s.frames) + " x " +
+                std::to_string(s.bins) + ", " + std::to_string(s.values.size()) + " values)");
+  }
+  const auto [lo_it, hi_it] = std::minmax_element(s.values.begin(), s.values.end());
+  const float lo = *lo_it, range = std::max(*hi_it - *lo_it, 1e-12f);
+  cv::Mat gray(s.bins, s.frames, CV_8UC1);
+  for (int b = 0; b < s.bins; ++b) {
+    uint8_t* row = gray.ptr<uint8_t>(s.bins - 1 - b);  // low frequencies at the bottom
+    for (int t = 0; t < s.frames; ++t) {
+      const float v = (s.values[static_cast<size_t>(t) * s.bins + b] - lo) / range;
+      row[t] = static_cast<uint8_t>(std::lround(std::clamp(v, 0.0f, 1.0f) * 255.0f));
+    }
+  }
+  cv::Mat colour;
+  cv::applyColorMap(gray, colour, cv::COLORMAP_VIRIDIS);
+  std::vector<uint8_t> bytes;
+  if (!cv::imencode(".png", colour, bytes)) throw Error("write_spectrogram_png: PNG encoding failed");
+  return bytes;
+}
+
+void write_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw Error("write_spectrogram_png: cannot create '" + tmp + "'");
+    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    f.close();
+    if (!f) {
+      std::remove(tmp.c_str());
+      throw Error("write_spectrogram_png: cannot write '" + tmp + "'");
+    }
+  }
+  rename_or_throw(tmp, path, "write_spectrogram_png");
+}
+
+}  // namespace
+
+Spectrogram compute_spectrogram(const Audio& audio, const SpectrogramOptions& options, const std::string& source) {
+  const std::vector<float>& x = audio.samples;
+  if (x.empty()) throw Error(source + ": no audio samples");
+  if (!(audio.sample_rate_hz > 0)) throw Error(source + ": bad sample rate " + std::to_string(audio.sample_rate_hz));
+  for (size_t i = 0; i < x.size(); ++i) {
+    if (!std::isfinite(x[i])) {
+      throw Error(source + ": sample " + std::to_string(i) + " is " + (std::isnan(x[i]) ? "NaN" : "infinite") +
+                  " (the audio must be finite)");
+    }
+  }
+  const double duration_ms = 1000.0 * static_cast<double>(x.size()) / audio.sample_rate_hz;
+  if (duration_ms < 25.0) {
+    char msg[160];
+    std::snprintf(msg, sizeof msg, ": %.1f ms of audio is shorter than one 25 ms fbank frame", duration_ms);
+    throw Error(source + msg);
+  }
+  if (options.target_frames < 0) throw Error("spectrogram: target frames must be >= 0, got " + std::to_string(options.target_frames));
+  const std::vector<float> wave = resample(x, audio.sample_rate_hz, kAstRateHz);
+  const Fbank fb;
+  if (fb.num_frames(static_cast<int64_t>(wave.size())) == 0) {
+    throw Error(source + ": " + std::to_string(wave.size()) + " samples at 16 kHz after resampling is shorter than one 25 ms frame");
+  }
+  Spectrogram s;
+  s.values = fb.compute(wave);
+  s.bins = fb.num_bins();
+  s.frames_computed = static_cast<int>(s.values.size() / s.bins);
+  if (options.target_frames > 0) s.values = pad_or_crop(s.values, s.bins, options.target_frames);
+  s.frames = static_cast<int>(s.values.size() / s.bins);
+  normalise(s.values, options.stats);
+  s.stats = options.stats;
+  s.sample_rate_hz = kAstRateHz;
+  s.source_sample_rate_hz = audio.sample_rate_hz;
+  return s;
+}
+
+void write_spectrogram_h5(const std::string& path, const Spectrogram& s) {
+  if (s.frames <= 0 || s.bins <= 0 || s.values.size() != static_cast<size_t>(s.frames) * s.bins) {
+    throw Error("write_spectrogram_h5: '" + path + "': empty or inconsistent spectrogram");
+  }
+  const std::string tmp = path + ".tmp";
+  try {
+    data::h5::File file = data::h5::File::create(tmp);
+    data::h5::Dataset d = file.write_dataset<float>(
+        "fbank", s.values, {static_cast<uint64_t>(s.frames), static_cast<uint64_t>(s.bins)});
+    d.set_attr("schema", "ipress.spectrogram");
+    d.set_attr("schema_version", 1);
+    d.set_attr("sample_rate_hz", s.sample_rate_hz);
+    d.set_attr("source_sample_rate_hz", s.source_sample_rate_hz);
+    d.set_attr("norm_mean", static_cast<double>(s.stats.mean));
+    d.set_attr("norm_std", static_cast<double>(s.stats.std));
+    d.set_attr("frames_computed", s.frames_computed);
+    d.set_attr("frame_shift_s", 0.010);
+    file.close();
+  } catch (const Error&) {
+    std::remove(tmp.c_str());
+    throw;
+  }
+  rename_or_throw(tmp, path, "write_spectrogram_h5");
+}
+
+void write_spectrogram_png(const std::string& path, const Spectrogram& s) { write_bytes(path, encode_png(s)); }
+
+Spectrogram spectrogram_file(const std::string& in_wav, const std::string& out_h5, const std::string& out_png,
+                             const SpectrogramOptions& options) {
+  if (out_h5.empty() && out_png.empty()) throw Error("spectrogram: nothing to write (give an HDF5 and/or a PNG output)");
+  const Spectrogram s = compute_spectrogram(read_wav(in_wav), options, in_wav);
+  // Encode first so that a failure leaves no file; if the PNG cannot be written after the HDF5
+  // was, remove the HDF5 too (all or nothing).
+  const std::vector<uint8_t> png = out_png.empty() ? std::vector<uint8_t>{} : encode_png(s);
+  if (!out_h5.empty()) write_spectrogram_h5(out_h5, s);
+  if (!out_png.empty()) {
+    try {
+      write_bytes(out_png, png);
+    } catch (const Error&) {
+      if (!out_h5.empty()) std::remove(out_h5.c_str());
+      throw;
+    }
+  }
+  return s;
+}
+
+}  // namespace ipress::audio
