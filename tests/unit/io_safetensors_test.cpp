@@ -204,3 +204,19 @@ TEST(Safetensors, MissingFileAndWriterMisuse) {
   EXPECT_THROW(parse_dtype("F8"), ipress::Error);
   EXPECT_THROW(write_safetensors("/nonexistent/dir/x.safetensors", cpp_interop_file()), ipress::Error);
 }
+
+TEST(Safetensors, HalfConversionExhaustive) {
+  // Every finite half against the closed form (-1)^s * (e == 0 ? m 2^-24 : (1024 + m) 2^(e-25)).
+  for (uint32_t h = 0; h < 65536; ++h) {
+    const uint32_t e = (h >> 10) & 0x1f, m = h & 0x3ff;
+    const float f = half_to_float(uint16_t(h));
+    if (e == 31) {
+      EXPECT_TRUE(m == 0 ? std::isinf(f) : std::isnan(f)) << h;
+      continue;
+    }
+    const double magnitude = e == 0 ? std::ldexp(double(m), -24) : std::ldexp(double(1024 + m), int(e) - 25);
+    const double expected = (h & 0x8000) ? -magnitude : magnitude;
+    ASSERT_EQ(double(f), expected) << "half bits " << h;
+    ASSERT_EQ(std::signbit(f), (h & 0x8000) != 0) << h;
+  }
+}
