@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <string>
 
 #include "ipress/core/error.h"
@@ -20,6 +22,29 @@ std::string describe(const FbankConfig& c) {
          std::to_string(c.frame_length_ms) + ", frame_shift_ms=" + std::to_string(c.frame_shift_ms) +
          ", num_mel_bins=" + std::to_string(c.num_mel_bins) + ", low_freq_hz=" + std::to_string(c.low_freq_hz) +
          ", high_freq_hz=" + std::to_string(c.high_freq_hz) + ")";
+}
+
+// ln(max(x, FLT_EPSILON)) for kLanes values, branch-free so the loop vectorises: x = 2^e m with
+// m in [sqrt(1/2), sqrt(2)), ln m = 2 atanh(s), s = (m - 1) / (m + 1), |s| <= 0.1716, by its odd
+// series to s^13 (truncation < 2e-11 absolute, far below the float32 result's rounding).
+void log_floor_lanes(const double* in, float* out) {
+#pragma omp simd
+  for (int l = 0; l < kLanes; ++l) {
+    const double x = std::max(in[l], static_cast<double>(FLT_EPSILON));  // >= FLT_EPSILON: normal
+    uint64_t bits;
+    std::memcpy(&bits, &x, sizeof bits);
+    int64_t e = static_cast<int64_t>(bits >> 52) - 1023;
+    const uint64_t mbits = (bits & 0x000FFFFFFFFFFFFFull) | 0x3FF0000000000000ull;
+    double m;
+    std::memcpy(&m, &mbits, sizeof m);
+    const bool big = m > 1.4142135623730951;
+    m = big ? 0.5 * m : m;
+    e += big ? 1 : 0;
+    const double s = (m - 1.0) / (m + 1.0), z = s * s;
+    const double series =
+        2.0 + z * (2.0 / 3 + z * (2.0 / 5 + z * (2.0 / 7 + z * (2.0 / 9 + z * (2.0 / 11 + z * (2.0 / 13))))));
+    out[l] = static_cast<float>(static_cast<double>(e) * 0.6931471805599453 + s * series);
+  }
 }
 
 double mel_scale(double freq_hz) { return 1127.0 * std::log(1.0 + freq_hz / 700.0); }
@@ -177,45 +202,46 @@ void Fbank::compute_into(const float* samples, size_t n, float* out) const {
 void Fbank::compute_group(const float* samples, int64_t first, int count, float* out) const {
   const int half = fft_size_ / 2;
   // Workspace on the stack for the default 512-point FFT; heap for larger frames.
-  constexpr int kStackBins = 256;
+  constexpr int kStackBins = 256, kStackFrame = 512;
   alignas(64) double stack_re[kStackBins * kLanes], stack_im[kStackBins * kLanes], stack_pw[kStackBins * kLanes];
+  alignas(64) double stack_frame[kStackFrame];
   std::vector<double> heap;
-  double *re = stack_re, *im = stack_im, *pw = stack_pw;
-  if (half > kStackBins) {
-    heap.resize(static_cast<size_t>(3) * half * kLanes);
+  double *re = stack_re, *im = stack_im, *pw = stack_pw, *y = stack_frame;
+  if (half > kStackBins || frame_length_ > kStackFrame) {
+    heap.resize(static_cast<size_t>(3) * half * kLanes + frame_length_);
     re = heap.data();
     im = re + static_cast<size_t>(half) * kLanes;
     pw = im + static_cast<size_t>(half) * kLanes;
+    y = pw + static_cast<size_t>(half) * kLanes;
   }
   std::fill(re, re + static_cast<size_t>(half) * kLanes, 0.0);
   std::fill(im, im + static_cast<size_t>(half) * kLanes, 0.0);
 
-  // 1. Framing, DC removal, pre-emphasis, window; scatter into bit-reversed complex order.
+  // 1. Framing, DC removal, pre-emphasis, window; even samples to the real part and odd samples
+  //    to the imaginary part of the half-size complex input, natural order.
   const double p = config_.preemphasis;
+  const double* __restrict win = window_.data();
   for (int l = 0; l < count; ++l) {
-    const float* x = samples + (first + l) * frame_shift_;
+    const float* __restrict x = samples + (first + l) * frame_shift_;
     double mean = 0.0;
     if (config_.remove_dc_offset) {
 #pragma omp simd reduction(+ : mean)
       for (int j = 0; j < frame_length_; ++j) mean += x[j];
       mean /= frame_length_;
     }
-    double prev = x[0] - mean;
-    for (int j = 0; j < frame_length_; ++j) {
-      const double v = x[j] - mean;
-      const double y = (v - p * prev) * window_[j];
-      prev = v;
-      const size_t slot = static_cast<size_t>(bit_reverse_[j >> 1]) * kLanes + l;
-      if (j & 1) {
-        im[slot] = y;
-      } else {
-        re[slot] = y;
-      }
+    y[0] = (1.0 - p) * (x[0] - mean) * win[0];
+#pragma omp simd
+    for (int j = 1; j < frame_length_; ++j) y[j] = ((x[j] - mean) - p * (x[j - 1] - mean)) * win[j];
+    for (int j = 0; j + 1 < frame_length_; j += 2) {
+      re[static_cast<size_t>(j / 2) * kLanes + l] = y[j];
+      im[static_cast<size_t>(j / 2) * kLanes + l] = y[j + 1];
     }
+    if (frame_length_ & 1) re[static_cast<size_t>(frame_length_ / 2) * kLanes + l] = y[frame_length_ - 1];
   }
 
-  // 2. Iterative radix-2 decimation-in-time FFT of `half` points, all lanes at once.
-  for (int m = 2; m <= half; m *= 2) {
+  // 2. Iterative radix-2 decimation-in-frequency FFT of `half` points, all lanes at once; the
+  //    result is in bit-reversed order (read through bit_reverse_ below).
+  for (int m = half; m >= 2; m /= 2) {
     const int h = m / 2, step = half / m;
     for (int start = 0; start < half; start += m) {
       for (int j = 0; j < h; ++j) {
@@ -224,14 +250,24 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
         double* __restrict ai = im + static_cast<size_t>(start + j) * kLanes;
         double* __restrict br = re + static_cast<size_t>(start + j + h) * kLanes;
         double* __restrict bi = im + static_cast<size_t>(start + j + h) * kLanes;
+        if (j == 0) {  // twiddle 1
+#pragma omp simd
+          for (int l = 0; l < kLanes; ++l) {
+            const double dr = ar[l] - br[l], di = ai[l] - bi[l];
+            ar[l] += br[l];
+            ai[l] += bi[l];
+            br[l] = dr;
+            bi[l] = di;
+          }
+          continue;
+        }
 #pragma omp simd
         for (int l = 0; l < kLanes; ++l) {
-          const double tr = wr * br[l] - wi * bi[l];
-          const double ti = wr * bi[l] + wi * br[l];
-          br[l] = ar[l] - tr;
-          bi[l] = ai[l] - ti;
-          ar[l] += tr;
-          ai[l] += ti;
+          const double dr = ar[l] - br[l], di = ai[l] - bi[l];
+          ar[l] += br[l];
+          ai[l] += bi[l];
+          br[l] = dr * wr - di * wi;
+          bi[l] = dr * wi + di * wr;
         }
       }
     }
@@ -242,10 +278,10 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
   for (int k = 0; k < half; ++k) {
     const int nk = (half - k) & (half - 1);
     const double wr = real_tw_re_[k], wi = real_tw_im_[k];
-    const double* __restrict zr = re + static_cast<size_t>(k) * kLanes;
-    const double* __restrict zi = im + static_cast<size_t>(k) * kLanes;
-    const double* __restrict yr = re + static_cast<size_t>(nk) * kLanes;
-    const double* __restrict yi = im + static_cast<size_t>(nk) * kLanes;
+    const double* __restrict zr = re + static_cast<size_t>(bit_reverse_[k]) * kLanes;
+    const double* __restrict zi = im + static_cast<size_t>(bit_reverse_[k]) * kLanes;
+    const double* __restrict yr = re + static_cast<size_t>(bit_reverse_[nk]) * kLanes;
+    const double* __restrict yi = im + static_cast<size_t>(bit_reverse_[nk]) * kLanes;
     double* __restrict pk = pw + static_cast<size_t>(k) * kLanes;
 #pragma omp simd
     for (int l = 0; l < kLanes; ++l) {
@@ -260,7 +296,7 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
   // 4. Mel filters (sparse ranges) and log with the FLT_EPSILON floor.
   const int bins = num_bins();
   for (int b = 0; b < bins; ++b) {
-    double acc[kLanes] = {};
+    alignas(64) double acc[kLanes] = {};
     const double* w = mel_values_.data() + mel_offset_[b];
     for (int k = mel_begin_[b]; k < mel_end_[b]; ++k) {
       const double wk = w[k - mel_begin_[b]];
@@ -268,9 +304,9 @@ void Fbank::compute_group(const float* samples, int64_t first, int count, float*
 #pragma omp simd
       for (int l = 0; l < kLanes; ++l) acc[l] += wk * pk[l];
     }
-    for (int l = 0; l < count; ++l) {
-      out[(first + l) * bins + b] = static_cast<float>(std::log(std::max(acc[l], static_cast<double>(FLT_EPSILON))));
-    }
+    alignas(64) float logs[kLanes];
+    log_floor_lanes(acc, logs);
+    for (int l = 0; l < count; ++l) out[(first + l) * bins + b] = logs[l];
   }
 }
 
