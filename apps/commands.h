@@ -7,6 +7,8 @@ namespace ipress::apps {
 
 /// Commands that are not built yet: they are listed in --help and exit non-zero when run.
 void add_not_built_commands(CLI::App& app);
+/// apps/wasserstein_report.cpp
+void add_wasserstein_report_command(CLI::App& app);
 /// apps/spectrogram.cpp
 void add_spectrogram_command(CLI::App& app);
 

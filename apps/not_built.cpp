@@ -24,7 +24,6 @@ const std::vector<PlannedCommand> kPlanned = {
     {"features", "cache AST embeddings, logits and predicted state per step", "#5"},
     {"train-policy", "train a Diffusion Policy with an integration strategy", "#6"},
     {"evaluate", "closed-loop rollouts of a policy -> eval.h5", "#7"},
-    {"wasserstein-report", "rank policies by W1 distance of peak force to the expert", "#7"},
     {"pipeline", "the whole experiment, resumable", "#7"},
 };
 
