@@ -254,6 +254,21 @@ TEST(SimCell, BadInputIsRejected) {
   c = quiet_config();
   c.control_rate_hz = 7;  // 1000 / 7 is not whole
   EXPECT_THROW(SimCell{c}, ipress::Error);
+  // a fingertip spring far too stiff for the 1 kHz step diverges: an error, not a silent reset
+  c = quiet_config();
+  c.fingertip_stiffness_n_per_m = 1e9;
+  c.fingertip_damping_ns_per_m = 0;
+  {
+    SimCell stiff(c);
+    std::string msg;
+    try {
+      stiff.reset(1, {0, 0, 0.02});
+      for (int i = 0; i < 50; ++i) stiff.step({0, 0, -0.002});
+    } catch (const ipress::Error& e) {
+      msg = e.what();
+    }
+    EXPECT_TRUE(msg.find("diverged") != std::string::npos || msg.find("unstable") != std::string::npos) << msg;
+  }
   SimCell cell(quiet_config());
   EXPECT_THROW(cell.step({0, 0, 0}), ipress::Error);                  // before reset
   EXPECT_THROW(cell.reset(1, {0, 0, 0.001}), ipress::Error);          // inside the button

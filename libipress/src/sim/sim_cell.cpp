@@ -87,6 +87,14 @@ struct SimCell::Impl {
     d->qfrc_applied[robot_v[2]] = gravity_comp_n;
   }
 
+  // MuJoCo resets the state silently when accelerations blow up; an episode must not go on after that.
+  void check_stable() const {
+    if (d->warning[mjWARN_BADQACC].number > 0 || d->warning[mjWARN_BADQPOS].number > 0 ||
+        d->warning[mjWARN_BADQVEL].number > 0)
+      throw Error("SimCell: the physics diverged (non-finite state) at t = " + std::to_string(d->time) +
+                  " s; check the cell parameters (stiffness, masses, timestep)");
+  }
+
   void set_target(const std::array<double, 3>& p) {
     for (int i = 0; i < 3; ++i) d->ctrl[i] = p[i];
   }
@@ -141,6 +149,7 @@ struct SimCell::Impl {
     set_target(stopped ? hold : target);
     apply_forces();
     mj_step(m, d);
+    check_stable();
     ++physics_steps;
     const double dt = cfg.timestep_s;
     const double t = physics_steps * dt;
@@ -275,6 +284,7 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
     s.set_target(start_pos);
     s.apply_forces();
     mj_step(s.m, s.d);
+    s.check_stable();
   }
   s.read_raw(s.tare);  // the sensor is zeroed at rest, as on the real cell
 
