@@ -22,6 +22,26 @@ void BM_gemm_ipress(benchmark::State& state) {
   report_gflops(state, 2.0 * M * N * K);
 }
 
+// The alternative threading: our own OpenMP split of C's columns into one block per thread,
+// each a serial Eigen product (vs Eigen's parallel GEMM, which shares packed panels).
+void BM_gemm_split(benchmark::State& state) {
+  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
+  const int nt = static_cast<int>(state.range(3));
+  const auto A = random_vec(M * K, 1), B = random_vec(K * N, 2);
+  std::vector<float> C(M * N);
+  for (auto _ : state) {
+#pragma omp parallel num_threads(nt)
+    {
+      const int t = omp_get_thread_num(), T = omp_get_num_threads();
+      const int64_t j0 = N * t / T, j1 = N * (t + 1) / T;
+      ipress::kernels::gemm_serial(false, false, M, j1 - j0, K, 1.0f, A.data(), K, B.data() + j0,
+                                   N, 0.0f, C.data() + j0, N);
+    }
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 2.0 * M * N * K);
+}
+
 void BM_gemm_naive(benchmark::State& state) {
   const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
   const auto A = random_vec(M * K, 1), B = random_vec(K * N, 2);
@@ -64,6 +84,12 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
 
 BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_split)
+    ->Args({2048, 2048, 2048, 2})
+    ->Args({1400, 768, 768, 2})
+    ->Args({1400, 3072, 768, 2})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_naive)->Args({128, 128, 128, 1})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress)->Args({128, 128, 128, 1})->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_linear_fwd_bwd)

@@ -164,7 +164,8 @@ TEST(KernelsConvTranspose1d, MatchesNaive) {
   const CT cases[] = {{1, 3, 8, 4, 4, 2, 1, 0, 1},  {3, 4, 7, 5, 3, 2, 1, 1, 1},
                       {3, 2, 9, 3, 3, 1, 2, 0, 2},  {2, 5, 6, 3, 1, 1, 0, 0, 1},
                       {3, 3, 5, 2, 3, 1, 0, 1, 2},  // output_pad < dil (allowed by PyTorch)
-                      {4, 32, 16, 24, 4, 2, 1, 0, 1}};
+                      {4, 32, 16, 24, 4, 2, 1, 0, 1},
+                      {9, 16, 4, 8, 4, 2, 1, 0, 1}};  // U-Net upsampling: many short images
   uint64_t seed = 500;
   for (const auto& c : cases) {
     ConvTranspose1dShape s{c.n, c.ci, c.l, c.co, c.k, c.stride, c.pad, c.output_pad, c.dil};
@@ -205,11 +206,18 @@ TEST(KernelsConvTranspose1d, OneThreadEqualsTwoThreads) {
     conv_transpose1d_forward(s, x.data(), w.data(), nullptr, y2.data());
     conv_transpose1d_backward(s, x.data(), w.data(), dy.data(), dx2.data(), dw2.data(), nullptr);
   });
-  // Per-image work is identical at both thread counts (serial gemm per image): y and dx are
-  // bitwise equal; dweight sums per-thread partials, so it agrees to rounding.
-  EXPECT_TRUE(test::bitwise_equal(y1, y2));
-  EXPECT_TRUE(test::bitwise_equal(dx1, dx2));
+  // Images are grouped per thread count (so gemm sizes differ): equal to rounding.
+  EXPECT_TRUE(all_close(y2, y1, 1e-5, 1e-5));
+  EXPECT_TRUE(all_close(dx2, dx1, 1e-5, 1e-5));
   EXPECT_TRUE(all_close(dw2, dw1, 1e-5, 1e-5));
+  // The same thread count twice: bitwise identical.
+  std::vector<float> y3(y2.size()), dw3(dw2.size());
+  test::with_threads(2, [&] {
+    conv_transpose1d_forward(s, x.data(), w.data(), nullptr, y3.data());
+    conv_transpose1d_backward(s, x.data(), w.data(), dy.data(), nullptr, dw3.data(), nullptr);
+  });
+  EXPECT_TRUE(test::bitwise_equal(y2, y3));
+  EXPECT_TRUE(test::bitwise_equal(dw2, dw3));
 }
 
 }  // namespace

@@ -301,27 +301,46 @@ void conv1d_backward(const Conv1dShape& s, const float* x, const float* weight, 
   conv_backward(geom(s2), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
 }
 
-// Transposed convolution = the data-gradient of a convolution: per image,
-// col (Cout*K, L) = weight^T x_n, then col2im onto y_n (plus bias).
+// Transposed convolution = the data-gradient of a convolution: per group of images,
+// col (Cout*K, nb*L) = weight^T x_group, then col2im onto each y_n (plus bias). Images are
+// grouped as in conv_forward (U-Net upsampling layers have L = 4..16 positions per sample).
+namespace {
+
+// x of images [b0, b0+nb) as one (C, nb*L) matrix (x itself when nb == 1).
+const float* gather_rows(const float* x, int64_t C, int64_t L, int64_t b0, int64_t nb, int inner,
+                         Slot slot) {
+  if (nb == 1) return x + b0 * C * L;
+  float* t = workspace(slot, static_cast<std::size_t>(C * nb * L));
+  detail::parallel_for(inner, C, [&](int64_t c) {
+    for (int64_t b = 0; b < nb; ++b)
+      std::memcpy(t + c * nb * L + b * L, x + ((b0 + b) * C + c) * L, sizeof(float) * L);
+  });
+  return t;
+}
+
+}  // namespace
+
 void conv_transpose1d_forward(const ConvTranspose1dShape& s, const float* x, const float* weight,
                               const float* bias, float* y) {
   check_shape(s, "conv_transpose1d_forward");
   const ColGeom g = transpose_geom(s);
   const int64_t rows = g.rows(), OL = s.out_l();
-  const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * rows * s.c_in * s.l * s.n, 4.0e6);
-  const bool per_image = nt > 1 && s.n >= nt;
-  auto image = [&](int64_t n, int inner) {
-    float* col = workspace(Slot::kCol, static_cast<std::size_t>(rows * s.l));
-    gemm_nt(inner, true, false, rows, s.l, s.c_in, weight, rows, x + n * s.c_in * s.l, s.l, 0.0f,
-            col, s.l);
-    float* yn = y + n * s.c_out * OL;
-    detail::parallel_for(inner, s.c_out, [&](int64_t co) {
-      std::fill(yn + co * OL, yn + (co + 1) * OL, bias ? bias[co] : 0.0f);
-      detail::col2im_add(g, col, s.l, yn, co, co + 1);
-    });
+  const Plan p = make_plan(s.n, s.l, s.c_in, 2.0 * rows * s.c_in * s.l);
+  auto group = [&](int64_t gi, int inner) {
+    const int64_t b0 = gi * p.bg, nb = std::min(p.bg, s.n - b0), ld = nb * s.l;
+    const float* xg = gather_rows(x, s.c_in, s.l, b0, nb, inner, Slot::kTemp);
+    float* col = workspace(Slot::kCol, static_cast<std::size_t>(rows * ld));
+    gemm_nt(inner, true, false, rows, ld, s.c_in, weight, rows, xg, ld, 0.0f, col, ld);
+    for (int64_t b = 0; b < nb; ++b) {
+      float* yn = y + (b0 + b) * s.c_out * OL;
+      detail::parallel_for(inner, s.c_out, [&](int64_t co) {
+        std::fill(yn + co * OL, yn + (co + 1) * OL, bias ? bias[co] : 0.0f);
+        detail::col2im_add(g, col + b * s.l, ld, yn, co, co + 1);
+      });
+    }
   };
-  if (per_image) detail::parallel_for(nt, s.n, [&](int64_t n) { image(n, 1); });
-  else for (int64_t n = 0; n < s.n; ++n) image(n, nt);
+  if (p.parallel_groups) detail::parallel_for(p.nt, p.groups, [&](int64_t gi) { group(gi, 1); });
+  else for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, p.nt);
 }
 
 void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x,
@@ -330,9 +349,9 @@ void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x,
   check_shape(s, "conv_transpose1d_backward");
   const ColGeom g = transpose_geom(s);
   const int64_t rows = g.rows(), OL = s.out_l();
-  const int nt = omp_in_parallel() ? 1 : detail::threads_for(4.0 * rows * s.c_in * s.l * s.n, 4.0e6);
+  const Plan p = make_plan(s.n, s.l, s.c_in, 4.0 * rows * s.c_in * s.l);
   if (dbias) {
-    detail::parallel_for(nt, s.c_out, [&](int64_t co) {
+    detail::parallel_for(p.nt, s.c_out, [&](int64_t co) {
       double acc = 0.0;
       for (int64_t n = 0; n < s.n; ++n)
         for (int64_t i = 0; i < OL; ++i) acc += dy[(n * s.c_out + co) * OL + i];
@@ -340,23 +359,39 @@ void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x,
     });
   }
   if (!dx && !dweight) return;
-  auto image = [&](int64_t n, float* dw_part, bool first, int inner) {
-    float* col = workspace(Slot::kCol, static_cast<std::size_t>(rows * s.l));
-    const float* dyn = dy + n * s.c_out * OL;
-    detail::parallel_for(inner, s.c_out,
-                         [&](int64_t co) { detail::im2col(g, dyn, col, s.l, co, co + 1); });
-    if (dx)
-      gemm_nt(inner, false, false, s.c_in, s.l, rows, weight, rows, col, s.l, 0.0f,
-              dx + n * s.c_in * s.l, s.l);
-    if (dweight)
-      gemm_nt(inner, false, true, s.c_in, rows, s.l, x + n * s.c_in * s.l, s.l, col, s.l,
-              first ? 0.0f : 1.0f, dw_part, rows);
+  auto group = [&](int64_t gi, float* dw_part, bool first, int inner) {
+    const int64_t b0 = gi * p.bg, nb = std::min(p.bg, s.n - b0), ld = nb * s.l;
+    float* col = workspace(Slot::kCol, static_cast<std::size_t>(rows * ld));
+    for (int64_t b = 0; b < nb; ++b) {
+      const float* dyn = dy + (b0 + b) * s.c_out * OL;
+      detail::parallel_for(inner, s.c_out,
+                           [&](int64_t co) { detail::im2col(g, dyn, col + b * s.l, ld, co, co + 1); });
+    }
+    if (dx) {
+      if (nb == 1) {
+        gemm_nt(inner, false, false, s.c_in, s.l, rows, weight, rows, col, ld, 0.0f,
+                dx + b0 * s.c_in * s.l, s.l);
+      } else {
+        float* dxg = workspace(Slot::kGrad, static_cast<std::size_t>(s.c_in * ld));
+        gemm_nt(inner, false, false, s.c_in, ld, rows, weight, rows, col, ld, 0.0f, dxg, ld);
+        detail::parallel_for(inner, s.c_in, [&](int64_t c) {
+          for (int64_t b = 0; b < nb; ++b)
+            std::memcpy(dx + ((b0 + b) * s.c_in + c) * s.l, dxg + c * ld + b * s.l,
+                        sizeof(float) * s.l);
+        });
+      }
+    }
+    if (dweight) {
+      const float* xg = gather_rows(x, s.c_in, s.l, b0, nb, inner, Slot::kTemp);
+      gemm_nt(inner, false, true, s.c_in, rows, ld, xg, ld, col, ld, first ? 0.0f : 1.0f, dw_part,
+              rows);
+    }
   };
-  if (nt > 1 && s.n >= nt) {
-    detail::parallel_sum(nt, s.n, dweight, s.c_in * rows,
-                         [&](int64_t n, float* part, bool first) { image(n, part, first, 1); });
+  if (p.parallel_groups) {
+    detail::parallel_sum(p.nt, p.groups, dweight, s.c_in * rows,
+                         [&](int64_t gi, float* part, bool first) { group(gi, part, first, 1); });
   } else {
-    for (int64_t n = 0; n < s.n; ++n) image(n, dweight, n == 0, nt);
+    for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, dweight, gi == 0, p.nt);
   }
 }
 
