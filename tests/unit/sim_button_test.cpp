@@ -58,6 +58,10 @@ TEST(SimButton, TwoTypesDifferInForceTravelAndLook) {
   EXPECT_NE(a.mechanics.max_travel_m, b.mechanics.max_travel_m);
   EXPECT_NE(a.geometry.cap_radius_m, b.geometry.cap_radius_m);
   EXPECT_NE(a.visual.cap_rgb, b.visual.cap_rgb);
+  // each file carries its own click sound (the microphone's "sound" object)
+  ASSERT_FALSE(a.sound.modes.empty());
+  ASSERT_FALSE(b.sound.modes.empty());
+  EXPECT_NE(a.sound.modes[0].freq_hz, b.sound.modes[0].freq_hz);
   EXPECT_EQ(a.name, "tactile_12mm");
   EXPECT_FALSE(a.path.empty());
 }
