@@ -60,7 +60,12 @@ Report build_report(const std::string& expert_path, const std::vector<std::strin
 
 /// The outputs as text. Numbers are finite everywhere; undefined values are spelled out.
 std::string report_markdown(const Report& report);
-std::string report_json(const Report& report);  // pretty-printed, keys documented in SCHEMA.md
+/// {"format": "ipress.wasserstein_report", "version": 1, "definitions": {...}, "expert": row,
+///  "policies": [row + "rank", "w1_n" (null when undefined, then also "w1_note")]} where a row is
+/// {name, strategy, file, episodes, successes, success_rate, success_ci95: [lo, hi],
+///  success_posterior_mean, peak_fz_n: {n, min, q1, median, q3, max, mean} | null,
+///  paper: {median_peak_fz_n, w1_n, success_rate} | null}. Forces in N.
+std::string report_json(const Report& report);
 std::string forces_csv(const Report& report);   // header policy,episode,peak_fz_n; expert first
 /// A few lines for the terminal: one per row, the figure's labels ("name  SR 52% [37,67]  W=2.5 N").
 std::string report_summary(const Report& report);

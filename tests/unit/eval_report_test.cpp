@@ -1,0 +1,86 @@
+// eval/report.h text outputs on a hand-made Report (reading files and ranking are covered by
+// tests/integration/wasserstein_report_test.cpp).
+#include "ipress/eval/report.h"
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace {
+
+using namespace ipress::eval;
+
+PolicyResult row(const std::string& name, const std::string& strategy, std::vector<double> f, int64_t n) {
+  PolicyResult r;
+  r.name = name;
+  r.strategy = strategy;
+  r.file = name + ".h5";
+  for (size_t i = 0; i < f.size(); ++i) r.episodes.push_back("rollout_" + std::to_string(i));
+  r.peak_fz_n = f;
+  r.success = success_rate(static_cast<int64_t>(f.size()), n);
+  if (!f.empty()) r.forces = summarize(f);
+  r.paper = paper_numbers(strategy);
+  return r;
+}
+
+Report sample_report() {
+  Report rep;
+  rep.expert = row("expert", "expert", {3.0, 3.5, 4.0}, 3);
+  rep.expert.episodes = {"demo_0", "demo_1", "demo_2"};
+  rep.policies.push_back(row("fusion, v2", "deep-fusion-logits", {5.0, 6.0}, 4));
+  rep.policies.back().w1_n = 2.25;
+  rep.policies.push_back(row("broken", "", {}, 5));
+  return rep;
+}
+
+TEST(EvalReport, PaperNumbers) {
+  EXPECT_DOUBLE_EQ(paper_numbers("expert")->median_peak_fz_n, 3.41);
+  EXPECT_FALSE(paper_numbers("expert")->w1_n.has_value());
+  EXPECT_DOUBLE_EQ(*paper_numbers("generic-embedding")->w1_n, 4.6);
+  EXPECT_DOUBLE_EQ(paper_numbers("generic-embedding")->median_peak_fz_n, 6.98);
+  EXPECT_DOUBLE_EQ(*paper_numbers("deep-fusion-embedding")->w1_n, 2.5);
+  EXPECT_DOUBLE_EQ(paper_numbers("deep-fusion-embedding")->median_peak_fz_n, 5.87);
+  EXPECT_DOUBLE_EQ(*paper_numbers("deep-fusion-logits")->w1_n, 2.8);
+  EXPECT_DOUBLE_EQ(paper_numbers("deep-fusion-logits")->median_peak_fz_n, 5.95);
+  EXPECT_DOUBLE_EQ(*paper_numbers("soft-sensor")->w1_n, 5.0);
+  EXPECT_DOUBLE_EQ(paper_numbers("soft-sensor")->median_peak_fz_n, 9.37);
+  EXPECT_EQ(paper_numbers("soft-sensor")->success_rate, "45-55 %");
+  EXPECT_FALSE(paper_numbers("oracle").has_value());
+}
+
+TEST(EvalReport, JsonHasNullsNotNaN) {
+  const auto j = nlohmann::json::parse(report_json(sample_report()));
+  EXPECT_EQ(j["expert"]["successes"], 3);
+  EXPECT_DOUBLE_EQ(j["expert"]["peak_fz_n"]["median"].get<double>(), 3.5);
+  EXPECT_EQ(j["policies"][0]["rank"], 1);
+  EXPECT_DOUBLE_EQ(j["policies"][0]["w1_n"].get<double>(), 2.25);
+  EXPECT_DOUBLE_EQ(j["policies"][0]["paper"]["w1_n"].get<double>(), 2.8);
+  EXPECT_TRUE(j["policies"][1]["rank"].is_null());
+  EXPECT_TRUE(j["policies"][1]["w1_n"].is_null());
+  EXPECT_TRUE(j["policies"][1]["peak_fz_n"].is_null());
+  EXPECT_TRUE(j["policies"][1]["paper"].is_null());
+  EXPECT_EQ(j["policies"][1]["w1_note"], "W undefined (no successful rollouts)");
+}
+
+TEST(EvalReport, MarkdownAndCsv) {
+  const Report rep = sample_report();
+  const std::string md = report_markdown(rep);
+  EXPECT_NE(md.find("| - | expert | demonstrations | 3 | 100% ["), std::string::npos) << md;
+  EXPECT_NE(md.find("| 1 | fusion, v2 | deep-fusion-logits | 4 | 50% [15,85] | 5.50 | 2.25 | 5.95 | 2.8 | 45-55 % |"),
+            std::string::npos)
+      << md;
+  EXPECT_NE(md.find("| - | broken | - | 5 | 0% [0,"), std::string::npos) << md;
+  EXPECT_NE(md.find("W undefined (no successful rollouts)"), std::string::npos);
+  EXPECT_EQ(md.find("nan"), std::string::npos);
+  const std::string csv = forces_csv(rep);
+  EXPECT_EQ(csv,
+            "policy,episode,peak_fz_n\n"
+            "expert,demo_0,3\nexpert,demo_1,3.5\nexpert,demo_2,4\n"
+            "\"fusion, v2\",rollout_0,5\n\"fusion, v2\",rollout_1,6\n");
+  const std::string summary = report_summary(rep);
+  EXPECT_NE(summary.find("fusion, v2  SR 50% [15,85]  W=2.2 N"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("broken  SR 0% [0,"), std::string::npos) << summary;
+}
+
+}  // namespace
