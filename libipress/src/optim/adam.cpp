@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "ipress/core/error.h"
+#include "ipress/core/threads.h"
 
 namespace ipress::optim {
 
@@ -15,6 +16,8 @@ void adam_update(float* p, const float* g, float* m, float* v, int64_t n, int64_
   const float one_minus_b1 = float(1.0 - o.beta1), one_minus_b2 = float(1.0 - o.beta2);
   const float wd = float(o.weight_decay), eps = float(o.eps), bc2 = float(bias_correction2_sqrt);
   const float decay = float(1.0 - o.lr * o.weight_decay);
+  // Element-wise, so the result does not depend on the thread count.
+#pragma omp parallel for schedule(static) num_threads(num_threads()) if (n >= (int64_t(1) << 16))
   for (int64_t i = 0; i < n; ++i) {
     float grad = g[i];
     if (o.weight_decay != 0.0) {

@@ -5,6 +5,7 @@
 #include <functional>
 
 #include "ipress/core/error.h"
+#include "ipress/core/threads.h"
 #include "ipress/nn/norm.h"
 
 namespace ipress::optim {
@@ -53,7 +54,9 @@ void EmaModel::step(const nn::Module& model) {
           } else {
             float* e = dst.data();
             const float* p = s.data();
-            for (int64_t j = 0; j < dst.numel(); ++j) e[j] = e[j] * df + p[j] * one_minus;
+            const int64_t n = dst.numel();
+#pragma omp parallel for schedule(static) num_threads(num_threads()) if (n >= (int64_t(1) << 16))
+            for (int64_t j = 0; j < n; ++j) e[j] = e[j] * df + p[j] * one_minus;
           }
         }
         if (options_.copy_buffers)
