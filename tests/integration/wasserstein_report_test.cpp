@@ -280,6 +280,22 @@ TEST_F(WassersteinReport, OtherCellConfigurationIsRejected) {
   EXPECT_FALSE(fs::exists(dir_ / "report" / "report.json"));
 }
 
+TEST_F(WassersteinReport, OnlyTheCellPartOfTheEnvMustMatch) {
+  const std::string env = R"({"cell":{"button_type":"tactile_12mm","force_limit_n":30},"expert":{"descent_mps":0.006}})";
+  const std::string other_expert = R"({"cell":{"button_type":"tactile_12mm","force_limit_n":30},"expert":{"descent_mps":0.004}})";
+  const std::string other_cell = R"({"cell":{"button_type":"arcade_24mm","force_limit_n":30},"expert":{"descent_mps":0.006}})";
+  write_file(dir_ / "demos.h5", ipress::data::EpisodeKind::Demos, env, expert_);
+  write_file(dir_ / "eval_a.h5", ipress::data::EpisodeKind::Rollouts, other_expert, episodes(5, 3, 6.0, 1.0, 10));
+  write_file(dir_ / "eval_b.h5", ipress::data::EpisodeKind::Rollouts, other_cell, episodes(5, 3, 6.0, 1.0, 11));
+  auto r = run_command(command({"eval_a.h5"}));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  r = run_command(command({"eval_a.h5", "eval_b.h5"}, "report_b"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("eval_b.h5"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("/cell/button_type"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "report_b"));
+}
+
 TEST_F(WassersteinReport, NonIpressFilesAndWrongKindsAreRejected) {
   {
     h5::File f = h5::File::create((dir_ / "plain.h5").string());

@@ -61,7 +61,10 @@ FileContents read_file(const std::string& path, data::EpisodeKind expected) {
   return out;
 }
 
-// Differences between two env JSON texts, as JSON-pointer paths ("/button/actuation_force_n").
+// Differences between the cell configurations of two env JSON texts, as JSON-pointer paths
+// ("/cell/button/actuation_force_n"). The env holds the cell under "cell" and the expert's
+// parameters under "expert" (SCHEMA.md); only the cell must match, since rollouts come from a
+// policy, not the expert. An env without "cell" is compared whole.
 std::vector<std::string> env_differences(const std::string& a, const std::string& b) {
   json ja, jb;
   try {
@@ -70,8 +73,14 @@ std::vector<std::string> env_differences(const std::string& a, const std::string
   } catch (const json::exception&) {
     return a == b ? std::vector<std::string>{} : std::vector<std::string>{"(env is not JSON; texts differ)"};
   }
+  std::string prefix;
+  if (ja.is_object() && jb.is_object() && ja.contains("cell") && jb.contains("cell")) {
+    ja = ja["cell"];
+    jb = jb["cell"];
+    prefix = "/cell";
+  }
   std::vector<std::string> paths;
-  for (const json& op : json::diff(ja, jb)) paths.push_back(op.at("path").get<std::string>());
+  for (const json& op : json::diff(ja, jb)) paths.push_back(prefix + op.at("path").get<std::string>());
   return paths;
 }
 

@@ -11,8 +11,8 @@
 //
 // Errors (ipress::Error, naming the file): the reader's (not HDF5, not ipress, schema version,
 // missing attributes), the wrong kind, no episodes, a non-finite peak force, an expert without any successful
-// demonstration, an eval file whose /data env differs from the expert's (names both files and
-// the differing keys). A policy with 0 successful rollouts is not an error: its W1 and force
+// demonstration, an eval file whose cell configuration differs from the expert's (env member
+// "cell", or the whole env if either lacks it; the message names both files and the differing keys). A policy with 0 successful rollouts is not an error: its W1 and force
 // statistics are empty (std::nullopt) and the outputs say "W undefined (no successful rollouts)".
 #include <cstdint>
 #include <optional>
