@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <nlohmann/json.hpp>
 
+#include "ipress/core/error.h"
 #include "ipress/sim/sim_cell.h"
 
 using namespace ipress::sim;
@@ -140,4 +142,18 @@ TEST(SimExpert, SameSeedSameRecordDifferentSeedsDiffer) {
   EXPECT_EQ(again.wrench, a.wrench);
   EXPECT_EQ(again.wrist_rgb, a.wrist_rgb);
   EXPECT_EQ(again.mic, a.mic);
+}
+
+TEST(SimExpert, ConfigJsonAndValidation) {
+  ExpertConfig e;
+  e.hold_s = 1.5;
+  const auto j = nlohmann::json::parse(expert_config_json(e));
+  EXPECT_EQ(j.at("hold_s"), 1.5);
+  EXPECT_EQ(j.at("rollout").at("time_limit_s"), 30.0);
+  EXPECT_EQ(j.size(), 16u);
+  e.descent_speed_min_mps = 0;
+  EXPECT_THROW(validate_expert_config(e), ipress::Error);
+  e = ExpertConfig{};
+  e.retract_height_m = 0.01;  // below the success criterion's height
+  EXPECT_THROW(run_expert_episode(CellConfig{}, e, 1), ipress::Error);
 }

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include "ipress/core/error.h"
+#include "ipress/sim/button.h"
 
 namespace ipress::sim {
 namespace {
@@ -96,6 +97,44 @@ std::string cell_config_json(const CellConfig& c) {
               {"distractor_gain", m.distractor_gain},
               {"highpass_hz", m.highpass_hz},
               {"lowpass_hz", m.lowpass_hz}};
+  // the button type as resolved from its file, so a dataset describes its button by value
+  const ButtonType b = load_button_type(c.button_type);
+  const ButtonMechanics& bm = b.mechanics;
+  const ButtonGeometry& bg = b.geometry;
+  nlohmann::ordered_json modes = nlohmann::ordered_json::array();
+  for (const ClickMode& mode : b.sound.modes)
+    modes.push_back({{"freq_hz", mode.freq_hz}, {"decay_s", mode.decay_s}, {"amplitude", mode.amplitude}});
+  j["button"] = {
+      {"name", b.name},
+      {"mechanics",
+       {{"preload_n", bm.preload_n},
+        {"actuation_force_n", bm.actuation_force_n},
+        {"actuation_travel_m", bm.actuation_travel_m},
+        {"snap_force_n", bm.snap_force_n},
+        {"snap_travel_m", bm.snap_travel_m},
+        {"bottom_force_n", bm.bottom_force_n},
+        {"max_travel_m", bm.max_travel_m},
+        {"contact_make_travel_m", bm.contact_make_travel_m},
+        {"contact_break_travel_m", bm.contact_break_travel_m},
+        {"release_click_travel_m", bm.release_click_travel_m},
+        {"cap_mass_kg", bm.cap_mass_kg},
+        {"damping_ns_per_m", bm.damping_ns_per_m}}},
+      {"geometry",
+       {{"cap_radius_m", bg.cap_radius_m},
+        {"cap_height_m", bg.cap_height_m},
+        {"housing_half_size_m", bg.housing_half_size_m},
+        {"housing_height_m", bg.housing_height_m},
+        {"cap_protrusion_m", bg.cap_protrusion_m}}},
+      {"visual", {{"cap_rgb", b.visual.cap_rgb}, {"housing_rgb", b.visual.housing_rgb}}},
+      {"sound",
+       {{"modes", modes},
+        {"freq_jitter", b.sound.freq_jitter},
+        {"decay_jitter", b.sound.decay_jitter},
+        {"amp_jitter", b.sound.amp_jitter},
+        {"release_gain", b.sound.release_gain},
+        {"tap_gain", b.sound.tap_gain},
+        {"bottom_out_gain", b.sound.bottom_out_gain},
+        {"click_noise", b.sound.click_noise}}}};
   return j.dump();
 }
 

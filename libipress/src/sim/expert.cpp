@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <nlohmann/json.hpp>
 
 #include "ipress/core/error.h"
 #include "ipress/sim/sim_cell.h"
@@ -41,6 +42,29 @@ void validate_expert_config(const ExpertConfig& c) {
           "retract_height_m must exceed rollout.retract_height_m (the success criterion)");
   require(c.retract_speed_mps > 0 && c.hold_s >= 0 && c.max_step_m > 0,
           "retract_speed_mps, max_step_m must be > 0 and hold_s >= 0");
+}
+
+std::string expert_config_json(const ExpertConfig& c) {
+  nlohmann::ordered_json j;
+  j["start_half_xy_m"] = c.start_half_xy_m;
+  j["start_min_height_m"] = c.start_min_height_m;
+  j["start_max_height_m"] = c.start_max_height_m;
+  j["approach_speed_min_mps"] = c.approach_speed_min_mps;
+  j["approach_speed_max_mps"] = c.approach_speed_max_mps;
+  j["via_lateral_m"] = c.via_lateral_m;
+  j["aim_error_m"] = c.aim_error_m;
+  j["descent_start_min_m"] = c.descent_start_min_m;
+  j["descent_start_max_m"] = c.descent_start_max_m;
+  j["descent_speed_min_mps"] = c.descent_speed_min_mps;
+  j["descent_speed_max_mps"] = c.descent_speed_max_mps;
+  j["retract_height_m"] = c.retract_height_m;
+  j["retract_speed_mps"] = c.retract_speed_mps;
+  j["hold_s"] = c.hold_s;
+  j["max_step_m"] = c.max_step_m;
+  j["rollout"] = {{"time_limit_s", c.rollout.time_limit_s},
+                  {"retract_height_m", c.rollout.retract_height_m},
+                  {"end_when_retracted", c.rollout.end_when_retracted}};
+  return j.dump();
 }
 
 std::array<double, 3> sample_start_pos(const ExpertConfig& c, const std::array<double, 3>& top, Generator& g) {

@@ -61,7 +61,8 @@ struct CellConfig {
 
 /// Throws ipress::Error naming the first invalid parameter.
 void validate_cell_config(const CellConfig& config);
-/// All parameters as a JSON object (for the dataset's /data attrs), keys = field names.
+/// All parameters as a JSON object (for the dataset's /data attrs), keys = field names, plus
+/// "button": the button type's parameters as read from its file (ipress::Error if unknown).
 std::string cell_config_json(const CellConfig& config);
 
 }  // namespace ipress::sim

@@ -42,6 +42,8 @@ struct ExpertConfig {
 
 /// Throws ipress::Error naming the first invalid parameter.
 void validate_expert_config(const ExpertConfig& config);
+/// All expert parameters as a JSON object (keys = field names; "rollout" nested).
+std::string expert_config_json(const ExpertConfig& config);
 
 /// A start position drawn uniformly from the box above button_top.
 std::array<double, 3> sample_start_pos(const ExpertConfig& config, const std::array<double, 3>& button_top,
