@@ -7,6 +7,10 @@ namespace ipress::apps {
 
 /// Commands that are not built yet: they are listed in --help and exit non-zero when run.
 void add_not_built_commands(CLI::App& app);
+/// apps/collect.cpp, apps/inspect.cpp, apps/export.cpp
+void add_collect_command(CLI::App& app);
+void add_inspect_command(CLI::App& app);
+void add_export_command(CLI::App& app);
 /// apps/wasserstein_report.cpp
 void add_wasserstein_report_command(CLI::App& app);
 /// apps/spectrogram.cpp

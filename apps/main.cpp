@@ -12,6 +12,9 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "ipress " + ipress::version_string());
   app.require_subcommand(1);
   ipress::apps::add_not_built_commands(app);
+  ipress::apps::add_collect_command(app);
+  ipress::apps::add_inspect_command(app);
+  ipress::apps::add_export_command(app);
   ipress::apps::add_wasserstein_report_command(app);
   ipress::apps::add_spectrogram_command(app);
   try {

@@ -16,9 +16,6 @@ struct PlannedCommand {
 
 // Remove a line here when the command gets its own apps/<name>.cpp.
 const std::vector<PlannedCommand> kPlanned = {
-    {"collect", "gather expert demonstrations in the simulated cell -> demos.h5", "#4"},
-    {"inspect", "summarise and validate a dataset or evaluation file", "#4"},
-    {"export", "write one episode's camera video and microphone audio", "#4"},
     {"pretrain-ast", "train the generic audio encoder -> ast_generic.safetensors", "#5"},
     {"finetune-ast", "fine-tune the AST click detector on button-state labels", "#5"},
     {"features", "cache AST embeddings, logits and predicted state per step", "#5"},

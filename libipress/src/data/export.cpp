@@ -1,13 +1,12 @@
 #include "ipress/data/export.h"
 
-#include <sndfile.h>
-
 #include <algorithm>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "ipress/audio/wav.h"
 #include "ipress/core/error.h"
 #include "ipress/data/dataset.h"
 
@@ -52,28 +51,12 @@ void write_video(const DatasetReader& r, const std::string& name, const std::str
 void write_wav(const DatasetReader& r, const std::string& name, const std::string& path, bool with_preroll,
                int64_t& samples) {
   const h5::Dataset mic = r.episode_group(name).open_dataset("audio/mic");
-  const std::vector<float> all = mic.read<float>();
+  std::vector<float> all = mic.read<float>();
   const int64_t pre = with_preroll ? 0 : mic.attr_int("preroll_samples");
-  const int rate = static_cast<int>(std::lround(mic.attr_double("rate_hz")));
-  const std::string tmp = path + ".tmp";
-  SF_INFO info{};
-  info.samplerate = rate;
-  info.channels = 1;
-  info.format = SF_FORMAT_WAV | SF_FORMAT_PCM_24;
-  SNDFILE* f = sf_open(tmp.c_str(), SFM_WRITE, &info);
-  if (f == nullptr) throw Error(path + ": cannot create WAV: " + sf_strerror(nullptr));
-  // samples are k / 2^23 already; no clipping or rescaling by libsndfile
-  sf_command(f, SFC_SET_NORM_FLOAT, nullptr, SF_TRUE);
-  const sf_count_t n = static_cast<sf_count_t>(all.size()) - pre;
-  const sf_count_t written = n > 0 ? sf_write_float(f, all.data() + pre, n) : 0;
-  const int close_status = sf_close(f);
-  if (written != std::max<sf_count_t>(n, 0) || close_status != 0) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw Error(path + ": error while writing the WAV (disk full?)");
-  }
-  samples = std::max<sf_count_t>(n, 0);
-  rename_into_place(tmp, path);
+  all.erase(all.begin(), all.begin() + pre);
+  // samples are k / 2^23 already, so 24-bit PCM stores them exactly (temp name + rename inside)
+  audio::write_wav(path, all, mic.attr_double("rate_hz"), audio::WavFormat::Pcm24);
+  samples = static_cast<int64_t>(all.size());
 }
 
 }  // namespace
@@ -91,6 +74,18 @@ ExportSummary export_episode(const std::string& dataset_path, const ExportOption
   if (!opt.video_path.empty()) write_video(r, name, opt.video_path, r.info().control_rate_hz, s.frames);
   if (!opt.wav_path.empty()) write_wav(r, name, opt.wav_path, opt.with_preroll, s.audio_samples);
   return s;
+}
+
+VideoProbe probe_video(const std::string& path) {
+  cv::VideoCapture cap(path);
+  if (!cap.isOpened()) throw Error(path + ": cannot open as a video");
+  VideoProbe p;
+  p.width = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH));
+  p.height = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_HEIGHT));
+  p.fps = cap.get(cv::CAP_PROP_FPS);
+  cv::Mat frame;
+  while (cap.read(frame)) ++p.frames;
+  return p;
 }
 
 }  // namespace ipress::data
