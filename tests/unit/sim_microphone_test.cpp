@@ -11,6 +11,7 @@
 #include <fstream>
 #include <numeric>
 
+#include "ipress/audio/fbank.h"
 #include "ipress/audio/resample.h"
 #include "ipress/core/error.h"
 
@@ -133,6 +134,49 @@ TEST(SimMicrophone, SnapClickStandsAboveNoiseFloorAt16kHz) {
       // and nowhere else: frames ending before the snap stay within 6 dB of the floor
       for (int i = 0; i < first; ++i) EXPECT_LT(e[i] - floor_db, 6.0) << c.button << " frame " << i;
     }
+  }
+}
+
+// The same through the click detector's own front end (audio/fbank.h: AST's Kaldi fbank at 16 kHz,
+// 128 mel bins, 25/10 ms frames, natural-log energies): the mean log-mel energy of the bins centred
+// in the click's band rises at least 15 dB (ln(10^1.5) = 3.45 nats) over its median at the snap
+// frames, and stays within 6 dB of it without a press.
+TEST(SimMicrophone, SnapClickInTheFbank) {
+  const ipress::audio::Fbank fb;
+  auto band_mean = [&](const std::vector<float>& x48, double f_lo, double f_hi) {
+    const auto x16 = ipress::audio::resample(x48, kRate, 16000);
+    const auto feat = fb.compute(x16);
+    const int bins = fb.num_bins();
+    auto mel = [](double f) { return 1127.0 * std::log(1.0 + f / 700.0); };
+    const double lo = mel(20.0), hi = mel(8000.0);
+    std::vector<int> sel;
+    for (int m = 0; m < bins; ++m) {
+      const double c = lo + (m + 1) * (hi - lo) / (bins + 1);
+      if (c >= mel(f_lo) && c <= mel(f_hi)) sel.push_back(m);
+    }
+    std::vector<double> out(feat.size() / bins);
+    for (size_t t = 0; t < out.size(); ++t) {
+      double acc = 0;
+      for (int m : sel) acc += feat[t * bins + m];
+      out[t] = acc / sel.size();
+    }
+    return out;
+  };
+  const double margin = std::log(std::pow(10.0, 1.5));
+  const double t_snap = 1.2345;
+  for (const char* button : {"tactile_12mm", "arcade_24mm"}) {
+    const double f_lo = std::string(button) == "tactile_12mm" ? 2500 : 1000;
+    const double f_hi = std::string(button) == "tactile_12mm" ? 7800 : 6000;
+    const auto pressed = band_mean(synth(quiet_room(), button_sound(button), 21, still_states(0, 2.5),
+                                         {{AcousticEventKind::Snap, t_snap, 1.0}}, 2.5), f_lo, f_hi);
+    const double floor = median(pressed);
+    double at_snap = -1e9;
+    for (int i = static_cast<int>(std::floor((t_snap - 0.025) / 0.01)) + 1; i <= static_cast<int>(t_snap / 0.01); ++i)
+      at_snap = std::max(at_snap, pressed[i]);
+    EXPECT_GT(at_snap - floor, margin) << button << ": " << (at_snap - floor) * 10 / std::log(10.0) << " dB";
+    const auto quiet = band_mean(synth(quiet_room(), button_sound(button), 21, still_states(0, 2.5), {}, 2.5), f_lo, f_hi);
+    const double qfloor = median(quiet);
+    EXPECT_LT(*std::max_element(quiet.begin() + 3, quiet.end()) - qfloor, std::log(std::pow(10.0, 0.6))) << button;
   }
 }
 
