@@ -152,7 +152,7 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
     svg += "  <g>\n";
     svg += "    <text x=\"" + fmt(x0 - 10) + "\" y=\"" + fmt(yc + 4) + "\" text-anchor=\"end\" font-size=\"12\" xml:space=\"preserve\">" +
            xml_escape(s.label) + "</text>\n";
-    svg += "    <text x=\"" + fmt(x1 - 4) + "\" y=\"" + fmt(yc - 0.5 * rh + 13) +
+    svg += "    <text x=\"" + fmt(x0 - 10) + "\" y=\"" + fmt(yc + 18) +
            "\" text-anchor=\"end\" font-size=\"10\" fill=\"#757575\">n = " + std::to_string(s.values.size()) + "</text>\n";
     if (s.values.empty()) {
       svg += "    <text x=\"" + fmt(x0 + 12) + "\" y=\"" + fmt(yc + 4) + "\" font-size=\"12\" font-style=\"italic\" fill=\"#757575\">" +
