@@ -14,6 +14,7 @@
 #include "ipress/nn/conv.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/norm.h"
+#include "ipress/nn/pool.h"
 #include "ipress/nn/sequential.h"
 
 using namespace ipress;
@@ -224,4 +225,17 @@ TEST(Module, ModuleListNamesAndFreezing) {
   EXPECT_FALSE(y.requires_grad());
   blocks.requires_grad_(true);
   EXPECT_TRUE(blocks.at<nn::Linear>(0).weight.requires_grad());
+}
+
+TEST(Module, PoolingModulesClosedForms) {
+  // x (1,1,4,4) = 0..15 row-major.
+  Tensor x = reshape(arange(16), {1, 1, 4, 4});
+  EXPECT_EQ(nn::MaxPool2d(2).forward(x).to_vector(), (std::vector<float>{5, 7, 13, 15}));
+  EXPECT_EQ(nn::AvgPool2d(2).forward(x).to_vector(), (std::vector<float>{2.5f, 4.5f, 10.5f, 12.5f}));
+  // torchvision's stem pool: kernel 3, stride 2, padding 1 -> 2x2 maxima of the clipped windows.
+  EXPECT_EQ(nn::MaxPool2d(3, 2, 1).forward(x).to_vector(), (std::vector<float>{5, 7, 13, 15}));
+  Tensor g = nn::GlobalAvgPool2d().forward(x);
+  EXPECT_EQ(g.shape(), Shape({1, 1, 1, 1}));
+  EXPECT_FLOAT_EQ(g.item(), 7.5f);
+  EXPECT_TRUE(nn::MaxPool2d(2).state_dict().empty());
 }
