@@ -64,3 +64,25 @@ TEST(Allocator, ConcurrentUseIsSafe) {
   release_cached_memory();
   EXPECT_EQ(allocator_stats().bytes_cached, 0);
 }
+
+#if defined(__SANITIZE_ADDRESS__)
+// With IPRESS_SANITIZE, cached blocks are poisoned: a read after free or past the requested
+// size is reported although the memory stays in the cache.
+TEST(AllocatorDeathTest, PoisonedUnderAddressSanitizer) {
+  EXPECT_DEATH(
+      {
+        float* p = static_cast<float*>(cached_allocate(100 * sizeof(float)));
+        cached_free(p, 100 * sizeof(float));
+        volatile float v = p[3];
+        (void)v;
+      },
+      "use-after-poison");
+  EXPECT_DEATH(
+      {
+        float* p = static_cast<float*>(cached_allocate(100 * sizeof(float)));
+        volatile float v = p[101];  // inside the 448-byte class, past the 400 requested
+        (void)v;
+      },
+      "use-after-poison");
+}
+#endif

@@ -7,6 +7,17 @@
 
 #include "ipress/core/error.h"
 
+// Under AddressSanitizer, cached blocks are poisoned while free and the slack past the requested
+// size stays poisoned, so reuse does not hide use-after-free or overflow bugs.
+#if defined(__SANITIZE_ADDRESS__)
+#include <sanitizer/asan_interface.h>
+#define IPRESS_POISON(p, n) ASAN_POISON_MEMORY_REGION(p, n)
+#define IPRESS_UNPOISON(p, n) ASAN_UNPOISON_MEMORY_REGION(p, n)
+#else
+#define IPRESS_POISON(p, n) ((void)(p), (void)(n))
+#define IPRESS_UNPOISON(p, n) ((void)(p), (void)(n))
+#endif
+
 namespace ipress {
 namespace {
 
@@ -26,7 +37,10 @@ Cache& cache() {
 
 void release_locked(Cache& c) {
   for (auto& entry : c.free_lists) {
-    for (void* p : entry.second) std::free(p);
+    for (void* p : entry.second) {
+      IPRESS_UNPOISON(p, entry.first);
+      std::free(p);
+    }
   }
   c.free_lists.clear();
   c.stats.bytes_cached = 0;
@@ -56,6 +70,7 @@ void* cached_allocate(size_t bytes) {
       ++c.stats.cache_hits;
       c.stats.bytes_cached -= static_cast<int64_t>(size);
       c.stats.bytes_in_use += static_cast<int64_t>(size);
+      IPRESS_UNPOISON(p, bytes);
       return p;
     }
   }
@@ -73,6 +88,7 @@ void* cached_allocate(size_t bytes) {
   }
   std::lock_guard<std::mutex> lock(c.mutex);
   c.stats.bytes_in_use += static_cast<int64_t>(size);
+  IPRESS_POISON(static_cast<char*>(p) + bytes, size - bytes);
   return p;
 }
 
@@ -80,6 +96,7 @@ void cached_free(void* ptr, size_t bytes) {
   if (ptr == nullptr) return;
   const size_t size = allocator_round_size(bytes == 0 ? 1 : bytes);
   Cache& c = cache();
+  IPRESS_POISON(ptr, size);
   std::lock_guard<std::mutex> lock(c.mutex);
   c.free_lists[size].push_back(ptr);
   c.stats.bytes_in_use -= static_cast<int64_t>(size);
