@@ -330,6 +330,15 @@ TEST_F(WassersteinReport, NonIpressFilesAndWrongKindsAreRejected) {
   EXPECT_FALSE(fs::exists(dir_ / "report" / "report.json"));
 }
 
+TEST_F(WassersteinReport, UnwritableOutputIsAnError) {
+  write_file(dir_ / "eval_ok.h5", ipress::data::EpisodeKind::Rollouts, kEnv, episodes(5, 3, 6.0, 1.0, 12));
+  std::ofstream(dir_ / "a_file") << "x\n";
+  const auto r = run_command(command({"eval_ok.h5"}, "a_file/report"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("a_file/report"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("cannot create the output directory"), std::string::npos) << r.output;
+}
+
 TEST_F(WassersteinReport, ExpertWithoutSuccessesIsAnError) {
   write_file(dir_ / "demos.h5", ipress::data::EpisodeKind::Demos, kEnv, episodes(4, 0, 3.0, 0.5, 8));
   write_file(dir_ / "eval_ok.h5", ipress::data::EpisodeKind::Rollouts, kEnv, episodes(5, 3, 6.0, 1.0, 9));

@@ -134,20 +134,32 @@ std::string csv_field(const std::string& s) {
   return out + "\"";
 }
 
-void write_atomically(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
+// Writes every file under "<name>.tmp" first and renames them only when all are complete, so a
+// failure leaves no new output at the final names (and removes its temporary files).
+void write_all_atomically(const std::vector<std::pair<fs::path, std::string>>& files) {
+  std::vector<fs::path> tmps;
+  auto cleanup = [&tmps]() {
+    std::error_code ec;
+    for (const fs::path& t : tmps) fs::remove(t, ec);
+  };
+  for (const auto& [path, text] : files) {
+    const fs::path tmp = path.string() + ".tmp";
+    tmps.push_back(tmp);
     std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw Error(tmp.string() + ": cannot open for writing");
-    f.write(text.data(), static_cast<std::streamsize>(text.size()));
-    f.flush();
-    if (!f) throw Error(tmp.string() + ": write failed");
+    if (f) f.write(text.data(), static_cast<std::streamsize>(text.size()));
+    if (f) f.flush();
+    if (!f) {
+      cleanup();
+      throw Error(tmp.string() + ": cannot write");
+    }
   }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw Error(path.string() + ": cannot rename the temporary file into place");
+  for (size_t i = 0; i < files.size(); ++i) {
+    std::error_code ec;
+    fs::rename(tmps[i], files[i].first, ec);
+    if (ec) {
+      cleanup();
+      throw Error(files[i].first.string() + ": cannot rename the temporary file into place: " + ec.message());
+    }
   }
 }
 
@@ -290,10 +302,10 @@ void write_report(const Report& report, const std::string& out_dir) {
   series.push_back({figure_label(report.expert, true), report.expert.peak_fz_n, "no successful demonstrations"});
   for (const PolicyResult& r : report.policies) series.push_back({figure_label(r, false), r.peak_fz_n});
   const std::string svg = force_plot_svg(series);
-  write_atomically(dir / "report.json", report_json(report));
-  write_atomically(dir / "forces.csv", forces_csv(report));
-  write_atomically(dir / "forces.svg", svg);
-  write_atomically(dir / "report.md", report_markdown(report));
+  write_all_atomically({{dir / "report.json", report_json(report)},
+                        {dir / "forces.csv", forces_csv(report)},
+                        {dir / "forces.svg", svg},
+                        {dir / "report.md", report_markdown(report)}});
 }
 
 }  // namespace ipress::eval
