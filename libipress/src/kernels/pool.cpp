@@ -44,11 +44,11 @@ void max_pool2d_forward(const Pool2dShape& s, const float* x, float* y, int64_t*
         int64_t best_i = wd.h0 * s.w + wd.w0;
         for (int64_t ih = wd.h0; ih < wd.h1; ++ih)
           for (int64_t iw = wd.w0; iw < wd.w1; ++iw) {
+            // branch-free select (random data makes a branch here mispredict constantly)
             const float v = xp[ih * s.w + iw];
-            if (v > best || std::isnan(v)) {
-              best = v;
-              best_i = ih * s.w + iw;
-            }
+            const bool take = v > best || v != v;
+            best = take ? v : best;
+            best_i = take ? ih * s.w + iw : best_i;
           }
         y[(p * OH + oh) * OW + ow] = best;
         if (argmax) argmax[(p * OH + oh) * OW + ow] = best_i;

@@ -18,6 +18,7 @@ float exp_shifted(const float* x, int64_t n, float shift, float* y) {
     Eigen::Map<Eigen::ArrayXf, Eigen::Aligned64> a(buf, m);
     a = a.exp();
     float s = 0.0f;
+#pragma omp simd reduction(+ : s)
     for (int64_t i = 0; i < m; ++i) {
       y[i0 + i] = buf[i];
       s += buf[i];
