@@ -27,24 +27,12 @@ void rename_or_throw(const std::string& tmp, const std::string& path, const char
 }
 
 std::vector<uint8_t> encode_png(const Spectrogram& s) {
-  if (s.frames <= 0 || s.bins <= 0 || s.values.size() != static_cast<size_t>(s.frames) * s.bins) {
-    throw Error("write_spectrogram_png: empty or inconsistent spectrogram (" + std::to_string(s.frames) + " x " +
-                std::to_string(s.bins) + ", " + std::to_string(s.values.size()) + " values)");
-  }
-  const auto [lo_it, hi_it] = std::minmax_element(s.values.begin(), s.values.end());
-  const float lo = *lo_it, range = std::max(*hi_it - *lo_it, 1e-12f);
-  cv::Mat gray(s.bins, s.frames, CV_8UC1);
-  for (int b = 0; b < s.bins; ++b) {
-    uint8_t* row = gray.ptr<uint8_t>(s.bins - 1 - b);  // low frequencies at the bottom
-    for (int t = 0; t < s.frames; ++t) {
-      const float v = (s.values[static_cast<size_t>(t) * s.bins + b] - lo) / range;
-      row[t] = static_cast<uint8_t>(std::lround(std::clamp(v, 0.0f, 1.0f) * 255.0f));
-    }
-  }
-  cv::Mat colour;
-  cv::applyColorMap(gray, colour, cv::COLORMAP_VIRIDIS);
+  RgbImage image = render_spectrogram(s);
+  cv::Mat rgb(image.height, image.width, CV_8UC3, image.rgb.data());
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
   std::vector<uint8_t> bytes;
-  if (!cv::imencode(".png", colour, bytes)) throw Error("write_spectrogram_png: PNG encoding failed");
+  if (!cv::imencode(".png", bgr, bytes)) throw Error("write_spectrogram_png: PNG encoding failed");
   return bytes;
 }
 
@@ -64,6 +52,32 @@ void write_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {
 }
 
 }  // namespace
+
+RgbImage render_spectrogram(const Spectrogram& s) {
+  if (s.frames <= 0 || s.bins <= 0 || s.values.size() != static_cast<size_t>(s.frames) * s.bins) {
+    throw Error("render_spectrogram: empty or inconsistent spectrogram (" + std::to_string(s.frames) + " x " +
+                std::to_string(s.bins) + ", " + std::to_string(s.values.size()) + " values)");
+  }
+  const auto [lo_it, hi_it] = std::minmax_element(s.values.begin(), s.values.end());
+  const float lo = *lo_it, range = std::max(*hi_it - *lo_it, 1e-12f);
+  cv::Mat gray(s.bins, s.frames, CV_8UC1);
+  for (int b = 0; b < s.bins; ++b) {
+    uint8_t* row = gray.ptr<uint8_t>(s.bins - 1 - b);  // low frequencies at the bottom
+    for (int t = 0; t < s.frames; ++t) {
+      const float v = (s.values[static_cast<size_t>(t) * s.bins + b] - lo) / range;
+      row[t] = static_cast<uint8_t>(std::lround(std::clamp(v, 0.0f, 1.0f) * 255.0f));
+    }
+  }
+  cv::Mat bgr;
+  cv::applyColorMap(gray, bgr, cv::COLORMAP_VIRIDIS);
+  RgbImage image;
+  image.width = s.frames;
+  image.height = s.bins;
+  image.rgb.resize(static_cast<size_t>(image.width) * image.height * 3);
+  cv::Mat rgb(image.height, image.width, CV_8UC3, image.rgb.data());
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  return image;
+}
 
 Spectrogram compute_spectrogram(const Audio& audio, const SpectrogramOptions& options, const std::string& source) {
   const std::vector<float>& x = audio.samples;

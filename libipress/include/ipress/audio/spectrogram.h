@@ -11,6 +11,7 @@
 // Both are written to a temporary name and renamed when complete; on any error nothing is left.
 // Errors (ipress::Error naming the input): unreadable/not audio, no samples, shorter than one
 // 25 ms frame, NaN or infinite samples; unwritable outputs (naming them).
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,14 @@ struct Spectrogram {
 
 /// Computes the AST input of audio; `source` names it in error messages.
 Spectrogram compute_spectrogram(const Audio& audio, const SpectrogramOptions& options, const std::string& source);
+
+/// The PNG's pixels: height = bins (row 0 = highest mel bin), width = frames, RGB interleaved,
+/// viridis over the spectrogram's own min..max.
+struct RgbImage {
+  int width = 0, height = 0;
+  std::vector<uint8_t> rgb;  // height x width x 3
+};
+RgbImage render_spectrogram(const Spectrogram& spectrogram);
 
 void write_spectrogram_h5(const std::string& path, const Spectrogram& spectrogram);
 void write_spectrogram_png(const std::string& path, const Spectrogram& spectrogram);
