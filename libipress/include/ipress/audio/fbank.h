@@ -8,9 +8,10 @@
 // symmetric Hann window 0.5 - 0.5 cos(2 pi j / (length - 1)), zero-pad to the next power of two,
 // power spectrum |FFT|^2, Kaldi mel bank (mel = 1127 ln(1 + f/700), triangles between low_freq_hz
 // and high_freq_hz, peak 1, no normalisation), ln(max(E, FLT_EPSILON)).
-// The arithmetic after framing is in double precision: torchaudio's float32 FFT differs from exact
-// arithmetic by up to ~2e-2 on bins far below a frame's peak, so this matches torchaudio run in
-// float64 to ~1e-7 and its float32 output to 1e-4 within 50 dB of each frame's peak.
+// The arithmetic after framing is in double precision. With double mel weights the result equals
+// torchaudio's code run entirely in float64, after rounding to float32; with the default
+// (torchaudio's float32 mel weights) it is within 1e-4 of torchaudio's float32 output on values
+// within 50 dB of each frame's peak (torchaudio's own float32 FFT strays up to ~2e-2 below that).
 // Fixed (as in AST): window 'hanning', snip_edges, dither 0, no energy column, no VTLN.
 // Input: mono float samples in [-1, 1) at sample_rate_hz. Output: frames x num_mel_bins,
 // row-major, row = time, column = mel bin (0 = lowest).
@@ -47,7 +48,7 @@ class Fbank {
   /// Features of n samples: num_frames(n) x num_bins(), row-major.
   std::vector<float> compute(const float* samples, size_t n) const;
   std::vector<float> compute(const std::vector<float>& samples) const { return compute(samples.data(), samples.size()); }
-  /// As compute() but writes into out (num_frames(n) * num_bins() floats).
+  /// As compute() but writes into out, which must hold num_frames(n) * num_bins() floats.
   void compute_into(const float* samples, size_t n, float* out) const;
 
   int num_bins() const { return config_.num_mel_bins; }
