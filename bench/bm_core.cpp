@@ -1,0 +1,102 @@
+// The op layer's overhead and the caching allocator, each next to its reference in the same run:
+// - alloc/touch/free of an activation-sized block through cached_allocate vs aligned_alloc
+//   (fresh pages are mapped and zeroed by the kernel on first touch; Args: MiB).
+// - one ResNet-18 layer1 block piece, conv3x3(64->64) + batch_norm + relu at batch 8, 54x72,
+//   forward + backward through the Tensor ops (allocation, tape, broadcasting) vs the same
+//   kernels called directly on preallocated buffers. Args: threads.
+#include <cstdlib>
+#include <cstring>
+
+#include "bench_util.h"
+#include "ipress/core/allocator.h"
+#include "ipress/core/ops.h"
+#include "ipress/kernels/conv.h"
+#include "ipress/kernels/norm.h"
+
+namespace {
+using ipress::bench::random_vec;
+using ipress::bench::report_gflops;
+
+void touch_pages(void* p, size_t bytes) {
+  char* c = static_cast<char*>(p);
+  for (size_t i = 0; i < bytes; i += 4096) c[i] = 1;
+  benchmark::DoNotOptimize(c);
+}
+
+void BM_alloc_cached(benchmark::State& state) {
+  const size_t bytes = size_t(state.range(0)) << 20;
+  for (auto _ : state) {
+    void* p = ipress::cached_allocate(bytes);
+    touch_pages(p, bytes);
+    ipress::cached_free(p, bytes);
+  }
+  state.SetBytesProcessed(int64_t(bytes) * state.iterations());
+}
+
+void BM_alloc_system(benchmark::State& state) {
+  const size_t bytes = size_t(state.range(0)) << 20;
+  for (auto _ : state) {
+    void* p = std::aligned_alloc(64, bytes);
+    touch_pages(p, bytes);
+    std::free(p);
+  }
+  state.SetBytesProcessed(int64_t(bytes) * state.iterations());
+}
+
+constexpr int64_t N = 8, C = 64, H = 54, W = 72;
+ipress::kernels::Conv2dShape block_shape() {
+  ipress::kernels::Conv2dShape s{N, C, H, W, C, 3, 3};
+  s.pad_h = s.pad_w = 1;
+  return s;
+}
+// conv forward 2*N*C*C*9*H*W, backward twice that (data and weight gradients).
+double block_flops() { return 3.0 * 2 * N * C * C * 9 * H * W; }
+
+void BM_block_ops(benchmark::State& state) {
+  ipress::set_num_threads(int(state.range(0)));
+  ipress::Generator g(1);
+  ipress::Tensor x = ipress::uniform({N, C, H, W}, -1, 1, g).set_requires_grad();
+  ipress::Tensor w = ipress::uniform({C, C, 3, 3}, -0.05f, 0.05f, g).set_requires_grad();
+  ipress::Tensor gamma = ipress::ones({C}).set_requires_grad(), beta = ipress::zeros({C}).set_requires_grad();
+  ipress::Tensor rm = ipress::zeros({C}), rv = ipress::ones({C});
+  ipress::Tensor dy = ipress::uniform({N, C, H, W}, -1, 1, g);
+  for (auto _ : state) {
+    ipress::Tensor y = ipress::relu(ipress::batch_norm(ipress::conv2d(x, w, ipress::Tensor(), 1, 1),
+                                                       gamma, beta, rm, rv, true));
+    y.backward(dy);
+    for (ipress::Tensor* p : {&x, &w, &gamma, &beta}) p->zero_grad();
+  }
+  report_gflops(state, block_flops());
+  ipress::set_num_threads(0);
+}
+
+void BM_block_kernels(benchmark::State& state) {
+  ipress::set_num_threads(int(state.range(0)));
+  const auto s = block_shape();
+  const int64_t n = N * C * H * W;
+  const auto x = random_vec(n, 1), w = random_vec(C * C * 9, 2), dy = random_vec(n, 3);
+  std::vector<float> gamma(C, 1.f), beta(C, 0.f), conv(n), bn(n), y(n), mean(C), rstd(C),
+      dbn(n), dconv(n), dx(n), dw(C * C * 9), dg(C), db(C);
+  for (auto _ : state) {
+    ipress::kernels::conv2d_forward(s, x.data(), w.data(), nullptr, conv.data());
+    ipress::kernels::batch_norm_forward_train(N, C, H * W, conv.data(), gamma.data(), beta.data(),
+                                              1e-5f, bn.data(), mean.data(), rstd.data());
+    for (int64_t i = 0; i < n; ++i) y[i] = bn[i] > 0 ? bn[i] : 0;
+    for (int64_t i = 0; i < n; ++i) dbn[i] = bn[i] > 0 ? dy[i] : 0;
+    ipress::kernels::batch_norm_backward(N, C, H * W, conv.data(), gamma.data(), mean.data(),
+                                         rstd.data(), dbn.data(), dconv.data(), dg.data(), db.data());
+    ipress::kernels::conv2d_backward(s, x.data(), w.data(), dconv.data(), dx.data(), dw.data(),
+                                     nullptr);
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, block_flops());
+  ipress::set_num_threads(0);
+}
+
+}  // namespace
+
+BENCHMARK(BM_alloc_cached)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_alloc_system)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_block_ops)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_block_kernels)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_MAIN();
