@@ -181,6 +181,12 @@ TEST(EvalSuccessRate, ContainsPosteriorMeanAndNarrowsWithN) {
   EXPECT_LT(narrow.upper, half.upper);
 }
 
+TEST(EvalSuccessRate, Format) {
+  EXPECT_EQ(ipress::eval::format_success_rate(success_rate(2, 4)), "50% [15,85]");  // beta.ppf(.025/.975, 3, 3)
+  EXPECT_EQ(ipress::eval::format_success_rate(success_rate(0, 8)), "0% [0,34]");
+  EXPECT_EQ(ipress::eval::format_success_rate(success_rate(5, 5)), "100% [54,100]");
+}
+
 TEST(EvalSuccessRate, BadInputThrows) {
   EXPECT_THROW(success_rate(0, 0), ipress::Error);
   EXPECT_THROW(success_rate(5, 4), ipress::Error);

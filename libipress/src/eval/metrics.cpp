@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <boost/math/distributions/beta.hpp>
 #include <cmath>
+#include <cstdio>
 #include <numeric>
 #include <stdexcept>
 #include <string>
@@ -118,6 +119,12 @@ SuccessRate success_rate(int64_t successes, int64_t trials, double level) {
                 std::to_string(trials) + ": " + e.what());
   }
   return r;
+}
+
+std::string format_success_rate(const SuccessRate& r) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.0f%% [%.0f,%.0f]", 100.0 * r.rate, 100.0 * r.lower, 100.0 * r.upper);
+  return buf;
 }
 
 }  // namespace ipress::eval

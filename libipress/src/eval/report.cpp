@@ -90,12 +90,8 @@ std::string fixed(double v, int digits) {
   return buf;
 }
 
-std::string percent_interval(const SuccessRate& s) {
-  return fixed(100.0 * s.rate, 0) + "% [" + fixed(100.0 * s.lower, 0) + "," + fixed(100.0 * s.upper, 0) + "]";
-}
-
 std::string figure_label(const PolicyResult& r, bool is_expert) {
-  std::string label = r.name + "  SR " + percent_interval(r.success);
+  std::string label = r.name + "  SR " + format_success_rate(r.success);
   if (is_expert) return label;
   return label + (r.w1_n ? "  W=" + fixed(*r.w1_n, 1) + " N" : "  W undefined");
 }
@@ -233,12 +229,12 @@ std::string report_markdown(const Report& report) {
     return "| " + fixed(r.paper->median_peak_fz_n, 2) + " | " + (r.paper->w1_n ? fixed(*r.paper->w1_n, 1) : "-") + " | " +
            (r.paper->success_rate.empty() ? "-" : r.paper->success_rate) + " |";
   };
-  md << "| - | expert | demonstrations | " << ex.success.trials << " | " << percent_interval(ex.success) << " | "
+  md << "| - | expert | demonstrations | " << ex.success.trials << " | " << format_success_rate(ex.success) << " | "
      << fixed(ex.forces->median, 2) << " | - " << paper_cols(ex) << "\n";
   int rank = 1;
   for (const PolicyResult& r : report.policies) {
     md << "| " << (r.w1_n ? std::to_string(rank++) : std::string("-")) << " | " << r.name << " | "
-       << (r.strategy.empty() ? "-" : r.strategy) << " | " << r.success.trials << " | " << percent_interval(r.success)
+       << (r.strategy.empty() ? "-" : r.strategy) << " | " << r.success.trials << " | " << format_success_rate(r.success)
        << " | " << (r.forces ? fixed(r.forces->median, 2) : std::string("-")) << " | "
        << (r.w1_n ? fixed(*r.w1_n, 2) : std::string(kUndefinedW)) << " " << paper_cols(r) << "\n";
   }

@@ -5,6 +5,7 @@
 // Bad input throws ipress::Error (never returns NaN): an empty sample, a NaN or infinite value,
 // negative / all-zero / wrongly sized weights, a quantile level outside [0,1], successes > trials.
 #include <cstdint>
+#include <string>
 #include <vector>
 
 namespace ipress::eval {
@@ -42,5 +43,7 @@ struct SuccessRate {
 };
 /// Requires 0 <= successes <= trials, trials >= 1 and 0 < level < 1 (else ipress::Error).
 SuccessRate success_rate(int64_t successes, int64_t trials, double level = 0.95);
+/// "52% [37,67]": rate and interval in whole percent, as the report and figure print them.
+std::string format_success_rate(const SuccessRate& r);
 
 }  // namespace ipress::eval
