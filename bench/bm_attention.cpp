@@ -66,13 +66,13 @@ void BM_sdpa_fwd_small(benchmark::State& state) {
   state.SetLabel(naive ? "naive, 1 thread" : "fast, 1 thread");
 }
 
-BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->UseRealTime()
+BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_sdpa_fwd)->Args({1, 2})->Args({4, 2})->Args({1, 1})->UseRealTime()
+BENCHMARK(BM_sdpa_fwd)->Args({1, 2})->Args({4, 2})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_sdpa_bwd)->Args({1, 2})->Args({4, 2})->Args({1, 1})->UseRealTime()
+BENCHMARK(BM_sdpa_bwd)->Args({1, 2})->Args({4, 2})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_sdpa_fwd_small)->Arg(1)->Arg(0)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_sdpa_fwd_small)->Arg(1)->Arg(0)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -124,11 +124,11 @@ void stages(benchmark::internal::Benchmark* b) {
 }
 
 BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->Args({2048, 2048, 2048, 1})
-    ->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_conv2d_fwd)->Apply(stages)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_conv2d_bwd)->Apply(stages)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_resnet18_convs_fwd_bwd)->Arg(2)->Arg(1)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_conv2d_small)->Arg(1)->Arg(0)->UseRealTime()->Unit(benchmark::kMillisecond);
+    ->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_conv2d_fwd)->Apply(stages)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_conv2d_bwd)->Apply(stages)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_resnet18_convs_fwd_bwd)->Arg(2)->Arg(1)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_conv2d_small)->Arg(1)->Arg(0)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

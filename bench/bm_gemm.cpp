@@ -82,23 +82,23 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
   }
 }
 
-BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_split)
     ->Args({2048, 2048, 2048, 2})
     ->Args({1400, 768, 768, 2})
     ->Args({1400, 3072, 768, 2})
-    ->UseRealTime()
+    ->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_naive)->Args({128, 128, 128, 1})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_gemm_ipress)->Args({128, 128, 128, 1})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_ipress)->Args({128, 128, 128, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_linear_fwd_bwd)
     ->Args({350, 768, 768, 2})
     ->Args({1400, 768, 768, 2})
     ->Args({1400, 768, 3072, 2})
     ->Args({1400, 3072, 768, 2})
     ->Args({1400, 768, 768, 1})
-    ->UseRealTime()
+    ->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

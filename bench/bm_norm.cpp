@@ -137,16 +137,16 @@ void BM_layer_norm_small(benchmark::State& state) {
   state.SetLabel(naive ? "naive, 1 thread" : "fast, 1 thread");
 }
 
-BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->UseRealTime()
+BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_layer_norm)->ArgsProduct({{1, 4}, {2, 1}, {0, 1}})->UseRealTime()
+BENCHMARK(BM_layer_norm)->ArgsProduct({{1, 4}, {2, 1}, {0, 1}})->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_group_norm)->ArgsProduct({{0, 1, 2, 3}, {2, 1}, {0, 1}})->UseRealTime()
+BENCHMARK(BM_group_norm)->ArgsProduct({{0, 1, 2, 3}, {2, 1}, {0, 1}})->MeasureProcessCPUTime()->UseRealTime()
     ->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_batch_norm)->ArgsProduct({{2, 1}, {0, 1}})->UseRealTime()->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_softmax_rows)->ArgsProduct({{1}, {2, 1}})->UseRealTime()->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_max_pool_stem)->Arg(2)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_layer_norm_small)->Arg(1)->Arg(0)->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_batch_norm)->ArgsProduct({{2, 1}, {0, 1}})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_softmax_rows)->ArgsProduct({{1}, {2, 1}})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_max_pool_stem)->Arg(2)->Arg(1)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_layer_norm_small)->Arg(1)->Arg(0)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -1,5 +1,8 @@
 // FMA peak of the cores: independent chains of AVX-512 (or AVX2) fused multiply-adds, enough
 // chains to hide the FMA latency on two ports. The ceiling every other bench is compared with.
+// gcc 12 warns falsely inside its own _mm512_reduce_add_ps.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <benchmark/benchmark.h>
 #include <immintrin.h>
 #include <omp.h>
@@ -52,7 +55,7 @@ void BM_fma_peak(benchmark::State& state) {
       benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
   state.SetLabel(kLanes == 16 ? "AVX-512" : "AVX2");
 }
-BENCHMARK(BM_fma_peak)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_fma_peak)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
