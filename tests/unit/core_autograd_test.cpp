@@ -1,6 +1,8 @@
 // The tape: accumulation, shared subexpressions, detach, NoGradGuard and misuse messages.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
 #include "ipress/core/ops.h"
@@ -140,4 +142,57 @@ TEST(Autograd, GradcheckCatchesAWrongBackward) {
   Tensor x = uniform({3, 5, 7}, 0.5f, 2.f, gen);
   EXPECT_TRUE(ipress::testing::gradcheck(cube(1.f), {x}));
   EXPECT_FALSE(ipress::testing::gradcheck(cube(1.1f), {x}));
+}
+
+// A small network end to end through the tape: gradients of every parameter of
+// conv -> group_norm -> mish -> max_pool -> flatten -> linear -> log_softmax-based loss agree
+// with central differences (tolerance atol 2e-3, rtol 2e-2: several float ops deep).
+TEST(Autograd, CompositeNetworkGradients) {
+  Generator gen(21);
+  Tensor x = uniform({2, 3, 6, 5}, -1.f, 1.f, gen);
+  Tensor w1 = uniform({4, 3, 3, 3}, -0.5f, 0.5f, gen), b1 = uniform({4}, -0.1f, 0.1f, gen);
+  Tensor gam = uniform({4}, 0.5f, 1.5f, gen), bet = uniform({4}, -0.1f, 0.1f, gen);
+  Tensor w2 = uniform({3, 4 * 3 * 2}, -0.5f, 0.5f, gen), b2 = uniform({3}, -0.1f, 0.1f, gen);
+  const std::vector<int64_t> targets = {2, 0};
+  auto net = [&targets](const std::vector<Tensor>& p) {
+    Tensor h = conv2d(p[0], p[1], p[2], 1, 1);
+    h = mish(group_norm(h, 2, p[3], p[4]));
+    h = flatten(max_pool2d(h, 2), 1);
+    Tensor logits = linear(h, p[5], p[6]);
+    return add(cross_entropy(logits, targets), mul(mean(mul(logits, logits)), 0.1f));
+  };
+  ipress::testing::GradcheckOptions opts;
+  opts.atol = 2e-3;
+  opts.rtol = 2e-2;
+  EXPECT_TRUE(ipress::testing::gradcheck(net, {x, w1, b1, gam, bet, w2, b2}, opts));
+}
+
+// Plain SGD on a 1-16-1 tanh MLP fits sin(x) on [-3, 3]: the tape, accumulation and
+// zero_grad work together over many steps (loss falls from ~0.5 to below 0.01).
+TEST(Autograd, SgdFitsASmallRegression) {
+  Generator gen(5);
+  Tensor x = reshape(arange(-3.f, 3.f, 0.1f), {-1, 1});
+  Tensor y = empty(x.shape());
+  for (int64_t i = 0; i < x.numel(); ++i) y.data()[i] = std::sin(x.data()[i]);
+  Tensor w1 = uniform({16, 1}, -1.f, 1.f, gen).set_requires_grad();
+  Tensor b1 = uniform({16}, -1.f, 1.f, gen).set_requires_grad();
+  Tensor w2 = uniform({1, 16}, -0.25f, 0.25f, gen).set_requires_grad();
+  Tensor b2 = zeros({1}).set_requires_grad();
+  std::vector<Tensor> params = {w1, b1, w2, b2};
+  float first = 0, last = 0;
+  for (int step = 0; step < 1500; ++step) {
+    Tensor loss = mse_loss(linear(tanh(linear(x, w1, b1)), w2, b2), y);
+    if (step == 0) first = loss.item();
+    last = loss.item();
+    for (Tensor& p : params) p.zero_grad();
+    loss.backward();
+    NoGradGuard no_grad;
+    for (Tensor& p : params) {
+      float* d = p.data();
+      const float* g = p.grad().data();
+      for (int64_t i = 0; i < p.numel(); ++i) d[i] -= 0.1f * g[i];
+    }
+  }
+  EXPECT_GT(first, 0.1f);
+  EXPECT_LT(last, 0.01f);
 }
