@@ -111,7 +111,9 @@ TEST(FbankGolden, MelBankMatchesTorchaudio) {
     EXPECT_EQ(support_mismatch, 0);
     // With torchaudio's rounding only the few bins where torch's vectorised logf and libm's differ
     // by an ulp disagree; with double weights most bins carry torchaudio's float32 rounding.
-    if (torchaudio_rounding) EXPECT_LE(off_by_more_than_1e6, 8);
+    if (torchaudio_rounding) {
+      EXPECT_LE(off_by_more_than_1e6, 8);
+    }
     std::printf("mel weights (%s): max |diff| %.3g, %d of 32768 weights off by > 1e-6\n",
                 torchaudio_rounding ? "float32 like torchaudio" : "double", err, off_by_more_than_1e6);
   }
