@@ -4,6 +4,7 @@
 // - one ResNet-18 layer1 block piece, conv3x3(64->64) + batch_norm + relu at batch 8, 54x72,
 //   forward + backward through the Tensor ops (allocation, tape, broadcasting) vs the same
 //   kernels called directly on preallocated buffers. Args: threads.
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 
@@ -93,8 +94,42 @@ void BM_block_kernels(benchmark::State& state) {
   ipress::set_num_threads(0);
 }
 
+// Activations on an AST-base MLP hidden tensor (350 tokens x 3072, batch 1), forward only:
+// the ops (vectorised, OpenMP over 2 threads when available) vs a plain std:: loop, 1 thread.
+// Args: 0 gelu, 1 mish; threads.
+constexpr int64_t kActN = 350 * 3072;
+void BM_activation_ops(benchmark::State& state) {
+  ipress::set_num_threads(int(state.range(1)));
+  ipress::Generator g(2);
+  ipress::Tensor x = ipress::uniform({kActN}, -4, 4, g);
+  for (auto _ : state) {
+    ipress::Tensor y = state.range(0) == 0 ? ipress::gelu(x) : ipress::mish(x);
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.SetItemsProcessed(kActN * state.iterations());
+  state.SetLabel(state.range(0) == 0 ? "gelu" : "mish");
+  ipress::set_num_threads(0);
+}
+
+void BM_activation_scalar_reference(benchmark::State& state) {
+  const auto x = random_vec(kActN, 2);
+  std::vector<float> y(kActN);
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      for (int64_t i = 0; i < kActN; ++i) y[i] = 0.5f * x[i] * (1.f + std::erf(x[i] * 0.70710678f));
+    } else {
+      for (int64_t i = 0; i < kActN; ++i) y[i] = x[i] * std::tanh(std::log1p(std::exp(x[i])));
+    }
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.SetItemsProcessed(kActN * state.iterations());
+  state.SetLabel(state.range(0) == 0 ? "gelu" : "mish");
+}
+
 }  // namespace
 
+BENCHMARK(BM_activation_ops)->Args({0, 1})->Args({0, 2})->Args({1, 1})->Args({1, 2})->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_activation_scalar_reference)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_alloc_cached)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_alloc_system)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_block_ops)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -101,6 +101,57 @@ TEST(OpsElementwise, ActivationValuesMatchClosedForms) {
   EXPECT_NEAR(gelu(from_vector({1.f})).item(), 0.8413447f, 1e-6);  // PyTorch's value
 }
 
+// The vectorised activations over a dense grid and at extremes, forward and derivative, against
+// double-precision closed forms (tolerance 1e-5 * (1 + |x|): a few float ulp of the outputs).
+TEST(OpsElementwise, VectorisedActivationsOverADenseGrid) {
+  std::vector<float> xs;
+  for (int i = 0; i <= 4000; ++i) xs.push_back(-15.f + 30.f * i / 4000);
+  for (float v : {-100.f, -50.f, -30.f, 30.f, 50.f, 100.f}) xs.push_back(v);
+  const int64_t n = static_cast<int64_t>(xs.size());
+  struct Case {
+    const char* name;
+    Tensor (*op)(const Tensor&);
+    double (*f)(double);
+    double (*df)(double);
+  };
+  const Case cases[] = {
+      {"gelu", gelu, [](double v) { return 0.5 * v * (1 + std::erf(v / std::sqrt(2.0))); },
+       [](double v) { return 0.5 * (1 + std::erf(v / std::sqrt(2.0))) + v * std::exp(-v * v / 2) / std::sqrt(2 * M_PI); }},
+      {"mish", mish, [](double v) { return v * std::tanh(std::log1p(std::exp(v))); },
+       [](double v) {
+         const double t = std::tanh(std::log1p(std::exp(v)));
+         return t + v * (1 - t * t) / (1 + std::exp(-v));
+       }},
+      {"silu", silu, [](double v) { return v / (1 + std::exp(-v)); },
+       [](double v) {
+         const double s = 1 / (1 + std::exp(-v));
+         return s * (1 + v * (1 - s));
+       }},
+      {"sigmoid", sigmoid, [](double v) { return 1 / (1 + std::exp(-v)); },
+       [](double v) {
+         const double s = 1 / (1 + std::exp(-v));
+         return s * (1 - s);
+       }},
+      {"tanh", tanh, [](double v) { return std::tanh(v); },
+       [](double v) { return 1 - std::tanh(v) * std::tanh(v); }},
+  };
+  for (const Case& c : cases) {
+    Tensor x = from_vector(xs).set_requires_grad();
+    Tensor y = c.op(x);
+    y.backward(ones({n}));
+    for (int64_t i = 0; i < n; ++i) {
+      const double v = xs[i];
+      ASSERT_NEAR(y.data()[i], c.f(v), 1e-5 * (1 + std::fabs(v))) << c.name << " at " << v;
+      ASSERT_NEAR(x.grad().data()[i], c.df(v), 1e-5 * (1 + std::fabs(v))) << c.name << "' at " << v;
+    }
+  }
+  Tensor e = exp(from_vector({-100.f, 0.f, 1.f, 80.f}));
+  EXPECT_NEAR(e.at({0}), 0.f, 1e-40);  // exp(-100) = 3.7e-44, a float denormal
+  EXPECT_EQ(e.at({1}), 1.f);
+  EXPECT_NEAR(e.at({2}), std::exp(1.0), 1e-6);
+  EXPECT_NEAR(e.at({3}) / std::exp(80.0), 1.0, 1e-6);
+}
+
 TEST(OpsElementwise, ErrorsNameOpAndShapes) {
   try {
     add(zeros({2, 3}), zeros({4, 3}));

@@ -5,6 +5,7 @@
 
 #include "ipress/core/ops.h"
 #include "ops_util.h"
+#include "vmath.h"
 
 namespace ipress {
 namespace {
@@ -100,6 +101,40 @@ Tensor unary_op(const char* op, const Tensor& x, F f, DF df) {
   return out;
 }
 
+// Like unary_op, with vectorised row functions fwd(x, y, n) and bwd(x, y, g, dx, n).
+template <class F, class DF>
+Tensor unary_vec_op(const char* op, const Tensor& x, F fwd, DF bwd) {
+  check_input(op, x);
+  Tensor out = empty(x.shape());
+  const float* px = x.data();
+  float* po = out.data();
+  parallel_for(x.numel(), kGrain, [&](int64_t s, int64_t e) { fwd(px + s, po + s, e - s); });
+  if (needs_grad({&x})) {
+    Tensor xs = x.detach(), ys = out.detach();
+    record_op(op, out, {x}, [xs, ys, bwd](const Tensor& g) {
+      Tensor dx = empty(xs.shape());
+      const float* px = xs.data();
+      const float* py = ys.data();
+      const float* pg = g.data();
+      float* pd = dx.data();
+      parallel_for(xs.numel(), kGrain,
+                   [&](int64_t s, int64_t e) { bwd(px + s, py + s, pg + s, pd + s, e - s); });
+      return std::vector<Tensor>{dx};
+    });
+  }
+  return out;
+}
+
+void sigmoid_backward(const float*, const float* y, const float* g, float* dx, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) dx[i] = g[i] * y[i] * (1.f - y[i]);
+}
+void tanh_backward(const float*, const float* y, const float* g, float* dx, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) dx[i] = g[i] * (1.f - y[i] * y[i]);
+}
+void exp_backward(const float*, const float* y, const float* g, float* dx, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) dx[i] = g[i] * y[i];
+}
+
 }  // namespace
 
 // ---- binary ------------------------------------------------------------------------------
@@ -182,8 +217,7 @@ Tensor neg(const Tensor& a) {
   return unary_op("neg", a, [](float x) { return -x; }, [](float, float, float g) { return -g; });
 }
 Tensor exp(const Tensor& a) {
-  return unary_op("exp", a, [](float x) { return std::exp(x); },
-                  [](float, float y, float g) { return g * y; });
+  return unary_vec_op("exp", a, detail::vexp, exp_backward);
 }
 Tensor log(const Tensor& a) {
   return unary_op("log", a, [](float x) { return std::log(x); },
@@ -216,52 +250,29 @@ Tensor relu(const Tensor& x) {
 }
 
 Tensor gelu(const Tensor& x) {
-  constexpr float kInvSqrt2 = 0.70710678118654752f;
-  constexpr float kInvSqrt2Pi = 0.39894228040143268f;
-  return unary_op(
-      "gelu", x, [](float v) { return 0.5f * v * (1.f + std::erf(v * kInvSqrt2)); },
-      [](float v, float, float g) {
-        const float cdf = 0.5f * (1.f + std::erf(v * kInvSqrt2));
-        const float pdf = kInvSqrt2Pi * std::exp(-0.5f * v * v);
-        return g * (cdf + v * pdf);
-      });
+  return unary_vec_op("gelu", x, detail::vgelu, detail::vgelu_backward);
 }
 
 namespace {
-inline float softplus1(float v) {  // log(1 + e^v), stable
-  return v > 20.f ? v : std::log1p(std::exp(v));
-}
 inline float sigmoid1(float v) {
   return v >= 0 ? 1.f / (1.f + std::exp(-v)) : std::exp(v) / (1.f + std::exp(v));
 }
 }  // namespace
 
 Tensor mish(const Tensor& x) {
-  return unary_op(
-      "mish", x, [](float v) { return v * std::tanh(softplus1(v)); },
-      [](float v, float, float g) {
-        const float t = std::tanh(softplus1(v));
-        return g * (t + v * (1.f - t * t) * sigmoid1(v));
-      });
+  return unary_vec_op("mish", x, detail::vmish, detail::vmish_backward);
 }
 
 Tensor silu(const Tensor& x) {
-  return unary_op(
-      "silu", x, [](float v) { return v * sigmoid1(v); },
-      [](float v, float, float g) {
-        const float s = sigmoid1(v);
-        return g * s * (1.f + v * (1.f - s));
-      });
+  return unary_vec_op("silu", x, detail::vsilu, detail::vsilu_backward);
 }
 
 Tensor sigmoid(const Tensor& x) {
-  return unary_op("sigmoid", x, [](float v) { return sigmoid1(v); },
-                  [](float, float y, float g) { return g * y * (1.f - y); });
+  return unary_vec_op("sigmoid", x, detail::vsigmoid, sigmoid_backward);
 }
 
 Tensor tanh(const Tensor& x) {
-  return unary_op("tanh", x, [](float v) { return std::tanh(v); },
-                  [](float, float y, float g) { return g * (1.f - y * y); });
+  return unary_vec_op("tanh", x, detail::vtanh, tanh_backward);
 }
 
 Tensor softplus(const Tensor& x, float beta, float threshold) {
