@@ -5,7 +5,13 @@
 // step over the control period, a compliant fingertip, an F/T sensor (MuJoCo force/torque sensors at
 // a site between wrist and fingertip), an offscreen-rendered wrist camera (OSMesa; each SimCell owns
 // its own GL context, so cells in different threads render independently) and the microphone.
-// The model is regenerated as MJCF at every reset (per-episode visual randomisation).
+// The model is regenerated as MJCF at every reset (per-episode visual randomisation and button force
+// jitter). Every physics step fills the microphone's AcousticState and emits its events from the
+// simulated state: ContactOnset (fingertip touches cap/housing/panel, impact speed), Snap (cap passes
+// the actuation travel going in), Release (back out past release_click_travel_m), BottomOut (hard
+// stop, impact speed); the microphone synthesises each control tick's audio from them.
+// One SimCell is used by one thread at a time. ipress::Error on a bad config or start pose, a
+// non-finite action, or a diverging physics state.
 #include <array>
 #include <memory>
 #include <string>
