@@ -1,8 +1,11 @@
 // Matrix products through Eigen's GEMM (the only place Eigen products are instantiated, to keep
-// compile times down). Eigen parallelises a product with OpenMP using the calling thread's
-// omp_get_max_threads(), and runs it serially inside an enclosing parallel region; we set that
-// ICV around each call (it is per thread, so concurrent callers do not interfere) instead of the
-// process-global Eigen::setNbThreads.
+// compile times down). Threading: the larger output dimension of C is split into one
+// contiguous block per thread, each a serial Eigen product. Measured on the 2 shared cores this
+// beats Eigen's own parallel GEMM per busy core (bench/bm_gemm: BM_gemm_split vs
+// BM_eigen_gemm, see bench/RESULTS.md): no barriers between panels, so a thread that loses its
+// core to another job does not stall the other. Eigen is told to run serially by setting the
+// calling thread's OpenMP ICV around each call (per thread, so concurrent callers do not
+// interfere) instead of the process-global Eigen::setNbThreads, which must not be called.
 #include "ipress/kernels/gemm.h"
 
 // gcc 12 reports false -Wmaybe-uninitialized inside its own AVX-512 intrinsics used by Eigen.
@@ -11,6 +14,8 @@
 #include <Eigen/Core>
 #pragma GCC diagnostic pop
 #include <omp.h>
+
+#include <algorithm>
 
 #include "check.h"
 #include "parallel.h"
@@ -58,6 +63,38 @@ void with_omp_threads(int n, F&& f) {
   if (prev != n) omp_set_num_threads(prev);
 }
 
+// C = alpha op(A) op(B) + beta C on nt threads: the larger of M, N split into nt blocks
+// (block edges on multiples of 16 floats), each block one serial Eigen product.
+void gemm_threads(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                  float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                  float beta, float* C, int64_t ldc) {
+  const bool split_n = N >= M;
+  const int64_t extent = split_n ? N : M;
+  nt = static_cast<int>(std::min<int64_t>(nt, (extent + 15) / 16));
+  if (nt <= 1) {
+    with_omp_threads(1, [&] {
+      gemm_eigen(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    });
+    return;
+  }
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num(), T = omp_get_num_threads();
+    auto edge = [&](int u) { return std::min(extent, (extent * u / T + 15) / 16 * 16); };
+    const int64_t e0 = t == 0 ? 0 : edge(t), e1 = t == T - 1 ? extent : edge(t + 1);
+    if (e1 > e0) {
+      with_omp_threads(1, [&] {
+        if (split_n)
+          gemm_eigen(trans_a, trans_b, M, e1 - e0, K, alpha, A, lda,
+                     trans_b ? B + e0 * ldb : B + e0, ldb, beta, C + e0, ldc);
+        else
+          gemm_eigen(trans_a, trans_b, e1 - e0, N, K, alpha, trans_a ? A + e0 : A + e0 * lda,
+                     lda, B, ldb, beta, C + e0 * ldc, ldc);
+      });
+    }
+  }
+}
+
 }  // namespace
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
@@ -66,9 +103,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   detail::check_gemm("gemm", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   if (M == 0 || N == 0) return;
   const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * M * N * K, 4.0e6);
-  with_omp_threads(nt, [&] {
-    gemm_eigen(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
-  });
+  gemm_threads(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
@@ -99,12 +134,10 @@ void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t 
                  beta, C + i * stride_c, ldc);
     return;
   }
-  const int inner = detail::threads_for(flops, 4.0e6);
-  with_omp_threads(std::min(nt, inner), [&] {
-    for (int64_t i = 0; i < count; ++i)
-      gemm_eigen(trans_a, trans_b, M, N, K, alpha, A + i * stride_a, lda, B + i * stride_b, ldb,
-                 beta, C + i * stride_c, ldc);
-  });
+  const int inner = std::min(nt, detail::threads_for(flops, 4.0e6));
+  for (int64_t i = 0; i < count; ++i)
+    gemm_threads(inner, trans_a, trans_b, M, N, K, alpha, A + i * stride_a, lda, B + i * stride_b,
+                 ldb, beta, C + i * stride_c, ldc);
 }
 
 }  // namespace ipress::kernels
