@@ -137,6 +137,29 @@ TEST(DataDataset, RolloutsUseTheSameLayout) {
   EXPECT_EQ(r.episodes(), (std::vector<std::string>{"rollout_0", "rollout_1", "rollout_2"}));
 }
 
+TEST(DataDataset, WholeFileWriterIsAtomicAndValid) {
+  TempDir dir;
+  const std::string path = dir.file("eval.h5");
+  std::vector<sim::EpisodeRecord> eps;
+  for (int i = 0; i < 3; ++i) eps.push_back(testing_support::synthetic_episode(7 + i, i));
+  DatasetInfo info;
+  info.kind = EpisodeKind::Rollouts;
+  write_dataset_file(path, info, eps);
+  validate_dataset(path);
+  DatasetReader r(path);
+  ASSERT_EQ(r.episodes().size(), 3u);
+  EXPECT_TRUE(testing_support::same_episode(r.load("rollout_2"), eps[2]));
+  EXPECT_EQ(r.mask("valid").size(), 0u);
+  EXPECT_EQ(r.mask("train").size(), 3u);
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  EXPECT_NE(error_of([&] { write_dataset_file(path, info, eps); }).find("already exists"), std::string::npos);
+  // a bad record fails without leaving a file behind
+  eps[1].button_state.clear();
+  EXPECT_THROW(write_dataset_file(dir.file("bad.h5"), info, eps), ipress::Error);
+  EXPECT_FALSE(fs::exists(dir.file("bad.h5")));
+  EXPECT_FALSE(fs::exists(dir.file("bad.h5.tmp")));
+}
+
 TEST(DataDataset, SplitIsDeterministicAndPerEpisode) {
   std::vector<std::string> names;
   for (int i = 0; i < 20; ++i) names.push_back("demo_" + std::to_string(i));

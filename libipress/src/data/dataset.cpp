@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "ipress/core/error.h"
@@ -178,6 +179,36 @@ void split_train_valid(const std::vector<std::string>& names, double valid_fract
   train.clear();
   valid.clear();
   for (size_t i = 0; i < n; ++i) (is_valid[i] ? valid : train).push_back(names[i]);
+}
+
+void write_dataset_file(const std::string& path, const DatasetInfo& info,
+                        const std::vector<sim::EpisodeRecord>& episodes, double valid_fraction, uint64_t split_seed,
+                        bool overwrite) {
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec) && !overwrite)
+    throw Error(path + ": already exists (pass --overwrite to replace it)");
+  const std::string tmp = path + ".tmp";
+  try {
+    h5::File f = h5::File::create(tmp);
+    h5::Group data = f.create_group("data");
+    std::vector<std::string> names;
+    for (size_t i = 0; i < episodes.size(); ++i) {
+      names.push_back(episode_name(info.kind, static_cast<int64_t>(i)));
+      write_episode(data, names.back(), episodes[i]);
+    }
+    std::vector<std::string> train, valid;
+    split_train_valid(names, valid_fraction, split_seed, train, valid);
+    finish_dataset(f, info, train, valid);
+    f.close();
+  } catch (...) {
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    throw Error(path + ": cannot rename " + tmp + " into place");
+  }
 }
 
 // ---- reading -----------------------------------------------------------------------------------

@@ -58,6 +58,14 @@ void finish_dataset(h5::File& file, const DatasetInfo& info, const std::vector<s
 void split_train_valid(const std::vector<std::string>& names, double valid_fraction, uint64_t seed,
                        std::vector<std::string>& train, std::vector<std::string>& valid);
 
+/// A whole file in one go (e.g. evaluate's rollouts): episodes as <prefix>_0, _1, ... in order, the
+/// /data attributes and the masks (split_train_valid with valid_fraction and split_seed), written to
+/// "<path>.tmp" and renamed when complete. Throws ipress::Error if path exists and !overwrite, or
+/// if it cannot be written (the temporary file is removed).
+void write_dataset_file(const std::string& path, const DatasetInfo& info,
+                        const std::vector<sim::EpisodeRecord>& episodes, double valid_fraction = 0.0,
+                        uint64_t split_seed = 0, bool overwrite = false);
+
 /// The attributes of one episode, without loading its arrays.
 struct EpisodeMeta {
   std::string name;
