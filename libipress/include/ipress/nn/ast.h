@@ -1,0 +1,130 @@
+#pragma once
+// nn::AST: the Audio Spectrogram Transformer (Gong et al. 2021) with Hugging Face's
+// ASTForAudioClassification semantics and parameter names (see /work/shared/reference/ast.md 2-3),
+// so HF checkpoints load by name (io/ast_import.h):
+//   fbank (B, T=max_length, F=num_mel_bins)  -> unsqueeze + transpose -> (B, 1, F, T)
+//   patches  = Conv2d(1, D, 16x16, stride (fstride, tstride)), no padding -> (B, D, f_dim, t_dim),
+//              flattened frequency-major (token p = f * t_dim + t)        -> (B, f_dim*t_dim, D)
+//   tokens   = [cls, dist, patches] + position_embeddings (1, 2 + f_dim*t_dim, D)
+//   layers   = pre-norm blocks: h = x + Attn(LN_before(x)); y = h + FC2(GELU(FC1(LN_after(h))))
+//              (MHA with q/k/v bias, scale 1/sqrt(D/heads), fused attention op; exact erf GELU)
+//   hidden   = LayerNorm(y)                                   (B, L, D)  "last_hidden_state"
+//   embedding= (hidden[:,0] + hidden[:,1]) / 2                (B, D)     pooled output (the
+//              paper's penultimate-layer features)
+//   logits   = Linear(LayerNorm(embedding))                   (B, num_classes)
+// No dropout anywhere (HF's AudioSet configs use 0). All LayerNorms use config.layer_norm_eps
+// (HF: 1e-12; the original code uses 1e-6 in the blocks and 1e-5 in the head).
+// Initialisation (HF _init_weights): Linear/Conv2d weights and cls/dist/position embeddings from a
+// normal(0, 0.02) truncated at +-2 std, biases 0, LayerNorm 1/0, from the given Generator.
+// forward() throws ipress::Error naming the expected and actual shape for any other input.
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "ipress/core/rng.h"
+#include "ipress/nn/conv.h"
+#include "ipress/nn/linear.h"
+#include "ipress/nn/module.h"
+#include "ipress/nn/norm.h"
+
+namespace ipress::nn {
+
+struct AstConfig {
+  int64_t num_layers = 12;
+  int64_t hidden_size = 768;
+  int64_t num_heads = 12;
+  int64_t mlp_ratio = 4;  // intermediate size = mlp_ratio * hidden_size
+  int64_t patch_size = 16;
+  int64_t fstride = 10;
+  int64_t tstride = 10;
+  int64_t max_length = 298;  // input frames T (3 s at 16 kHz)
+  int64_t num_mel_bins = 128;
+  int64_t num_classes = 527;
+  float layer_norm_eps = 1e-12f;
+
+  /// Patch grid: f_dim = (F - 16)/fstride + 1, t_dim = (T - 16)/tstride + 1.
+  int64_t f_dim() const;
+  int64_t t_dim() const;
+  int64_t num_patches() const { return f_dim() * t_dim(); }
+  int64_t num_tokens() const { return num_patches() + 2; }
+  int64_t intermediate_size() const { return mlp_ratio * hidden_size; }
+  /// Throws ipress::Error naming the field if any value is unusable (non-positive, hidden_size
+  /// not divisible by num_heads, input smaller than one patch, ...).
+  void validate() const;
+  /// Compact JSON of every field (what checkpoints store as ipress.model_config).
+  std::string to_json() const;
+  /// Parses to_json()'s output (unknown keys throw; missing keys keep their defaults).
+  static AstConfig from_json(const std::string& json);
+  bool operator==(const AstConfig& o) const;
+};
+
+/// Presets: "ast-base" (12 layers, 768, 12 heads, stride 10/10: 12x29 = 348 patches + 2 = 350
+/// tokens for 298 x 128), "ast-small" (6, 384, 6, stride 10/10), "ast-tiny" (4, 192, 3, stride
+/// 16/16). Input size and class count are the caller's. Unknown names throw listing the known ones.
+AstConfig ast_preset(const std::string& name, int64_t max_length = 298, int64_t num_mel_bins = 128,
+                     int64_t num_classes = 527);
+
+/// HF ASTSelfAttention + ASTSelfOutput: children attention.{query,key,value} and output.dense.
+class AstAttention : public Module {
+ public:
+  AstAttention(int64_t hidden, int64_t heads, Generator& gen);
+  std::string type_name() const override { return "ASTAttention"; }
+  /// x (B, L, D) -> (B, L, D).
+  Tensor forward(const Tensor& x);
+  std::shared_ptr<Linear> query, key, value, output;
+  int64_t heads() const { return heads_; }
+
+ private:
+  int64_t heads_;
+};
+
+/// HF ASTLayer: attention, intermediate.dense, output.dense, layernorm_before, layernorm_after.
+class AstLayer : public Module {
+ public:
+  AstLayer(const AstConfig& config, Generator& gen);
+  std::string type_name() const override { return "ASTLayer"; }
+  Tensor forward(const Tensor& x);
+  std::shared_ptr<AstAttention> attention;
+  std::shared_ptr<Linear> intermediate, output;
+  std::shared_ptr<LayerNorm> layernorm_before, layernorm_after;
+};
+
+/// What AST::forward returns.
+struct AstOutput {
+  Tensor hidden;     // (B, L, D) after the final LayerNorm
+  Tensor embedding;  // (B, D) = (hidden[:,0] + hidden[:,1]) / 2
+  Tensor logits;     // (B, num_classes)
+};
+
+class AST : public Module {
+ public:
+  AST(const AstConfig& config, Generator& gen);
+  std::string type_name() const override { return "ASTForAudioClassification"; }
+
+  /// fbank (B, max_length, num_mel_bins) -> hidden, embedding, logits.
+  AstOutput forward(const Tensor& fbank);
+  /// Encoder only (no head): hidden (B, L, D) after the final LayerNorm.
+  Tensor encode(const Tensor& fbank);
+  /// Head on a pooled embedding (B, D) -> logits (B, num_classes).
+  Tensor classify(const Tensor& embedding);
+  /// Re-initialises the head (classifier.layernorm 1/0, classifier.dense as at construction).
+  void reset_head(Generator& gen);
+
+  const AstConfig& config() const { return config_; }
+
+  // Parameters/modules, named as HF (prefix "audio_spectrogram_transformer." for all but the head).
+  Tensor cls_token, distillation_token, position_embeddings;  // (1,1,D), (1,1,D), (1,L,D)
+  std::shared_ptr<Conv2d> patch_projection;                     // (D,1,16,16)
+  std::vector<std::shared_ptr<AstLayer>> layers;
+  std::shared_ptr<LayerNorm> final_layernorm;
+  std::shared_ptr<LayerNorm> head_layernorm;
+  std::shared_ptr<Linear> head_dense;
+
+ private:
+  AstConfig config_;
+};
+
+/// Prefix of every non-head parameter in HF's state dict.
+constexpr const char* kAstPrefix = "audio_spectrogram_transformer.";
+
+}  // namespace ipress::nn
