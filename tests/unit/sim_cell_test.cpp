@@ -111,6 +111,64 @@ TEST(SimCell, ContactSwitchesWithHysteresisAtTheConfiguredTravel) {
   EXPECT_FALSE(closed);
 }
 
+TEST(SimCell, AcousticEventsFollowThePhysics) {
+  SimCell cell(quiet_config());
+  const ButtonMechanics& m = cell.button().mechanics;
+  const auto top = cell.button_top_pos();
+  cell.reset(7, {top[0], top[1], top[2] + 0.002});
+  std::vector<PhysicsSample> trace;
+  std::vector<AcousticEvent> events;
+  for (int dir : {-1, +1})
+    for (int i = 0; i < 70; ++i) {
+      cell.step({0, 0, dir * 1e-4});
+      trace.insert(trace.end(), cell.last_trace().begin(), cell.last_trace().end());
+      events.insert(events.end(), cell.last_events().begin(), cell.last_events().end());
+    }
+  auto first_time = [&](auto pred) {
+    for (const auto& p : trace)
+      if (pred(p)) return p.time_s;
+    return -1.0;
+  };
+  const double t_touch = first_time([](const PhysicsSample& p) { return p.contact_force_n > 0; });
+  const double t_snap = first_time([&](const PhysicsSample& p) { return p.cap_travel_m >= m.actuation_travel_m; });
+  ASSERT_GT(t_touch, 0);
+  ASSERT_GT(t_snap, t_touch);
+  int onsets = 0, snaps = 0, releases = 0, bottoms = 0;
+  double t_release = -1;
+  for (const auto& e : events) {
+    switch (e.kind) {
+      case AcousticEventKind::ContactOnset:
+        ++onsets;
+        EXPECT_NEAR(e.time_s, t_touch, 0.0015);
+        EXPECT_NEAR(e.strength, 0.001, 0.0005);  // touching at the commanded 1 mm/s
+        break;
+      case AcousticEventKind::Snap:
+        ++snaps;
+        EXPECT_NEAR(e.time_s, t_snap, 0.001);  // sub-step crossing time within the step
+        EXPECT_EQ(e.strength, 1.0);
+        break;
+      case AcousticEventKind::Release:
+        ++releases;
+        t_release = e.time_s;
+        break;
+      case AcousticEventKind::BottomOut:
+        ++bottoms;
+        EXPECT_GT(e.time_s, t_snap);
+        EXPECT_GE(e.strength, 0.0);
+        break;
+    }
+  }
+  EXPECT_EQ(onsets, 1);
+  EXPECT_EQ(snaps, 1);
+  EXPECT_EQ(releases, 1);
+  EXPECT_EQ(bottoms, 1);
+  // the release click happens on the way out, where the travel drops below release_click_travel_m
+  const double t_out = first_time([&](const PhysicsSample& p) {
+    return p.time_s > t_snap && p.cap_travel_m < m.release_click_travel_m;
+  });
+  EXPECT_NEAR(t_release, t_out, 0.001);
+}
+
 TEST(SimCell, ProtectiveStopTriggersWhenPushingFarTooHard) {
   SimCell cell(quiet_config());
   const auto top = cell.button_top_pos();

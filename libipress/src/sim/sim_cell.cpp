@@ -303,6 +303,8 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
   s.prev_cap_vel_in = 0;
   s.prev_tip_vz = 0;
   s.trace.clear();
+  s.events.clear();
+  s.acoustic.clear();
 
   Observation obs;
   const int64_t preroll = std::llround(s.cfg.mic_preroll_s * s.cfg.mic.sample_rate_hz);
@@ -375,6 +377,7 @@ const CellConfig& SimCell::config() const { return impl_->cfg; }
 const ButtonType& SimCell::button() const { return impl_->button; }
 const ButtonMechanics& SimCell::episode_mechanics() const { return impl_->mech; }
 const std::vector<PhysicsSample>& SimCell::last_trace() const { return impl_->trace; }
+const std::vector<AcousticEvent>& SimCell::last_events() const { return impl_->events; }
 const std::string& SimCell::model_xml() const { return impl_->xml; }
 void SimCell::render(std::vector<uint8_t>& rgb) {
   if (!impl_->m) throw Error("SimCell::render called before reset");

@@ -57,6 +57,8 @@ class SimCell : public Cell {
   const ButtonMechanics& episode_mechanics() const;
   /// Physics steps of the last step() call (empty after reset).
   const std::vector<PhysicsSample>& last_trace() const;
+  /// Acoustic events of the last step() call (what the microphone was given).
+  const std::vector<AcousticEvent>& last_events() const;
   /// Renders the wrist camera at the current state (H*W*3, row 0 = top; zeros if render is off).
   void render(std::vector<uint8_t>& rgb);
   /// The MJCF of the current episode's model.
