@@ -3,7 +3,8 @@
 
 Dev-time helper (the toolchain never runs Python). Takes the best (fastest) repetition of each
 benchmark over all files given, because on a shared machine interference only ever slows a run
-down. Two rates: wall-clock GFLOP/s, and GFLOP per CPU-second of the whole process (the benches
+down (the wall-clock and the CPU-time columns each take their own fastest repetition).
+Two rates: wall-clock GFLOP/s, and GFLOP per CPU-second of the whole process (the benches
 use MeasureProcessCPUTime), i.e. the rate per busy core, which stays meaningful when other jobs
 take the cores away. Ratios use the per-core rate: "% Eigen" against BM_eigen_gemm 2048^3 in
 the same binary at the same thread count, "% peak" against the nominal AVX-512 FMA peak of
@@ -30,8 +31,13 @@ for path in sys.argv[1:]:
         g = b.get("GFLOPS", 0.0)
         per_core = g * ms / cpu_ms if cpu_ms > 0 else 0.0
         v = (g, b.get("GB/s", 0.0), ms, b.get("label", ""), per_core, cpu_ms)
-        if key not in best or v[2] < best[key][2]:
+        if key not in best:
             best[key] = v
+        else:  # fastest wall-clock and fastest CPU time are taken separately
+            o = best[key]
+            w = v if v[2] < o[2] else o
+            c = v if v[5] < o[5] else o
+            best[key] = (w[0], w[1], w[2], v[3], c[4], c[5])
 
 def threads_of(name):
     parts = name.replace("/real_time", "").split("/")
