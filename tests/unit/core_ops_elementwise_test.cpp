@@ -66,6 +66,10 @@ TEST(OpsElementwise, ScalarAndUnaryGradients) {
   EXPECT_TRUE(gradcheck([](const V& v) { return pow(v[0], 2.5f); }, {pos}));
   EXPECT_TRUE(gradcheck([](const V& v) { return pow(v[0], 2.f); }, {x}));
   EXPECT_TRUE(gradcheck([](const V& v) { return abs(v[0]); }, {x}));
+  EXPECT_TRUE(gradcheck([](const V& v) { return sin(v[0]); }, {x}));
+  EXPECT_TRUE(gradcheck([](const V& v) { return cos(v[0]); }, {x}));
+  EXPECT_NEAR(sin(from_vector({0.5f})).item(), std::sin(0.5), 1e-7);
+  EXPECT_NEAR(cos(from_vector({0.5f})).item(), std::cos(0.5), 1e-7);
   EXPECT_TRUE(gradcheck([](const V& v) { return clamp(v[0], -1.f, 0.5f); }, {x}));
 }
 

@@ -231,6 +231,14 @@ Tensor pow(const Tensor& a, float p) {
   return unary_op("pow", a, [p](float x) { return std::pow(x, p); },
                   [p](float x, float, float g) { return g * p * std::pow(x, p - 1.f); });
 }
+Tensor sin(const Tensor& a) {
+  return unary_op("sin", a, [](float x) { return std::sin(x); },
+                  [](float x, float, float g) { return g * std::cos(x); });
+}
+Tensor cos(const Tensor& a) {
+  return unary_op("cos", a, [](float x) { return std::cos(x); },
+                  [](float x, float, float g) { return -g * std::sin(x); });
+}
 Tensor abs(const Tensor& a) {
   return unary_op("abs", a, [](float x) { return std::fabs(x); },
                   [](float x, float, float g) { return x > 0 ? g : (x < 0 ? -g : 0.f); });

@@ -33,6 +33,8 @@ Tensor exp(const Tensor& a);
 Tensor log(const Tensor& a);
 Tensor sqrt(const Tensor& a);
 Tensor pow(const Tensor& a, float exponent);
+Tensor sin(const Tensor& a);
+Tensor cos(const Tensor& a);
 Tensor abs(const Tensor& a);  // gradient 0 at 0 (sign(x))
 /// Clamp to [lo, hi]; gradient passes where lo <= x <= hi (as PyTorch).
 Tensor clamp(const Tensor& a, float lo, float hi);
