@@ -21,8 +21,8 @@
 namespace ipress::kernels {
 namespace {
 
-constexpr int64_t kBq = 64;   // query rows per tile
-constexpr int64_t kBk = 256;  // keys per tile (forward)
+constexpr int64_t kBq = 128;  // query rows per tile
+constexpr int64_t kBk = 384;  // keys per tile (forward; AST's 350 tokens fit one tile)
 constexpr int64_t kBkBwd = 128;
 
 void check_sdpa(const char* op, int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv) {
@@ -59,8 +59,7 @@ void sdpa_forward(int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv, flo
       gemm_serial(false, true, bq, bk, D, scale, Q, D, K + j0 * D, D, 0.0f, S, bk);
       for (int64_t r = 0; r < bq; ++r) {
         float* Sr = S + r * bk;
-        float mx = m[r];
-        for (int64_t j = 0; j < bk; ++j) mx = std::max(mx, Sr[j]);
+        const float mx = std::max(m[r], detail::max_of(Sr, bk));
         const float corr = j0 == 0 ? 0.0f : std::exp(m[r] - mx);
         l[r] = l[r] * corr + detail::exp_shifted(Sr, bk, mx, Sr);
         m[r] = mx;

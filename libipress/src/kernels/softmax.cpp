@@ -18,12 +18,7 @@ int threads(double elements) {
   return omp_in_parallel() ? 1 : detail::threads_for(elements, 3.0e4);
 }
 
-inline float row_max(const float* x, int64_t D) {
-  float m = x[0];
-#pragma omp simd reduction(max : m)
-  for (int64_t d = 0; d < D; ++d) m = std::max(m, x[d]);
-  return m;
-}
+inline float row_max(const float* x, int64_t D) { return detail::max_of(x, D); }
 
 }  // namespace
 

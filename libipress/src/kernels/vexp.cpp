@@ -8,6 +8,10 @@
 
 namespace ipress::kernels::detail {
 
+float max_of(const float* x, int64_t n) {
+  return Eigen::Map<const Eigen::ArrayXf>(x, n).maxCoeff();
+}
+
 float exp_shifted(const float* x, int64_t n, float shift, float* y) {
   constexpr int64_t kChunk = 256;
   alignas(64) float buf[kChunk];
