@@ -225,6 +225,11 @@ void layer_norm_backward(int64_t R, int64_t D, const float* x, const float* gamm
                          const float* mean, const float* rstd, const float* dy, float* dx,
                          float* dgamma, float* dbeta) {
   detail::check_rows("layer_norm_backward", R, D);
+  // A plain gamma pointer keeps the inner loops free of per-element selects (which gcc turned
+  // into masked gathers).
+  std::vector<float> ones;
+  if (!gamma) ones.assign(static_cast<std::size_t>(D), 1.0f);
+  const float* ga = gamma ? gamma : ones.data();
   // dgamma/dbeta: partial sums over fixed blocks of kRows rows, added in block order.
   constexpr int64_t kRows = 32;
   const int64_t blocks = (R + kRows - 1) / kRows;
@@ -245,7 +250,7 @@ void layer_norm_backward(int64_t R, int64_t D, const float* x, const float* gamm
 #pragma omp simd reduction(+ : sum_g, sum_g_xhat)
       for (int64_t k = 0; k < D; ++k) {
         const float xhat = (xr[k] - m) * rs;
-        const float g = d[k] * (gamma ? gamma[k] : 1.0f);
+        const float g = d[k] * ga[k];
         sum_g += g;
         sum_g_xhat += double(g) * xhat;
       }
@@ -262,7 +267,7 @@ void layer_norm_backward(int64_t R, int64_t D, const float* x, const float* gamm
 #pragma omp simd
       for (int64_t k = 0; k < D; ++k) {
         const float xhat = (xr[k] - m) * rs;
-        o[k] = rs * (d[k] * (gamma ? gamma[k] : 1.0f) - a - xhat * b);
+        o[k] = rs * (d[k] * ga[k] - a - xhat * b);
       }
     }
   });
