@@ -11,7 +11,7 @@ import os
 import pathlib
 import sys
 
-AREAS = ["core", "audio", "eval", "models_ast", "diffusion"]  # one module per area in scripts/golden/
+AREAS = ["core", "audio", "eval", "models_ast", "diffusion", "models_resnet"]  # one module per area in scripts/golden/
 
 
 def main(argv):
