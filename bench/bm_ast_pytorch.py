@@ -1,0 +1,71 @@
+#!/usr/bin/python3
+"""PyTorch twin of bench/bm_ast.cpp, run by hand beside it (dev-time only):
+
+    OMP_WAIT_POLICY=PASSIVE GLIBC_TUNABLES=glibc.malloc.hugetlb=1 /usr/bin/python3 bench/bm_ast_pytorch.py
+
+Same model (the HF-semantics reference of scripts/golden/models_ast.py), same shapes: ast-base /
+ast-tiny encoder forward at batch 1 on a 298 x 128 input (no grad), and a train step at batch 4
+(forward, loss = mse(embedding, 0) + mse(logits, 0), backward, AdamW). torch.set_num_threads(2).
+Prints median wall and process-CPU milliseconds over the repeats after warm-up.
+"""
+import pathlib
+import statistics
+import sys
+import time
+
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "scripts"))
+from golden.models_ast import ASTForAudioClassification  # noqa: E402
+
+PRESETS = {
+    "ast-base": dict(num_layers=12, hidden_size=768, num_heads=12, fstride=10, tstride=10),
+    "ast-tiny": dict(num_layers=4, hidden_size=192, num_heads=3, fstride=16, tstride=16),
+}
+
+
+def timed(fn, warmup, repeats):
+    for _ in range(warmup):
+        fn()
+    wall, cpu = [], []
+    for _ in range(repeats):
+        w, c = time.perf_counter(), time.process_time()
+        fn()
+        wall.append((time.perf_counter() - w) * 1e3)
+        cpu.append((time.process_time() - c) * 1e3)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def main():
+    torch.set_num_threads(2)
+    torch.manual_seed(0)
+    for name, p in PRESETS.items():
+        cfg = dict(p, mlp_ratio=4, max_length=298, num_mel_bins=128, num_classes=527, layer_norm_eps=1e-12)
+        model = ASTForAudioClassification(cfg)
+        x1 = torch.randn(1, 298, 128)
+        model.eval()
+
+        def fwd():
+            with torch.no_grad():
+                model(x1)
+
+        w, c = timed(fwd, 2, 5 if name == "ast-base" else 20)
+        print(f"{name} forward b1: wall {w:.1f} ms, cpu {c:.1f} ms")
+        x4 = torch.randn(4, 298, 128)
+        model.train()
+        opt = torch.optim.AdamW(model.parameters(), lr=1e-5)
+
+        def step():
+            opt.zero_grad()
+            _, emb, logits = model(x4)
+            loss = F.mse_loss(emb, torch.zeros_like(emb)) + F.mse_loss(logits, torch.zeros_like(logits))
+            loss.backward()
+            opt.step()
+
+        w, c = timed(step, 1, 2 if name == "ast-base" else 5)
+        print(f"{name} train step b4: wall {w:.1f} ms, cpu {c:.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
