@@ -26,7 +26,9 @@ def _to_numpy(value):
             raw = value.view(dtype=__import__("torch").int16).numpy().view(np.uint16)
             return raw, "BF16"
         value = value.numpy()
-    value = np.ascontiguousarray(value)
+    value = np.asarray(value)
+    # ascontiguousarray alone would turn a 0-d scalar into shape (1,); keep the shape.
+    value = np.ascontiguousarray(value).reshape(value.shape)
     return value, _DTYPES[value.dtype]
 
 
