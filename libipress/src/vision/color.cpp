@@ -1,0 +1,158 @@
+#include "ipress/vision/color.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <string>
+
+#include "ipress/core/error.h"
+
+namespace ipress::vision {
+namespace {
+
+int64_t num_images(const Tensor& img, const char* who) {
+  if (!img.defined() || img.ndim() < 3 || img.dim(-3) != 3)
+    throw Error(std::string(who) + ": expected RGB images (...,3,H,W), got " + shape_str(img));
+  return img.numel() / (3 * img.dim(-2) * img.dim(-1));
+}
+
+inline float clamp01(float v) { return std::min(1.f, std::max(0.f, v)); }
+inline float blend(float a, float b, float f) { return clamp01(f * a + (1.f - f) * b); }
+inline float gray(float r, float g, float b) { return 0.2989f * r + 0.587f * g + 0.114f * b; }
+
+// One image (3, hw) at p -> o (may alias).
+void brightness1(const float* p, float* o, int64_t hw, float f) {
+  for (int64_t i = 0; i < 3 * hw; ++i) o[i] = blend(p[i], 0.f, f);
+}
+
+void contrast1(const float* p, float* o, int64_t hw, float f) {
+  double s = 0.0;  // torch.mean in float32 uses pairwise sums; double keeps us within 1e-7 of it
+  for (int64_t i = 0; i < hw; ++i) s += gray(p[i], p[hw + i], p[2 * hw + i]);
+  const float m = float(s / double(hw));
+  for (int64_t i = 0; i < 3 * hw; ++i) o[i] = blend(p[i], m, f);
+}
+
+void saturation1(const float* p, float* o, int64_t hw, float f) {
+  for (int64_t i = 0; i < hw; ++i) {
+    const float g = gray(p[i], p[hw + i], p[2 * hw + i]);
+    for (int c = 0; c < 3; ++c) o[c * hw + i] = blend(p[c * hw + i], g, f);
+  }
+}
+
+void hue1(const float* p, float* o, int64_t hw, float hue) {
+  for (int64_t i = 0; i < hw; ++i) {
+    const float r = p[i], g = p[hw + i], b = p[2 * hw + i];
+    // torchvision _rgb2hsv
+    const float maxc = std::max(r, std::max(g, b)), minc = std::min(r, std::min(g, b));
+    const bool eqc = maxc == minc;
+    const float cr = maxc - minc;
+    const float s = cr / (eqc ? 1.f : maxc);
+    const float div = eqc ? 1.f : cr;
+    const float rc = (maxc - r) / div, gc = (maxc - g) / div, bc = (maxc - b) / div;
+    float h;
+    if (maxc == r) h = bc - gc;
+    else if (maxc == g) h = 2.f + rc - bc;
+    else h = 4.f + gc - rc;
+    h = std::fmod(h / 6.f + 1.f, 1.f);
+    // H + hue, Python-style modulo 1
+    h = h + hue;
+    h = h - std::floor(h);
+    if (h >= 1.f) h = 0.f;
+    const float v = maxc;
+    // torchvision _hsv2rgb
+    const float fi = std::floor(h * 6.f);
+    const float fr = h * 6.f - fi;
+    int k = int(fi) % 6;
+    if (k < 0) k += 6;
+    const float pp = clamp01(v * (1.f - s)), q = clamp01(v * (1.f - s * fr)), t = clamp01(v * (1.f - s * (1.f - fr)));
+    const std::array<std::array<float, 3>, 6> table = {{{v, t, pp}, {q, v, pp}, {pp, v, t}, {pp, q, v}, {t, pp, v}, {v, pp, q}}};
+    o[i] = table[k][0];
+    o[hw + i] = table[k][1];
+    o[2 * hw + i] = table[k][2];
+  }
+}
+
+void sharpness1(const float* p, float* o, int64_t h, int64_t w, float f) {
+  const int64_t hw = h * w;
+  std::vector<float> deg(p, p + 3 * hw);
+  if (h > 2 && w > 2)
+    for (int c = 0; c < 3; ++c)
+      for (int64_t y = 1; y < h - 1; ++y)
+        for (int64_t x = 1; x < w - 1; ++x) {
+          const float* q = p + c * hw;
+          float s = 0.f;
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) s += q[(y + dy) * w + x + dx] * ((dy == 0 && dx == 0) ? 5.f : 1.f) / 13.f;
+          deg[c * hw + y * w + x] = s;
+        }
+  for (int64_t i = 0; i < 3 * hw; ++i) o[i] = blend(p[i], deg[i], f);
+}
+
+template <class F>
+Tensor per_image(const Tensor& img, const char* who, F fn) {
+  const int64_t n = num_images(img, who);
+  const int64_t hw = img.dim(-2) * img.dim(-1);
+  Tensor out = img.clone();
+  for (int64_t i = 0; i < n; ++i) fn(out.data() + i * 3 * hw, hw);
+  return out;
+}
+
+}  // namespace
+
+Tensor rgb_to_grayscale(const Tensor& img) {
+  const int64_t n = num_images(img, "rgb_to_grayscale");
+  const int64_t hw = img.dim(-2) * img.dim(-1);
+  Shape s = img.shape();
+  s[s.size() - 3] = 1;
+  Tensor out = empty(s);
+  for (int64_t k = 0; k < n; ++k) {
+    const float* p = img.data() + k * 3 * hw;
+    for (int64_t i = 0; i < hw; ++i) out.data()[k * hw + i] = gray(p[i], p[hw + i], p[2 * hw + i]);
+  }
+  return out;
+}
+
+Tensor adjust_brightness(const Tensor& img, float f) {
+  if (f < 0) throw Error("adjust_brightness: factor must be non-negative");
+  return per_image(img, "adjust_brightness", [f](float* p, int64_t hw) { brightness1(p, p, hw, f); });
+}
+Tensor adjust_contrast(const Tensor& img, float f) {
+  if (f < 0) throw Error("adjust_contrast: factor must be non-negative");
+  return per_image(img, "adjust_contrast", [f](float* p, int64_t hw) { contrast1(p, p, hw, f); });
+}
+Tensor adjust_saturation(const Tensor& img, float f) {
+  if (f < 0) throw Error("adjust_saturation: factor must be non-negative");
+  return per_image(img, "adjust_saturation", [f](float* p, int64_t hw) { saturation1(p, p, hw, f); });
+}
+Tensor adjust_hue(const Tensor& img, float h) {
+  if (h < -0.5f || h > 0.5f) throw Error("adjust_hue: hue_factor " + std::to_string(h) + " outside [-0.5, 0.5]");
+  return per_image(img, "adjust_hue", [h](float* p, int64_t hw) { hue1(p, p, hw, h); });
+}
+Tensor adjust_sharpness(const Tensor& img, float f) {
+  if (f < 0) throw Error("adjust_sharpness: factor must be non-negative");
+  const int64_t h = img.defined() && img.ndim() >= 2 ? img.dim(-2) : 0, w = img.defined() && img.ndim() >= 2 ? img.dim(-1) : 0;
+  if (img.defined() && img.ndim() >= 3 && (h <= 2 || w <= 2)) return img.clone();
+  return per_image(img, "adjust_sharpness", [f, h, w](float* p, int64_t) { sharpness1(p, p, h, w, f); });
+}
+
+Tensor color_jitter(const Tensor& images, const ColorJitterOptions& o, Generator& gen) {
+  if (o.brightness < 0 || o.contrast < 0 || o.saturation < 0 || o.hue < 0 || o.hue > 0.5f)
+    throw Error("color_jitter: strengths must be >= 0 and hue <= 0.5");
+  return per_image(images, "color_jitter", [&](float* p, int64_t hw) {
+    std::array<int, 4> order = {0, 1, 2, 3};
+    for (int i = 3; i > 0; --i) std::swap(order[i], order[gen.uniform_int(uint64_t(i + 1))]);  // Fisher-Yates
+    auto factor = [&](float b) { return float(gen.uniform(std::max(0.0, 1.0 - b), 1.0 + b)); };
+    const float fb = o.brightness > 0 ? factor(o.brightness) : 1.f;
+    const float fc = o.contrast > 0 ? factor(o.contrast) : 1.f;
+    const float fs = o.saturation > 0 ? factor(o.saturation) : 1.f;
+    const float fh = o.hue > 0 ? float(gen.uniform(-o.hue, o.hue)) : 0.f;
+    for (int op : order) {
+      if (op == 0 && o.brightness > 0) brightness1(p, p, hw, fb);
+      if (op == 1 && o.contrast > 0) contrast1(p, p, hw, fc);
+      if (op == 2 && o.saturation > 0) saturation1(p, p, hw, fs);
+      if (op == 3 && o.hue > 0) hue1(p, p, hw, fh);
+    }
+  });
+}
+
+}  // namespace ipress::vision

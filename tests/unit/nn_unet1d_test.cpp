@@ -1,0 +1,131 @@
+// nn/unet1d.h: Diffusion Policy's parameter names, the parameter count of the reference notes'
+// [256,512,1024] / step-embed 128 / 2-camera config (66.7 M, computed analytically there), the
+// sinusoidal embedding's closed form, shapes, FiLM-off variant and shape errors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/nn/unet1d.h"
+
+using namespace ipress;
+
+namespace {
+
+nn::Unet1dOptions small_options() {
+  nn::Unet1dOptions o;
+  o.input_dim = 2;
+  o.global_cond_dim = 6;
+  o.diffusion_step_embed_dim = 16;
+  o.down_dims = {8, 16, 32};
+  return o;
+}
+
+}  // namespace
+
+TEST(Unet1d, DiffusionPolicyParameterNames) {
+  Generator gen(1);
+  nn::ConditionalUnet1D unet(small_options(), gen);
+  std::set<std::string> names;
+  for (const auto& kv : unet.named_parameters()) names.insert(kv.first);
+  for (const char* n : {"diffusion_step_encoder.1.weight", "diffusion_step_encoder.3.bias",
+                        "down_modules.0.0.blocks.0.block.0.weight", "down_modules.0.0.blocks.0.block.1.weight",
+                        "down_modules.0.0.cond_encoder.1.weight", "down_modules.0.0.residual_conv.weight",
+                        "down_modules.0.2.conv.weight", "down_modules.1.2.conv.bias", "mid_modules.1.blocks.1.block.0.bias",
+                        "up_modules.0.0.residual_conv.weight", "up_modules.1.2.conv.weight",
+                        "final_conv.0.block.0.weight", "final_conv.1.weight"})
+    EXPECT_TRUE(names.count(n)) << n;
+  EXPECT_FALSE(names.count("down_modules.2.2.conv.weight"));  // last level: Identity
+  EXPECT_FALSE(names.count("down_modules.0.1.residual_conv.weight"));  // in == out: identity
+  EXPECT_EQ(unet.named_parameters().front().first.rfind("mid_modules.0.", 0), 0u);
+  // Upsample is a transposed conv: weight (Cin, Cout, 4)
+  for (const auto& kv : unet.named_parameters())
+    if (kv.first == "up_modules.0.2.conv.weight") {
+      EXPECT_EQ(kv.second.shape(), Shape({16, 16, 4}));
+    }
+  // FiLM: cond_encoder predicts scale and bias, 2 * out channels
+  for (const auto& kv : unet.named_parameters())
+    if (kv.first == "mid_modules.0.cond_encoder.1.weight") {
+      EXPECT_EQ(kv.second.shape(), Shape({64, 16 + 6}));
+    }
+}
+
+// Parameter count of the U-Net from its layer list (biases and GroupNorm affine included).
+int64_t closed_form_count(int64_t da, int64_t gc, int64_t d, const std::vector<int64_t>& dd, int64_t k) {
+  auto conv = [](int64_t i, int64_t o, int64_t kk) { return o * i * kk + o; };
+  auto lin = [](int64_t i, int64_t o) { return o * i + o; };
+  const int64_t cond = d + gc;
+  auto crb = [&](int64_t i, int64_t o) {
+    return conv(i, o, k) + 2 * o + conv(o, o, k) + 2 * o + lin(cond, 2 * o) + (i != o ? conv(i, o, 1) : 0);
+  };
+  std::vector<int64_t> dims = {da};
+  dims.insert(dims.end(), dd.begin(), dd.end());
+  int64_t n = lin(d, 4 * d) + lin(4 * d, d);
+  for (size_t l = 0; l + 1 < dims.size(); ++l) {
+    n += crb(dims[l], dims[l + 1]) + crb(dims[l + 1], dims[l + 1]);
+    if (l + 2 < dims.size()) n += conv(dims[l + 1], dims[l + 1], 3);  // Downsample1d
+  }
+  n += 2 * crb(dd.back(), dd.back());
+  for (size_t l = dims.size() - 2; l >= 1; --l)
+    n += crb(2 * dims[l + 1], dims[l]) + crb(dims[l], dims[l]) + dims[l] * dims[l] * 4 + dims[l];  // + Upsample1d
+  n += conv(dd[0], dd[0], k) + 2 * dd[0] + conv(dd[0], da, 1);
+  return n;
+}
+
+TEST(Unet1d, PaperScaleParameterCount) {
+  // The reference notes' PushT hybrid count (Da 2, cond 2 x (64+2), [512,1024,2048], d 128): 251.5 M.
+  EXPECT_NEAR(double(closed_form_count(2, 132, 128, {512, 1024, 2048}, 5)) / 1e6, 251.5, 0.05);
+  // Our module at [256,512,1024] (Da 10, 2 x (2 x 64 + 9) global cond, d 128; the notes list
+  // 66.7 M for this row, the layer list gives 66.92 M, as does PyTorch for the same module).
+  nn::Unet1dOptions o;
+  o.input_dim = 10;
+  o.global_cond_dim = 2 * (2 * 64 + 9);
+  Generator gen(2);
+  nn::ConditionalUnet1D unet(o, gen);
+  EXPECT_EQ(unet.num_parameters(), closed_form_count(10, 274, 128, {256, 512, 1024}, 5));
+  EXPECT_NEAR(double(unet.num_parameters()) / 1e6, 66.92, 0.01);
+}
+
+TEST(Unet1d, SinusoidalEmbeddingClosedForm) {
+  nn::SinusoidalPosEmb emb(8);
+  Tensor y = emb.forward(from_vector({0.f, 5.f}));
+  ASSERT_EQ(y.shape(), Shape({2, 8}));
+  for (int i = 0; i < 4; ++i) {
+    const double f = std::exp(-i * std::log(10000.0) / 3.0);
+    EXPECT_NEAR(y.at({0, i}), 0.0, 1e-7);
+    EXPECT_NEAR(y.at({0, 4 + i}), 1.0, 1e-7);
+    EXPECT_NEAR(y.at({1, i}), std::sin(5.0 * f), 1e-6);
+    EXPECT_NEAR(y.at({1, 4 + i}), std::cos(5.0 * f), 1e-6);
+  }
+}
+
+TEST(Unet1d, ShapesWithAndWithoutFilmScaleAndCond) {
+  Generator gen(3);
+  nn::ConditionalUnet1D unet(small_options(), gen);
+  Tensor y = unet.forward(randn({3, 16, 2}, gen), from_vector({0.f, 50.f, 99.f}), randn({3, 6}, gen));
+  EXPECT_EQ(y.shape(), Shape({3, 16, 2}));
+  auto o = small_options();
+  o.cond_predict_scale = false;
+  o.global_cond_dim = 0;
+  nn::ConditionalUnet1D plain(o, gen);
+  EXPECT_EQ(plain.forward(randn({1, 8, 2}, gen), from_vector({1.f}), Tensor()).shape(), Shape({1, 8, 2}));
+  for (const auto& kv : plain.named_parameters())
+    if (kv.first == "mid_modules.0.cond_encoder.1.weight") {
+      EXPECT_EQ(kv.second.shape(), Shape({32, 16}));
+    }
+}
+
+TEST(Unet1d, Errors) {
+  Generator gen(4);
+  nn::ConditionalUnet1D unet(small_options(), gen);
+  EXPECT_THROW(unet.forward(zeros({1, 6, 2}), from_vector({0.f}), zeros({1, 6})), Error);  // 6 % 4 != 0
+  EXPECT_THROW(unet.forward(zeros({1, 8, 3}), from_vector({0.f}), zeros({1, 6})), Error);
+  EXPECT_THROW(unet.forward(zeros({1, 8, 2}), from_vector({0.f}), zeros({1, 5})), Error);
+  EXPECT_THROW(unet.forward(zeros({1, 8, 2}), from_vector({0.f}), Tensor()), Error);
+  EXPECT_THROW(unet.forward(zeros({2, 8, 2}), from_vector({0.f}), zeros({2, 6})), Error);
+  auto bad = small_options();
+  bad.down_dims = {12, 16};
+  EXPECT_THROW(nn::ConditionalUnet1D(bad, gen), Error);
+}

@@ -1,0 +1,72 @@
+// vision/color.h closed forms and the jitter's contract: factor-1 adjustments and hue 0 are the
+// identity (to 1e-6), grey pixels keep their value under hue (and move by torchvision's
+// 0.9999 grey-weight sum under saturation and contrast), brightness is a
+// clamped scale, hue +0.5 twice returns the image, jitter is per image (different images get
+// different factors), deterministic per seed, stays in [0,1]; bad arguments throw.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "ipress/core/error.h"
+#include "ipress/vision/color.h"
+
+using namespace ipress;
+
+namespace {
+
+float max_abs_diff(const Tensor& a, const Tensor& b) {
+  float m = 0.f;
+  for (int64_t i = 0; i < a.numel(); ++i) m = std::max(m, std::fabs(a.data()[i] - b.data()[i]));
+  return m;
+}
+
+}  // namespace
+
+TEST(VisionColor, IdentitiesAndClosedForms) {
+  Generator gen(2);
+  Tensor img = uniform({2, 3, 5, 6}, 0.f, 1.f, gen);
+  EXPECT_LT(max_abs_diff(vision::adjust_brightness(img, 1.f), img), 1e-7f);
+  EXPECT_LT(max_abs_diff(vision::adjust_contrast(img, 1.f), img), 1e-7f);
+  EXPECT_LT(max_abs_diff(vision::adjust_saturation(img, 1.f), img), 1e-7f);
+  EXPECT_LT(max_abs_diff(vision::adjust_sharpness(img, 1.f), img), 1e-7f);
+  EXPECT_LT(max_abs_diff(vision::adjust_hue(img, 0.f), img), 1e-6f);
+  EXPECT_LT(max_abs_diff(vision::adjust_hue(vision::adjust_hue(img, 0.5f), 0.5f), img), 1e-5f);
+  Tensor b = vision::adjust_brightness(img, 1.5f);
+  for (int64_t i = 0; i < img.numel(); ++i) EXPECT_FLOAT_EQ(b.data()[i], std::min(1.f, 1.5f * img.data()[i]));
+  Tensor grey = full({3, 2, 2}, 0.3f);
+  // torchvision's grey weights sum to 0.9999, so grey pixels move by f*v + (1-f)*0.9999 v
+  const float g = 0.9999f * 0.3f;
+  EXPECT_LT(max_abs_diff(vision::adjust_saturation(grey, 1.7f), full({3, 2, 2}, 1.7f * 0.3f - 0.7f * g)), 1e-6f);
+  EXPECT_LT(max_abs_diff(vision::adjust_contrast(grey, 0.2f), full({3, 2, 2}, 0.2f * 0.3f + 0.8f * g)), 1e-6f);
+  EXPECT_LT(max_abs_diff(vision::adjust_hue(grey, 0.3f), grey), 1e-6f);
+}
+
+TEST(VisionColor, JitterPerImageDeterministicInRange) {
+  Generator gen(3);
+  Tensor one = uniform({1, 3, 4, 4}, 0.f, 1.f, gen);
+  std::vector<float> twice = one.to_vector();
+  twice.insert(twice.end(), twice.begin(), twice.end());
+  Tensor pair = from_vector(twice, {2, 3, 4, 4});
+  vision::ColorJitterOptions o{0.3f, 0.4f, 0.5f, 0.1f};
+  Generator g1(7), g2(7);
+  Tensor a = vision::color_jitter(pair, o, g1);
+  Tensor b = vision::color_jitter(pair, o, g2);
+  EXPECT_EQ(a.to_vector(), b.to_vector());
+  float diff = 0.f;
+  for (int64_t i = 0; i < 48; ++i) diff = std::max(diff, std::fabs(a.data()[i] - a.data()[48 + i]));
+  EXPECT_GT(diff, 1e-3f);  // the two copies got different factors
+  for (float v : a.to_vector()) {
+    EXPECT_GE(v, 0.f);
+    EXPECT_LE(v, 1.f);
+  }
+  Generator g3(1);
+  EXPECT_EQ(vision::color_jitter(pair, {}, g3).to_vector(), pair.to_vector());  // all strengths 0
+}
+
+TEST(VisionColor, Errors) {
+  Generator gen(0);
+  EXPECT_THROW(vision::adjust_hue(zeros({3, 2, 2}), 0.6f), Error);
+  EXPECT_THROW(vision::adjust_brightness(zeros({4, 2, 2}), 1.f), Error);
+  EXPECT_THROW(vision::adjust_contrast(zeros({3, 2, 2}), -1.f), Error);
+  EXPECT_THROW(vision::color_jitter(zeros({1, 3, 2, 2}), {0.f, 0.f, 0.f, 0.7f}, gen), Error);
+}
