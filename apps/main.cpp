@@ -5,8 +5,10 @@
 #include "commands.h"
 #include "ipress/core/error.h"
 #include "ipress/core/version.h"
+#include "runtime_env.h"
 
 int main(int argc, char** argv) {
+  ipress::apps::ensure_passive_omp_wait(argv);
   CLI::App app{"ipress: instrumented learning of gentle button presses (simulated UR3e cell, "
                "fingertip audio, Diffusion Policy)"};
   app.set_version_flag("--version", "ipress " + ipress::version_string());

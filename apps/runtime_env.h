@@ -1,0 +1,9 @@
+#pragma once
+
+namespace ipress::apps {
+
+/// Re-executes the process with OMP_WAIT_POLICY=PASSIVE unless the variable is already set.
+/// Call first thing in main(); returns normally when nothing needs doing (or exec failed).
+void ensure_passive_omp_wait(char** argv);
+
+}  // namespace ipress::apps
