@@ -7,6 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 scripts/install-deps.sh
+# Spinning OpenMP waits stall 2-thread kernels on small VMs (bench/RESULTS.md); libgomp reads this at load.
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
 jobs=${IPRESS_JOBS:-$(nproc)}
 build=${IPRESS_BUILD_DIR:-build}
 sanitize=${IPRESS_SANITIZE:-OFF}

@@ -21,8 +21,8 @@ foreach(kind unit golden integration)
     if(kind STREQUAL "integration")
       add_dependencies(${name} ipress_cli)
     endif()
-    gtest_discover_tests(${name} PROPERTIES LABELS ${kind} DISCOVERY_TIMEOUT 60
-                         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+    gtest_discover_tests(${name} PROPERTIES LABELS ${kind} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
+                         DISCOVERY_TIMEOUT 60 WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   endforeach()
 endforeach()
 
