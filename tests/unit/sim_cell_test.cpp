@@ -98,10 +98,15 @@ TEST(SimCell, ContactSwitchesWithHysteresisAtTheConfiguredTravel) {
       open_travel = p.cap_travel_m;
     }
     // the rule at every 1 kHz sample: closed at >= make, open below break, else unchanged
-    if (p.cap_travel_m >= m.contact_make_travel_m) EXPECT_TRUE(p.switch_closed);
-    if (p.cap_travel_m < m.contact_break_travel_m) EXPECT_FALSE(p.switch_closed);
-    if (p.cap_travel_m >= m.contact_break_travel_m && p.cap_travel_m < m.contact_make_travel_m)
+    if (p.cap_travel_m >= m.contact_make_travel_m) {
+      EXPECT_TRUE(p.switch_closed);
+    }
+    if (p.cap_travel_m < m.contact_break_travel_m) {
+      EXPECT_FALSE(p.switch_closed);
+    }
+    if (p.cap_travel_m >= m.contact_break_travel_m && p.cap_travel_m < m.contact_make_travel_m) {
       EXPECT_EQ(p.switch_closed, closed);
+    }
     closed = p.switch_closed;
   }
   EXPECT_EQ(closings, 1);  // one press, no chatter
