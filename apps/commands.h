@@ -13,7 +13,13 @@ void add_inspect_command(CLI::App& app);
 void add_export_command(CLI::App& app);
 /// apps/wasserstein_report.cpp
 void add_wasserstein_report_command(CLI::App& app);
+/// apps/evaluate.cpp
+void add_evaluate_command(CLI::App& app);
 /// apps/spectrogram.cpp
 void add_spectrogram_command(CLI::App& app);
+/// apps/pretrain_ast.cpp, apps/finetune_ast.cpp, apps/features.cpp
+void add_pretrain_ast_command(CLI::App& app);
+void add_finetune_ast_command(CLI::App& app);
+void add_features_command(CLI::App& app);
 
 }  // namespace ipress::apps

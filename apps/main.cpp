@@ -19,6 +19,10 @@ int main(int argc, char** argv) {
   ipress::apps::add_export_command(app);
   ipress::apps::add_wasserstein_report_command(app);
   ipress::apps::add_spectrogram_command(app);
+  ipress::apps::add_evaluate_command(app);
+  ipress::apps::add_pretrain_ast_command(app);
+  ipress::apps::add_finetune_ast_command(app);
+  ipress::apps::add_features_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

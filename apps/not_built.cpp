@@ -16,11 +16,7 @@ struct PlannedCommand {
 
 // Remove a line here when the command gets its own apps/<name>.cpp.
 const std::vector<PlannedCommand> kPlanned = {
-    {"pretrain-ast", "train the generic audio encoder -> ast_generic.safetensors", "#5"},
-    {"finetune-ast", "fine-tune the AST click detector on button-state labels", "#5"},
-    {"features", "cache AST embeddings, logits and predicted state per step", "#5"},
     {"train-policy", "train a Diffusion Policy with an integration strategy", "#6"},
-    {"evaluate", "closed-loop rollouts of a policy -> eval.h5", "#7"},
     {"pipeline", "the whole experiment, resumable", "#7"},
 };
 

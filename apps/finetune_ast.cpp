@@ -1,0 +1,26 @@
+// ipress finetune-ast: the binary click detector from button-state labels (audio/click_detector.h).
+#include "commands.h"
+#include "ipress/audio/click_detector.h"
+
+namespace ipress::apps {
+
+void add_finetune_ast_command(CLI::App& app) {
+  auto o = std::make_shared<audio::FinetuneOptions>();
+  CLI::App* sub = app.add_subcommand("finetune-ast", "fine-tune the AST click detector on button-state labels");
+  sub->add_option("--data", o->data, "demonstrations (HDF5, datasets/SCHEMA.md)")->required();
+  sub->add_option("--init", o->init, "generic AST checkpoint (pretrain-ast)")->required();
+  sub->add_option("--out", o->out, "click detector checkpoint (safetensors)")->required();
+  sub->add_option("--report", o->report, "JSON report (default: <out stem>.json)");
+  sub->add_option("--preset", o->preset, "quick (lr 1e-4, 4 epochs) or paper (lr 1e-5, 10 epochs)")->capture_default_str();
+  sub->add_option("--epochs", o->epochs, "epochs (0: the preset's)");
+  sub->add_option("--lr", o->lr, "peak learning rate (0: the preset's)");
+  sub->add_option("--batch", o->batch, "windows per step")->capture_default_str();
+  sub->add_option("--threads", o->threads, "threads (0: all cores)")->capture_default_str();
+  sub->add_option("--seed", o->seed, "seed (shuffling, SpecAugment, head init)")->capture_default_str();
+  sub->add_option("--max-steps-per-epoch", o->max_steps_per_epoch, "cap optimiser steps per epoch (0: all windows)");
+  sub->add_flag("--resume", o->resume, "continue from --out after its last finished epoch");
+  sub->add_flag("--no-probe", [o](int64_t) { o->probe = false; }, "skip the linear probe on the generic encoder");
+  sub->callback([o]() { audio::finetune_ast(*o); });
+}
+
+}  // namespace ipress::apps

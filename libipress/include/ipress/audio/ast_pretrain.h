@@ -1,0 +1,50 @@
+#pragma once
+// `ipress pretrain-ast`: a generic AST sound-event classifier (the AudioSet stand-in), or the
+// conversion of a user's Hugging Face AST checkpoint.
+// Training: clips from audio/corpus.h (procedural: clip k of the training stream, an endless
+// balanced sequence; or --from-folder: every 5th file of each class held out, the rest shuffled
+// per epoch) -> Kaldi fbank 298 x 128 -> SpecAugment (freq 48, time 96: AST's AudioSet values) ->
+// normalise with the statistics of a training sample (stored in the checkpoint) -> AST ->
+// cross entropy; AdamW (weight decay 1e-2), cosine schedule with 10 % linear warm-up.
+// Held-out: valid_per_class clips per class drawn with seed + 1 (procedural) or the held-out files;
+// the report (JSON) gives accuracy overall and per class.
+// import_hf: load_hf_ast (io/ast_import.h) into the preset's model with the checkpoint's own class
+// count, AudioSet normalisation statistics; no training.
+// Output: an AST checkpoint (audio/click_detector.h conventions, task "generic").
+// Errors (ipress::Error): unknown preset, steps/batch <= 0, a bad folder or HF file.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace ipress::audio {
+
+struct PretrainOptions {
+  std::string preset = "ast-tiny";
+  std::string out;
+  std::string report;          // default: out with ".json" instead of ".safetensors"
+  int64_t steps = 300;
+  int batch = 8;
+  double lr = 3e-4;
+  std::string from_folder;
+  std::string import_hf;
+  int valid_per_class = 8;
+  int threads = 0;
+  uint64_t seed = 0;
+  bool quiet = false;
+};
+
+struct PretrainReport {
+  std::string preset, source;  // source: "procedural" | folder path | HF file
+  std::vector<std::string> classes;
+  int64_t steps = 0;
+  std::vector<double> loss;                 // mean loss per 10 % of the steps
+  double accuracy = 0;                      // held-out
+  std::vector<double> class_accuracy;       // held-out, per class
+  std::vector<int64_t> class_count;
+  double seconds = 0;
+  std::string json() const;
+};
+
+PretrainReport pretrain_ast(const PretrainOptions& options);
+
+}  // namespace ipress::audio

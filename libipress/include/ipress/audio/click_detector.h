@@ -1,0 +1,123 @@
+#pragma once
+// The click detector: an AST (nn/ast.h) fine-tuned on instrumented button-state labels
+// (`ipress finetune-ast`), and the AST checkpoint conventions every audio stage shares.
+//
+// AST checkpoints (io/checkpoint.h): model_type "ast", model_config = AstConfig::to_json(), extra
+//   "audio.norm_mean", "audio.norm_std"  normalisation of the fbank (x - mean) / (2 std)
+//   "ast.task"        "generic" (pretrain-ast) | "click" (finetune-ast)
+//   "ast.classes"     JSON list of class names ("click": ["pressed"])
+// The click detector has a ONE-logit head: p(pressed) = sigmoid(logit); predicted state =
+// p >= threshold (0.5, stored as "click.threshold"). Loss: BCE-with-logits with
+// pos_weight = #negative / #positive training windows (the class imbalance, stated in the report).
+// Training: windows in a per-epoch shuffled order (Generator::derive(seed, epoch)), SpecAugment
+// (freq 24, time 48 bins/frames, masks of 0 before normalisation as AST) in training only, AdamW,
+// cosine schedule with linear warm-up, validation after every epoch. After each epoch the model +
+// AdamW state is written to `out` (atomically), so --resume continues after the last full epoch
+// with the same result as an uninterrupted run.
+// Errors (ipress::Error): a checkpoint that is not an AST or whose input size is not the frontend's
+// 298 x 128, a dataset without button_state, an empty train/valid split, no positive windows.
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "ipress/audio/ast_input.h"
+#include "ipress/data/audio_windows.h"
+#include "ipress/io/checkpoint.h"
+#include "ipress/nn/ast.h"
+
+namespace ipress::audio {
+
+/// An AST loaded from an ipress checkpoint with its audio metadata.
+struct AstCheckpoint {
+  std::shared_ptr<nn::AST> model;
+  io::CheckpointMeta meta;
+  NormStats norm;
+  std::string task;                  // "generic" | "click" | "" (unknown)
+  std::vector<std::string> classes;  // may be empty
+};
+
+/// Checks that cfg takes the frontend's 298 x 128 windows; throws naming `what` otherwise.
+void check_frontend(const nn::AstConfig& cfg, const std::string& what);
+/// Loads path (model_type must be "ast"; input size must match the frontend).
+AstCheckpoint load_ast_checkpoint(const std::string& path);
+/// Writes model + metadata (norm stats, task, classes, extra) atomically.
+void save_ast_checkpoint(const std::string& path, const nn::AST& model, const NormStats& norm,
+                         const std::string& task, const std::vector<std::string>& classes, int64_t step,
+                         std::map<std::string, std::string> extra = {}, const optim::Adam* optimizer = nullptr);
+
+/// Binary classification metrics at a threshold on probabilities.
+struct BinaryMetrics {
+  int64_t n = 0, tp = 0, fp = 0, tn = 0, fn = 0;
+  double threshold = 0.5;
+  double precision = 0, recall = 0, f1 = 0, accuracy = 0;
+  double fn_rate = 0;  // fn / (tp + fn): missed presses among pressed windows
+  double fp_rate = 0;  // fp / (fp + tn)
+  double roc_auc = 0;  // Mann-Whitney, ties count 1/2; 0.5 if one class is absent
+};
+BinaryMetrics binary_metrics(const std::vector<float>& prob, const std::vector<uint8_t>& labels, double threshold = 0.5);
+double roc_auc(const std::vector<float>& score, const std::vector<uint8_t>& labels);
+
+/// Steps from the press (first label 1) to the first positive prediction at or after it, over
+/// the episodes that have a press.
+struct LatencyStats {
+  int64_t presses = 0, detected = 0;
+  double mean_steps = 0, median_steps = 0, max_steps = 0;
+};
+LatencyStats detection_latency(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold);
+
+/// AST outputs for every window of `windows` (in flat order), no gradient, eval mode.
+struct WindowOutputs {
+  int64_t n = 0, dim = 0, classes = 0;
+  std::vector<float> embedding;  // (n, dim)
+  std::vector<float> logits;     // (n, classes)
+};
+WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const NormStats& norm, int batch,
+                            const std::string& progress_label = "");
+
+/// L2-regularised, class-balanced logistic regression on standardised features (Newton / IRLS),
+/// trained on (x_train, y_train), returning probabilities for x_eval. Rows of dim floats.
+std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
+                                  const std::vector<float>& x_eval, int64_t dim, double l2 = 1e-2);
+
+struct FinetuneOptions {
+  std::string data;      // demos.h5
+  std::string init;      // AST checkpoint (generic encoder) to start from
+  std::string out;       // ast_click.safetensors
+  std::string report;    // JSON report (default: out with ".json" instead of ".safetensors")
+  std::string preset = "quick";  // "quick" (lr 1e-4 default) | "paper" (lr 1e-5, 10 epochs)
+  int epochs = 0;        // 0: preset's (quick 4, paper 10)
+  double lr = 0;         // 0: preset's
+  int batch = 8;
+  int threads = 0;       // <= 0: all cores
+  bool resume = false;
+  bool probe = true;     // linear probe on the init encoder's embeddings
+  int64_t max_steps_per_epoch = 0;  // > 0: at most this many optimiser steps per epoch (tests)
+  int stop_after_epochs = 0;  // > 0: return after this many epochs in this call (time-boxed runs; --resume continues)
+  double weight_decay = 1e-2;
+  int freq_mask = 24, time_mask = 48;
+  double threshold = 0.5;
+  uint64_t seed = 0;
+  bool quiet = false;    // no printed table
+};
+
+struct FinetuneReport {
+  int64_t train_windows = 0, valid_windows = 0, train_positive = 0, valid_positive = 0;
+  double pos_weight = 1;
+  int epochs = 0;
+  double lr = 0;
+  std::vector<double> epoch_loss;      // mean training loss per epoch
+  std::vector<BinaryMetrics> epoch_valid;
+  BinaryMetrics train, valid;
+  LatencyStats valid_latency, train_latency;
+  bool probed = false;
+  BinaryMetrics probe_train, probe_valid;
+  double train_seconds = 0, windows_per_second = 0;
+  std::string json() const;
+  std::string table() const;
+};
+
+/// Runs the fine-tuning (see the top of this file); writes out + report; returns the report.
+FinetuneReport finetune_ast(const FinetuneOptions& options);
+
+}  // namespace ipress::audio

@@ -1,0 +1,65 @@
+#pragma once
+// Cached AST features of an episode file (`ipress features`, and train-policy through
+// ensure_feature_cache / FeatureCache): the AST is frozen during policy training, so its outputs
+// for the 3-s window ending at each step (data/audio_windows.h) are computed once.
+// File layout (HDF5):
+//   /            attrs kind "ast_features", ast_hash ("fnv1a64:<16 hex>", of the checkpoint's bytes),
+//                ast_path, ast_task ("generic" | "click"), dataset_path, dataset_total (sum of T),
+//                dataset_episodes (list), embedding_dim D, num_classes C, threshold, ipress_version
+//   /data/<ep>/embedding        (T, D) float32   pooled AST embedding
+//              logits           (T, C) float32
+//              predicted_state  (T,)   uint8     click: sigmoid(logit) >= threshold; generic: 0
+//              predicted_class  (T,)   int64     argmax of the logits (0 for a one-logit head)
+// A cache is VALID for (dataset, checkpoint) when its ast_hash equals the checkpoint's current
+// content hash and its dataset_total / dataset_episodes equal the dataset's; ensure_feature_cache
+// reuses a valid cache and rebuilds (atomically: <out>.tmp then rename) otherwise.
+// Errors (ipress::Error): not an AST checkpoint / wrong input size (audio/click_detector.h), a
+// dataset without audio, opening a file that is not a feature cache, unknown episode.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace ipress::data {
+
+/// "fnv1a64:<16 hex digits>" of the file's bytes.
+std::string file_content_hash(const std::string& path);
+
+struct FeatureCacheOptions {
+  std::string data;   // episode file
+  std::string ast;    // AST checkpoint
+  std::string out;    // feats.h5
+  int batch = 16;
+  int threads = 0;    // <= 0: all cores
+  bool force = false; // rebuild even if valid
+  bool quiet = false;
+};
+
+enum class CacheStatus { Reused, Built };
+
+/// Makes sure options.out is a valid cache for (data, ast); returns what it did.
+CacheStatus ensure_feature_cache(const FeatureCacheOptions& options);
+
+/// Reader of a feature cache file.
+class FeatureCache {
+ public:
+  explicit FeatureCache(const std::string& path);
+  const std::string& ast_hash() const { return ast_hash_; }
+  const std::string& ast_task() const { return ast_task_; }
+  int64_t embedding_dim() const { return dim_; }
+  int64_t num_classes() const { return classes_; }
+  const std::vector<std::string>& episodes() const { return episodes_; }
+  /// True if the cache was made from this checkpoint's current content.
+  bool matches(const std::string& ast_path) const;
+  /// (T, D), (T, C), (T,) row-major arrays of one episode.
+  std::vector<float> embedding(const std::string& episode) const;
+  std::vector<float> logits(const std::string& episode) const;
+  std::vector<uint8_t> predicted_state(const std::string& episode) const;
+  int64_t num_steps(const std::string& episode) const;
+
+ private:
+  std::string path_, ast_hash_, ast_task_;
+  int64_t dim_ = 0, classes_ = 0;
+  std::vector<std::string> episodes_;
+};
+
+}  // namespace ipress::data

@@ -1,0 +1,240 @@
+// Generic AST pretraining on the procedural corpus / a folder, or HF import (audio/ast_pretrain.h).
+#include "ipress/audio/ast_pretrain.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <numeric>
+
+#include "ipress/audio/ast_input.h"
+#include "ipress/audio/click_detector.h"
+#include "ipress/audio/corpus.h"
+#include "ipress/audio/fbank.h"
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/core/progress.h"
+#include "ipress/core/rng.h"
+#include "ipress/core/threads.h"
+#include "ipress/io/ast_import.h"
+#include "ipress/io/safetensors.h"
+#include "ipress/optim/adam.h"
+#include "ipress/optim/schedule.h"
+
+namespace ipress::audio {
+
+namespace {
+
+std::string default_report(const std::string& out, const std::string& report) {
+  if (!report.empty()) return report;
+  std::filesystem::path p(out);
+  return (p.parent_path() / (p.stem().string() + ".json")).string();
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw Error(path + ": cannot write");
+    f << text;
+    if (!f) throw Error(path + ": write failed");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+constexpr int kWin = 298 * 128;
+
+}  // namespace
+
+std::string PretrainReport::json() const {
+  nlohmann::json j;
+  j["preset"] = preset;
+  j["source"] = source;
+  j["classes"] = classes;
+  j["steps"] = steps;
+  j["loss"] = loss;
+  j["heldout_accuracy"] = accuracy;
+  nlohmann::json pc = nlohmann::json::object();
+  for (size_t c = 0; c < class_accuracy.size(); ++c)
+    pc[classes[c]] = {{"accuracy", class_accuracy[c]}, {"n", class_count[c]}};
+  j["heldout_per_class"] = pc;
+  j["seconds"] = seconds;
+  return j.dump(2) + "\n";
+}
+
+PretrainReport pretrain_ast(const PretrainOptions& o) {
+  if (o.out.empty()) throw Error("pretrain-ast: --out is required");
+  if (o.threads > 0) set_num_threads(o.threads);
+  PretrainReport rep;
+  rep.preset = o.preset;
+  const auto t0 = std::chrono::steady_clock::now();
+
+  if (!o.import_hf.empty()) {
+    io::SafetensorsFile f = io::read_safetensors(o.import_hf);
+    int64_t classes = 527;
+    if (f.contains("classifier.dense.weight")) classes = f.at("classifier.dense.weight").shape.at(0);
+    nn::AstConfig cfg = nn::ast_preset(o.preset, 298, 128, classes);
+    Generator gen(o.seed);
+    nn::AST model(cfg, gen);
+    io::AstImportOptions io_opt;
+    io_opt.head_seed = o.seed;
+    io::AstImportReport ir = io::load_hf_ast(model, o.import_hf, io_opt);
+    rep.source = o.import_hf;
+    for (int64_t c = 0; c < classes; ++c) rep.classes.push_back("class_" + std::to_string(c));
+    save_ast_checkpoint(o.out, model, NormStats{}, "generic", rep.classes, 0,
+                        {{"pretrain.source", "hf-import"},
+                         {"pretrain.position_embeddings_adapted", ir.position_embeddings_adapted ? "1" : "0"},
+                         {"pretrain.new_head", ir.new_head ? "1" : "0"}});
+    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    write_text(default_report(o.out, o.report), rep.json());
+    return rep;
+  }
+
+  if (o.steps <= 0 || o.batch <= 0) throw Error("pretrain-ast: --steps and --batch must be positive");
+  if (o.valid_per_class <= 0) throw Error("pretrain-ast: valid_per_class must be positive");
+  const Fbank fb{FbankConfig{}};
+  const bool folder = !o.from_folder.empty();
+  FolderCorpus fc;
+  std::vector<size_t> train_idx, valid_idx;
+  CorpusOptions copt;
+  copt.seed = o.seed;
+  if (folder) {
+    fc = load_folder_corpus(o.from_folder);
+    rep.classes = fc.classes;
+    rep.source = o.from_folder;
+    std::vector<int> seen(fc.classes.size(), 0);
+    for (size_t i = 0; i < fc.clips.size(); ++i) {
+      const int n = seen[static_cast<size_t>(fc.labels[i])]++;
+      (n % 5 == 4 ? valid_idx : train_idx).push_back(i);
+    }
+    if (train_idx.empty() || valid_idx.empty())
+      throw Error(o.from_folder + ": too few files for a held-out split (every 5th file of a class is held out)");
+  } else {
+    rep.classes = corpus_classes();
+    rep.source = "procedural";
+  }
+  const int64_t nc = static_cast<int64_t>(rep.classes.size());
+
+  auto features = [&](const std::vector<float>& clip) { return fb.compute(clip); };
+  // Held-out windows (raw log-mel) and labels.
+  std::vector<std::vector<float>> vfeat;
+  std::vector<int64_t> vlab;
+  if (folder) {
+    for (size_t i : valid_idx) { vfeat.push_back(features(fc.clips[i])); vlab.push_back(fc.labels[i]); }
+  } else {
+    CorpusOptions vopt = copt;
+    vopt.seed = o.seed + 1;
+    for (int64_t c = 0; c < nc; ++c)
+      for (int k = 0; k < o.valid_per_class; ++k) {
+        vfeat.push_back(features(synthesize(static_cast<int>(c), vopt.seed, static_cast<uint64_t>(c * 100000 + k), vopt)));
+        vlab.push_back(c);
+      }
+  }
+  // Normalisation statistics from a training sample (2 clips per class or up to 64 files).
+  std::vector<std::vector<float>> sample;
+  if (folder) {
+    for (size_t i = 0; i < train_idx.size() && i < 64; ++i) sample.push_back(features(fc.clips[train_idx[i]]));
+  } else {
+    for (int64_t k = 0; k < 2 * nc; ++k) sample.push_back(features(corpus_clip(k, copt)));
+  }
+  const NormStats norm = compute_norm_stats(sample);
+  sample.clear();
+
+  nn::AstConfig cfg = nn::ast_preset(o.preset, 298, 128, nc);
+  Generator init_gen = Generator::derive(o.seed, 7);
+  nn::AST model(cfg, init_gen);
+  optim::AdamWOptions aopt;
+  aopt.lr = o.lr;
+  optim::AdamW opt(model.parameters(), aopt);
+  optim::CosineWarmupSchedule sched(o.lr, o.steps / 10, o.steps);
+  Generator aug = Generator::derive(o.seed, 8);
+  std::vector<size_t> order = train_idx;
+  size_t cursor = order.size();
+  int64_t epoch = 0;
+  ProgressBar bar("pretrain-ast", o.steps * o.batch, "clips", o.quiet ? ProgressBar::Mode::Quiet : ProgressBar::Mode::Auto);
+  const int64_t chunk = std::max<int64_t>(1, o.steps / 10);
+  double chunk_loss = 0;
+  int64_t chunk_n = 0;
+  model.train();
+  for (int64_t s = 0; s < o.steps; ++s) {
+    Tensor x = empty(Shape{o.batch, 298, 128});
+    std::vector<int64_t> y(static_cast<size_t>(o.batch));
+    for (int i = 0; i < o.batch; ++i) {
+      std::vector<float> f;
+      if (folder) {
+        if (cursor >= order.size()) {
+          Generator sh = Generator::derive(o.seed, 100 + static_cast<uint64_t>(epoch++));
+          for (size_t j = order.size() - 1; j > 0; --j) std::swap(order[j], order[sh.uniform_int(j + 1)]);
+          cursor = 0;
+        }
+        const size_t idx = order[cursor++];
+        f = features(fc.clips[idx]);
+        y[static_cast<size_t>(i)] = fc.labels[idx];
+      } else {
+        const int64_t k = s * o.batch + i;
+        f = features(corpus_clip(k, copt));
+        y[static_cast<size_t>(i)] = k % nc;
+      }
+      spec_augment(f, 128, 48, 96, aug);
+      normalise(f, norm);
+      std::copy(f.begin(), f.end(), x.data() + static_cast<int64_t>(i) * kWin);
+    }
+    opt.set_lr(sched.lr(s));
+    opt.zero_grad();
+    Tensor loss = cross_entropy(model.forward(x).logits, y);
+    loss.backward();
+    opt.step();
+    chunk_loss += loss.item();
+    ++chunk_n;
+    if (chunk_n == chunk || s + 1 == o.steps) {
+      rep.loss.push_back(chunk_loss / chunk_n);
+      chunk_loss = 0;
+      chunk_n = 0;
+    }
+    bar.advance(o.batch);
+  }
+  bar.finish();
+  rep.steps = o.steps;
+
+  // Held-out accuracy.
+  model.eval();
+  {
+    NoGradGuard ng;
+    rep.class_accuracy.assign(static_cast<size_t>(nc), 0.0);
+    rep.class_count.assign(static_cast<size_t>(nc), 0);
+    int64_t correct = 0;
+    for (size_t k0 = 0; k0 < vfeat.size(); k0 += static_cast<size_t>(o.batch)) {
+      const int64_t b = std::min<int64_t>(o.batch, static_cast<int64_t>(vfeat.size() - k0));
+      Tensor x = empty(Shape{b, 298, 128});
+      for (int64_t i = 0; i < b; ++i) {
+        std::vector<float> f = vfeat[k0 + static_cast<size_t>(i)];
+        normalise(f, norm);
+        std::copy(f.begin(), f.end(), x.data() + i * kWin);
+      }
+      Tensor logits = model.forward(x).logits;
+      const float* l = logits.data();
+      for (int64_t i = 0; i < b; ++i) {
+        const int64_t pred = std::max_element(l + i * nc, l + (i + 1) * nc) - (l + i * nc);
+        const int64_t t = vlab[k0 + static_cast<size_t>(i)];
+        rep.class_count[static_cast<size_t>(t)] += 1;
+        if (pred == t) { rep.class_accuracy[static_cast<size_t>(t)] += 1; ++correct; }
+      }
+    }
+    for (int64_t c = 0; c < nc; ++c)
+      if (rep.class_count[static_cast<size_t>(c)] > 0) rep.class_accuracy[static_cast<size_t>(c)] /= rep.class_count[static_cast<size_t>(c)];
+    rep.accuracy = static_cast<double>(correct) / static_cast<double>(vfeat.size());
+  }
+  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  save_ast_checkpoint(o.out, model, norm, "generic", rep.classes, o.steps,
+                      {{"pretrain.source", rep.source}, {"pretrain.preset", o.preset}});
+  write_text(default_report(o.out, o.report), rep.json());
+  if (!o.quiet)
+    std::fprintf(stdout, "pretrain-ast: %s, %lld steps, held-out accuracy %.3f over %zu clips (%lld classes)\n",
+                 o.preset.c_str(), static_cast<long long>(o.steps), rep.accuracy, vfeat.size(), static_cast<long long>(nc));
+  return rep;
+}
+
+}  // namespace ipress::audio

@@ -1,0 +1,469 @@
+// Click detector fine-tuning and the shared AST checkpoint conventions (audio/click_detector.h).
+#include "ipress/audio/click_detector.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/core/progress.h"
+#include "ipress/core/rng.h"
+#include "ipress/core/threads.h"
+#include "ipress/optim/adam.h"
+#include "ipress/optim/schedule.h"
+
+namespace ipress::audio {
+
+using nlohmann::json;
+
+void check_frontend(const nn::AstConfig& cfg, const std::string& what) {
+  if (cfg.max_length != data::kWindowFrames || cfg.num_mel_bins != data::kWindowBins)
+    throw Error(what + ": AST input size " + std::to_string(cfg.max_length) + " frames x " +
+                std::to_string(cfg.num_mel_bins) + " mel bins does not match the audio frontend's " +
+                std::to_string(data::kWindowFrames) + " x " + std::to_string(data::kWindowBins) + " (3 s at 16 kHz)");
+}
+
+AstCheckpoint load_ast_checkpoint(const std::string& path) {
+  io::CheckpointMeta meta = io::read_checkpoint_meta(path);
+  if (meta.model_type != "ast")
+    throw Error(path + ": holds a '" + meta.model_type + "' model, expected an AST checkpoint (model_type 'ast')");
+  nn::AstConfig cfg = nn::AstConfig::from_json(meta.model_config);
+  cfg.validate();
+  check_frontend(cfg, path);
+  AstCheckpoint ck;
+  Generator gen(0);
+  ck.model = std::make_shared<nn::AST>(cfg, gen);
+  ck.meta = io::load_checkpoint(path, *ck.model, "ast", meta.model_config);
+  auto get = [&](const char* k) -> std::string {
+    auto it = ck.meta.extra.find(k);
+    return it == ck.meta.extra.end() ? std::string() : it->second;
+  };
+  if (!get("audio.norm_mean").empty()) ck.norm.mean = std::stof(get("audio.norm_mean"));
+  if (!get("audio.norm_std").empty()) ck.norm.std = std::stof(get("audio.norm_std"));
+  ck.task = get("ast.task");
+  if (!get("ast.classes").empty()) ck.classes = json::parse(get("ast.classes")).get<std::vector<std::string>>();
+  return ck;
+}
+
+void save_ast_checkpoint(const std::string& path, const nn::AST& model, const NormStats& norm, const std::string& task,
+                         const std::vector<std::string>& classes, int64_t step, std::map<std::string, std::string> extra,
+                         const optim::Adam* optimizer) {
+  io::CheckpointMeta meta;
+  meta.model_type = "ast";
+  meta.model_config = model.config().to_json();
+  meta.step = step;
+  meta.extra = std::move(extra);
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.9g", norm.mean);
+  meta.extra["audio.norm_mean"] = buf;
+  std::snprintf(buf, sizeof buf, "%.9g", norm.std);
+  meta.extra["audio.norm_std"] = buf;
+  meta.extra["ast.task"] = task;
+  meta.extra["ast.classes"] = json(classes).dump();
+  io::save_checkpoint(path, model, meta, optimizer);
+}
+
+// ---- metrics -----------------------------------------------------------------------------------
+
+double roc_auc(const std::vector<float>& score, const std::vector<uint8_t>& labels) {
+  if (score.size() != labels.size()) throw Error("roc_auc: " + std::to_string(score.size()) + " scores for " + std::to_string(labels.size()) + " labels");
+  std::vector<size_t> idx(score.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return score[a] < score[b]; });
+  double rank_sum_pos = 0;
+  int64_t npos = 0;
+  for (size_t i = 0; i < idx.size();) {
+    size_t j = i;
+    while (j < idx.size() && score[idx[j]] == score[idx[i]]) ++j;
+    const double avg_rank = 0.5 * (static_cast<double>(i + 1) + static_cast<double>(j));  // 1-based
+    for (size_t k = i; k < j; ++k)
+      if (labels[idx[k]]) { rank_sum_pos += avg_rank; ++npos; }
+    i = j;
+  }
+  const int64_t nneg = static_cast<int64_t>(labels.size()) - npos;
+  if (npos == 0 || nneg == 0) return 0.5;
+  return (rank_sum_pos - 0.5 * static_cast<double>(npos) * (npos + 1)) / (static_cast<double>(npos) * nneg);
+}
+
+BinaryMetrics binary_metrics(const std::vector<float>& prob, const std::vector<uint8_t>& labels, double threshold) {
+  if (prob.size() != labels.size()) throw Error("binary_metrics: " + std::to_string(prob.size()) + " predictions for " + std::to_string(labels.size()) + " labels");
+  BinaryMetrics m;
+  m.threshold = threshold;
+  m.n = static_cast<int64_t>(prob.size());
+  for (size_t i = 0; i < prob.size(); ++i) {
+    const bool p = prob[i] >= threshold, y = labels[i] != 0;
+    if (p && y) ++m.tp; else if (p) ++m.fp; else if (y) ++m.fn; else ++m.tn;
+  }
+  auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
+  m.precision = ratio(m.tp, m.tp + m.fp);
+  m.recall = ratio(m.tp, m.tp + m.fn);
+  m.f1 = ratio(2.0 * m.tp, 2.0 * m.tp + m.fp + m.fn);
+  m.accuracy = ratio(m.tp + m.tn, m.n);
+  m.fn_rate = ratio(m.fn, m.tp + m.fn);
+  m.fp_rate = ratio(m.fp, m.fp + m.tn);
+  m.roc_auc = roc_auc(prob, labels);
+  return m;
+}
+
+LatencyStats detection_latency(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold) {
+  if (static_cast<int64_t>(prob.size()) != windows.size()) throw Error("detection_latency: predictions do not match the windows");
+  LatencyStats s;
+  std::vector<double> lat;
+  int64_t offset = 0;
+  for (int64_t e = 0; e < windows.num_episodes(); ++e) {
+    const data::EpisodeAudio& ep = windows.episode(e);
+    if (ep.press_step >= 0) {
+      ++s.presses;
+      for (int64_t t = ep.press_step; t < ep.num_steps; ++t)
+        if (prob[static_cast<size_t>(offset + t)] >= threshold) { lat.push_back(static_cast<double>(t - ep.press_step)); break; }
+    }
+    offset += ep.num_steps;
+  }
+  s.detected = static_cast<int64_t>(lat.size());
+  if (!lat.empty()) {
+    std::sort(lat.begin(), lat.end());
+    s.mean_steps = std::accumulate(lat.begin(), lat.end(), 0.0) / lat.size();
+    const size_t h = lat.size() / 2;
+    s.median_steps = lat.size() % 2 ? lat[h] : 0.5 * (lat[h - 1] + lat[h]);
+    s.max_steps = lat.back();
+  }
+  return s;
+}
+
+// ---- inference ----------------------------------------------------------------------------------
+
+WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const NormStats& norm, int batch,
+                            const std::string& progress_label) {
+  if (batch <= 0) throw Error("infer_windows: batch must be positive");
+  const bool was_training = model.is_training();
+  model.eval();
+  NoGradGuard no_grad;
+  WindowOutputs out;
+  out.n = windows.size();
+  out.dim = model.config().hidden_size;
+  out.classes = model.config().num_classes;
+  out.embedding.resize(static_cast<size_t>(out.n * out.dim));
+  out.logits.resize(static_cast<size_t>(out.n * out.classes));
+  const int64_t wsize = data::kWindowFrames * data::kWindowBins;
+  std::unique_ptr<ProgressBar> bar;
+  if (!progress_label.empty()) bar = std::make_unique<ProgressBar>(progress_label, out.n, "windows");
+  for (int64_t k0 = 0; k0 < out.n; k0 += batch) {
+    const int64_t b = std::min<int64_t>(batch, out.n - k0);
+    Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
+    for (int64_t i = 0; i < b; ++i) {
+      auto [e, t] = windows.locate(k0 + i);
+      windows.window(e, t, x.data() + i * wsize, norm);
+    }
+    nn::AstOutput o = model.forward(x);
+    std::copy(o.embedding.data(), o.embedding.data() + b * out.dim, out.embedding.begin() + k0 * out.dim);
+    std::copy(o.logits.data(), o.logits.data() + b * out.classes, out.logits.begin() + k0 * out.classes);
+    if (bar) bar->advance(b);
+  }
+  if (bar) bar->finish();
+  model.train(was_training);
+  return out;
+}
+
+std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
+                                  const std::vector<float>& x_eval, int64_t dim, double l2) {
+  const int64_t n = static_cast<int64_t>(y_train.size());
+  if (dim <= 0 || static_cast<int64_t>(x_train.size()) != n * dim || x_eval.size() % static_cast<size_t>(dim) != 0)
+    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
+  if (n == 0) throw Error("logistic_probe: no training rows");
+  using Mat = Eigen::MatrixXd;
+  using Vec = Eigen::VectorXd;
+  Mat X(n, dim + 1);
+  Vec mu = Vec::Zero(dim), sd = Vec::Zero(dim);
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t j = 0; j < dim; ++j) mu[j] += x_train[i * dim + j];
+  mu /= static_cast<double>(n);
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t j = 0; j < dim; ++j) { const double d = x_train[i * dim + j] - mu[j]; sd[j] += d * d; }
+  for (int64_t j = 0; j < dim; ++j) sd[j] = std::sqrt(sd[j] / std::max<int64_t>(1, n - 1)) + 1e-8;
+  for (int64_t i = 0; i < n; ++i) {
+    for (int64_t j = 0; j < dim; ++j) X(i, j) = (x_train[i * dim + j] - mu[j]) / sd[j];
+    X(i, dim) = 1.0;
+  }
+  int64_t npos = 0;
+  for (uint8_t y : y_train) npos += y != 0;
+  const double wpos = npos > 0 ? 0.5 * n / npos : 1.0, wneg = npos < n ? 0.5 * n / (n - npos) : 1.0;
+  Vec w = Vec::Zero(dim + 1);
+  for (int it = 0; it < 30; ++it) {
+    Vec z = X * w;
+    Vec g = Vec::Zero(dim + 1);
+    Vec s(n);
+    for (int64_t i = 0; i < n; ++i) {
+      const double p = 1.0 / (1.0 + std::exp(-z[i]));
+      const double c = y_train[i] ? wpos : wneg;
+      g += c * (p - (y_train[i] ? 1.0 : 0.0)) * X.row(i).transpose();
+      s[i] = c * std::max(p * (1 - p), 1e-12);
+    }
+    g /= static_cast<double>(n);
+    Mat H = X.transpose() * s.asDiagonal() * X / static_cast<double>(n);
+    for (int64_t j = 0; j < dim; ++j) { H(j, j) += l2; g[j] += l2 * w[j]; }
+    H(dim, dim) += 1e-9;
+    Vec delta = H.ldlt().solve(g);
+    w -= delta;
+    if (delta.norm() < 1e-8 * (1 + w.norm())) break;
+  }
+  const int64_t m = static_cast<int64_t>(x_eval.size()) / dim;
+  std::vector<float> p(static_cast<size_t>(m));
+  for (int64_t i = 0; i < m; ++i) {
+    double z = w[dim];
+    for (int64_t j = 0; j < dim; ++j) z += w[j] * (x_eval[i * dim + j] - mu[j]) / sd[j];
+    p[static_cast<size_t>(i)] = static_cast<float>(1.0 / (1.0 + std::exp(-z)));
+  }
+  return p;
+}
+
+// ---- report ----------------------------------------------------------------------------------------
+
+namespace {
+
+json metrics_json(const BinaryMetrics& m) {
+  return json{{"n", m.n}, {"threshold", m.threshold}, {"precision", m.precision}, {"recall", m.recall}, {"f1", m.f1},
+              {"accuracy", m.accuracy}, {"fn_rate", m.fn_rate}, {"fp_rate", m.fp_rate}, {"roc_auc", m.roc_auc},
+              {"confusion", {{"tp", m.tp}, {"fp", m.fp}, {"tn", m.tn}, {"fn", m.fn}}}};
+}
+json latency_json(const LatencyStats& s) {
+  return json{{"presses", s.presses}, {"detected", s.detected}, {"mean_steps", s.mean_steps},
+              {"median_steps", s.median_steps}, {"max_steps", s.max_steps}};
+}
+
+std::vector<float> sigmoid_of(const std::vector<float>& logits) {
+  std::vector<float> p(logits.size());
+  for (size_t i = 0; i < p.size(); ++i) p[i] = 1.0f / (1.0f + std::exp(-logits[i]));
+  return p;
+}
+
+std::vector<uint8_t> all_labels(const data::AudioWindows& w) {
+  std::vector<uint8_t> y;
+  y.reserve(static_cast<size_t>(w.size()));
+  for (int64_t e = 0; e < w.num_episodes(); ++e)
+    y.insert(y.end(), w.episode(e).labels.begin(), w.episode(e).labels.end());
+  return y;
+}
+
+void write_text_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw Error(path + ": cannot write");
+    f << text;
+    if (!f) throw Error(path + ": write failed");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace
+
+std::string FinetuneReport::json() const {
+  nlohmann::json j;
+  j["model_head"] = "one logit, p(pressed) = sigmoid(logit)";
+  j["imbalance"] = "BCE-with-logits, pos_weight = negatives / positives of the training windows";
+  j["pos_weight"] = pos_weight;
+  j["epochs"] = epochs;
+  j["lr"] = lr;
+  j["windows"] = {{"train", train_windows}, {"valid", valid_windows}, {"train_positive", train_positive},
+                  {"valid_positive", valid_positive}};
+  j["epoch_loss"] = epoch_loss;
+  nlohmann::json ev = nlohmann::json::array();
+  for (const auto& m : epoch_valid) ev.push_back(metrics_json(m));
+  j["epoch_valid"] = ev;
+  j["train"] = metrics_json(train);
+  j["valid"] = metrics_json(valid);
+  j["latency"] = {{"train", latency_json(train_latency)}, {"valid", latency_json(valid_latency)}};
+  if (probed)
+    j["linear_probe_generic"] = {{"what", "logistic regression on the init (generic) encoder's embeddings, trained on train windows"},
+                                 {"train", metrics_json(probe_train)}, {"valid", metrics_json(probe_valid)}};
+  j["train_seconds"] = train_seconds;
+  j["windows_per_second"] = windows_per_second;
+  return j.dump(2) + "\n";
+}
+
+std::string FinetuneReport::table() const {
+  std::ostringstream s;
+  char buf[256];
+  s << "split        n   prec    rec     F1  FNrate FPrate  ROC-AUC  thr   TP   FP    TN   FN\n";
+  auto row = [&](const char* name, const BinaryMetrics& m) {
+    std::snprintf(buf, sizeof buf, "%-9s %5lld %6.4f %6.4f %6.4f %6.4f %6.4f %7.4f %5.2f %4lld %4lld %5lld %4lld\n", name,
+                  static_cast<long long>(m.n), m.precision, m.recall, m.f1, m.fn_rate, m.fp_rate, m.roc_auc, m.threshold,
+                  static_cast<long long>(m.tp), static_cast<long long>(m.fp), static_cast<long long>(m.tn),
+                  static_cast<long long>(m.fn));
+    s << buf;
+  };
+  row("train", train);
+  row("valid", valid);
+  if (probed) { row("probe-tr", probe_train); row("probe-va", probe_valid); }
+  std::snprintf(buf, sizeof buf, "detection latency (valid): %lld/%lld presses detected, mean %.2f, median %.1f, max %.0f steps\n",
+                static_cast<long long>(valid_latency.detected), static_cast<long long>(valid_latency.presses),
+                valid_latency.mean_steps, valid_latency.median_steps, valid_latency.max_steps);
+  s << buf;
+  return s.str();
+}
+
+// ---- fine-tuning ------------------------------------------------------------------------------------
+
+FinetuneReport finetune_ast(const FinetuneOptions& o) {
+  if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
+  if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
+  if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
+  const int epochs = o.epochs > 0 ? o.epochs : (o.preset == "paper" ? 10 : 4);
+  const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 1e-4);
+  std::string report_path = o.report;
+  if (report_path.empty()) {
+    std::filesystem::path p(o.out);
+    report_path = (p.parent_path() / (p.stem().string() + ".json")).string();
+  }
+  if (o.threads > 0) set_num_threads(o.threads);
+
+  data::DatasetReader reader(o.data);
+  const std::vector<std::string> train_names = data::split_episodes(reader, "train");
+  const std::vector<std::string> valid_names = data::split_episodes(reader, "valid");
+  AstCheckpoint init = load_ast_checkpoint(o.init);
+
+  data::AudioWindows train_w(reader, train_names), valid_w(reader, valid_names);
+  const NormStats norm = train_w.norm_stats();
+  const std::vector<uint8_t> ytr = all_labels(train_w), yva = all_labels(valid_w);
+  FinetuneReport rep;
+  rep.epochs = epochs;
+  rep.lr = lr;
+  rep.train_windows = train_w.size();
+  rep.valid_windows = valid_w.size();
+  for (uint8_t y : ytr) rep.train_positive += y;
+  for (uint8_t y : yva) rep.valid_positive += y;
+  if (rep.train_positive == 0)
+    throw Error(o.data + ": the training split has no window with button_state 1 (no presses to learn)");
+  rep.pos_weight = static_cast<double>(rep.train_windows - rep.train_positive) / rep.train_positive;
+
+  // Linear probe on the generic encoder (the premise: it is not a click detector already).
+  if (o.probe) {
+    WindowOutputs etr = infer_windows(*init.model, train_w, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
+    WindowOutputs eva = infer_windows(*init.model, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
+    std::vector<float> both = etr.embedding;
+    both.insert(both.end(), eva.embedding.begin(), eva.embedding.end());
+    std::vector<float> p = logistic_probe(etr.embedding, ytr, both, etr.dim);
+    rep.probe_train = binary_metrics(std::vector<float>(p.begin(), p.begin() + etr.n), ytr, o.threshold);
+    rep.probe_valid = binary_metrics(std::vector<float>(p.begin() + etr.n, p.end()), yva, o.threshold);
+    rep.probed = true;
+  }
+
+  // The click model: the init encoder with a fresh one-logit head.
+  nn::AstConfig cfg = init.model->config();
+  cfg.num_classes = 1;
+  Generator head_gen = Generator::derive(o.seed, 1);
+  auto model = std::make_shared<nn::AST>(cfg, head_gen);
+  {
+    nn::NamedTensors keep;
+    for (auto& kv : init.model->state_dict())
+      if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
+    model->load_state_dict(keep, /*strict=*/false);
+  }
+  init.model.reset();
+
+  optim::AdamWOptions aopt;
+  aopt.lr = lr;
+  aopt.weight_decay = o.weight_decay;
+  optim::AdamW opt(model->parameters(), aopt);
+  int64_t steps_per_epoch = (rep.train_windows + o.batch - 1) / o.batch;
+  if (o.max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, o.max_steps_per_epoch);
+  const int64_t total_steps = steps_per_epoch * epochs;
+  optim::CosineWarmupSchedule sched(lr, std::min<int64_t>(100, total_steps / 10), total_steps);
+
+  int start_epoch = 0;
+  int64_t step = 0;
+  if (o.resume && std::filesystem::exists(o.out)) {
+    io::CheckpointMeta meta = io::load_checkpoint(o.out, *model, "ast", cfg.to_json(), &opt);
+    auto it = meta.extra.find("finetune.epochs_done");
+    if (it == meta.extra.end()) throw Error(o.out + ": not a finetune-ast checkpoint (no finetune.epochs_done)");
+    start_epoch = std::stoi(it->second);
+    step = meta.step;
+    auto lit = meta.extra.find("finetune.epoch_loss");
+    if (lit != meta.extra.end()) rep.epoch_loss = json::parse(lit->second).get<std::vector<double>>();
+  }
+
+  const Tensor pos_weight = from_vector({static_cast<float>(rep.pos_weight)}, Shape{1});
+  const int64_t wsize = data::kWindowFrames * data::kWindowBins;
+  std::vector<float> raw(static_cast<size_t>(wsize));
+  const auto t0 = std::chrono::steady_clock::now();
+  int64_t trained_windows = 0;
+  for (int epoch = start_epoch; epoch < epochs; ++epoch) {
+    Generator gen = Generator::derive(o.seed, 1000 + static_cast<uint64_t>(epoch));
+    std::vector<int64_t> order(static_cast<size_t>(rep.train_windows));
+    std::iota(order.begin(), order.end(), 0);
+    for (int64_t i = static_cast<int64_t>(order.size()) - 1; i > 0; --i)
+      std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(gen.uniform_int(static_cast<uint64_t>(i + 1)))]);
+    model->train();
+    double loss_sum = 0;
+    ProgressBar bar("finetune-ast epoch " + std::to_string(epoch + 1) + "/" + std::to_string(epochs),
+                    std::min(steps_per_epoch * o.batch, rep.train_windows), "windows",
+                    o.quiet ? ProgressBar::Mode::Quiet : ProgressBar::Mode::Auto);
+    for (int64_t s = 0; s < steps_per_epoch; ++s) {
+      const int64_t k0 = s * o.batch;
+      const int64_t b = std::min<int64_t>(o.batch, rep.train_windows - k0);
+      Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
+      std::vector<float> yv(static_cast<size_t>(b));
+      for (int64_t i = 0; i < b; ++i) {
+        auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
+        train_w.raw_window(e, t, raw.data());
+        spec_augment(raw, data::kWindowBins, o.freq_mask, o.time_mask, gen);
+        normalise(raw, norm);
+        std::copy(raw.begin(), raw.end(), x.data() + i * wsize);
+        yv[static_cast<size_t>(i)] = train_w.label(e, t);
+      }
+      opt.set_lr(sched.lr(step));
+      opt.zero_grad();
+      nn::AstOutput out = model->forward(x);
+      Tensor loss = bce_with_logits(out.logits, from_vector(yv, Shape{b, 1}), pos_weight);
+      loss.backward();
+      opt.step();
+      ++step;
+      loss_sum += loss.item();
+      trained_windows += b;
+      bar.advance(b);
+    }
+    bar.finish();
+    rep.epoch_loss.push_back(loss_sum / std::max<int64_t>(1, steps_per_epoch));
+    WindowOutputs vo = infer_windows(*model, valid_w, norm, o.batch);
+    BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
+    rep.epoch_valid.push_back(vm);
+    if (!o.quiet)
+      std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, epochs,
+                   rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
+    char thr[32];
+    std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
+    save_ast_checkpoint(o.out, *model, norm, "click", {"pressed"}, step,
+                        {{"finetune.epochs_done", std::to_string(epoch + 1)},
+                         {"finetune.epoch_loss", json(rep.epoch_loss).dump()},
+                         {"finetune.data", o.data}, {"finetune.init", o.init}, {"click.threshold", thr}},
+                        &opt);
+    if (o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < epochs) {
+      rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      return rep;  // checkpoint written; --resume continues
+    }
+  }
+  rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  rep.windows_per_second = rep.train_seconds > 0 ? trained_windows / rep.train_seconds : 0;
+
+  WindowOutputs tro = infer_windows(*model, train_w, norm, o.batch, o.quiet ? "" : "evaluate train");
+  WindowOutputs vao = infer_windows(*model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
+  const std::vector<float> ptr = sigmoid_of(tro.logits), pva = sigmoid_of(vao.logits);
+  rep.train = binary_metrics(ptr, ytr, o.threshold);
+  rep.valid = binary_metrics(pva, yva, o.threshold);
+  rep.train_latency = detection_latency(train_w, ptr, o.threshold);
+  rep.valid_latency = detection_latency(valid_w, pva, o.threshold);
+  write_text_atomic(report_path, rep.json());
+  if (!o.quiet) std::fputs(rep.table().c_str(), stdout);
+  return rep;
+}
+
+}  // namespace ipress::audio

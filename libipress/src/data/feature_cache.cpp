@@ -1,0 +1,149 @@
+// Cached AST features per episode step (data/feature_cache.h).
+#include "ipress/data/feature_cache.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "ipress/audio/click_detector.h"
+#include "ipress/core/error.h"
+#include "ipress/core/threads.h"
+#include "ipress/core/version.h"
+#include "ipress/data/audio_windows.h"
+#include "ipress/data/dataset.h"
+#include "ipress/data/hdf5.h"
+
+namespace ipress::data {
+
+std::string file_content_hash(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw Error(path + ": cannot open to hash");
+  uint64_t h = 1469598103934665603ull;
+  std::vector<char> buf(1 << 16);
+  while (f) {
+    f.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    const std::streamsize n = f.gcount();
+    for (std::streamsize i = 0; i < n; ++i) {
+      h ^= static_cast<uint8_t>(buf[static_cast<size_t>(i)]);
+      h *= 1099511628211ull;
+    }
+  }
+  char out[40];
+  std::snprintf(out, sizeof out, "fnv1a64:%016llx", static_cast<unsigned long long>(h));
+  return out;
+}
+
+namespace {
+
+bool cache_valid(const std::string& out, const std::string& hash, const DatasetReader& reader) {
+  if (!std::filesystem::exists(out) || !h5::File::is_hdf5(out)) return false;
+  try {
+    h5::File f = h5::File::open(out);
+    if (!f.has_attr("kind") || f.attr_string("kind") != "ast_features") return false;
+    if (f.attr_string("ast_hash") != hash) return false;
+    if (f.attr_int("dataset_total") != reader.info().total) return false;
+    if (f.attr_strings("dataset_episodes") != reader.episodes()) return false;
+    return true;
+  } catch (const Error&) {
+    return false;
+  }
+}
+
+}  // namespace
+
+CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
+  if (o.data.empty() || o.ast.empty() || o.out.empty()) throw Error("features: --data, --ast and --out are required");
+  DatasetReader reader(o.data);
+  const std::string hash = file_content_hash(o.ast);
+  if (!o.force && cache_valid(o.out, hash, reader)) {
+    if (!o.quiet) std::fprintf(stderr, "features: %s is up to date for %s (%s), reused\n", o.out.c_str(), o.ast.c_str(), hash.c_str());
+    return CacheStatus::Reused;
+  }
+  if (o.threads > 0) set_num_threads(o.threads);
+  audio::AstCheckpoint ck = audio::load_ast_checkpoint(o.ast);
+  AudioWindows windows(reader, {}, /*require_labels=*/false);
+  audio::WindowOutputs wo = audio::infer_windows(*ck.model, windows, ck.norm, o.batch, o.quiet ? "" : "features");
+  double threshold = 0.5;
+  auto it = ck.meta.extra.find("click.threshold");
+  if (it != ck.meta.extra.end()) threshold = std::stod(it->second);
+  const bool click = ck.task == "click" && wo.classes == 1;
+
+  const std::string tmp = o.out + ".tmp";
+  try {
+    h5::File f = h5::File::create(tmp);
+    f.set_attr("kind", "ast_features");
+    f.set_attr("ast_hash", hash);
+    f.set_attr("ast_path", o.ast);
+    f.set_attr("ast_task", ck.task);
+    f.set_attr("dataset_path", o.data);
+    f.set_attr("dataset_total", reader.info().total);
+    f.set_attr("dataset_episodes", reader.episodes());
+    f.set_attr("embedding_dim", wo.dim);
+    f.set_attr("num_classes", wo.classes);
+    f.set_attr("threshold", threshold);
+    f.set_attr("ipress_version", version_string());
+    h5::Group data = f.create_group("data");
+    int64_t k0 = 0;
+    for (int64_t e = 0; e < windows.num_episodes(); ++e) {
+      const EpisodeAudio& ep = windows.episode(e);
+      const int64_t T = ep.num_steps;
+      h5::Group g = data.create_group(ep.name);
+      g.write_dataset<float>("embedding", wo.embedding.data() + k0 * wo.dim, {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.dim)});
+      g.write_dataset<float>("logits", wo.logits.data() + k0 * wo.classes, {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.classes)});
+      std::vector<uint8_t> state(static_cast<size_t>(T), 0);
+      std::vector<int64_t> cls(static_cast<size_t>(T), 0);
+      for (int64_t t = 0; t < T; ++t) {
+        const float* l = wo.logits.data() + (k0 + t) * wo.classes;
+        cls[static_cast<size_t>(t)] = std::max_element(l, l + wo.classes) - l;
+        if (click) state[static_cast<size_t>(t)] = 1.0 / (1.0 + std::exp(-l[0])) >= threshold ? 1 : 0;
+      }
+      g.write_dataset<uint8_t>("predicted_state", state, {static_cast<uint64_t>(T)});
+      g.write_dataset<int64_t>("predicted_class", cls, {static_cast<uint64_t>(T)});
+      k0 += T;
+    }
+    f.close();
+    std::filesystem::rename(tmp, o.out);
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+  if (!o.quiet) std::fprintf(stderr, "features: wrote %s (%lld steps, D=%lld, C=%lld)\n", o.out.c_str(),
+                             static_cast<long long>(windows.size()), static_cast<long long>(wo.dim), static_cast<long long>(wo.classes));
+  return CacheStatus::Built;
+}
+
+FeatureCache::FeatureCache(const std::string& path) : path_(path) {
+  h5::File f = h5::File::open(path);
+  if (!f.has_attr("kind") || f.attr_string("kind") != "ast_features")
+    throw Error(path + ": not an ipress feature cache (no kind = ast_features; make one with `ipress features`)");
+  ast_hash_ = f.attr_string("ast_hash");
+  ast_task_ = f.attr_string("ast_task");
+  dim_ = f.attr_int("embedding_dim");
+  classes_ = f.attr_int("num_classes");
+  episodes_ = f.attr_strings("dataset_episodes");
+}
+
+bool FeatureCache::matches(const std::string& ast_path) const { return file_content_hash(ast_path) == ast_hash_; }
+
+namespace {
+template <typename T>
+std::vector<T> read_ep(const std::string& path, const std::vector<std::string>& eps, const std::string& ep, const char* what) {
+  if (std::find(eps.begin(), eps.end(), ep) == eps.end()) throw Error(path + ": no episode '" + ep + "' in the feature cache");
+  h5::File f = h5::File::open(path);
+  return f.open_group("data").open_group(ep).open_dataset(what).template read<T>();
+}
+}  // namespace
+
+std::vector<float> FeatureCache::embedding(const std::string& ep) const { return read_ep<float>(path_, episodes_, ep, "embedding"); }
+std::vector<float> FeatureCache::logits(const std::string& ep) const { return read_ep<float>(path_, episodes_, ep, "logits"); }
+std::vector<uint8_t> FeatureCache::predicted_state(const std::string& ep) const {
+  return read_ep<uint8_t>(path_, episodes_, ep, "predicted_state");
+}
+int64_t FeatureCache::num_steps(const std::string& ep) const {
+  return static_cast<int64_t>(read_ep<uint8_t>(path_, episodes_, ep, "predicted_state").size());
+}
+
+}  // namespace ipress::data
