@@ -1,7 +1,8 @@
 // nn::ResNet18 end to end (compare with scripts in bench/RESULTS.md, ResNet section, which time
 // torchvision's resnet18 the same way with Debian's PyTorch in the same run):
 //   BM_resnet_train_step  BatchNorm, classifier (1000), batch 8, 3x216x288: forward in train mode,
-//                         cross-entropy, backward, Adam step (zero_grad first).
+//                         cross-entropy, backward, Adam step (zero_grad first); one warm-up
+//                         step, then 3 timed (PyTorch's script: 2 warm-up, median of 5).
 //   BM_resnet_forward     BatchNorm, classifier, eval mode, no grad, batch 1: 216x288 and 96x128.
 //   BM_resnet_gn_spatial  GroupNorm + SpatialSoftmax(32) + Linear(64,64) (Diffusion Policy's
 //                         encoder), eval, no grad, batch 1: 108x144 (quick preset) and 216x288.
@@ -28,13 +29,15 @@ void BM_resnet_train_step(benchmark::State& state) {
   optim::Adam adam(model.parameters(), {});
   const Tensor x = randn({8, 3, state.range(0), state.range(1)}, gen);
   const std::vector<int64_t> targets = {1, 7, 42, 999, 0, 3, 500, 77};
-  for (auto _ : state) {
+  const auto step = [&] {
     adam.zero_grad();
     Tensor loss = cross_entropy(model.forward(x), targets);
     loss.backward();
     adam.step();
-    benchmark::DoNotOptimize(loss.item());
-  }
+    return loss.item();
+  };
+  step();  // warm-up: Adam moments and the allocator's cache exist from here on, as in PyTorch's timing
+  for (auto _ : state) benchmark::DoNotOptimize(step());
   set_num_threads(0);
 }
 
@@ -45,6 +48,7 @@ void run_forward(benchmark::State& state, const nn::ResNet18Options& options) {
   model.eval();
   const Tensor x = randn({1, 3, state.range(0), state.range(1)}, gen);
   NoGradGuard no_grad;
+  model.forward(x);  // warm-up
   for (auto _ : state) {
     Tensor y = model.forward(x);
     benchmark::DoNotOptimize(y.data()[0]);
@@ -63,7 +67,7 @@ void BM_resnet_gn_spatial(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_resnet_train_step)->Args({216, 288, 2})->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->MeasureProcessCPUTime()->MinTime(3.0);
+    ->UseRealTime()->MeasureProcessCPUTime()->Iterations(3);
 BENCHMARK(BM_resnet_forward)->Args({216, 288, 1})->Args({216, 288, 2})->Args({96, 128, 1})
     ->Args({96, 128, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
 BENCHMARK(BM_resnet_gn_spatial)->Args({108, 144, 1})->Args({108, 144, 2})->Args({216, 288, 1})
