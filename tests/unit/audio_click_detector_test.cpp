@@ -1,0 +1,180 @@
+// audio/click_detector.h: metrics against closed-form counts and a brute-force ROC-AUC, the
+// logistic probe on separable data, AST checkpoint checks (another model, wrong input size), and
+// fine-tuning: report consistency and --resume giving the same weights as an uninterrupted run.
+#include "ipress/audio/click_detector.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "ipress/core/error.h"
+#include "ipress/core/rng.h"
+#include "ipress/io/safetensors.h"
+#include "ipress/nn/linear.h"
+#include "unit/click_test_data.h"
+
+using namespace ipress;
+using namespace ipress::audio;
+using testing_support::ClickTempDir;
+
+TEST(ClickMetrics, ConfusionAndRatesMatchHandCounts) {
+  const std::vector<float> p = {0.9f, 0.8f, 0.2f, 0.6f, 0.1f, 0.4f, 0.7f, 0.3f};
+  const std::vector<uint8_t> y = {1, 1, 1, 0, 0, 0, 1, 0};
+  const BinaryMetrics m = binary_metrics(p, y, 0.5);
+  EXPECT_EQ(m.tp, 3); EXPECT_EQ(m.fn, 1); EXPECT_EQ(m.fp, 1); EXPECT_EQ(m.tn, 3);
+  EXPECT_DOUBLE_EQ(m.precision, 0.75);
+  EXPECT_DOUBLE_EQ(m.recall, 0.75);
+  EXPECT_DOUBLE_EQ(m.f1, 0.75);
+  EXPECT_DOUBLE_EQ(m.fn_rate, 0.25);
+  EXPECT_DOUBLE_EQ(m.fp_rate, 0.25);
+  // AUC by brute force over (pos, neg) pairs, ties 1/2.
+  double wins = 0;
+  int pairs = 0;
+  for (size_t i = 0; i < p.size(); ++i)
+    for (size_t j = 0; j < p.size(); ++j)
+      if (y[i] && !y[j]) { wins += p[i] > p[j] ? 1 : p[i] == p[j] ? 0.5 : 0; ++pairs; }
+  EXPECT_DOUBLE_EQ(m.roc_auc, wins / pairs);
+  EXPECT_DOUBLE_EQ(roc_auc({0.5f, 0.5f, 0.5f}, {1, 0, 1}), 0.5);
+  EXPECT_DOUBLE_EQ(roc_auc({0.1f, 0.2f}, {1, 1}), 0.5);  // one class absent
+  EXPECT_THROW(binary_metrics({0.1f}, {1, 0}), Error);
+}
+
+TEST(ClickMetrics, LogisticProbeSeparatesLinearlySeparableData) {
+  Generator g(5);
+  const int64_t n = 400, d = 6;
+  std::vector<float> x(n * d);
+  std::vector<uint8_t> y(n);
+  for (int64_t i = 0; i < n; ++i) {
+    double s = 0;
+    for (int64_t j = 0; j < d; ++j) { x[i * d + j] = float(g.normal()); s += (j == 0 ? 2.0 : j == 1 ? -1.0 : 0.0) * x[i * d + j]; }
+    y[i] = (s > 1.0) ? 1 : 0;  // imbalanced (~20 % positive)
+  }
+  const std::vector<float> p = logistic_probe(x, y, x, d, 1e-4);
+  const BinaryMetrics m = binary_metrics(p, y);
+  EXPECT_GT(m.f1, 0.95);
+  EXPECT_GT(m.roc_auc, 0.995);
+  // Features without information: the probe cannot do better than chance on fresh data.
+  std::vector<float> noise(n * d), fresh(n * d);
+  for (float& v : noise) v = float(g.normal());
+  for (float& v : fresh) v = float(g.normal());
+  const BinaryMetrics m2 = binary_metrics(logistic_probe(noise, y, fresh, d), y);
+  EXPECT_LT(m2.roc_auc, 0.7);
+}
+
+TEST(ClickCheckpoint, RejectsOtherModelsAndWrongInputSizes) {
+  ClickTempDir dir("ckpt");
+  Generator g(1);
+  nn::Linear lin(3, 2, g);
+  io::CheckpointMeta meta;
+  meta.model_type = "linear";
+  io::save_checkpoint(dir.file("lin.safetensors"), lin, meta);
+  try {
+    load_ast_checkpoint(dir.file("lin.safetensors"));
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("expected an AST"), std::string::npos) << e.what();
+  }
+  nn::AstConfig cfg = nn::ast_preset("ast-tiny", 200, 128, 3);
+  nn::AST small(cfg, g);
+  save_ast_checkpoint(dir.file("t200.safetensors"), small, NormStats{}, "generic", {"a", "b", "c"}, 0);
+  try {
+    load_ast_checkpoint(dir.file("t200.safetensors"));
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("does not match the audio frontend"), std::string::npos) << e.what();
+  }
+  nn::AST ok(nn::ast_preset("ast-tiny", 298, 128, 3), g);
+  NormStats s;
+  s.mean = -3.5f;
+  s.std = 2.25f;
+  save_ast_checkpoint(dir.file("ok.safetensors"), ok, s, "generic", {"a", "b", "c"}, 5);
+  AstCheckpoint ck = load_ast_checkpoint(dir.file("ok.safetensors"));
+  EXPECT_EQ(ck.task, "generic");
+  EXPECT_EQ(ck.classes, (std::vector<std::string>{"a", "b", "c"}));
+  EXPECT_FLOAT_EQ(ck.norm.mean, -3.5f);
+  EXPECT_FLOAT_EQ(ck.norm.std, 2.25f);
+  EXPECT_EQ(ck.meta.step, 5);
+  EXPECT_EQ(ck.model->state_dict()[3].second.to_vector(), ok.state_dict()[3].second.to_vector());
+}
+
+namespace {
+void write_generic(const std::string& path, uint64_t seed) {
+  Generator g(seed);
+  nn::AST m(nn::ast_preset("ast-tiny", 298, 128, 4), g);
+  save_ast_checkpoint(path, m, NormStats{}, "generic", {"a", "b", "c", "d"}, 0);
+}
+}  // namespace
+
+TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
+  ClickTempDir dir("finetune");
+  const std::string data = dir.file("d.h5"), init = dir.file("g.safetensors");
+  testing_support::write_click_dataset(data, 3);
+  write_generic(init, 2);
+  FinetuneOptions o;
+  o.data = data;
+  o.init = init;
+  o.out = dir.file("a.safetensors");
+  o.epochs = 2;
+  o.lr = 1e-4;
+  o.batch = 2;
+  o.threads = 1;
+  o.max_steps_per_epoch = 2;
+  o.quiet = true;
+  o.probe = true;
+  const FinetuneReport a = finetune_ast(o);
+  EXPECT_EQ(a.epoch_loss.size(), 2u);
+  EXPECT_EQ(a.train.n, a.train_windows);
+  EXPECT_EQ(a.valid.n, a.valid_windows);
+  EXPECT_EQ(a.train.tp + a.train.fn, a.train_positive);
+  EXPECT_EQ(a.valid.tp + a.valid.fn, a.valid_positive);
+  EXPECT_DOUBLE_EQ(a.pos_weight, double(a.train_windows - a.train_positive) / a.train_positive);
+  EXPECT_TRUE(a.probed);
+  EXPECT_EQ(a.probe_valid.n, a.valid_windows);
+  EXPECT_EQ(a.valid_latency.presses, 1);  // one valid episode, pressed
+  // The report file parses and names the imbalance handling.
+  std::ifstream rf(dir.file("a.json"));
+  const nlohmann::json j = nlohmann::json::parse(rf);
+  EXPECT_EQ(j["valid"]["confusion"]["tp"].get<int64_t>(), a.valid.tp);
+  EXPECT_NE(j["imbalance"].get<std::string>().find("pos_weight"), std::string::npos);
+  AstCheckpoint click = load_ast_checkpoint(o.out);
+  EXPECT_EQ(click.task, "click");
+  EXPECT_EQ(click.model->config().num_classes, 1);
+
+  // Interrupted after epoch 1 (stop_after_epochs), then resumed: the same weights as a.
+  FinetuneOptions c = o;
+  c.out = dir.file("c.safetensors");
+  c.probe = false;
+  c.stop_after_epochs = 1;
+  const FinetuneReport c1 = finetune_ast(c);
+  EXPECT_EQ(c1.epoch_loss.size(), 1u);
+  c.stop_after_epochs = 0;
+  c.resume = true;
+  const FinetuneReport c2 = finetune_ast(c);
+  EXPECT_EQ(c2.epoch_loss, a.epoch_loss);
+  io::SafetensorsFile fa = io::read_safetensors(o.out), fc = io::read_safetensors(c.out);
+  ASSERT_EQ(fa.names(), fc.names());
+  for (const std::string& name : fa.names())
+    if (name.rfind("optimizer.step", 0) != 0) {
+      ASSERT_EQ(fa.get_f32(name).values, fc.get_f32(name).values) << name;
+    }
+}
+
+TEST(ClickFinetune, BadInputs) {
+  ClickTempDir dir("finetune_bad");
+  const std::string init = dir.file("g.safetensors");
+  write_generic(init, 2);
+  FinetuneOptions o;
+  o.init = init;
+  o.out = dir.file("x.safetensors");
+  o.quiet = true;
+  o.data = dir.file("nolabels.h5");
+  testing_support::write_click_dataset(o.data, 3, 144000, /*labels=*/false);
+  try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("button_state"), std::string::npos) << e.what(); }
+  o.data = dir.file("novalid.h5");
+  testing_support::write_click_dataset(o.data, 3, 144000, true, 0.0);
+  try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("valid"), std::string::npos) << e.what(); }
+  EXPECT_FALSE(std::filesystem::exists(o.out));
+}

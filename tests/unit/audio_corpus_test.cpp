@@ -1,0 +1,113 @@
+// audio/corpus.h: determinism, balance, range and length, classes that differ spectrally, and the
+// folder corpus (written WAVs read back, resampled and padded) with its errors.
+#include "ipress/audio/corpus.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "ipress/audio/fbank.h"
+#include "ipress/audio/wav.h"
+#include "ipress/core/error.h"
+
+using namespace ipress;
+using namespace ipress::audio;
+
+TEST(Corpus, DeterministicBalancedAndInRange) {
+  const int64_t nc = static_cast<int64_t>(corpus_classes().size());
+  EXPECT_GE(nc, 12);
+  CorpusOptions o;
+  o.seed = 4;
+  for (int64_t k = 0; k < nc; ++k) {
+    const std::vector<float> a = corpus_clip(k, o), b = corpus_clip(k, o);
+    ASSERT_EQ(a.size(), size_t(kCorpusClipSamples)) << corpus_classes()[k];
+    EXPECT_EQ(a, b) << "clip " << k << " not reproducible";
+    float peak = 0;
+    double energy = 0;
+    for (float v : a) { ASSERT_TRUE(std::isfinite(v)); peak = std::max(peak, std::abs(v)); energy += double(v) * v; }
+    EXPECT_LT(peak, 1.0f) << corpus_classes()[k];
+    EXPECT_GT(energy, 1e-3) << corpus_classes()[k] << " is silent";
+    // Same class index k + nc, different stream: a different clip of the same class.
+    EXPECT_NE(corpus_clip(k + nc, o), a);
+  }
+  CorpusOptions o2 = o;
+  o2.seed = 5;
+  EXPECT_NE(corpus_clip(3, o2), corpus_clip(3, o));
+  EXPECT_THROW(synthesize(static_cast<int>(nc), 0, 0), Error);
+  EXPECT_THROW(corpus_clip(-1, o), Error);
+}
+
+TEST(Corpus, ClassesDifferInTheirMeanSpectrum) {
+  // Mean log-mel spectrum per class over 3 clips; nearest-centroid classification of 2 fresh clips
+  // per class should beat chance by far (the classes are distinguishable, as a classifier needs).
+  const int nc = static_cast<int>(corpus_classes().size());
+  Fbank fb;
+  auto profile = [&](const std::vector<float>& clip) {
+    std::vector<float> f = fb.compute(clip);
+    std::vector<double> p(128, 0.0), q(128, 0.0);
+    const size_t frames = f.size() / 128;
+    for (size_t t = 0; t < frames; ++t)
+      for (int b = 0; b < 128; ++b) p[b] += f[t * 128 + b] / frames;
+    // Add temporal variation (std of frame energy) as one more feature.
+    double mean_e = 0, var_e = 0;
+    std::vector<double> e(frames);
+    for (size_t t = 0; t < frames; ++t) { for (int b = 0; b < 128; ++b) e[t] += f[t * 128 + b] / 128; mean_e += e[t] / frames; }
+    for (size_t t = 0; t < frames; ++t) var_e += (e[t] - mean_e) * (e[t] - mean_e) / frames;
+    double m = 0;
+    for (double v : p) m += v / 128;
+    for (double& v : p) v -= m;  // gain-invariant shape
+    p.push_back(std::sqrt(var_e) * 4);
+    return p;
+  };
+  std::vector<std::vector<double>> centroid(nc);
+  for (int c = 0; c < nc; ++c)
+    for (int k = 0; k < 3; ++k) {
+      auto p = profile(synthesize(c, 1, static_cast<uint64_t>(k)));
+      if (centroid[c].empty()) centroid[c].assign(p.size(), 0.0);
+      for (size_t i = 0; i < p.size(); ++i) centroid[c][i] += p[i] / 3;
+    }
+  int correct = 0, total = 0;
+  for (int c = 0; c < nc; ++c)
+    for (int k = 10; k < 12; ++k) {
+      auto p = profile(synthesize(c, 1, static_cast<uint64_t>(k)));
+      int best = 0;
+      double bd = 1e300;
+      for (int j = 0; j < nc; ++j) {
+        double d = 0;
+        for (size_t i = 0; i < p.size(); ++i) d += (p[i] - centroid[j][i]) * (p[i] - centroid[j][i]);
+        if (d < bd) { bd = d; best = j; }
+      }
+      correct += best == c;
+      ++total;
+    }
+  EXPECT_GT(double(correct) / total, 3.0 / nc) << correct << "/" << total;
+}
+
+TEST(Corpus, FolderCorpusReadsClassesResamplesAndPads) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("ipress_corpus_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "b_dog");
+  fs::create_directories(dir / "a_bell");
+  std::vector<float> tone(44100);
+  for (size_t i = 0; i < tone.size(); ++i) tone[i] = 0.5f * std::sin(2 * 3.14159265f * 440.0f * i / 44100.0f);
+  write_wav((dir / "a_bell" / "1.wav").string(), tone, 44100.0);
+  write_wav((dir / "b_dog" / "1.wav").string(), std::vector<float>(64000, 0.25f), 16000.0);
+  write_wav((dir / "b_dog" / "2.wav").string(), std::vector<float>(100, 0.25f), 16000.0);
+  FolderCorpus c = load_folder_corpus(dir.string());
+  EXPECT_EQ(c.classes, (std::vector<std::string>{"a_bell", "b_dog"}));
+  ASSERT_EQ(c.clips.size(), 3u);
+  EXPECT_EQ(c.labels, (std::vector<int>{0, 1, 1}));
+  for (const auto& clip : c.clips) EXPECT_EQ(clip.size(), size_t(kCorpusClipSamples));
+  // 1 s of 44.1 kHz -> 16000 samples of tone, then zeros.
+  EXPECT_GT(std::abs(c.clips[0][8000]) + std::abs(c.clips[0][8010]), 0.1f);
+  EXPECT_EQ(c.clips[0][20000], 0.0f);
+  EXPECT_EQ(c.clips[2][99], 0.25f);
+  EXPECT_EQ(c.clips[2][100], 0.0f);
+  fs::create_directories(dir / "c_empty");
+  EXPECT_THROW(load_folder_corpus(dir.string()), Error);
+  EXPECT_THROW(load_folder_corpus((dir / "missing").string()), Error);
+  fs::remove_all(dir);
+}

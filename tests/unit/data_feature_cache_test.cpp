@@ -1,0 +1,87 @@
+// data/feature_cache.h: shapes and content (equal to infer_windows on the same checkpoint; state =
+// sigmoid(logit) >= threshold), reuse while valid, rebuild when the checkpoint changes, errors.
+#include "ipress/data/feature_cache.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+
+#include "ipress/audio/click_detector.h"
+#include "ipress/core/error.h"
+#include "ipress/core/rng.h"
+#include "unit/click_test_data.h"
+
+using namespace ipress;
+using namespace ipress::data;
+using testing_support::ClickTempDir;
+
+namespace {
+void write_click_ckpt(const std::string& path, uint64_t seed) {
+  Generator g(seed);
+  nn::AST m(nn::ast_preset("ast-tiny", 298, 128, 1), g);
+  audio::NormStats s;
+  s.mean = -6.0f;
+  s.std = 3.0f;
+  audio::save_ast_checkpoint(path, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
+}
+}  // namespace
+
+TEST(FeatureCache, ContentReuseAndRebuild) {
+  ClickTempDir dir("features");
+  const std::string data = dir.file("d.h5"), ck = dir.file("ck.safetensors"), out = dir.file("f.h5");
+  testing_support::write_click_dataset(data, 2);
+  write_click_ckpt(ck, 1);
+  FeatureCacheOptions o;
+  o.data = data;
+  o.ast = ck;
+  o.out = out;
+  o.batch = 4;
+  o.threads = 1;
+  o.quiet = true;
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Built);
+  {
+    FeatureCache fc(out);
+    EXPECT_EQ(fc.ast_hash(), file_content_hash(ck));
+    EXPECT_TRUE(fc.matches(ck));
+    EXPECT_EQ(fc.embedding_dim(), 192);
+    EXPECT_EQ(fc.num_classes(), 1);
+    EXPECT_EQ(fc.ast_task(), "click");
+    DatasetReader reader(data);
+    ASSERT_EQ(fc.episodes(), reader.episodes());
+    // Independent path: the same checkpoint run directly on the windows.
+    audio::AstCheckpoint m = audio::load_ast_checkpoint(ck);
+    AudioWindows w(reader, {});
+    audio::WindowOutputs ref = audio::infer_windows(*m.model, w, m.norm, 3);
+    int64_t k0 = 0;
+    for (const std::string& ep : reader.episodes()) {
+      const int64_t T = reader.meta(ep).num_samples;
+      EXPECT_EQ(fc.num_steps(ep), T);
+      const std::vector<float> e = fc.embedding(ep), l = fc.logits(ep);
+      const std::vector<uint8_t> s = fc.predicted_state(ep);
+      ASSERT_EQ(e.size(), size_t(T * 192));
+      ASSERT_EQ(l.size(), size_t(T));
+      for (int64_t i = 0; i < T * 192; ++i) ASSERT_NEAR(e[i], ref.embedding[k0 * 192 + i], 1e-5);
+      for (int64_t t = 0; t < T; ++t) {
+        ASSERT_NEAR(l[t], ref.logits[k0 + t], 1e-5);
+        EXPECT_EQ(s[t], 1.0 / (1.0 + std::exp(-l[t])) >= 0.5 ? 1 : 0);
+      }
+      k0 += T;
+    }
+    EXPECT_THROW(fc.embedding("demo_7"), Error);
+  }
+  const auto mtime = std::filesystem::last_write_time(out);
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Reused);
+  EXPECT_EQ(std::filesystem::last_write_time(out), mtime);
+  // A different checkpoint at the same path: stale, rebuilt.
+  write_click_ckpt(ck, 2);
+  EXPECT_FALSE(FeatureCache(out).matches(ck));
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Built);
+  EXPECT_TRUE(FeatureCache(out).matches(ck));
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Reused);
+  o.force = true;
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Built);
+  // Not a cache.
+  EXPECT_THROW(FeatureCache{data}, Error);
+  EXPECT_FALSE(std::filesystem::exists(out + ".tmp"));
+}
