@@ -10,6 +10,8 @@ void add_pretrain_ast_command(CLI::App& app) {
   sub->add_option("--preset", o->preset, "ast-tiny, ast-small or ast-base")->capture_default_str();
   sub->add_option("--out", o->out, "checkpoint (safetensors)")->required();
   sub->add_option("--report", o->report, "JSON report (default: <out stem>.json)");
+  sub->add_option("--tstride", o->tstride, "patch time stride overriding the preset's (ast-tiny: 16 misses the last 100 ms)");
+  sub->add_option("--fstride", o->fstride, "patch frequency stride overriding the preset's");
   sub->add_option("--steps", o->steps, "optimiser steps")->capture_default_str();
   sub->add_option("--batch", o->batch, "clips per step")->capture_default_str();
   sub->add_option("--lr", o->lr, "peak learning rate")->capture_default_str();

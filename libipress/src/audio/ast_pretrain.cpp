@@ -144,6 +144,9 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   sample.clear();
 
   nn::AstConfig cfg = nn::ast_preset(o.preset, 298, 128, nc);
+  if (o.fstride > 0) cfg.fstride = o.fstride;
+  if (o.tstride > 0) cfg.tstride = o.tstride;
+  cfg.validate();
   Generator init_gen = Generator::derive(o.seed, 7);
   nn::AST model(cfg, init_gen);
   optim::AdamWOptions aopt;

@@ -20,6 +20,10 @@ namespace ipress::audio {
 
 struct PretrainOptions {
   std::string preset = "ast-tiny";
+  // Patch strides overriding the preset's (0: the preset's). ast-tiny's time stride 16 leaves the
+  // last 10 frames (100 ms) of a 298-frame window outside every patch: exactly where the press
+  // snap is at the press step. tstride 10 covers frames 0..295.
+  int64_t fstride = 0, tstride = 0;
   std::string out;
   std::string report;          // default: out with ".json" instead of ".safetensors"
   int64_t steps = 300;
