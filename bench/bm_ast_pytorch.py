@@ -7,6 +7,13 @@ Same model (the HF-semantics reference of scripts/golden/models_ast.py), same sh
 ast-tiny encoder forward at batch 1 on a 298 x 128 input (no grad), and a train step at batch 4
 (forward, loss = mse(embedding, 0) + mse(logits, 0), backward, AdamW). torch.set_num_threads(2).
 Prints median wall and process-CPU milliseconds over the repeats after warm-up.
+
+If torch's BLAS is the reference netlib libblas (torch.__config__ says BLAS_INFO=generic and
+/usr/lib/x86_64-linux-gnu/blas/libblas.so.3 is the only alternative, as on the 2026-12-12 machine),
+every nn.Linear runs at ~4 GFLOP/s and the figures mean nothing. `--mkldnn` then converts the
+Linears and the patch Conv2d to oneDNN (torch.utils.mkldnn.to_mkldnn, inference only) and times the
+forward only; the attention's two batched matmuls stay on the BLAS, so the script also times them
+alone ("attention bmm") to subtract.
 """
 import pathlib
 import statistics
@@ -15,6 +22,7 @@ import time
 
 import torch
 import torch.nn.functional as F
+import torch.utils.mkldnn
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "scripts"))
 from golden.models_ast import ASTForAudioClassification  # noqa: E402
@@ -38,6 +46,7 @@ def timed(fn, warmup, repeats):
 
 
 def main():
+    mkldnn = "--mkldnn" in sys.argv
     torch.set_num_threads(2)
     torch.manual_seed(0)
     for name, p in PRESETS.items():
@@ -45,13 +54,26 @@ def main():
         model = ASTForAudioClassification(cfg)
         x1 = torch.randn(1, 298, 128)
         model.eval()
+        if mkldnn:
+            model = torch.utils.mkldnn.to_mkldnn(model)
+            q = torch.randn(1, p["num_heads"], 350 if name == "ast-base" else 146, 64)
+
+            def bmm():
+                with torch.no_grad():
+                    for _ in range(cfg["num_layers"]):
+                        torch.matmul(torch.softmax(torch.matmul(q, q.transpose(-1, -2)), -1), q)
+
+            w, c = timed(bmm, 1, 5)
+            print(f"{name} attention bmm + softmax, all layers: wall {w:.1f} ms, cpu {c:.1f} ms")
 
         def fwd():
             with torch.no_grad():
                 model(x1)
 
         w, c = timed(fwd, 2, 5 if name == "ast-base" else 20)
-        print(f"{name} forward b1: wall {w:.1f} ms, cpu {c:.1f} ms")
+        print(f"{name} forward b1{' (oneDNN linears)' if mkldnn else ''}: wall {w:.1f} ms, cpu {c:.1f} ms")
+        if mkldnn:
+            continue
         x4 = torch.randn(4, 298, 128)
         model.train()
         opt = torch.optim.AdamW(model.parameters(), lr=1e-5)
