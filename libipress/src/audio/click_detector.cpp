@@ -269,7 +269,11 @@ void write_text_atomic(const std::string& path, const std::string& text) {
 std::string FinetuneReport::json() const {
   nlohmann::json j;
   j["model_head"] = "one logit, p(pressed) = sigmoid(logit)";
-  j["imbalance"] = "BCE-with-logits, pos_weight = negatives / positives of the training windows";
+  j["imbalance"] = balanced ? "balanced sampling (all positives, all negatives within hard_radius steps of a press, "
+                              "a fresh random sample of the other negatives each epoch) + BCE-with-logits, pos_weight = "
+                              "sampled negatives / positives"
+                            : "BCE-with-logits, pos_weight = negatives / positives of the training windows";
+  j["windows_per_epoch"] = epoch_windows;
   j["pos_weight"] = pos_weight;
   j["epochs"] = epochs;
   j["lr"] = lr;
@@ -374,7 +378,32 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   aopt.lr = lr;
   aopt.weight_decay = o.weight_decay;
   optim::AdamW opt(model->parameters(), aopt);
-  int64_t steps_per_epoch = (rep.train_windows + o.batch - 1) / o.batch;
+  // Windows of one epoch: all, or the balanced sample (see the header).
+  std::vector<int64_t> positives, hard, easy;
+  {
+    int64_t k = 0;
+    for (int64_t e = 0; e < train_w.num_episodes(); ++e) {
+      const data::EpisodeAudio& ep = train_w.episode(e);
+      std::vector<int64_t> press_steps;
+      for (int64_t t = 0; t < ep.num_steps; ++t)
+        if (ep.labels[static_cast<size_t>(t)] && (t == 0 || !ep.labels[static_cast<size_t>(t - 1)])) press_steps.push_back(t);
+      for (int64_t t = 0; t < ep.num_steps; ++t, ++k) {
+        if (ep.labels[static_cast<size_t>(t)]) { positives.push_back(k); continue; }
+        bool near = false;
+        for (int64_t p : press_steps) near = near || std::abs(t - p) <= o.hard_radius;
+        (near ? hard : easy).push_back(k);
+      }
+    }
+  }
+  const bool balanced = o.negatives_per_positive > 0;
+  const int64_t n_easy = balanced ? std::min<int64_t>(static_cast<int64_t>(easy.size()),
+                                                      o.negatives_per_positive * static_cast<int64_t>(positives.size()))
+                                  : 0;
+  const int64_t epoch_windows = balanced ? static_cast<int64_t>(positives.size() + hard.size()) + n_easy : rep.train_windows;
+  if (balanced) rep.pos_weight = static_cast<double>(epoch_windows - static_cast<int64_t>(positives.size())) / positives.size();
+  rep.balanced = balanced;
+  rep.epoch_windows = epoch_windows;
+  int64_t steps_per_epoch = (epoch_windows + o.batch - 1) / o.batch;
   if (o.max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, o.max_steps_per_epoch);
   const int64_t total_steps = steps_per_epoch * epochs;
   optim::CosineWarmupSchedule sched(lr, std::min<int64_t>(100, total_steps / 10), total_steps);
@@ -398,18 +427,30 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   int64_t trained_windows = 0;
   for (int epoch = start_epoch; epoch < epochs; ++epoch) {
     Generator gen = Generator::derive(o.seed, 1000 + static_cast<uint64_t>(epoch));
-    std::vector<int64_t> order(static_cast<size_t>(rep.train_windows));
-    std::iota(order.begin(), order.end(), 0);
+    std::vector<int64_t> order;
+    if (balanced) {
+      order = positives;
+      order.insert(order.end(), hard.begin(), hard.end());
+      std::vector<int64_t> pool = easy;
+      for (int64_t i = 0; i < n_easy; ++i) {  // partial Fisher-Yates: n_easy distinct easy negatives
+        const int64_t j = i + static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(pool.size() - i)));
+        std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
+        order.push_back(pool[static_cast<size_t>(i)]);
+      }
+    } else {
+      order.resize(static_cast<size_t>(rep.train_windows));
+      std::iota(order.begin(), order.end(), 0);
+    }
     for (int64_t i = static_cast<int64_t>(order.size()) - 1; i > 0; --i)
       std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(gen.uniform_int(static_cast<uint64_t>(i + 1)))]);
     model->train();
     double loss_sum = 0;
     ProgressBar bar("finetune-ast epoch " + std::to_string(epoch + 1) + "/" + std::to_string(epochs),
-                    std::min(steps_per_epoch * o.batch, rep.train_windows), "windows",
+                    std::min(steps_per_epoch * o.batch, epoch_windows), "windows",
                     o.quiet ? ProgressBar::Mode::Quiet : ProgressBar::Mode::Auto);
     for (int64_t s = 0; s < steps_per_epoch; ++s) {
       const int64_t k0 = s * o.batch;
-      const int64_t b = std::min<int64_t>(o.batch, rep.train_windows - k0);
+      const int64_t b = std::min<int64_t>(o.batch, epoch_windows - k0);
       Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
       std::vector<float> yv(static_cast<size_t>(b));
       for (int64_t i = 0; i < b; ++i) {

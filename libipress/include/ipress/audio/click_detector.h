@@ -9,6 +9,7 @@
 // The click detector has a ONE-logit head: p(pressed) = sigmoid(logit); predicted state =
 // p >= threshold (0.5, stored as "click.threshold"). Loss: BCE-with-logits with
 // pos_weight = #negative / #positive training windows (the class imbalance, stated in the report).
+// Optionally balanced sampling instead of all windows (FinetuneOptions::negatives_per_positive).
 // Training: windows in a per-epoch shuffled order (Generator::derive(seed, epoch)), SpecAugment
 // (freq 24, time 48 bins/frames, masks of 0 before normalisation as AST) in training only, AdamW,
 // cosine schedule with linear warm-up, validation after every epoch. After each epoch the model +
@@ -97,6 +98,12 @@ struct FinetuneOptions {
   double weight_decay = 1e-2;
   int freq_mask = 24, time_mask = 48;
   double threshold = 0.5;
+  // Balanced sampling (> 0): each epoch trains on every positive window, every negative window
+  // within hard_radius steps of a press (the snap is heard but the state is 0 again), and
+  // negatives_per_positive x #positives other negatives drawn afresh; pos_weight is then
+  // #sampled negatives / #positives. 0: every window every epoch (the paper's recipe).
+  int negatives_per_positive = 0;
+  int hard_radius = 3;
   uint64_t seed = 0;
   bool quiet = false;    // no printed table
 };
@@ -104,6 +111,8 @@ struct FinetuneOptions {
 struct FinetuneReport {
   int64_t train_windows = 0, valid_windows = 0, train_positive = 0, valid_positive = 0;
   double pos_weight = 1;
+  bool balanced = false;
+  int64_t epoch_windows = 0;  // windows trained per epoch
   int epochs = 0;
   double lr = 0;
   std::vector<double> epoch_loss;      // mean training loss per epoch
