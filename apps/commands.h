@@ -22,4 +22,7 @@ void add_pretrain_ast_command(CLI::App& app);
 void add_finetune_ast_command(CLI::App& app);
 void add_features_command(CLI::App& app);
 
+/// apps/train_policy.cpp
+void add_train_policy_command(CLI::App& app);
+
 }  // namespace ipress::apps

@@ -16,7 +16,6 @@ struct PlannedCommand {
 
 // Remove a line here when the command gets its own apps/<name>.cpp.
 const std::vector<PlannedCommand> kPlanned = {
-    {"train-policy", "train a Diffusion Policy with an integration strategy", "#6"},
     {"pipeline", "the whole experiment, resumable", "#7"},
 };
 

@@ -1,0 +1,140 @@
+#pragma once
+// DiffusionPolicy: Diffusion Policy's hybrid image policy with obs_as_global_cond (reference
+// notes sections 2-7) plus this project's low-dimensional inputs chosen by the strategy.
+//   per obs frame (To of them): image (3,H,W) in [0,1] -> crop (random in training, centre in
+//     eval; vision/crop.h) -> [-1,1] -> encoder -> F features; low-dim vector (normalised
+//     min-max: button state and/or AST features, see Strategy) appended;
+//   global_cond = time-major concat over To frames -> (B, To * (F + D_low));
+//   ConditionalUnet1D denoises normalised action trajectories (B, T, Da), epsilon prediction,
+//   DDPM (100 steps, squaredcos_cap_v2) in training, DDIM with K steps at inference.
+// Module children (checkpoint names): "obs_encoder.*" (nn::ResNet18 GroupNorm + SpatialSoftmax,
+// or the test-size "tiny" encoder), "model.*" (the U-Net). Normalisers are saved beside them.
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "ipress/core/rng.h"
+#include "ipress/diffusion/normalizer.h"
+#include "ipress/diffusion/sampler.h"
+#include "ipress/diffusion/scheduler.h"
+#include "ipress/nn/module.h"
+#include "ipress/nn/unet1d.h"
+
+namespace ipress::diffusion {
+
+/// What the policy sees besides the wrist image.
+///   vision-only: nothing; oracle: true button state (training and inference);
+///   soft-sensor: true state in training, the AST's predicted state at inference;
+///   deep-fusion-logits / deep-fusion-embedding / generic-embedding: AST features per step from a
+///   FeatureSource (the feature cache, issue #5).
+enum class Strategy { VisionOnly, Oracle, SoftSensor, DeepFusionLogits, DeepFusionEmbedding, GenericEmbedding };
+Strategy parse_strategy(const std::string& name);  // throws listing the known names
+std::string strategy_name(Strategy s);
+bool strategy_uses_button_state(Strategy s);  // oracle, soft-sensor
+bool strategy_uses_features(Strategy s);      // the three AST-feature strategies
+
+/// Per-(episode, step) float features, e.g. AST embeddings/logits from a cache.
+class FeatureSource {
+ public:
+  virtual ~FeatureSource() = default;
+  virtual int64_t dim() const = 0;
+  /// Features of `step` of episode `episode` (dim() floats); throws ipress::Error if absent.
+  virtual std::vector<float> features(const std::string& episode, int64_t step) const = 0;
+  /// Identifies the model that produced the features (stored in policy checkpoints).
+  virtual std::string hash() const = 0;
+};
+
+struct PolicyConfig {
+  Strategy strategy = Strategy::VisionOnly;
+  std::string preset = "quick";       // "quick" | "paper" (see preset_config)
+  HorizonOptions horizons;            // T 16, To 2, Ta 1
+  int64_t action_dim = 3;
+  int64_t image_height = 0, image_width = 0;  // input frames
+  int64_t crop_height = 0, crop_width = 0;    // crop (about 90% of the input)
+  std::string encoder = "resnet18";   // "resnet18" (GroupNorm + SpatialSoftmax) | "tiny" (tests)
+  int64_t feature_dim = 64;           // encoder output per frame
+  int64_t low_dim = 0;                // button state (1) and/or AST features per frame
+  std::vector<int64_t> down_dims = {64, 128, 256};
+  int64_t step_embed_dim = 128;
+  int64_t kernel_size = 5;
+  int64_t num_inference_steps = 8;    // DDIM K
+  std::string feature_hash;           // FeatureSource::hash() for AST strategies
+
+  int64_t global_cond_dim() const { return horizons.n_obs_steps * (feature_dim + low_dim); }
+  std::string to_json() const;
+  static PolicyConfig from_json(const std::string& text);  // throws on missing/bad fields
+};
+
+/// quick: down dims (64,128,256), DDIM 8; paper: (256,512,1024), DDIM 16. Crop 90% of the image
+/// (rounded down to even). low_dim from the strategy (1 for button state, feature_dim for AST).
+PolicyConfig preset_config(const std::string& preset, Strategy strategy, int64_t image_height, int64_t image_width,
+                           int64_t ast_feature_dim = 0);
+
+/// One training batch: raw (un-normalised) data.
+struct PolicyBatch {
+  Tensor images;   // (B*To, 3, H, W) in [0,1], frame-major within a sample (b0t0, b0t1, b1t0, ...)
+  Tensor low_dim;  // (B, To, low_dim) or undefined when low_dim == 0
+  Tensor actions;  // (B, T, action_dim)
+};
+
+/// One observation at control step t for act(): the wrist frame (H,W,3) uint8 as in the
+/// dataset, and the low-dim vector of the strategy (empty for vision-only; for soft-sensor the
+/// caller passes the AST's predicted state here).
+struct ObsFrame {
+  std::vector<uint8_t> rgb;
+  std::vector<float> low_dim;
+};
+
+struct ActResult {
+  std::vector<float> action;     // (action_dim), the first executed action (index To-1)
+  Tensor trajectory;             // (1, T, action_dim) un-normalised
+  double latency_ms = 0;         // wall time of the call (reported, never part of results)
+};
+
+class DiffusionPolicy : public nn::Module {
+ public:
+  DiffusionPolicy(const PolicyConfig& config, Generator& gen);
+  std::string type_name() const override { return "DiffusionPolicy"; }
+  const PolicyConfig& config() const { return config_; }
+
+  /// Normalisers live in buffers "normalizer.action_scale/_offset" and
+  /// "normalizer.low_dim_scale/_offset" (so checkpoints and EMA copies carry them); set them
+  /// once, fitted on the training data, before training.
+  void set_normalizers(const LinearNormalizer& action, const LinearNormalizer& low_dim);
+  LinearNormalizer action_normalizer() const;
+  LinearNormalizer low_dim_normalizer() const;  // empty when low_dim == 0
+
+  /// Global condition (B, To*(F+D_low)) from raw images and low-dim inputs; training mode crops
+  /// randomly (gen), eval mode centre-crops.
+  Tensor encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen);
+  /// Denoising loss: t ~ U{0..N-1}, eps ~ N(0,I) from gen, MSE(eps^, eps) on normalised actions.
+  Tensor compute_loss(const PolicyBatch& batch, Generator& gen);
+  /// DDIM sampling with K = config().num_inference_steps (or `steps` if > 0), or DDPM over all
+  /// 100 train steps when ddpm is true (DP's DDPM config); returns the un-normalised trajectory
+  /// (B, T, action_dim). Runs without the tape.
+  Tensor predict_action(const Tensor& images, const Tensor& low_dim, Generator& gen, int64_t steps = 0,
+                        bool ddpm = false);
+
+  /// Closed-loop step: history holds the latest observations (oldest first, at least one; only
+  /// the last To are used, padded at episode start by repeating the earliest, as DP's
+  /// MultiStepWrapper); DDIM with K steps (config default if steps <= 0).
+  ActResult act(const std::vector<ObsFrame>& history, Generator& gen, int64_t steps = 0, bool ddpm = false);
+
+  nn::ConditionalUnet1D& unet() { return *unet_; }
+
+ private:
+  PolicyConfig config_;
+  std::shared_ptr<nn::UnaryModule> encoder_;
+  std::shared_ptr<nn::ConditionalUnet1D> unet_;
+  DdpmScheduler ddpm_;
+  Tensor action_scale_, action_offset_, low_scale_, low_offset_;
+};
+
+constexpr const char* kPolicyModelType = "diffusion_policy";
+/// Reads a policy checkpoint (io/checkpoint.h, model_type "diffusion_policy", model_config =
+/// PolicyConfig JSON) and builds the policy from its own config.
+std::shared_ptr<DiffusionPolicy> load_policy(const std::string& path);
+
+}  // namespace ipress::diffusion

@@ -1,0 +1,77 @@
+#pragma once
+// Training of a DiffusionPolicy on an ipress demos file (datasets/SCHEMA.md), as Diffusion
+// Policy's train_diffusion_unet_hybrid_workspace:
+//   windows: SequenceSampler over /mask/train episodes (all episodes if the mask is empty);
+//     obs = first To steps (wrist_rgb in [0,1], low-dim per strategy), actions = all T steps;
+//   normalisers fitted on all training actions / low-dim rows and stored in the policy;
+//   AdamW lr 1e-4, betas (0.95, 0.999), eps 1e-8, weight decay 1e-6 over all parameters;
+//   cosine schedule with min(500, steps) warm-up steps, stepped per batch; EMA (optim/ema.h,
+//   DP's constants) after every step, the EMA weights are what is saved and evaluated;
+//   validation loss (EMA model, eval mode, fixed seed) on /mask/valid windows every val_every steps.
+// Outputs: <out> (EMA policy checkpoint; metadata adds strategy, preset, horizons, crop, AST hash
+//   through the config), <out>.train.safetensors (raw weights + AdamW state + EMA step, for
+//   --resume), <out>.log.jsonl (one {"step","loss","lr"[,"val_loss"]} object per logged step),
+//   <out>.loss.svg (training and validation loss curves). All written via temporary names.
+// Same seed and thread count -> same weights. Errors (missing file, strategy needing features
+// without a FeatureSource, too-short episodes) are ipress::Error with a clear message.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ipress/core/progress.h"
+#include "ipress/diffusion/policy.h"
+
+namespace ipress::diffusion {
+
+struct TrainOptions {
+  std::string data_path;
+  std::string out_path;
+  Strategy strategy = Strategy::VisionOnly;
+  std::string preset = "quick";
+  int64_t steps = 1000;
+  int64_t batch_size = 64;
+  int threads = 0;  // <= 0: all cores
+  bool resume = false;
+  uint64_t seed = 42;
+  double lr = 1e-4;
+  int64_t warmup_steps = 500;  // capped at steps
+  int64_t val_every = 0;       // 0: only at the end
+  int64_t log_every = 10;
+  int64_t checkpoint_every = 0;  // 0: only at the end
+  int64_t stop_after = 0;  // > 0: save and return once this many steps are done (resume later)
+  const FeatureSource* features = nullptr;  // needed by the AST strategies
+  std::string feature_hint = "--ast CKPT";  // how the CLI names the missing feature source
+  /// Overrides of the preset (tests, small machines): encoder "tiny" and smaller U-Nets.
+  std::string encoder;               // "" keeps the preset's (resnet18)
+  std::vector<int64_t> down_dims;    // empty keeps the preset's
+  int64_t step_embed_dim = 0;        // 0 keeps 128
+  ProgressBar::Mode progress = ProgressBar::Mode::Auto;
+};
+
+struct TrainResult {
+  int64_t steps_done = 0;
+  double first_loss = 0, last_loss = 0;  // means over the first / last log_every steps
+  double val_loss = -1;                  // last validation loss (-1 without valid episodes)
+};
+
+/// In-memory demonstrations for training (all frames decoded once).
+struct DemoSet {
+  int64_t height = 0, width = 0, low_dim = 0, action_dim = 3;
+  std::vector<std::string> names;
+  std::vector<int64_t> lengths;
+  std::vector<std::vector<uint8_t>> frames;  // per episode (T,H,W,3)
+  std::vector<std::vector<float>> actions;   // per episode (T,action_dim)
+  std::vector<std::vector<float>> low;       // per episode (T,low_dim)
+};
+
+/// Loads the named episodes with the low-dim inputs of `strategy` (button state for oracle and
+/// soft-sensor, features from `features` for the AST strategies).
+DemoSet load_demos(const std::string& path, const std::vector<std::string>& episodes, Strategy strategy,
+                   const FeatureSource* features, const std::string& feature_hint = "--ast CKPT");
+
+/// Batch of the given windows (raw values; PolicyBatch layout).
+PolicyBatch make_batch(const DemoSet& demos, const SequenceSampler& sampler, const std::vector<size_t>& windows);
+
+TrainResult train_policy(const TrainOptions& options);
+
+}  // namespace ipress::diffusion

@@ -1,0 +1,317 @@
+#include "ipress/diffusion/policy.h"
+
+#include <chrono>
+
+#include <nlohmann/json.hpp>
+
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/io/checkpoint.h"
+#include "ipress/nn/conv.h"
+#include "ipress/nn/linear.h"
+#include "ipress/nn/norm.h"
+#include "ipress/nn/resnet.h"
+#include "ipress/vision/crop.h"
+
+namespace ipress::diffusion {
+namespace {
+
+const std::vector<std::pair<Strategy, std::string>> kStrategies = {
+    {Strategy::VisionOnly, "vision-only"},
+    {Strategy::Oracle, "oracle"},
+    {Strategy::SoftSensor, "soft-sensor"},
+    {Strategy::DeepFusionLogits, "deep-fusion-logits"},
+    {Strategy::DeepFusionEmbedding, "deep-fusion-embedding"},
+    {Strategy::GenericEmbedding, "generic-embedding"},
+};
+
+// A small conv encoder for tests and smoke runs: conv5x5/2 (16) - GN - ReLU - conv3x3/2 (32) - GN -
+// ReLU - SpatialSoftmax(16 keypoints) - Linear(32, F) (no final ReLU: it starts features dead).
+class TinyEncoder : public nn::UnaryModule {
+ public:
+  TinyEncoder(int64_t feature_dim, Generator& gen) {
+    c1_ = register_module("conv1", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{3, 16, {5, 5}, {2, 2}, {2, 2}}, gen));
+    n1_ = register_module("norm1", std::make_shared<nn::GroupNorm>(4, 16));
+    c2_ = register_module("conv2", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{16, 32, {3, 3}, {2, 2}, {1, 1}}, gen));
+    n2_ = register_module("norm2", std::make_shared<nn::GroupNorm>(4, 32));
+    kp_ = register_module("keypoints", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{32, 16}, gen));
+    proj_ = register_module("proj", std::make_shared<nn::Linear>(32, feature_dim, gen));
+  }
+  std::string type_name() const override { return "TinyEncoder"; }
+  Tensor forward(const Tensor& x) override {
+    Tensor h = relu(n1_->forward(c1_->forward(x)));
+    h = relu(n2_->forward(c2_->forward(h)));
+    h = flatten(spatial_softmax(kp_->forward(h)), 1);
+    return proj_->forward(h);
+  }
+
+ private:
+  std::shared_ptr<nn::Conv2d> c1_, c2_, kp_;
+  std::shared_ptr<nn::GroupNorm> n1_, n2_;
+  std::shared_ptr<nn::Linear> proj_;
+};
+
+class NormalizerBuffers : public nn::Module {
+ public:
+  NormalizerBuffers(int64_t action_dim, int64_t low_dim, Tensor* as, Tensor* ao, Tensor* ls, Tensor* lo) {
+    *as = register_buffer("action_scale", ones({action_dim}));
+    *ao = register_buffer("action_offset", zeros({action_dim}));
+    if (low_dim > 0) {
+      *ls = register_buffer("low_dim_scale", ones({low_dim}));
+      *lo = register_buffer("low_dim_offset", zeros({low_dim}));
+    }
+  }
+  std::string type_name() const override { return "LinearNormalizer"; }
+};
+
+int64_t even_down(double v) { return std::max<int64_t>(2, int64_t(v) / 2 * 2); }
+
+}  // namespace
+
+Strategy parse_strategy(const std::string& name) {
+  std::string known;
+  for (const auto& kv : kStrategies) {
+    if (kv.second == name) return kv.first;
+    known += (known.empty() ? "" : ", ") + kv.second;
+  }
+  throw Error("unknown strategy '" + name + "' (known: " + known + ")");
+}
+
+std::string strategy_name(Strategy s) {
+  for (const auto& kv : kStrategies)
+    if (kv.first == s) return kv.second;
+  throw Error("strategy_name: bad strategy value");
+}
+
+bool strategy_uses_button_state(Strategy s) { return s == Strategy::Oracle || s == Strategy::SoftSensor; }
+bool strategy_uses_features(Strategy s) {
+  return s == Strategy::DeepFusionLogits || s == Strategy::DeepFusionEmbedding || s == Strategy::GenericEmbedding;
+}
+
+std::string PolicyConfig::to_json() const {
+  nlohmann::json j;
+  j["strategy"] = strategy_name(strategy);
+  j["preset"] = preset;
+  j["horizon"] = horizons.horizon;
+  j["n_obs_steps"] = horizons.n_obs_steps;
+  j["n_action_steps"] = horizons.n_action_steps;
+  j["action_dim"] = action_dim;
+  j["image_height"] = image_height;
+  j["image_width"] = image_width;
+  j["crop_height"] = crop_height;
+  j["crop_width"] = crop_width;
+  j["encoder"] = encoder;
+  j["feature_dim"] = feature_dim;
+  j["low_dim"] = low_dim;
+  j["down_dims"] = down_dims;
+  j["step_embed_dim"] = step_embed_dim;
+  j["kernel_size"] = kernel_size;
+  j["num_inference_steps"] = num_inference_steps;
+  j["feature_hash"] = feature_hash;
+  return j.dump();
+}
+
+PolicyConfig PolicyConfig::from_json(const std::string& text) {
+  PolicyConfig c;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    c.strategy = parse_strategy(j.at("strategy").get<std::string>());
+    c.preset = j.at("preset").get<std::string>();
+    c.horizons = {j.at("horizon").get<int64_t>(), j.at("n_obs_steps").get<int64_t>(),
+                  j.at("n_action_steps").get<int64_t>()};
+    c.action_dim = j.at("action_dim").get<int64_t>();
+    c.image_height = j.at("image_height").get<int64_t>();
+    c.image_width = j.at("image_width").get<int64_t>();
+    c.crop_height = j.at("crop_height").get<int64_t>();
+    c.crop_width = j.at("crop_width").get<int64_t>();
+    c.encoder = j.at("encoder").get<std::string>();
+    c.feature_dim = j.at("feature_dim").get<int64_t>();
+    c.low_dim = j.at("low_dim").get<int64_t>();
+    c.down_dims = j.at("down_dims").get<std::vector<int64_t>>();
+    c.step_embed_dim = j.at("step_embed_dim").get<int64_t>();
+    c.kernel_size = j.at("kernel_size").get<int64_t>();
+    c.num_inference_steps = j.at("num_inference_steps").get<int64_t>();
+    c.feature_hash = j.at("feature_hash").get<std::string>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(std::string("policy config: ") + e.what());
+  }
+  return c;
+}
+
+PolicyConfig preset_config(const std::string& preset, Strategy strategy, int64_t h, int64_t w, int64_t ast_dim) {
+  PolicyConfig c;
+  c.strategy = strategy;
+  c.preset = preset;
+  if (preset == "quick") {
+    c.down_dims = {64, 128, 256};
+    c.num_inference_steps = 8;
+  } else if (preset == "paper") {
+    c.down_dims = {256, 512, 1024};
+    c.num_inference_steps = 16;
+  } else {
+    throw Error("unknown preset '" + preset + "' (known: quick, paper)");
+  }
+  if (h <= 0 || w <= 0) throw Error("preset_config: image size must be positive");
+  c.image_height = h;
+  c.image_width = w;
+  c.crop_height = std::min(h, even_down(0.9 * double(h)));
+  c.crop_width = std::min(w, even_down(0.9 * double(w)));
+  if (strategy_uses_button_state(strategy)) c.low_dim = 1;
+  if (strategy_uses_features(strategy)) {
+    if (ast_dim <= 0) throw Error("strategy " + strategy_name(strategy) + " needs --ast CKPT (AST features)");
+    c.low_dim = ast_dim;
+  }
+  return c;
+}
+
+DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config_(c) {
+  if (c.crop_height <= 0 || c.crop_width <= 0 || c.crop_height > c.image_height || c.crop_width > c.image_width)
+    throw Error("DiffusionPolicy: crop " + std::to_string(c.crop_height) + "x" + std::to_string(c.crop_width) +
+                " must be positive and fit the image " + std::to_string(c.image_height) + "x" +
+                std::to_string(c.image_width));
+  if (c.action_dim <= 0 || c.low_dim < 0 || c.feature_dim <= 0)
+    throw Error("DiffusionPolicy: action_dim and feature_dim must be positive, low_dim >= 0");
+  if (c.encoder == "resnet18") {
+    nn::ResNet18Options ro;
+    ro.norm = nn::ResNetNorm::GroupNorm;
+    ro.head = nn::ResNetHead::SpatialSoftmax;
+    ro.feature_dim = c.feature_dim;
+    encoder_ = register_module("obs_encoder", std::make_shared<nn::ResNet18>(ro, gen));
+  } else if (c.encoder == "tiny") {
+    encoder_ = register_module("obs_encoder", std::make_shared<TinyEncoder>(c.feature_dim, gen));
+  } else {
+    throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, tiny)");
+  }
+  nn::Unet1dOptions uo;
+  uo.input_dim = c.action_dim;
+  uo.global_cond_dim = c.global_cond_dim();
+  uo.diffusion_step_embed_dim = c.step_embed_dim;
+  uo.down_dims = c.down_dims;
+  uo.kernel_size = c.kernel_size;
+  unet_ = register_module("model", std::make_shared<nn::ConditionalUnet1D>(uo, gen));
+  register_module("normalizer", std::make_shared<NormalizerBuffers>(c.action_dim, c.low_dim, &action_scale_,
+                                                                    &action_offset_, &low_scale_, &low_offset_));
+}
+
+void DiffusionPolicy::set_normalizers(const LinearNormalizer& action, const LinearNormalizer& low_dim) {
+  if (action.dim() != config_.action_dim || low_dim.dim() != config_.low_dim)
+    throw Error("DiffusionPolicy::set_normalizers: dims " + std::to_string(action.dim()) + "/" +
+                std::to_string(low_dim.dim()) + ", expected " + std::to_string(config_.action_dim) + "/" +
+                std::to_string(config_.low_dim));
+  action_scale_.copy_(from_vector(action.scale()));
+  action_offset_.copy_(from_vector(action.offset()));
+  if (config_.low_dim > 0) {
+    low_scale_.copy_(from_vector(low_dim.scale()));
+    low_offset_.copy_(from_vector(low_dim.offset()));
+  }
+}
+
+LinearNormalizer DiffusionPolicy::action_normalizer() const {
+  return LinearNormalizer(action_scale_.to_vector(), action_offset_.to_vector());
+}
+
+LinearNormalizer DiffusionPolicy::low_dim_normalizer() const {
+  if (config_.low_dim == 0) return LinearNormalizer();
+  return LinearNormalizer(low_scale_.to_vector(), low_offset_.to_vector());
+}
+
+Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen) {
+  const auto& c = config_;
+  const int64_t to = c.horizons.n_obs_steps;
+  if (images.ndim() != 4 || images.dim(0) % to != 0 || images.dim(1) != 3 || images.dim(2) != c.image_height ||
+      images.dim(3) != c.image_width)
+    throw Error("DiffusionPolicy: expected images (B*" + std::to_string(to) + ",3," + std::to_string(c.image_height) +
+                "," + std::to_string(c.image_width) + "), got " + shape_str(images));
+  const int64_t b = images.dim(0) / to;
+  Tensor crops = is_training() ? vision::random_crop(images, c.crop_height, c.crop_width, gen)
+                               : vision::center_crop(images, c.crop_height, c.crop_width);
+  Tensor feats = reshape(encoder_->forward(vision::to_signed_unit(crops)), {b, to, c.feature_dim});
+  if (c.low_dim > 0) {
+    if (!low_dim.defined() || low_dim.shape() != Shape({b, to, c.low_dim}))
+      throw Error("DiffusionPolicy: expected low_dim (" + std::to_string(b) + "," + std::to_string(to) + "," +
+                  std::to_string(c.low_dim) + ") for strategy " + strategy_name(c.strategy) + ", got " +
+                  shape_str(low_dim));
+    feats = concat({feats, low_dim_normalizer().normalize(low_dim)}, 2);
+  }
+  return reshape(feats, {b, c.global_cond_dim()});
+}
+
+Tensor DiffusionPolicy::compute_loss(const PolicyBatch& batch, Generator& gen) {
+  const auto& c = config_;
+  Tensor cond = encode_obs(batch.images, batch.low_dim, gen);
+  const int64_t b = cond.dim(0);
+  if (!batch.actions.defined() || batch.actions.shape() != Shape({b, c.horizons.horizon, c.action_dim}))
+    throw Error("DiffusionPolicy::compute_loss: expected actions (" + std::to_string(b) + "," +
+                std::to_string(c.horizons.horizon) + "," + std::to_string(c.action_dim) + "), got " +
+                shape_str(batch.actions));
+  Tensor x0 = action_normalizer().normalize(batch.actions);
+  Tensor eps = randn(x0.shape(), gen);
+  std::vector<int64_t> t(b);
+  std::vector<float> tf(b);
+  const int64_t n = ddpm_.schedule().num_train_timesteps();
+  for (int64_t i = 0; i < b; ++i) {
+    t[i] = int64_t(gen.uniform_int(uint64_t(n)));
+    tf[i] = float(t[i]);
+  }
+  Tensor xt = ddpm_.add_noise(x0, eps, t);
+  Tensor pred = unet_->forward(xt, from_vector(tf), cond);
+  return mse_loss(pred, eps);
+}
+
+Tensor DiffusionPolicy::predict_action(const Tensor& images, const Tensor& low_dim, Generator& gen, int64_t steps,
+                                       bool ddpm) {
+  NoGradGuard no_grad;
+  const bool was_training = is_training();
+  eval();
+  Tensor cond = encode_obs(images, low_dim, gen);
+  const int64_t b = cond.dim(0);
+  Tensor x = randn({b, config_.horizons.horizon, config_.action_dim}, gen);
+  if (ddpm) {
+    for (int64_t t : ddpm_.timesteps()) x = ddpm_.step(unet_->forward(x, full({b}, float(t)), cond), t, x, gen);
+  } else {
+    DdimScheduler ddim(steps > 0 ? steps : config_.num_inference_steps);
+    for (int64_t t : ddim.timesteps()) x = ddim.step(unet_->forward(x, full({b}, float(t)), cond), t, x);
+  }
+  train(was_training);
+  return action_normalizer().unnormalize(x);
+}
+
+ActResult DiffusionPolicy::act(const std::vector<ObsFrame>& history, Generator& gen, int64_t steps, bool ddpm) {
+  const auto start = std::chrono::steady_clock::now();
+  const auto& c = config_;
+  if (history.empty()) throw Error("DiffusionPolicy::act: empty observation history");
+  const int64_t to = c.horizons.n_obs_steps, px = c.image_height * c.image_width * 3;
+  std::vector<uint8_t> frames;
+  std::vector<float> low;
+  for (int64_t k = 0; k < to; ++k) {
+    const int64_t i = std::max<int64_t>(0, int64_t(history.size()) - to + k);
+    const ObsFrame& f = history[size_t(i)];
+    if (int64_t(f.rgb.size()) != px || int64_t(f.low_dim.size()) != c.low_dim)
+      throw Error("DiffusionPolicy::act: frame of " + std::to_string(f.rgb.size()) + " bytes and " +
+                  std::to_string(f.low_dim.size()) + " low-dim values, expected " + std::to_string(px) + " and " +
+                  std::to_string(c.low_dim));
+    frames.insert(frames.end(), f.rgb.begin(), f.rgb.end());
+    low.insert(low.end(), f.low_dim.begin(), f.low_dim.end());
+  }
+  Tensor images = vision::frames_to_tensor(frames.data(), to, c.image_height, c.image_width);
+  Tensor low_t = c.low_dim > 0 ? from_vector(low, {1, to, c.low_dim}) : Tensor();
+  ActResult r;
+  r.trajectory = predict_action(images, low_t, gen, steps, ddpm);
+  const float* p = r.trajectory.data() + (to - 1) * c.action_dim;
+  r.action.assign(p, p + c.action_dim);
+  r.latency_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return r;
+}
+
+std::shared_ptr<DiffusionPolicy> load_policy(const std::string& path) {
+  const io::CheckpointMeta meta = io::read_checkpoint_meta(path);
+  if (meta.model_type != kPolicyModelType)
+    throw Error(path + ": holds a '" + meta.model_type + "' model, not a diffusion policy");
+  Generator gen(0);
+  auto policy = std::make_shared<DiffusionPolicy>(PolicyConfig::from_json(meta.model_config), gen);
+  io::load_checkpoint(path, *policy, kPolicyModelType, meta.model_config);
+  return policy;
+}
+
+}  // namespace ipress::diffusion

@@ -1,0 +1,291 @@
+#include "ipress/diffusion/train.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/core/threads.h"
+#include "ipress/data/dataset.h"
+#include "ipress/io/checkpoint.h"
+#include "ipress/optim/adam.h"
+#include "ipress/optim/ema.h"
+#include "ipress/optim/schedule.h"
+#include "ipress/vision/crop.h"
+
+namespace ipress::diffusion {
+namespace {
+
+void write_text_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary);
+    if (!f) throw Error("cannot write " + tmp);
+    f << text;
+    if (!f) throw Error("cannot write " + tmp);
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) throw Error("cannot rename " + tmp + " to " + path + ": " + ec.message());
+}
+
+struct LogRow {
+  int64_t step;
+  double loss, lr, val_loss;  // val_loss < 0: none
+};
+
+std::string loss_svg(const std::vector<LogRow>& rows) {
+  const double w = 640, h = 360, m = 50;
+  double lo = INFINITY, hi = -INFINITY;
+  int64_t smax = 1;
+  for (const auto& r : rows) {
+    for (double v : {r.loss, r.val_loss})
+      if (v > 0) {
+        lo = std::min(lo, std::log10(v));
+        hi = std::max(hi, std::log10(v));
+      }
+    smax = std::max(smax, r.step);
+  }
+  if (!(hi > lo)) {
+    lo = (std::isfinite(lo) ? lo : 0) - 1;
+    hi = lo + 2;
+  }
+  auto x = [&](int64_t s) { return m + (w - 2 * m) * double(s) / double(smax); };
+  auto y = [&](double v) { return h - m - (h - 2 * m) * (std::log10(v) - lo) / (hi - lo); };
+  std::ostringstream o;
+  o << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << w << "\" height=\"" << h << "\">\n"
+    << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    << "<text x=\"" << w / 2 << "\" y=\"20\" text-anchor=\"middle\" font-family=\"sans-serif\" font-size=\"14\">"
+    << "denoising loss (log scale)</text>\n"
+    << "<text x=\"" << w / 2 << "\" y=\"" << h - 10 << "\" text-anchor=\"middle\" font-family=\"sans-serif\" "
+    << "font-size=\"12\">step (0 .. " << smax << ")</text>\n"
+    << "<text x=\"5\" y=\"" << m << "\" font-family=\"sans-serif\" font-size=\"11\">" << std::pow(10.0, hi) << "</text>\n"
+    << "<text x=\"5\" y=\"" << h - m << "\" font-family=\"sans-serif\" font-size=\"11\">" << std::pow(10.0, lo)
+    << "</text>\n<line x1=\"" << m << "\" y1=\"" << h - m << "\" x2=\"" << w - m << "\" y2=\"" << h - m
+    << "\" stroke=\"black\"/>\n<line x1=\"" << m << "\" y1=\"" << m << "\" x2=\"" << m << "\" y2=\"" << h - m
+    << "\" stroke=\"black\"/>\n";
+  for (int pass = 0; pass < 2; ++pass) {
+    o << "<polyline fill=\"none\" stroke=\"" << (pass ? "#d62728" : "#1f77b4") << "\" points=\"";
+    for (const auto& r : rows) {
+      const double v = pass ? r.val_loss : r.loss;
+      if (v > 0) o << x(r.step) << "," << y(v) << " ";
+    }
+    o << "\"/>\n";
+  }
+  o << "<text x=\"" << w - m << "\" y=\"" << m << "\" text-anchor=\"end\" fill=\"#1f77b4\" font-family=\"sans-serif\" "
+    << "font-size=\"12\">train</text>\n<text x=\"" << w - m << "\" y=\"" << m + 15
+    << "\" text-anchor=\"end\" fill=\"#d62728\" font-family=\"sans-serif\" font-size=\"12\">validation (EMA)</text>\n"
+    << "</svg>\n";
+  return o.str();
+}
+
+double validation_loss(DiffusionPolicy& policy, const DemoSet& demos, const SequenceSampler& sampler, int64_t batch,
+                       uint64_t seed) {
+  if (sampler.size() == 0) return -1;
+  NoGradGuard no_grad;
+  const bool was = policy.is_training();
+  policy.eval();
+  Generator gen(seed);
+  double total = 0;
+  int64_t count = 0;
+  for (size_t start = 0; start < sampler.size(); start += size_t(batch)) {
+    std::vector<size_t> idx;
+    for (size_t i = start; i < std::min(sampler.size(), start + size_t(batch)); ++i) idx.push_back(i);
+    total += double(policy.compute_loss(make_batch(demos, sampler, idx), gen).item()) * double(idx.size());
+    count += int64_t(idx.size());
+  }
+  policy.train(was);
+  return total / double(count);
+}
+
+}  // namespace
+
+DemoSet load_demos(const std::string& path, const std::vector<std::string>& episodes, Strategy strategy,
+                   const FeatureSource* features, const std::string& hint) {
+  if (strategy_uses_features(strategy) && !features)
+    throw Error("strategy " + strategy_name(strategy) + " needs " + hint + " (AST features per step)");
+  data::DatasetReader reader(path);
+  DemoSet d;
+  d.low_dim = strategy_uses_button_state(strategy) ? 1 : strategy_uses_features(strategy) ? features->dim() : 0;
+  for (const auto& name : episodes) {
+    sim::EpisodeRecord r = reader.load(name);
+    const int64_t T = int64_t(r.actions.size());
+    if (d.names.empty()) {
+      d.height = r.image_height;
+      d.width = r.image_width;
+    } else if (d.height != r.image_height || d.width != r.image_width) {
+      throw Error(path + ": episode " + name + " has images of another size than the first episode");
+    }
+    d.names.push_back(name);
+    d.lengths.push_back(T);
+    d.frames.push_back(std::move(r.wrist_rgb));
+    std::vector<float> a;
+    for (const auto& v : r.actions) a.insert(a.end(), v.begin(), v.end());
+    d.actions.push_back(std::move(a));
+    std::vector<float> low;
+    for (int64_t t = 0; t < T; ++t) {
+      if (strategy_uses_button_state(strategy)) low.push_back(float(r.button_state[t]));
+      if (strategy_uses_features(strategy)) {
+        auto f = features->features(name, t);
+        if (int64_t(f.size()) != d.low_dim)
+          throw Error("feature source: " + name + " step " + std::to_string(t) + " has " + std::to_string(f.size()) +
+                      " features, expected " + std::to_string(d.low_dim));
+        low.insert(low.end(), f.begin(), f.end());
+      }
+    }
+    d.low.push_back(std::move(low));
+  }
+  return d;
+}
+
+PolicyBatch make_batch(const DemoSet& d, const SequenceSampler& s, const std::vector<size_t>& windows) {
+  const auto& h = s.options();
+  const int64_t b = int64_t(windows.size()), to = h.n_obs_steps, T = h.horizon, px = d.height * d.width * 3;
+  std::vector<uint8_t> frames(size_t(b * to * px));
+  std::vector<float> low(size_t(b * to * d.low_dim)), act(size_t(b * T * d.action_dim));
+  for (int64_t i = 0; i < b; ++i) {
+    const auto& w = s.window(windows[i]);
+    for (int64_t k = 0; k < T; ++k) {
+      const int64_t t = s.step(windows[i], k);
+      std::copy_n(d.actions[w.episode].begin() + t * d.action_dim, d.action_dim, act.begin() + (i * T + k) * d.action_dim);
+      if (k < to) {
+        std::copy_n(d.frames[w.episode].begin() + t * px, px, frames.begin() + (i * to + k) * px);
+        std::copy_n(d.low[w.episode].begin() + t * d.low_dim, d.low_dim, low.begin() + (i * to + k) * d.low_dim);
+      }
+    }
+  }
+  PolicyBatch batch;
+  batch.images = vision::frames_to_tensor(frames.data(), b * to, d.height, d.width);
+  if (d.low_dim > 0) batch.low_dim = from_vector(low, {b, to, d.low_dim});
+  batch.actions = from_vector(act, {b, T, d.action_dim});
+  return batch;
+}
+
+TrainResult train_policy(const TrainOptions& o) {
+  if (o.steps <= 0 || o.batch_size <= 0) throw Error("train-policy: --steps and --batch must be positive");
+  if (o.out_path.empty()) throw Error("train-policy: --out is required");
+  if (o.threads > 0) set_num_threads(o.threads);
+  data::DatasetReader reader(o.data_path);
+  std::vector<std::string> train_eps = reader.mask("train"), valid_eps = reader.mask("valid");
+  if (train_eps.empty()) train_eps = reader.episodes();
+  if (train_eps.empty()) throw Error(o.data_path + ": no episodes to train on");
+  const DemoSet train = load_demos(o.data_path, train_eps, o.strategy, o.features, o.feature_hint);
+  const DemoSet valid = valid_eps.empty() ? DemoSet{} : load_demos(o.data_path, valid_eps, o.strategy, o.features, o.feature_hint);
+
+  PolicyConfig cfg = preset_config(o.preset, o.strategy, train.height, train.width, train.low_dim);
+  if (!o.encoder.empty()) cfg.encoder = o.encoder;
+  if (!o.down_dims.empty()) cfg.down_dims = o.down_dims;
+  if (o.step_embed_dim > 0) cfg.step_embed_dim = o.step_embed_dim;
+  if (o.features) cfg.feature_hash = o.features->hash();
+  SequenceSampler sampler(train.lengths, cfg.horizons);
+  if (sampler.size() == 0)
+    throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
+  SequenceSampler val_sampler(valid.lengths, cfg.horizons);
+
+  Generator init_gen = Generator::derive(o.seed, 0);
+  DiffusionPolicy policy(cfg, init_gen);
+  DiffusionPolicy ema_policy(cfg, init_gen);
+  {
+    std::vector<float> a, l;
+    for (const auto& v : train.actions) a.insert(a.end(), v.begin(), v.end());
+    for (const auto& v : train.low) l.insert(l.end(), v.begin(), v.end());
+    const int64_t rows = int64_t(a.size()) / train.action_dim;
+    policy.set_normalizers(LinearNormalizer::fit(a.data(), rows, train.action_dim),
+                           train.low_dim > 0 ? LinearNormalizer::fit(l.data(), rows, train.low_dim) : LinearNormalizer());
+  }
+  ema_policy.load_state_dict(policy.state_dict());
+  ema_policy.eval();
+  optim::AdamW opt(policy.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6});
+  optim::EmaModel ema(ema_policy);
+  const optim::CosineWarmupSchedule schedule(o.lr, std::min(o.warmup_steps, o.steps), o.steps);
+
+  const std::string train_state = o.out_path + ".train.safetensors";
+  int64_t step = 0;
+  std::vector<LogRow> rows;
+  if (o.resume) {
+    if (!std::filesystem::exists(train_state)) throw Error("--resume: no " + train_state + " to resume from");
+    step = io::load_checkpoint(train_state, policy, kPolicyModelType, cfg.to_json(), &opt).step;
+    io::load_checkpoint(o.out_path, ema_policy, kPolicyModelType, cfg.to_json());
+    ema.set_optimization_step(step);
+    std::ifstream log(o.out_path + ".log.jsonl");
+    for (std::string line; std::getline(log, line);) {
+      const auto j = nlohmann::json::parse(line);
+      if (j.at("step").get<int64_t>() > step) break;
+      rows.push_back({j.at("step").get<int64_t>(), j.at("loss").get<double>(), j.at("lr").get<double>(),
+                      j.contains("val_loss") ? j.at("val_loss").get<double>() : -1.0});
+    }
+  }
+
+  auto save_all = [&]() {
+    io::CheckpointMeta meta;
+    meta.model_type = kPolicyModelType;
+    meta.model_config = cfg.to_json();
+    meta.step = step;
+    meta.extra = {{"strategy", strategy_name(cfg.strategy)}, {"preset", cfg.preset}, {"ast_hash", cfg.feature_hash},
+                  {"data", o.data_path}, {"weights", "ema"}};
+    io::save_checkpoint(o.out_path, ema_policy, meta);
+    meta.extra["weights"] = "raw";
+    io::save_checkpoint(train_state, policy, meta, &opt);
+    std::string text;
+    for (const auto& r : rows) {
+      nlohmann::json j = {{"step", r.step}, {"loss", r.loss}, {"lr", r.lr}};
+      if (r.val_loss >= 0) j["val_loss"] = r.val_loss;
+      text += j.dump() + "\n";
+    }
+    write_text_atomic(o.out_path + ".log.jsonl", text);
+    write_text_atomic(o.out_path + ".loss.svg", loss_svg(rows));
+  };
+
+  TrainResult result;
+  ProgressBar bar("train-policy", o.steps, "steps", o.progress);
+  bar.advance(step, false);
+  policy.train();
+  double acc = 0;
+  int64_t acc_n = 0;
+  bool first_logged = false;
+  const int64_t stop = o.stop_after > 0 ? std::min(o.steps, o.stop_after) : o.steps;
+  for (; step < stop;) {
+    // One stream per step: a resumed run draws what an uninterrupted one would.
+    Generator gen = Generator::derive(o.seed, uint64_t(1000 + step));
+    std::vector<size_t> idx(size_t(o.batch_size));
+    for (auto& i : idx) i = size_t(gen.uniform_int(sampler.size()));
+    const double lr = schedule.lr(step);
+    opt.set_lr(lr);
+    opt.zero_grad();
+    Tensor loss = policy.compute_loss(make_batch(train, sampler, idx), gen);
+    loss.backward();
+    opt.step();
+    ema.step(policy);
+    ++step;
+    acc += double(loss.item());
+    ++acc_n;
+    bar.advance();
+    const bool val_now = o.val_every > 0 && step % o.val_every == 0;
+    if (step % std::max<int64_t>(1, o.log_every) == 0 || step == stop || val_now) {
+      LogRow r{step, acc / double(acc_n), lr, -1};
+      if (val_now || step == stop) r.val_loss = validation_loss(ema_policy, valid, val_sampler, o.batch_size, o.seed);
+      if (!first_logged) result.first_loss = r.loss;
+      first_logged = true;
+      result.last_loss = r.loss;
+      if (r.val_loss >= 0) result.val_loss = r.val_loss;
+      rows.push_back(r);
+      acc = 0;
+      acc_n = 0;
+    }
+    if (o.checkpoint_every > 0 && step % o.checkpoint_every == 0 && step < o.steps) save_all();
+  }
+  save_all();
+  char extra[128];
+  std::snprintf(extra, sizeof extra, "loss %.4g", result.last_loss);
+  bar.finish(extra);
+  result.steps_done = step;
+  return result;
+}
+
+}  // namespace ipress::diffusion

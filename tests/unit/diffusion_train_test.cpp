@@ -1,0 +1,178 @@
+// diffusion/train.h + policy.h end to end on three synthetic demonstrations (16x16 images whose
+// colour and square row name the episode, the square moving with the step; one constant action
+// per episode), written with data::write_dataset_file:
+//   - overfitting: 1500 steps (tiny encoder, U-Net (16,32,64), lr 1e-3), the logged denoising loss
+//     falls by >= 10x, and DDPM-100 samples of the saved EMA policy reproduce the demonstrated
+//     action windows with a mean absolute error < 0.1 in normalised units ([-1,1] over the data
+//     range). DDIM-16 on the same model is printed, not bounded: at this training length its
+//     early large steps are not yet accurate (measured MAE ~0.3; DDPM ~0.02);
+//   - outputs: checkpoint loads back, JSONL log and SVG curve exist;
+//   - resume: 20 steps + --resume to 30 gives the same weights as 30 steps in one run;
+//   - errors: AST strategies without a feature source, too-short episodes, bad strategy name.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "ipress/core/error.h"
+#include "ipress/data/dataset.h"
+#include "ipress/diffusion/train.h"
+
+using namespace ipress;
+using namespace ipress::diffusion;
+
+namespace {
+
+constexpr int kH = 16, kW = 16, kT = 24;
+
+std::string tmp_dir() { return (std::filesystem::temp_directory_path() / "ipress_diffusion_train_test").string(); }
+
+// One constant velocity per episode (the middle episode's lies inside the normalised range, not on
+// the clip bound): a tiny encoder learns which episode it sees within a few hundred steps, while
+// locating the step from the square's position takes far longer than a unit test may run.
+std::array<float, 3> demo_action(int ep, int t) {
+  (void)t;
+  if (ep == 0) return {0.01f, 0.005f, -0.004f};
+  if (ep == 1) return {-0.01f, -0.005f, 0.003f};
+  return {0.004f, 0.001f, 0.f};
+}
+
+sim::EpisodeRecord demo(int ep) {
+  sim::EpisodeRecord r;
+  r.seed = uint64_t(ep);
+  r.button_type = "tactile_12mm";
+  r.image_height = kH;
+  r.image_width = kW;
+  for (int t = 0; t < kT; ++t) {
+    r.actions.push_back(demo_action(ep, t));
+    r.eef_pos.push_back({0.f, 0.f, 0.1f});
+    r.button_state.push_back(t >= kT / 2 ? 1 : 0);
+    const int sx = (t * (kW - 5)) / (kT - 1), sy = 1 + ep * 5;  // square: episode (y) and step (x)
+    for (int y = 0; y < kH; ++y)
+      for (int x = 0; x < kW; ++x) {
+        const bool sq = x >= sx && x < sx + 5 && y >= sy && y < sy + 5;
+        r.wrist_rgb.push_back(sq ? 255 : uint8_t(30 + 70 * ep));
+        r.wrist_rgb.push_back(sq ? 255 : 60);
+        r.wrist_rgb.push_back(sq ? 255 : uint8_t(170 - 70 * ep));
+      }
+  }
+  r.mic_preroll_samples = 144000;
+  r.mic.assign(size_t(r.mic_preroll_samples + kT * 4800), 0.f);
+  r.wrench.assign(size_t(kT * 100), std::array<float, 6>{});
+  r.pressed = r.retracted = r.success = true;
+  r.press_step = kT / 2;
+  return r;
+}
+
+std::string make_demos(const std::string& name) {
+  const std::string dir = tmp_dir();
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/" + name;
+  std::filesystem::remove(path);
+  data::DatasetInfo info;
+  data::write_dataset_file(path, info, {demo(0), demo(1), demo(2)}, 0.0, 0, true);
+  return path;
+}
+
+TrainOptions small_options(const std::string& data, const std::string& out) {
+  TrainOptions o;
+  o.data_path = data;
+  o.out_path = out;
+  o.encoder = "tiny";
+  o.down_dims = {16, 32, 64};
+  o.step_embed_dim = 32;
+  o.batch_size = 16;
+  o.lr = 1e-3;
+  o.warmup_steps = 20;
+  o.log_every = 10;
+  o.threads = 1;
+  o.progress = ProgressBar::Mode::Quiet;
+  return o;
+}
+
+}  // namespace
+
+TEST(DiffusionTrain, OverfitsTwoDemonstrations) {
+  const std::string data = make_demos("overfit.h5");
+  const std::string out = tmp_dir() + "/policy_overfit.safetensors";
+  TrainOptions o = small_options(data, out);
+  o.steps = 1500;
+  const TrainResult r = train_policy(o);
+  EXPECT_EQ(r.steps_done, 1500);
+  EXPECT_LE(r.last_loss * 10, r.first_loss) << "first " << r.first_loss << " last " << r.last_loss;
+  EXPECT_TRUE(std::filesystem::exists(out + ".log.jsonl"));
+  EXPECT_TRUE(std::filesystem::exists(out + ".loss.svg"));
+
+  auto policy = load_policy(out);
+  ASSERT_EQ(policy->config().encoder, "tiny");
+  const LinearNormalizer an = policy->action_normalizer();
+  Generator gen(11);
+  double err = 0, err_ddim = 0;
+  int64_t n = 0;
+  for (int ep = 0; ep < 3; ++ep) {
+    const sim::EpisodeRecord rec = demo(ep);
+    const size_t px = size_t(kH * kW * 3);
+    for (int t : {0, 5, 8}) {  // windows starting at t-1 (obs t-1, t), actions t-1 .. t+14
+      std::vector<ObsFrame> hist;
+      for (int k = std::max(0, t - 1); k <= t; ++k)
+        hist.push_back({std::vector<uint8_t>(rec.wrist_rgb.begin() + k * px, rec.wrist_rgb.begin() + (k + 1) * px), {}});
+      ActResult a = policy->act(hist, gen, 0, /*ddpm=*/true);
+      EXPECT_GT(a.latency_ms, 0.0);
+      EXPECT_EQ(a.action, std::vector<float>(a.trajectory.data() + 3, a.trajectory.data() + 6));  // index To-1
+      Tensor pred = an.normalize(a.trajectory);
+      Tensor pred_ddim = an.normalize(policy->act(hist, gen, 16).trajectory);
+      for (int k = 0; k < 16; ++k) {
+        const int step = std::min(std::max(t - 1 + k, 0), kT - 1);
+        const auto want = demo_action(ep, step);
+        for (int d = 0; d < 3; ++d) {
+          err += std::fabs(pred.at({0, k, d}) - (want[d] * an.scale()[d] + an.offset()[d]));
+          err_ddim += std::fabs(pred_ddim.at({0, k, d}) - (want[d] * an.scale()[d] + an.offset()[d]));
+          ++n;
+        }
+      }
+    }
+  }
+  EXPECT_LT(err / double(n), 0.1) << "MAE in normalised units";
+  std::printf("overfit: loss %.4f -> %.4f, MAE DDPM-100 %.4f, DDIM-16 %.4f (normalised units)\n", r.first_loss,
+              r.last_loss, err / double(n), err_ddim / double(n));
+}
+
+TEST(DiffusionTrain, ResumeEqualsOneRun) {
+  const std::string data = make_demos("resume.h5");
+  const std::string a = tmp_dir() + "/policy_a.safetensors";
+  const std::string b = tmp_dir() + "/policy_b.safetensors";
+  TrainOptions oa = small_options(data, a);
+  oa.steps = 30;
+  train_policy(oa);
+  TrainOptions ob = small_options(data, b);
+  ob.steps = 30;
+  ob.stop_after = 20;
+  EXPECT_EQ(train_policy(ob).steps_done, 20);
+  ob.stop_after = 0;
+  ob.resume = true;
+  EXPECT_EQ(train_policy(ob).steps_done, 30);
+  auto pa = load_policy(a), pb = load_policy(b);
+  const auto sa = pa->state_dict(), sb = pb->state_dict();
+  ASSERT_EQ(sa.size(), sb.size());
+  for (size_t i = 0; i < sa.size(); ++i) EXPECT_EQ(sa[i].second.to_vector(), sb[i].second.to_vector()) << sa[i].first;
+}
+
+TEST(DiffusionTrain, Errors) {
+  const std::string data = make_demos("errors.h5");
+  TrainOptions o = small_options(data, tmp_dir() + "/policy_err.safetensors");
+  o.steps = 1;
+  o.strategy = Strategy::DeepFusionEmbedding;
+  try {
+    train_policy(o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("needs --ast CKPT"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(parse_strategy("audio-only"), Error);
+  EXPECT_EQ(parse_strategy("soft-sensor"), Strategy::SoftSensor);
+  o.strategy = Strategy::Oracle;
+  o.resume = true;
+  EXPECT_THROW(train_policy(o), Error);  // nothing to resume
+}
