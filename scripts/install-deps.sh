@@ -12,7 +12,10 @@ packages=(
   libboost-math-dev libsoxr-dev libsndfile1-dev
 )
 if [ "${IPRESS_WITH_PYTHON:-0}" = "1" ]; then
-  packages+=(python3-torch python3-torchaudio python3-torchvision python3-scipy python3-h5py python3-numpy)
+  # libopenblas0-pthread: without it Debian's torch runs its matrix products on the reference BLAS,
+  # which makes PyTorch comparison figures meaningless (bench/RESULTS.md).
+  packages+=(python3-torch python3-torchaudio python3-torchvision python3-scipy python3-h5py python3-numpy
+             libopenblas0-pthread)
 fi
 
 missing=()
