@@ -1,0 +1,52 @@
+// ipress evaluate: closed-loop rollouts of a policy (or the scripted expert) -> eval.h5 (eval/rollouts.h).
+#include <filesystem>
+#include <regex>
+#include <thread>
+
+#include "commands.h"
+#include "ipress/core/error.h"
+#include "ipress/eval/rollouts.h"
+#include "ipress/io/checkpoint.h"
+
+namespace ipress::apps {
+
+void add_evaluate_command(CLI::App& app) {
+  auto opt = std::make_shared<eval::EvaluateOptions>();
+  auto image_size = std::make_shared<std::string>("240x320");
+  auto policy = std::make_shared<std::string>();
+  auto expert = std::make_shared<bool>(false);
+  opt->threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  CLI::App* sub = app.add_subcommand("evaluate", "closed-loop rollouts of a policy -> eval.h5");
+  sub->add_option("--policy", *policy, "trained policy checkpoint (policy_S.safetensors)");
+  sub->add_flag("--expert", *expert, "evaluate the scripted expert through the same loop instead");
+  sub->add_option("--rollouts", opt->rollouts, "number of rollouts")->capture_default_str();
+  sub->add_option("--out", opt->out, "output rollouts file (HDF5, layout in datasets/SCHEMA.md)")->required();
+  sub->add_option("--seed", opt->seed, "run seed (rollout i uses a seed derived from it and i)")->capture_default_str();
+  sub->add_option("--threads", opt->threads, "rollouts simulated in parallel")->capture_default_str();
+  sub->add_option("--video-first", opt->video_first, "store full frames only for the first K rollouts (-1 = all)")
+      ->capture_default_str();
+  sub->add_option("--button", opt->cell.button_type, "button type (datasets/buttons/<TYPE>.json)")->capture_default_str();
+  sub->add_option("--image-size", *image_size, "wrist camera size HxW (as the expert dataset's)")->capture_default_str();
+  sub->add_flag("--overwrite", opt->overwrite, "replace an existing output");
+  sub->callback([opt, image_size, policy, expert]() {
+    std::smatch m;
+    if (!std::regex_match(*image_size, m, std::regex(R"((\d+)x(\d+))")))
+      throw Error("evaluate: --image-size must look like 240x320 (height x width), got '" + *image_size + "'");
+    opt->cell.image_height = std::stoi(m[1]);
+    opt->cell.image_width = std::stoi(m[2]);
+    if (*expert == !policy->empty()) throw Error("evaluate: give exactly one of --policy FILE and --expert");
+    if (*expert) {
+      eval::evaluate_expert(*opt);
+      return;
+    }
+    if (!std::filesystem::exists(*policy)) throw Error(*policy + ": policy checkpoint not found");
+    const io::CheckpointMeta meta = io::read_checkpoint_meta(*policy);
+    if (meta.model_type != "diffusion_policy")
+      throw Error(*policy + ": holds a '" + meta.model_type + "' checkpoint, not a policy (diffusion_policy; "
+                  "policies are written by `ipress train-policy`)");
+    throw Error(*policy + ": evaluating trained policies is not built yet: the policy loader (diffusion/policy.h, "
+                "issue #6) has not landed; only --expert works");
+  });
+}
+
+}  // namespace ipress::apps

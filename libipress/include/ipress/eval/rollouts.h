@@ -1,0 +1,78 @@
+#pragma once
+// `ipress evaluate`: closed-loop rollouts of a policy in the simulated cell -> a rollouts file
+// (data/dataset.h layout, kind "rollouts", episodes /data/rollout_<i>).
+//
+// Rollout i: seed = data::episode_seed(run seed, i); start pose drawn uniformly from the collection
+// box (sim::sample_start_pos with Generator::derive(seed_i, 200), exactly as the expert's
+// demonstrations draw theirs); control at the cell's rate (10 Hz) in simulated time through
+// sim::run_episode with end_when_retracted. Success = pressed, then retracted by
+// expert.rollout.retract_height_m above the cap, within expert.rollout.time_limit_s; a protective
+// stop or a timeout is a failure. Results depend only on the seed: rollouts run on `threads`
+// workers (one SimCell and one policy instance each) and are written in index order.
+//
+// File contents beyond the dataset layout:
+//   /data/rollout_<i> attrs  time_to_press_s (-1 if never pressed), images ("full" | "mean_1x1":
+//                            past --video-first K the frames are stored as their 1x1 mean colour)
+//   /data attrs              policy, strategy, seed, rollouts, successes, success_rate,
+//                            success_ci95_lower/upper (Beta(1,1) prior, equal-tailed),
+//                            success_posterior_mean, protective_stops, timeouts, and over the
+//                            successful rollouts peak_fz_n_median/_q1/_q3 (absent when there are
+//                            none; then peak_fz_note says so); env = evaluation_env_json(), the
+//                            same JSON `ipress collect` writes, so wasserstein-report matches it.
+// Errors (ipress::Error, nothing left at out): rollouts < 1, threads < 1, video_first < -1, empty
+// or existing out (without overwrite), a bad cell/expert config, the first error of a rollout.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "ipress/eval/metrics.h"
+#include "ipress/sim/cell_config.h"
+#include "ipress/sim/expert.h"
+#include "ipress/sim/rollout.h"
+
+namespace ipress::sim {
+class SimCell;
+}
+
+namespace ipress::eval {
+
+struct EvaluateOptions {
+  int64_t rollouts = 40;
+  std::string out;
+  uint64_t seed = 0;
+  int threads = 1;
+  int64_t video_first = -1;  // full frames for the first K rollouts only; -1 = all
+  bool overwrite = false;
+  bool progress = true;      // bar on a terminal, one summary line otherwise
+  sim::CellConfig cell;      // must equal the expert dataset's cell for wasserstein-report
+  sim::ExpertConfig expert;  // start box, time limit, retract height (and the expert itself)
+  std::string policy_name;   // /data attr policy
+  std::string strategy;      // /data attr strategy ("expert" for the scripted expert)
+};
+
+/// Creates the policy of one worker (called once per worker thread, on that thread). The policy
+/// is reset by run_episode at the start of every rollout.
+using PolicyFactory = std::function<std::unique_ptr<sim::Policy>(sim::SimCell& cell, int worker)>;
+
+struct EvaluationSummary {
+  int64_t rollouts = 0, protective_stops = 0, timeouts = 0;
+  SuccessRate success;
+  std::optional<SampleSummary> peak_fz;  // over the successful rollouts
+  double seconds = 0;                    // wall time (printed only)
+};
+
+/// The env JSON of the cell and expert settings, byte-identical to what `ipress collect` stores.
+std::string evaluation_env_json(const sim::CellConfig& cell, const sim::ExpertConfig& expert);
+
+/// Runs the rollouts and writes options.out (<out>.tmp, renamed when complete).
+EvaluationSummary evaluate_policy(const EvaluateOptions& options, const PolicyFactory& factory);
+
+/// The scripted expert through the same loop (policy "expert", strategy "expert").
+EvaluationSummary evaluate_expert(EvaluateOptions options);
+
+/// "expert: 40 rollouts, SR 100% [93,100], peak Fz median 3.41 N [q1 3.1, q3 3.8], 0 stops, 0 timeouts"
+std::string format_summary(const std::string& name, const EvaluationSummary& summary);
+
+}  // namespace ipress::eval
