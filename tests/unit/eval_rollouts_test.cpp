@@ -1,0 +1,163 @@
+// eval/rollouts: the scripted expert through the evaluation loop. References: the expert's own
+// demonstrations (sim::run_expert_episode with the same episode seeds, i.e. what `collect` records),
+// which must reproduce each rollout's start, press step and peak force exactly (the loop only stops
+// earlier, once retracted); the closed-form Beta(1,1)-prior interval for 10/10.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "ipress/core/error.h"
+#include "ipress/data/collect.h"
+#include "ipress/data/dataset.h"
+#include "ipress/eval/rollouts.h"
+#include "ipress/sim/expert.h"
+#include "ipress/sim/sim_cell.h"
+
+namespace fs = std::filesystem;
+using namespace ipress;
+
+namespace {
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    path = fs::temp_directory_path() / ("ipress_eval_rollouts_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+  std::string file(const std::string& name) const { return (path / name).string(); }
+};
+
+eval::EvaluateOptions small_options(const std::string& out) {
+  eval::EvaluateOptions o;
+  o.out = out;
+  o.seed = 11;
+  o.cell.image_height = 24;
+  o.cell.image_width = 32;
+  o.progress = false;
+  return o;
+}
+
+bool same_record(const sim::EpisodeRecord& a, const sim::EpisodeRecord& b) {
+  return a.actions == b.actions && a.wrist_rgb == b.wrist_rgb && a.button_state == b.button_state &&
+         a.eef_pos == b.eef_pos && a.mic == b.mic && a.wrench == b.wrench && a.seed == b.seed &&
+         a.peak_fz_n == b.peak_fz_n && a.success == b.success && a.press_step == b.press_step;
+}
+
+}  // namespace
+
+TEST(EvalRollouts, ExpertScoresFullMarksAndMatchesItsDemonstrations) {
+  TempDir dir;
+  auto opt = small_options(dir.file("eval2.h5"));
+  opt.rollouts = 10;
+  opt.threads = 2;
+  opt.video_first = 2;
+  const eval::EvaluationSummary s = eval::evaluate_expert(opt);
+  EXPECT_EQ(s.rollouts, 10);
+  EXPECT_EQ(s.success.successes, 10);
+  EXPECT_EQ(s.protective_stops, 0);
+  EXPECT_EQ(s.timeouts, 0);
+  // posterior Beta(11, 1), CDF x^11: lower = 0.025^(1/11), upper = 0.975^(1/11)
+  EXPECT_NEAR(s.success.lower, std::pow(0.025, 1.0 / 11), 1e-9);
+  EXPECT_NEAR(s.success.upper, std::pow(0.975, 1.0 / 11), 1e-9);
+  ASSERT_TRUE(s.peak_fz.has_value());
+  EXPECT_EQ(s.peak_fz->n, 10);
+
+  ASSERT_NO_THROW(data::validate_dataset(opt.out));
+  EXPECT_FALSE(fs::exists(opt.out + ".tmp"));
+  data::DatasetReader reader(opt.out);
+  EXPECT_EQ(reader.info().kind, data::EpisodeKind::Rollouts);
+  ASSERT_EQ(reader.episodes().size(), 10u);
+  EXPECT_EQ(reader.episodes()[9], "rollout_9");
+  EXPECT_EQ(reader.info().env_json, eval::evaluation_env_json(opt.cell, opt.expert));
+  const auto d = reader.file().open_group("data");
+  EXPECT_EQ(d.attr_string("policy"), "expert");
+  EXPECT_EQ(d.attr_string("strategy"), "expert");
+  EXPECT_EQ(d.attr_int("successes"), 10);
+  EXPECT_DOUBLE_EQ(d.attr_double("success_rate"), 1.0);
+  EXPECT_DOUBLE_EQ(d.attr_double("peak_fz_n_median"), s.peak_fz->median);
+
+  // Each rollout = the expert's demonstration with the same seed (what collect records), cut at
+  // the retraction: same start, press step and peak force.
+  sim::CellConfig cell = opt.cell;
+  sim::SimCell sim_cell(cell);
+  for (int i = 0; i < 10; ++i) {
+    const std::string name = "rollout_" + std::to_string(i);
+    const data::EpisodeMeta m = reader.meta(name);
+    EXPECT_TRUE(m.success && m.pressed && m.retracted) << name;
+    EXPECT_FALSE(m.protective_stop || m.timeout) << name;
+    EXPECT_TRUE(std::isfinite(m.peak_fz_n) && m.peak_fz_n > 0.5 && m.peak_fz_n < cell.protective_stop_force_n)
+        << name << " peak " << m.peak_fz_n;
+    EXPECT_EQ(m.seed, data::episode_seed(opt.seed, i));
+    EXPECT_EQ(m.image_height, i < 2 ? 24 : 1) << name;  // --video-first 2
+    EXPECT_NEAR(reader.episode_group(name).attr_double("time_to_press_s"), m.press_step / 10.0, 1e-12);
+    if (i < 3) {  // the reference demonstrations (about 1 s each)
+      const sim::EpisodeRecord demo = sim::run_expert_episode(sim_cell, opt.expert, m.seed);
+      const sim::EpisodeRecord roll = reader.load(name);
+      EXPECT_EQ(roll.eef_pos.front(), demo.eef_pos.front()) << name;
+      EXPECT_EQ(m.press_step, demo.press_step) << name;
+      EXPECT_DOUBLE_EQ(m.peak_fz_n, demo.peak_fz_n) << name;
+      EXPECT_LE(roll.actions.size(), demo.actions.size()) << name;
+    }
+  }
+
+  // one thread: the same rollouts (the first 3 of the run above, same seed)
+  auto one = small_options(dir.file("eval1.h5"));
+  one.rollouts = 3;
+  one.threads = 1;
+  one.video_first = 2;
+  eval::evaluate_expert(one);
+  data::DatasetReader r1(one.out);
+  for (int i = 0; i < 3; ++i) {
+    const std::string name = "rollout_" + std::to_string(i);
+    EXPECT_TRUE(same_record(r1.load(name), reader.load(name))) << name;
+  }
+}
+
+TEST(EvalRollouts, BadInputFailsWithoutOutput) {
+  TempDir dir;
+  auto opt = small_options(dir.file("e.h5"));
+  opt.rollouts = 0;
+  try {
+    eval::evaluate_expert(opt);
+    FAIL() << "rollouts 0 accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--rollouts must be >= 1"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(opt.out));
+  opt.rollouts = 1;
+  opt.threads = 0;
+  EXPECT_THROW(eval::evaluate_expert(opt), Error);
+  opt.threads = 1;
+  opt.cell.button_type = "no_such_button";
+  EXPECT_THROW(eval::evaluate_expert(opt), Error);
+  EXPECT_FALSE(fs::exists(opt.out));
+  EXPECT_FALSE(fs::exists(opt.out + ".tmp"));
+
+  // a failing policy: its error comes out and no file is left
+  auto bad = small_options(dir.file("bad.h5"));
+  bad.rollouts = 2;
+  struct NanPolicy : sim::Policy {
+    std::array<double, 3> act(const sim::Observation&) override { return {std::nan(""), 0, 0}; }
+  };
+  EXPECT_THROW(eval::evaluate_policy(bad, [](sim::SimCell&, int) { return std::make_unique<NanPolicy>(); }), Error);
+  EXPECT_FALSE(fs::exists(bad.out));
+  EXPECT_FALSE(fs::exists(bad.out + ".tmp"));
+
+  // an existing output is kept unless overwrite
+  { std::ofstream(dir.file("exists.h5")) << "keep"; }
+  auto ex = small_options(dir.file("exists.h5"));
+  ex.rollouts = 1;
+  try {
+    eval::evaluate_expert(ex);
+    FAIL() << "existing output overwritten";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("already exists"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(fs::file_size(dir.file("exists.h5")), 4u);
+}
