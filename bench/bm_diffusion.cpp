@@ -1,0 +1,96 @@
+// Diffusion Policy workloads beside the PyTorch anchors (/work/shared/reference/pytorch-anchors.md):
+// U-Net quick (64,128,256) (kernel 5, step embedding 128, T 16, Da 3, global cond 2 x (64 + 192))
+// forward at batch 1 and a U-Net-only train step (forward + backward) at batch 64; a policy control
+// step (act: ResNet-18 GN + SpatialSoftmax on To = 2 frames of 108x144 + DDIM K steps) for K = 8, 16;
+// and an end-to-end train step at batch 64 (encoder on 128 frames + U-Net + AdamW). Args: threads.
+#include "bench_util.h"
+#include "ipress/core/autograd.h"
+#include "ipress/core/ops.h"
+#include "ipress/diffusion/policy.h"
+#include "ipress/nn/unet1d.h"
+#include "ipress/optim/adam.h"
+
+namespace {
+using namespace ipress;
+
+nn::Unet1dOptions quick_unet() {
+  nn::Unet1dOptions o;
+  o.input_dim = 3;
+  o.global_cond_dim = 2 * (64 + 192);
+  o.down_dims = {64, 128, 256};
+  return o;
+}
+
+diffusion::PolicyConfig quick_policy() {
+  diffusion::PolicyConfig c =
+      diffusion::preset_config("quick", diffusion::Strategy::DeepFusionEmbedding, 120, 160, 192);
+  c.crop_height = 108;
+  c.crop_width = 144;
+  return c;
+}
+
+void BM_unet_forward_b1(benchmark::State& state) {
+  set_num_threads(int(state.range(0)));
+  Generator gen(1);
+  nn::ConditionalUnet1D unet(quick_unet(), gen);
+  Tensor x = randn({1, 16, 3}, gen), cond = randn({1, 512}, gen), t = full({1}, 42.f);
+  NoGradGuard ng;
+  for (auto _ : state) benchmark::DoNotOptimize(unet.forward(x, t, cond).data());
+  state.counters["params_M"] = double(unet.num_parameters()) / 1e6;
+}
+
+void BM_unet_train_step_b64(benchmark::State& state) {
+  set_num_threads(int(state.range(0)));
+  Generator gen(2);
+  nn::ConditionalUnet1D unet(quick_unet(), gen);
+  optim::AdamW opt(unet.parameters(), {1e-4, 0.95, 0.999, 1e-8, 1e-6});
+  Tensor x = randn({64, 16, 3}, gen), cond = randn({64, 512}, gen), eps = randn({64, 16, 3}, gen);
+  std::vector<float> tv(64);
+  for (auto& v : tv) v = float(gen.uniform_int(100));
+  Tensor t = from_vector(tv);
+  for (auto _ : state) {
+    opt.zero_grad();
+    Tensor loss = mse_loss(unet.forward(x, t, cond), eps);
+    loss.backward();
+    opt.step();
+  }
+}
+
+void BM_policy_act(benchmark::State& state) {  // Args: K, threads
+  set_num_threads(int(state.range(1)));
+  Generator gen(3);
+  diffusion::DiffusionPolicy policy(quick_policy(), gen);
+  std::vector<diffusion::ObsFrame> hist(2);
+  for (auto& f : hist) {
+    f.rgb.resize(120 * 160 * 3);
+    for (auto& b : f.rgb) b = uint8_t(gen.uniform_int(256));
+    f.low_dim.assign(192, 0.1f);
+  }
+  double latency = 0;
+  for (auto _ : state) latency += policy.act(hist, gen, state.range(0)).latency_ms;
+  state.counters["latency_ms"] = latency / double(state.iterations());
+}
+
+void BM_policy_train_step_b64(benchmark::State& state) {
+  set_num_threads(int(state.range(0)));
+  Generator gen(4);
+  diffusion::DiffusionPolicy policy(quick_policy(), gen);
+  optim::AdamW opt(policy.parameters(), {1e-4, 0.95, 0.999, 1e-8, 1e-6});
+  diffusion::PolicyBatch b;
+  b.images = uniform({128, 3, 120, 160}, 0.f, 1.f, gen);
+  b.low_dim = randn({64, 2, 192}, gen);
+  b.actions = randn({64, 16, 3}, gen);
+  for (auto _ : state) {
+    opt.zero_grad();
+    policy.compute_loss(b, gen).backward();
+    opt.step();
+  }
+}
+
+}  // namespace
+
+BENCHMARK(BM_unet_forward_b1)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_unet_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK(BM_policy_act)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_policy_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+BENCHMARK_MAIN();

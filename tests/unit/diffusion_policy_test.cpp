@@ -1,0 +1,113 @@
+// diffusion/policy.h: strategy names, presets (crop = 90% of the image rounded down to even,
+// U-Net dims, DDIM steps, low-dim size per strategy), config JSON round trip, the global
+// condition's time-major layout and size, normalisers carried through a checkpoint, act()'s
+// history padding (one frame = that frame repeated) and input errors. Tiny encoder, small U-Net.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/diffusion/policy.h"
+#include "ipress/io/checkpoint.h"
+
+using namespace ipress;
+using namespace ipress::diffusion;
+
+namespace {
+
+PolicyConfig small_config(Strategy s) {
+  PolicyConfig c = preset_config("quick", s, 20, 24, 0);
+  c.encoder = "tiny";
+  c.feature_dim = 8;
+  c.down_dims = {16, 32, 64};
+  c.step_embed_dim = 16;
+  return c;
+}
+
+}  // namespace
+
+TEST(Policy, StrategiesAndPresets) {
+  for (const char* n : {"vision-only", "oracle", "soft-sensor", "deep-fusion-logits", "deep-fusion-embedding",
+                        "generic-embedding"})
+    EXPECT_EQ(strategy_name(parse_strategy(n)), n);
+  EXPECT_THROW(parse_strategy("vision"), Error);
+  PolicyConfig q = preset_config("quick", Strategy::Oracle, 240, 320);
+  EXPECT_EQ(q.crop_height, 216);  // DP's real-robot crop of 240x320
+  EXPECT_EQ(q.crop_width, 288);
+  EXPECT_EQ(q.low_dim, 1);
+  EXPECT_EQ(q.down_dims, (std::vector<int64_t>{64, 128, 256}));
+  EXPECT_EQ(q.num_inference_steps, 8);
+  EXPECT_EQ(q.global_cond_dim(), 2 * (64 + 1));
+  PolicyConfig p = preset_config("paper", Strategy::DeepFusionEmbedding, 120, 160, 768);
+  EXPECT_EQ(p.down_dims, (std::vector<int64_t>{256, 512, 1024}));
+  EXPECT_EQ(p.num_inference_steps, 16);
+  EXPECT_EQ(p.low_dim, 768);
+  EXPECT_EQ(p.crop_height, 108);
+  EXPECT_EQ(p.crop_width, 144);
+  try {
+    preset_config("quick", Strategy::GenericEmbedding, 120, 160, 0);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("generic-embedding needs --ast CKPT"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(preset_config("huge", Strategy::VisionOnly, 120, 160), Error);
+  const PolicyConfig back = PolicyConfig::from_json(p.to_json());
+  EXPECT_EQ(back.to_json(), p.to_json());
+  EXPECT_THROW(PolicyConfig::from_json("{\"strategy\":\"oracle\"}"), Error);
+}
+
+TEST(Policy, GlobalConditionLayoutAndNormalisers) {
+  Generator gen(1);
+  DiffusionPolicy policy(small_config(Strategy::Oracle), gen);
+  policy.set_normalizers(LinearNormalizer({2.f, 2.f, 2.f}, {0.f, 0.f, 0.f}), LinearNormalizer({2.f}, {-1.f}));
+  policy.eval();
+  Tensor images = uniform({4, 3, 20, 24}, 0.f, 1.f, gen);  // B = 2, To = 2
+  Tensor low = from_vector({0.f, 1.f, 1.f, 1.f}, {2, 2, 1});
+  NoGradGuard ng;
+  Tensor c = policy.encode_obs(images, low, gen);
+  ASSERT_EQ(c.shape(), Shape({2, 2 * (8 + 1)}));
+  // time-major: [feat(t0) (8), state(t0), feat(t1), state(t1)]; state normalised 2x - 1
+  EXPECT_FLOAT_EQ(c.at({0, 8}), -1.f);
+  EXPECT_FLOAT_EQ(c.at({0, 17}), 1.f);
+  EXPECT_FLOAT_EQ(c.at({1, 8}), 1.f);
+  // frame 1 of sample 0 is image 1: its features sit at 9..16
+  Tensor alone = policy.encode_obs(concat({narrow(images, 0, 1, 1), narrow(images, 0, 1, 1)}, 0),
+                                   from_vector({1.f, 1.f}, {1, 2, 1}), gen);
+  for (int i = 0; i < 8; ++i) EXPECT_NEAR(alone.at({0, i}), c.at({0, 9 + i}), 1e-5);
+  EXPECT_THROW(policy.encode_obs(images, Tensor(), gen), Error);           // oracle needs the state
+  EXPECT_THROW(policy.encode_obs(narrow(images, 0, 0, 3), low, gen), Error);  // 3 frames, To = 2
+
+  const std::string path = (std::filesystem::temp_directory_path() / "ipress_policy_test.safetensors").string();
+  io::CheckpointMeta meta;
+  meta.model_type = kPolicyModelType;
+  meta.model_config = policy.config().to_json();
+  io::save_checkpoint(path, policy, meta);
+  auto loaded = load_policy(path);
+  EXPECT_EQ(loaded->action_normalizer().scale(), std::vector<float>({2.f, 2.f, 2.f}));
+  EXPECT_EQ(loaded->low_dim_normalizer().offset(), std::vector<float>({-1.f}));
+  loaded->eval();
+  EXPECT_EQ(loaded->encode_obs(images, low, gen).to_vector(), c.to_vector());
+}
+
+TEST(Policy, ActPadsHistoryAndChecksInputs) {
+  Generator gen(2);
+  DiffusionPolicy policy(small_config(Strategy::VisionOnly), gen);
+  ObsFrame f;
+  f.rgb.assign(20 * 24 * 3, 128);
+  for (size_t i = 0; i < f.rgb.size(); i += 7) f.rgb[i] = 250;
+  Generator g1(5), g2(5);
+  ActResult one = policy.act({f}, g1, 4);
+  ActResult two = policy.act({f, f}, g2, 4);
+  EXPECT_EQ(one.trajectory.shape(), Shape({1, 16, 3}));
+  EXPECT_EQ(one.trajectory.to_vector(), two.trajectory.to_vector());  // padding repeats the earliest
+  EXPECT_EQ(one.action.size(), 3u);
+  ObsFrame bad = f;
+  bad.rgb.pop_back();
+  EXPECT_THROW(policy.act({bad}, gen), Error);
+  EXPECT_THROW(policy.act({}, gen), Error);
+  ObsFrame with_state = f;
+  with_state.low_dim = {1.f};
+  EXPECT_THROW(policy.act({with_state}, gen), Error);  // vision-only takes no low-dim values
+}
