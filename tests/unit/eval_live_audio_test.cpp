@@ -1,0 +1,84 @@
+// eval/live_audio: the streaming path (blocks of one control tick through the streaming resampler)
+// against the offline reference: the whole signal resampled at once (audio::resample), the 3-s
+// window ending `latency` before the end of the received audio cut from it, fbank + normalise.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "ipress/audio/ast_input.h"
+#include "ipress/audio/fbank.h"
+#include "ipress/audio/resample.h"
+#include "ipress/core/error.h"
+#include "ipress/core/rng.h"
+#include "ipress/eval/live_audio.h"
+
+using namespace ipress;
+
+namespace {
+
+std::vector<float> test_signal(size_t n) {
+  Generator g(5);
+  std::vector<float> x(n);
+  for (size_t i = 0; i < n; ++i) {
+    const double t = static_cast<double>(i) / 48000.0;
+    x[i] = static_cast<float>(0.3 * std::sin(2 * M_PI * (300 + 400 * t) * t) + 0.02 * g.normal());
+    if (i % 9000 < 40) x[i] += 0.5f;  // clicks
+  }
+  return x;
+}
+
+}  // namespace
+
+TEST(LiveAudio, MatchesTheOfflineWindowWithLatency) {
+  const size_t preroll = 3 * 48000, hop = 4800, ticks = 6;
+  const std::vector<float> all = test_signal(preroll + ticks * hop);
+  const std::vector<float> whole16k = audio::resample(all, 48000, 16000);
+  audio::Fbank fbank;
+
+  eval::LiveAudio live;  // 50 ms latency
+  live.reset(std::vector<float>(all.begin(), all.begin() + preroll));
+  for (size_t t = 1; t <= ticks; ++t) {
+    live.push(std::vector<float>(all.begin() + preroll + (t - 1) * hop, all.begin() + preroll + t * hop));
+    EXPECT_NEAR(live.effective_latency_s(), 0.05, 1e-12) << "tick " << t;
+    const int64_t end = static_cast<int64_t>((preroll + t * hop) / 3) - 800;  // 50 ms at 16 kHz
+    const std::vector<float> ref(whole16k.begin() + (end - 48000), whole16k.begin() + end);
+    const std::vector<float> w = live.window();
+    ASSERT_EQ(w.size(), ref.size());
+    double max_diff = 0;
+    for (size_t k = 0; k < w.size(); ++k) max_diff = std::max(max_diff, std::abs(double(w[k]) - ref[k]));
+    EXPECT_LE(max_diff, 1e-6) << "tick " << t;  // streaming soxr = whole-signal soxr (float rounding)
+    std::vector<float> ref_f = fbank.compute(ref);
+    audio::normalise(ref_f);
+    const std::vector<float> f = live.features();
+    ASSERT_EQ(f.size(), static_cast<size_t>(298 * 128));
+    ASSERT_EQ(live.num_frames(), 298);
+    double fd = 0;
+    for (size_t k = 0; k < f.size(); ++k) fd = std::max(fd, std::abs(double(f[k]) - ref_f[k]));
+    EXPECT_LE(fd, 1e-4) << "tick " << t;
+  }
+}
+
+TEST(LiveAudio, ZeroLatencyIsBoundedByTheResamplerLagAndShortStreamsArePadded) {
+  eval::LiveAudioConfig c;
+  c.latency_s = 0;
+  eval::LiveAudio live(c);
+  const std::vector<float> x = test_signal(48000 * 4);
+  live.reset(std::vector<float>(x.begin(), x.begin() + 48000));  // 1 s only
+  const double lag = live.effective_latency_s();
+  EXPECT_GT(lag, 0.0);   // soxr has not handed over its last ~21 ms yet
+  EXPECT_LT(lag, 0.05);
+  const std::vector<float> w = live.window();
+  // the first (3 s - 1 s + lag) of the window are zeros, the rest is the signal
+  size_t zeros = 0;
+  while (zeros < w.size() && w[zeros] == 0.0f) ++zeros;
+  EXPECT_NEAR(static_cast<double>(zeros), 32000 + lag * 16000, 2.0);
+
+  c.latency_s = -0.01;
+  EXPECT_THROW(eval::LiveAudio{c}, Error);
+  c.latency_s = 0.05;
+  c.window_s = 0;
+  EXPECT_THROW(eval::LiveAudio{c}, Error);
+  eval::LiveAudio ok;
+  EXPECT_THROW(ok.push({0.0f, std::nanf("")}), Error);
+}
