@@ -1,12 +1,10 @@
 // ipress evaluate: closed-loop rollouts of a policy (or the scripted expert) -> eval.h5 (eval/rollouts.h).
-#include <filesystem>
 #include <regex>
 #include <thread>
 
 #include "commands.h"
 #include "ipress/core/error.h"
 #include "ipress/eval/rollouts.h"
-#include "ipress/io/checkpoint.h"
 
 namespace ipress::apps {
 
@@ -26,7 +24,7 @@ void add_evaluate_command(CLI::App& app) {
   sub->add_option("--video-first", opt->video_first, "store full frames only for the first K rollouts (-1 = all)")
       ->capture_default_str();
   sub->add_option("--button", opt->cell.button_type, "button type (datasets/buttons/<TYPE>.json)")->capture_default_str();
-  sub->add_option("--image-size", *image_size, "wrist camera size HxW (as the expert dataset's)")->capture_default_str();
+  sub->add_option("--image-size", *image_size, "wrist camera size HxW for --expert (as the expert dataset's; a policy brings its own)")->capture_default_str();
   sub->add_flag("--overwrite", opt->overwrite, "replace an existing output");
   sub->callback([opt, image_size, policy, expert]() {
     std::smatch m;
@@ -39,13 +37,7 @@ void add_evaluate_command(CLI::App& app) {
       eval::evaluate_expert(*opt);
       return;
     }
-    if (!std::filesystem::exists(*policy)) throw Error(*policy + ": policy checkpoint not found");
-    const io::CheckpointMeta meta = io::read_checkpoint_meta(*policy);
-    if (meta.model_type != "diffusion_policy")
-      throw Error(*policy + ": holds a '" + meta.model_type + "' checkpoint, not a policy (diffusion_policy; "
-                  "policies are written by `ipress train-policy`)");
-    throw Error(*policy + ": evaluating trained policies is not built yet: the policy loader (diffusion/policy.h, "
-                "issue #6) has not landed; only --expert works");
+    eval::evaluate_checkpoint(*opt, *policy);
   });
 }
 

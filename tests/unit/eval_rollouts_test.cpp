@@ -12,6 +12,9 @@
 #include "ipress/core/error.h"
 #include "ipress/data/collect.h"
 #include "ipress/data/dataset.h"
+#include "ipress/diffusion/policy.h"
+#include "ipress/io/checkpoint.h"
+#include "ipress/nn/linear.h"
 #include "ipress/eval/rollouts.h"
 #include "ipress/sim/expert.h"
 #include "ipress/sim/sim_cell.h"
@@ -160,4 +163,86 @@ TEST(EvalRollouts, BadInputFailsWithoutOutput) {
     EXPECT_NE(std::string(e.what()).find("already exists"), std::string::npos) << e.what();
   }
   EXPECT_EQ(fs::file_size(dir.file("exists.h5")), 4u);
+}
+
+namespace {
+
+// A small untrained policy checkpoint (16x16 frames, tiny encoder) as train-policy would write it.
+std::string save_policy(const std::string& path, diffusion::Strategy strategy) {
+  diffusion::PolicyConfig c = diffusion::preset_config("quick", strategy, 16, 16, 0);
+  c.encoder = "tiny";
+  c.feature_dim = 8;
+  c.down_dims = {8, 16};
+  c.step_embed_dim = 16;
+  c.num_inference_steps = 2;
+  Generator gen(7);
+  diffusion::DiffusionPolicy policy(c, gen);
+  diffusion::LinearNormalizer low;
+  if (c.low_dim > 0) low = diffusion::LinearNormalizer(std::vector<float>(c.low_dim, 2.0f), std::vector<float>(c.low_dim, -1.0f));
+  policy.set_normalizers(diffusion::LinearNormalizer({100.0f, 100.0f, 100.0f}, {0.0f, 0.0f, 0.0f}), low);
+  io::CheckpointMeta meta;
+  meta.model_type = diffusion::kPolicyModelType;
+  meta.model_config = c.to_json();
+  io::save_checkpoint(path, policy, meta);
+  return path;
+}
+
+}  // namespace
+
+TEST(EvalRollouts, TrainedPolicyCheckpointRunsDeterministically) {
+  TempDir dir;
+  const std::string ckpt = save_policy(dir.file("policy_vision.safetensors"), diffusion::Strategy::VisionOnly);
+  auto opt = small_options(dir.file("two.h5"));
+  opt.rollouts = 2;
+  opt.threads = 2;
+  opt.expert.rollout.time_limit_s = 1.5;  // an untrained policy: short episodes
+  const eval::EvaluationSummary s = eval::evaluate_checkpoint(opt, ckpt);
+  EXPECT_EQ(s.rollouts, 2);
+  ASSERT_NO_THROW(data::validate_dataset(opt.out));
+  data::DatasetReader two(opt.out);
+  const auto d = two.file().open_group("data");
+  EXPECT_EQ(d.attr_string("policy"), "policy_vision");
+  EXPECT_EQ(d.attr_string("strategy"), "vision-only");
+  int64_t successes = 0;
+  for (const auto& name : two.episodes()) {
+    const data::EpisodeMeta m = two.meta(name);
+    successes += m.success ? 1 : 0;
+    EXPECT_EQ(m.image_height, 16);
+    EXPECT_TRUE(m.success || m.timeout || m.protective_stop) << name;
+    for (const auto& a : two.load(name).actions)
+      for (float v : a) EXPECT_TRUE(std::isfinite(v));
+  }
+  EXPECT_EQ(d.attr_int("successes"), successes);
+
+  opt.out = dir.file("one.h5");
+  opt.threads = 1;
+  eval::evaluate_checkpoint(opt, ckpt);
+  data::DatasetReader one(opt.out);
+  for (const auto& name : one.episodes()) EXPECT_TRUE(same_record(one.load(name), two.load(name))) << name;
+}
+
+TEST(EvalRollouts, CheckpointErrors) {
+  TempDir dir;
+  auto opt = small_options(dir.file("e.h5"));
+  opt.rollouts = 1;
+  auto message = [&](const std::string& path) {
+    try {
+      eval::evaluate_checkpoint(opt, path);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message(dir.file("missing.safetensors")).find("policy checkpoint not found"), std::string::npos);
+  Generator gen(1);
+  nn::Linear lin(3, 2, gen);
+  io::CheckpointMeta meta;
+  meta.model_type = "linear";
+  io::save_checkpoint(dir.file("linear.safetensors"), lin, meta);
+  EXPECT_NE(message(dir.file("linear.safetensors")).find("not a policy"), std::string::npos);
+  const std::string soft = save_policy(dir.file("policy_soft.safetensors"), diffusion::Strategy::SoftSensor);
+  const std::string m = message(soft);
+  EXPECT_NE(m.find("soft-sensor"), std::string::npos) << m;
+  EXPECT_NE(m.find("live AST path"), std::string::npos) << m;
+  EXPECT_FALSE(fs::exists(opt.out));
 }

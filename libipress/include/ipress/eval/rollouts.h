@@ -72,6 +72,17 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& options, const PolicyFa
 /// The scripted expert through the same loop (policy "expert", strategy "expert").
 EvaluationSummary evaluate_expert(EvaluateOptions options);
 
+/// A trained policy checkpoint (diffusion/policy.h, written by `ipress train-policy`) through the
+/// same loop: per worker its own copy of the policy in eval mode; observation history of To frames
+/// (wrist image + the strategy's low-dim input), DDIM sampling seeded per rollout
+/// (Generator::derive(rollout seed, 300)), the first action of each prediction executed per tick.
+/// options.cell's image size is taken from the policy; policy_name defaults to the file's stem.
+/// Strategies: vision-only and oracle (the true button state) run; soft-sensor and the AST-feature
+/// strategies need the live AST path (eval/live_audio.h + the click detector), which is not wired
+/// in yet: ipress::Error saying so. Also ipress::Error for a missing file or a checkpoint that is
+/// not a diffusion policy (before any output is created).
+EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string& policy_path);
+
 /// "expert: 40 rollouts, SR 100% [93,100], peak Fz median 3.41 N [q1 3.1, q3 3.8], 0 stops, 0 timeouts"
 std::string format_summary(const std::string& name, const EvaluationSummary& summary);
 
