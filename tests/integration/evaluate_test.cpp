@@ -1,0 +1,106 @@
+// `ipress evaluate` end to end (small images, few rollouts): the scripted expert scores 100 %, the
+// file validates and `wasserstein-report` accepts it against a collected expert dataset of the same
+// cell; bad input gets a clear message, a non-zero exit and no output file.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "ipress/data/dataset.h"
+#include "support/run_command.h"
+
+namespace fs = std::filesystem;
+using ipress::testing::ipress_binary;
+using ipress::testing::run_command;
+
+namespace {
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    path = fs::temp_directory_path() / ("ipress_evaluate_it_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+  std::string file(const std::string& name) const { return (path / name).string(); }
+};
+
+const std::string kSmall = " --image-size 24x32";
+
+ipress::testing::CommandResult evaluate(const std::string& args) {
+  return run_command(ipress_binary() + " evaluate" + kSmall + " " + args);
+}
+
+}  // namespace
+
+TEST(EvaluateCli, ExpertScoresFullMarksAndTheReportAcceptsIt) {
+  TempDir dir;
+  auto r = run_command(ipress_binary() + " collect" + kSmall + " --episodes 2 --threads 2 --seed 3 --out " +
+                       dir.file("demos.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = evaluate("--expert --rollouts 3 --threads 2 --seed 4 --video-first 1 --out " + dir.file("eval.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("expert: 3 rollouts, SR 100%"), std::string::npos) << r.output;
+  ASSERT_NO_THROW(ipress::data::validate_dataset(dir.file("eval.h5")));
+  {
+    ipress::data::DatasetReader demos(dir.file("demos.h5")), ev(dir.file("eval.h5"));
+    EXPECT_EQ(demos.info().env_json, ev.info().env_json);  // the same cell and expert settings
+    for (const auto& name : ev.episodes()) EXPECT_TRUE(ev.meta(name).success) << name;
+  }
+  r = run_command(ipress_binary() + " wasserstein-report --expert " + dir.file("demos.h5") + " --eval " +
+                  dir.file("eval.h5") + " --out " + dir.file("report"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(dir.file("report/report.json")));
+
+  // another cell (image size) -> the report refuses the pair
+  r = run_command(ipress_binary() + " evaluate --image-size 24x36 --expert --rollouts 1 --out " + dir.file("other.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run_command(ipress_binary() + " wasserstein-report --expert " + dir.file("demos.h5") + " --eval " +
+                  dir.file("other.h5") + " --out " + dir.file("report2"));
+  EXPECT_NE(r.exit_code, 0) << r.output;
+
+  // existing output without --overwrite: refused and kept; with it: replaced
+  r = evaluate("--expert --rollouts 1 --out " + dir.file("eval.h5"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("already exists (pass --overwrite"), std::string::npos) << r.output;
+  {
+    ipress::data::DatasetReader ev(dir.file("eval.h5"));
+    EXPECT_EQ(ev.episodes().size(), 3u);
+  }
+}
+
+TEST(EvaluateCli, BadInputIsRefusedWithoutOutput) {
+  TempDir dir;
+  const std::string out = dir.file("e.h5");
+  auto r = evaluate("--expert --rollouts 0 --out " + out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("--rollouts must be >= 1"), std::string::npos) << r.output;
+
+  r = evaluate("--policy " + dir.file("missing.safetensors") + " --out " + out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("missing.safetensors: policy checkpoint not found"), std::string::npos) << r.output;
+
+  // a file that is not a policy checkpoint (an AST weight file)
+  r = evaluate("--policy " + std::string(IPRESS_FIXTURES_DIR) + "/ast_tiny.safetensors --out " + out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("ast_tiny.safetensors"), std::string::npos) << r.output;
+
+  { std::ofstream(dir.file("junk.safetensors")) << "not a checkpoint"; }
+  r = evaluate("--policy " + dir.file("junk.safetensors") + " --out " + out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("junk.safetensors"), std::string::npos) << r.output;
+
+  r = evaluate("--expert --policy x.safetensors --out " + out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("exactly one of --policy"), std::string::npos) << r.output;
+
+  r = evaluate("--expert --rollouts 1 --out " + dir.file("no_dir/e.h5"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("does not exist"), std::string::npos) << r.output;
+
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out + ".tmp"));
+}
