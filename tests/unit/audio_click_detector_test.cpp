@@ -178,3 +178,39 @@ TEST(ClickFinetune, BadInputs) {
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("valid"), std::string::npos) << e.what(); }
   EXPECT_FALSE(std::filesystem::exists(o.out));
 }
+
+TEST(ClickFinetune, BalancedSamplingCountsAndWeight) {
+  ClickTempDir dir("finetune_bal");
+  const std::string data = dir.file("d.h5"), init = dir.file("g.safetensors");
+  testing_support::write_click_dataset(data, 4);
+  write_generic(init, 2);
+  FinetuneOptions o;
+  o.data = data;
+  o.init = init;
+  o.out = dir.file("b.safetensors");
+  o.epochs = 1;
+  o.batch = 4;
+  o.threads = 1;
+  o.max_steps_per_epoch = 1;
+  o.quiet = true;
+  o.probe = false;
+  o.negatives_per_positive = 1;
+  o.hard_radius = 1;
+  const FinetuneReport r = finetune_ast(o);
+  // Expected by hand from the training episodes' labels: positives, negatives within 1 step of a
+  // press onset, and min(#other negatives, 1 x #positives).
+  data::DatasetReader reader(data);
+  int64_t pos = 0, hard = 0, easy = 0;
+  for (const std::string& name : reader.mask("train")) {
+    const std::vector<uint8_t> y = reader.load(name).button_state;
+    for (size_t t = 0; t < y.size(); ++t) {
+      if (y[t]) { ++pos; continue; }
+      const bool near = (t + 1 < y.size() && y[t + 1] && (t == 0 || !y[t])) || (t >= 1 && y[t - 1] && (t < 2 || !y[t - 2]));
+      (near ? hard : easy)++;
+    }
+  }
+  EXPECT_TRUE(r.balanced);
+  EXPECT_EQ(r.train_positive, pos);
+  EXPECT_EQ(r.epoch_windows, pos + hard + std::min(easy, pos));
+  EXPECT_DOUBLE_EQ(r.pos_weight, double(hard + std::min(easy, pos)) / pos);
+}

@@ -143,12 +143,19 @@ LatencyStats detection_latency(const data::AudioWindows& windows, const std::vec
 
 WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const NormStats& norm, int batch,
                             const std::string& progress_label) {
+  std::vector<int64_t> all(static_cast<size_t>(windows.size()));
+  std::iota(all.begin(), all.end(), 0);
+  return infer_windows(model, windows, all, norm, batch, progress_label);
+}
+
+WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
+                            const NormStats& norm, int batch, const std::string& progress_label) {
   if (batch <= 0) throw Error("infer_windows: batch must be positive");
   const bool was_training = model.is_training();
   model.eval();
   NoGradGuard no_grad;
   WindowOutputs out;
-  out.n = windows.size();
+  out.n = static_cast<int64_t>(which.size());
   out.dim = model.config().hidden_size;
   out.classes = model.config().num_classes;
   out.embedding.resize(static_cast<size_t>(out.n * out.dim));
@@ -160,7 +167,7 @@ WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, c
     const int64_t b = std::min<int64_t>(batch, out.n - k0);
     Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
     for (int64_t i = 0; i < b; ++i) {
-      auto [e, t] = windows.locate(k0 + i);
+      auto [e, t] = windows.locate(which[static_cast<size_t>(k0 + i)]);
       windows.window(e, t, x.data() + i * wsize, norm);
     }
     nn::AstOutput o = model.forward(x);
@@ -274,6 +281,7 @@ std::string FinetuneReport::json() const {
                               "sampled negatives / positives"
                             : "BCE-with-logits, pos_weight = negatives / positives of the training windows";
   j["windows_per_epoch"] = epoch_windows;
+  j["train_eval_windows"] = train_eval_windows;
   j["pos_weight"] = pos_weight;
   j["epochs"] = epochs;
   j["lr"] = lr;
@@ -349,35 +357,6 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     throw Error(o.data + ": the training split has no window with button_state 1 (no presses to learn)");
   rep.pos_weight = static_cast<double>(rep.train_windows - rep.train_positive) / rep.train_positive;
 
-  // Linear probe on the generic encoder (the premise: it is not a click detector already).
-  if (o.probe) {
-    WindowOutputs etr = infer_windows(*init.model, train_w, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
-    WindowOutputs eva = infer_windows(*init.model, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
-    std::vector<float> both = etr.embedding;
-    both.insert(both.end(), eva.embedding.begin(), eva.embedding.end());
-    std::vector<float> p = logistic_probe(etr.embedding, ytr, both, etr.dim);
-    rep.probe_train = binary_metrics(std::vector<float>(p.begin(), p.begin() + etr.n), ytr, o.threshold);
-    rep.probe_valid = binary_metrics(std::vector<float>(p.begin() + etr.n, p.end()), yva, o.threshold);
-    rep.probed = true;
-  }
-
-  // The click model: the init encoder with a fresh one-logit head.
-  nn::AstConfig cfg = init.model->config();
-  cfg.num_classes = 1;
-  Generator head_gen = Generator::derive(o.seed, 1);
-  auto model = std::make_shared<nn::AST>(cfg, head_gen);
-  {
-    nn::NamedTensors keep;
-    for (auto& kv : init.model->state_dict())
-      if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
-    model->load_state_dict(keep, /*strict=*/false);
-  }
-  init.model.reset();
-
-  optim::AdamWOptions aopt;
-  aopt.lr = lr;
-  aopt.weight_decay = o.weight_decay;
-  optim::AdamW opt(model->parameters(), aopt);
   // Windows of one epoch: all, or the balanced sample (see the header).
   std::vector<int64_t> positives, hard, easy;
   {
@@ -403,6 +382,56 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (balanced) rep.pos_weight = static_cast<double>(epoch_windows - static_cast<int64_t>(positives.size())) / positives.size();
   rep.balanced = balanced;
   rep.epoch_windows = epoch_windows;
+  // Train-split evaluation set: all windows, or (balanced) one seed-derived balanced draw.
+  std::vector<int64_t> eval_train;
+  if (balanced) {
+    eval_train = positives;
+    eval_train.insert(eval_train.end(), hard.begin(), hard.end());
+    std::vector<int64_t> pool = easy;
+    Generator eg = Generator::derive(o.seed, 2);
+    for (int64_t i = 0; i < n_easy; ++i) {
+      const int64_t j = i + static_cast<int64_t>(eg.uniform_int(static_cast<uint64_t>(pool.size() - i)));
+      std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
+      eval_train.push_back(pool[static_cast<size_t>(i)]);
+    }
+    std::sort(eval_train.begin(), eval_train.end());
+  } else {
+    eval_train.resize(static_cast<size_t>(rep.train_windows));
+    std::iota(eval_train.begin(), eval_train.end(), 0);
+  }
+  rep.train_eval_windows = static_cast<int64_t>(eval_train.size());
+  std::vector<uint8_t> ytr_eval;
+  for (int64_t k : eval_train) ytr_eval.push_back(ytr[static_cast<size_t>(k)]);
+
+  // Linear probe on the generic encoder (the premise: it is not a click detector already).
+  if (o.probe) {
+    WindowOutputs etr = infer_windows(*init.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
+    WindowOutputs eva = infer_windows(*init.model, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
+    std::vector<float> both = etr.embedding;
+    both.insert(both.end(), eva.embedding.begin(), eva.embedding.end());
+    std::vector<float> p = logistic_probe(etr.embedding, ytr_eval, both, etr.dim);
+    rep.probe_train = binary_metrics(std::vector<float>(p.begin(), p.begin() + etr.n), ytr_eval, o.threshold);
+    rep.probe_valid = binary_metrics(std::vector<float>(p.begin() + etr.n, p.end()), yva, o.threshold);
+    rep.probed = true;
+  }
+
+  // The click model: the init encoder with a fresh one-logit head.
+  nn::AstConfig cfg = init.model->config();
+  cfg.num_classes = 1;
+  Generator head_gen = Generator::derive(o.seed, 1);
+  auto model = std::make_shared<nn::AST>(cfg, head_gen);
+  {
+    nn::NamedTensors keep;
+    for (auto& kv : init.model->state_dict())
+      if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
+    model->load_state_dict(keep, /*strict=*/false);
+  }
+  init.model.reset();
+
+  optim::AdamWOptions aopt;
+  aopt.lr = lr;
+  aopt.weight_decay = o.weight_decay;
+  optim::AdamW opt(model->parameters(), aopt);
   int64_t steps_per_epoch = (epoch_windows + o.batch - 1) / o.batch;
   if (o.max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, o.max_steps_per_epoch);
   const int64_t total_steps = steps_per_epoch * epochs;
@@ -495,12 +524,12 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   rep.windows_per_second = rep.train_seconds > 0 ? trained_windows / rep.train_seconds : 0;
 
-  WindowOutputs tro = infer_windows(*model, train_w, norm, o.batch, o.quiet ? "" : "evaluate train");
+  WindowOutputs tro = infer_windows(*model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
   WindowOutputs vao = infer_windows(*model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
   const std::vector<float> ptr = sigmoid_of(tro.logits), pva = sigmoid_of(vao.logits);
-  rep.train = binary_metrics(ptr, ytr, o.threshold);
+  rep.train = binary_metrics(ptr, ytr_eval, o.threshold);
   rep.valid = binary_metrics(pva, yva, o.threshold);
-  rep.train_latency = detection_latency(train_w, ptr, o.threshold);
+  if (!balanced) rep.train_latency = detection_latency(train_w, ptr, o.threshold);
   rep.valid_latency = detection_latency(valid_w, pva, o.threshold);
   write_text_atomic(report_path, rep.json());
   if (!o.quiet) std::fputs(rep.table().c_str(), stdout);

@@ -75,6 +75,9 @@ struct WindowOutputs {
 };
 WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const NormStats& norm, int batch,
                             const std::string& progress_label = "");
+/// The same for the flat window indices `which` (in that order).
+WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
+                            const NormStats& norm, int batch, const std::string& progress_label = "");
 
 /// L2-regularised, class-balanced logistic regression on standardised features (Newton / IRLS),
 /// trained on (x_train, y_train), returning probabilities for x_eval. Rows of dim floats.
@@ -104,6 +107,8 @@ struct FinetuneOptions {
   // #sampled negatives / #positives. 0: every window every epoch (the paper's recipe).
   int negatives_per_positive = 0;
   int hard_radius = 3;
+  // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
+  // on one balanced draw of the training windows (seed-derived; the valid split is always whole).
   uint64_t seed = 0;
   bool quiet = false;    // no printed table
 };
@@ -113,6 +118,7 @@ struct FinetuneReport {
   double pos_weight = 1;
   bool balanced = false;
   int64_t epoch_windows = 0;  // windows trained per epoch
+  int64_t train_eval_windows = 0;  // windows behind the train metrics and the probe's training set
   int epochs = 0;
   double lr = 0;
   std::vector<double> epoch_loss;      // mean training loss per epoch
