@@ -13,9 +13,14 @@ void add_evaluate_command(CLI::App& app) {
   auto image_size = std::make_shared<std::string>("240x320");
   auto policy = std::make_shared<std::string>();
   auto expert = std::make_shared<bool>(false);
+  auto ast = std::make_shared<std::string>();
+  auto latency_ms = std::make_shared<double>(50.0);
   opt->threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   CLI::App* sub = app.add_subcommand("evaluate", "closed-loop rollouts of a policy -> eval.h5");
   sub->add_option("--policy", *policy, "trained policy checkpoint (policy_S.safetensors)");
+  sub->add_option("--ast", *ast, "click detector for a soft-sensor policy (ast_click.safetensors)");
+  sub->add_option("--audio-latency-ms", *latency_ms, "audio pipeline latency applied to what the policy hears")
+      ->capture_default_str();
   sub->add_flag("--expert", *expert, "evaluate the scripted expert through the same loop instead");
   sub->add_option("--rollouts", opt->rollouts, "number of rollouts")->capture_default_str();
   sub->add_option("--out", opt->out, "output rollouts file (HDF5, layout in datasets/SCHEMA.md)")->required();
@@ -26,7 +31,7 @@ void add_evaluate_command(CLI::App& app) {
   sub->add_option("--button", opt->cell.button_type, "button type (datasets/buttons/<TYPE>.json)")->capture_default_str();
   sub->add_option("--image-size", *image_size, "wrist camera size HxW for --expert (as the expert dataset's; a policy brings its own)")->capture_default_str();
   sub->add_flag("--overwrite", opt->overwrite, "replace an existing output");
-  sub->callback([opt, image_size, policy, expert]() {
+  sub->callback([opt, image_size, policy, expert, ast, latency_ms]() {
     std::smatch m;
     if (!std::regex_match(*image_size, m, std::regex(R"((\d+)x(\d+))")))
       throw Error("evaluate: --image-size must look like 240x320 (height x width), got '" + *image_size + "'");
@@ -37,7 +42,8 @@ void add_evaluate_command(CLI::App& app) {
       eval::evaluate_expert(*opt);
       return;
     }
-    eval::evaluate_checkpoint(*opt, *policy);
+    opt->audio_latency_s = *latency_ms / 1000.0;
+    eval::evaluate_checkpoint(*opt, *policy, *ast);
   });
 }
 

@@ -11,7 +11,9 @@
 
 #include "ipress/core/error.h"
 #include "ipress/data/collect.h"
+#include "ipress/audio/click_detector.h"
 #include "ipress/data/dataset.h"
+#include "ipress/nn/ast.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/nn/linear.h"
@@ -169,7 +171,8 @@ namespace {
 
 // A small untrained policy checkpoint (16x16 frames, tiny encoder) as train-policy would write it.
 std::string save_policy(const std::string& path, diffusion::Strategy strategy) {
-  diffusion::PolicyConfig c = diffusion::preset_config("quick", strategy, 16, 16, 0);
+  diffusion::PolicyConfig c =
+      diffusion::preset_config("quick", strategy, 16, 16, diffusion::strategy_uses_features(strategy) ? 1 : 0);
   c.encoder = "tiny";
   c.feature_dim = 8;
   c.down_dims = {8, 16};
@@ -242,7 +245,34 @@ TEST(EvalRollouts, CheckpointErrors) {
   EXPECT_NE(message(dir.file("linear.safetensors")).find("not a policy"), std::string::npos);
   const std::string soft = save_policy(dir.file("policy_soft.safetensors"), diffusion::Strategy::SoftSensor);
   const std::string m = message(soft);
-  EXPECT_NE(m.find("soft-sensor"), std::string::npos) << m;
-  EXPECT_NE(m.find("live AST path"), std::string::npos) << m;
+  EXPECT_NE(m.find("soft-sensor policy is missing its AST"), std::string::npos) << m;
+  // an AST that is not a click detector (generic task, 3 classes)
+  nn::AST generic(nn::ast_preset("ast-tiny", 298, 128, 3), gen);
+  audio::save_ast_checkpoint(dir.file("generic.safetensors"), generic, {}, "generic", {"a", "b", "c"}, 0);
+  try {
+    eval::evaluate_checkpoint(opt, soft, dir.file("generic.safetensors"));
+    FAIL() << "generic AST accepted as click detector";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("not a click detector"), std::string::npos) << e.what();
+  }
+  const std::string logits = save_policy(dir.file("policy_logits.safetensors"), diffusion::Strategy::DeepFusionLogits);
+  EXPECT_NE(message(logits).find("does not wire in yet"), std::string::npos) << message(logits);
   EXPECT_FALSE(fs::exists(opt.out));
+}
+
+TEST(EvalRollouts, SoftSensorPolicyHearsTheClickDetector) {
+  TempDir dir;
+  const std::string ckpt = save_policy(dir.file("policy_soft.safetensors"), diffusion::Strategy::SoftSensor);
+  Generator gen(3);
+  nn::AST click(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
+  audio::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
+  auto opt = small_options(dir.file("soft.h5"));
+  opt.rollouts = 1;
+  opt.expert.rollout.time_limit_s = 0.5;
+  const eval::EvaluationSummary s = eval::evaluate_checkpoint(opt, ckpt, dir.file("click.safetensors"));
+  EXPECT_EQ(s.rollouts, 1);
+  ASSERT_NO_THROW(data::validate_dataset(opt.out));
+  data::DatasetReader r(opt.out);
+  EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), "soft-sensor");
+  EXPECT_EQ(r.load("rollout_0").actions.size(), 5u);
 }

@@ -50,6 +50,7 @@ struct EvaluateOptions {
   sim::ExpertConfig expert;  // start box, time limit, retract height (and the expert itself)
   std::string policy_name;   // /data attr policy
   std::string strategy;      // /data attr strategy ("expert" for the scripted expert)
+  double audio_latency_s = 0.05;  // what the policy hears ends this long before "now" (soft-sensor)
 };
 
 /// Creates the policy of one worker (called once per worker thread, on that thread). The policy
@@ -77,11 +78,16 @@ EvaluationSummary evaluate_expert(EvaluateOptions options);
 /// (wrist image + the strategy's low-dim input), DDIM sampling seeded per rollout
 /// (Generator::derive(rollout seed, 300)), the first action of each prediction executed per tick.
 /// options.cell's image size is taken from the policy; policy_name defaults to the file's stem.
-/// Strategies: vision-only and oracle (the true button state) run; soft-sensor and the AST-feature
-/// strategies need the live AST path (eval/live_audio.h + the click detector), which is not wired
-/// in yet: ipress::Error saying so. Also ipress::Error for a missing file or a checkpoint that is
-/// not a diffusion policy (before any output is created).
-EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string& policy_path);
+/// Strategies: vision-only; oracle (the true button state); soft-sensor: the click detector
+/// ast_path (an AST checkpoint of task "click" with one logit, from finetune-ast) on the live mic
+/// stream (eval/live_audio.h, options.audio_latency_s, the checkpoint's norm stats) gives the
+/// predicted state sigmoid(logit) >= click.threshold in place of the instrumented one. The
+/// AST-feature strategies (deep-fusion-*, generic-embedding) are not wired in yet: ipress::Error
+/// saying so. Also ipress::Error (before any output) for a missing file, a checkpoint that is not a
+/// diffusion policy, a soft-sensor policy without ast_path ("missing its AST") or with an AST that
+/// is not a one-logit click detector.
+EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string& policy_path,
+                                      const std::string& ast_path = "");
 
 /// "expert: 40 rollouts, SR 100% [93,100], peak Fz median 3.41 N [q1 3.1, q3 3.8], 0 stops, 0 timeouts"
 std::string format_summary(const std::string& name, const EvaluationSummary& summary);
