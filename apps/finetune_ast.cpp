@@ -20,6 +20,8 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_option("--max-steps-per-epoch", o->max_steps_per_epoch, "cap optimiser steps per epoch (0: all windows)");
   sub->add_option("--negatives-per-positive", o->negatives_per_positive,
                   "balanced sampling: other negatives per positive each epoch (0: all windows)")->capture_default_str();
+  sub->add_option("--freq-mask", o->freq_mask, "SpecAugment frequency mask width (0: off)")->capture_default_str();
+  sub->add_option("--time-mask", o->time_mask, "SpecAugment time mask width (0: off)")->capture_default_str();
   sub->add_flag("--resume", o->resume, "continue from --out after its last finished epoch");
   sub->add_flag("--no-probe", [o](int64_t) { o->probe = false; }, "skip the linear probe on the generic encoder");
   sub->callback([o]() { audio::finetune_ast(*o); });
