@@ -79,7 +79,7 @@ TEST(EvalRollouts, ExpertScoresFullMarksAndMatchesItsDemonstrations) {
   EXPECT_EQ(reader.info().kind, data::EpisodeKind::Rollouts);
   ASSERT_EQ(reader.episodes().size(), 10u);
   EXPECT_EQ(reader.episodes()[9], "rollout_9");
-  EXPECT_EQ(reader.info().env_json, eval::evaluation_env_json(opt.cell, opt.expert));
+  EXPECT_EQ(reader.info().env_json, data::collection_env_json(opt.cell, opt.expert));
   const auto d = reader.file().open_group("data");
   EXPECT_EQ(d.attr_string("policy"), "expert");
   EXPECT_EQ(d.attr_string("strategy"), "expert");

@@ -213,19 +213,7 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
   return summary;
 }
 
-CollectSummary collect(const CollectOptions& options) {
-  sim::CellConfig cell;
-  cell.button_type = options.button_type;
-  cell.image_height = options.image_height;
-  cell.image_width = options.image_width;
-  if (options.image_height < 16 || options.image_width < 16 || options.image_height > 4096 || options.image_width > 4096)
-    throw Error("collect: --image-size must be between 16x16 and 4096x4096, got " + std::to_string(options.image_height) +
-                "x" + std::to_string(options.image_width));
-  sim::load_button_type(options.button_type);  // unknown type -> error listing the known ones
-  sim::validate_cell_config(cell);
-  const sim::ExpertConfig expert;
-  sim::validate_expert_config(expert);
-
+std::string collection_env_json(const sim::CellConfig& cell, const sim::ExpertConfig& expert) {
   nlohmann::json env;
   env["cell"] = nlohmann::json::parse(sim::cell_config_json(cell));
   env["expert"] = {{"start_half_xy_m", expert.start_half_xy_m},
@@ -244,6 +232,22 @@ CollectSummary collect(const CollectOptions& options) {
                    {"hold_s", expert.hold_s},
                    {"max_step_m", expert.max_step_m},
                    {"time_limit_s", expert.rollout.time_limit_s}};
+  return env.dump();
+}
+
+CollectSummary collect(const CollectOptions& options) {
+  sim::CellConfig cell;
+  cell.button_type = options.button_type;
+  cell.image_height = options.image_height;
+  cell.image_width = options.image_width;
+  if (options.image_height < 16 || options.image_width < 16 || options.image_height > 4096 || options.image_width > 4096)
+    throw Error("collect: --image-size must be between 16x16 and 4096x4096, got " + std::to_string(options.image_height) +
+                "x" + std::to_string(options.image_width));
+  sim::load_button_type(options.button_type);  // unknown type -> error listing the known ones
+  sim::validate_cell_config(cell);
+  const sim::ExpertConfig expert;
+  sim::validate_expert_config(expert);
+
 
   // One cell per worker thread, created on first use (each owns its GL context).
   std::vector<std::unique_ptr<sim::SimCell>> cells(static_cast<size_t>(std::max(1, options.threads)));
@@ -252,7 +256,7 @@ CollectSummary collect(const CollectOptions& options) {
     if (!c) c = std::make_unique<sim::SimCell>(cell);
     return sim::run_expert_episode(*c, expert, seed);
   };
-  return collect_episodes(options, source, env.dump());
+  return collect_episodes(options, source, collection_env_json(cell, expert));
 }
 
 }  // namespace ipress::data

@@ -57,29 +57,6 @@ void check_output(const EvaluateOptions& opt) {
 
 }  // namespace
 
-std::string evaluation_env_json(const sim::CellConfig& cell, const sim::ExpertConfig& expert) {
-  // Keep in step with data::collect (data/collect.cpp), which writes the expert datasets' env.
-  nlohmann::json env;
-  env["cell"] = nlohmann::json::parse(sim::cell_config_json(cell));
-  env["expert"] = {{"start_half_xy_m", expert.start_half_xy_m},
-                   {"start_min_height_m", expert.start_min_height_m},
-                   {"start_max_height_m", expert.start_max_height_m},
-                   {"approach_speed_min_mps", expert.approach_speed_min_mps},
-                   {"approach_speed_max_mps", expert.approach_speed_max_mps},
-                   {"via_lateral_m", expert.via_lateral_m},
-                   {"aim_error_m", expert.aim_error_m},
-                   {"descent_start_min_m", expert.descent_start_min_m},
-                   {"descent_start_max_m", expert.descent_start_max_m},
-                   {"descent_speed_min_mps", expert.descent_speed_min_mps},
-                   {"descent_speed_max_mps", expert.descent_speed_max_mps},
-                   {"retract_height_m", expert.retract_height_m},
-                   {"retract_speed_mps", expert.retract_speed_mps},
-                   {"hold_s", expert.hold_s},
-                   {"max_step_m", expert.max_step_m},
-                   {"time_limit_s", expert.rollout.time_limit_s}};
-  return env.dump();
-}
-
 EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactory& factory) {
   const auto t0 = std::chrono::steady_clock::now();
   if (opt.rollouts < 1) throw Error("evaluate: --rollouts must be >= 1, got " + std::to_string(opt.rollouts));
@@ -90,7 +67,7 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   sim::load_button_type(opt.cell.button_type);
   sim::validate_cell_config(opt.cell);
   sim::validate_expert_config(opt.expert);
-  const std::string env = evaluation_env_json(opt.cell, opt.expert);
+  const std::string env = data::collection_env_json(opt.cell, opt.expert);
   sim::RolloutConfig rollout = opt.expert.rollout;
   rollout.end_when_retracted = true;
 

@@ -12,7 +12,9 @@
 #include <functional>
 #include <string>
 
+#include "ipress/sim/cell_config.h"
 #include "ipress/sim/episode.h"
+#include "ipress/sim/expert.h"
 
 namespace ipress::data {
 
@@ -47,6 +49,10 @@ using EpisodeSource = std::function<sim::EpisodeRecord(uint64_t seed, int64_t in
 /// unwritable output location, existing <out> without overwrite, existing parts without --resume
 /// or --overwrite, parts of a run with other settings, or the first exception of the source.
 CollectSummary collect_episodes(const CollectOptions& options, const EpisodeSource& source, const std::string& env_json);
+
+/// The /data attr `env` of datasets made in the simulated cell: every cell and expert parameter as
+/// JSON. `collect` and `evaluate` both write it, so `wasserstein-report` can compare the two.
+std::string collection_env_json(const sim::CellConfig& cell, const sim::ExpertConfig& expert);
 
 /// `ipress collect`: the automated expert (sim/expert.h) in the simulated cell (sim/sim_cell.h),
 /// one SimCell per thread. Unknown button types and bad sizes are rejected before any work.

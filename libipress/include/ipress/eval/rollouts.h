@@ -17,7 +17,7 @@
 //                            success_ci95_lower/upper (Beta(1,1) prior, equal-tailed),
 //                            success_posterior_mean, protective_stops, timeouts, and over the
 //                            successful rollouts peak_fz_n_median/_q1/_q3 (absent when there are
-//                            none; then peak_fz_note says so); env = evaluation_env_json(), the
+//                            none; then peak_fz_note says so); env = data::collection_env_json(), the
 //                            same JSON `ipress collect` writes, so wasserstein-report matches it.
 // Errors (ipress::Error, nothing left at out): rollouts < 1, threads < 1, video_first < -1, empty
 // or existing out (without overwrite), a bad cell/expert config, the first error of a rollout.
@@ -63,9 +63,6 @@ struct EvaluationSummary {
   std::optional<SampleSummary> peak_fz;  // over the successful rollouts
   double seconds = 0;                    // wall time (printed only)
 };
-
-/// The env JSON of the cell and expert settings, byte-identical to what `ipress collect` stores.
-std::string evaluation_env_json(const sim::CellConfig& cell, const sim::ExpertConfig& expert);
 
 /// Runs the rollouts and writes options.out (<out>.tmp, renamed when complete).
 EvaluationSummary evaluate_policy(const EvaluateOptions& options, const PolicyFactory& factory);
