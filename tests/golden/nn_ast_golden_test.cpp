@@ -5,7 +5,7 @@
 // original AST code (1024-frame checkpoint loaded for 298 frames, and crop/interpolation cases).
 //
 // Weights and inputs are not stored: both sides generate them with the closed form documented in
-// models_ast.py (closed_form() below is the same function), from the fixture's "spec" metadata.
+// models_ast.py (golden::closed_form, tests/support/golden.h, is the same function), from the fixture's "spec" metadata.
 // Tolerances: forward rtol 1e-4 + atol 1e-5; gradients rtol 1e-4 + atol 1e-4 * max|reference|
 // (float32 on both sides, different summation orders); adaptation 1e-6 absolute.
 #include <gtest/gtest.h>
@@ -27,27 +27,7 @@
 namespace {
 using namespace ipress;
 
-// ---- the closed-form generator shared with scripts/golden/models_ast.py ---------------------
-uint64_t fnv1a64(const std::string& s) {
-  uint64_t h = 0xCBF29CE484222325ull;
-  for (unsigned char c : s) h = (h ^ c) * 0x100000001B3ull;
-  return h;
-}
-
-Tensor closed_form(const std::string& name, const Shape& shape, double scale, double offset) {
-  Tensor t = empty(shape);
-  float* p = t.data();
-  const uint64_t seed = fnv1a64(name);
-  for (int64_t i = 0; i < t.numel(); ++i) {
-    uint64_t z = seed + uint64_t(i + 1) * 0x9E3779B97F4A7C15ull;
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z = z ^ (z >> 31);
-    const double u = double(z >> 40) * 0x1p-24;
-    p[i] = float(offset + scale * (2.0 * u - 1.0));
-  }
-  return t;
-}
+using golden::closed_form;
 
 struct Case {
   io::SafetensorsFile fixture;

@@ -1,6 +1,6 @@
 // nn::ResNet18 against torchvision 0.14's resnet18 (fixtures from scripts/golden/models_resnet.py):
 // BatchNorm in eval and train mode with the classifier head, GroupNorm with the global-average-pool
-// and the SpatialSoftmax heads, batch 2 at 3x64x80. The weights are not stored: closed_form() below
+// and the SpatialSoftmax heads, batch 2 at 3x64x80. The weights are not stored: golden::closed_form (tests/support/golden.h)
 // is the same generator as the script's, driven by the fixture's "spec" metadata. The reference is
 // computed in float64; we run in float32.
 // Tolerances: forward |ours - ref| <= 1e-5 + 1e-4 |ref|; train-mode running statistics the same;
@@ -24,27 +24,7 @@ using golden::tensor;
 
 namespace {
 
-uint64_t fnv1a64(const std::string& s) {
-  uint64_t h = 0xCBF29CE484222325ull;
-  for (unsigned char c : s) h = (h ^ c) * 0x100000001B3ull;
-  return h;
-}
-
-// Same as models_resnet.closed_form (see the script's docstring).
-Tensor closed_form(const std::string& name, const Shape& shape, double scale, double offset) {
-  Tensor t = empty(shape);
-  float* p = t.data();
-  const uint64_t seed = fnv1a64(name);
-  for (int64_t i = 0; i < t.numel(); ++i) {
-    uint64_t z = seed + uint64_t(i + 1) * 0x9E3779B97F4A7C15ull;
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z = z ^ (z >> 31);
-    const double u = double(z >> 40) * 0x1p-24;
-    p[i] = float(offset + scale * (2.0 * u - 1.0));
-  }
-  return t;
-}
+using golden::closed_form;
 
 struct Case {
   io::SafetensorsFile file;
