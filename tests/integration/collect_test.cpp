@@ -12,6 +12,7 @@
 
 #include "ipress/data/dataset.h"
 #include "support/run_command.h"
+#include "support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using ipress::testing::ipress_binary;
@@ -20,17 +21,7 @@ using namespace ipress::data;
 
 namespace {
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() / ("ipress_collect_it_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using ipress::testing::TempDir;
 
 const std::string kSmall = " --image-size 48x64";
 

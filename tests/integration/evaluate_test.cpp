@@ -9,6 +9,7 @@
 
 #include "ipress/data/dataset.h"
 #include "support/run_command.h"
+#include "support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using ipress::testing::ipress_binary;
@@ -16,17 +17,7 @@ using ipress::testing::run_command;
 
 namespace {
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() / ("ipress_evaluate_it_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using ipress::testing::TempDir;
 
 const std::string kSmall = " --image-size 24x32";
 

@@ -9,6 +9,7 @@
 #include "ipress/data/dataset.h"
 #include "ipress/data/export.h"
 #include "support/run_command.h"
+#include "support/temp_dir.h"
 #include "unit/data_test_episode.h"
 
 namespace fs = std::filesystem;
@@ -18,17 +19,7 @@ using namespace ipress::data;
 
 namespace {
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() / ("ipress_export_it_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using ipress::testing::TempDir;
 
 // Episodes with 48x64 frames (mp4v wants sizes that are multiples of 8 or so).
 ipress::sim::EpisodeRecord episode(uint64_t seed, int64_t index) {

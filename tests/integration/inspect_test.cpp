@@ -10,6 +10,7 @@
 
 #include "ipress/data/dataset.h"
 #include "support/run_command.h"
+#include "support/temp_dir.h"
 #include "unit/data_test_episode.h"
 
 namespace fs = std::filesystem;
@@ -19,17 +20,7 @@ using namespace ipress::data;
 
 namespace {
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() / ("ipress_inspect_it_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using ipress::testing::TempDir;
 
 std::string make_dataset(const TempDir& dir, int n, std::vector<double>& peaks_of_successes) {
   const std::string path = dir.file("d.h5");

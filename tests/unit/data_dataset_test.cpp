@@ -12,6 +12,7 @@
 
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
+#include "support/temp_dir.h"
 #include "unit/data_test_episode.h"
 
 namespace fs = std::filesystem;
@@ -20,17 +21,7 @@ using namespace ipress::data;
 
 namespace {
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() / ("ipress_dataset_test_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using ipress::testing::TempDir;
 
 std::string error_of(const std::function<void()>& fn) {
   try {

@@ -20,23 +20,14 @@
 #include "ipress/eval/rollouts.h"
 #include "ipress/sim/expert.h"
 #include "ipress/sim/sim_cell.h"
+#include "support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using namespace ipress;
 
 namespace {
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() / ("ipress_eval_rollouts_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using ipress::testing::TempDir;
 
 eval::EvaluateOptions small_options(const std::string& out) {
   eval::EvaluateOptions o;
