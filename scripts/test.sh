@@ -16,6 +16,7 @@ label_args=()
 if [ "$sanitize" = "ON" ]; then
   build=${IPRESS_BUILD_DIR:-build-sanitize}
   label_args=(-L unit)
+  export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp}
 fi
 
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DIPRESS_SANITIZE="$sanitize" \
