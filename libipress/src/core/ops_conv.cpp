@@ -25,6 +25,26 @@ std::string conv_shapes(const Tensor& x, const Tensor& w) {
   return "input " + x.shape().str() + " and weight " + w.shape().str();
 }
 
+// Records the tape node of a convolution-like op whose kernel computes all three gradients in one
+// backward call: backward(shape, x, w, dy, dx, dw, db) with nullptr for gradients not needed.
+template <typename ConvShape, typename Backward>
+void record_conv(const char* op, Tensor& out, const Tensor& x, const Tensor& weight,
+                 const Tensor& bias, const ConvShape& s, Backward backward) {
+  if (!needs_grad({&x, &weight, &bias})) return;
+  const bool nx = x.requires_grad(), nw = weight.requires_grad();
+  const bool nb = bias.defined() && bias.requires_grad();
+  Tensor xs = x.detach(), ws = weight.detach();
+  const Shape bs = bias.defined() ? bias.shape() : Shape{};
+  record_op(op, out, {x, weight, bias}, [s, xs, ws, bs, nx, nw, nb, backward](const Tensor& g) {
+    Tensor gx = nx ? empty(xs.shape()) : Tensor();
+    Tensor gw = nw ? empty(ws.shape()) : Tensor();
+    Tensor gb = nb ? empty(bs) : Tensor();
+    backward(s, xs.data(), ws.data(), g.data(), nx ? gx.data() : nullptr, nw ? gw.data() : nullptr,
+             nb ? gb.data() : nullptr);
+    return std::vector<Tensor>{gx, gw, gb};
+  });
+}
+
 }  // namespace
 
 Tensor conv2d(const Tensor& x, const Tensor& weight, const Tensor& bias, Int2 stride,
@@ -48,20 +68,7 @@ Tensor conv2d(const Tensor& x, const Tensor& weight, const Tensor& bias, Int2 st
   Tensor out = empty(Shape{s.n, s.c_out, s.out_h(), s.out_w()});
   kernels::conv2d_forward(s, x.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
                           out.data());
-  if (needs_grad({&x, &weight, &bias})) {
-    const bool nx = x.requires_grad(), nw = weight.requires_grad();
-    const bool nb = bias.defined() && bias.requires_grad();
-    Tensor xs = x.detach(), ws = weight.detach();
-    const Shape bs = bias.defined() ? bias.shape() : Shape{};
-    record_op("conv2d", out, {x, weight, bias}, [s, xs, ws, bs, nx, nw, nb](const Tensor& g) {
-      Tensor gx = nx ? empty(xs.shape()) : Tensor();
-      Tensor gw = nw ? empty(ws.shape()) : Tensor();
-      Tensor gb = nb ? empty(bs) : Tensor();
-      kernels::conv2d_backward(s, xs.data(), ws.data(), g.data(), nx ? gx.data() : nullptr,
-                               nw ? gw.data() : nullptr, nb ? gb.data() : nullptr);
-      return std::vector<Tensor>{gx, gw, gb};
-    });
-  }
+  record_conv("conv2d", out, x, weight, bias, s, kernels::conv2d_backward);
   return out;
 }
 
@@ -88,20 +95,7 @@ Tensor conv1d(const Tensor& x, const Tensor& weight, const Tensor& bias, int64_t
   Tensor out = empty(Shape{s.n, s.c_out, s.out_l()});
   kernels::conv1d_forward(s, x.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
                           out.data());
-  if (needs_grad({&x, &weight, &bias})) {
-    const bool nx = x.requires_grad(), nw = weight.requires_grad();
-    const bool nb = bias.defined() && bias.requires_grad();
-    Tensor xs = x.detach(), ws = weight.detach();
-    const Shape bs = bias.defined() ? bias.shape() : Shape{};
-    record_op("conv1d", out, {x, weight, bias}, [s, xs, ws, bs, nx, nw, nb](const Tensor& g) {
-      Tensor gx = nx ? empty(xs.shape()) : Tensor();
-      Tensor gw = nw ? empty(ws.shape()) : Tensor();
-      Tensor gb = nb ? empty(bs) : Tensor();
-      kernels::conv1d_backward(s, xs.data(), ws.data(), g.data(), nx ? gx.data() : nullptr,
-                               nw ? gw.data() : nullptr, nb ? gb.data() : nullptr);
-      return std::vector<Tensor>{gx, gw, gb};
-    });
-  }
+  record_conv("conv1d", out, x, weight, bias, s, kernels::conv1d_backward);
   return out;
 }
 
@@ -124,23 +118,7 @@ Tensor conv_transpose1d(const Tensor& x, const Tensor& weight, const Tensor& bia
   Tensor out = empty(Shape{s.n, s.c_out, s.out_l()});
   kernels::conv_transpose1d_forward(s, x.data(), weight.data(),
                                     bias.defined() ? bias.data() : nullptr, out.data());
-  if (needs_grad({&x, &weight, &bias})) {
-    const bool nx = x.requires_grad(), nw = weight.requires_grad();
-    const bool nb = bias.defined() && bias.requires_grad();
-    Tensor xs = x.detach(), ws = weight.detach();
-    const Shape bs = bias.defined() ? bias.shape() : Shape{};
-    record_op("conv_transpose1d", out, {x, weight, bias},
-              [s, xs, ws, bs, nx, nw, nb](const Tensor& g) {
-                Tensor gx = nx ? empty(xs.shape()) : Tensor();
-                Tensor gw = nw ? empty(ws.shape()) : Tensor();
-                Tensor gb = nb ? empty(bs) : Tensor();
-                kernels::conv_transpose1d_backward(s, xs.data(), ws.data(), g.data(),
-                                                   nx ? gx.data() : nullptr,
-                                                   nw ? gw.data() : nullptr,
-                                                   nb ? gb.data() : nullptr);
-                return std::vector<Tensor>{gx, gw, gb};
-              });
-  }
+  record_conv("conv_transpose1d", out, x, weight, bias, s, kernels::conv_transpose1d_backward);
   return out;
 }
 
