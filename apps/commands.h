@@ -24,5 +24,7 @@ void add_features_command(CLI::App& app);
 
 /// apps/train_policy.cpp
 void add_train_policy_command(CLI::App& app);
+/// apps/pipeline.cpp
+void add_pipeline_command(CLI::App& app);
 
 }  // namespace ipress::apps

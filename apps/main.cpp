@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   ipress::apps::add_finetune_ast_command(app);
   ipress::apps::add_features_command(app);
   ipress::apps::add_train_policy_command(app);
+  ipress::apps::add_pipeline_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -15,9 +15,7 @@ struct PlannedCommand {
 };
 
 // Remove a line here when the command gets its own apps/<name>.cpp.
-const std::vector<PlannedCommand> kPlanned = {
-    {"pipeline", "the whole experiment, resumable", "#7"},
-};
+const std::vector<PlannedCommand> kPlanned = {};
 
 }  // namespace
 

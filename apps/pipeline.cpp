@@ -1,0 +1,45 @@
+// ipress pipeline: the whole experiment in one resumable run (pipeline/pipeline.h).
+#include <cstdio>
+#include <memory>
+#include <sstream>
+#include <string>
+
+#include "commands.h"
+#include "ipress/pipeline/pipeline.h"
+
+namespace ipress::apps {
+
+void add_pipeline_command(CLI::App& app) {
+  struct Args {
+    std::string preset = "quick", out, strategies;
+    int64_t episodes = 0, rollouts = 0, policy_steps = 0;
+    pipeline::PipelineOptions options;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* sub = app.add_subcommand(
+      "pipeline", "the whole experiment, resumable: collect -> pretrain-ast -> finetune-ast -> train-policy -> "
+                  "evaluate -> wasserstein-report");
+  sub->add_option("--preset", a->preset, "micro (test size) | quick (~30 min on 2 cores) | paper")->capture_default_str();
+  sub->add_option("--out", a->options.out, "run directory (runs/NAME); re-running resumes it")->required();
+  sub->add_flag("--ablations", a->options.ablations, "also the vision-only and oracle policies");
+  sub->add_option("--strategies", a->strategies, "comma-separated strategies instead of the paper's four (+ ablations)");
+  sub->add_option("--threads", a->options.threads, "threads (0: all cores)")->capture_default_str();
+  sub->add_option("--seed", a->options.seed, "run seed (each stage derives its own)")->capture_default_str();
+  sub->add_option("--episodes", a->episodes, "override the preset's number of demonstrations");
+  sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
+  sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
+  sub->callback([a]() {
+    pipeline::PipelineOptions o = a->options;
+    o.preset = pipeline::pipeline_preset(a->preset);
+    if (a->episodes > 0) o.preset.episodes = a->episodes;
+    if (a->rollouts > 0) o.preset.rollouts = a->rollouts;
+    if (a->policy_steps > 0) o.preset.policy_steps = a->policy_steps;
+    std::stringstream ss(a->strategies);
+    for (std::string s; std::getline(ss, s, ',');)
+      if (!s.empty()) o.strategies.push_back(s);
+    const pipeline::PipelineSummary summary = pipeline::run_pipeline(o);
+    std::printf("%s", pipeline::format_summary(summary).c_str());
+  });
+}
+
+}  // namespace ipress::apps

@@ -1,0 +1,74 @@
+#pragma once
+// `ipress pipeline`: the whole experiment in one resumable run, calling the stages' library entry
+// points in order into one run directory:
+//   collect                  -> demos.h5                      (data/collect.h)
+//   pretrain-ast             -> ast_generic.safetensors       (audio/ast_pretrain.h)
+//   finetune-ast             -> ast_click.safetensors         (audio/click_detector.h)
+//   features generic | click -> features_{generic,click}.h5   (data/feature_cache.h; only when a
+//                               strategy needs them)
+//   train-policy <S>         -> policy_<S>.safetensors        (diffusion/train.h), per strategy
+//   evaluate <S>             -> eval_<S>.h5                   (eval/rollouts.h), per strategy
+//   wasserstein-report       -> report/{report.md,report.json,forces.csv,forces.svg} (eval/report.h)
+// Strategies: generic-embedding, deep-fusion-embedding, deep-fusion-logits, soft-sensor (+ vision-only,
+// oracle with ablations), or an explicit list.
+//
+// Skip / resume / rebuild: every stage has a fingerprint = hash of its settings (the preset fields
+// that shape its output, its seed) and of the content of its input files. After a stage completes,
+// <out>/.pipeline/<stage>.json records the fingerprint ("done"). A stage is SKIPPED when its record
+// says done with the current fingerprint, no stage it depends on ran in this invocation, and its
+// outputs exist and validate (dataset schema; checkpoint loads, right task/strategy, AST hash of the
+// features; eval file with its summary attributes; report files parse). Otherwise its old outputs
+// are removed and it RUNS (collect, finetune-ast and train-policy resume their own partial work when
+// the interrupted attempt had the same fingerprint). Every stage writes via temporary names, so
+// killing the run at any moment and starting it again resumes it. The thread count is not part of
+// any fingerprint (results are the same for the same thread count; a resumed run may use another).
+// Per-stage seeds are derived from the run seed (data::episode_seed(seed, stage number)).
+//
+// run.json (written atomically at the end and after every stage): format "ipress.pipeline_run",
+// version, ipress_version, preset (all fields), seed, threads, ablations, strategies, stages
+// [{name, status ran|skipped|failed, seconds, outputs}], total_seconds, report.
+// Errors: ipress::Error from the failing stage, prefixed with the stage name; run.json then says
+// "failed" for it and earlier stages' outputs stay for the next attempt.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ipress/pipeline/preset.h"
+
+namespace ipress::pipeline {
+
+struct PipelineOptions {
+  PipelinePreset preset = pipeline_preset("quick");
+  std::string out;                      // run directory (created)
+  bool ablations = false;               // + vision-only and oracle
+  std::vector<std::string> strategies;  // empty: the four paper strategies (+ ablations)
+  int threads = 0;                      // <= 0: all cores
+  uint64_t seed = 0;
+  bool progress = true;                 // stage progress bars on a terminal
+};
+
+/// The strategies run for these options, in order.
+std::vector<std::string> pipeline_strategies(const PipelineOptions& options);
+
+struct StageOutcome {
+  std::string name;                  // "train-policy oracle"
+  std::vector<std::string> outputs;  // paths
+  std::string status;                // "ran" | "skipped" | "failed"
+  std::string reason;                // why it ran ("no output", "inputs changed", ...)
+  double seconds = 0;                // wall time of this invocation (0 for skipped)
+};
+
+struct PipelineSummary {
+  std::vector<StageOutcome> stages;
+  std::string report_dir;            // <out>/report
+  std::string run_json;              // <out>/run.json
+  double seconds = 0;
+};
+
+/// Runs (or resumes) the pipeline, printing a header per stage on stdout.
+PipelineSummary run_pipeline(const PipelineOptions& options);
+
+/// The end-of-run table: stage, status, wall time, output; and where the report is.
+std::string format_summary(const PipelineSummary& summary);
+
+}  // namespace ipress::pipeline

@@ -1,0 +1,60 @@
+#pragma once
+// The sizes of one `ipress pipeline` run: every stage's settings in one struct, named presets.
+//   micro  the integration test's: 4 demos at 24x32, ast-tiny a few steps, tiny image encoder,
+//          a few policy steps, 2 rollouts of at most 8 s (the whole pipeline in about a minute).
+//   quick  40 demos at 240x320 (the default cell), ast-tiny (time stride 10), finetune-ast's quick
+//          preset with balanced sampling, the quick policy preset (ResNet-18, U-Net 64-128-256),
+//          40 rollouts: sized for about 30 min on 2 cores (bench/RESULTS.md, "Pipeline").
+//   paper  the paper's sizes: 100 demos, ast-base, finetune-ast's paper preset, the paper policy
+//          preset, 40 rollouts (days on a CPU).
+// A preset is plain data: users override fields (--episodes, --rollouts, --policy-steps) before
+// running, and the settings that shape a stage's output go into that stage's fingerprint.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace ipress::pipeline {
+
+struct PipelinePreset {
+  std::string name;
+  // collect
+  int64_t episodes = 40;
+  int image_height = 240, image_width = 320;
+  double valid_fraction = 0.1;
+  std::string button_type = "tactile_12mm";
+  // pretrain-ast (audio/ast_pretrain.h)
+  std::string ast_preset = "ast-tiny";
+  int64_t ast_tstride = 0, ast_fstride = 0;  // 0: the preset's
+  int64_t pretrain_steps = 300;
+  int pretrain_batch = 8;
+  int pretrain_valid_per_class = 8;
+  // finetune-ast (audio/click_detector.h)
+  std::string finetune_preset = "quick";
+  int finetune_epochs = 0;                  // 0: finetune preset's
+  int64_t finetune_max_steps_per_epoch = 0;  // 0: all
+  int finetune_batch = 8;
+  int negatives_per_positive = 0;           // 0: every window every epoch
+  bool finetune_probe = true;
+  // train-policy (diffusion/train.h)
+  std::string policy_preset = "quick";
+  int64_t policy_steps = 1000;
+  int64_t policy_batch = 64;
+  std::string policy_encoder;               // "" keeps the policy preset's (resnet18)
+  std::vector<int64_t> policy_down_dims;    // empty keeps the policy preset's
+  int64_t policy_warmup_steps = 500;
+  // evaluate (eval/rollouts.h)
+  int64_t rollouts = 40;
+  int64_t video_first = 2;                  // full frames for the first K rollouts (-1 = all)
+  double audio_latency_ms = 50;
+  double rollout_time_limit_s = 0;          // 0: the cell's default (sim/rollout.h)
+
+  /// All fields as a JSON object (run.json "config", the printed parameters).
+  std::string to_json() const;
+  /// A few human-readable lines, one per stage, for the start of a run.
+  std::string describe() const;
+};
+
+/// "micro", "quick" or "paper"; ipress::Error listing the names otherwise.
+PipelinePreset pipeline_preset(const std::string& name);
+
+}  // namespace ipress::pipeline

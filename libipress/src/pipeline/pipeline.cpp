@@ -1,0 +1,610 @@
+#include "ipress/pipeline/pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "ipress/audio/ast_pretrain.h"
+#include "ipress/audio/click_detector.h"
+#include "ipress/core/error.h"
+#include "ipress/core/progress.h"
+#include "ipress/core/version.h"
+#include "ipress/data/collect.h"
+#include "ipress/data/dataset.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/diffusion/policy.h"
+#include "ipress/diffusion/train.h"
+#include "ipress/eval/report.h"
+#include "ipress/eval/rollouts.h"
+
+namespace ipress::pipeline {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+std::string fnv1a64_text(const std::string& text) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+void write_text_atomic(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    f << text;
+    if (!f.good()) throw Error(tmp.string() + ": cannot write");
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw Error(path.string() + ": cannot rename " + tmp.string() + " into place");
+  }
+}
+
+std::string utc_now() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+/// Features of one cache file (embedding or logits) as the policy's low-dim input; episodes are
+/// read from the cache once and kept.
+class CachedFeatures : public diffusion::FeatureSource {
+ public:
+  CachedFeatures(const std::string& path, bool logits) : cache_(path), logits_(logits) {}
+  int64_t dim() const override { return logits_ ? cache_.num_classes() : cache_.embedding_dim(); }
+  std::string hash() const override { return cache_.ast_hash(); }
+  std::vector<float> features(const std::string& episode, int64_t step) const override {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = rows_.find(episode);
+    if (it == rows_.end())
+      it = rows_.emplace(episode, logits_ ? cache_.logits(episode) : cache_.embedding(episode)).first;
+    const int64_t d = dim();
+    const int64_t steps = static_cast<int64_t>(it->second.size()) / std::max<int64_t>(1, d);
+    if (step < 0 || step >= steps)
+      throw Error("feature cache: episode " + episode + " has " + std::to_string(steps) + " steps, asked for step " +
+                  std::to_string(step));
+    return std::vector<float>(it->second.begin() + step * d, it->second.begin() + (step + 1) * d);
+  }
+
+ private:
+  data::FeatureCache cache_;
+  bool logits_;
+  mutable std::mutex mu_;
+  mutable std::map<std::string, std::vector<float>> rows_;
+};
+
+/// One stage of the run.
+struct Stage {
+  std::string name;                  // "train-policy oracle"
+  std::string key;                   // file-name-safe record name
+  std::vector<fs::path> outputs;     // files or directories; the first is the main one
+  std::vector<fs::path> inputs;      // files whose content the outputs depend on
+  std::vector<std::string> after;    // stages whose re-run makes this one stale
+  json settings;                     // what shapes the output
+  std::function<void(bool resume)> run;
+  std::function<void()> validate;    // throws if the outputs are not a valid result
+  std::function<bool()> can_resume;  // partial work of an interrupted attempt exists
+  std::vector<fs::path> partial;     // removed when starting over (not resuming)
+};
+
+class Runner {
+ public:
+  explicit Runner(const PipelineOptions& o) : o_(o), dir_(o.out), records_(fs::path(o.out) / ".pipeline") {}
+
+  void add(Stage s) { stages_.push_back(std::move(s)); }
+
+  PipelineSummary run(const std::function<void(const PipelineSummary&)>& on_progress) {
+    const auto t0 = std::chrono::steady_clock::now();
+    PipelineSummary summary;
+    summary.report_dir = (dir_ / "report").string();
+    summary.run_json = (dir_ / "run.json").string();
+    std::set<std::string> ran;
+    for (size_t i = 0; i < stages_.size(); ++i) {
+      Stage& s = stages_[i];
+      StageOutcome out;
+      out.name = s.name;
+      for (const auto& p : s.outputs) out.outputs.push_back(p.string());
+      std::printf("\n== [%zu/%zu] %s -> %s\n", i + 1, stages_.size(), s.name.c_str(), rel(s.outputs.front()).c_str());
+      std::fflush(stdout);
+      const std::string fp = fingerprint(s);
+      const fs::path record = records_ / (s.key + ".json");
+      json rec = read_record(record);
+      std::string reason;
+      for (const auto& a : s.after)
+        if (ran.count(a)) reason = "input stage '" + a + "' re-ran";
+      if (reason.empty()) reason = up_to_date(s, rec, fp);
+      if (reason.empty()) {
+        out.status = "skipped";
+        std::printf("   skipped: up to date (fingerprint %s)\n", fp.c_str());
+        summary.stages.push_back(out);
+        on_progress(summary);
+        continue;
+      }
+      out.reason = reason;
+      const bool resume = rec.value("state", "") == "started" && rec.value("fingerprint", "") == fp && s.can_resume &&
+                          s.can_resume();
+      std::printf("   running: %s%s\n", reason.c_str(), resume ? " (resuming the interrupted attempt)" : "");
+      std::fflush(stdout);
+      std::error_code ec;
+      if (!resume) {
+        for (const auto& p : s.outputs) fs::remove_all(p, ec);
+        for (const auto& p : s.partial) fs::remove_all(p, ec);
+      }
+      fs::create_directories(records_, ec);
+      write_text_atomic(record, json{{"stage", s.name}, {"state", "started"}, {"fingerprint", fp},
+                                     {"settings", s.settings}}.dump(2));
+      const auto ts = std::chrono::steady_clock::now();
+      try {
+        s.run(resume);
+        s.validate();
+      } catch (const std::exception& e) {
+        out.status = "failed";
+        out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+        summary.stages.push_back(out);
+        summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        on_progress(summary);
+        throw Error("pipeline stage '" + s.name + "' failed: " + e.what() + "\n(the run resumes from this stage: "
+                    "run the same command again)");
+      }
+      out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+      out.status = "ran";
+      ran.insert(s.name);
+      for (const auto& p : s.outputs) hashes_.erase(p.string());
+      json done = {{"stage", s.name},    {"state", "done"},          {"fingerprint", fp},
+                   {"settings", s.settings}, {"seconds", out.seconds}, {"finished_utc", utc_now()}};
+      json inputs = json::object();
+      for (const auto& p : s.inputs) inputs[rel(p)] = content_hash(p);
+      done["inputs"] = inputs;
+      write_text_atomic(record, done.dump(2));
+      std::printf("   done in %.1f s\n", out.seconds);
+      summary.stages.push_back(out);
+      summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      on_progress(summary);
+    }
+    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return summary;
+  }
+
+  std::string rel(const fs::path& p) const {
+    std::error_code ec;
+    const fs::path r = fs::relative(p, dir_, ec);
+    return ec || r.empty() ? p.string() : r.string();
+  }
+
+ private:
+  std::string content_hash(const fs::path& p) {
+    auto it = hashes_.find(p.string());
+    if (it != hashes_.end()) return it->second;
+    std::error_code ec;
+    const std::string h = fs::is_regular_file(p, ec) ? data::file_content_hash(p.string()) : std::string("missing");
+    hashes_[p.string()] = h;
+    return h;
+  }
+
+  std::string fingerprint(const Stage& s) {
+    std::string text = s.settings.dump();
+    for (const auto& p : s.inputs) text += "\n" + rel(p) + " " + content_hash(p);
+    return fnv1a64_text(text);
+  }
+
+  static json read_record(const fs::path& p) {
+    std::ifstream f(p);
+    if (!f) return json::object();
+    try {
+      return json::parse(f);
+    } catch (const std::exception&) {
+      return json::object();
+    }
+  }
+
+  /// "" when the stage can be skipped, else why it must run.
+  std::string up_to_date(const Stage& s, const json& rec, const std::string& fp) {
+    std::error_code ec;
+    for (const auto& p : s.outputs)
+      if (!fs::exists(p, ec)) return "no output " + rel(p);
+    if (rec.value("state", "") != "done") return "no completion record (interrupted or made outside the pipeline)";
+    if (rec.value("fingerprint", "") != fp) {
+      if (rec.contains("settings") && rec["settings"] != s.settings) return "settings changed";
+      return "inputs changed";
+    }
+    try {
+      s.validate();
+    } catch (const std::exception& e) {
+      return std::string("output does not validate: ") + e.what();
+    }
+    return "";
+  }
+
+  const PipelineOptions& o_;
+  fs::path dir_, records_;
+  std::vector<Stage> stages_;
+  std::map<std::string, std::string> hashes_;
+};
+
+void require(bool ok, const std::string& what) {
+  if (!ok) throw Error(what);
+}
+
+void validate_report_dir(const fs::path& dir, size_t policies) {
+  for (const char* f : {"report.md", "report.json", "forces.csv", "forces.svg"})
+    require(fs::is_regular_file(dir / f) && fs::file_size(dir / f) > 0, (dir / f).string() + ": missing or empty");
+  std::ifstream f(dir / "report.json");
+  const json j = json::parse(f);
+  require(j.value("format", "") == "ipress.wasserstein_report", (dir / "report.json").string() + ": not a report");
+  require(j["policies"].size() == policies, (dir / "report.json").string() + ": " + std::to_string(j["policies"].size()) +
+                                                " policies, expected " + std::to_string(policies));
+}
+
+void validate_eval_file(const fs::path& path, int64_t rollouts) {
+  data::DatasetReader r(path.string());
+  require(r.info().kind == data::EpisodeKind::Rollouts, path.string() + ": not a rollouts file");
+  require(static_cast<int64_t>(r.episodes().size()) == rollouts,
+          path.string() + ": " + std::to_string(r.episodes().size()) + " rollouts, expected " + std::to_string(rollouts));
+  const data::h5::Group d = r.file().open_group("data");
+  for (const char* a : {"success_rate", "successes", "success_ci95_lower", "success_ci95_upper", "rollouts"})
+    require(d.has_attr(a), path.string() + ": no summary attribute /data " + a);
+}
+
+}  // namespace
+
+std::vector<std::string> pipeline_strategies(const PipelineOptions& o) {
+  if (!o.strategies.empty()) {
+    for (const auto& s : o.strategies) diffusion::parse_strategy(s);  // throws listing the names
+    return o.strategies;
+  }
+  std::vector<std::string> s = {"generic-embedding", "deep-fusion-embedding", "deep-fusion-logits", "soft-sensor"};
+  if (o.ablations) {
+    s.push_back("vision-only");
+    s.push_back("oracle");
+  }
+  return s;
+}
+
+PipelineSummary run_pipeline(const PipelineOptions& o) {
+  if (o.out.empty()) throw Error("pipeline: --out DIR is required");
+  const PipelinePreset& p = o.preset;
+  if (p.episodes < 2) throw Error("pipeline: --episodes must be >= 2 (train and valid split), got " + std::to_string(p.episodes));
+  if (p.rollouts < 1) throw Error("pipeline: --rollouts must be >= 1, got " + std::to_string(p.rollouts));
+  if (p.policy_steps < 1) throw Error("pipeline: --policy-steps must be >= 1, got " + std::to_string(p.policy_steps));
+  const std::vector<std::string> strategies = pipeline_strategies(o);
+  const int threads = o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const fs::path dir(o.out);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) throw Error(o.out + ": cannot create the run directory");
+  auto seed_of = [&](int64_t stage) { return data::episode_seed(o.seed, stage); };
+
+  const fs::path demos = dir / "demos.h5", generic = dir / "ast_generic.safetensors",
+                 click = dir / "ast_click.safetensors", report_dir = dir / "report";
+  const fs::path feats_generic = dir / "features_generic.h5", feats_click = dir / "features_click.h5";
+  auto needs = [&](diffusion::Strategy want) {
+    for (const auto& s : strategies)
+      if (diffusion::parse_strategy(s) == want) return true;
+    return false;
+  };
+  const bool need_generic_feats = needs(diffusion::Strategy::GenericEmbedding);
+  const bool need_click_feats =
+      needs(diffusion::Strategy::DeepFusionEmbedding) || needs(diffusion::Strategy::DeepFusionLogits);
+
+  std::printf("pipeline: preset %s -> %s (seed %llu, %d threads)\n%s  policies      %s\n", p.name.c_str(),
+              o.out.c_str(), static_cast<unsigned long long>(o.seed), threads, p.describe().c_str(), [&] {
+                std::string s;
+                for (const auto& x : strategies) s += (s.empty() ? "" : ", ") + x;
+                return s;
+              }().c_str());
+  std::fflush(stdout);
+
+  Runner runner(o);
+  const json preset_json = json::parse(p.to_json());
+
+  {
+    Stage s;
+    s.name = s.key = "collect";
+    s.outputs = {demos};
+    s.settings = {{"collect", preset_json["collect"]}, {"seed", seed_of(1)}};
+    s.partial = {demos.string() + ".parts"};
+    s.can_resume = [demos] { return fs::exists(demos.string() + ".parts"); };
+    s.run = [&, demos](bool resume) {
+      data::CollectOptions c;
+      c.episodes = p.episodes;
+      c.out = demos.string();
+      c.seed = seed_of(1);
+      c.button_type = p.button_type;
+      c.image_height = p.image_height;
+      c.image_width = p.image_width;
+      c.threads = threads;
+      c.valid_fraction = p.valid_fraction;
+      c.resume = resume;
+      c.overwrite = !resume;
+      c.progress = o.progress;
+      const data::CollectSummary r = data::collect(c);
+      std::printf("   %lld episodes (%lld resumed), %lld successful, %lld steps\n", static_cast<long long>(r.episodes),
+                  static_cast<long long>(r.resumed), static_cast<long long>(r.successes), static_cast<long long>(r.steps));
+    };
+    s.validate = [demos] { data::validate_dataset(demos.string()); };
+    runner.add(std::move(s));
+  }
+  {
+    Stage s;
+    s.name = s.key = "pretrain-ast";
+    s.outputs = {generic};
+    s.settings = {{"pretrain_ast", preset_json["pretrain_ast"]}, {"seed", seed_of(2)}};
+    s.run = [&, generic](bool) {
+      audio::PretrainOptions a;
+      a.preset = p.ast_preset;
+      a.tstride = p.ast_tstride;
+      a.fstride = p.ast_fstride;
+      a.out = generic.string();
+      a.report = (dir / "ast_generic.json").string();
+      a.steps = p.pretrain_steps;
+      a.batch = p.pretrain_batch;
+      a.valid_per_class = p.pretrain_valid_per_class;
+      a.threads = threads;
+      a.seed = seed_of(2);
+      a.quiet = !o.progress;
+      const audio::PretrainReport r = audio::pretrain_ast(a);
+      std::printf("   held-out accuracy %.3f on %zu classes\n", r.accuracy, r.classes.size());
+    };
+    s.validate = [generic] {
+      const audio::AstCheckpoint c = audio::load_ast_checkpoint(generic.string());
+      require(c.task == "generic", generic.string() + ": task '" + c.task + "', expected 'generic'");
+    };
+    runner.add(std::move(s));
+  }
+  {
+    Stage s;
+    s.name = s.key = "finetune-ast";
+    s.outputs = {click};
+    s.inputs = {demos, generic};
+    s.after = {"collect", "pretrain-ast"};
+    s.settings = {{"finetune_ast", preset_json["finetune_ast"]}, {"seed", seed_of(3)}};
+    s.can_resume = [click] { return fs::exists(click); };
+    s.run = [&, demos, generic, click](bool resume) {
+      audio::FinetuneOptions f;
+      f.data = demos.string();
+      f.init = generic.string();
+      f.out = click.string();
+      f.report = (dir / "ast_click.json").string();
+      f.preset = p.finetune_preset;
+      f.epochs = p.finetune_epochs;
+      f.batch = p.finetune_batch;
+      f.threads = threads;
+      f.resume = resume;
+      f.probe = p.finetune_probe;
+      f.max_steps_per_epoch = p.finetune_max_steps_per_epoch;
+      f.negatives_per_positive = p.negatives_per_positive;
+      f.seed = seed_of(3);
+      f.quiet = !o.progress;
+      const audio::FinetuneReport r = audio::finetune_ast(f);
+      std::printf("   click detector valid F1 %.3f, FN rate %.3f (%lld windows)\n", r.valid.f1, r.valid.fn_rate,
+                  static_cast<long long>(r.valid.n));
+    };
+    s.validate = [click] {
+      const audio::AstCheckpoint c = audio::load_ast_checkpoint(click.string());
+      require(c.task == "click" && c.model->config().num_classes == 1,
+              click.string() + ": not a one-logit click detector (task '" + c.task + "')");
+    };
+    runner.add(std::move(s));
+  }
+  auto feature_stage = [&](const std::string& which, const fs::path& ast, const fs::path& out, const std::string& ast_stage) {
+    Stage s;
+    s.name = "features " + which;
+    s.key = "features_" + which;
+    s.outputs = {out};
+    s.inputs = {demos, ast};
+    s.after = {"collect", ast_stage};
+    s.settings = json::object();
+    s.run = [&, ast, out](bool) {
+      data::FeatureCacheOptions f;
+      f.data = demos.string();
+      f.ast = ast.string();
+      f.out = out.string();
+      f.threads = threads;
+      f.force = true;
+      f.quiet = !o.progress;
+      data::ensure_feature_cache(f);
+    };
+    s.validate = [demos, ast, out] {
+      const data::FeatureCache c(out.string());
+      require(c.matches(ast.string()), out.string() + ": made from another AST than " + ast.string());
+      require(c.episodes() == data::DatasetReader(demos.string()).episodes(),
+              out.string() + ": its episodes differ from " + demos.string() + "'s");
+    };
+    runner.add(std::move(s));
+  };
+  if (need_generic_feats) feature_stage("generic", generic, feats_generic, "pretrain-ast");
+  if (need_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
+
+  std::vector<std::string> eval_files;
+  int64_t stage_no = 10;
+  for (const std::string& name : strategies) {
+    const diffusion::Strategy strat = diffusion::parse_strategy(name);
+    const fs::path policy = dir / ("policy_" + name + ".safetensors");
+    const fs::path eval_file = dir / ("eval_" + name + ".h5");
+    // Which AST the strategy hears, and the feature cache it trains on.
+    fs::path ast, cache;
+    std::string ast_stage, cache_stage;
+    bool logits = false;
+    if (strat == diffusion::Strategy::GenericEmbedding) {
+      ast = generic, cache = feats_generic, ast_stage = "pretrain-ast", cache_stage = "features generic";
+    } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
+      ast = click, cache = feats_click, ast_stage = "finetune-ast", cache_stage = "features click";
+      logits = strat == diffusion::Strategy::DeepFusionLogits;
+    } else if (strat == diffusion::Strategy::SoftSensor) {
+      ast = click, ast_stage = "finetune-ast";
+    }
+    {
+      Stage s;
+      s.name = "train-policy " + name;
+      s.key = "train-policy_" + name;
+      s.outputs = {policy};
+      s.inputs = {demos};
+      s.after = {"collect"};
+      if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
+      if (!cache_stage.empty()) s.after.push_back(cache_stage);
+      const uint64_t seed = seed_of(stage_no++);
+      s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
+      const std::string train_state = policy.string() + ".train.safetensors";
+      s.partial = {train_state, policy.string() + ".log.jsonl", policy.string() + ".loss.svg"};
+      s.can_resume = [train_state] { return fs::exists(train_state); };
+      s.run = [&, strat, policy, cache, logits, seed, ast](bool resume) {
+        std::unique_ptr<CachedFeatures> features;
+        if (!cache.empty()) features = std::make_unique<CachedFeatures>(cache.string(), logits);
+        diffusion::TrainOptions t;
+        t.data_path = demos.string();
+        t.out_path = policy.string();
+        t.strategy = strat;
+        t.preset = p.policy_preset;
+        t.steps = p.policy_steps;
+        t.batch_size = p.policy_batch;
+        t.threads = threads;
+        t.resume = resume;
+        t.seed = seed;
+        t.warmup_steps = p.policy_warmup_steps;
+        t.checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
+        t.features = features.get();
+        t.encoder = p.policy_encoder;
+        t.down_dims = p.policy_down_dims;
+        t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
+        const diffusion::TrainResult r = diffusion::train_policy(t);
+        std::printf("   %lld steps, loss %.4g -> %.4g%s\n", static_cast<long long>(r.steps_done), r.first_loss,
+                    r.last_loss, r.val_loss >= 0 ? (", valid " + std::to_string(r.val_loss)).c_str() : "");
+      };
+      s.validate = [strat, policy, cache] {
+        const auto pol = diffusion::load_policy(policy.string());
+        require(pol->config().strategy == strat, policy.string() + ": strategy " +
+                                                     diffusion::strategy_name(pol->config().strategy) + ", expected " +
+                                                     diffusion::strategy_name(strat));
+        if (!cache.empty())
+          require(pol->config().feature_hash == data::FeatureCache(cache.string()).ast_hash(),
+                  policy.string() + ": trained on features of another AST than " + cache.string() + "'s");
+      };
+      runner.add(std::move(s));
+    }
+    {
+      Stage s;
+      s.name = "evaluate " + name;
+      s.key = "evaluate_" + name;
+      s.outputs = {eval_file};
+      s.inputs = {policy};
+      s.after = {"train-policy " + name};
+      if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
+      const uint64_t seed = seed_of(100);  // the same start poses for every policy
+      s.settings = {{"evaluate", preset_json["evaluate"]}, {"button_type", p.button_type}, {"seed", seed}};
+      s.run = [&, name, policy, eval_file, ast, seed](bool) {
+        eval::EvaluateOptions e;
+        e.rollouts = p.rollouts;
+        e.out = eval_file.string();
+        e.seed = seed;
+        e.threads = threads;
+        e.video_first = p.video_first;
+        e.overwrite = true;
+        e.progress = o.progress;
+        e.cell.button_type = p.button_type;
+        if (p.rollout_time_limit_s > 0) e.expert.rollout.time_limit_s = p.rollout_time_limit_s;
+        e.policy_name = name;
+        e.audio_latency_s = p.audio_latency_ms / 1000.0;
+        const eval::EvaluationSummary r = eval::evaluate_checkpoint(e, policy.string(), ast.string());
+        std::printf("   %s\n", eval::format_summary(name, r).c_str());
+      };
+      const int64_t rollouts = p.rollouts;
+      s.validate = [eval_file, rollouts] { validate_eval_file(eval_file, rollouts); };
+      runner.add(std::move(s));
+    }
+    eval_files.push_back(eval_file.string());
+  }
+  {
+    Stage s;
+    s.name = s.key = "wasserstein-report";
+    s.outputs = {report_dir};
+    s.inputs = {demos};
+    s.after = {"collect"};
+    for (const auto& e : eval_files) s.inputs.push_back(e);
+    for (const auto& n : strategies) s.after.push_back("evaluate " + n);
+    s.settings = json::object();
+    s.run = [&, report_dir, demos, eval_files](bool) {
+      const eval::Report r = eval::build_report(demos.string(), eval_files);
+      eval::write_report(r, report_dir.string());
+      std::printf("%s", eval::report_summary(r).c_str());
+    };
+    const size_t n = eval_files.size();
+    s.validate = [report_dir, n] { validate_report_dir(report_dir, n); };
+    runner.add(std::move(s));
+  }
+
+  const auto started = utc_now();
+  auto write_run_json = [&](const PipelineSummary& sum) {
+    json j;
+    j["format"] = "ipress.pipeline_run";
+    j["version"] = 1;
+    j["ipress_version"] = version_string();
+    j["started_utc"] = started;
+    j["updated_utc"] = utc_now();
+    j["preset"] = preset_json;
+    j["seed"] = o.seed;
+    j["threads"] = threads;
+    j["ablations"] = o.ablations;
+    j["strategies"] = strategies;
+    json stages = json::array();
+    for (const auto& st : sum.stages) {
+      json outs = json::array();
+      for (const auto& x : st.outputs) outs.push_back(runner.rel(x));
+      stages.push_back({{"name", st.name}, {"status", st.status}, {"reason", st.reason}, {"seconds", st.seconds},
+                        {"outputs", outs}});
+    }
+    j["stages"] = stages;
+    j["total_seconds"] = sum.seconds;
+    j["report"] = runner.rel(report_dir / "report.md");
+    write_text_atomic(dir / "run.json", j.dump(2) + "\n");
+  };
+  PipelineSummary summary = runner.run(write_run_json);
+  write_run_json(summary);
+  return summary;
+}
+
+std::string format_summary(const PipelineSummary& s) {
+  std::ostringstream out;
+  size_t w = 5;
+  for (const auto& st : s.stages) w = std::max(w, st.name.size());
+  char buf[512];
+  std::snprintf(buf, sizeof buf, "\n%-*s  %-7s  %10s  %s\n", static_cast<int>(w), "stage", "status", "wall time", "output");
+  out << buf;
+  int ran = 0;
+  for (const auto& st : s.stages) {
+    ran += st.status == "ran" ? 1 : 0;
+    std::snprintf(buf, sizeof buf, "%-*s  %-7s  %10s  %s\n", static_cast<int>(w), st.name.c_str(), st.status.c_str(),
+                  st.status == "skipped" ? "-" : ProgressBar::format_duration(st.seconds).c_str(),
+                  st.outputs.empty() ? "" : st.outputs.front().c_str());
+    out << buf;
+  }
+  std::snprintf(buf, sizeof buf, "%-*s  %-7s  %10s\n", static_cast<int>(w), "total",
+                (std::to_string(ran) + " ran").c_str(), ProgressBar::format_duration(s.seconds).c_str());
+  out << buf;
+  out << "\nreport: " << s.report_dir << "/report.md (figure: " << s.report_dir << "/forces.svg, run record: "
+      << s.run_json << ")\n";
+  return out.str();
+}
+
+}  // namespace ipress::pipeline

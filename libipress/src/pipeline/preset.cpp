@@ -1,0 +1,130 @@
+#include "ipress/pipeline/preset.h"
+
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "ipress/core/error.h"
+
+namespace ipress::pipeline {
+
+std::string PipelinePreset::to_json() const {
+  nlohmann::json j;
+  j["name"] = name;
+  j["collect"] = {{"episodes", episodes},
+                  {"image_height", image_height},
+                  {"image_width", image_width},
+                  {"valid_fraction", valid_fraction},
+                  {"button_type", button_type}};
+  j["pretrain_ast"] = {{"preset", ast_preset},          {"tstride", ast_tstride}, {"fstride", ast_fstride},
+                       {"steps", pretrain_steps},       {"batch", pretrain_batch},
+                       {"valid_per_class", pretrain_valid_per_class}};
+  j["finetune_ast"] = {{"preset", finetune_preset},
+                       {"epochs", finetune_epochs},
+                       {"max_steps_per_epoch", finetune_max_steps_per_epoch},
+                       {"batch", finetune_batch},
+                       {"negatives_per_positive", negatives_per_positive},
+                       {"probe", finetune_probe}};
+  j["train_policy"] = {{"preset", policy_preset},
+                       {"steps", policy_steps},
+                       {"batch", policy_batch},
+                       {"encoder", policy_encoder.empty() ? std::string("preset's") : policy_encoder},
+                       {"down_dims", policy_down_dims},
+                       {"warmup_steps", policy_warmup_steps}};
+  j["evaluate"] = {{"rollouts", rollouts},
+                   {"video_first", video_first},
+                   {"audio_latency_ms", audio_latency_ms},
+                   {"time_limit_s", rollout_time_limit_s}};
+  return j.dump();
+}
+
+std::string PipelinePreset::describe() const {
+  char buf[1024];
+  std::string dims;
+  for (int64_t d : policy_down_dims) dims += (dims.empty() ? "" : "-") + std::to_string(d);
+  std::string limit = rollout_time_limit_s > 0 ? std::to_string(static_cast<int>(rollout_time_limit_s)) + " s"
+                                               : std::string("cell default");
+  std::snprintf(buf, sizeof buf,
+                "  collect       %lld demos, %dx%d images, button %s, valid fraction %.2f\n"
+                "  pretrain-ast  %s (tstride %lld), %lld steps x batch %d\n"
+                "  finetune-ast  preset %s, epochs %s, batch %d, %s%s\n"
+                "  train-policy  preset %s, encoder %s, U-Net %s, %lld steps x batch %lld\n"
+                "  evaluate      %lld rollouts per policy (time limit %s), audio latency %.0f ms\n",
+                static_cast<long long>(episodes), image_height, image_width, button_type.c_str(), valid_fraction,
+                ast_preset.c_str(), static_cast<long long>(ast_tstride), static_cast<long long>(pretrain_steps),
+                pretrain_batch, finetune_preset.c_str(),
+                finetune_epochs > 0 ? std::to_string(finetune_epochs).c_str() : "preset's", finetune_batch,
+                negatives_per_positive > 0
+                    ? ("balanced sampling (" + std::to_string(negatives_per_positive) + " negatives per positive)").c_str()
+                    : "all windows",
+                finetune_max_steps_per_epoch > 0
+                    ? (", at most " + std::to_string(finetune_max_steps_per_epoch) + " steps per epoch").c_str()
+                    : "",
+                policy_preset.c_str(), policy_encoder.empty() ? "preset's" : policy_encoder.c_str(),
+                dims.empty() ? "preset's" : dims.c_str(), static_cast<long long>(policy_steps),
+                static_cast<long long>(policy_batch), static_cast<long long>(rollouts), limit.c_str(),
+                audio_latency_ms);
+  return buf;
+}
+
+PipelinePreset pipeline_preset(const std::string& name) {
+  PipelinePreset p;
+  p.name = name;
+  if (name == "micro") {
+    // Every stage runs for real, just very small: the integration test's preset.
+    p.episodes = 4;
+    p.image_height = 24;
+    p.image_width = 32;
+    p.valid_fraction = 0.25;
+    p.ast_tstride = 10;
+    p.pretrain_steps = 2;
+    p.pretrain_batch = 2;
+    p.pretrain_valid_per_class = 1;
+    p.finetune_epochs = 1;
+    p.finetune_max_steps_per_epoch = 2;
+    p.finetune_batch = 2;
+    p.finetune_probe = false;
+    p.policy_steps = 4;
+    p.policy_batch = 4;
+    p.policy_encoder = "tiny";
+    p.policy_down_dims = {16, 32, 64};
+    p.policy_warmup_steps = 2;
+    p.rollouts = 2;
+    p.video_first = 0;
+    p.rollout_time_limit_s = 4;
+  } else if (name == "quick") {
+    // Sized for ~30 min on 2 cores (measured: bench/RESULTS.md "Pipeline").
+    p.episodes = 40;
+    p.image_height = 96;
+    p.image_width = 128;
+    p.valid_fraction = 0.2;
+    p.ast_tstride = 10;
+    p.pretrain_steps = 200;
+    p.pretrain_batch = 8;
+    p.pretrain_valid_per_class = 6;
+    p.finetune_epochs = 6;
+    p.finetune_batch = 8;
+    p.negatives_per_positive = 2;
+    p.policy_steps = 400;
+    p.policy_batch = 32;
+    p.policy_encoder = "tiny";
+    p.policy_warmup_steps = 50;
+    p.rollouts = 40;
+    p.video_first = 2;
+    p.rollout_time_limit_s = 15;
+  } else if (name == "paper") {
+    p.episodes = 100;
+    p.ast_preset = "ast-base";
+    p.pretrain_steps = 20000;
+    p.pretrain_batch = 12;
+    p.finetune_preset = "paper";
+    p.policy_preset = "paper";
+    p.policy_steps = 50000;
+    p.policy_batch = 64;
+    p.rollouts = 40;
+  } else {
+    throw Error("pipeline: unknown preset '" + name + "' (known: micro, quick, paper)");
+  }
+  return p;
+}
+
+}  // namespace ipress::pipeline
