@@ -18,7 +18,8 @@ void add_evaluate_command(CLI::App& app) {
   opt->threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   CLI::App* sub = app.add_subcommand("evaluate", "closed-loop rollouts of a policy -> eval.h5");
   sub->add_option("--policy", *policy, "trained policy checkpoint (policy_S.safetensors)");
-  sub->add_option("--ast", *ast, "click detector for a soft-sensor policy (ast_click.safetensors)");
+  sub->add_option("--ast", *ast,
+                  "the policy's AST if it moved (default: the path its checkpoint records; the content hash must match)");
   sub->add_option("--audio-latency-ms", *latency_ms, "audio pipeline latency applied to what the policy hears")
       ->capture_default_str();
   sub->add_flag("--expert", *expert, "evaluate the scripted expert through the same loop instead");
@@ -30,6 +31,9 @@ void add_evaluate_command(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--button", opt->cell.button_type, "button type (datasets/buttons/<TYPE>.json)")->capture_default_str();
   sub->add_option("--image-size", *image_size, "wrist camera size HxW for --expert (as the expert dataset's; a policy brings its own)")->capture_default_str();
+  sub->add_option("--time-limit", opt->expert.rollout.time_limit_s,
+                  "seconds of simulated time per rollout before a timeout (smoke tests; the default is the collection's)")
+      ->capture_default_str();
   sub->add_flag("--overwrite", opt->overwrite, "replace an existing output");
   sub->callback([opt, image_size, policy, expert, ast, latency_ms]() {
     std::smatch m;

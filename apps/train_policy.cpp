@@ -5,6 +5,7 @@
 
 #include "commands.h"
 #include "ipress/core/error.h"
+#include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/train.h"
 
 namespace ipress::apps {
@@ -13,13 +14,18 @@ void add_train_policy_command(CLI::App& app) {
   auto opt = std::make_shared<diffusion::TrainOptions>();
   auto strategy = std::make_shared<std::string>();
   auto ast = std::make_shared<std::string>();
+  auto features = std::make_shared<std::string>();
   opt->threads = int(std::max(1u, std::thread::hardware_concurrency()));
   CLI::App* sub = app.add_subcommand("train-policy", "train a Diffusion Policy with an integration strategy");
   sub->add_option("--data", opt->data_path, "demonstrations (HDF5 from collect)")->required();
   sub->add_option("--strategy", *strategy,
                   "vision-only | oracle | soft-sensor | deep-fusion-logits | deep-fusion-embedding | generic-embedding")
       ->required();
-  sub->add_option("--ast", *ast, "AST checkpoint whose features the AST strategies use");
+  sub->add_option("--ast", *ast,
+                  "AST checkpoint: the generic AST (pretrain-ast) for generic-embedding, the click detector "
+                  "(finetune-ast) for deep-fusion-* and soft-sensor");
+  sub->add_option("--features", *features,
+                  "feature cache of --ast on --data (built or reused; default <out dir>/<data>.<ast>.features.h5)");
   sub->add_option("--out", opt->out_path, "policy checkpoint (safetensors; EMA weights)")->required();
   sub->add_option("--preset", opt->preset, "quick (U-Net 64-128-256, DDIM 8) | paper (256-512-1024, DDIM 16)")
       ->capture_default_str();
@@ -32,13 +38,19 @@ void add_train_policy_command(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--encoder", opt->encoder, "override the image encoder (resnet18 | tiny)");
   sub->add_flag("--resume", opt->resume, "continue from <out>.train.safetensors");
-  sub->callback([opt, strategy, ast]() {
+  sub->add_flag_callback("--no-color-jitter", [opt]() { opt->color_jitter = {}; },
+                         "train without colour jitter (default: brightness 0.3, contrast 0.4, saturation 0.5, hue "
+                         "0.08, sharpness 0.5)");
+  sub->callback([opt, strategy, ast, features]() {
     opt->strategy = diffusion::parse_strategy(*strategy);
-    if (diffusion::strategy_uses_features(opt->strategy)) {
-      if (ast->empty()) throw Error("strategy " + *strategy + " needs --ast CKPT");
-      throw Error("strategy " + *strategy + ": reading AST features from a cache (issue #5) is not integrated into "
-                  "train-policy yet");
-    }
+    if (diffusion::required_ast_task(opt->strategy).empty() && !ast->empty())
+      std::fprintf(stderr, "train-policy: strategy %s uses no AST; --ast %s ignored\n", strategy->c_str(), ast->c_str());
+    const diffusion::AstBinding bind =
+        diffusion::bind_ast(opt->strategy, *ast, opt->data_path, opt->out_path, *features, opt->threads);
+    opt->features = bind.features.get();
+    opt->ast_path = bind.path;
+    opt->ast_hash = bind.hash;
+    opt->ast_task = bind.task;
     const auto r = diffusion::train_policy(*opt);
     std::printf("train-policy: %lld steps, loss %.4g -> %.4g%s, wrote %s\n", (long long)r.steps_done, r.first_loss,
                 r.last_loss, r.val_loss >= 0 ? (", val " + std::to_string(r.val_loss)).c_str() : "",

@@ -111,3 +111,65 @@ TEST(Policy, ActPadsHistoryAndChecksInputs) {
   with_state.low_dim = {1.f};
   EXPECT_THROW(policy.act({with_state}, gen), Error);  // vision-only takes no low-dim values
 }
+
+// The encoder cache of act(): a sequence of ticks (history of the last To frames) gives the same
+// trajectories as the uncached reference path (every frame encoded every call) within 1e-5
+// (float rounding: a frame encoded alone vs in a batch of two), encodes one new frame per tick
+// after the first, and the low-dim input still enters per tick (oracle).
+TEST(Policy, ActEncoderCacheMatchesTheUncachedPath) {
+  Generator gen(3);
+  DiffusionPolicy cached(small_config(Strategy::Oracle), gen);
+  DiffusionPolicy plain(small_config(Strategy::Oracle), gen);
+  plain.load_state_dict(cached.state_dict());
+  plain.set_obs_cache(false);
+  Generator fg(9);
+  std::vector<ObsFrame> ticks(5);
+  for (size_t t = 0; t < ticks.size(); ++t) {
+    ticks[t].rgb.resize(20 * 24 * 3);
+    for (auto& v : ticks[t].rgb) v = uint8_t(fg.uniform_int(256));
+    ticks[t].low_dim = {t >= 3 ? 1.f : 0.f};
+  }
+  std::vector<ObsFrame> hist;
+  for (size_t t = 0; t < ticks.size(); ++t) {
+    hist.push_back(ticks[t]);
+    if (hist.size() > 2) hist.erase(hist.begin());
+    Generator ga(100 + t), gb(100 + t);
+    const ActResult a = cached.act(hist, ga, 4), b = plain.act(hist, gb, 4);
+    EXPECT_EQ(a.frames_encoded, 1) << "tick " << t;  // tick 0: the padded frame is encoded once
+    EXPECT_EQ(b.frames_encoded, 2);
+    const std::vector<float> va = a.trajectory.to_vector(), vb = b.trajectory.to_vector();
+    ASSERT_EQ(va.size(), vb.size());
+    for (size_t i = 0; i < va.size(); ++i) EXPECT_NEAR(va[i], vb[i], 1e-5) << "tick " << t << " i " << i;
+  }
+  // a frame that changed is re-encoded even if the history length stays the same
+  hist.back().rgb[0] ^= 0xff;
+  Generator gc(1);
+  EXPECT_EQ(cached.act(hist, gc, 4).frames_encoded, 1);
+}
+
+// Colour jitter in training only: with the policy's jitter, training-mode encodings differ from
+// the un-jittered ones and repeat exactly for the same seed; eval-mode encodings ignore it.
+TEST(Policy, ColorJitterChangesTrainingImagesOnly) {
+  Generator gen(4);
+  DiffusionPolicy a(small_config(Strategy::VisionOnly), gen);
+  DiffusionPolicy b(small_config(Strategy::VisionOnly), gen);
+  b.load_state_dict(a.state_dict());
+  b.set_color_jitter(vision::policy_color_jitter());
+  Generator ig(7);
+  Tensor images = uniform({4, 3, 20, 24}, 0.f, 1.f, ig);  // B = 2 samples x To = 2 frames
+  NoGradGuard no_grad;
+  a.train();
+  b.train();
+  auto enc = [&](DiffusionPolicy& p, uint64_t seed) {
+    Generator g(seed);
+    return p.encode_obs(images, Tensor(), g).to_vector();
+  };
+  const std::vector<float> plain = enc(a, 5), jit1 = enc(b, 5), jit2 = enc(b, 5), jit3 = enc(b, 6);
+  EXPECT_NE(plain, jit1);
+  EXPECT_EQ(jit1, jit2);
+  EXPECT_NE(jit1, jit3);
+  a.eval();
+  b.eval();
+  EXPECT_EQ(enc(a, 5), enc(b, 5));
+  EXPECT_EQ(enc(b, 5), enc(b, 6));  // centre crop, no randomness in eval
+}

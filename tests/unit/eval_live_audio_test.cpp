@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include "ipress/audio/ast_input.h"
@@ -12,6 +13,11 @@
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
 #include "ipress/eval/live_audio.h"
+#include "ipress/audio/click_detector.h"
+#include "ipress/data/dataset.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/eval/live_audio_ast.h"
+#include "unit/click_test_data.h"
 
 using namespace ipress;
 
@@ -81,4 +87,62 @@ TEST(LiveAudio, ZeroLatencyIsBoundedByTheResamplerLagAndShortStreamsArePadded) {
   EXPECT_THROW(eval::LiveAudio{c}, Error);
   eval::LiveAudio ok;
   EXPECT_THROW(ok.push({0.0f, std::nanf("")}), Error);
+}
+
+// LiveAst: the AST on the live stream gives what the feature cache (data/feature_cache.h) stores
+// for the same window. The cache's window of step t ends at step t's time; the live window at
+// tick t+1 with a latency of one control period (0.1 s) ends at the same sample. Tolerance 1e-4
+// absolute on embedding and logits (measured 1.5e-6 / 2e-7): the streaming and whole-episode
+// resamplers agree to ~1e-6 (test above), the rest is float rounding through fbank and AST.
+TEST(LiveAst, LiveFeaturesOfARecordedDemoEqualTheCachedOnes) {
+  testing_support::ClickTempDir dir("liveast");
+  const std::string data = dir.file("d.h5"), ck = dir.file("click.safetensors"), cache = dir.file("f.h5");
+  testing_support::write_click_dataset(data, 2);
+  {
+    Generator g(4);
+    nn::AST m(nn::ast_preset("ast-tiny", 298, 128, 1), g);
+    audio::NormStats s;
+    s.mean = -6.0f;
+    s.std = 3.0f;
+    audio::save_ast_checkpoint(ck, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
+  }
+  data::FeatureCacheOptions fo;
+  fo.data = data;
+  fo.ast = ck;
+  fo.out = cache;
+  fo.threads = 1;
+  fo.quiet = true;
+  data::ensure_feature_cache(fo);
+  data::FeatureCache fc(cache);
+  data::DatasetReader reader(data);
+  eval::LiveAst live(ck, 0.1);
+  double max_e = 0, max_l = 0;
+  int64_t compared = 0, state_equal = 0;
+  for (const std::string& ep : reader.episodes()) {
+    const sim::EpisodeRecord r = reader.load(ep);
+    const size_t p = static_cast<size_t>(r.mic_preroll_samples), hop = 4800;
+    const int64_t T = static_cast<int64_t>(r.actions.size());
+    const std::vector<float> emb = fc.embedding(ep), logits = fc.logits(ep);
+    const std::vector<uint8_t> state = fc.predicted_state(ep);
+    live.reset(std::vector<float>(r.mic.begin(), r.mic.begin() + static_cast<std::ptrdiff_t>(p)));
+    for (int64_t t = 1; t < T; ++t) {
+      live.push(std::vector<float>(r.mic.begin() + static_cast<std::ptrdiff_t>(p + (t - 1) * hop),
+                                   r.mic.begin() + static_cast<std::ptrdiff_t>(p + t * hop)));
+      const eval::LiveAstOutput out = live.compute();
+      ASSERT_EQ(out.embedding.size(), 192u);
+      ASSERT_EQ(out.logits.size(), 1u);
+      for (size_t k = 0; k < 192; ++k)
+        max_e = std::max(max_e, std::abs(double(out.embedding[k]) - emb[static_cast<size_t>(t - 1) * 192 + k]));
+      max_l = std::max(max_l, std::abs(double(out.logits[0]) - logits[static_cast<size_t>(t - 1)]));
+      state_equal += live.predicted_state(out) == float(state[static_cast<size_t>(t - 1)]);
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 6);
+  EXPECT_LE(max_e, 1e-4);
+  EXPECT_LE(max_l, 1e-4);
+  EXPECT_EQ(state_equal, compared);
+  std::printf("live vs cached AST outputs over %lld windows: max |diff| embedding %.2e, logit %.2e\n",
+              static_cast<long long>(compared), max_e, max_l);
+  EXPECT_THROW(eval::LiveAst(data, 0.05), Error);  // not an AST checkpoint
 }

@@ -13,6 +13,8 @@
 #include "ipress/data/collect.h"
 #include "ipress/audio/click_detector.h"
 #include "ipress/data/dataset.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/diffusion/ast_features.h"
 #include "ipress/nn/ast.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
@@ -161,9 +163,12 @@ TEST(EvalRollouts, BadInputFailsWithoutOutput) {
 namespace {
 
 // A small untrained policy checkpoint (16x16 frames, tiny encoder) as train-policy would write it.
-std::string save_policy(const std::string& path, diffusion::Strategy strategy) {
+// With `ast` (and `ast_dim` its feature size) the checkpoint records that AST's hash and path.
+std::string save_policy(const std::string& path, diffusion::Strategy strategy, const std::string& ast = "",
+                        int64_t ast_dim = 1) {
   diffusion::PolicyConfig c =
-      diffusion::preset_config("quick", strategy, 16, 16, diffusion::strategy_uses_features(strategy) ? 1 : 0);
+      diffusion::preset_config("quick", strategy, 16, 16, diffusion::strategy_uses_features(strategy) ? ast_dim : 0);
+  if (!ast.empty()) c.feature_hash = data::file_content_hash(ast);
   c.encoder = "tiny";
   c.feature_dim = 8;
   c.down_dims = {8, 16};
@@ -177,6 +182,7 @@ std::string save_policy(const std::string& path, diffusion::Strategy strategy) {
   io::CheckpointMeta meta;
   meta.model_type = diffusion::kPolicyModelType;
   meta.model_config = c.to_json();
+  if (!ast.empty()) meta.extra[diffusion::kAstPathKey] = ast;
   io::save_checkpoint(path, policy, meta);
   return path;
 }
@@ -244,11 +250,70 @@ TEST(EvalRollouts, CheckpointErrors) {
     eval::evaluate_checkpoint(opt, soft, dir.file("generic.safetensors"));
     FAIL() << "generic AST accepted as click detector";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("not a click detector"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("needs the fine-tuned click detector"), std::string::npos) << e.what();
   }
   const std::string logits = save_policy(dir.file("policy_logits.safetensors"), diffusion::Strategy::DeepFusionLogits);
-  EXPECT_NE(message(logits).find("does not wire in yet"), std::string::npos) << message(logits);
+  EXPECT_NE(message(logits).find("deep-fusion-logits policy is missing its AST"), std::string::npos) << message(logits);
+  // the recorded AST: moved away -> not found (say --ast); replaced by another -> hash differs
+  nn::AST click(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
+  audio::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
+  const std::string rec =
+      save_policy(dir.file("policy_rec.safetensors"), diffusion::Strategy::DeepFusionLogits, dir.file("click.safetensors"));
+  fs::rename(dir.file("click.safetensors"), dir.file("moved.safetensors"));
+  std::string e = message(rec);
+  EXPECT_NE(e.find("AST checkpoint not found"), std::string::npos) << e;
+  EXPECT_NE(e.find("pass --ast if it moved"), std::string::npos) << e;
+  nn::AST other(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
+  audio::save_ast_checkpoint(dir.file("click.safetensors"), other, {}, "click", {"pressed"}, 0);
+  e = message(rec);
+  EXPECT_NE(e.find("differs from the one"), std::string::npos) << e;
+  // a generic AST given for the generic-embedding policy of the wrong feature size
+  const std::string gemb = save_policy(dir.file("policy_gen.safetensors"), diffusion::Strategy::GenericEmbedding, "", 7);
+  try {
+    eval::evaluate_checkpoint(opt, gemb, dir.file("generic.safetensors"));
+    FAIL() << "embedding size mismatch accepted";
+  } catch (const Error& err) {
+    EXPECT_NE(std::string(err.what()).find("embedding of 192 values"), std::string::npos) << err.what();
+  }
   EXPECT_FALSE(fs::exists(opt.out));
+}
+
+// The AST-feature strategies hear the live AST: its recorded path is found without --ast, a moved
+// copy is accepted with --ast (same hash), and the run is deterministic.
+TEST(EvalRollouts, AstFeaturePoliciesUseTheLiveAst) {
+  TempDir dir;
+  Generator gen(5);
+  nn::AST click(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
+  audio::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
+  nn::AST generic(nn::ast_preset("ast-tiny", 298, 128, 3), gen);
+  audio::save_ast_checkpoint(dir.file("gen.safetensors"), generic, {}, "generic", {"a", "b", "c"}, 0);
+  auto opt = small_options(dir.file("e.h5"));
+  opt.rollouts = 1;
+  opt.expert.rollout.time_limit_s = 0.5;
+  struct Case {
+    diffusion::Strategy s;
+    std::string ast;
+    int64_t dim;
+  };
+  for (const Case& c : {Case{diffusion::Strategy::DeepFusionLogits, "click.safetensors", 1},
+                        Case{diffusion::Strategy::DeepFusionEmbedding, "click.safetensors", 192},
+                        Case{diffusion::Strategy::GenericEmbedding, "gen.safetensors", 192}}) {
+    const std::string name = diffusion::strategy_name(c.s);
+    const std::string ckpt = save_policy(dir.file(name + ".safetensors"), c.s, dir.file(c.ast), c.dim);
+    opt.out = dir.file(name + ".h5");
+    const eval::EvaluationSummary s = eval::evaluate_checkpoint(opt, ckpt);
+    EXPECT_EQ(s.rollouts, 1) << name;
+    ASSERT_NO_THROW(data::validate_dataset(opt.out));
+    data::DatasetReader r(opt.out);
+    EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), name);
+    EXPECT_EQ(r.load("rollout_0").actions.size(), 5u);
+  }
+  fs::copy_file(dir.file("click.safetensors"), dir.file("copy.safetensors"));
+  const std::string ckpt = dir.file("deep-fusion-logits.safetensors");
+  opt.out = dir.file("moved.h5");
+  eval::evaluate_checkpoint(opt, ckpt, dir.file("copy.safetensors"));
+  data::DatasetReader a(dir.file("deep-fusion-logits.h5")), b(opt.out);
+  EXPECT_TRUE(same_record(a.load("rollout_0"), b.load("rollout_0")));
 }
 
 TEST(EvalRollouts, SoftSensorPolicyHearsTheClickDetector) {

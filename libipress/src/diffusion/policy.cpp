@@ -224,8 +224,15 @@ Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, 
     throw Error("DiffusionPolicy: expected images (B*" + std::to_string(to) + ",3," + std::to_string(c.image_height) +
                 "," + std::to_string(c.image_width) + "), got " + shape_str(images));
   const int64_t b = images.dim(0) / to;
-  Tensor crops = is_training() ? vision::random_crop(images, c.crop_height, c.crop_width, gen)
-                               : vision::center_crop(images, c.crop_height, c.crop_width);
+  Tensor crops;
+  if (is_training()) {
+    crops = vision::random_crop(images, c.crop_height, c.crop_width, gen);
+    const auto& j = jitter_;
+    if (j.brightness > 0 || j.contrast > 0 || j.saturation > 0 || j.hue > 0 || j.sharpness > 0)
+      crops = vision::color_jitter(crops, j, gen);
+  } else {
+    crops = vision::center_crop(images, c.crop_height, c.crop_width);
+  }
   Tensor feats = reshape(encoder_->forward(vision::to_signed_unit(crops)), {b, to, c.feature_dim});
   if (c.low_dim > 0) {
     if (!low_dim.defined() || low_dim.shape() != Shape({b, to, c.low_dim}))
@@ -259,12 +266,8 @@ Tensor DiffusionPolicy::compute_loss(const PolicyBatch& batch, Generator& gen) {
   return mse_loss(pred, eps);
 }
 
-Tensor DiffusionPolicy::predict_action(const Tensor& images, const Tensor& low_dim, Generator& gen, int64_t steps,
-                                       bool ddpm) {
+Tensor DiffusionPolicy::sample(const Tensor& cond, Generator& gen, int64_t steps, bool ddpm) {
   NoGradGuard no_grad;
-  const bool was_training = is_training();
-  eval();
-  Tensor cond = encode_obs(images, low_dim, gen);
   const int64_t b = cond.dim(0);
   Tensor x = randn({b, config_.horizons.horizon, config_.action_dim}, gen);
   if (ddpm) {
@@ -273,17 +276,27 @@ Tensor DiffusionPolicy::predict_action(const Tensor& images, const Tensor& low_d
     DdimScheduler ddim(steps > 0 ? steps : config_.num_inference_steps);
     for (int64_t t : ddim.timesteps()) x = ddim.step(unet_->forward(x, full({b}, float(t)), cond), t, x);
   }
+  return x;
+}
+
+Tensor DiffusionPolicy::predict_action(const Tensor& images, const Tensor& low_dim, Generator& gen, int64_t steps,
+                                       bool ddpm) {
+  NoGradGuard no_grad;
+  const bool was_training = is_training();
+  eval();
+  Tensor cond = encode_obs(images, low_dim, gen);
+  Tensor x = sample(cond, gen, steps, ddpm);
   train(was_training);
   return action_normalizer().unnormalize(x);
 }
 
 ActResult DiffusionPolicy::act(const std::vector<ObsFrame>& history, Generator& gen, int64_t steps, bool ddpm) {
-  const auto start = std::chrono::steady_clock::now();
+  using clock = std::chrono::steady_clock;
+  const auto start = clock::now();
   const auto& c = config_;
   if (history.empty()) throw Error("DiffusionPolicy::act: empty observation history");
   const int64_t to = c.horizons.n_obs_steps, px = c.image_height * c.image_width * 3;
-  std::vector<uint8_t> frames;
-  std::vector<float> low;
+  std::vector<const ObsFrame*> frames;
   for (int64_t k = 0; k < to; ++k) {
     const int64_t i = std::max<int64_t>(0, int64_t(history.size()) - to + k);
     const ObsFrame& f = history[size_t(i)];
@@ -291,16 +304,68 @@ ActResult DiffusionPolicy::act(const std::vector<ObsFrame>& history, Generator& 
       throw Error("DiffusionPolicy::act: frame of " + std::to_string(f.rgb.size()) + " bytes and " +
                   std::to_string(f.low_dim.size()) + " low-dim values, expected " + std::to_string(px) + " and " +
                   std::to_string(c.low_dim));
-    frames.insert(frames.end(), f.rgb.begin(), f.rgb.end());
-    low.insert(low.end(), f.low_dim.begin(), f.low_dim.end());
+    frames.push_back(&f);
   }
-  Tensor images = vision::frames_to_tensor(frames.data(), to, c.image_height, c.image_width);
-  Tensor low_t = c.low_dim > 0 ? from_vector(low, {1, to, c.low_dim}) : Tensor();
+  NoGradGuard no_grad;
+  const bool was_training = is_training();
+  eval();
   ActResult r;
-  r.trajectory = predict_action(images, low_t, gen, steps, ddpm);
+  // encoder features per frame: cached ones (and repeats within this call) reused, the others
+  // encoded together in one batch
+  std::vector<CachedFrame> next(static_cast<size_t>(to));
+  std::vector<int64_t> todo;              // frame positions to encode
+  std::vector<int64_t> copy_of(size_t(to), -1);  // position whose encoding a repeated frame shares
+  for (int64_t k = 0; k < to && obs_cache_enabled_; ++k) {
+    const std::vector<uint8_t>& rgb = frames[size_t(k)]->rgb;
+    for (int64_t j = 0; j < k && copy_of[size_t(k)] < 0; ++j)
+      if (frames[size_t(j)]->rgb == rgb) copy_of[size_t(k)] = copy_of[size_t(j)] >= 0 ? copy_of[size_t(j)] : j;
+    if (copy_of[size_t(k)] >= 0) continue;
+    for (const CachedFrame& cf : obs_cache_)
+      if (cf.rgb == rgb) {
+        next[size_t(k)] = cf;
+        break;
+      }
+    if (next[size_t(k)].features.empty()) todo.push_back(k);
+  }
+  if (!obs_cache_enabled_)
+    for (int64_t k = 0; k < to; ++k) todo.push_back(k);
+  if (!todo.empty()) {
+    const auto t0 = clock::now();
+    std::vector<uint8_t> raw;
+    raw.reserve(size_t(px) * todo.size());
+    for (int64_t k : todo) raw.insert(raw.end(), frames[size_t(k)]->rgb.begin(), frames[size_t(k)]->rgb.end());
+    Tensor images = vision::frames_to_tensor(raw.data(), int64_t(todo.size()), c.image_height, c.image_width);
+    Tensor crops = vision::center_crop(images, c.crop_height, c.crop_width);
+    const std::vector<float> feats = encoder_->forward(vision::to_signed_unit(crops)).to_vector();
+    for (size_t j = 0; j < todo.size(); ++j) {
+      CachedFrame& cf = next[size_t(todo[j])];
+      cf.rgb = frames[size_t(todo[j])]->rgb;
+      cf.features.assign(feats.begin() + int64_t(j) * c.feature_dim, feats.begin() + int64_t(j + 1) * c.feature_dim);
+    }
+    r.frames_encoded = int64_t(todo.size());
+    r.encode_ms = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+  }
+  for (int64_t k = 0; k < to; ++k)
+    if (copy_of[size_t(k)] >= 0) next[size_t(k)] = next[size_t(copy_of[size_t(k)])];
+  // global condition, time-major: [features_t, normalised low-dim_t] for t = 0..To-1
+  std::vector<float> cond;
+  cond.reserve(size_t(c.global_cond_dim()));
+  for (int64_t k = 0; k < to; ++k) {
+    const CachedFrame& cf = next[size_t(k)];
+    cond.insert(cond.end(), cf.features.begin(), cf.features.end());
+    if (c.low_dim > 0) {
+      std::vector<float> low = frames[size_t(k)]->low_dim;
+      low_dim_normalizer().normalize_inplace(low.data(), 1);
+      cond.insert(cond.end(), low.begin(), low.end());
+    }
+  }
+  if (obs_cache_enabled_) obs_cache_ = std::move(next);
+  Tensor x = sample(from_vector(cond, {1, c.global_cond_dim()}), gen, steps, ddpm);
+  train(was_training);
+  r.trajectory = action_normalizer().unnormalize(x);
   const float* p = r.trajectory.data() + (to - 1) * c.action_dim;
   r.action.assign(p, p + c.action_dim);
-  r.latency_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  r.latency_ms = std::chrono::duration<double, std::milli>(clock::now() - start).count();
   return r;
 }
 

@@ -13,6 +13,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/core/threads.h"
 #include "ipress/data/dataset.h"
+#include "ipress/diffusion/ast_features.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/optim/adam.h"
 #include "ipress/optim/ema.h"
@@ -183,6 +184,7 @@ TrainResult train_policy(const TrainOptions& o) {
   if (!o.down_dims.empty()) cfg.down_dims = o.down_dims;
   if (o.step_embed_dim > 0) cfg.step_embed_dim = o.step_embed_dim;
   if (o.features) cfg.feature_hash = o.features->hash();
+  else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
   SequenceSampler sampler(train.lengths, cfg.horizons);
   if (sampler.size() == 0)
     throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
@@ -199,6 +201,7 @@ TrainResult train_policy(const TrainOptions& o) {
     policy.set_normalizers(LinearNormalizer::fit(a.data(), rows, train.action_dim),
                            train.low_dim > 0 ? LinearNormalizer::fit(l.data(), rows, train.low_dim) : LinearNormalizer());
   }
+  policy.set_color_jitter(o.color_jitter);
   ema_policy.load_state_dict(policy.state_dict());
   ema_policy.eval();
   optim::AdamW opt(policy.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6});
@@ -229,6 +232,10 @@ TrainResult train_policy(const TrainOptions& o) {
     meta.step = step;
     meta.extra = {{"strategy", strategy_name(cfg.strategy)}, {"preset", cfg.preset}, {"ast_hash", cfg.feature_hash},
                   {"data", o.data_path}, {"weights", "ema"}};
+    if (!o.ast_path.empty()) {
+      meta.extra[kAstPathKey] = o.ast_path;
+      meta.extra[kAstTaskKey] = o.ast_task;
+    }
     io::save_checkpoint(o.out_path, ema_policy, meta);
     meta.extra["weights"] = "raw";
     io::save_checkpoint(train_state, policy, meta, &opt);

@@ -4,8 +4,10 @@
 #include <array>
 #include <cmath>
 #include <string>
+#include <vector>
 
 #include "ipress/core/error.h"
+#include "ipress/core/threads.h"
 
 namespace ipress::vision {
 namespace {
@@ -136,23 +138,42 @@ Tensor adjust_sharpness(const Tensor& img, float f) {
 }
 
 Tensor color_jitter(const Tensor& images, const ColorJitterOptions& o, Generator& gen) {
-  if (o.brightness < 0 || o.contrast < 0 || o.saturation < 0 || o.hue < 0 || o.hue > 0.5f)
+  if (o.brightness < 0 || o.contrast < 0 || o.saturation < 0 || o.hue < 0 || o.hue > 0.5f || o.sharpness < 0)
     throw Error("color_jitter: strengths must be >= 0 and hue <= 0.5");
-  return per_image(images, "color_jitter", [&](float* p, int64_t hw) {
-    std::array<int, 4> order = {0, 1, 2, 3};
-    for (int i = 3; i > 0; --i) std::swap(order[i], order[gen.uniform_int(uint64_t(i + 1))]);  // Fisher-Yates
-    auto factor = [&](float b) { return float(gen.uniform(std::max(0.0, 1.0 - b), 1.0 + b)); };
-    const float fb = o.brightness > 0 ? factor(o.brightness) : 1.f;
-    const float fc = o.contrast > 0 ? factor(o.contrast) : 1.f;
-    const float fs = o.saturation > 0 ? factor(o.saturation) : 1.f;
-    const float fh = o.hue > 0 ? float(gen.uniform(-o.hue, o.hue)) : 0.f;
-    for (int op : order) {
-      if (op == 0 && o.brightness > 0) brightness1(p, p, hw, fb);
-      if (op == 1 && o.contrast > 0) contrast1(p, p, hw, fc);
-      if (op == 2 && o.saturation > 0) saturation1(p, p, hw, fs);
-      if (op == 3 && o.hue > 0) hue1(p, p, hw, fh);
+  const int64_t n = num_images(images, "color_jitter");
+  const int64_t h = images.dim(-2), w = images.dim(-1), hw = h * w;
+  // all draws first, image by image (the draw order of torchvision's ColorJitter, then the
+  // sharpness factor), so the result does not depend on the thread count
+  struct Draw {
+    std::array<int, 4> order;
+    float fb, fc, fs, fh, fsharp;
+  };
+  std::vector<Draw> draws(static_cast<size_t>(n));
+  auto factor = [&](float b) { return float(gen.uniform(std::max(0.0, 1.0 - b), 1.0 + b)); };
+  for (auto& d : draws) {
+    d.order = {0, 1, 2, 3};
+    for (int i = 3; i > 0; --i) std::swap(d.order[i], d.order[gen.uniform_int(uint64_t(i + 1))]);  // Fisher-Yates
+    d.fb = o.brightness > 0 ? factor(o.brightness) : 1.f;
+    d.fc = o.contrast > 0 ? factor(o.contrast) : 1.f;
+    d.fs = o.saturation > 0 ? factor(o.saturation) : 1.f;
+    d.fh = o.hue > 0 ? float(gen.uniform(-o.hue, o.hue)) : 0.f;
+    d.fsharp = o.sharpness > 0 ? factor(o.sharpness) : 1.f;
+  }
+  Tensor out = images.clone();
+  float* base = out.data();
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+  for (int64_t i = 0; i < n; ++i) {
+    float* p = base + i * 3 * hw;
+    const Draw& d = draws[static_cast<size_t>(i)];
+    for (int op : d.order) {
+      if (op == 0 && o.brightness > 0) brightness1(p, p, hw, d.fb);
+      if (op == 1 && o.contrast > 0) contrast1(p, p, hw, d.fc);
+      if (op == 2 && o.saturation > 0) saturation1(p, p, hw, d.fs);
+      if (op == 3 && o.hue > 0) hue1(p, p, hw, d.fh);
     }
-  });
+    if (o.sharpness > 0 && h > 2 && w > 2) sharpness1(p, p, h, w, d.fsharp);
+  }
+  return out;
 }
 
 }  // namespace ipress::vision

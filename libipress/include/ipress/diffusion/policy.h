@@ -21,6 +21,7 @@
 #include "ipress/diffusion/scheduler.h"
 #include "ipress/nn/module.h"
 #include "ipress/nn/unet1d.h"
+#include "ipress/vision/color.h"
 
 namespace ipress::diffusion {
 
@@ -91,6 +92,8 @@ struct ActResult {
   std::vector<float> action;     // (action_dim), the first executed action (index To-1)
   Tensor trajectory;             // (1, T, action_dim) un-normalised
   double latency_ms = 0;         // wall time of the call (reported, never part of results)
+  double encode_ms = 0;          // of which: image encoder (new frames only when cached)
+  int64_t frames_encoded = 0;    // frames run through the encoder in this call
 };
 
 class DiffusionPolicy : public nn::Module {
@@ -107,7 +110,8 @@ class DiffusionPolicy : public nn::Module {
   LinearNormalizer low_dim_normalizer() const;  // empty when low_dim == 0
 
   /// Global condition (B, To*(F+D_low)) from raw images and low-dim inputs; training mode crops
-  /// randomly (gen), eval mode centre-crops.
+  /// randomly and then colour-jitters every image independently (set_color_jitter; gen), eval
+  /// mode centre-crops only.
   Tensor encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen);
   /// Denoising loss: t ~ U{0..N-1}, eps ~ N(0,I) from gen, MSE(eps^, eps) on normalised actions.
   Tensor compute_loss(const PolicyBatch& batch, Generator& gen);
@@ -119,17 +123,39 @@ class DiffusionPolicy : public nn::Module {
 
   /// Closed-loop step: history holds the latest observations (oldest first, at least one; only
   /// the last To are used, padded at episode start by repeating the earliest, as DP's
-  /// MultiStepWrapper); DDIM with K steps (config default if steps <= 0).
+  /// MultiStepWrapper); DDIM with K steps (config default if steps <= 0). Eval mode, no tape.
+  /// Encoder cache: the encoder features (eval-mode centre crop, so a function of the frame alone)
+  /// of the frames of the previous call are kept and reused for frames with byte-identical rgb, so
+  /// with To = 2 each tick encodes only its new frame. Cached and uncached results agree to float
+  /// rounding (a frame encoded alone vs in a batch of To); the cache changes no random draws.
   ActResult act(const std::vector<ObsFrame>& history, Generator& gen, int64_t steps = 0, bool ddpm = false);
+  /// Turns the encoder cache on (default) or off (the reference path: all To frames every call).
+  void set_obs_cache(bool enabled) { obs_cache_enabled_ = enabled; reset_cache(); }
+  /// Forgets cached frames (e.g. at the start of an episode; never needed for correctness).
+  void reset_cache() { obs_cache_.clear(); }
 
   nn::ConditionalUnet1D& unet() { return *unet_; }
+  /// Training-mode colour jitter (vision/color.h; default all strengths 0 = off). Not saved in
+  /// checkpoints (evaluation never jitters).
+  void set_color_jitter(const vision::ColorJitterOptions& options) { jitter_ = options; }
+  const vision::ColorJitterOptions& color_jitter() const { return jitter_; }
 
  private:
   PolicyConfig config_;
   std::shared_ptr<nn::UnaryModule> encoder_;
   std::shared_ptr<nn::ConditionalUnet1D> unet_;
+  /// Denoising loop from the global condition (B, cond) -> normalised trajectory (no tape).
+  Tensor sample(const Tensor& cond, Generator& gen, int64_t steps, bool ddpm);
+
   DdpmScheduler ddpm_;
   Tensor action_scale_, action_offset_, low_scale_, low_offset_;
+  struct CachedFrame {
+    std::vector<uint8_t> rgb;
+    std::vector<float> features;  // (feature_dim)
+  };
+  std::vector<CachedFrame> obs_cache_;
+  vision::ColorJitterOptions jitter_;
+  bool obs_cache_enabled_ = true;
 };
 
 constexpr const char* kPolicyModelType = "diffusion_policy";

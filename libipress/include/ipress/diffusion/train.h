@@ -5,6 +5,7 @@
 //     obs = first To steps (wrist_rgb in [0,1], low-dim per strategy), actions = all T steps;
 //   normalisers fitted on all training actions / low-dim rows and stored in the policy;
 //   AdamW lr 1e-4, betas (0.95, 0.999), eps 1e-8, weight decay 1e-6 over all parameters;
+//   random crop + colour jitter (TrainOptions::color_jitter, per image) in training only;
 //   cosine schedule with min(500, steps) warm-up steps, stepped per batch; EMA (optim/ema.h,
 //   DP's constants) after every step, the EMA weights are what is saved and evaluated;
 //   validation loss (EMA model, eval mode, fixed seed) on /mask/valid windows every val_every steps.
@@ -41,10 +42,16 @@ struct TrainOptions {
   int64_t stop_after = 0;  // > 0: save and return once this many steps are done (resume later)
   const FeatureSource* features = nullptr;  // needed by the AST strategies
   std::string feature_hint = "--ast CKPT";  // how the CLI names the missing feature source
+  /// The policy's AST (diffusion/ast_features.h AstBinding): its hash goes into the config's
+  /// feature_hash (when `features` is null, e.g. soft-sensor's click detector), path and task into
+  /// the checkpoint metadata (ast_path, ast_task, ast_hash).
+  std::string ast_path, ast_hash, ast_task;
   /// Overrides of the preset (tests, small machines): encoder "tiny" and smaller U-Nets.
   std::string encoder;               // "" keeps the preset's (resnet18)
   std::vector<int64_t> down_dims;    // empty keeps the preset's
   int64_t step_embed_dim = 0;        // 0 keeps 128
+  /// Training augmentation after the random crop (vision/color.h); {} turns it off.
+  vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;
 };
 

@@ -9,8 +9,10 @@
 //   [[1,1,1],[1,5,1],[1,1,1]]/13 depthwise filter on the interior and the image on the border
 //   (images with H or W <= 2 are returned unchanged).
 // ColorJitter draws per image: the four factors uniform in [max(0, 1 - b), 1 + b] (hue in [-h, h]),
-// applied in a random order (as torchvision's ColorJitter); a zero strength disables that op.
-// All randomness from the given Generator. Wrong shapes (channel dim != 3) throw ipress::Error.
+// applied in a random order (as torchvision's ColorJitter), then sharpness with a factor uniform in
+// [max(0, 1 - s), 1 + s] (as a RandomAdjustSharpness after the jitter); a zero strength disables
+// that op. All randomness from the given Generator, drawn image by image before the images are
+// processed in parallel (same result for any thread count). Wrong shapes (channel dim != 3) throw ipress::Error.
 #include "ipress/core/rng.h"
 #include "ipress/core/tensor.h"
 
@@ -25,7 +27,12 @@ Tensor adjust_sharpness(const Tensor& img, float factor);
 
 struct ColorJitterOptions {
   float brightness = 0.f, contrast = 0.f, saturation = 0.f, hue = 0.f;  // hue <= 0.5
+  float sharpness = 0.f;
 };
+
+/// The policy's training augmentation (issue #6): Diffusion Policy's real-robot (UMI) ColorJitter
+/// magnitudes brightness 0.3, contrast 0.4, saturation 0.5, hue 0.08, plus sharpness 0.5.
+inline ColorJitterOptions policy_color_jitter() { return {0.3f, 0.4f, 0.5f, 0.08f, 0.5f}; }
 
 /// Independent jitter for each image of (N,3,H,W) (or one image (3,H,W)).
 Tensor color_jitter(const Tensor& images, const ColorJitterOptions& options, Generator& gen);

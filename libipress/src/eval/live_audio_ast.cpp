@@ -1,0 +1,33 @@
+#include "ipress/eval/live_audio_ast.h"
+
+#include <cmath>
+
+#include "ipress/core/autograd.h"
+#include "ipress/core/error.h"
+
+namespace ipress::eval {
+
+LiveAst::LiveAst(const std::string& ast_path, double latency_s) : ck_(audio::load_ast_checkpoint(ast_path)) {
+  LiveAudioConfig c;
+  c.latency_s = latency_s;
+  c.norm = ck_.norm;
+  live_ = std::make_unique<LiveAudio>(c);
+  auto it = ck_.meta.extra.find("click.threshold");
+  if (it != ck_.meta.extra.end()) threshold_ = std::stod(it->second);
+  ck_.model->eval();
+}
+
+LiveAstOutput LiveAst::compute() {
+  NoGradGuard no_grad;
+  const Tensor x = from_vector(live_->features(), {1, live_->num_frames(), live_->num_bins()});
+  const nn::AstOutput out = ck_.model->forward(x);
+  return {out.embedding.to_vector(), out.logits.to_vector()};
+}
+
+float LiveAst::predicted_state(const LiveAstOutput& out) const {
+  if (out.logits.empty()) throw Error("LiveAst: no logits to threshold");
+  const double p = 1.0 / (1.0 + std::exp(-static_cast<double>(out.logits[0])));
+  return p >= threshold_ ? 1.0f : 0.0f;
+}
+
+}  // namespace ipress::eval

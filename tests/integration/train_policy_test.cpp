@@ -1,0 +1,102 @@
+// `ipress train-policy` for every strategy from `ipress collect` + `pretrain-ast` + `finetune-ast`
+// outputs (tiny dataset, tiny encoder, 3 steps each), then `ipress evaluate` of each checkpoint
+// (one short rollout): the checkpoints record their AST (hash in the config, path and task in the
+// metadata), the feature cache is built once per AST and reused, the AST strategies hear the live
+// AST in evaluate; a missing or wrong AST is a clear error (exit 1, no output).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "ipress/data/dataset.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/diffusion/ast_features.h"
+#include "ipress/diffusion/policy.h"
+#include "ipress/io/checkpoint.h"
+#include "support/run_command.h"
+#include "support/temp_dir.h"
+
+namespace fs = std::filesystem;
+using ipress::testing::ipress_binary;
+using ipress::testing::run_command;
+using ipress::testing::TempDir;
+
+TEST(TrainPolicyCli, EveryStrategyTrainsAndEvaluates) {
+  TempDir dir;
+  auto f = [&](const std::string& n) { return dir.file(n); };
+  const std::string bin = ipress_binary();
+  auto r = run_command(bin + " collect --image-size 24x32 --episodes 3 --threads 2 --valid-fraction 0.34 --seed 5 --out " +
+                       f("demos.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run_command(bin + " pretrain-ast --preset ast-tiny --steps 2 --batch 2 --valid-per-class 1 --threads 2 --out " +
+                  f("gen.safetensors"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run_command(bin + " finetune-ast --data " + f("demos.h5") + " --init " + f("gen.safetensors") + " --out " +
+                  f("click.safetensors") + " --epochs 1 --max-steps-per-epoch 2 --batch 2 --threads 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+
+  const std::string common = " --data " + f("demos.h5") + " --encoder tiny --steps 3 --batch 4 --threads 2";
+  struct Case {
+    std::string strategy, ast;
+    int64_t low_dim;
+  };
+  const std::vector<Case> cases = {{"vision-only", "", 0},
+                                   {"oracle", "", 1},
+                                   {"soft-sensor", "click.safetensors", 1},
+                                   {"deep-fusion-logits", "click.safetensors", 1},
+                                   {"deep-fusion-embedding", "click.safetensors", 192},
+                                   {"generic-embedding", "gen.safetensors", 192}};
+  for (const Case& c : cases) {
+    const std::string out = f("policy_" + c.strategy + ".safetensors");
+    r = run_command(bin + " train-policy" + common + " --strategy " + c.strategy +
+                    (c.ast.empty() ? "" : " --ast " + f(c.ast)) + " --out " + out);
+    ASSERT_EQ(r.exit_code, 0) << c.strategy << "\n" << r.output;
+    if (c.strategy == "deep-fusion-embedding")  // the logits run built this AST's cache
+      EXPECT_NE(r.output.find("reused"), std::string::npos) << r.output;
+    const ipress::io::CheckpointMeta meta = ipress::io::read_checkpoint_meta(out);
+    const auto cfg = ipress::diffusion::PolicyConfig::from_json(meta.model_config);
+    EXPECT_EQ(ipress::diffusion::strategy_name(cfg.strategy), c.strategy);
+    EXPECT_EQ(cfg.low_dim, c.low_dim) << c.strategy;
+    if (!c.ast.empty()) {
+      EXPECT_EQ(cfg.feature_hash, ipress::data::file_content_hash(f(c.ast))) << c.strategy;
+      EXPECT_EQ(meta.extra.at(ipress::diffusion::kAstPathKey), f(c.ast));
+      EXPECT_EQ(meta.extra.at(ipress::diffusion::kAstTaskKey), c.ast == "gen.safetensors" ? "generic" : "click");
+    } else {
+      EXPECT_TRUE(cfg.feature_hash.empty());
+    }
+    r = run_command(bin + " evaluate --policy " + out + " --rollouts 1 --threads 1 --time-limit 2 --out " + f("eval_" + c.strategy + ".h5"));
+    ASSERT_EQ(r.exit_code, 0) << c.strategy << "\n" << r.output;
+    ipress::data::DatasetReader ev(f("eval_" + c.strategy + ".h5"));
+    EXPECT_EQ(ev.episodes().size(), 1u);
+    EXPECT_EQ(ev.file().open_group("data").attr_string("strategy"), c.strategy);
+  }
+  EXPECT_TRUE(fs::exists(f("demos.click.features.h5")));
+  EXPECT_TRUE(fs::exists(f("demos.gen.features.h5")));
+
+  // errors: exit 1 with a clear message and no checkpoint
+  auto fails = [&](const std::string& cmd, const std::string& what) {
+    const auto res = run_command(bin + cmd);
+    EXPECT_EQ(res.exit_code, 1) << cmd << "\n" << res.output;
+    EXPECT_NE(res.output.find(what), std::string::npos) << cmd << "\n" << res.output;
+  };
+  const std::string bad = " --out " + f("bad.safetensors");
+  fails(" train-policy" + common + " --strategy deep-fusion-logits" + bad, "needs --ast CKPT");
+  fails(" train-policy" + common + " --strategy soft-sensor" + bad, "needs --ast CKPT");
+  fails(" train-policy" + common + " --strategy deep-fusion-embedding --ast " + f("gen.safetensors") + bad,
+        "needs the fine-tuned click detector");
+  fails(" train-policy" + common + " --strategy generic-embedding --ast " + f("click.safetensors") + bad,
+        "needs the generic (not fine-tuned) AST");
+  fails(" train-policy" + common + " --strategy generic-embedding --ast " + f("demos.h5") + bad, "demos.h5");
+  EXPECT_FALSE(fs::exists(f("bad.safetensors")));
+  // evaluate with another AST than the policy's
+  fails(" evaluate --policy " + f("policy_deep-fusion-logits.safetensors") + " --ast " + f("gen.safetensors") +
+            " --rollouts 1 --out " + f("bad.h5"),
+        "differs from the one");
+  // the AST moved: found again with --ast
+  fs::rename(f("click.safetensors"), f("click_moved.safetensors"));
+  fails(" evaluate --policy " + f("policy_soft-sensor.safetensors") + " --rollouts 1 --out " + f("bad.h5"),
+        "pass --ast if it moved");
+  EXPECT_FALSE(fs::exists(f("bad.h5")));
+  r = run_command(bin + " evaluate --policy " + f("policy_soft-sensor.safetensors") + " --ast " +
+                  f("click_moved.safetensors") + " --rollouts 1 --threads 1 --time-limit 1 --out " + f("moved.h5"));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+}
