@@ -46,6 +46,18 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
     // the instrumented state: 0 before the press, 1 at press_step
     for (int t = 0; t < r.press_step; ++t) EXPECT_EQ(r.button_state[t], 0);
     EXPECT_EQ(r.button_state[r.press_step], 1);
+    // the raw switch closes at the press tick and opens again once the finger retracts; the reported
+    // state holds the press for button_report_hold_s (3 s: longer than the rest of the episode)
+    ASSERT_EQ(r.button_contact.size(), T);
+    EXPECT_EQ(r.button_contact[r.press_step], 1);
+    int contact_ticks = 0;
+    for (size_t t = 0; t < T; ++t) {
+      contact_ticks += r.button_contact[t];
+      EXPECT_LE(r.button_contact[t], r.button_state[t]) << "t " << t;
+      if (t >= static_cast<size_t>(r.press_step)) EXPECT_EQ(r.button_state[t], 1) << "t " << t;
+    }
+    EXPECT_LE(contact_ticks, 2);
+    EXPECT_LT(static_cast<double>(T - r.press_step) / r.control_rate_hz, c.button_report_hold_s);
     // start inside the box
     EXPECT_LE(std::abs(r.eef_pos[0][0] - top[0]), e.start_half_xy_m + 1e-4);
     EXPECT_LE(std::abs(r.eef_pos[0][1] - top[1]), e.start_half_xy_m + 1e-4);
@@ -73,6 +85,34 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
               median, peaks.back());
   EXPECT_GT(median, 2.5);
   EXPECT_LT(median, 4.5);
+}
+
+TEST(SimExpert, ZeroReportHoldGivesTheRawSwitchAndAShorterHoldEndsOnTime) {
+  CellConfig c;
+  c.render = false;
+  c.synthesize_audio = false;
+  ExpertConfig e;
+  e.hold_s = 2.0;  // long enough for a 0.5-s report hold to end inside the episode
+  for (double hold : {0.0, 0.5}) {
+    c.button_report_hold_s = hold;
+    SimCell cell(c);
+    const EpisodeRecord r = run_expert_episode(cell, e, 7);
+    SCOPED_TRACE("hold " + std::to_string(hold));
+    ASSERT_TRUE(r.success);
+    int last_contact = -1;
+    for (size_t t = 0; t < r.button_contact.size(); ++t)
+      if (r.button_contact[t]) last_contact = static_cast<int>(t);
+    ASSERT_GE(last_contact, r.press_step);
+    if (hold == 0.0) {
+      EXPECT_EQ(r.button_state, r.button_contact);
+    } else {
+      // reported until hold after the last closed 1 kHz sample, which lies within the tick after the
+      // last closed observation: ticks up to last_contact + 4 are 1, from +6 on 0 (+5 depends on
+      // where in that tick the switch opened)
+      for (int t = r.press_step; t <= last_contact + 4; ++t) EXPECT_EQ(r.button_state[t], 1) << "t " << t;
+      for (size_t t = last_contact + 6; t < r.button_state.size(); ++t) EXPECT_EQ(r.button_state[t], 0) << "t " << t;
+    }
+  }
 }
 
 TEST(SimExpert, TheArcadeButtonNeedsMoreForce) {

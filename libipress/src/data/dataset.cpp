@@ -58,6 +58,9 @@ h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::E
                 std::to_string(r.button_state.size()) + " button states, " + std::to_string(r.eef_pos.size()) +
                 " positions, " + std::to_string(r.wrist_rgb.size()) + " image bytes for " + std::to_string(H) + "x" +
                 std::to_string(W) + ")");
+  if (!r.button_contact.empty() && r.button_contact.size() != T)
+    throw Error(where + ": " + std::to_string(r.button_contact.size()) + " button contact samples for T=" +
+                std::to_string(T));
   if (r.mic_preroll_samples < 0 || static_cast<uint64_t>(r.mic_preroll_samples) > r.mic.size())
     throw Error(where + ": mic pre-roll longer than the mic stream");
 
@@ -84,6 +87,7 @@ h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::E
   g.write_dataset("obs/wrist_rgb", r.wrist_rgb, {T, H, W, 3},
                   h5::DatasetOptions{{1, H, W, 3}, storage.image_gzip_level, false});
   g.write_dataset("obs/button_state", r.button_state, {T});
+  if (!r.button_contact.empty()) g.write_dataset("obs/button_contact", r.button_contact, {T});
   g.write_dataset("obs/eef_pos", flatten(r.eef_pos), {T, 3});
   const uint64_t S = r.mic.size();
   h5::Dataset mic = g.write_dataset("audio/mic", r.mic, {S}, h5::DatasetOptions{{48000}, storage.stream_gzip_level, true});
@@ -117,6 +121,7 @@ sim::EpisodeRecord read_episode(const h5::Group& parent, const std::string& name
   r.image_width = static_cast<int>(shape[2]);
   r.wrist_rgb = img.read<uint8_t>();
   r.button_state = g.open_dataset("obs/button_state").read<uint8_t>();
+  if (g.is_dataset("obs/button_contact")) r.button_contact = g.open_dataset("obs/button_contact").read<uint8_t>();
   r.eef_pos = unflatten<float, 3>(g.open_dataset("obs/eef_pos").read<float>());
   const h5::Dataset mic = g.open_dataset("audio/mic");
   r.mic = mic.read<float>();
@@ -353,6 +358,7 @@ void validate_dataset(const std::string& path) {
     const h5::Dataset img = check_dataset(g, "obs/wrist_rgb", h5::DType::U8, {T, -1, -1, 3});
     expect(img.shape()[1] > 0 && img.shape()[2] > 0, img, "empty image size");
     check_dataset(g, "obs/button_state", h5::DType::U8, {T});
+    if (g.is_dataset("obs/button_contact")) check_dataset(g, "obs/button_contact", h5::DType::U8, {T});
     check_finite(check_dataset(g, "obs/eef_pos", h5::DType::F32, {T, 3}));
     const h5::Dataset mic = check_dataset(g, "audio/mic", h5::DType::F32, {-1});
     for (const char* a : {"rate_hz", "preroll_samples"})

@@ -24,6 +24,7 @@ void validate_cell_config(const CellConfig& c) {
   require(std::abs(ratio - std::round(ratio)) < 1e-6, "control_rate_hz",
           "must divide the physics rate (1/timestep_s) into a whole number of steps");
   require(c.max_step_m > 0, "max_step_m", "must be > 0");
+  require(c.button_report_hold_s >= 0, "button_report_hold_s", "must be >= 0");
   require(c.button_force_jitter >= 0 && c.button_force_jitter <= 0.2, "button_force_jitter",
           "must be in [0, 0.2]");
   require(c.robot_stiffness_n_per_m > 0 && c.robot_mass_kg > 0 && c.robot_damping_ns_per_m >= 0,
@@ -53,6 +54,7 @@ std::string cell_config_json(const CellConfig& c) {
   j["timestep_s"] = c.timestep_s;
   j["control_rate_hz"] = c.control_rate_hz;
   j["max_step_m"] = c.max_step_m;
+  j["button_report_hold_s"] = c.button_report_hold_s;
   j["robot_stiffness_n_per_m"] = c.robot_stiffness_n_per_m;
   j["robot_mass_kg"] = c.robot_mass_kg;
   j["robot_damping_ns_per_m"] = c.robot_damping_ns_per_m;

@@ -37,6 +37,7 @@ EpisodeRecord run_episode(Cell& cell, Policy& policy, const std::array<double, 3
     if (obs.rgb.size() != frame) throw Error("run_episode: the cell returned an image of the wrong size");
     rec.wrist_rgb.insert(rec.wrist_rgb.end(), obs.rgb.begin(), obs.rgb.end());
     rec.button_state.push_back(obs.button_state);
+    rec.button_contact.push_back(obs.button_contact);
     rec.eef_pos.push_back({static_cast<float>(obs.eef_pos[0]), static_cast<float>(obs.eef_pos[1]),
                            static_cast<float>(obs.eef_pos[2])});
     if (obs.button_state && !rec.pressed) {

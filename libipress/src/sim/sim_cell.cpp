@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "cell_mjcf.h"
 #include "ipress/core/error.h"
@@ -55,6 +56,7 @@ struct SimCell::Impl {
   int64_t physics_steps = 0;  // since step 0
   ButtonSwitch sw{ButtonMechanics{}};
   bool mcu_sample = false;
+  int64_t last_closed_step = std::numeric_limits<int64_t>::min() / 2;  // physics step of the last closed sample
   bool snapped = false, bottomed = false;
   int no_contact_steps = kContactRearmSteps;
   double prev_travel = 0, prev_cap_vel_in = 0, prev_tip_vz = 0;
@@ -205,6 +207,7 @@ struct SimCell::Impl {
 
     // the microcontroller samples the switch every physics step (1 kHz)
     mcu_sample = sw.update(x);
+    if (mcu_sample) last_closed_step = physics_steps;
 
     if (!stopped && fnorm > cfg.protective_stop_force_n) {
       stopped = true;
@@ -238,7 +241,9 @@ struct SimCell::Impl {
     } else {
       obs.rgb.assign(static_cast<size_t>(cfg.image_height) * cfg.image_width * 3, 0);
     }
-    obs.button_state = mcu_sample ? 1 : 0;
+    obs.button_contact = mcu_sample ? 1 : 0;
+    const double since_closed_s = static_cast<double>(physics_steps - last_closed_step) * cfg.timestep_s;
+    obs.button_state = (mcu_sample || since_closed_s < cfg.button_report_hold_s) ? 1 : 0;
     obs.eef_pos = tcp();
     obs.protective_stop = stopped;
   }
@@ -296,6 +301,7 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
   s.physics_steps = 0;
   s.sw = ButtonSwitch(s.mech);
   s.mcu_sample = s.sw.update(s.travel());
+  s.last_closed_step = s.mcu_sample ? 0 : std::numeric_limits<int64_t>::min() / 2;
   s.snapped = false;
   s.bottomed = false;
   s.no_contact_steps = kContactRearmSteps;

@@ -15,7 +15,9 @@ struct Observation {
   int image_height = 0;
   int image_width = 0;
   std::vector<uint8_t> rgb;             // (H,W,3) wrist camera, row 0 = top of the image
-  uint8_t button_state = 0;             // latest 1 kHz microcontroller sample of the switch
+  uint8_t button_state = 0;             // the microcontroller's reported state: 1 while the switch
+                                        // is closed and for CellConfig::button_report_hold_s after
+  uint8_t button_contact = 0;           // latest 1 kHz sample of the switch itself (1 = closed)
   std::array<double, 3> eef_pos{};      // TCP in the cell frame [m]
   std::vector<float> mic;               // reset: the pre-roll; step: samples of the last tick
   std::vector<std::array<float, 6>> wrench;  // F/T samples of the last tick (Fx,Fy,Fz,Tx,Ty,Tz)

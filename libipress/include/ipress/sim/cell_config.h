@@ -21,6 +21,11 @@ struct CellConfig {
   double timestep_s = 0.001;      // 1 kHz physics
   double control_rate_hz = 10.0;  // actions and observations
   double max_step_m = 0.02;       // actions longer than this are scaled down to it (per tick)
+  // instrumented button: the microcontroller samples the switch at the physics rate and reports a
+  // press until this long after the contact last closed (a pulse stretcher). With immediate
+  // retraction the contact is closed for one 10 Hz tick only; held for the 3-s audio window, the
+  // reported state says "a press is in the window the microphone heard". 0 = the raw contact.
+  double button_report_hold_s = 3.0;
 
   // robot: 3 Cartesian slide axes with stiff position servos, gravity compensated
   double robot_stiffness_n_per_m = 20000;

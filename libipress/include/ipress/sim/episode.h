@@ -20,7 +20,9 @@ struct EpisodeRecord {
   int image_width = 320;
   std::vector<std::array<float, 3>> actions;  // (T,3) relative displacement in the EEF frame [m]
   std::vector<uint8_t> wrist_rgb;             // (T,H,W,3) RGB, row 0 = top of the image
-  std::vector<uint8_t> button_state;          // (T,) instrumented state sampled at each tick
+  std::vector<uint8_t> button_state;          // (T,) instrumented (reported) state at each tick
+  std::vector<uint8_t> button_contact;        // (T,) the switch itself at each tick (optional: empty
+                                              // in records made without it)
   std::vector<std::array<float, 3>> eef_pos;  // (T,3) fingertip position in the cell frame [m]
 
   // --- microphone: mono 48 kHz in [-1,1), 24-bit quantised ---
