@@ -5,6 +5,7 @@
 // last DDPM step returns x0; float32 tolerance 1e-5).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "ipress/core/error.h"
@@ -68,6 +69,28 @@ TEST(Scheduler, DdimWithTrueNoiseLandsOnThePreviousNoisedSample) {
   }
   Tensor x_last = ddim.step(eps, 0, ddim.add_noise(x0, eps, {0, 0}));  // acp_prev = 1: returns x0^
   EXPECT_LT(max_abs_diff(x_last, x0), 1e-5f);
+}
+
+// use_clipped_model_output (diffusers' DDIM option): equal to the default step while x0^ stays in
+// [-1, 1]; when x0^ is clipped, x_prev = sqrt(acp_prev) c + sqrt(1 - acp_prev) (x - sqrt(acp_t) c) /
+// sqrt(1 - acp_t) with c = clip(x0^) (closed form in double, tolerance 1e-5).
+TEST(Scheduler, DdimClippedModelOutput) {
+  SchedulerOptions so;
+  so.use_clipped_model_output = true;
+  DdimScheduler plain(16), clipped(16, so);
+  Generator gen(4);
+  Tensor x0 = uniform({1, 8, 3}, -0.9f, 0.9f, gen), eps = randn({1, 8, 3}, gen);
+  Tensor xt = plain.add_noise(x0, eps, {42});
+  EXPECT_LT(max_abs_diff(plain.step(eps, 42, xt), clipped.step(eps, 42, xt)), 1e-5f);  // no clipping active
+  Tensor x = randn({1, 8, 3}, gen, 0.f, 3.f);
+  Tensor e = randn({1, 8, 3}, gen);
+  const double a = clipped.schedule().alphas_cumprod[90], ap = clipped.schedule().alphas_cumprod[84];
+  const Tensor got = clipped.step(e, 90, x);
+  for (int64_t i = 0; i < x.numel(); ++i) {
+    const double xi = x.data()[i], c = std::clamp((xi - std::sqrt(1 - a) * e.data()[i]) / std::sqrt(a), -1.0, 1.0);
+    const double want = std::sqrt(ap) * c + std::sqrt(1 - ap) * (xi - std::sqrt(a) * c) / std::sqrt(1 - a);
+    EXPECT_NEAR(got.data()[i], want, 1e-5) << i;
+  }
 }
 
 TEST(Scheduler, DdpmLastStepReturnsX0AndClips) {

@@ -8,6 +8,8 @@
 #include <cmath>
 
 #include "ipress/core/error.h"
+#include "ipress/core/ops.h"
+#include "ipress/core/threads.h"
 #include "ipress/vision/color.h"
 
 using namespace ipress;
@@ -63,10 +65,45 @@ TEST(VisionColor, JitterPerImageDeterministicInRange) {
   EXPECT_EQ(vision::color_jitter(pair, {}, g3).to_vector(), pair.to_vector());  // all strengths 0
 }
 
+// Sharpness in the jitter: with only the sharpness strength set, image i equals
+// adjust_sharpness(image i, f) for the factor f drawn from the same stream (uniform in
+// [max(0, 1 - s), 1 + s] after the four-way order shuffle), and the result is the same for 1 and 2
+// threads (draws happen before the parallel loop). Policy magnitudes are the stated ones.
+TEST(VisionColor, JitterSharpnessAndThreadIndependence) {
+  Generator gen(5);
+  Tensor imgs = uniform({3, 3, 6, 7}, 0.f, 1.f, gen);
+  vision::ColorJitterOptions o;
+  o.sharpness = 0.5f;
+  Generator g1(9), ref(9);
+  const Tensor out = vision::color_jitter(imgs, o, g1);
+  for (int64_t i = 0; i < 3; ++i) {
+    for (int k = 3; k > 0; --k) ref.uniform_int(uint64_t(k + 1));  // the order shuffle
+    const float f = float(ref.uniform(0.5, 1.5));
+    const Tensor want = vision::adjust_sharpness(slice(imgs, 0, i, i + 1), f);
+    EXPECT_LT(max_abs_diff(slice(out, 0, i, i + 1), want), 1e-7f) << "image " << i;
+  }
+  const vision::ColorJitterOptions p = vision::policy_color_jitter();
+  EXPECT_EQ(p.brightness, 0.3f);
+  EXPECT_EQ(p.contrast, 0.4f);
+  EXPECT_EQ(p.saturation, 0.5f);
+  EXPECT_EQ(p.hue, 0.08f);
+  EXPECT_EQ(p.sharpness, 0.5f);
+  Tensor big = uniform({6, 3, 12, 16}, 0.f, 1.f, gen);
+  set_num_threads(1);
+  Generator ga(4), gb(4);
+  const std::vector<float> one = vision::color_jitter(big, p, ga).to_vector();
+  set_num_threads(2);
+  const std::vector<float> two = vision::color_jitter(big, p, gb).to_vector();
+  set_num_threads(0);
+  EXPECT_EQ(one, two);
+  EXPECT_NE(one, big.to_vector());
+}
+
 TEST(VisionColor, Errors) {
   Generator gen(0);
   EXPECT_THROW(vision::adjust_hue(zeros({3, 2, 2}), 0.6f), Error);
   EXPECT_THROW(vision::adjust_brightness(zeros({4, 2, 2}), 1.f), Error);
   EXPECT_THROW(vision::adjust_contrast(zeros({3, 2, 2}), -1.f), Error);
   EXPECT_THROW(vision::color_jitter(zeros({1, 3, 2, 2}), {0.f, 0.f, 0.f, 0.7f}, gen), Error);
+  EXPECT_THROW(vision::color_jitter(zeros({1, 3, 2, 2}), {0.f, 0.f, 0.f, 0.f, -1.f}, gen), Error);
 }

@@ -124,6 +124,11 @@ Tensor DdimScheduler::step(const Tensor& eps, int64_t t, const Tensor& x) const 
   const int64_t prev = t - schedule_.num_train_timesteps() / k_;
   const double acp_t = schedule_.alphas_cumprod[t];
   const double acp_prev = prev >= 0 ? schedule_.alphas_cumprod[prev] : 1.0;
+  if (options_.use_clipped_model_output && options_.clip_sample) {
+    // x_prev = sqrt(acp_prev) x0^ + sqrt(1 - acp_prev) (x - sqrt(acp_t) x0^) / sqrt(1 - acp_t)
+    const double r = std::sqrt(1.0 - acp_prev) / std::sqrt(1.0 - acp_t);
+    return combine(eps, x, acp_t, true, std::sqrt(acp_prev) - r * std::sqrt(acp_t), r, 0.0, nullptr, 0.0);
+  }
   return combine(eps, x, acp_t, options_.clip_sample, std::sqrt(acp_prev), 0.0, std::sqrt(1.0 - acp_prev),
                  nullptr, 0.0);
 }

@@ -30,6 +30,9 @@ NoiseSchedule squaredcos_cap_v2(int64_t num_train_timesteps, double max_beta = 0
 struct SchedulerOptions {
   int64_t num_train_timesteps = 100;
   bool clip_sample = true;  // clamp x0^ to [-1, 1]
+  /// DDIM only (diffusers' step(use_clipped_model_output=...), default false as Diffusion Policy):
+  /// re-derive eps^ = (x - sqrt(acp_t) x0^) / sqrt(1 - acp_t) from the clipped x0^ before the step.
+  bool use_clipped_model_output = false;
 };
 
 /// x0 (B, ...) and noise of the same shape, timesteps B integers in [0, N) -> x_t (B, ...).
