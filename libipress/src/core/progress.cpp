@@ -46,6 +46,12 @@ void ProgressBar::advance(int64_t n, bool counted_in_rate) {
   if (terminal_) draw_locked(done_ >= total_);
 }
 
+void ProgressBar::set_status(std::string status) {
+  std::lock_guard<std::mutex> lock(mu_);
+  status_ = std::move(status);
+  if (terminal_) draw_locked(done_ >= total_);
+}
+
 void ProgressBar::draw_locked(bool force) {
   const auto now = std::chrono::steady_clock::now();
   if (!force && now - last_draw_ < std::chrono::milliseconds(100)) return;
@@ -59,8 +65,9 @@ void ProgressBar::draw_locked(bool force) {
   bar.resize(width, '.');
   std::string eta = "?";
   if (rate > 0) eta = format_duration(static_cast<double>(total_ - done_) / rate);
-  std::fprintf(stderr, "\r\033[K%s [%s] %lld/%lld %s  %.2f/s  ETA %s", label_.c_str(), bar.c_str(),
-               static_cast<long long>(done_), static_cast<long long>(total_), unit_.c_str(), rate, eta.c_str());
+  std::fprintf(stderr, "\r\033[K%s [%s] %lld/%lld %s  %.2f/s  ETA %s%s%s", label_.c_str(), bar.c_str(),
+               static_cast<long long>(done_), static_cast<long long>(total_), unit_.c_str(), rate, eta.c_str(),
+               status_.empty() ? "" : "  ", status_.c_str());
   std::fflush(stderr);
 }
 

@@ -8,7 +8,6 @@
 #include <fstream>
 #include <functional>
 #include <map>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -22,6 +21,7 @@
 #include "ipress/data/collect.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
+#include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/diffusion/train.h"
 #include "ipress/eval/report.h"
@@ -67,33 +67,6 @@ std::string utc_now() {
   std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buf;
 }
-
-/// Features of one cache file (embedding or logits) as the policy's low-dim input; episodes are
-/// read from the cache once and kept.
-class CachedFeatures : public diffusion::FeatureSource {
- public:
-  CachedFeatures(const std::string& path, bool logits) : cache_(path), logits_(logits) {}
-  int64_t dim() const override { return logits_ ? cache_.num_classes() : cache_.embedding_dim(); }
-  std::string hash() const override { return cache_.ast_hash(); }
-  std::vector<float> features(const std::string& episode, int64_t step) const override {
-    std::lock_guard<std::mutex> lock(mu_);
-    auto it = rows_.find(episode);
-    if (it == rows_.end())
-      it = rows_.emplace(episode, logits_ ? cache_.logits(episode) : cache_.embedding(episode)).first;
-    const int64_t d = dim();
-    const int64_t steps = static_cast<int64_t>(it->second.size()) / std::max<int64_t>(1, d);
-    if (step < 0 || step >= steps)
-      throw Error("feature cache: episode " + episode + " has " + std::to_string(steps) + " steps, asked for step " +
-                  std::to_string(step));
-    return std::vector<float>(it->second.begin() + step * d, it->second.begin() + (step + 1) * d);
-  }
-
- private:
-  data::FeatureCache cache_;
-  bool logits_;
-  mutable std::mutex mu_;
-  mutable std::map<std::string, std::vector<float>> rows_;
-};
 
 /// One stage of the run.
 struct Stage {
@@ -257,7 +230,7 @@ void validate_report_dir(const fs::path& dir, size_t policies) {
                                                 " policies, expected " + std::to_string(policies));
 }
 
-void validate_eval_file(const fs::path& path, int64_t rollouts) {
+void validate_eval_file(const fs::path& path, const std::string& strategy, int64_t rollouts) {
   data::DatasetReader r(path.string());
   require(r.info().kind == data::EpisodeKind::Rollouts, path.string() + ": not a rollouts file");
   require(static_cast<int64_t>(r.episodes().size()) == rollouts,
@@ -265,6 +238,8 @@ void validate_eval_file(const fs::path& path, int64_t rollouts) {
   const data::h5::Group d = r.file().open_group("data");
   for (const char* a : {"success_rate", "successes", "success_ci95_lower", "success_ci95_upper", "rollouts"})
     require(d.has_attr(a), path.string() + ": no summary attribute /data " + a);
+  require(d.has_attr("strategy") && d.attr_string("strategy") == strategy,
+          path.string() + ": not an evaluation of the " + strategy + " policy");
 }
 
 }  // namespace
@@ -438,7 +413,6 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (need_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
 
   std::vector<std::string> eval_files;
-  int64_t stage_no = 10;
   for (const std::string& name : strategies) {
     const diffusion::Strategy strat = diffusion::parse_strategy(name);
     const fs::path policy = dir / ("policy_" + name + ".safetensors");
@@ -446,12 +420,10 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     // Which AST the strategy hears, and the feature cache it trains on.
     fs::path ast, cache;
     std::string ast_stage, cache_stage;
-    bool logits = false;
     if (strat == diffusion::Strategy::GenericEmbedding) {
       ast = generic, cache = feats_generic, ast_stage = "pretrain-ast", cache_stage = "features generic";
     } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
       ast = click, cache = feats_click, ast_stage = "finetune-ast", cache_stage = "features click";
-      logits = strat == diffusion::Strategy::DeepFusionLogits;
     } else if (strat == diffusion::Strategy::SoftSensor) {
       ast = click, ast_stage = "finetune-ast";
     }
@@ -464,14 +436,16 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       s.after = {"collect"};
       if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
       if (!cache_stage.empty()) s.after.push_back(cache_stage);
-      const uint64_t seed = seed_of(stage_no++);
+      const uint64_t seed = seed_of(10 + static_cast<int64_t>(strat));  // the same whatever else runs
       s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
       const std::string train_state = policy.string() + ".train.safetensors";
       s.partial = {train_state, policy.string() + ".log.jsonl", policy.string() + ".loss.svg"};
       s.can_resume = [train_state] { return fs::exists(train_state); };
-      s.run = [&, strat, policy, cache, logits, seed, ast](bool resume) {
-        std::unique_ptr<CachedFeatures> features;
-        if (!cache.empty()) features = std::make_unique<CachedFeatures>(cache.string(), logits);
+      s.run = [&, strat, policy, cache, seed, ast](bool resume) {
+        // The AST checked for the strategy's task, its feature cache (made by the features stage,
+        // reused here) and the source over it.
+        const diffusion::AstBinding bind = diffusion::bind_ast(strat, ast.string(), demos.string(), policy.string(),
+                                                               cache.string(), threads, !o.progress);
         diffusion::TrainOptions t;
         t.data_path = demos.string();
         t.out_path = policy.string();
@@ -484,7 +458,10 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         t.seed = seed;
         t.warmup_steps = p.policy_warmup_steps;
         t.checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
-        t.features = features.get();
+        t.features = bind.features.get();
+        t.ast_path = bind.path;
+        t.ast_hash = bind.hash;
+        t.ast_task = bind.task;
         t.encoder = p.policy_encoder;
         t.down_dims = p.policy_down_dims;
         t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
@@ -530,7 +507,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         std::printf("   %s\n", eval::format_summary(name, r).c_str());
       };
       const int64_t rollouts = p.rollouts;
-      s.validate = [eval_file, rollouts] { validate_eval_file(eval_file, rollouts); };
+      s.validate = [eval_file, name, rollouts] { validate_eval_file(eval_file, name, rollouts); };
       runner.add(std::move(s));
     }
     eval_files.push_back(eval_file.string());

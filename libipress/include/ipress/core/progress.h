@@ -22,6 +22,9 @@ class ProgressBar {
   /// Counts n more items done (also those skipped, e.g. resumed: pass counted_in_rate = false so
   /// the rate and ETA reflect only the work done now).
   void advance(int64_t n = 1, bool counted_in_rate = true);
+  /// Sets a short status shown at the end of the bar line (e.g. evaluate's running success rate
+  /// "SR 9/12 75%"); thread-safe; redraws like advance(). Not part of the summary line.
+  void set_status(std::string status);
   /// Prints the summary line (once), extra appended after a comma if not empty.
   void finish(const std::string& extra = "");
 
@@ -33,7 +36,7 @@ class ProgressBar {
  private:
   void draw_locked(bool force);
 
-  std::string label_, unit_;
+  std::string label_, unit_, status_;
   int64_t total_ = 0, done_ = 0, skipped_ = 0;
   bool terminal_ = false, finished_ = false;
   std::chrono::steady_clock::time_point start_, last_draw_;

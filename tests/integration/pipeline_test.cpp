@@ -1,0 +1,210 @@
+// ipress pipeline --preset micro end to end: every artefact opens and is consistent (datasets valid,
+// checkpoints load with the right task/strategy, feature caches match their AST, eval files carry
+// their summary, report.json agrees with the eval files' attributes), a second run skips every
+// stage, deleting one policy re-runs only that policy, its evaluation and the report, and a changed
+// eval file makes only the report stale while an invalid one is rebuilt. Bad options fail clearly.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "ipress/audio/click_detector.h"
+#include "ipress/data/dataset.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/diffusion/policy.h"
+#include "support/run_command.h"
+#include "support/temp_dir.h"
+
+namespace fs = std::filesystem;
+using ipress::testing::ipress_binary;
+using ipress::testing::run_command;
+using json = nlohmann::json;
+
+namespace {
+
+// All six strategies: the paper's four and the two ablations.
+const std::vector<std::string> kStrategies = {"generic-embedding", "deep-fusion-embedding", "deep-fusion-logits",
+                                              "soft-sensor",       "vision-only",           "oracle"};
+
+json read_json(const fs::path& p) {
+  std::ifstream f(p);
+  if (!f) throw std::runtime_error("cannot open " + p.string());
+  return json::parse(f);
+}
+
+/// stage name -> status in run.json
+std::map<std::string, std::string> statuses(const fs::path& run_dir) {
+  std::map<std::string, std::string> m;
+  const json run = read_json(run_dir / "run.json");
+  for (const auto& s : run["stages"]) m[s["name"]] = s["status"];
+  return m;
+}
+
+void check_artefacts(const fs::path& dir) {
+  SCOPED_TRACE("artefacts of " + dir.string());
+  ipress::data::validate_dataset((dir / "demos.h5").string());
+  const ipress::data::DatasetReader demos((dir / "demos.h5").string());
+  ASSERT_EQ(demos.episodes().size(), 4u);
+
+  const auto generic = ipress::audio::load_ast_checkpoint((dir / "ast_generic.safetensors").string());
+  EXPECT_EQ(generic.task, "generic");
+  const auto click = ipress::audio::load_ast_checkpoint((dir / "ast_click.safetensors").string());
+  EXPECT_EQ(click.task, "click");
+  EXPECT_EQ(click.model->config().num_classes, 1);
+  for (const char* which : {"generic", "click"}) {
+    const ipress::data::FeatureCache fc((dir / ("features_" + std::string(which) + ".h5")).string());
+    EXPECT_TRUE(fc.matches((dir / ("ast_" + std::string(which) + ".safetensors")).string())) << which;
+    EXPECT_EQ(fc.episodes(), demos.episodes());
+  }
+
+  // Eval files: summary attributes, one entry per rollout.
+  std::map<std::string, json> eval_attrs;  // policy name -> attrs
+  for (const std::string& s : kStrategies) {
+    const auto policy = ipress::diffusion::load_policy((dir / ("policy_" + s + ".safetensors")).string());
+    EXPECT_EQ(ipress::diffusion::strategy_name(policy->config().strategy), s);
+    const ipress::data::DatasetReader ev((dir / ("eval_" + s + ".h5")).string());
+    EXPECT_EQ(ev.info().kind, ipress::data::EpisodeKind::Rollouts) << s;
+    EXPECT_EQ(ev.episodes().size(), 2u) << s;
+    const auto d = ev.file().open_group("data");
+    json a;
+    a["policy"] = d.attr_string("policy");
+    a["strategy"] = d.attr_string("strategy");
+    a["successes"] = d.attr_int("successes");
+    a["rollouts"] = d.attr_int("rollouts");
+    a["success_rate"] = d.attr_double("success_rate");
+    a["lo"] = d.attr_double("success_ci95_lower");
+    a["hi"] = d.attr_double("success_ci95_upper");
+    if (d.has_attr("peak_fz_n_median")) a["median"] = d.attr_double("peak_fz_n_median");
+    EXPECT_EQ(a["strategy"], s);
+    EXPECT_EQ(a["rollouts"], 2);
+    eval_attrs[a["policy"]] = a;
+  }
+
+  // The report agrees with the eval files; every number is finite.
+  const fs::path rd = dir / "report";
+  for (const char* f : {"report.md", "forces.svg", "forces.csv"}) {
+    EXPECT_TRUE(fs::is_regular_file(rd / f)) << f;
+    EXPECT_GT(fs::file_size(rd / f), 0u) << f;
+  }
+  const json r = read_json(rd / "report.json");
+  EXPECT_EQ(r["format"], "ipress.wasserstein_report");
+  EXPECT_EQ(r["expert"]["episodes"], 4);
+  // The expert's row from the demonstrations' own attributes (median of the successful peak forces).
+  std::vector<double> expert_peaks;
+  for (const auto& ep : demos.episodes()) {
+    const auto m = demos.meta(ep);
+    if (m.success) expert_peaks.push_back(m.peak_fz_n);
+  }
+  ASSERT_FALSE(expert_peaks.empty());
+  std::sort(expert_peaks.begin(), expert_peaks.end());
+  const size_t ne = expert_peaks.size();
+  const double expert_median = ne % 2 ? expert_peaks[ne / 2] : 0.5 * (expert_peaks[ne / 2 - 1] + expert_peaks[ne / 2]);
+  EXPECT_EQ(r["expert"]["successes"], static_cast<int64_t>(ne));
+  EXPECT_NEAR(r["expert"]["peak_fz_n"]["median"].get<double>(), expert_median, 1e-9);
+  int64_t successes_total = static_cast<int64_t>(ne);
+  ASSERT_EQ(r["policies"].size(), kStrategies.size());
+  std::set<std::string> seen;
+  for (const json& p : r["policies"]) {
+    const std::string name = p["name"];
+    SCOPED_TRACE("report row " + name);
+    ASSERT_TRUE(eval_attrs.count(name));
+    seen.insert(name);
+    const json& a = eval_attrs[name];
+    EXPECT_EQ(p["successes"], a["successes"]);
+    EXPECT_EQ(p["episodes"], a["rollouts"]);
+    EXPECT_NEAR(p["success_rate"].get<double>(), a["success_rate"].get<double>(), 1e-12);
+    EXPECT_NEAR(p["success_ci95"][0].get<double>(), a["lo"].get<double>(), 1e-12);
+    EXPECT_NEAR(p["success_ci95"][1].get<double>(), a["hi"].get<double>(), 1e-12);
+    EXPECT_TRUE(std::isfinite(p["success_posterior_mean"].get<double>()));
+    successes_total += a["successes"].get<int64_t>();
+    if (a["successes"].get<int64_t>() == 0) {
+      EXPECT_TRUE(p["w1_n"].is_null());
+      EXPECT_TRUE(p["peak_fz_n"].is_null());
+    } else {
+      ASSERT_TRUE(p["w1_n"].is_number());
+      EXPECT_TRUE(std::isfinite(p["w1_n"].get<double>()));
+      EXPECT_GE(p["w1_n"].get<double>(), 0.0);
+      EXPECT_NEAR(p["peak_fz_n"]["median"].get<double>(), a["median"].get<double>(), 1e-9);
+    }
+  }
+  EXPECT_EQ(seen.size(), kStrategies.size());
+  {  // forces.csv: a header and one line per successful episode (expert and policies)
+    std::ifstream csv(rd / "forces.csv");
+    int64_t lines = 0;
+    for (std::string line; std::getline(csv, line);) lines += line.empty() ? 0 : 1;
+    EXPECT_EQ(lines, 1 + successes_total);
+  }
+
+  const json run = read_json(dir / "run.json");
+  EXPECT_EQ(run["format"], "ipress.pipeline_run");
+  EXPECT_EQ(run["preset"]["name"], "micro");
+  EXPECT_EQ(run["report"], "report/report.md");
+  for (const json& s : run["stages"]) EXPECT_TRUE(std::isfinite(s["seconds"].get<double>())) << s["name"];
+}
+
+}  // namespace
+
+TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
+  ipress::testing::TempDir tmp;
+  const fs::path dir = tmp.path / "run";
+  const std::string cmd = ipress_binary() + " pipeline --preset micro --ablations --threads 2 --seed 3 --out " + dir.string();
+
+  auto r = run_command(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("report: "), std::string::npos) << r.output;
+  const auto first = statuses(dir);
+  // collect, pretrain, finetune, 2 feature caches, 6 x (train + evaluate), report
+  EXPECT_EQ(first.size(), 1u + 1 + 1 + 2 + 12 + 1);
+  for (const auto& [name, status] : first) EXPECT_EQ(status, "ran") << name;
+  check_artefacts(dir);
+
+  // Again: everything is up to date.
+  r = run_command(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, "skipped") << name;
+
+  // One policy gone: only it, its evaluation and the report re-run.
+  fs::remove(dir / "policy_oracle.safetensors");
+  r = run_command(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::set<std::string> rerun = {"train-policy oracle", "evaluate oracle", "wasserstein-report"};
+  for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, rerun.count(name) ? "ran" : "skipped") << name;
+  check_artefacts(dir);
+
+  // An input of the report changed behind the pipeline's back (still a valid eval file of the
+  // oracle): only the report is stale.
+  {
+    auto f = ipress::data::h5::File::open((dir / "eval_oracle.h5").string(), ipress::data::h5::File::Mode::ReadWrite);
+    f.set_attr("edited_by_hand", int64_t{1});
+    f.close();
+  }
+  r = run_command(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& [name, status] : statuses(dir))
+    EXPECT_EQ(status, name == "wasserstein-report" ? "ran" : "skipped") << name;
+  EXPECT_NE(r.output.find("inputs changed"), std::string::npos) << r.output;
+
+  // An output that no longer validates (another policy's evaluation in its place) is rebuilt.
+  fs::copy_file(dir / "eval_vision-only.h5", dir / "eval_oracle.h5", fs::copy_options::overwrite_existing);
+  r = run_command(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::set<std::string> rebuilt = {"evaluate oracle", "wasserstein-report"};
+  for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, rebuilt.count(name) ? "ran" : "skipped") << name;
+  EXPECT_NE(r.output.find("does not validate"), std::string::npos) << r.output;
+}
+
+TEST(Pipeline, BadOptionsFailClearly) {
+  ipress::testing::TempDir tmp;
+  auto r = run_command(ipress_binary() + " pipeline --preset huge --out " + tmp.file("x"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("unknown preset 'huge'"), std::string::npos) << r.output;
+  r = run_command(ipress_binary() + " pipeline --preset micro --strategies oracle,telepathy --out " + tmp.file("y"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("telepathy"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(tmp.file("y") + "/demos.h5"));
+}
