@@ -4,8 +4,13 @@
 //   - overfitting: 1500 steps (tiny encoder, U-Net (16,32,64), lr 1e-3), the logged denoising loss
 //     falls by >= 10x, and DDPM-100 samples of the saved EMA policy reproduce the demonstrated
 //     action windows with a mean absolute error < 0.1 in normalised units ([-1,1] over the data
-//     range). DDIM-16 on the same model is printed, not bounded: at this training length its
-//     early large steps are not yet accurate (measured MAE ~0.3; DDPM ~0.02);
+//     range); DDIM-8 and DDIM-16 (act()'s sampler) stay below 0.4. Why DDIM is looser (measured,
+//     bench/RESULTS.md "DDIM accuracy"): the scheduler matches diffusers' DDIMScheduler (DP's
+//     settings); DDIM is deterministic, so the model's eps errors are not washed out by fresh noise
+//     as in DDPM, and it shrinks with training: MAE DDIM-16 0.19-0.29 at 1500 steps, 0.030 at 4000
+//     (DDPM 0.056 -> 0.0066). DDIM-100 is worse than DDIM-16 with DP's semantics (0.11 at 4000
+//     steps: x0^ = (x - sqrt(1-acp) eps^)/sqrt(acp) is clipped at every high-t step, acp_99 = 2.4e-7)
+//     and fine with diffusers' use_clipped_model_output (0.017); both are printed;
 //   - outputs: checkpoint loads back, JSONL log and SVG curve exist;
 //   - resume: 20 steps + --resume to 30 gives the same weights as 30 steps in one run;
 //   - errors: AST strategies without a feature source, too-short episodes, bad strategy name.
@@ -19,6 +24,9 @@
 #include "ipress/core/error.h"
 #include "ipress/data/dataset.h"
 #include "ipress/diffusion/train.h"
+#include "ipress/core/autograd.h"
+#include "ipress/core/ops.h"
+#include "ipress/vision/crop.h"
 
 using namespace ipress;
 using namespace ipress::diffusion;
@@ -99,6 +107,7 @@ TEST(DiffusionTrain, OverfitsTwoDemonstrations) {
   const std::string out = tmp_dir() + "/policy_overfit.safetensors";
   TrainOptions o = small_options(data, out);
   o.steps = 1500;
+  o.color_jitter = {};  // the synthetic frames' colour names the episode
   const TrainResult r = train_policy(o);
   EXPECT_EQ(r.steps_done, 1500);
   EXPECT_LE(r.last_loss * 10, r.first_loss) << "first " << r.first_loss << " last " << r.last_loss;
@@ -108,35 +117,77 @@ TEST(DiffusionTrain, OverfitsTwoDemonstrations) {
   auto policy = load_policy(out);
   ASSERT_EQ(policy->config().encoder, "tiny");
   const LinearNormalizer an = policy->action_normalizer();
-  Generator gen(11);
-  double err = 0, err_ddim = 0;
-  int64_t n = 0;
-  for (int ep = 0; ep < 3; ++ep) {
-    const sim::EpisodeRecord rec = demo(ep);
-    const size_t px = size_t(kH * kW * 3);
-    for (int t : {0, 5, 8}) {  // windows starting at t-1 (obs t-1, t), actions t-1 .. t+14
-      std::vector<ObsFrame> hist;
-      for (int k = std::max(0, t - 1); k <= t; ++k)
-        hist.push_back({std::vector<uint8_t>(rec.wrist_rgb.begin() + k * px, rec.wrist_rgb.begin() + (k + 1) * px), {}});
-      ActResult a = policy->act(hist, gen, 0, /*ddpm=*/true);
-      EXPECT_GT(a.latency_ms, 0.0);
-      EXPECT_EQ(a.action, std::vector<float>(a.trajectory.data() + 3, a.trajectory.data() + 6));  // index To-1
-      Tensor pred = an.normalize(a.trajectory);
-      Tensor pred_ddim = an.normalize(policy->act(hist, gen, 16).trajectory);
-      for (int k = 0; k < 16; ++k) {
-        const int step = std::min(std::max(t - 1 + k, 0), kT - 1);
-        const auto want = demo_action(ep, step);
-        for (int d = 0; d < 3; ++d) {
-          err += std::fabs(pred.at({0, k, d}) - (want[d] * an.scale()[d] + an.offset()[d]));
-          err_ddim += std::fabs(pred_ddim.at({0, k, d}) - (want[d] * an.scale()[d] + an.offset()[d]));
-          ++n;
+  // MAE (normalised units) of sampled action windows against the demonstrations, for DDPM-100
+  // (k = 0) and DDIM-k; the same observation windows and seeds for every sampler.
+  auto mae = [&](int64_t k) {
+    Generator gen(11);
+    double err = 0;
+    int64_t n = 0;
+    for (int ep = 0; ep < 3; ++ep) {
+      const sim::EpisodeRecord rec = demo(ep);
+      const size_t px = size_t(kH * kW * 3);
+      for (int t : {0, 5, 8}) {  // windows starting at t-1 (obs t-1, t), actions t-1 .. t+14
+        std::vector<ObsFrame> hist;
+        for (int j = std::max(0, t - 1); j <= t; ++j)
+          hist.push_back({std::vector<uint8_t>(rec.wrist_rgb.begin() + j * px, rec.wrist_rgb.begin() + (j + 1) * px), {}});
+        ActResult a = policy->act(hist, gen, k, /*ddpm=*/k == 0);
+        EXPECT_GT(a.latency_ms, 0.0);
+        EXPECT_EQ(a.action, std::vector<float>(a.trajectory.data() + 3, a.trajectory.data() + 6));  // index To-1
+        Tensor pred = an.normalize(a.trajectory);
+        for (int i = 0; i < 16; ++i) {
+          const auto want = demo_action(ep, std::min(std::max(t - 1 + i, 0), kT - 1));
+          for (int d = 0; d < 3; ++d) {
+            err += std::fabs(pred.at({0, i, d}) - (want[d] * an.scale()[d] + an.offset()[d]));
+            ++n;
+          }
         }
       }
     }
-  }
-  EXPECT_LT(err / double(n), 0.1) << "MAE in normalised units";
-  std::printf("overfit: loss %.4f -> %.4f, MAE DDPM-100 %.4f, DDIM-16 %.4f (normalised units)\n", r.first_loss,
-              r.last_loss, err / double(n), err_ddim / double(n));
+    return err / double(n);
+  };
+  // DDIM through the public pieces with either step semantics: Diffusion Policy's (eps^ as
+  // predicted) or diffusers' use_clipped_model_output (eps^ re-derived from the clipped x0^).
+  auto mae_ddim = [&](int64_t k, bool clipped_output) {
+    SchedulerOptions so;
+    so.use_clipped_model_output = clipped_output;
+    Generator gen(11);
+    double err = 0;
+    int64_t n = 0;
+    policy->eval();
+    NoGradGuard ng;
+    for (int ep = 0; ep < 3; ++ep) {
+      const sim::EpisodeRecord rec = demo(ep);
+      const size_t px = size_t(kH * kW * 3);
+      for (int t : {0, 5, 8}) {
+        std::vector<uint8_t> fr;
+        for (int j = t - 1; j <= t; ++j) {
+          const int jj = std::max(0, j);
+          fr.insert(fr.end(), rec.wrist_rgb.begin() + jj * px, rec.wrist_rgb.begin() + (jj + 1) * px);
+        }
+        Tensor cond = policy->encode_obs(vision::frames_to_tensor(fr.data(), 2, kH, kW), Tensor(), gen);
+        Tensor x = randn({1, 16, 3}, gen);
+        DdimScheduler ddim(k, so);
+        for (int64_t ts : ddim.timesteps()) x = ddim.step(policy->unet().forward(x, full({1}, float(ts)), cond), ts, x);
+        for (int i = 0; i < 16; ++i) {
+          const auto want = demo_action(ep, std::min(std::max(t - 1 + i, 0), kT - 1));
+          for (int d = 0; d < 3; ++d) {
+            err += std::fabs(x.at({0, i, d}) - (want[d] * an.scale()[d] + an.offset()[d]));
+            ++n;
+          }
+        }
+      }
+    }
+    return err / double(n);
+  };
+  const double ddpm = mae(0), ddim8 = mae(8), ddim16 = mae(16);
+  std::printf("overfit: loss %.4f -> %.4f, MAE DDPM-100 %.4f, DDIM-8 %.4f, DDIM-16 %.4f, DDIM-100 %.4f; "
+              "clipped-output DDIM-8 %.4f, DDIM-16 %.4f, DDIM-100 %.4f (normalised units)\n",
+              r.first_loss, r.last_loss, ddpm, ddim8, ddim16, mae(100), mae_ddim(8, true), mae_ddim(16, true),
+              mae_ddim(100, true));
+  EXPECT_NEAR(mae_ddim(16, false), ddim16, 1e-5);  // act()'s DDIM = the scheduler's default step
+  EXPECT_LT(ddpm, 0.1) << "MAE in normalised units";
+  EXPECT_LT(ddim8, 0.4) << "MAE in normalised units";
+  EXPECT_LT(ddim16, 0.4) << "MAE in normalised units";
 }
 
 TEST(DiffusionTrain, ResumeEqualsOneRun) {
