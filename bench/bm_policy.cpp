@@ -5,10 +5,17 @@
 //   BM_act_uncached: both frames encoded every call (the previous path)      -- reference, same run
 // Counters: latency_ms (mean wall time per act), encode_ms (of which the encoder), frames (encoded
 // per call). Args: K, threads.
+// BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
+#include <chrono>
+
 #include "bench_util.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
+#include "ipress/audio/click_detector.h"
 #include "ipress/diffusion/policy.h"
+#include "ipress/eval/live_audio_ast.h"
+#include "ipress/vision/color.h"
+#include "ipress/vision/crop.h"
 
 namespace {
 using namespace ipress;
@@ -49,6 +56,47 @@ void run_act(benchmark::State& state, bool cached) {
   state.counters["frames"] = encoded / n;
 }
 
+// Training-batch image augmentation at batch 64 x To 2 = 128 frames of 120x160: random crop to
+// 108x144 alone (reference) and followed by the policy's colour jitter (vision::policy_color_jitter).
+void BM_train_augment_b64(benchmark::State& state) {  // Args: jitter on, threads
+  set_num_threads(int(state.range(1)));
+  Generator gen(5);
+  Tensor images = uniform({128, 3, 120, 160}, 0.f, 1.f, gen);
+  for (auto _ : state) {
+    Tensor c = vision::random_crop(images, 108, 144, gen);
+    if (state.range(0)) c = vision::color_jitter(c, vision::policy_color_jitter(), gen);
+    benchmark::DoNotOptimize(c.data());
+  }
+}
+
+// The live AST per control tick (eval/live_audio_ast.h): push 100 ms of 48-kHz mic, then fbank of the
+// last 3 s + AST forward. Args: AST tstride (ast-tiny preset otherwise; 16 = preset, 10 = the
+// pipeline's finer stride), threads. Counters: tokens, frontend_ms (window + fbank + normalise,
+// timed on its own; the iteration time includes it twice: once alone, once inside compute()).
+void BM_live_ast_tick(benchmark::State& state) {
+  set_num_threads(int(state.range(1)));
+  Generator gen(6);
+  nn::AstConfig cfg = nn::ast_preset("ast-tiny", 298, 128, 1);
+  cfg.tstride = state.range(0);
+  nn::AST model(cfg, gen);
+  const std::string path = "/tmp/bm_policy_ast_" + std::to_string(state.range(0)) + ".safetensors";
+  audio::save_ast_checkpoint(path, model, {}, "click", {"pressed"}, 0);
+  eval::LiveAst live(path, 0.05);
+  std::vector<float> block(4800);
+  for (auto& v : block) v = float(gen.normal(0, 0.01));
+  live.reset(std::vector<float>(144000, 0.0f));
+  double fbank_ms = 0;
+  for (auto _ : state) {
+    live.push(block);
+    const auto t0 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(live.audio().features().data());  // the frontend alone (timed apart)
+    fbank_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    benchmark::DoNotOptimize(live.compute().logits.data());
+  }
+  state.counters["tokens"] = double(cfg.num_tokens());
+  state.counters["frontend_ms"] = fbank_ms / double(state.iterations());
+}
+
 void BM_act_cached(benchmark::State& state) { run_act(state, true); }
 void BM_act_uncached(benchmark::State& state) { run_act(state, false); }
 
@@ -56,4 +104,6 @@ void BM_act_uncached(benchmark::State& state) { run_act(state, false); }
 
 BENCHMARK(BM_act_cached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_act_uncached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK(BM_live_ast_tick)->Args({16, 1})->Args({10, 1})->Args({10, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_train_augment_b64)->Args({0, 2})->Args({1, 1})->Args({1, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();
