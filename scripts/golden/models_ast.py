@@ -208,6 +208,48 @@ def _posembed(out_dir):
     print(f"  models_ast: ast_posembed.safetensors: {len(cases)} adaptation cases")
 
 
+def _hf_checkpoint(out_dir):
+    """A small checkpoint in Hugging Face's layout (model.safetensors + config.json, HF names and
+    ASTConfig keys) made for 512 frames: what a user's fine-tuned HF AST looks like. expected.safetensors
+    holds the embedding and logits of the model imported for 298 frames (position embeddings adapted
+    by the original code's rule) on the closed-form input "input.fbank" (1, 298, 128)."""
+    folder = out_dir / "hf_ast_small"
+    folder.mkdir(exist_ok=True)
+    hf = {"architectures": ["ASTForAudioClassification"], "model_type": "audio-spectrogram-transformer",
+          "hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "intermediate_size": 128,
+          "hidden_act": "gelu", "layer_norm_eps": 1e-12, "patch_size": 16, "qkv_bias": True,
+          "frequency_stride": 10, "time_stride": 10, "max_length": 512, "num_mel_bins": 128,
+          "id2label": {str(i): name for i, name in enumerate(
+              ["Speech", "Music", "Click", "Tap", "Engine", "Rain", "Silence"])}}
+    cfg = dict(num_layers=2, hidden_size=32, num_heads=2, mlp_ratio=4, fstride=10, tstride=10,
+               max_length=512, num_mel_bins=128, num_classes=7, layer_norm_eps=1e-12)
+    torch.manual_seed(7)
+    src = ASTForAudioClassification(cfg)
+    with torch.no_grad():  # PyTorch's default inits for the layers; tokens as HF's randn * 0.02 x 25
+        e = src.audio_spectrogram_transformer.embeddings
+        for t in (e.cls_token, e.distillation_token, e.position_embeddings):
+            t.copy_(torch.randn(t.shape) * 0.5)
+    state = {k: v.detach().contiguous() for k, v in src.state_dict().items()}
+    st.save(folder / "model.safetensors", state, {"format": "pt"})
+    (folder / "config.json").write_text(json.dumps(hf, indent=2) + "\n")
+
+    dst_cfg = dict(cfg, max_length=298)
+    dst = ASTForAudioClassification(dst_cfg)
+    f0, t0 = (128 - 16) // 10 + 1, (512 - 16) // 10 + 1
+    f1, t1 = f0, (298 - 16) // 10 + 1
+    adapted = dict(state)
+    key = "audio_spectrogram_transformer.embeddings.position_embeddings"
+    adapted[key] = adapt_original(state[key], f0, t0, f1, t1).contiguous()
+    dst.load_state_dict(adapted, strict=True)
+    fbank = torch.from_numpy(closed_form("input.fbank", [1, 298, 128], 1.0))
+    with torch.no_grad():
+        _, pooled, logits = dst(fbank)
+    st.save(folder / "expected.safetensors", {"embedding": pooled.contiguous(), "logits": logits.contiguous()},
+            {"input": "closed_form('input.fbank', (1, 298, 128), scale 1)", "frames": "298",
+             "generator": "scripts/golden/models_ast.py _hf_checkpoint"})
+    print(f"  models_ast: hf_ast_small/: 512-frame HF checkpoint, logits {logits[0, :3].tolist()}")
+
+
 def generate(out_dir):
     torch.set_num_threads(1)
     tiny = dict(num_layers=4, hidden_size=192, num_heads=3, mlp_ratio=4, fstride=16, tstride=16,
@@ -241,3 +283,4 @@ def generate(out_dir):
         grad_rows={p + "encoder.layer.1.attention.attention.value.weight": 16,
                    p + "encoder.layer.0.attention.attention.key.weight": 16})
     _posembed(out_dir)
+    _hf_checkpoint(out_dir)

@@ -188,4 +188,37 @@ TEST(AstGolden, CheckpointAt1024FramesLoadsFor298) {
   EXPECT_TRUE(golden::all_close(again.head_dense->weight, model.head_dense->weight, 0, 0));
 }
 
+
+// A checkpoint in Hugging Face's own layout (model.safetensors + config.json, made for 512 frames)
+// written by scripts/make_golden.py: its architecture is read from config.json, it imports for 298
+// frames (position embeddings adapted), and the embedding and logits match PyTorch's forward of
+// the same adapted model (rtol 1e-4).
+TEST(AstGolden, HuggingFaceCheckpointImportsAndMatchesPyTorch) {
+  const std::filesystem::path dir = std::filesystem::path(IPRESS_FIXTURES_DIR) / "hf_ast_small";
+  const std::string model_file = (dir / "model.safetensors").string();
+  nn::AstConfig cfg;
+  std::vector<std::string> names;
+  ASSERT_TRUE(io::hf_model_config(model_file, 298, 128, cfg, &names));
+  EXPECT_EQ(cfg.hidden_size, 32);
+  EXPECT_EQ(cfg.num_layers, 2);
+  EXPECT_EQ(cfg.num_heads, 2);
+  EXPECT_EQ(cfg.mlp_ratio, 4);
+  EXPECT_EQ(cfg.num_classes, 7);
+  EXPECT_EQ(cfg.max_length, 298);
+  ASSERT_EQ(names.size(), 7u);
+  EXPECT_EQ(names[2], "Click");
+
+  Generator gen(5);
+  nn::AST model(cfg, gen);
+  const io::AstImportReport rep = io::load_hf_ast(model, model_file);
+  EXPECT_TRUE(rep.position_embeddings_adapted);
+  EXPECT_FALSE(rep.new_head);
+  EXPECT_EQ(rep.source_t_dim, 50);  // (512 - 16) / 10 + 1, from config.json's max_length
+  const io::SafetensorsFile expected = golden::load_fixture("hf_ast_small/expected.safetensors");
+  NoGradGuard ng;
+  const nn::AstOutput out = model.forward(closed_form("input.fbank", {1, 298, 128}, 1.0, 0.0));
+  EXPECT_TRUE(golden::all_close(out.embedding, golden::tensor(expected, "embedding"), 1e-4, 1e-5));
+  EXPECT_TRUE(golden::all_close(out.logits, golden::tensor(expected, "logits"), 1e-4, 1e-5));
+}
+
 }  // namespace

@@ -73,17 +73,25 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
 
   if (!o.import_hf.empty()) {
-    io::SafetensorsFile f = io::read_safetensors(o.import_hf);
-    int64_t classes = 527;
-    if (f.contains("classifier.dense.weight")) classes = f.at("classifier.dense.weight").shape.at(0);
-    nn::AstConfig cfg = nn::ast_preset(o.preset, 298, 128, classes);
+    // the architecture from the checkpoint's config.json (HF layout), else the preset's
+    nn::AstConfig cfg;
+    std::vector<std::string> names;
+    const bool from_config = io::hf_model_config(o.import_hf, 298, 128, cfg, &names);
+    if (!from_config) {
+      const io::SafetensorsFile f = io::read_safetensors(o.import_hf);
+      int64_t classes = 527;
+      if (f.contains("classifier.dense.weight")) classes = f.at("classifier.dense.weight").shape.at(0);
+      cfg = nn::ast_preset(o.preset, 298, 128, classes);
+    }
     Generator gen(o.seed);
     nn::AST model(cfg, gen);
     io::AstImportOptions io_opt;
     io_opt.head_seed = o.seed;
     io::AstImportReport ir = io::load_hf_ast(model, o.import_hf, io_opt);
     rep.source = o.import_hf;
-    for (int64_t c = 0; c < classes; ++c) rep.classes.push_back("class_" + std::to_string(c));
+    rep.classes = names;
+    for (int64_t c = static_cast<int64_t>(rep.classes.size()); c < cfg.num_classes; ++c)
+      rep.classes.push_back("class_" + std::to_string(c));
     save_ast_checkpoint(o.out, model, NormStats{}, "generic", rep.classes, 0,
                         {{"pretrain.source", "hf-import"},
                          {"pretrain.position_embeddings_adapted", ir.position_embeddings_adapted ? "1" : "0"},

@@ -234,6 +234,76 @@ Tensor adapt_position_embeddings(const Tensor& pos, int64_t f0, int64_t t0, int6
   return out;
 }
 
+bool hf_model_config(const std::string& path, int64_t frames, int64_t mel_bins, nn::AstConfig& config,
+                     std::vector<std::string>* class_names) {
+  const auto json_path = std::filesystem::path(path).parent_path() / "config.json";
+  if (!std::filesystem::exists(json_path)) return false;
+  const std::string where = json_path.string();
+  std::ifstream in(json_path);
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const std::exception& e) {
+    throw Error(where + ": not valid JSON: " + e.what());
+  }
+  auto need = [&](const char* key) -> int64_t {
+    if (!j.contains(key) || !j[key].is_number_integer())
+      throw Error(where + ": '" + key + "' missing or not an integer (an HF ASTConfig is expected)");
+    return j[key].get<int64_t>();
+  };
+  nn::AstConfig c;
+  c.hidden_size = need("hidden_size");
+  c.num_layers = need("num_hidden_layers");
+  c.num_heads = need("num_attention_heads");
+  const int64_t inter = need("intermediate_size");
+  if (c.hidden_size <= 0 || inter % c.hidden_size != 0)
+    throw Error(where + ": intermediate_size " + std::to_string(inter) + " is not a multiple of hidden_size " +
+                std::to_string(c.hidden_size));
+  c.mlp_ratio = inter / c.hidden_size;
+  if (j.contains("patch_size") && need("patch_size") != 16)
+    throw Error(where + ": patch_size " + std::to_string(need("patch_size")) + ", ipress's AST uses 16");
+  if (j.contains("hidden_act") && j["hidden_act"] != "gelu")
+    throw Error(where + ": hidden_act " + j["hidden_act"].dump() + ", ipress's AST uses exact gelu");
+  if (j.contains("qkv_bias") && j["qkv_bias"] == false)
+    throw Error(where + ": qkv_bias false, ipress's AST has query/key/value biases");
+  c.fstride = j.contains("frequency_stride") ? need("frequency_stride") : 10;
+  c.tstride = j.contains("time_stride") ? need("time_stride") : 10;
+  if (j.contains("layer_norm_eps") && j["layer_norm_eps"].is_number())
+    c.layer_norm_eps = j["layer_norm_eps"].get<float>();
+  c.max_length = frames;
+  c.num_mel_bins = mel_bins;
+  // class count: the checkpoint's head if it has one, else id2label, else AudioSet's 527
+  const SafetensorsFile file = read_safetensors(path);
+  std::vector<std::string> names;
+  if (j.contains("id2label") && j["id2label"].is_object()) {
+    names.resize(j["id2label"].size());
+    for (auto it = j["id2label"].begin(); it != j["id2label"].end(); ++it) {
+      size_t k = 0;
+      try {
+        k = std::stoul(it.key());
+      } catch (const std::exception&) {
+        throw Error(where + ": id2label key '" + it.key() + "' is not an index");
+      }
+      if (k >= names.size() || !it.value().is_string()) throw Error(where + ": id2label is not 0..N-1 -> name");
+      names[k] = it.value().get<std::string>();
+    }
+  }
+  const std::string head = "classifier.dense.weight";
+  if (file.contains(head))
+    c.num_classes = file.at(head).shape.at(0);
+  else
+    c.num_classes = names.empty() ? 527 : static_cast<int64_t>(names.size());
+  if (!names.empty() && static_cast<int64_t>(names.size()) != c.num_classes) names.clear();  // head wins
+  try {
+    c.validate();
+  } catch (const Error& e) {
+    throw Error(where + ": " + e.what());
+  }
+  config = c;
+  if (class_names) *class_names = names;
+  return true;
+}
+
 AstImportReport load_hf_ast(nn::AST& model, const SafetensorsFile& file, const AstImportOptions& options) {
   return load_impl(model, file, options, SourceGrid{});
 }

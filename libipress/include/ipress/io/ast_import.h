@@ -49,6 +49,16 @@ AstImportReport load_hf_ast(nn::AST& model, const std::string& path, const AstIm
 /// The same from a file already in memory (no config.json lookup).
 AstImportReport load_hf_ast(nn::AST& model, const SafetensorsFile& file, const AstImportOptions& options = {});
 
+/// The architecture of the HF checkpoint at `path`, for a model taking `frames` x `mel_bins` inputs:
+/// from the config.json beside it (HF ASTConfig keys hidden_size, num_hidden_layers,
+/// num_attention_heads, intermediate_size, layer_norm_eps, frequency_stride, time_stride,
+/// patch_size) with the class count of the file's classifier (or id2label). Returns false (config
+/// untouched) when there is no config.json; throws ipress::Error naming the file for a config
+/// ipress cannot build (patch size other than 16, intermediate_size not a multiple of hidden_size,
+/// an activation other than gelu, a missing key). class_names gets id2label's names when present.
+bool hf_model_config(const std::string& path, int64_t frames, int64_t mel_bins, nn::AstConfig& config,
+                     std::vector<std::string>* class_names = nullptr);
+
 /// Adapts position embeddings pos (1, 2 + f0*t0, D) to (1, 2 + f_dim*t_dim, D) by the rule above.
 /// Throws if pos's row count is not 2 + f0*t0.
 Tensor adapt_position_embeddings(const Tensor& pos, int64_t f0, int64_t t0, int64_t f_dim, int64_t t_dim);
