@@ -2,15 +2,19 @@
 // outputs (tiny dataset, tiny encoder, 3 steps each), then `ipress evaluate` of each checkpoint
 // (one short rollout): the checkpoints record their AST (hash in the config, path and task in the
 // metadata), the feature cache is built once per AST and reused, the AST strategies hear the live
-// AST in evaluate; a missing or wrong AST is a clear error (exit 1, no output).
+// AST in evaluate (its outputs on a collected demo equal the cached ones); a missing or wrong AST is
+// a clear error (exit 1, no output).
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/policy.h"
+#include "ipress/eval/live_audio_ast.h"
 #include "ipress/io/checkpoint.h"
 #include "support/run_command.h"
 #include "support/temp_dir.h"
@@ -63,7 +67,7 @@ TEST(TrainPolicyCli, EveryStrategyTrainsAndEvaluates) {
     } else {
       EXPECT_TRUE(cfg.feature_hash.empty());
     }
-    r = run_command(bin + " evaluate --policy " + out + " --rollouts 1 --threads 1 --time-limit 2 --out " + f("eval_" + c.strategy + ".h5"));
+    r = run_command(bin + " evaluate --policy " + out + " --rollouts 1 --threads 1 --time-limit 1 --out " + f("eval_" + c.strategy + ".h5"));
     ASSERT_EQ(r.exit_code, 0) << c.strategy << "\n" << r.output;
     ipress::data::DatasetReader ev(f("eval_" + c.strategy + ".h5"));
     EXPECT_EQ(ev.episodes().size(), 1u);
@@ -71,6 +75,31 @@ TEST(TrainPolicyCli, EveryStrategyTrainsAndEvaluates) {
   }
   EXPECT_TRUE(fs::exists(f("demos.click.features.h5")));
   EXPECT_TRUE(fs::exists(f("demos.gen.features.h5")));
+  {
+    // what evaluate hears equals what the policy was trained on: the live AST on a collected demo's
+    // mic stream (latency one control period, so tick t+1's window is step t's) vs the cache;
+    // tolerance 1e-4 as in tests/unit/eval_live_audio_test.cpp
+    ipress::data::FeatureCache cache(f("demos.click.features.h5"));
+    ipress::data::DatasetReader reader(f("demos.h5"));
+    const std::string ep = reader.episodes().at(0);
+    const ipress::sim::EpisodeRecord rec = reader.load(ep);
+    const std::vector<float> emb = cache.embedding(ep), logits = cache.logits(ep);
+    ipress::eval::LiveAst live(f("click.safetensors"), 0.1);
+    const size_t p = size_t(rec.mic_preroll_samples), hop = size_t(rec.mic_rate_hz / rec.control_rate_hz);
+    live.reset(std::vector<float>(rec.mic.begin(), rec.mic.begin() + std::ptrdiff_t(p)));
+    double max_diff = 0;
+    const size_t T = rec.actions.size();
+    for (size_t t = 1; t < T; ++t) {
+      live.push(std::vector<float>(rec.mic.begin() + std::ptrdiff_t(p + (t - 1) * hop), rec.mic.begin() + std::ptrdiff_t(p + t * hop)));
+      const ipress::eval::LiveAstOutput out = live.compute();
+      max_diff = std::max(max_diff, std::abs(double(out.logits.at(0)) - logits[t - 1]));
+      for (size_t k = 0; k < out.embedding.size(); ++k)
+        max_diff = std::max(max_diff, std::abs(double(out.embedding[k]) - emb[(t - 1) * out.embedding.size() + k]));
+    }
+    EXPECT_GT(T, 10u);
+    EXPECT_LE(max_diff, 1e-4) << "live vs cached AST outputs of " << ep;
+    std::printf("live vs cached AST outputs of collected %s (%zu windows): max |diff| %.2e\n", ep.c_str(), T - 1, max_diff);
+  }
 
   // errors: exit 1 with a clear message and no checkpoint
   auto fails = [&](const std::string& cmd, const std::string& what) {
