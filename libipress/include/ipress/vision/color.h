@@ -30,8 +30,10 @@ struct ColorJitterOptions {
   float sharpness = 0.f;
 };
 
-/// The policy's training augmentation (issue #6): Diffusion Policy's real-robot (UMI) ColorJitter
-/// magnitudes brightness 0.3, contrast 0.4, saturation 0.5, hue 0.08, plus sharpness 0.5.
+/// The policy's training augmentation (issue #6): the ColorJitter magnitudes of Diffusion Policy's
+/// real-robot successors (UMI's DP workspace, GR00T's video transforms) brightness 0.3, contrast
+/// 0.4, saturation 0.5, hue 0.08, plus sharpness 0.5 (factor in [0.5, 1.5]; the paper names the op,
+/// not its strength). DP's own hybrid workspace only crops.
 inline ColorJitterOptions policy_color_jitter() { return {0.3f, 0.4f, 0.5f, 0.08f, 0.5f}; }
 
 /// Independent jitter for each image of (N,3,H,W) (or one image (3,H,W)).
