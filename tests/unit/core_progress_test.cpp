@@ -1,5 +1,6 @@
 // ProgressBar: the bar line (count, unit, status such as evaluate's running success rate) in
-// terminal mode, nothing but the summary line in quiet mode.
+// terminal mode, plain lines at an interval in lines mode (logs), nothing but the summary line in
+// quiet mode.
 #include <gtest/gtest.h>
 
 #include "ipress/core/progress.h"
@@ -35,6 +36,26 @@ TEST(Progress, QuietModePrintsOnlyTheSummary) {
   const std::string err = ::testing::internal::GetCapturedStderr();
   EXPECT_EQ(err.find('\r'), std::string::npos) << err;
   EXPECT_NE(err.find("collect: 2 episodes in"), std::string::npos) << err;
+}
+
+TEST(Progress, LinesModeWritesPlainLinesAtTheInterval) {
+  ::testing::internal::CaptureStderr();
+  {
+    ProgressBar bar("finetune-ast", 3, "windows", ProgressBar::Mode::Lines);
+    bar.advance();  // within the default 30 s of the start: no line
+    bar.set_status("loss 0.5");  // still within 30 s: no line
+    bar.set_line_interval(0.0);
+    bar.advance();  // now a line
+    bar.advance();  // complete: no progress line, the summary follows
+    bar.finish();
+  }
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_EQ(err.find('\r'), std::string::npos) << err;
+  EXPECT_EQ(err.find("1/3 windows"), std::string::npos) << err;
+  EXPECT_NE(err.find("finetune-ast: 2/3 windows, "), std::string::npos) << err;
+  EXPECT_NE(err.find("loss 0.5\n"), std::string::npos) << err;
+  EXPECT_EQ(err.find("3/3 windows"), std::string::npos) << err;
+  EXPECT_NE(err.find("finetune-ast: 3 windows in"), std::string::npos) << err;
 }
 
 TEST(Progress, FormatDuration) {

@@ -10,6 +10,7 @@ namespace ipress {
 ProgressBar::ProgressBar(std::string label, int64_t total, std::string unit, Mode mode)
     : label_(std::move(label)), unit_(std::move(unit)), total_(total) {
   terminal_ = mode == Mode::Terminal || (mode == Mode::Auto && ::isatty(STDERR_FILENO) == 1);
+  lines_ = mode == Mode::Lines || (mode == Mode::Auto && !terminal_);
   start_ = last_draw_ = std::chrono::steady_clock::now();
   if (terminal_) {
     std::lock_guard<std::mutex> lock(mu_);
@@ -43,18 +44,27 @@ void ProgressBar::advance(int64_t n, bool counted_in_rate) {
   std::lock_guard<std::mutex> lock(mu_);
   done_ += n;
   if (!counted_in_rate) skipped_ += n;
-  if (terminal_) draw_locked(done_ >= total_);
+  if (terminal_ || lines_) draw_locked(done_ >= total_);
 }
 
 void ProgressBar::set_status(std::string status) {
   std::lock_guard<std::mutex> lock(mu_);
   status_ = std::move(status);
-  if (terminal_) draw_locked(done_ >= total_);
+  if (terminal_ || lines_) draw_locked(done_ >= total_);
+}
+
+void ProgressBar::set_line_interval(double seconds) {
+  std::lock_guard<std::mutex> lock(mu_);
+  line_interval_s_ = seconds;
 }
 
 void ProgressBar::draw_locked(bool force) {
   const auto now = std::chrono::steady_clock::now();
-  if (!force && now - last_draw_ < std::chrono::milliseconds(100)) return;
+  if (lines_) {  // a plain line now and then; the summary line of finish() marks the end
+    if (done_ >= total_ || std::chrono::duration<double>(now - last_draw_).count() < line_interval_s_) return;
+  } else if (!force && now - last_draw_ < std::chrono::milliseconds(100)) {
+    return;
+  }
   last_draw_ = now;
   const double elapsed = std::chrono::duration<double>(now - start_).count();
   const double rate = elapsed > 0 ? static_cast<double>(done_ - skipped_) / elapsed : 0.0;
@@ -65,6 +75,13 @@ void ProgressBar::draw_locked(bool force) {
   bar.resize(width, '.');
   std::string eta = "?";
   if (rate > 0) eta = format_duration(static_cast<double>(total_ - done_) / rate);
+  if (lines_) {
+    std::fprintf(stderr, "%s: %lld/%lld %s, %.2f/s, ETA %s%s%s\n", label_.c_str(), static_cast<long long>(done_),
+                 static_cast<long long>(total_), unit_.c_str(), rate, eta.c_str(), status_.empty() ? "" : ", ",
+                 status_.c_str());
+    std::fflush(stderr);
+    return;
+  }
   std::fprintf(stderr, "\r\033[K%s [%s] %lld/%lld %s  %.2f/s  ETA %s%s%s", label_.c_str(), bar.c_str(),
                static_cast<long long>(done_), static_cast<long long>(total_), unit_.c_str(), rate, eta.c_str(),
                status_.empty() ? "" : "  ", status_.c_str());

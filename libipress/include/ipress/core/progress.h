@@ -1,7 +1,8 @@
 #pragma once
 // Progress of a long stage on stderr: a bar with count, rate and ETA redrawn in place (at most
-// ~10 times a second) when stderr is a terminal; nothing while running otherwise. finish() prints
-// one summary line in both cases ("collect: 20 episodes in 41.2 s, 29.1/min").
+// ~10 times a second) when stderr is a terminal; otherwise (a log file, CI) one plain line every
+// 30 s ("finetune-ast epoch 1/3: 400/800 windows, 5.80/s, ETA 1 min 08 s"). finish() prints one
+// summary line in every mode ("collect: 20 episodes in 41.2 s, 29.1/min").
 // advance() is thread-safe. Timing is wall-clock and only ever printed, never part of results.
 #include <chrono>
 #include <cstdint>
@@ -12,7 +13,7 @@ namespace ipress {
 
 class ProgressBar {
  public:
-  enum class Mode { Auto, Terminal, Quiet };  // Auto: Terminal iff isatty(stderr)
+  enum class Mode { Auto, Terminal, Lines, Quiet };  // Auto: Terminal if isatty(stderr), else Lines
   /// label: printed first ("collect"); unit: plural noun of the items ("episodes").
   ProgressBar(std::string label, int64_t total, std::string unit = "items", Mode mode = Mode::Auto);
   ~ProgressBar();  // clears an unfinished bar line
@@ -29,6 +30,8 @@ class ProgressBar {
   void finish(const std::string& extra = "");
 
   bool terminal() const { return terminal_; }
+  /// Lines mode: seconds between two progress lines (default 30).
+  void set_line_interval(double seconds);
   int64_t done() const;
   /// "12.3 s", "4 min 05 s", "1 h 02 min"
   static std::string format_duration(double seconds);
@@ -38,7 +41,8 @@ class ProgressBar {
 
   std::string label_, unit_, status_;
   int64_t total_ = 0, done_ = 0, skipped_ = 0;
-  bool terminal_ = false, finished_ = false;
+  bool terminal_ = false, lines_ = false, finished_ = false;
+  double line_interval_s_ = 30.0;
   std::chrono::steady_clock::time_point start_, last_draw_;
   mutable std::mutex mu_;
 };
