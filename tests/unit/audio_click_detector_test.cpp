@@ -4,6 +4,8 @@
 #include "ipress/audio/click_detector.h"
 
 #include <gtest/gtest.h>
+
+#include <cmath>
 #include <unistd.h>
 
 #include <filesystem>
@@ -62,6 +64,16 @@ TEST(ClickMetrics, LogisticProbeSeparatesLinearlySeparableData) {
   for (float& v : fresh) v = float(g.normal());
   const BinaryMetrics m2 = binary_metrics(logistic_probe(noise, y, fresh, d), y);
   EXPECT_LT(m2.roc_auc, 0.7);
+
+  // The raw affine form (what the LP-FT head is initialised with) gives the same probabilities:
+  // sigmoid(raw_bias + raw_weight . x) == predict(x).
+  const LogisticProbe probe = fit_logistic_probe(x, y, d, 1e-4);
+  const std::vector<float> w = probe.raw_weight(), pp = probe.predict(x);
+  for (int64_t i = 0; i < n; i += 37) {
+    double z = probe.raw_bias();
+    for (int64_t j = 0; j < d; ++j) z += double(w[size_t(j)]) * x[size_t(i * d + j)];
+    EXPECT_NEAR(1.0 / (1.0 + std::exp(-z)), pp[size_t(i)], 1e-5) << "row " << i;
+  }
 }
 
 TEST(ClickCheckpoint, RejectsOtherModelsAndWrongInputSizes) {
@@ -124,6 +136,7 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   o.max_steps_per_epoch = 2;
   o.quiet = true;
   o.probe = true;
+  o.head_from_probe = false;  // the resumed run below skips the probe, so both start from a random head
   const FinetuneReport a = finetune_ast(o);
   EXPECT_EQ(a.epoch_loss.size(), 2u);
   EXPECT_EQ(a.train.n, a.train_windows);
@@ -142,6 +155,20 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   AstCheckpoint click = load_ast_checkpoint(o.out);
   EXPECT_EQ(click.task, "click");
   EXPECT_EQ(click.model->config().num_classes, 1);
+  EXPECT_EQ(j["head_init"].get<std::string>(), "random");
+
+  // LP-FT: with the head from the probe and no training step (lr ~ 0), the model is the probe:
+  // its valid metrics equal the probe's.
+  FinetuneOptions l = o;
+  l.out = dir.file("l.safetensors");
+  l.head_from_probe = true;
+  l.epochs = 1;
+  l.lr = 1e-30;
+  const FinetuneReport lr0 = finetune_ast(l);
+  EXPECT_TRUE(lr0.head_from_probe);
+  EXPECT_EQ(lr0.valid.tp, lr0.probe_valid.tp);
+  EXPECT_EQ(lr0.valid.fp, lr0.probe_valid.fp);
+  EXPECT_NEAR(lr0.valid.roc_auc, lr0.probe_valid.roc_auc, 1e-9);
 
   // Interrupted after epoch 1 (stop_after_epochs), then resumed: the same weights as a.
   FinetuneOptions c = o;

@@ -180,10 +180,10 @@ WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, c
   return out;
 }
 
-std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
-                                  const std::vector<float>& x_eval, int64_t dim, double l2) {
+LogisticProbe fit_logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train, int64_t dim,
+                                 double l2) {
   const int64_t n = static_cast<int64_t>(y_train.size());
-  if (dim <= 0 || static_cast<int64_t>(x_train.size()) != n * dim || x_eval.size() % static_cast<size_t>(dim) != 0)
+  if (dim <= 0 || static_cast<int64_t>(x_train.size()) != n * dim)
     throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
   if (n == 0) throw Error("logistic_probe: no training rows");
   using Mat = Eigen::MatrixXd;
@@ -222,14 +222,45 @@ std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::
     w -= delta;
     if (delta.norm() < 1e-8 * (1 + w.norm())) break;
   }
-  const int64_t m = static_cast<int64_t>(x_eval.size()) / dim;
+  LogisticProbe probe;
+  probe.mean.assign(mu.data(), mu.data() + dim);
+  probe.scale.assign(sd.data(), sd.data() + dim);
+  probe.weight.assign(w.data(), w.data() + dim);
+  probe.bias = w[dim];
+  return probe;
+}
+
+std::vector<float> LogisticProbe::predict(const std::vector<float>& x) const {
+  const int64_t dim = static_cast<int64_t>(weight.size());
+  if (dim == 0 || x.size() % static_cast<size_t>(dim) != 0)
+    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
+  const int64_t m = static_cast<int64_t>(x.size()) / dim;
   std::vector<float> p(static_cast<size_t>(m));
   for (int64_t i = 0; i < m; ++i) {
-    double z = w[dim];
-    for (int64_t j = 0; j < dim; ++j) z += w[j] * (x_eval[i * dim + j] - mu[j]) / sd[j];
+    double z = bias;
+    for (int64_t j = 0; j < dim; ++j) z += weight[j] * (x[i * dim + j] - mean[j]) / scale[j];
     p[static_cast<size_t>(i)] = static_cast<float>(1.0 / (1.0 + std::exp(-z)));
   }
   return p;
+}
+
+std::vector<float> LogisticProbe::raw_weight() const {
+  std::vector<float> r(weight.size());
+  for (size_t j = 0; j < weight.size(); ++j) r[j] = static_cast<float>(weight[j] / scale[j]);
+  return r;
+}
+
+float LogisticProbe::raw_bias() const {
+  double b = bias;
+  for (size_t j = 0; j < weight.size(); ++j) b -= weight[j] * mean[j] / scale[j];
+  return static_cast<float>(b);
+}
+
+std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
+                                  const std::vector<float>& x_eval, int64_t dim, double l2) {
+  if (dim <= 0 || x_eval.size() % static_cast<size_t>(dim) != 0)
+    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
+  return fit_logistic_probe(x_train, y_train, dim, l2).predict(x_eval);
 }
 
 // ---- report ----------------------------------------------------------------------------------------
@@ -287,6 +318,7 @@ std::string FinetuneReport::json() const {
   j["lr"] = lr;
   j["windows"] = {{"train", train_windows}, {"valid", valid_windows}, {"train_positive", train_positive},
                   {"valid_positive", valid_positive}};
+  j["head_init"] = head_from_probe ? "linear probe (LP-FT)" : "random";
   j["epoch_loss"] = epoch_loss;
   nlohmann::json ev = nlohmann::json::array();
   for (const auto& m : epoch_valid) ev.push_back(metrics_json(m));
@@ -295,7 +327,8 @@ std::string FinetuneReport::json() const {
   j["valid"] = metrics_json(valid);
   j["latency"] = {{"train", latency_json(train_latency)}, {"valid", latency_json(valid_latency)}};
   if (probed)
-    j["linear_probe_generic"] = {{"what", "logistic regression on the init (generic) encoder's embeddings, trained on train windows"},
+    j["linear_probe_generic"] = {{"what", "class-balanced logistic regression on the init (generic) encoder's pooled "
+                                          "embedding after its head LayerNorm, trained on the train windows"},
                                  {"train", metrics_json(probe_train)}, {"valid", metrics_json(probe_valid)}};
   j["train_seconds"] = train_seconds;
   j["windows_per_second"] = windows_per_second;
@@ -404,14 +437,18 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   for (int64_t k : eval_train) ytr_eval.push_back(ytr[static_cast<size_t>(k)]);
 
   // Linear probe on the generic encoder (the premise: it is not a click detector already).
+  LogisticProbe probe;
   if (o.probe) {
     WindowOutputs etr = infer_windows(*init.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
     WindowOutputs eva = infer_windows(*init.model, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
-    std::vector<float> both = etr.embedding;
-    both.insert(both.end(), eva.embedding.begin(), eva.embedding.end());
-    std::vector<float> p = logistic_probe(etr.embedding, ytr_eval, both, etr.dim);
-    rep.probe_train = binary_metrics(std::vector<float>(p.begin(), p.begin() + etr.n), ytr_eval, o.threshold);
-    rep.probe_valid = binary_metrics(std::vector<float>(p.begin() + etr.n, p.end()), yva, o.threshold);
+    auto head_features = [&](const WindowOutputs& w) {
+      NoGradGuard ng;
+      return init.model->head_layernorm->forward(from_vector(w.embedding, Shape{w.n, w.dim})).to_vector();
+    };
+    const std::vector<float> ztr = head_features(etr), zva = head_features(eva);
+    probe = fit_logistic_probe(ztr, ytr_eval, etr.dim);
+    rep.probe_train = binary_metrics(probe.predict(ztr), ytr_eval, o.threshold);
+    rep.probe_valid = binary_metrics(probe.predict(zva), yva, o.threshold);
     rep.probed = true;
   }
 
@@ -426,6 +463,13 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
     model->load_state_dict(keep, /*strict=*/false);
   }
+  const bool lpft = o.head_from_probe && o.probe;
+  if (lpft) {
+    NoGradGuard ng;
+    model->head_dense->weight.copy_(from_vector(probe.raw_weight(), model->head_dense->weight.shape()));
+    model->head_dense->bias.copy_(from_vector({probe.raw_bias()}, model->head_dense->bias.shape()));
+  }
+  rep.head_from_probe = lpft;
   init.model.reset();
 
   optim::AdamWOptions aopt;

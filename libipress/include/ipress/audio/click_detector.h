@@ -10,8 +10,11 @@
 // p >= threshold (0.5, stored as "click.threshold"). Loss: BCE-with-logits with
 // pos_weight = #negative / #positive training windows (the class imbalance, stated in the report).
 // Optionally balanced sampling instead of all windows (FinetuneOptions::negatives_per_positive).
+// Linear probe: class-balanced logistic regression on the generic encoder's pooled embedding after
+// its head LayerNorm (the features a head sees); the fine-tuned model's head starts as that probe
+// (LP-FT, FinetuneOptions::head_from_probe).
 // Training: windows in a per-epoch shuffled order (Generator::derive(seed, epoch)), SpecAugment
-// (freq 24, time 48 bins/frames, masks of 0 before normalisation as AST) in training only, AdamW,
+// (freq 24 bins, no time mask by default; masks of 0 before normalisation as AST) in training only, AdamW,
 // cosine schedule with linear warm-up, validation after every epoch. After each epoch the model +
 // AdamW state is written to `out` (atomically), so --resume continues after the last full epoch
 // with the same result as an uninterrupted run.
@@ -79,8 +82,19 @@ WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, c
 WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
                             const NormStats& norm, int batch, const std::string& progress_label = "");
 
-/// L2-regularised, class-balanced logistic regression on standardised features (Newton / IRLS),
-/// trained on (x_train, y_train), returning probabilities for x_eval. Rows of dim floats.
+/// L2-regularised, class-balanced logistic regression on standardised features (Newton / IRLS).
+/// logit(x) = bias + sum_j weight_j (x_j - mean_j) / scale_j; raw_weight/raw_bias give the same
+/// logit as an affine map of x itself (what a Linear head is initialised with).
+struct LogisticProbe {
+  std::vector<double> mean, scale, weight;
+  double bias = 0;
+  std::vector<float> predict(const std::vector<float>& x) const;  // probabilities, rows of dim floats
+  std::vector<float> raw_weight() const;
+  float raw_bias() const;
+};
+LogisticProbe fit_logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train, int64_t dim,
+                                 double l2 = 1e-2);
+/// fit_logistic_probe on (x_train, y_train), then its probabilities for x_eval.
 std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
                                   const std::vector<float>& x_eval, int64_t dim, double l2 = 1e-2);
 
@@ -96,10 +110,17 @@ struct FinetuneOptions {
   int threads = 0;       // <= 0: all cores
   bool resume = false;
   bool probe = true;     // linear probe on the init encoder's embeddings
+  // Head initialised from that probe (LP-FT: linear probing, then fine-tuning, Kumar et al. 2022)
+  // so fine-tuning starts from the generic encoder's best linear click detector instead of a
+  // random head whose first gradients distort the features. false, or probe false: a fresh head.
+  bool head_from_probe = true;
   int64_t max_steps_per_epoch = 0;  // > 0: at most this many optimiser steps per epoch (tests)
   int stop_after_epochs = 0;  // > 0: return after this many epochs in this call (time-boxed runs; --resume continues)
   double weight_decay = 1e-2;
-  int freq_mask = 24, time_mask = 48;
+  // SpecAugment: frequency masks as AST; no time masks by default: a time mask over the few
+  // frames of the snap erases the evidence of a positive window (label noise), unlike in clip
+  // classification where the event spans the clip.
+  int freq_mask = 24, time_mask = 0;
   double threshold = 0.5;
   // Balanced sampling (> 0): each epoch trains on every positive window, every negative window
   // within hard_radius steps of a press (the snap is heard but the state is 0 again), and
@@ -126,6 +147,7 @@ struct FinetuneReport {
   BinaryMetrics train, valid;
   LatencyStats valid_latency, train_latency;
   bool probed = false;
+  bool head_from_probe = false;  // the click head started as the probe (LP-FT)
   BinaryMetrics probe_train, probe_valid;
   double train_seconds = 0, windows_per_second = 0;
   std::string json() const;
