@@ -529,7 +529,10 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       for (int64_t i = 0; i < b; ++i) {
         auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
         train_w.raw_window(e, t, raw.data());
-        spec_augment(raw, data::kWindowBins, o.freq_mask, o.time_mask, gen);
+        // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
+        // (0 - mean) / (2 std) = +2.6 for the cell's quiet audio (mean -10.6, std 2.0), a loud band
+        // across the whole window that looks more like a click than the click does
+        spec_augment(raw, data::kWindowBins, o.freq_mask, o.time_mask, gen, norm.mean);
         normalise(raw, norm);
         std::copy(raw.begin(), raw.end(), x.data() + i * wsize);
         yv[static_cast<size_t>(i)] = train_w.label(e, t);

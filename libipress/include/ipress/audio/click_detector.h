@@ -14,7 +14,8 @@
 // its head LayerNorm (the features a head sees); the fine-tuned model's head starts as that probe
 // (LP-FT, FinetuneOptions::head_from_probe).
 // Training: windows in a per-epoch shuffled order (Generator::derive(seed, epoch)), SpecAugment
-// (freq 24 bins, no time mask by default; masks of 0 before normalisation as AST) in training only, AdamW,
+// (freq 24 bins, no time mask by default; masked cells at the dataset mean, i.e. 0 after normalisation:
+// AST's 0 before normalisation is +2.6 std for the cell's quiet audio) in training only, AdamW,
 // cosine schedule with linear warm-up, validation after every epoch. After each epoch the model +
 // AdamW state is written to `out` (atomically), so --resume continues after the last full epoch
 // with the same result as an uninterrupted run.
