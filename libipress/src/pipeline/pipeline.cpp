@@ -104,13 +104,11 @@ class Runner {
       const std::string fp = fingerprint(s);
       const fs::path record = records_ / (s.key + ".json");
       json rec = read_record(record);
-      std::string reason;
-      for (const auto& a : s.after)
-        if (ran.count(a)) reason = "input stage '" + a + "' re-ran";
-      if (reason.empty()) reason = up_to_date(s, rec, fp);
+      const std::string reason = up_to_date(s, rec, fp, ran);
       if (reason.empty()) {
         out.status = "skipped";
         std::printf("   skipped: up to date (fingerprint %s)\n", fp.c_str());
+        std::fflush(stdout);
         summary.stages.push_back(out);
         on_progress(summary);
         continue;
@@ -152,6 +150,7 @@ class Runner {
       done["inputs"] = inputs;
       write_text_atomic(record, done.dump(2));
       std::printf("   done in %.1f s\n", out.seconds);
+      std::fflush(stdout);
       summary.stages.push_back(out);
       summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       on_progress(summary);
@@ -193,10 +192,12 @@ class Runner {
   }
 
   /// "" when the stage can be skipped, else why it must run.
-  std::string up_to_date(const Stage& s, const json& rec, const std::string& fp) {
+  std::string up_to_date(const Stage& s, const json& rec, const std::string& fp, const std::set<std::string>& ran) {
     std::error_code ec;
     for (const auto& p : s.outputs)
       if (!fs::exists(p, ec)) return "no output " + rel(p);
+    for (const auto& a : s.after)
+      if (ran.count(a)) return "input stage '" + a + "' re-ran";
     if (rec.value("state", "") != "done") return "no completion record (interrupted or made outside the pipeline)";
     if (rec.value("fingerprint", "") != fp) {
       if (rec.contains("settings") && rec["settings"] != s.settings) return "settings changed";

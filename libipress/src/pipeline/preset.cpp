@@ -101,9 +101,12 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.pretrain_steps = 200;
     p.pretrain_batch = 8;
     p.pretrain_valid_per_class = 6;
-    p.finetune_epochs = 6;
+    // With button_state held for the 3-s window after a press, ~40 % of the windows are positive,
+    // so balanced sampling brings nothing; an epoch of all 2 000 windows takes ~3 min here, so
+    // two capped epochs (150 steps = 1 200 random windows each) fit the budget.
+    p.finetune_epochs = 2;
+    p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
-    p.negatives_per_positive = 2;
     p.policy_steps = 400;
     p.policy_batch = 32;
     p.policy_encoder = "tiny";
