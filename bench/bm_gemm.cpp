@@ -1,6 +1,7 @@
 // GEMM: ipress::kernels::gemm next to a plain Eigen product (the reference "Eigen's own GEMM
 // rate", same threads, same run) on 2048^3 and model shapes, linear forward+backward on AST
-// token shapes, and the naive twin on a small shape. Args: M, N, K, threads.
+// token shapes, the few-columns path (batch-1 U-Net conv1d: weight (Cout, Cin*5) x im2col (Cin*5, T))
+// beside Eigen on the same shapes, and the naive twin on a small shape. Args: M, N, K, threads.
 #include "bench_util.h"
 #include "ipress/core/threads.h"
 #include "ipress/kernels/gemm.h"
@@ -82,6 +83,19 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
   }
 }
 
+// Batch-1 conv1d of the quick U-Net (64,128,256) at T = 16, 8, 4 and of the paper U-Net (256,512,1024).
+void few_column_shapes(benchmark::internal::Benchmark* b) {
+  for (int t : {1, 2}) {
+    b->Args({64, 16, 320, t});
+    b->Args({128, 8, 640, t});
+    b->Args({256, 4, 1280, t});
+    b->Args({512, 8, 2560, t});
+    b->Args({1024, 4, 5120, t});
+  }
+}
+
+BENCHMARK(BM_eigen_gemm)->Apply(few_column_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_gemm_ipress)->Apply(few_column_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_split)

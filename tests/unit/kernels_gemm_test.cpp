@@ -1,5 +1,6 @@
 // gemm / gemm_batched against the double-accumulating naive twin, every transpose combination,
-// odd sizes, padded leading dimensions, alpha/beta; thread-count consistency.
+// odd sizes, padded leading dimensions, alpha/beta; thread-count consistency; the few-columns
+// path (N <= 16, B not transposed: batch-1 conv1d) over every N and row remainder.
 #include "ipress/kernels/gemm.h"
 
 #include <cmath>
@@ -41,6 +42,31 @@ TEST(KernelsGemm, MatchesNaiveAllTransposes) {
         run_case(ta, tb, c, -0.5f, 1.0f, 3, seed++);
         run_case(ta, tb, c, 2.0f, 0.25f, 1, seed++);
       }
+}
+
+// Few columns go through gemm_small_n (B not transposed: N <= 16 with A transposed, N <= 8
+// without; row blocks of 1-4 / 16-64 with remainders, k tails): every N in 1..17 (past the limits
+// = Eigen again), both transposes, M covering each remainder, K with and without a 16-tail.
+TEST(KernelsGemm, FewColumnsMatchNaive) {
+  uint64_t seed = 100;
+  for (int64_t N = 1; N <= 17; ++N)
+    for (int64_t M : {1, 3, 13, 16, 29, 64})
+      for (bool ta : {false, true}) {
+        run_case(ta, false, {M, N, 37}, 1.0f, 0.0f, 0, seed++);
+        run_case(ta, false, {M, N, 5}, -0.5f, 1.0f, 3, seed++);
+      }
+  run_case(false, false, {256, 16, 1280}, 1.0f, 0.0f, 0, seed++);  // a quick U-Net conv, K = 256 x 5
+  run_case(true, false, {1024, 4, 256}, 0.5f, 0.25f, 1, seed++);   // an up-sampling conv-transpose
+}
+
+// The few-columns path with beta == 0 must not read C either (NaN in C stays out of the result).
+TEST(KernelsGemm, FewColumnsBetaZeroIgnoresGarbage) {
+  const int64_t M = 21, N = 7, K = 9;
+  const auto A = random_vec(M * K, 7), B = random_vec(K * N, 8);
+  std::vector<float> C(M * N, std::numeric_limits<float>::quiet_NaN()), C_ref(M * N, 0.0f);
+  gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, C.data(), N);
+  gemm_naive(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, C_ref.data(), N);
+  EXPECT_TRUE(all_close(C, C_ref, 1e-5, 1e-5));
 }
 
 TEST(KernelsGemm, BetaZeroIgnoresGarbageInC) {
@@ -100,6 +126,13 @@ TEST(KernelsGemm, ThreadCounts) {
   });
   EXPECT_TRUE(all_close(c2, c1, 1e-5, 1e-5));
   EXPECT_TRUE(test::bitwise_equal(c2, c2b));
+  // Few columns: each element is one k-ordered sum, so 1 and 2 threads are bitwise equal.
+  const int64_t fm = 512, fn = 16, fk = 1280;
+  const auto Af = random_vec(fm * fk, 25), Bf = random_vec(fk * fn, 26);
+  std::vector<float> f1(fm * fn), f2(fm * fn);
+  test::with_threads(1, [&] { gemm(false, false, fm, fn, fk, 1.0f, Af.data(), fk, Bf.data(), fn, 0.0f, f1.data(), fn); });
+  test::with_threads(2, [&] { gemm(false, false, fm, fn, fk, 1.0f, Af.data(), fk, Bf.data(), fn, 0.0f, f2.data(), fn); });
+  EXPECT_TRUE(test::bitwise_equal(f1, f2));
   // batched, parallel over matrices: each matrix is one serial product whatever the thread
   // count, so here 1 and 2 threads are bitwise equal.
   const int64_t count = 6, m = 64, n = 64, k = 128;

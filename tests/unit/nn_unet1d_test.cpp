@@ -1,11 +1,14 @@
 // nn/unet1d.h: Diffusion Policy's parameter names, the parameter count of the reference notes'
 // [256,512,1024] / step-embed 128 / 2-camera config (66.7 M, computed analytically there), the
-// sinusoidal embedding's closed form, shapes, FiLM-off variant and shape errors.
+// sinusoidal embedding's closed form, shapes, FiLM-off variant and shape errors; the FiLM split
+// (precompute_global + forward with the cache) against the unsplit forward.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 
+#include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/nn/unet1d.h"
@@ -128,4 +131,48 @@ TEST(Unet1d, Errors) {
   auto bad = small_options();
   bad.down_dims = {12, 16};
   EXPECT_THROW(nn::ConditionalUnet1D(bad, gen), Error);
+}
+
+// The split is exact algebra (Mish is elementwise), so it differs from the unsplit forward (itself
+// checked against PyTorch in nn_unet1d_golden_test) only by float summation order: 1e-5 of the
+// output's scale, with and without FiLM scale, over several steps reusing one cache.
+TEST(Unet1d, FilmSplitEqualsUnsplitForward) {
+  for (bool scale : {true, false}) {
+    Generator gen(5);
+    auto o = small_options();
+    o.cond_predict_scale = scale;
+    nn::ConditionalUnet1D unet(o, gen);
+    NoGradGuard no_grad;
+    const Tensor g = randn({3, 6}, gen);
+    const auto cache = unet.precompute_global(g);
+    for (float t : {0.f, 37.f, 99.f}) {
+      const Tensor x = randn({3, 16, 2}, gen), ts = from_vector({t, t + 0.5f, 2.f});
+      const std::vector<float> ref = unet.forward(x, ts, g).to_vector();
+      const std::vector<float> split = unet.forward(x, ts, cache).to_vector();
+      ASSERT_EQ(ref.size(), split.size());
+      double max_ref = 0, max_diff = 0;
+      for (size_t i = 0; i < ref.size(); ++i) {
+        max_ref = std::max(max_ref, double(std::fabs(ref[i])));
+        max_diff = std::max(max_diff, double(std::fabs(ref[i] - split[i])));
+      }
+      EXPECT_GT(max_ref, 1e-3);
+      EXPECT_LE(max_diff, 1e-5 * max_ref) << "scale " << scale << " t " << t;
+    }
+  }
+}
+
+TEST(Unet1d, FilmSplitErrors) {
+  Generator gen(6);
+  nn::ConditionalUnet1D unet(small_options(), gen);
+  const auto cache = unet.precompute_global(zeros({2, 6}));
+  EXPECT_THROW(unet.forward(zeros({3, 8, 2}), from_vector({0.f, 0.f, 0.f}), cache), Error);  // batch 2 cache
+  EXPECT_THROW(unet.precompute_global(zeros({2, 5})), Error);
+  auto o = small_options();
+  o.global_cond_dim = 0;
+  nn::ConditionalUnet1D plain(o, gen);
+  EXPECT_THROW(plain.precompute_global(zeros({1, 1})), Error);
+  auto other_opts = small_options();
+  other_opts.down_dims = {8, 16};
+  nn::ConditionalUnet1D other(other_opts, gen);
+  EXPECT_THROW(other.forward(zeros({2, 8, 2}), from_vector({0.f, 0.f}), cache), Error);  // other model's cache
 }

@@ -270,11 +270,14 @@ Tensor DiffusionPolicy::sample(const Tensor& cond, Generator& gen, int64_t steps
   NoGradGuard no_grad;
   const int64_t b = cond.dim(0);
   Tensor x = randn({b, config_.horizons.horizon, config_.action_dim}, gen);
+  // FiLM split: the global-condition half of every FiLM Linear once per call, not once per step.
+  const nn::ConditionalUnet1D::GlobalCondCache film = unet_->precompute_global(cond);
+  auto eps = [&](int64_t t) { return unet_->forward(x, full({b}, float(t)), film); };
   if (ddpm) {
-    for (int64_t t : ddpm_.timesteps()) x = ddpm_.step(unet_->forward(x, full({b}, float(t)), cond), t, x, gen);
+    for (int64_t t : ddpm_.timesteps()) x = ddpm_.step(eps(t), t, x, gen);
   } else {
     DdimScheduler ddim(steps > 0 ? steps : config_.num_inference_steps);
-    for (int64_t t : ddim.timesteps()) x = ddim.step(unet_->forward(x, full({b}, float(t)), cond), t, x);
+    for (int64_t t : ddim.timesteps()) x = ddim.step(eps(t), t, x);
   }
   return x;
 }

@@ -6,6 +6,7 @@
 // core to another job does not stall the other. Eigen is told to run serially by setting the
 // calling thread's OpenMP ICV around each call (per thread, so concurrent callers do not
 // interfere) instead of the process-global Eigen::setNbThreads, which must not be called.
+// Products with at most 16 output columns and B not transposed go to gemm_small_n.h instead.
 #include "ipress/kernels/gemm.h"
 
 // gcc 12 reports false -Wmaybe-uninitialized inside its own AVX-512 intrinsics used by Eigen.
@@ -18,6 +19,7 @@
 #include <algorithm>
 
 #include "check.h"
+#include "gemm_small_n.h"
 #include "parallel.h"
 
 namespace ipress::kernels {
@@ -46,6 +48,10 @@ void gemm_eigen(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, flo
     else if (beta != 1.0f) c *= beta;
     return;
   }
+  // Few output columns (batch-1 conv1d / conv-transpose1d): stream A once instead of packing it.
+  if (!trans_b && N <= detail::kSmallN &&
+      detail::gemm_small_n(trans_a, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc))
+    return;
   const ConstMap a(A, trans_a ? K : M, trans_a ? M : K, Eigen::OuterStride<>(lda));
   const ConstMap b(B, trans_b ? N : K, trans_b ? K : N, Eigen::OuterStride<>(ldb));
   if (!trans_a && !trans_b) product(a, b, alpha, beta, c);

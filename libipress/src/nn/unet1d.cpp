@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/nn/activation.h"
@@ -73,8 +74,28 @@ ConditionalResidualBlock1D::ConditionalResidualBlock1D(int64_t in, int64_t out, 
 }
 
 Tensor ConditionalResidualBlock1D::forward(const Tensor& x, const Tensor& cond) {
+  return forward_film(x, cond_linear_->forward(mish(cond)));  // e (B, 2 out) or (B, out)
+}
+
+ConditionalResidualBlock1D::FilmSplit ConditionalResidualBlock1D::split_film(const Tensor& mish_global,
+                                                                            int64_t step_dim) const {
+  const Tensor& w = cond_linear_->weight;  // (rows, step_dim + global_dim)
+  const int64_t global_dim = w.dim(1) - step_dim;
+  if (step_dim <= 0 || global_dim <= 0 || mish_global.ndim() != 2 || mish_global.dim(1) != global_dim)
+    throw Error("ConditionalResidualBlock1D: cannot split cond_encoder weight " + shape_str(w) + " at " +
+                std::to_string(step_dim) + " for global condition " + shape_str(mish_global));
+  FilmSplit split;
+  split.step_weight = narrow(w, 1, 0, step_dim);
+  split.global_term = linear(mish_global, narrow(w, 1, step_dim, global_dim), cond_linear_->bias);
+  return split;
+}
+
+Tensor ConditionalResidualBlock1D::forward_split(const Tensor& x, const Tensor& mish_step, const FilmSplit& split) {
+  return forward_film(x, add(linear(mish_step, split.step_weight, Tensor()), split.global_term));
+}
+
+Tensor ConditionalResidualBlock1D::forward_film(const Tensor& x, const Tensor& e) {
   Tensor h = block0_->forward(x);
-  Tensor e = cond_linear_->forward(mish(cond));  // (B, 2 out) or (B, out)
   const int64_t b = e.dim(0);
   if (scale_) {
     Tensor scale = reshape(narrow(e, 1, 0, out_), {b, out_, 1});
@@ -138,16 +159,45 @@ ConditionalUnet1D::ConditionalUnet1D(const Unet1dOptions& o, Generator& gen) : o
   final_conv_->push_back(std::make_shared<Conv1d>(Conv1dOptions{dims[1], o.input_dim, 1}, gen));
 }
 
-Tensor ConditionalUnet1D::forward(const Tensor& sample, const Tensor& timesteps, const Tensor& global_cond) {
+void ConditionalUnet1D::check_sample(const Tensor& sample, const Tensor& timesteps, int64_t batch) const {
   const auto& o = options_;
-  if (sample.ndim() != 3 || sample.dim(2) != o.input_dim)
-    throw Error("ConditionalUnet1D: expected sample (B,T," + std::to_string(o.input_dim) + "), got " + shape_str(sample));
+  if (sample.ndim() != 3 || sample.dim(2) != o.input_dim || (batch >= 0 && sample.dim(0) != batch))
+    throw Error("ConditionalUnet1D: expected sample (" + (batch >= 0 ? std::to_string(batch) : std::string("B")) +
+                ",T," + std::to_string(o.input_dim) + "), got " + shape_str(sample));
   const int64_t b = sample.dim(0), t = sample.dim(1);
   const int64_t div = int64_t(1) << (o.down_dims.size() - 1);
   if (t % div != 0)
     throw Error("ConditionalUnet1D: horizon T = " + std::to_string(t) + " must be divisible by " + std::to_string(div));
   if (timesteps.ndim() != 1 || timesteps.dim(0) != b)
     throw Error("ConditionalUnet1D: expected timesteps (" + std::to_string(b) + "), got " + shape_str(timesteps));
+}
+
+template <class BlockForward>
+Tensor ConditionalUnet1D::run(const Tensor& sample, BlockForward&& block_forward) {
+  Tensor x = transpose(sample, 1, 2);
+  std::vector<Tensor> skips;
+  size_t i = 0;
+  for (auto& L : down_) {
+    x = block_forward(i + 1, *L.r2, block_forward(i, *L.r1, x));
+    i += 2;
+    skips.push_back(x);
+    if (L.resample) x = L.resample->forward(x);
+  }
+  for (auto& m : mid_) x = block_forward(i++, *m, x);
+  for (auto& L : up_) {
+    x = concat({x, skips.back()}, 1);
+    skips.pop_back();
+    x = L.resample->forward(block_forward(i + 1, *L.r2, block_forward(i, *L.r1, x)));
+    i += 2;
+  }
+  x = final_conv_->forward(x);
+  return transpose(x, 1, 2);
+}
+
+Tensor ConditionalUnet1D::forward(const Tensor& sample, const Tensor& timesteps, const Tensor& global_cond) {
+  const auto& o = options_;
+  check_sample(sample, timesteps, -1);
+  const int64_t b = sample.dim(0);
   Tensor cond = step_encoder_->forward(timesteps);
   if (o.global_cond_dim > 0) {
     if (!global_cond.defined() || global_cond.ndim() != 2 || global_cond.dim(0) != b ||
@@ -158,21 +208,36 @@ Tensor ConditionalUnet1D::forward(const Tensor& sample, const Tensor& timesteps,
   } else if (global_cond.defined()) {
     throw Error("ConditionalUnet1D: global_cond given but global_cond_dim is 0");
   }
-  Tensor x = transpose(sample, 1, 2);
-  std::vector<Tensor> skips;
-  for (auto& L : down_) {
-    x = L.r2->forward(L.r1->forward(x, cond), cond);
-    skips.push_back(x);
-    if (L.resample) x = L.resample->forward(x);
-  }
-  for (auto& m : mid_) x = m->forward(x, cond);
-  for (auto& L : up_) {
-    x = concat({x, skips.back()}, 1);
-    skips.pop_back();
-    x = L.resample->forward(L.r2->forward(L.r1->forward(x, cond), cond));
-  }
-  x = final_conv_->forward(x);
-  return transpose(x, 1, 2);
+  return run(sample, [&](size_t, ConditionalResidualBlock1D& blk, const Tensor& x) { return blk.forward(x, cond); });
+}
+
+ConditionalUnet1D::GlobalCondCache ConditionalUnet1D::precompute_global(const Tensor& global_cond) {
+  const auto& o = options_;
+  if (o.global_cond_dim <= 0) throw Error("ConditionalUnet1D::precompute_global: the model has no global condition");
+  if (!global_cond.defined() || global_cond.ndim() != 2 || global_cond.dim(1) != o.global_cond_dim)
+    throw Error("ConditionalUnet1D::precompute_global: expected global_cond (B," + std::to_string(o.global_cond_dim) +
+                "), got " + shape_str(global_cond));
+  NoGradGuard no_grad;
+  GlobalCondCache cache;
+  cache.batch = global_cond.dim(0);
+  const Tensor mg = mish(global_cond);
+  auto add_block = [&](const ConditionalResidualBlock1D& blk) {
+    cache.blocks.push_back(blk.split_film(mg, o.diffusion_step_embed_dim));
+  };
+  for (auto& L : down_) { add_block(*L.r1); add_block(*L.r2); }
+  for (auto& m : mid_) add_block(*m);
+  for (auto& L : up_) { add_block(*L.r1); add_block(*L.r2); }
+  return cache;
+}
+
+Tensor ConditionalUnet1D::forward(const Tensor& sample, const Tensor& timesteps, const GlobalCondCache& cache) {
+  check_sample(sample, timesteps, cache.batch);
+  if (cache.blocks.size() != 2 * down_.size() + mid_.size() + 2 * up_.size())
+    throw Error("ConditionalUnet1D: global-condition cache made for another model");
+  const Tensor ms = mish(step_encoder_->forward(timesteps));
+  return run(sample, [&](size_t i, ConditionalResidualBlock1D& blk, const Tensor& x) {
+    return blk.forward_split(x, ms, cache.blocks[i]);
+  });
 }
 
 std::string ConditionalUnet1D::config_json() const {

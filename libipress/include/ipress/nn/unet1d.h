@@ -15,6 +15,11 @@
 // forward: sample (B,T,input_dim), timesteps B floats (raw step indices), global_cond
 // (B,global_cond_dim) or undefined when global_cond_dim == 0 -> (B,T,input_dim).
 // T must be divisible by 2^(len(down_dims)-1). Initialisation is PyTorch's default, from gen.
+// FiLM split (inference): every cond_encoder is Linear(Mish(concat(s, g))) with s the step
+// embedding and g the global condition; Mish is elementwise, so it equals
+// W_s Mish(s) + (W_g Mish(g) + b). precompute_global evaluates the bracket once per global
+// condition; forward(sample, timesteps, cache) then pays only W_s Mish(s) per denoising step.
+// Equal to the unsplit forward up to float summation order (tests/unit/nn_unet1d_test.cpp).
 #include <memory>
 #include <vector>
 
@@ -65,8 +70,18 @@ class ConditionalResidualBlock1D : public Module {
   std::string type_name() const override { return "ConditionalResidualBlock1D"; }
   /// x (B,in,T), cond (B,cond_dim) -> (B,out,T).
   Tensor forward(const Tensor& x, const Tensor& cond);
+  /// The FiLM split of cond_encoder for cond = concat(s (B, step_dim), g): W[:, :step_dim] as its
+  /// own contiguous matrix and W[:, step_dim:] Mish(g) + b, computed from the current weights.
+  struct FilmSplit {
+    Tensor step_weight;  // (2 out | out, step_dim)
+    Tensor global_term;  // (B, 2 out | out)
+  };
+  FilmSplit split_film(const Tensor& mish_global, int64_t step_dim) const;
+  /// forward with the FiLM vector e = step_weight Mish(s) + global_term given: mish_step is Mish(s).
+  Tensor forward_split(const Tensor& x, const Tensor& mish_step, const FilmSplit& split);
 
  private:
+  Tensor forward_film(const Tensor& x, const Tensor& e);  // e (B, 2 out | out)
   int64_t out_;
   bool scale_;
   std::shared_ptr<Conv1dBlock> block0_, block1_;
@@ -79,6 +94,18 @@ class ConditionalUnet1D : public Module {
   ConditionalUnet1D(const Unet1dOptions& options, Generator& gen);
   std::string type_name() const override { return "ConditionalUnet1D"; }
   Tensor forward(const Tensor& sample, const Tensor& timesteps, const Tensor& global_cond);
+
+  /// The global-condition half of every FiLM Linear for global_cond (B, global_cond_dim), from
+  /// the weights as they are now (recompute after any weight change). Throws when
+  /// global_cond_dim == 0 (nothing to split). Meant for no-grad inference: it records no tape.
+  struct GlobalCondCache {
+    int64_t batch = 0;
+    std::vector<nn::ConditionalResidualBlock1D::FilmSplit> blocks;  // down, mid, up order
+  };
+  GlobalCondCache precompute_global(const Tensor& global_cond);
+  /// forward(sample, timesteps, global_cond) for the cache's global_cond (timesteps (cache.batch)).
+  Tensor forward(const Tensor& sample, const Tensor& timesteps, const GlobalCondCache& cache);
+
   const Unet1dOptions& options() const { return options_; }
   /// The options as JSON text (for checkpoints).
   std::string config_json() const;
@@ -88,6 +115,11 @@ class ConditionalUnet1D : public Module {
     std::shared_ptr<ConditionalResidualBlock1D> r1, r2;
     std::shared_ptr<UnaryModule> resample;  // Downsample1d / Upsample1d, or null (Identity)
   };
+  // The U-Net body; block_forward(i, block, x) runs residual block i (down, mid, up order).
+  template <class BlockForward>
+  Tensor run(const Tensor& sample, BlockForward&& block_forward);
+  void check_sample(const Tensor& sample, const Tensor& timesteps, int64_t batch) const;
+
   Unet1dOptions options_;
   std::shared_ptr<Sequential> step_encoder_;
   std::vector<Level> down_, up_;
