@@ -28,6 +28,8 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--episodes", a->episodes, "override the preset's number of demonstrations");
   sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
+  sub->add_option("--import-hf", a->options.import_hf,
+                  "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
   sub->callback([a]() {
     pipeline::PipelineOptions o = a->options;
     o.preset = pipeline::pipeline_preset(a->preset);

@@ -208,3 +208,23 @@ TEST(Pipeline, BadOptionsFailClearly) {
   EXPECT_NE(r.output.find("telepathy"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(tmp.file("y") + "/demos.h5"));
 }
+
+TEST(Pipeline, ImportsAHuggingFaceAstInsteadOfPretraining) {
+  ipress::testing::TempDir tmp;
+  const fs::path dir = tmp.path / "run";
+  const std::string hf = std::string(IPRESS_FIXTURES_DIR) + "/hf_ast_small/model.safetensors";
+  auto r = run_command(ipress_binary() + " pipeline --preset micro --strategies generic-embedding --threads 2 --import-hf " +
+                       hf + " --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto generic = ipress::audio::load_ast_checkpoint((dir / "ast_generic.safetensors").string());
+  EXPECT_EQ(generic.task, "generic");
+  EXPECT_EQ(generic.model->config().hidden_size, 32);  // the fixture's config.json, not ast-tiny's 192
+  EXPECT_EQ(generic.classes.size(), 7u);
+  EXPECT_EQ(ipress::data::FeatureCache((dir / "features_generic.h5").string()).embedding_dim(), 32);
+  EXPECT_EQ(read_json(dir / "ast_generic.json")["source"], hf);
+
+  r = run_command(ipress_binary() + " pipeline --preset micro --import-hf " + tmp.file("none.safetensors") +
+                  " --out " + tmp.file("run2"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("none.safetensors: Hugging Face AST file not found"), std::string::npos) << r.output;
+}

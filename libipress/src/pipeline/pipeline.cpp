@@ -265,6 +265,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (p.rollouts < 1) throw Error("pipeline: --rollouts must be >= 1, got " + std::to_string(p.rollouts));
   if (p.policy_steps < 1) throw Error("pipeline: --policy-steps must be >= 1, got " + std::to_string(p.policy_steps));
   const std::vector<std::string> strategies = pipeline_strategies(o);
+  if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
+    throw Error(o.import_hf + ": Hugging Face AST file not found");
   const int threads = o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const fs::path dir(o.out);
   std::error_code ec;
@@ -290,6 +292,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
                 for (const auto& x : strategies) s += (s.empty() ? "" : ", ") + x;
                 return s;
               }().c_str());
+  if (!o.import_hf.empty()) std::printf("  (pretrain-ast imports %s instead of training)\n", o.import_hf.c_str());
   std::fflush(stdout);
 
   Runner runner(o);
@@ -327,6 +330,10 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.name = s.key = "pretrain-ast";
     s.outputs = {generic};
     s.settings = {{"pretrain_ast", preset_json["pretrain_ast"]}, {"seed", seed_of(2)}};
+    if (!o.import_hf.empty()) {
+      s.settings = {{"import_hf", fs::path(o.import_hf).filename().string()}, {"preset", p.ast_preset}};
+      s.inputs = {fs::path(o.import_hf)};
+    }
     s.run = [&, generic](bool) {
       audio::PretrainOptions a;
       a.preset = p.ast_preset;
@@ -340,6 +347,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       a.threads = threads;
       a.seed = seed_of(2);
       a.quiet = !o.progress;
+      a.import_hf = o.import_hf;
       const audio::PretrainReport r = audio::pretrain_ast(a);
       std::printf("   held-out accuracy %.3f on %zu classes\n", r.accuracy, r.classes.size());
     };

@@ -2,7 +2,7 @@
 // `ipress pipeline`: the whole experiment in one resumable run, calling the stages' library entry
 // points in order into one run directory:
 //   collect                  -> demos.h5                      (data/collect.h)
-//   pretrain-ast             -> ast_generic.safetensors       (audio/ast_pretrain.h)
+//   pretrain-ast             -> ast_generic.safetensors       (audio/ast_pretrain.h; or import_hf)
 //   finetune-ast             -> ast_click.safetensors         (audio/click_detector.h)
 //   features generic | click -> features_{generic,click}.h5   (data/feature_cache.h; only when a
 //                               strategy needs them)
@@ -45,6 +45,9 @@ struct PipelineOptions {
   int threads = 0;                      // <= 0: all cores
   uint64_t seed = 0;
   bool progress = true;                 // stage progress bars on a terminal
+  /// A Hugging Face AST safetensors file (e.g. the AudioSet-trained model the paper starts from):
+  /// the pretrain-ast stage converts it (audio/ast_pretrain.h import_hf) instead of training.
+  std::string import_hf;
 };
 
 /// The strategies run for these options, in order.
