@@ -1,8 +1,10 @@
 // Diffusion Policy workloads beside the PyTorch anchors (/work/shared/reference/pytorch-anchors.md):
 // U-Net quick (64,128,256) (kernel 5, step embedding 128, T 16, Da 3, global cond 2 x (64 + 192))
-// forward at batch 1 and a U-Net-only train step (forward + backward) at batch 64; a policy control
+// forward at batch 1, 8 denoising forwards with and without the FiLM split and a U-Net-only train step (forward + backward) at batch 64; a policy control
 // step (act: ResNet-18 GN + SpatialSoftmax on To = 2 frames of 108x144 + DDIM K steps) for K = 8, 16;
 // and an end-to-end train step at batch 64 (encoder on 128 frames + U-Net + AdamW). Args: threads.
+#include <sys/resource.h>
+
 #include "bench_util.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
@@ -29,6 +31,12 @@ diffusion::PolicyConfig quick_policy() {
   return c;
 }
 
+long minor_faults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
 void BM_unet_forward_b1(benchmark::State& state) {
   set_num_threads(int(state.range(0)));
   Generator gen(1);
@@ -37,6 +45,26 @@ void BM_unet_forward_b1(benchmark::State& state) {
   NoGradGuard ng;
   for (auto _ : state) benchmark::DoNotOptimize(unet.forward(x, t, cond).data());
   state.counters["params_M"] = double(unet.num_parameters()) / 1e6;
+}
+
+// K = 8 denoising forwards at batch 1 with one global condition: unsplit (the reference: every
+// FiLM Linear on concat(step, global) each step) vs the FiLM split (precompute_global once, then
+// only the step half per step, as DiffusionPolicy::sample does). Args: split, threads.
+void BM_unet_denoise8_b1(benchmark::State& state) {
+  set_num_threads(int(state.range(1)));
+  Generator gen(1);
+  nn::ConditionalUnet1D unet(quick_unet(), gen);
+  Tensor x = randn({1, 16, 3}, gen), cond = randn({1, 512}, gen);
+  NoGradGuard ng;
+  for (auto _ : state) {
+    if (state.range(0)) {
+      const auto cache = unet.precompute_global(cond);
+      for (int t = 0; t < 8; ++t) benchmark::DoNotOptimize(unet.forward(x, full({1}, float(12 * t)), cache).data());
+    } else {
+      for (int t = 0; t < 8; ++t) benchmark::DoNotOptimize(unet.forward(x, full({1}, float(12 * t)), cond).data());
+    }
+  }
+  state.SetLabel(state.range(0) ? "FiLM split" : "unsplit (reference)");
 }
 
 void BM_unet_train_step_b64(benchmark::State& state) {
@@ -80,17 +108,24 @@ void BM_policy_train_step_b64(benchmark::State& state) {
   b.images = uniform({128, 3, 120, 160}, 0.f, 1.f, gen);
   b.low_dim = randn({64, 2, 192}, gen);
   b.actions = randn({64, 16, 3}, gen);
-  for (auto _ : state) {
+  auto step = [&] {
     opt.zero_grad();
     policy.compute_loss(b, gen).backward();
     opt.step();
-  }
+  };
+  // One untimed warm-up step: the first step maps every activation page and AdamW's moments
+  // (~2.4 GB, page faults ~ the whole profile); later steps reuse the caching allocator's blocks.
+  step();
+  const long faults0 = minor_faults();
+  for (auto _ : state) step();
+  state.counters["page_faults_per_step"] = double(minor_faults() - faults0) / double(state.iterations());
 }
 
 }  // namespace
 
 BENCHMARK(BM_unet_forward_b1)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_unet_denoise8_b1)->Args({0, 1})->Args({1, 1})->Args({0, 2})->Args({1, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
 BENCHMARK(BM_unet_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_policy_act)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_policy_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+BENCHMARK(BM_policy_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(2);
 BENCHMARK_MAIN();

@@ -1,4 +1,5 @@
-// Caching allocator: size classes, alignment, reuse of freed blocks, thread safety.
+// Caching allocator: size classes, alignment, reuse of freed blocks (activation-sized blocks across
+// steps), the cache limit and trims, thread safety.
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -6,6 +7,7 @@
 #include <vector>
 
 #include "ipress/core/allocator.h"
+#include "ipress/core/error.h"
 #include "ipress/core/tensor.h"
 
 using namespace ipress;
@@ -47,6 +49,56 @@ TEST(Allocator, TensorLoopReusesMemory) {
   const AllocatorStats after = allocator_stats();
   EXPECT_EQ(after.allocations - before.allocations, 10);
   EXPECT_EQ(after.cache_hits - before.cache_hits, 10);
+}
+
+// A training-like loop of activation-sized buffers (40 MiB, above glibc's mmap threshold, the
+// size whose fresh pages the kernel must zero): after the first pass, no block comes from the
+// system any more.
+TEST(Allocator, LargeBlocksAreCachedAcrossSteps) {
+  auto step = [] {
+    std::vector<Tensor> acts;
+    for (int64_t mib : {40, 48, 40, 64}) acts.push_back(empty({mib << 18}));  // mib MiB of floats
+    for (auto& a : acts) a.data()[a.numel() - 1] = 1.f;
+  };
+  step();
+  const AllocatorStats before = allocator_stats();
+  for (int i = 0; i < 3; ++i) step();
+  const AllocatorStats after = allocator_stats();
+  EXPECT_EQ(after.system_allocations, before.system_allocations);
+  EXPECT_EQ(after.cache_hits - before.cache_hits, 12);
+}
+
+TEST(Allocator, CacheLimitBoundsFreeLists) {
+  release_cached_memory();
+  const size_t bytes = 1 << 20;  // a size class of its own
+  const int64_t size = int64_t(allocator_round_size(bytes));
+  set_allocator_cache_limit(size);
+  void* a = cached_allocate(bytes);
+  void* b = cached_allocate(bytes);
+  const AllocatorStats s0 = allocator_stats();
+  EXPECT_EQ(s0.cache_limit, size);
+  cached_free(a, bytes);  // fits under the limit: cached
+  cached_free(b, bytes);  // would exceed it: back to the system
+  const AllocatorStats s1 = allocator_stats();
+  EXPECT_EQ(s1.bytes_cached, size);
+  EXPECT_EQ(s1.system_frees - s0.system_frees, 1);
+  set_allocator_cache_limit(0);  // lowering the limit trims at once
+  const AllocatorStats s2 = allocator_stats();
+  EXPECT_EQ(s2.bytes_cached, 0);
+  EXPECT_EQ(s2.system_frees - s1.system_frees, 1);
+  // Trims take the largest blocks first.
+  set_allocator_cache_limit(-1);
+  void* small = cached_allocate(4096);
+  void* big = cached_allocate(8 << 20);
+  cached_free(small, 4096);
+  cached_free(big, 8 << 20);
+  set_allocator_cache_limit(int64_t(allocator_round_size(4096)));
+  EXPECT_EQ(allocator_stats().bytes_cached, int64_t(allocator_round_size(4096)));
+  EXPECT_EQ(cached_allocate(4096), small);  // still cached
+  cached_free(small, 4096);
+  EXPECT_THROW(set_allocator_cache_limit(-2), Error);
+  set_allocator_cache_limit(-1);
+  EXPECT_EQ(allocator_stats().cache_limit, -1);
 }
 
 TEST(Allocator, ConcurrentUseIsSafe) {

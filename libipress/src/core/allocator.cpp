@@ -1,8 +1,10 @@
 #include "ipress/core/allocator.h"
 
+#include <algorithm>
 #include <cstdlib>
+#include <iterator>
+#include <map>
 #include <mutex>
-#include <unordered_map>
 #include <vector>
 
 #include "ipress/core/error.h"
@@ -25,7 +27,7 @@ constexpr size_t kAlignment = 64;
 
 struct Cache {
   std::mutex mutex;
-  std::unordered_map<size_t, std::vector<void*>> free_lists;
+  std::map<size_t, std::vector<void*>> free_lists;  // ordered: trims take the largest first
   AllocatorStats stats;
 };
 
@@ -35,16 +37,27 @@ Cache& cache() {
   return *c;
 }
 
-void release_locked(Cache& c) {
-  for (auto& entry : c.free_lists) {
-    for (void* p : entry.second) {
-      IPRESS_UNPOISON(p, entry.first);
-      std::free(p);
-    }
-  }
-  c.free_lists.clear();
-  c.stats.bytes_cached = 0;
+void give_back(Cache& c, void* p, size_t size) {
+  IPRESS_UNPOISON(p, size);
+  std::free(p);
+  ++c.stats.system_frees;
 }
+
+// Frees cached blocks, largest first, until bytes_cached <= target.
+void trim_locked(Cache& c, int64_t target) {
+  while (c.stats.bytes_cached > target && !c.free_lists.empty()) {
+    auto it = std::prev(c.free_lists.end());
+    std::vector<void*>& v = it->second;
+    while (!v.empty() && c.stats.bytes_cached > target) {
+      give_back(c, v.back(), it->first);
+      v.pop_back();
+      c.stats.bytes_cached -= static_cast<int64_t>(it->first);
+    }
+    if (v.empty()) c.free_lists.erase(it);
+  }
+}
+
+void release_locked(Cache& c) { trim_locked(c, 0); }
 
 }  // namespace
 
@@ -88,6 +101,7 @@ void* cached_allocate(size_t bytes) {
   }
   std::lock_guard<std::mutex> lock(c.mutex);
   c.stats.bytes_in_use += static_cast<int64_t>(size);
+  ++c.stats.system_allocations;
   IPRESS_POISON(static_cast<char*>(p) + bytes, size - bytes);
   return p;
 }
@@ -96,11 +110,23 @@ void cached_free(void* ptr, size_t bytes) {
   if (ptr == nullptr) return;
   const size_t size = allocator_round_size(bytes == 0 ? 1 : bytes);
   Cache& c = cache();
-  IPRESS_POISON(ptr, size);
   std::lock_guard<std::mutex> lock(c.mutex);
-  c.free_lists[size].push_back(ptr);
   c.stats.bytes_in_use -= static_cast<int64_t>(size);
+  if (c.stats.cache_limit >= 0 && c.stats.bytes_cached + static_cast<int64_t>(size) > c.stats.cache_limit) {
+    give_back(c, ptr, size);
+    return;
+  }
+  IPRESS_POISON(ptr, size);
+  c.free_lists[size].push_back(ptr);
   c.stats.bytes_cached += static_cast<int64_t>(size);
+}
+
+void set_allocator_cache_limit(int64_t bytes) {
+  if (bytes < -1) throw Error("allocator: cache limit must be >= 0 bytes or -1 (unlimited), got " + std::to_string(bytes));
+  Cache& c = cache();
+  std::lock_guard<std::mutex> lock(c.mutex);
+  c.stats.cache_limit = bytes;
+  if (bytes >= 0) trim_locked(c, bytes);
 }
 
 void release_cached_memory() {

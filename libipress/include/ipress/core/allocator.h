@@ -4,6 +4,9 @@
 // list and are handed out again instead of being returned to the OS. On this VM, mapping and
 // zeroing fresh pages dominates training with large activations, so reuse matters more than any
 // kernel trick. Thread safe (one mutex; allocation is per tensor, not per element).
+// The free lists are bounded by a cache limit (default: unlimited, i.e. a steady-state training
+// loop never maps a fresh page after its first step): a freed block that would push the cached
+// bytes past the limit goes back to the system instead. release_cached_memory() trims to zero.
 #include <cstddef>
 #include <cstdint>
 
@@ -14,6 +17,9 @@ struct AllocatorStats {
   int64_t bytes_cached = 0;     // held in free lists
   int64_t allocations = 0;      // total allocate() calls
   int64_t cache_hits = 0;       // of which served from a free list
+  int64_t system_allocations = 0;  // blocks obtained from the system (aligned_alloc)
+  int64_t system_frees = 0;        // blocks given back (over the limit, trims)
+  int64_t cache_limit = -1;        // bytes; -1 = unlimited
 };
 
 /// A block of at least `bytes` bytes (64-byte aligned; bytes may be 0). Throws ipress::Error
@@ -23,6 +29,9 @@ void* cached_allocate(size_t bytes);
 void cached_free(void* ptr, size_t bytes);
 /// Give every cached (free) block back to the system.
 void release_cached_memory();
+/// Bound the bytes held in free lists (-1 = unlimited, the default); cached blocks beyond a new,
+/// lower limit are given back at once (largest first). Throws ipress::Error for limits < -1.
+void set_allocator_cache_limit(int64_t bytes);
 AllocatorStats allocator_stats();
 /// The size class a request of `bytes` is rounded up to.
 size_t allocator_round_size(size_t bytes);
