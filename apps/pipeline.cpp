@@ -12,7 +12,7 @@ namespace ipress::apps {
 void add_pipeline_command(CLI::App& app) {
   struct Args {
     std::string preset = "quick", out, strategies;
-    int64_t episodes = 0, rollouts = 0, policy_steps = 0;
+    int64_t episodes = 0, rollouts = 0, policy_steps = 0, policy_batch = 0;
     pipeline::PipelineOptions options;
   };
   auto a = std::make_shared<Args>();
@@ -28,6 +28,7 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--episodes", a->episodes, "override the preset's number of demonstrations");
   sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
+  sub->add_option("--policy-batch", a->policy_batch, "override the preset's policy batch size");
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
   sub->callback([a]() {
@@ -36,6 +37,7 @@ void add_pipeline_command(CLI::App& app) {
     if (a->episodes > 0) o.preset.episodes = a->episodes;
     if (a->rollouts > 0) o.preset.rollouts = a->rollouts;
     if (a->policy_steps > 0) o.preset.policy_steps = a->policy_steps;
+    if (a->policy_batch > 0) o.preset.policy_batch = a->policy_batch;
     std::stringstream ss(a->strategies);
     for (std::string s; std::getline(ss, s, ',');)
       if (!s.empty()) o.strategies.push_back(s);
