@@ -31,13 +31,15 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--policy-batch", a->policy_batch, "override the preset's policy batch size");
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
-  sub->callback([a]() {
+  sub->callback([a, sub]() {
     pipeline::PipelineOptions o = a->options;
     o.preset = pipeline::pipeline_preset(a->preset);
-    if (a->episodes > 0) o.preset.episodes = a->episodes;
-    if (a->rollouts > 0) o.preset.rollouts = a->rollouts;
-    if (a->policy_steps > 0) o.preset.policy_steps = a->policy_steps;
-    if (a->policy_batch > 0) o.preset.policy_batch = a->policy_batch;
+    // Given overrides replace the preset's values (run_pipeline rejects unusable ones).
+    auto given = [sub](const char* name) { return sub->get_option(name)->count() > 0; };
+    if (given("--episodes")) o.preset.episodes = a->episodes;
+    if (given("--rollouts")) o.preset.rollouts = a->rollouts;
+    if (given("--policy-steps")) o.preset.policy_steps = a->policy_steps;
+    if (given("--policy-batch")) o.preset.policy_batch = a->policy_batch;
     std::stringstream ss(a->strategies);
     for (std::string s; std::getline(ss, s, ',');)
       if (!s.empty()) o.strategies.push_back(s);

@@ -207,6 +207,10 @@ TEST(Pipeline, BadOptionsFailClearly) {
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("telepathy"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(tmp.file("y") + "/demos.h5"));
+  r = run_command(ipress_binary() + " pipeline --preset micro --rollouts 0 --out " + tmp.file("z"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--rollouts must be >= 1, got 0"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(tmp.file("z")));
 }
 
 TEST(Pipeline, ImportsAHuggingFaceAstInsteadOfPretraining) {

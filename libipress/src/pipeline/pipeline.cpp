@@ -264,6 +264,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (p.episodes < 2) throw Error("pipeline: --episodes must be >= 2 (train and valid split), got " + std::to_string(p.episodes));
   if (p.rollouts < 1) throw Error("pipeline: --rollouts must be >= 1, got " + std::to_string(p.rollouts));
   if (p.policy_steps < 1) throw Error("pipeline: --policy-steps must be >= 1, got " + std::to_string(p.policy_steps));
+  if (p.policy_batch < 1) throw Error("pipeline: --policy-batch must be >= 1, got " + std::to_string(p.policy_batch));
   const std::vector<std::string> strategies = pipeline_strategies(o);
   if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
     throw Error(o.import_hf + ": Hugging Face AST file not found");
