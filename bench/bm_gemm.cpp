@@ -83,7 +83,8 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
   }
 }
 
-// Batch-1 conv1d of the quick U-Net (64,128,256) at T = 16, 8, 4 and of the paper U-Net (256,512,1024).
+// Batch-1 conv1d of the quick U-Net (64,128,256) at T = 16, 8, 4 and of the paper U-Net (256,512,1024),
+// and the deep ResNet-18 stages at batch 1 (few output pixels).
 void few_column_shapes(benchmark::internal::Benchmark* b) {
   for (int t : {1, 2}) {
     b->Args({64, 16, 320, t});
@@ -91,6 +92,10 @@ void few_column_shapes(benchmark::internal::Benchmark* b) {
     b->Args({256, 4, 1280, t});
     b->Args({512, 8, 2560, t});
     b->Args({1024, 4, 5120, t});
+    b->Args({256, 16, 1280, t});   // paper U-Net top level at T = 16
+    b->Args({256, 63, 2304, t});   // ResNet-18 layer3 3x3 at 108x144, batch 1 (7x9 pixels)
+    b->Args({512, 20, 4608, t});   // layer4 3x3 at 108x144 (4x5)
+    b->Args({512, 63, 4608, t});   // layer4 3x3 at 216x288 (7x9)
   }
 }
 

@@ -125,6 +125,8 @@ bool gemm_small_n(bool trans_a, int64_t M, int64_t N, int64_t K, float alpha, co
   if (N < 1 || N > kSmallN || M < 1 || K < 1) return false;
   // Not transposed, 9..16 columns: N + 1 loads per N FMAs and N horizontal sums per row lose to
   // Eigen's packed kernel (bench/bm_gemm: 64 x 16 x 320 took 14.3 vs 11.0 us CPU); 1..8 win 1.5-7x.
+  // A 4 x 4-blocked dot form for 9..64 columns (ResNet's deep stages at batch 1) was tried and
+  // lost too: 512 x 20 x 4608 2.42 vs 1.93 ms, 512 x 63 x 4608 4.75 vs 3.42 ms CPU.
   if (!trans_a && N > 8) return false;
   static constexpr auto kernels = table(std::make_index_sequence<kSmallN>{});
   kernels[N - 1](trans_a, M, K, alpha, A, lda, B, ldb, beta, C, ldc);
