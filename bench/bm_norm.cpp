@@ -115,11 +115,14 @@ void BM_max_pool_stem(benchmark::State& state) {
   const auto x = random_vec(s.n * s.c * s.h * s.w, 1);
   std::vector<float> y(s.n * s.c * s.out_h() * s.out_w());
   std::vector<int64_t> am(y.size());
+  const bool naive = state.range(1) != 0;  // the reference: the naive twin (1 thread)
   for (auto _ : state) {
-    ipress::kernels::max_pool2d_forward(s, x.data(), y.data(), am.data());
+    if (naive) ipress::kernels::max_pool2d_forward_naive(s, x.data(), y.data(), am.data());
+    else ipress::kernels::max_pool2d_forward(s, x.data(), y.data(), am.data());
     benchmark::ClobberMemory();
   }
   report_bytes(state, 4.0 * x.size() + 12.0 * y.size());
+  state.SetLabel(naive ? "naive twin" : "fast");
 }
 
 void BM_layer_norm_small(benchmark::State& state) {
@@ -145,7 +148,7 @@ BENCHMARK(BM_group_norm)->ArgsProduct({{0, 1, 2, 3}, {2, 1}, {0, 1}})->MeasurePr
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_batch_norm)->ArgsProduct({{2, 1}, {0, 1}})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_softmax_rows)->ArgsProduct({{1}, {2, 1}})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_max_pool_stem)->Arg(2)->Arg(1)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_max_pool_stem)->Args({2, 0})->Args({1, 0})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_layer_norm_small)->Arg(1)->Arg(0)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace

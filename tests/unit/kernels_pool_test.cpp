@@ -1,5 +1,6 @@
 // Max/avg pooling fast kernels against the naive twins (padding, stride, non-square, batch 1
-// and 3), a hand-computed case, NaN propagation, bad shapes, and 1 vs 2 threads (bitwise).
+// and 3), ties and NaNs on the stem's shape, a hand-computed case, NaN propagation, bad shapes,
+// and 1 vs 2 threads (bitwise).
 #include "ipress/kernels/pool.h"
 
 #include <cmath>
@@ -44,6 +45,25 @@ TEST(KernelsPool, MatchesNaive) {
     avg_pool2d_backward(s, dy.data(), dx.data());
     avg_pool2d_backward_naive(s, dy.data(), dx_ref.data());
     EXPECT_TRUE(test::all_close(dx, dx_ref, 1e-6, 1e-6));
+  }
+}
+
+// Ties and NaNs on the stem's shape (3x3, stride 2, pad 1; interior columns take the 16-wide
+// path, edges the scalar one): values from {0, 1, 2} make ties in most windows, so the index of
+// the first maximum is checked, and NaNs (the last one in a window wins) are sprinkled in.
+TEST(KernelsPool, TiesAndNansMatchNaive) {
+  for (const Pool2dShape& s : {pshape(2, 3, 27, 70, 3, 3, 2, 2, 1, 1), pshape(1, 2, 9, 40, 2, 3, 1, 3, 0, 1)}) {
+    const int64_t in = s.n * s.c * s.h * s.w, out = s.n * s.c * s.out_h() * s.out_w();
+    auto x = random_vec(in, 41);
+    for (int64_t i = 0; i < in; ++i) x[i] = std::floor((x[i] + 1.0f) * 1.5f);  // {0, 1, 2} (3 rare)
+    for (int64_t i = 5; i < in; i += 97) x[i] = std::numeric_limits<float>::quiet_NaN();
+    for (int64_t i = 6; i < in; i += 89) x[i] = -std::numeric_limits<float>::infinity();
+    std::vector<float> y(out), y_ref(out);
+    std::vector<int64_t> am(out), am_ref(out);
+    max_pool2d_forward(s, x.data(), y.data(), am.data());
+    max_pool2d_forward_naive(s, x.data(), y_ref.data(), am_ref.data());
+    EXPECT_TRUE(test::bitwise_equal(y, y_ref));
+    EXPECT_EQ(am, am_ref);
   }
 }
 

@@ -1,7 +1,11 @@
 // Fast pooling: planes (n, c) in parallel; per output row the valid kernel columns are computed
-// once so the inner loops carry no bounds tests. Same tie/NaN rule as the naive twin (first
+// once so the inner loops carry no bounds tests. Max pooling's interior columns run 16 outputs
+// at a time (AVX-512 gathers; the scalar loop's select chain was ~29 ns per output). Same tie/NaN rule as the naive twin (first
 // maximum wins, NaN propagates); results are bitwise identical for any thread count.
 #include <omp.h>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <atomic>
@@ -30,15 +34,71 @@ inline Window window(const Pool2dShape& s, int64_t oh, int64_t ow) {
           std::min(ws + s.kw, s.w)};
 }
 
+#if defined(__AVX512F__)
+// Max pooling of output columns [ow0, ow0 + 16) (lanes in `lanes`) of row oh, every kernel
+// column in bounds: 16 outputs at once, the candidates visited in the scalar code's order (rows
+// h0..h1, then kernel columns), so the first maximum / last NaN rule gives the same result.
+void max_pool_row16(const Pool2dShape& s, const float* xp, int64_t h0, int64_t h1, int64_t ow0,
+                    __mmask16 lanes, float* y, int64_t* argmax) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i col0 = _mm512_sub_epi32(
+      _mm512_mullo_epi32(_mm512_add_epi32(_mm512_set1_epi32(int(ow0)), lane), _mm512_set1_epi32(int(s.stride_w))),
+      _mm512_set1_epi32(int(s.pad_w)));
+  __m512 best = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
+  __m512i best_i = _mm512_add_epi32(col0, _mm512_set1_epi32(int(h0 * s.w)));
+  for (int64_t ih = h0; ih < h1; ++ih) {
+    const float* row = xp + ih * s.w;
+    const __m512i row_i = _mm512_add_epi32(col0, _mm512_set1_epi32(int(ih * s.w)));
+    for (int64_t j = 0; j < s.kw; ++j) {
+      const __m512i col = _mm512_add_epi32(col0, _mm512_set1_epi32(int(j)));
+      const __m512 v = _mm512_mask_i32gather_ps(best, lanes, col, row, 4);
+      const __mmask16 take =
+          _mm512_cmp_ps_mask(v, best, _CMP_GT_OQ) | _mm512_cmp_ps_mask(v, v, _CMP_UNORD_Q);
+      best = _mm512_mask_blend_ps(take, best, v);
+      best_i = _mm512_mask_blend_epi32(take, best_i, _mm512_add_epi32(row_i, _mm512_set1_epi32(int(j))));
+    }
+  }
+  _mm512_mask_storeu_ps(y, lanes, best);
+  if (argmax) {
+    _mm512_mask_storeu_epi64(argmax, static_cast<__mmask8>(lanes & 0xFF),
+                             _mm512_cvtepi32_epi64(_mm512_castsi512_si256(best_i)));
+    _mm512_mask_storeu_epi64(argmax + 8, static_cast<__mmask8>(lanes >> 8),
+                             _mm512_cvtepi32_epi64(_mm512_extracti64x4_epi64(best_i, 1)));
+  }
+}
+#endif
+
 }  // namespace
 
 void max_pool2d_forward(const Pool2dShape& s, const float* x, float* y, int64_t* argmax) {
   check_shape(s, "max_pool2d_forward", true);
   const int64_t OH = s.out_h(), OW = s.out_w();
+  // Interior output columns [owa, owb): the whole kernel row lies inside the input.
+  const int64_t owa = std::min(OW, (s.pad_w + s.stride_w - 1) / s.stride_w);
+  const int64_t last = s.w - s.kw + s.pad_w;  // ow * stride_w <= last for interior columns
+  const int64_t owb = last < 0 ? owa : std::clamp(last / s.stride_w + 1, owa, OW);
+#if defined(__AVX512F__)
+  const bool vector = s.h * s.w < (int64_t(1) << 30);  // int32 gather indices
+#else
+  const bool vector = false;
+#endif
   detail::parallel_for(threads(s), s.n * s.c, [&](int64_t p) {
     const float* xp = x + p * s.h * s.w;
     for (int64_t oh = 0; oh < OH; ++oh)
       for (int64_t ow = 0; ow < OW; ++ow) {
+#if defined(__AVX512F__)
+        if (vector && ow == owa && owb > owa) {
+          const Window wd = window(s, oh, ow);
+          for (int64_t o = owa; o < owb; o += 16) {
+            const int64_t cnt = std::min<int64_t>(16, owb - o);
+            const int64_t at = (p * OH + oh) * OW + o;
+            max_pool_row16(s, xp, wd.h0, wd.h1, o, static_cast<__mmask16>((1u << cnt) - 1u), y + at,
+                           argmax ? argmax + at : nullptr);
+          }
+          ow = owb - 1;
+          continue;
+        }
+#endif
         const Window wd = window(s, oh, ow);
         float best = -std::numeric_limits<float>::infinity();
         int64_t best_i = wd.h0 * s.w + wd.w0;
