@@ -25,6 +25,9 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_flag("--resume", o->resume, "continue from --out after its last finished epoch");
   sub->add_flag("--no-probe", [o](int64_t) { o->probe = false; o->head_from_probe = false; },
                 "skip the linear probe on the generic encoder (the head then starts random)");
+  sub->add_option("--distractor-mix", o->distractor_mix,
+                  "probability of mixing a segment of a foreign-sound track into a training window (0: off)")
+      ->capture_default_str();
   sub->add_flag("--random-head", [o](int64_t) { o->head_from_probe = false; },
                 "start the click head at random instead of from the linear probe (LP-FT)");
   sub->callback([o]() { audio::finetune_ast(*o); });

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <unistd.h>
 
@@ -240,4 +241,33 @@ TEST(ClickFinetune, BalancedSamplingCountsAndWeight) {
   EXPECT_EQ(r.train_positive, pos);
   EXPECT_EQ(r.epoch_windows, pos + hard + std::min(easy, pos));
   EXPECT_DOUBLE_EQ(r.pos_weight, double(hard + std::min(easy, pos)) / pos);
+}
+
+// Foreign-sound mixing: power addition per mel cell, and a distractor track that holds events
+// well above its floor, the same for the same seed.
+TEST(ClickFinetune, DistractorTrackAndPowerAdditiveMixing) {
+  const std::vector<float> track = distractor_track_fbank(20.0, 1.0, 7);
+  ASSERT_EQ(track.size() % 128, 0u);
+  const int64_t frames = static_cast<int64_t>(track.size()) / 128;
+  EXPECT_NEAR(double(frames), 1998.0, 1.0);  // 20 s of 10-ms frames
+  // per-frame peak over the bins: the floor (no room sound) and events far above it
+  std::vector<float> peak(static_cast<size_t>(frames), -1e30f);
+  for (int64_t f = 0; f < frames; ++f)
+    for (int64_t b = 0; b < 128; ++b) peak[size_t(f)] = std::max(peak[size_t(f)], track[size_t(f * 128 + b)]);
+  std::vector<float> sorted = peak;
+  std::sort(sorted.begin(), sorted.end());
+  const float floor = sorted[sorted.size() / 2], top = sorted.back();
+  EXPECT_GT(top - floor, 10.0f) << "no distractor event in 20 s at 1/s";  // > 10 nepers of energy
+  EXPECT_EQ(distractor_track_fbank(20.0, 1.0, 7), track);
+  EXPECT_NE(distractor_track_fbank(20.0, 1.0, 8), track);
+
+  // mix_log_mel: log(e^a + e^b) per cell, rows frame0.. of the track
+  std::vector<float> w(2 * 128), t(5 * 128);
+  for (size_t i = 0; i < w.size(); ++i) w[i] = -3.0f + 0.01f * float(i);
+  for (size_t i = 0; i < t.size(); ++i) t[i] = -8.0f + 0.02f * float(i);
+  std::vector<float> m = w;
+  mix_log_mel(m.data(), 2, t, 3);
+  for (size_t i = 0; i < m.size(); i += 17)
+    EXPECT_NEAR(m[i], std::log(std::exp(double(w[i])) + std::exp(double(t[3 * 128 + i]))), 1e-5) << i;
+  EXPECT_THROW(mix_log_mel(m.data(), 2, t, 4), Error);
 }

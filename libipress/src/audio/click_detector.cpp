@@ -18,7 +18,10 @@
 #include "ipress/core/progress.h"
 #include "ipress/core/rng.h"
 #include "ipress/core/threads.h"
+#include "ipress/audio/fbank.h"
+#include "ipress/audio/resample.h"
 #include "ipress/optim/adam.h"
+#include "ipress/sim/microphone.h"
 #include "ipress/optim/schedule.h"
 
 namespace ipress::audio {
@@ -263,6 +266,32 @@ std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::
   return fit_logistic_probe(x_train, y_train, dim, l2).predict(x_eval);
 }
 
+std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64_t seed) {
+  if (!(seconds >= 3.0) || !(rate_hz > 0)) throw Error("distractor track: needs >= 3 s and a rate > 0");
+  sim::MicrophoneConfig mc;
+  mc.room_noise_db_min = mc.room_noise_db_max = -140;  // below the 24-bit floor: distractors only
+  mc.motor_hum_gain = mc.motor_noise_gain = 0;
+  mc.rub_gain = 0;
+  mc.distractor_rate_hz = rate_hz;
+  sim::Microphone mic(mc, sim::ClickSound{}, seed);
+  std::vector<float> audio48;
+  mic.synthesize_idle(seconds, audio48);
+  return fbank(resample(audio48, mc.sample_rate_hz, 16000.0));
+}
+
+void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0) {
+  const int64_t bins = data::kWindowBins;
+  if (frame0 < 0 || (frame0 + frames) * bins > static_cast<int64_t>(track.size()))
+    throw Error("mix_log_mel: rows " + std::to_string(frame0) + ".." + std::to_string(frame0 + frames) +
+                " outside the track of " + std::to_string(track.size() / bins) + " frames");
+  const float* src = track.data() + frame0 * bins;
+  for (int64_t i = 0; i < frames * bins; ++i) {
+    const float a = window[i], b = src[i];
+    const float hi = std::max(a, b), lo = std::min(a, b);
+    window[i] = hi + std::log1p(std::exp(lo - hi));
+  }
+}
+
 // ---- report ----------------------------------------------------------------------------------------
 
 namespace {
@@ -318,6 +347,7 @@ std::string FinetuneReport::json() const {
   j["lr"] = lr;
   j["windows"] = {{"train", train_windows}, {"valid", valid_windows}, {"train_positive", train_positive},
                   {"valid_positive", valid_positive}};
+  j["distractor_mix"] = distractor_mix;
   j["head_init"] = head_from_probe ? "linear probe (LP-FT)" : "random";
   j["epoch_loss"] = epoch_loss;
   nlohmann::json ev = nlohmann::json::array();
@@ -470,6 +500,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     model->head_dense->bias.copy_(from_vector({probe.raw_bias()}, model->head_dense->bias.shape()));
   }
   rep.head_from_probe = lpft;
+  rep.distractor_mix = o.distractor_mix;
   init.model.reset();
 
   optim::AdamWOptions aopt;
@@ -493,6 +524,12 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     if (lit != meta.extra.end()) rep.epoch_loss = json::parse(lit->second).get<std::vector<double>>();
   }
 
+  std::vector<float> track;
+  int64_t track_frames = 0;
+  if (o.distractor_mix > 0) {
+    track = distractor_track_fbank(120.0, o.distractor_rate_hz, Generator::derive(o.seed, 3).next_u64());
+    track_frames = static_cast<int64_t>(track.size()) / data::kWindowBins;
+  }
   const Tensor pos_weight = from_vector({static_cast<float>(rep.pos_weight)}, Shape{1});
   const int64_t wsize = data::kWindowFrames * data::kWindowBins;
   std::vector<float> raw(static_cast<size_t>(wsize));
@@ -529,6 +566,9 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       for (int64_t i = 0; i < b; ++i) {
         auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
         train_w.raw_window(e, t, raw.data());
+        if (o.distractor_mix > 0 && gen.uniform() < o.distractor_mix)
+          mix_log_mel(raw.data(), data::kWindowFrames, track,
+                      static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(track_frames - data::kWindowFrames + 1))));
         // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
         // (0 - mean) / (2 std) = +2.6 for the cell's quiet audio (mean -10.6, std 2.0), a loud band
         // across the whole window that looks more like a click than the click does

@@ -129,11 +129,25 @@ struct FinetuneOptions {
   // #sampled negatives / #positives. 0: every window every epoch (the paper's recipe).
   int negatives_per_positive = 0;
   int hard_radius = 3;
+  // Foreign-sound mixing: with this probability a training window gets a random 3-s segment of a
+  // distractor track added (power addition per mel bin: log(e^a + e^b)), label unchanged. The
+  // track is the cell microphone's own distractor process (foreign clicks, knocks, voice-like
+  // bursts, sim/microphone.h) at distractor_rate_hz with no room or motor sound, 120 s, seeded by
+  // seed. In 40 demonstrations a handful of distractors occur; a detector that never saw a foreign
+  // click in a negative window calls every click a press (measured: 30 of 361 valid negatives).
+  double distractor_mix = 0.5;
+  double distractor_rate_hz = 0.7;
   // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
   // on one balanced draw of the training windows (seed-derived; the valid split is always whole).
   uint64_t seed = 0;
   bool quiet = false;    // no printed table
 };
+
+/// The distractor track of FinetuneOptions::distractor_mix: raw log-mel rows (frames x 128) of
+/// `seconds` of distractor-only microphone audio (48 kHz -> 16 kHz -> Kaldi fbank).
+std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64_t seed);
+/// Adds (power addition per cell) rows [frame0, frame0 + frames) of track to window (frames x 128).
+void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0);
 
 struct FinetuneReport {
   int64_t train_windows = 0, valid_windows = 0, train_positive = 0, valid_positive = 0;
@@ -149,6 +163,7 @@ struct FinetuneReport {
   LatencyStats valid_latency, train_latency;
   bool probed = false;
   bool head_from_probe = false;  // the click head started as the probe (LP-FT)
+  double distractor_mix = 0;     // probability of foreign-sound mixing per training window
   BinaryMetrics probe_train, probe_valid;
   double train_seconds = 0, windows_per_second = 0;
   std::string json() const;
