@@ -50,11 +50,19 @@ void BM_unet_forward_b1(benchmark::State& state) {
 // K = 8 denoising forwards at batch 1 with one global condition: unsplit (the reference: every
 // FiLM Linear on concat(step, global) each step) vs the FiLM split (precompute_global once, then
 // only the step half per step, as DiffusionPolicy::sample does). Args: split, threads.
-void BM_unet_denoise8_b1(benchmark::State& state) {
+nn::Unet1dOptions paper_unet() {
+  nn::Unet1dOptions o = quick_unet();
+  o.global_cond_dim = 2 * (64 + 768);
+  o.down_dims = {256, 512, 1024};
+  return o;
+}
+
+void BM_unet_denoise8_b1(benchmark::State& state) {  // Args: split, threads, paper
   set_num_threads(int(state.range(1)));
   Generator gen(1);
-  nn::ConditionalUnet1D unet(quick_unet(), gen);
-  Tensor x = randn({1, 16, 3}, gen), cond = randn({1, 512}, gen);
+  const nn::Unet1dOptions o = state.range(2) ? paper_unet() : quick_unet();
+  nn::ConditionalUnet1D unet(o, gen);
+  Tensor x = randn({1, 16, 3}, gen), cond = randn({1, o.global_cond_dim}, gen);
   NoGradGuard ng;
   for (auto _ : state) {
     if (state.range(0)) {
@@ -64,7 +72,7 @@ void BM_unet_denoise8_b1(benchmark::State& state) {
       for (int t = 0; t < 8; ++t) benchmark::DoNotOptimize(unet.forward(x, full({1}, float(12 * t)), cond).data());
     }
   }
-  state.SetLabel(state.range(0) ? "FiLM split" : "unsplit (reference)");
+  state.SetLabel(std::string(state.range(2) ? "paper, " : "quick, ") + (state.range(0) ? "FiLM split" : "unsplit (reference)"));
 }
 
 void BM_unet_train_step_b64(benchmark::State& state) {
@@ -124,7 +132,7 @@ void BM_policy_train_step_b64(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_unet_forward_b1)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
-BENCHMARK(BM_unet_denoise8_b1)->Args({0, 1})->Args({1, 1})->Args({0, 2})->Args({1, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
+BENCHMARK(BM_unet_denoise8_b1)->Args({0, 1, 0})->Args({1, 1, 0})->Args({0, 2, 0})->Args({1, 2, 0})->Args({0, 1, 1})->Args({1, 1, 1})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
 BENCHMARK(BM_unet_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(2.0);
 BENCHMARK(BM_policy_act)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_policy_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(2);

@@ -5,7 +5,8 @@
 //   BM_act_uncached: both frames encoded every call (the previous path)      -- reference, same run
 // Counters: latency_ms (mean wall time per act), encode_ms (of which the encoder), frames (encoded
 // per call). Args: K, threads.
-// BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
+// BM_act_paper: the same for the paper preset (216x288 crops of 240x320, U-Net (256,512,1024),
+// cond 2 x (64 + 768)), cached. BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
 #include <chrono>
 
 #include "bench_util.h"
@@ -27,16 +28,21 @@ diffusion::PolicyConfig quick_policy() {
   return c;
 }
 
-void run_act(benchmark::State& state, bool cached) {
+// paper: 216x288 crops of 240x320 frames, U-Net (256,512,1024), global cond 2 x (64 + 768).
+diffusion::PolicyConfig paper_policy() {
+  return diffusion::preset_config("paper", diffusion::Strategy::DeepFusionEmbedding, 240, 320, 768);
+}
+
+void run_act(benchmark::State& state, bool cached, const diffusion::PolicyConfig& config = quick_policy()) {
   set_num_threads(int(state.range(1)));
   Generator gen(3);
-  diffusion::DiffusionPolicy policy(quick_policy(), gen);
+  diffusion::DiffusionPolicy policy(config, gen);
   policy.set_obs_cache(cached);
   std::vector<diffusion::ObsFrame> frames(8);
   for (auto& f : frames) {
-    f.rgb.resize(120 * 160 * 3);
+    f.rgb.resize(size_t(config.image_height * config.image_width * 3));
     for (auto& b : f.rgb) b = uint8_t(gen.uniform_int(256));
-    f.low_dim.assign(192, 0.1f);
+    f.low_dim.assign(size_t(config.low_dim), 0.1f);
   }
   std::vector<diffusion::ObsFrame> hist = {frames[0]};
   policy.act(hist, gen, state.range(0));  // warm-up (allocator arena, first frame cached)
@@ -99,11 +105,13 @@ void BM_live_ast_tick(benchmark::State& state) {
 
 void BM_act_cached(benchmark::State& state) { run_act(state, true); }
 void BM_act_uncached(benchmark::State& state) { run_act(state, false); }
+void BM_act_paper(benchmark::State& state) { run_act(state, true, paper_policy()); }
 
 }  // namespace
 
 BENCHMARK(BM_act_cached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_act_uncached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK(BM_act_paper)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(6);
 BENCHMARK(BM_live_ast_tick)->Args({16, 1})->Args({10, 1})->Args({10, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_train_augment_b64)->Args({0, 2})->Args({1, 1})->Args({1, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();
