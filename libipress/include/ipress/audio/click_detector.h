@@ -135,7 +135,9 @@ struct FinetuneOptions {
   // bursts, sim/microphone.h) at distractor_rate_hz with no room or motor sound, 120 s, seeded by
   // seed. In 40 demonstrations a handful of distractors occur; a detector that never saw a foreign
   // click in a negative window calls every click a press (measured: 30 of 361 valid negatives).
-  double distractor_mix = 0.5;
+  // Off by default: at 5 x 1200 windows it made the task harder than it helped (valid F1 0.866 with
+  // mix 0.5 vs 0.922 without, bench/RESULTS.md); for longer runs.
+  double distractor_mix = 0.0;
   double distractor_rate_hz = 0.7;
   // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
   // on one balanced draw of the training windows (seed-derived; the valid split is always whole).
