@@ -49,14 +49,18 @@ void train_step(benchmark::State& state, const std::string& preset) {
   Generator gen(2);
   Tensor x = randn({4, 298, 128}, gen);
   optim::AdamW opt(m.parameters(), optim::AdamWOptions{1e-5});
-  for (auto _ : state) {
+  auto step = [&] {
     opt.zero_grad();
     nn::AstOutput out = m.forward(x);
     Tensor loss = add(mse_loss(out.embedding, zeros_like(out.embedding)), mse_loss(out.logits, zeros_like(out.logits)));
     loss.backward();
     opt.step();
     benchmark::DoNotOptimize(loss.item());
-  }
+  };
+  // One untimed step first: it faults in every activation page and AdamW's moments (ast-base: a
+  // 15-s first step against ~5.6 s in steady state), as PyTorch's twin script warms up too.
+  step();
+  for (auto _ : state) step();
 }
 
 void BM_ast_base_forward_b1(benchmark::State& s) { forward(s, "ast-base"); }
