@@ -141,6 +141,10 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
           std::lock_guard<std::mutex> lock(mu);
           ready.emplace(i, std::move(rec));
           write_ready_locked();  // HDF5 calls only ever under mu
+          // running success rate of the rollouts written so far (index order: thread-independent)
+          if (next_to_write > 0)
+            bar.set_status("SR " + std::to_string(successes) + "/" + std::to_string(next_to_write) + " " +
+                           std::to_string((100 * successes + next_to_write / 2) / next_to_write) + "%");
           bar.advance();
         } catch (...) {
           std::lock_guard<std::mutex> lock(mu);

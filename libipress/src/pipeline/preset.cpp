@@ -97,14 +97,16 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.image_height = 96;
     p.image_width = 128;
     p.valid_fraction = 0.2;
-    p.ast_tstride = 10;
-    p.pretrain_steps = 200;
+    // Time stride 6: the only stride <= 10 whose patches tile all 298 frames (the press snap is in
+    // the last 10 frames at the press step); 384 patches.
+    p.ast_tstride = 6;
+    p.pretrain_steps = 300;
     p.pretrain_batch = 8;
     p.pretrain_valid_per_class = 6;
-    // With button_state held for the 3-s window after a press, ~40 % of the windows are positive,
-    // so balanced sampling brings nothing; an epoch of all 2 000 windows takes ~3 min here, so
-    // two capped epochs (150 steps = 1 200 random windows each) fit the budget.
-    p.finetune_epochs = 2;
+    // With button_state held for the 3-s window after a press, ~33 % of the windows are positive,
+    // so balanced sampling brings nothing. Three capped epochs (150 steps = 1 200 random windows
+    // each) of LP-FT at lr 1e-4 reached valid F1 0.92 (bench/RESULTS.md, click detector run e).
+    p.finetune_epochs = 3;
     p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
     p.policy_steps = 400;
