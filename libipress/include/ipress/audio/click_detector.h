@@ -135,8 +135,9 @@ struct FinetuneOptions {
   // bursts, sim/microphone.h) at distractor_rate_hz with no room or motor sound, 120 s, seeded by
   // seed. In 40 demonstrations a handful of distractors occur; a detector that never saw a foreign
   // click in a negative window calls every click a press (measured: 30 of 361 valid negatives).
-  // Off by default: at 5 x 1200 windows it made the task harder than it helped (valid F1 0.866 with
-  // mix 0.5 vs 0.922 without, bench/RESULTS.md); for longer runs.
+  // Off by default, because it pays only with more steps (bench/RESULTS.md): at 5 x 1200 windows
+  // mix 0.5 gave valid F1 0.866 against 0.922 without (which plateaus there, its false positives all
+  // distractor windows); at 8 x 1200 windows mix 0.3 gave 0.966 (FN 2.8 %, FP 1.9 %).
   double distractor_mix = 0.0;
   double distractor_rate_hz = 0.7;
   // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
