@@ -15,6 +15,7 @@
 #include "ipress/audio/fbank.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
+#include "ipress/core/text_file.h"
 #include "ipress/core/ops.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/rng.h"
@@ -32,17 +33,6 @@ std::string default_report(const std::string& out, const std::string& report) {
   if (!report.empty()) return report;
   std::filesystem::path p(out);
   return (p.parent_path() / (p.stem().string() + ".json")).string();
-}
-
-void write_text(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw Error(path + ": cannot write");
-    f << text;
-    if (!f) throw Error(path + ": write failed");
-  }
-  std::filesystem::rename(tmp, path);
 }
 
 constexpr int kWin = 298 * 128;
@@ -97,7 +87,7 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
                          {"pretrain.position_embeddings_adapted", ir.position_embeddings_adapted ? "1" : "0"},
                          {"pretrain.new_head", ir.new_head ? "1" : "0"}});
     rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    write_text(default_report(o.out, o.report), rep.json());
+    write_text_atomic(default_report(o.out, o.report), rep.json());
     return rep;
   }
 
@@ -241,7 +231,7 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   save_ast_checkpoint(o.out, model, norm, "generic", rep.classes, o.steps,
                       {{"pretrain.source", rep.source}, {"pretrain.preset", o.preset}});
-  write_text(default_report(o.out, o.report), rep.json());
+  write_text_atomic(default_report(o.out, o.report), rep.json());
   if (!o.quiet)
     std::fprintf(stdout, "pretrain-ast: %s, %lld steps, held-out accuracy %.3f over %zu clips (%lld classes)\n",
                  o.preset.c_str(), static_cast<long long>(o.steps), rep.accuracy, vfeat.size(), static_cast<long long>(nc));

@@ -14,6 +14,7 @@
 
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
+#include "ipress/core/text_file.h"
 #include "ipress/core/ops.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/rng.h"
@@ -318,17 +319,6 @@ std::vector<uint8_t> all_labels(const data::AudioWindows& w) {
   for (int64_t e = 0; e < w.num_episodes(); ++e)
     y.insert(y.end(), w.episode(e).labels.begin(), w.episode(e).labels.end());
   return y;
-}
-
-void write_text_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw Error(path + ": cannot write");
-    f << text;
-    if (!f) throw Error(path + ": write failed");
-  }
-  std::filesystem::rename(tmp, path);
 }
 
 }  // namespace

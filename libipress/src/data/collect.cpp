@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "ipress/core/error.h"
+#include "ipress/core/text_file.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/rng.h"
 #include "ipress/data/dataset.h"
@@ -32,19 +33,6 @@ std::string read_text(const fs::path& p) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
-}
-
-void write_text_atomic(const fs::path& p, const std::string& text) {
-  const fs::path tmp = p.string() + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    out.flush();
-    if (!out) throw Error(tmp.string() + ": cannot write");
-  }
-  std::error_code ec;
-  fs::rename(tmp, p, ec);
-  if (ec) throw Error(p.string() + ": cannot rename into place: " + ec.message());
 }
 
 // A complete part holds the episode group; a part that does not open is redone.

@@ -10,6 +10,7 @@
 
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
+#include "ipress/core/text_file.h"
 #include "ipress/core/ops.h"
 #include "ipress/core/threads.h"
 #include "ipress/data/dataset.h"
@@ -22,19 +23,6 @@
 
 namespace ipress::diffusion {
 namespace {
-
-void write_text_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    if (!f) throw Error("cannot write " + tmp);
-    f << text;
-    if (!f) throw Error("cannot write " + tmp);
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw Error("cannot rename " + tmp + " to " + path + ": " + ec.message());
-}
 
 struct LogRow {
   int64_t step;

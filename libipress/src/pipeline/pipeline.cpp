@@ -16,6 +16,7 @@
 #include "ipress/audio/ast_pretrain.h"
 #include "ipress/audio/click_detector.h"
 #include "ipress/core/error.h"
+#include "ipress/core/text_file.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/version.h"
 #include "ipress/data/collect.h"
@@ -42,21 +43,6 @@ std::string fnv1a64_text(const std::string& text) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
   return buf;
-}
-
-void write_text_atomic(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f << text;
-    if (!f.good()) throw Error(tmp.string() + ": cannot write");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw Error(path.string() + ": cannot rename " + tmp.string() + " into place");
-  }
 }
 
 std::string utc_now() {
