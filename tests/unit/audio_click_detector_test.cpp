@@ -201,6 +201,10 @@ TEST(ClickFinetune, BadInputs) {
   o.data = dir.file("nolabels.h5");
   testing_support::write_click_dataset(o.data, 3, 144000, /*labels=*/false);
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("button_state"), std::string::npos) << e.what(); }
+  o.data = dir.file("nolabels.h5");
+  o.distractor_mix = 1.5;
+  try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("distractor-mix"), std::string::npos) << e.what(); }
+  o.distractor_mix = 0;
   o.data = dir.file("novalid.h5");
   testing_support::write_click_dataset(o.data, 3, 144000, true, 0.0);
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("valid"), std::string::npos) << e.what(); }

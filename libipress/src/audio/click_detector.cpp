@@ -382,6 +382,10 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
   if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
+  if (!(o.distractor_mix >= 0 && o.distractor_mix <= 1))
+    throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(o.distractor_mix));
+  if (o.distractor_mix > 0 && !(o.distractor_rate_hz > 0))
+    throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
   const int epochs = o.epochs > 0 ? o.epochs : (o.preset == "paper" ? 10 : 4);
   const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 1e-4);
   std::string report_path = o.report;
