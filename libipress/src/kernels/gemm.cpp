@@ -19,6 +19,7 @@
 #include <algorithm>
 
 #include "check.h"
+#include "gemm_avx512.h"
 #include "gemm_small_n.h"
 #include "parallel.h"
 
@@ -101,6 +102,21 @@ void gemm_threads(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int6
   }
 }
 
+// One product on nt threads: the packed AVX-512 GEMM (gemm_avx512.h) when the build has it and
+// the shape is a real matrix product, else the Eigen path above (few columns, single rows or
+// columns, K == 0 or alpha == 0, non-AVX-512 builds).
+void gemm_run(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+              const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+              int64_t ldc) {
+  const bool few_columns = !trans_b && N <= detail::kSmallN;
+  if (detail::kHaveGemmAvx512 && K > 0 && alpha != 0.0f && !few_columns &&
+      detail::gemm_avx512_covers(M, N)) {
+    detail::gemm_avx512(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    return;
+  }
+  gemm_threads(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+}
+
 }  // namespace
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
@@ -109,7 +125,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   detail::check_gemm("gemm", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   if (M == 0 || N == 0) return;
   const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * M * N * K, 4.0e6);
-  gemm_threads(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
@@ -117,9 +133,7 @@ void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, fl
                  int64_t ldc) {
   detail::check_gemm("gemm_serial", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   if (M == 0 || N == 0) return;
-  with_omp_threads(1, [&] {
-    gemm_eigen(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
-  });
+  gemm_run(1, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
 void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t N, int64_t K,
@@ -136,14 +150,14 @@ void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t 
   if (nt > 1 && count >= 2 * nt) {
 #pragma omp parallel for num_threads(nt) schedule(static)
     for (int64_t i = 0; i < count; ++i)
-      gemm_eigen(trans_a, trans_b, M, N, K, alpha, A + i * stride_a, lda, B + i * stride_b, ldb,
-                 beta, C + i * stride_c, ldc);
+      gemm_run(1, trans_a, trans_b, M, N, K, alpha, A + i * stride_a, lda, B + i * stride_b, ldb,
+               beta, C + i * stride_c, ldc);
     return;
   }
   const int inner = std::min(nt, detail::threads_for(flops, 4.0e6));
   for (int64_t i = 0; i < count; ++i)
-    gemm_threads(inner, trans_a, trans_b, M, N, K, alpha, A + i * stride_a, lda, B + i * stride_b,
-                 ldb, beta, C + i * stride_c, ldc);
+    gemm_run(inner, trans_a, trans_b, M, N, K, alpha, A + i * stride_a, lda, B + i * stride_b,
+             ldb, beta, C + i * stride_c, ldc);
 }
 
 }  // namespace ipress::kernels

@@ -1,0 +1,34 @@
+#pragma once
+// Packed-panel SGEMM with an AVX-512 register-blocked micro-kernel (private to
+// libipress/src/kernels; used by gemm.cpp when the build targets AVX-512, Eigen otherwise).
+//   C (M,N) = alpha * op(A) * op(B) + beta * C, row-major, strides in elements, the arguments
+//   already checked (M, N, K >= 1, strides valid); C not read when beta == 0.
+// Method (BLIS-style): K is cut into blocks of <= kKC depth, C's columns into blocks of <= kNC;
+// op(B)'s (kc x nc) block is packed into 32-column panels, op(A)'s (mc x kc) block into 14-row
+// panels (zero-padded edges), and a 14x32 micro-kernel (28 zmm accumulators, A broadcast,
+// two B vectors per k) updates C tile by tile. Edge tiles use the same k order (fewer rows,
+// masked columns), and the K blocking depends on K alone, so every C element is the same
+// float sum in the same order whatever the thread count or tile position: results are identical
+// for any thread count. Threads (nt >= 1, OpenMP) split C's larger dimension into contiguous
+// blocks, each thread packing its own panels (no barriers, no shared scratch).
+#include <cstdint>
+
+namespace ipress::kernels::detail {
+
+#if defined(__AVX512F__)
+constexpr bool kHaveGemmAvx512 = true;
+#else
+constexpr bool kHaveGemmAvx512 = false;
+#endif
+
+/// True when gemm_avx512 handles this shape (AVX-512 build, M >= 2 and N >= 2: single rows or
+/// columns are matrix-vector products, left to Eigen's GEMV).
+bool gemm_avx512_covers(int64_t M, int64_t N);
+
+/// The product on nt threads (nt == 1: the calling thread only, safe inside a parallel region).
+/// Precondition: gemm_avx512_covers(M, N) and K >= 1.
+void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                 float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                 float beta, float* C, int64_t ldc);
+
+}  // namespace ipress::kernels::detail
