@@ -110,9 +110,10 @@ TEST(KernelsGemm, BatchedMatchesNaive) {
   }
 }
 
-// Large enough (2*M*N*K >> 4e6 FLOP) that gemm really uses 2 threads. Eigen's blocking depends
-// on the thread count, so 1 vs 2 threads agree to rounding; a repeated run at the same thread
-// count is bitwise identical.
+// Large enough (2*M*N*K >> 4e6 FLOP) that gemm really uses 2 threads. With the Eigen path the
+// blocking depends on the thread count, so 1 vs 2 threads agree to rounding (bitwise on AVX-512
+// builds, see kernels_gemm_avx512_test); a repeated run at the same thread count is bitwise
+// identical.
 TEST(KernelsGemm, ThreadCounts) {
   const int64_t M = 160, N = 150, K = 300;
   const auto A = random_vec(M * K, 21), B = random_vec(K * N, 22);

@@ -1,5 +1,6 @@
-// Matrix products through Eigen's GEMM (the only place Eigen products are instantiated, to keep
-// compile times down). Threading: the larger output dimension of C is split into one
+// Matrix products: on AVX-512 builds through gemm_avx512.h (packed panels, our micro-kernel) for
+// every real matrix product, else (and for single rows/columns, K == 0, alpha == 0) through
+// Eigen's GEMM (the only place Eigen products are instantiated, to keep compile times down). Threading: the larger output dimension of C is split into one
 // contiguous block per thread, each a serial Eigen product. Measured on the 2 shared cores this
 // beats Eigen's own parallel GEMM per busy core (bench/bm_gemm: BM_gemm_split vs
 // BM_eigen_gemm, see bench/RESULTS.md): no barriers between panels, so a thread that loses its

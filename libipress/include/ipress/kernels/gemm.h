@@ -1,11 +1,14 @@
 #pragma once
-// Single-precision matrix products on raw row-major buffers (Eigen underneath).
+// Single-precision matrix products on raw row-major buffers (on AVX-512 builds a packed-panel
+// GEMM of our own, libipress/src/kernels/gemm_avx512.h; Eigen for the rest and as the fallback).
 //   C (M,N) = alpha * op(A) * op(B) + beta * C
 // op(A) is (M,K): A is (M,K) row-major with row stride lda, or (K,M) if trans_a.
 // op(B) is (K,N): B is (K,N) with row stride ldb, or (N,K) if trans_b.
 // As in BLAS, C is not read when beta == 0 (so it may hold garbage or NaN).
 // Strides are in elements; lda >= number of columns of the stored A (likewise ldb, ldc).
 // C must not alias A or B. Bad sizes or strides throw ipress::Error.
+// Threads: ipress::num_threads() (1 inside an OpenMP parallel region). On AVX-512 builds the
+// result does not depend on the thread count (same blocking and k order for every C element).
 #include <cstdint>
 
 namespace ipress::kernels {
