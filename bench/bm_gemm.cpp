@@ -2,6 +2,9 @@
 // rate", same threads, same run) on 2048^3 and model shapes, linear forward+backward on AST
 // token shapes, the few-columns path (batch-1 U-Net conv1d: weight (Cout, Cin*5) x im2col (Cin*5, T))
 // beside Eigen on the same shapes, and the naive twin on a small shape. Args: M, N, K, threads.
+// BM_gemm_ipress_t / BM_eigen_gemm_t: the model shapes with their transposes (args M, N, K,
+// threads, op: 0 = A B, 1 = A B^T, 2 = A^T B): ipress's packed AVX-512 GEMM (gemm_avx512.h)
+// beside Eigen's product written the same way, same threads, same run.
 #include "bench_util.h"
 #include "ipress/core/threads.h"
 #include "ipress/kernels/gemm.h"
@@ -24,7 +27,7 @@ void BM_gemm_ipress(benchmark::State& state) {
 }
 
 // The alternative threading: our own OpenMP split of C's columns into one block per thread,
-// each a serial Eigen product (vs Eigen's parallel GEMM, which shares packed panels).
+// each a serial ipress gemm (vs Eigen's parallel GEMM, which shares packed panels).
 void BM_gemm_split(benchmark::State& state) {
   const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
   const int nt = static_cast<int>(state.range(3));
@@ -41,6 +44,62 @@ void BM_gemm_split(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, 2.0 * M * N * K);
+}
+
+// op(A) op(B) for op code 0 = A B, 1 = A B^T, 2 = A^T B (operands stored as the op needs).
+void BM_gemm_ipress_t(benchmark::State& state) {
+  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
+  ipress::set_num_threads(static_cast<int>(state.range(3)));
+  const bool ta = state.range(4) == 2, tb = state.range(4) == 1;
+  const auto A = random_vec(M * K, 1), B = random_vec(K * N, 2);
+  std::vector<float> C(M * N);
+  for (auto _ : state) {
+    ipress::kernels::gemm(ta, tb, M, N, K, 1.0f, A.data(), ta ? M : K, B.data(), tb ? K : N,
+                          0.0f, C.data(), N);
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 2.0 * M * N * K);
+}
+
+void BM_eigen_gemm_t(benchmark::State& state) {
+  using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
+  omp_set_num_threads(static_cast<int>(state.range(3)));
+  const int64_t op = state.range(4);
+  RowMat A = op == 2 ? RowMat::Random(K, M) : RowMat::Random(M, K);
+  RowMat B = op == 1 ? RowMat::Random(N, K) : RowMat::Random(K, N);
+  RowMat C(M, N);
+  for (auto _ : state) {
+    if (op == 0) C.noalias() = A * B;
+    else if (op == 1) C.noalias() = A * B.transpose();
+    else C.noalias() = A.transpose() * B;
+    benchmark::ClobberMemory();
+  }
+  report_gflops(state, 2.0 * M * N * K);
+  omp_set_num_threads(omp_get_num_procs());
+}
+
+// AST-base at 350 tokens (linear y = x W^T: forward A B^T, dx = dy W: A B, dW = dy^T x: A^T B)
+// and ResNet-18 at 216x288, batch 8, as conv.cpp's im2col gemms (forward W cols, dx W^T dy,
+// dW dy cols^T).
+void model_shapes(benchmark::internal::Benchmark* b) {
+  for (int t : {1, 2}) {
+    b->Args({350, 2304, 768, t, 1});   // AST qkv forward
+    b->Args({350, 768, 768, t, 1});    // AST attention output projection forward
+    b->Args({350, 3072, 768, t, 1});   // AST MLP up forward
+    b->Args({350, 768, 3072, t, 1});   // AST MLP down forward
+    b->Args({350, 768, 2304, t, 0});   // AST qkv backward dx
+    b->Args({2304, 768, 350, t, 2});   // AST qkv backward dW
+    b->Args({350, 768, 3072, t, 0});   // AST MLP up backward dx
+    b->Args({3072, 768, 350, t, 2});   // AST MLP up backward dW
+    b->Args({64, 3888, 576, t, 0});    // ResNet layer1 3x3 forward (one image, 54x72)
+    b->Args({576, 3888, 64, t, 2});    // layer1 backward dx (col gradient)
+    b->Args({64, 576, 3888, t, 1});    // layer1 backward dW
+    b->Args({256, 504, 2304, t, 0});   // layer3 3x3 forward, 2 images of 14x18
+    b->Args({2304, 504, 256, t, 2});   // layer3 backward dx
+    b->Args({256, 2304, 504, t, 1});   // layer3 backward dW
+    b->Args({512, 504, 4608, t, 0});   // layer4 3x3 forward, 8 images of 7x9
+  }
 }
 
 void BM_gemm_naive(benchmark::State& state) {
@@ -103,6 +162,8 @@ BENCHMARK(BM_eigen_gemm)->Apply(few_column_shapes)->MeasureProcessCPUTime()->Use
 BENCHMARK(BM_gemm_ipress)->Apply(few_column_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_eigen_gemm_t)->Apply(model_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_ipress_t)->Apply(model_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_split)
     ->Args({2048, 2048, 2048, 2})
     ->Args({1400, 768, 768, 2})

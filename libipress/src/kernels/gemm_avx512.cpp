@@ -169,11 +169,12 @@ void gemm_block(bool trans_a, bool trans_b, int64_t m0, int64_t m1, int64_t n0, 
   const int64_t rows = m1 - m0;
   const int64_t mc_max = std::min(
       ceil_div(ceil_div(rows, ceil_div(rows, kMC)), kMR) * kMR, ceil_div(rows, kMR) * kMR);
-  const int64_t nc_max = std::min(kNC, ceil_div(n1 - n0, kNR) * kNR);
+  const int64_t cols = n1 - n0;
+  const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, kNC)), kNR) * kNR;
   float* bp = scratch(0, static_cast<std::size_t>(kc_max * nc_max));
   float* ap = scratch(1, static_cast<std::size_t>(kc_max * mc_max + 16));
-  for (int64_t jc = n0; jc < n1; jc += kNC) {
-    const int64_t nc = std::min(kNC, n1 - jc);
+  for (int64_t jc = n0; jc < n1; jc += nc_max) {
+    const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < K; pc += kc_max) {
       const int64_t kc = std::min(kc_max, K - pc);
       const float beta_k = pc == 0 ? beta : 1.0f;
