@@ -31,12 +31,17 @@ void add_train_policy_command(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--steps", opt->steps, "optimiser steps")->capture_default_str();
   sub->add_option("--batch", opt->batch_size, "batch size")->capture_default_str();
+  sub->add_option("--lr", opt->lr, "peak learning rate (AdamW, cosine schedule)")->capture_default_str();
+  sub->add_option("--warmup-steps", opt->warmup_steps, "linear warm-up steps (capped at --steps)")
+      ->capture_default_str();
   sub->add_option("--threads", opt->threads, "threads")->capture_default_str();
   sub->add_option("--seed", opt->seed, "seed")->capture_default_str();
   sub->add_option("--val-every", opt->val_every, "validation loss every N steps (0: at the end)")->capture_default_str();
   sub->add_option("--checkpoint-every", opt->checkpoint_every, "checkpoint every N steps (0: at the end)")
       ->capture_default_str();
   sub->add_option("--encoder", opt->encoder, "override the image encoder (resnet18 | tiny)");
+  sub->add_option("--down-dims", opt->down_dims, "override the U-Net's channels per level, e.g. 32,64,128")
+      ->delimiter(',');
   sub->add_flag("--resume", opt->resume, "continue from <out>.train.safetensors");
   sub->add_flag_callback("--no-color-jitter", [opt]() { opt->color_jitter = {}; },
                          "train without colour jitter (default: brightness 0.3, contrast 0.4, saturation 0.5, hue "

@@ -158,6 +158,8 @@ PolicyBatch make_batch(const DemoSet& d, const SequenceSampler& s, const std::ve
 
 TrainResult train_policy(const TrainOptions& o) {
   if (o.steps <= 0 || o.batch_size <= 0) throw Error("train-policy: --steps and --batch must be positive");
+  if (!(o.lr > 0) || !std::isfinite(o.lr) || o.warmup_steps < 0)
+    throw Error("train-policy: --lr must be a positive number and --warmup-steps >= 0");
   if (o.out_path.empty()) throw Error("train-policy: --out is required");
   if (o.threads > 0) set_num_threads(o.threads);
   data::DatasetReader reader(o.data_path);
