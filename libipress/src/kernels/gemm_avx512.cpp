@@ -46,20 +46,30 @@ __mmask16 lanes(int64_t n) {
 // Packs op(B)(k, j), k < kc, j < nc into panels of kNR columns: panel p holds, for each k,
 // the kNR values op(B)(k, p*kNR + 0..31) (zero beyond nc). src points at op(B)(0, 0).
 void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb, float* dst) {
+  if (!trans_b) {
+    // Row k of op(B) is contiguous: read it front to back (prefetcher-friendly), scattering its
+    // 32-float pieces to the panels.
+    for (int64_t k = 0; k < kc; ++k) {
+      const float* s = src + k * ldb;
+      float* d = dst + k * kNR;
+      for (int64_t j0 = 0; j0 < nc; j0 += kNR, d += kNR * kc) {
+        const int64_t w = std::min<int64_t>(kNR, nc - j0);
+        _mm512_store_ps(d, _mm512_maskz_loadu_ps(lanes(w), s + j0));
+        _mm512_store_ps(d + 16, _mm512_maskz_loadu_ps(lanes(w - 16), s + j0 + 16));
+      }
+    }
+    return;
+  }
   for (int64_t j0 = 0; j0 < nc; j0 += kNR) {
     const int64_t w = std::min<int64_t>(kNR, nc - j0);
     const __mmask16 m0 = lanes(w), m1 = lanes(w - 16);
     float* d = dst + j0 * kc;
-    if (!trans_b) {
-      const float* s = src + j0;
-      for (int64_t k = 0; k < kc; ++k, s += ldb, d += kNR) {
-        _mm512_store_ps(d, _mm512_maskz_loadu_ps(m0, s));
-        _mm512_store_ps(d + 16, _mm512_maskz_loadu_ps(m1, s + 16));
-      }
-    } else if (ldb <= (int64_t{1} << 31) / kNR - 1) {
-      // op(B)(k, j) = src[j * ldb + k]: gather 16 rows of B per vector.
-      const __m512i idx = _mm512_mullo_epi32(_mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0),
-                                             _mm512_set1_epi32(static_cast<int>(ldb)));
+    if (ldb <= (int64_t{1} << 31) / kNR - 1) {
+      // op(B)(k, j) = src[j * ldb + k]: gather 16 rows of B per vector (each row's cache line
+      // serves 16 consecutive k; software prefetching did not measurably help).
+      const __m512i idx = _mm512_mullo_epi32(
+          _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0),
+          _mm512_set1_epi32(static_cast<int>(ldb)));
       const float* s0 = src + j0 * ldb;
       const float* s1 = s0 + 16 * ldb;
       const __m512 zero = _mm512_setzero_ps();
@@ -93,8 +103,9 @@ void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
                                              _mm512_set1_epi32(static_cast<int>(lda)));
       const float* s = src + i0 * lda;
       const __m512 zero = _mm512_setzero_ps();
-      for (int64_t k = 0; k < kc; ++k, d += kMR)
+      for (int64_t k = 0; k < kc; ++k, d += kMR) {
         _mm512_mask_storeu_ps(d, kStore, _mm512_mask_i32gather_ps(zero, m, idx, s + k, 4));
+      }
     } else {
       for (int64_t k = 0; k < kc; ++k, d += kMR)
         for (int64_t i = 0; i < kMR; ++i) d[i] = i < h ? src[(i0 + i) * lda + k] : 0.0f;
