@@ -1,4 +1,6 @@
 // Packed-panel SGEMM, AVX-512 (see gemm_avx512.h for the method and the determinism argument).
+// Packing reads rows contiguously: an untransposed operand row by row, a transposed one in 16x16
+// blocks transposed in registers (this replaced AVX-512 gathers, which were 2-3x slower).
 // Block sizes for this machine (per core: L1d 48 KiB, L2 2 MiB): a B micro-panel (kKC x 32
 // floats = 32 KiB at kc = 256) stays in L1 while the 14-row A micro-panels of the A block
 // (<= kMC x kKC = 336 x 256 floats = 336 KiB) stream from L2; the packed B block (<= 256 x 1024
@@ -43,6 +45,42 @@ __mmask16 lanes(int64_t n) {
                  : n <= 0 ? static_cast<__mmask16>(0) : static_cast<__mmask16>((1u << n) - 1u);
 }
 
+// out[c] = (src[0 * ld + c], ..., src[15 * ld + c]) for c < 16: a 16x16 block transposed in
+// registers (unpack within 128-bit lanes, then 128-bit lane shuffles). Only rows r < nrows and
+// columns c < ncols are read; the rest is zero.
+inline __attribute__((always_inline)) void transpose16(const float* src, int64_t ld,
+                                                      int64_t nrows, int64_t ncols,
+                                                      __m512 out[16]) {
+  const __mmask16 m = lanes(ncols);
+  __m512 r[16], a[16];
+#pragma GCC unroll 16
+  for (int i = 0; i < 16; ++i)
+    r[i] = i < nrows ? _mm512_maskz_loadu_ps(m, src + i * ld) : _mm512_setzero_ps();
+#pragma GCC unroll 8
+  for (int i = 0; i < 8; ++i) {  // a[2i], a[2i+1]: rows 2i, 2i+1 interleaved (cols 0,1 / 2,3)
+    a[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    a[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+#pragma GCC unroll 4
+  for (int i = 0; i < 4; ++i) {  // r[4i+j]: column 4L+j of rows 4i..4i+3 in 128-bit lane L
+    r[4 * i + 0] = _mm512_shuffle_ps(a[4 * i], a[4 * i + 2], 0x44);
+    r[4 * i + 1] = _mm512_shuffle_ps(a[4 * i], a[4 * i + 2], 0xEE);
+    r[4 * i + 2] = _mm512_shuffle_ps(a[4 * i + 1], a[4 * i + 3], 0x44);
+    r[4 * i + 3] = _mm512_shuffle_ps(a[4 * i + 1], a[4 * i + 3], 0xEE);
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < 4; ++j) {  // gather lane L of r[j], r[4+j], r[8+j], r[12+j]
+    const __m512 c0 = _mm512_shuffle_f32x4(r[j], r[4 + j], 0x88);
+    const __m512 c1 = _mm512_shuffle_f32x4(r[j], r[4 + j], 0xDD);
+    const __m512 c2 = _mm512_shuffle_f32x4(r[8 + j], r[12 + j], 0x88);
+    const __m512 c3 = _mm512_shuffle_f32x4(r[8 + j], r[12 + j], 0xDD);
+    out[j] = _mm512_shuffle_f32x4(c0, c2, 0x88);
+    out[8 + j] = _mm512_shuffle_f32x4(c0, c2, 0xDD);
+    out[4 + j] = _mm512_shuffle_f32x4(c1, c3, 0x88);
+    out[12 + j] = _mm512_shuffle_f32x4(c1, c3, 0xDD);
+  }
+}
+
 // Packs op(B)(k, j), k < kc, j < nc into panels of kNR columns: panel p holds, for each k,
 // the kNR values op(B)(k, p*kNR + 0..31) (zero beyond nc). src points at op(B)(0, 0).
 void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb, float* dst) {
@@ -60,26 +98,24 @@ void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
     }
     return;
   }
+  // op(B)(k, j) = src[j * ldb + k]: each 16-row half of a panel is read as 16x16 blocks
+  // (contiguous along k) and transposed in registers.
   for (int64_t j0 = 0; j0 < nc; j0 += kNR) {
-    const int64_t w = std::min<int64_t>(kNR, nc - j0);
-    const __mmask16 m0 = lanes(w), m1 = lanes(w - 16);
     float* d = dst + j0 * kc;
-    if (ldb <= (int64_t{1} << 31) / kNR - 1) {
-      // op(B)(k, j) = src[j * ldb + k]: gather 16 rows of B per vector (each row's cache line
-      // serves 16 consecutive k; software prefetching did not measurably help).
-      const __m512i idx = _mm512_mullo_epi32(
-          _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0),
-          _mm512_set1_epi32(static_cast<int>(ldb)));
-      const float* s0 = src + j0 * ldb;
-      const float* s1 = s0 + 16 * ldb;
-      const __m512 zero = _mm512_setzero_ps();
-      for (int64_t k = 0; k < kc; ++k, d += kNR) {
-        _mm512_store_ps(d, _mm512_mask_i32gather_ps(zero, m0, idx, s0 + k, 4));
-        _mm512_store_ps(d + 16, m1 ? _mm512_mask_i32gather_ps(zero, m1, idx, s1 + k, 4) : zero);
+    for (int64_t half = 0; half < 2; ++half) {
+      const int64_t rows = std::min<int64_t>(16, nc - j0 - 16 * half);
+      if (rows <= 0) {
+        for (int64_t k = 0; k < kc; ++k) _mm512_store_ps(d + k * kNR + 16, _mm512_setzero_ps());
+        continue;
       }
-    } else {
-      for (int64_t k = 0; k < kc; ++k, d += kNR)
-        for (int64_t j = 0; j < kNR; ++j) d[j] = j < w ? src[(j0 + j) * ldb + k] : 0.0f;
+      const float* s = src + (j0 + 16 * half) * ldb;
+      for (int64_t k0 = 0; k0 < kc; k0 += 16) {
+        const int64_t nk = std::min<int64_t>(16, kc - k0);
+        __m512 t[16];
+        transpose16(s + k0, ldb, rows, nk, t);
+        for (int64_t kk = 0; kk < nk; ++kk)
+          _mm512_store_ps(d + (k0 + kk) * kNR + 16 * half, t[kk]);
+      }
     }
   }
 }
@@ -98,17 +134,16 @@ void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
       const float* s = src + i0;
       for (int64_t k = 0; k < kc; ++k, s += lda, d += kMR)
         _mm512_mask_storeu_ps(d, kStore, _mm512_maskz_loadu_ps(m, s));
-    } else if (lda <= (int64_t{1} << 31) / kMR - 1) {
-      const __m512i idx = _mm512_mullo_epi32(_mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0),
-                                             _mm512_set1_epi32(static_cast<int>(lda)));
-      const float* s = src + i0 * lda;
-      const __m512 zero = _mm512_setzero_ps();
-      for (int64_t k = 0; k < kc; ++k, d += kMR) {
-        _mm512_mask_storeu_ps(d, kStore, _mm512_mask_i32gather_ps(zero, m, idx, s + k, 4));
-      }
     } else {
-      for (int64_t k = 0; k < kc; ++k, d += kMR)
-        for (int64_t i = 0; i < kMR; ++i) d[i] = i < h ? src[(i0 + i) * lda + k] : 0.0f;
+      // op(A)(i, k) = src[i * lda + k]: 16x16 blocks (rows h..15 zero) transposed in registers.
+      const float* s = src + i0 * lda;
+      for (int64_t k0 = 0; k0 < kc; k0 += 16) {
+        const int64_t nk = std::min<int64_t>(16, kc - k0);
+        __m512 t[16];
+        transpose16(s + k0, lda, h, nk, t);
+        for (int64_t kk = 0; kk < nk; ++kk)
+          _mm512_mask_storeu_ps(d + (k0 + kk) * kMR, kStore, t[kk]);
+      }
     }
   }
 }
