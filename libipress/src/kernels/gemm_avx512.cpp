@@ -1,6 +1,6 @@
 // Packed-panel SGEMM, AVX-512 (see gemm_avx512.h for the method and the determinism argument).
 // Packing reads rows contiguously: an untransposed operand row by row, a transposed one in 16x16
-// blocks transposed in registers (this replaced AVX-512 gathers, which were 2-3x slower).
+// blocks transposed in registers (instead of AVX-512 gathers: 16 load uops per vector there).
 // Block sizes for this machine (per core: L1d 48 KiB, L2 2 MiB): a B micro-panel (kKC x 32
 // floats = 32 KiB at kc = 256) stays in L1 while the 14-row A micro-panels of the A block
 // (<= kMC x kKC = 336 x 256 floats = 336 KiB) stream from L2; the packed B block (<= 256 x 1024
