@@ -227,3 +227,28 @@ TEST(DiffusionTrain, Errors) {
   o.resume = true;
   EXPECT_THROW(train_policy(o), Error);  // nothing to resume
 }
+
+TEST(DiffusionTrain, CropFractionAndLearningRateOptions) {
+  const std::string data = make_demos("crop.h5");
+  const std::string out = tmp_dir() + "/policy_crop.safetensors";
+  TrainOptions o = small_options(data, out);
+  o.steps = 2;
+  o.strategy = Strategy::Oracle;
+  o.crop_fraction = 1;  // no crop: the policy sees the whole frame in training and evaluation
+  train_policy(o);
+  const auto full = load_policy(out)->config();
+  EXPECT_EQ(full.crop_height, full.image_height);
+  EXPECT_EQ(full.crop_width, full.image_width);
+  o.crop_fraction = 0.5;  // halves each side, rounded down to even
+  train_policy(o);
+  const auto half = load_policy(out)->config();
+  EXPECT_EQ(half.crop_height, half.image_height / 2 / 2 * 2);
+  EXPECT_EQ(half.crop_width, half.image_width / 2 / 2 * 2);
+  for (double bad : {-0.1, 1.5}) {
+    o.crop_fraction = bad;
+    EXPECT_THROW(train_policy(o), Error) << bad;
+  }
+  o.crop_fraction = 0;
+  o.lr = 0;
+  EXPECT_THROW(train_policy(o), Error);
+}

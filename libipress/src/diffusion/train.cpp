@@ -173,6 +173,15 @@ TrainResult train_policy(const TrainOptions& o) {
   if (!o.encoder.empty()) cfg.encoder = o.encoder;
   if (!o.down_dims.empty()) cfg.down_dims = o.down_dims;
   if (o.step_embed_dim > 0) cfg.step_embed_dim = o.step_embed_dim;
+  if (o.crop_fraction != 0) {
+    if (!(o.crop_fraction > 0 && o.crop_fraction <= 1))
+      throw Error("train-policy: --crop-fraction must be in (0, 1], got " + std::to_string(o.crop_fraction));
+    auto side = [&](int64_t n) {
+      return o.crop_fraction == 1 ? n : std::max<int64_t>(2, int64_t(o.crop_fraction * double(n)) / 2 * 2);
+    };
+    cfg.crop_height = side(train.height);
+    cfg.crop_width = side(train.width);
+  }
   if (o.features) cfg.feature_hash = o.features->hash();
   else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
   SequenceSampler sampler(train.lengths, cfg.horizons);

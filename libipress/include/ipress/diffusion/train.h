@@ -50,6 +50,9 @@ struct TrainOptions {
   std::string encoder;               // "" keeps the preset's (resnet18)
   std::vector<int64_t> down_dims;    // empty keeps the preset's
   int64_t step_embed_dim = 0;        // 0 keeps 128
+  /// Crop side as a fraction of the image (random in training, centre at evaluation); 0 keeps the
+  /// preset's 0.9; 1 = no crop (no shift augmentation). Rounded down to even sizes.
+  double crop_fraction = 0;
   /// Training augmentation after the random crop (vision/color.h); {} turns it off.
   vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;
