@@ -121,8 +121,8 @@ void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
 }
 
 // Packs op(A)(i, k), i < mc, k < kc into panels of kMR rows: panel p holds, for each k, the kMR
-// values op(A)(p*kMR + 0..13, k) (zero beyond mc). src points at op(A)(0, 0). dst needs 2 floats
-// of slack past the last panel (16-lane stores with the top 2 lanes masked off).
+// values op(A)(p*kMR + 0..13, k) (zero beyond mc). src points at op(A)(0, 0). Stores are
+// 16-lane vectors with the top 2 lanes masked off.
 void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda, float* dst) {
   constexpr __mmask16 kStore = static_cast<__mmask16>((1u << kMR) - 1u);
   for (int64_t i0 = 0; i0 < mc; i0 += kMR) {
@@ -218,7 +218,7 @@ void gemm_block(bool trans_a, bool trans_b, int64_t m0, int64_t m1, int64_t n0, 
   const int64_t cols = n1 - n0;
   const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, kNC)), kNR) * kNR;
   float* bp = scratch(0, static_cast<std::size_t>(kc_max * nc_max));
-  float* ap = scratch(1, static_cast<std::size_t>(kc_max * mc_max + 16));
+  float* ap = scratch(1, static_cast<std::size_t>(kc_max * mc_max));
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < K; pc += kc_max) {
