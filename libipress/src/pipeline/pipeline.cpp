@@ -366,6 +366,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       f.probe = p.finetune_probe;
       f.max_steps_per_epoch = p.finetune_max_steps_per_epoch;
       f.negatives_per_positive = p.negatives_per_positive;
+      f.distractor_mix = p.finetune_distractor_mix;
       f.seed = seed_of(3);
       f.quiet = !o.progress;
       const audio::FinetuneReport r = audio::finetune_ast(f);
@@ -460,6 +461,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         t.ast_task = bind.task;
         t.encoder = p.policy_encoder;
         t.down_dims = p.policy_down_dims;
+        t.crop_fraction = p.policy_crop_fraction;
         t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
         const diffusion::TrainResult r = diffusion::train_policy(t);
         std::printf("   %lld steps, loss %.4g -> %.4g%s\n", static_cast<long long>(r.steps_done), r.first_loss,

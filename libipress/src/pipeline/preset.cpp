@@ -23,13 +23,15 @@ std::string PipelinePreset::to_json() const {
                        {"max_steps_per_epoch", finetune_max_steps_per_epoch},
                        {"batch", finetune_batch},
                        {"negatives_per_positive", negatives_per_positive},
-                       {"probe", finetune_probe}};
+                       {"probe", finetune_probe},
+                       {"distractor_mix", finetune_distractor_mix}};
   j["train_policy"] = {{"preset", policy_preset},
                        {"steps", policy_steps},
                        {"batch", policy_batch},
                        {"encoder", policy_encoder.empty() ? std::string("preset's") : policy_encoder},
                        {"down_dims", policy_down_dims},
-                       {"warmup_steps", policy_warmup_steps}};
+                       {"warmup_steps", policy_warmup_steps},
+                       {"crop_fraction", policy_crop_fraction}};
   j["evaluate"] = {{"rollouts", rollouts},
                    {"video_first", video_first},
                    {"audio_latency_ms", audio_latency_ms},
@@ -46,7 +48,7 @@ std::string PipelinePreset::describe() const {
   std::snprintf(buf, sizeof buf,
                 "  collect       %lld demos, %dx%d images, button %s, valid fraction %.2f\n"
                 "  pretrain-ast  %s (tstride %lld), %lld steps x batch %d\n"
-                "  finetune-ast  preset %s, epochs %s, batch %d, %s%s\n"
+                "  finetune-ast  preset %s, epochs %s, batch %d, %s%s%s\n"
                 "  train-policy  preset %s, encoder %s, U-Net %s, %lld steps x batch %lld\n"
                 "  evaluate      %lld rollouts per policy (time limit %s), audio latency %.0f ms\n",
                 static_cast<long long>(episodes), image_height, image_width, button_type.c_str(), valid_fraction,
@@ -58,6 +60,10 @@ std::string PipelinePreset::describe() const {
                     : "all windows",
                 finetune_max_steps_per_epoch > 0
                     ? (", at most " + std::to_string(finetune_max_steps_per_epoch) + " steps per epoch").c_str()
+                    : "",
+                finetune_distractor_mix > 0
+                    ? (", foreign sounds mixed into " + std::to_string(static_cast<int>(100 * finetune_distractor_mix + 0.5)) +
+                       " % of the windows").c_str()
                     : "",
                 policy_preset.c_str(), policy_encoder.empty() ? "preset's" : policy_encoder.c_str(),
                 dims.empty() ? "preset's" : dims.c_str(), static_cast<long long>(policy_steps),

@@ -37,6 +37,7 @@ struct PipelinePreset {
   int finetune_batch = 8;
   int negatives_per_positive = 0;           // 0: every window every epoch
   bool finetune_probe = true;
+  double finetune_distractor_mix = 0;       // FinetuneOptions::distractor_mix
   // train-policy (diffusion/train.h)
   std::string policy_preset = "quick";
   int64_t policy_steps = 1000;
@@ -44,6 +45,7 @@ struct PipelinePreset {
   std::string policy_encoder;               // "" keeps the policy preset's (resnet18)
   std::vector<int64_t> policy_down_dims;    // empty keeps the policy preset's
   int64_t policy_warmup_steps = 500;
+  double policy_crop_fraction = 0;          // 0: the policy preset's 0.9 (TrainOptions::crop_fraction)
   // evaluate (eval/rollouts.h)
   int64_t rollouts = 40;
   int64_t video_first = 2;                  // full frames for the first K rollouts (-1 = all)
