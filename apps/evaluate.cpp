@@ -35,6 +35,9 @@ void add_evaluate_command(CLI::App& app) {
                   "seconds of simulated time per rollout before a timeout (smoke tests; the default is the collection's)")
       ->capture_default_str();
   sub->add_flag("--overwrite", opt->overwrite, "replace an existing output");
+  sub->add_option("--inference-steps", opt->inference_steps, "DDIM denoising steps (0: the checkpoint's)")
+      ->capture_default_str();
+  sub->add_flag("--ddpm", opt->ddpm, "sample with DDPM over all 100 training steps instead of DDIM (slower)");
   sub->callback([opt, image_size, policy, expert, ast, latency_ms]() {
     std::smatch m;
     if (!std::regex_match(*image_size, m, std::regex(R"((\d+)x(\d+))")))

@@ -332,3 +332,38 @@ TEST(EvalRollouts, SoftSensorPolicyHearsTheClickDetector) {
   EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), "soft-sensor");
   EXPECT_EQ(r.load("rollout_0").actions.size(), 5u);
 }
+
+TEST(EvalRollouts, SamplerOverrides) {
+  TempDir dir;
+  const std::string ckpt = save_policy(dir.file("policy_sampler.safetensors"), diffusion::Strategy::VisionOnly);
+  auto opt = small_options(dir.file("ddim2.h5"));
+  opt.rollouts = 1;
+  opt.threads = 1;
+  opt.expert.rollout.time_limit_s = 0.5;
+  eval::evaluate_checkpoint(opt, ckpt);  // the checkpoint's DDIM-2
+  auto run = [&](const std::string& name, int64_t steps, bool ddpm) {
+    opt.out = dir.file(name);
+    opt.inference_steps = steps;
+    opt.ddpm = ddpm;
+    eval::evaluate_checkpoint(opt, ckpt);
+    data::DatasetReader r(opt.out);
+    return r.load(r.episodes().at(0)).actions;
+  };
+  data::DatasetReader base(dir.file("ddim2.h5"));
+  const auto ddim2 = base.load(base.episodes().at(0)).actions;
+  EXPECT_EQ(run("ddim2_again.h5", 2, false), ddim2);  // K = the checkpoint's: the same rollout
+  const auto ddim5 = run("ddim5.h5", 5, false);
+  const auto ddpm = run("ddpm.h5", 0, true);
+  EXPECT_NE(ddim5, ddim2);
+  EXPECT_NE(ddpm, ddim2);
+  for (const auto& a : ddpm)
+    for (float v : a) EXPECT_TRUE(std::isfinite(v));
+  opt.out = dir.file("bad.h5");
+  opt.inference_steps = -1;
+  opt.ddpm = false;
+  EXPECT_THROW(eval::evaluate_checkpoint(opt, ckpt), Error);
+  opt.inference_steps = 4;
+  opt.ddpm = true;
+  EXPECT_THROW(eval::evaluate_checkpoint(opt, ckpt), Error);
+  EXPECT_FALSE(std::filesystem::exists(opt.out));
+}

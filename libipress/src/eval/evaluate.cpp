@@ -21,8 +21,13 @@ namespace {
 // state (soft-sensor), its embedding or logits (AST-feature strategies), nothing (vision-only).
 class DiffusionAdapter : public sim::Policy {
  public:
-  DiffusionAdapter(std::shared_ptr<diffusion::DiffusionPolicy> policy, std::unique_ptr<LiveAst> ast)
-      : policy_(std::move(policy)), ast_(std::move(ast)), kind_(diffusion::ast_feature_kind(policy_->config().strategy)) {
+  DiffusionAdapter(std::shared_ptr<diffusion::DiffusionPolicy> policy, std::unique_ptr<LiveAst> ast, int64_t steps,
+                   bool ddpm)
+      : policy_(std::move(policy)),
+        ast_(std::move(ast)),
+        kind_(diffusion::ast_feature_kind(policy_->config().strategy)),
+        steps_(steps),
+        ddpm_(ddpm) {
     policy_->eval();
   }
   void reset(uint64_t seed, const sim::Observation& first) override {
@@ -46,7 +51,7 @@ class DiffusionAdapter : public sim::Policy {
     history_.push_back(std::move(f));
     const size_t keep = static_cast<size_t>(std::max<int64_t>(1, c.horizons.n_obs_steps));
     if (history_.size() > keep) history_.erase(history_.begin(), history_.end() - static_cast<std::ptrdiff_t>(keep));
-    const diffusion::ActResult r = policy_->act(history_, gen_);
+    const diffusion::ActResult r = policy_->act(history_, gen_, steps_, ddpm_);
     if (r.action.size() != 3) throw Error("evaluate: the policy returned " + std::to_string(r.action.size()) + " action values, expected 3");
     return {r.action[0], r.action[1], r.action[2]};
   }
@@ -55,6 +60,8 @@ class DiffusionAdapter : public sim::Policy {
   std::shared_ptr<diffusion::DiffusionPolicy> policy_;
   std::unique_ptr<LiveAst> ast_;
   diffusion::AstFeatureKind kind_;
+  int64_t steps_ = 0;
+  bool ddpm_ = false;
   std::vector<diffusion::ObsFrame> history_;
   Generator gen_{0};
 };
@@ -124,10 +131,17 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   // load once up front (bad files fail before any output), then one copy per further worker
   auto first = diffusion::load_policy(path);
   const double latency = options.audio_latency_s;
-  return evaluate_policy(options, [first, path, ast_path, latency](sim::SimCell&, int worker) -> std::unique_ptr<sim::Policy> {
+  if (options.inference_steps < 0) throw Error("evaluate: --inference-steps must be >= 0");
+  if (options.ddpm && options.inference_steps > 0)
+    throw Error("evaluate: --inference-steps is DDIM's; DDPM always runs all training steps");
+  const int64_t steps = options.inference_steps;
+  const bool ddpm = options.ddpm;
+  return evaluate_policy(options, [first, path, ast_path, latency, steps, ddpm](sim::SimCell&,
+                                                                               int worker) -> std::unique_ptr<sim::Policy> {
     std::unique_ptr<LiveAst> ast;
     if (!ast_path.empty()) ast = std::make_unique<LiveAst>(ast_path, latency);
-    return std::make_unique<DiffusionAdapter>(worker == 0 ? first : diffusion::load_policy(path), std::move(ast));
+    return std::make_unique<DiffusionAdapter>(worker == 0 ? first : diffusion::load_policy(path), std::move(ast), steps,
+                                              ddpm);
   });
 }
 

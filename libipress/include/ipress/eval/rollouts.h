@@ -51,6 +51,10 @@ struct EvaluateOptions {
   std::string policy_name;   // /data attr policy
   std::string strategy;      // /data attr strategy ("expert" for the scripted expert)
   double audio_latency_s = 0.05;  // what the policy hears ends this long before "now" (soft-sensor)
+  // sampler of a Diffusion Policy: DDIM with the checkpoint's K steps unless overridden, or DDPM over
+  // all 100 training steps (slower; Diffusion Policy's training-time sampler)
+  int64_t inference_steps = 0;  // DDIM steps; 0 = the checkpoint's num_inference_steps
+  bool ddpm = false;
 };
 
 /// Creates the policy of one worker (called once per worker thread, on that thread). The policy
