@@ -16,6 +16,11 @@
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
+// GCC 12's unpack/shuffle intrinsics start from _mm512_undefined_ps(), which -Wmaybe-uninitialized
+// reports once they are inlined into transpose16 (a known false positive of the headers).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #endif
 
 namespace ipress::kernels::detail {
