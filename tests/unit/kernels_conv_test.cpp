@@ -74,6 +74,12 @@ const Conv2dShape kShapes[] = {
     shape2d(3, 114, 20, 21, 2, 3, 3, 1, 1, 1, 1, 1, 1), // 1026 rows -> 256-column tiles
     shape2d(1, 40, 61, 99, 2, 3, 3, 2, 2, 1, 1, 1, 1),  // stride 2, 31x50 columns, 3 tiles
     shape2d(1, 1100, 20, 20, 2, 1, 1, 1, 1, 0, 0, 1, 1), // 1x1 tiled: gemm on input slices
+    // stride 1 with output width == input width (im2col's shifted whole-plane copy):
+    shape2d(2, 3, 9, 11, 4, 5, 5, 1, 1, 4, 4, 2, 2),    // dilated same padding
+    shape2d(2, 3, 7, 6, 2, 3, 1, 1, 1, 2, 0, 1, 1),     // 3x1, taller output (pad > (k-1)/2)
+    shape2d(3, 4, 1, 5, 3, 3, 3, 1, 1, 1, 1, 1, 1),     // one row: most taps fall in padding
+    shape2d(1, 2, 2, 1, 3, 3, 3, 1, 1, 2, 1, 1, 1),     // one column, pad beyond the image
+    shape2d(1, 40, 90, 37, 2, 3, 5, 1, 1, 1, 2, 1, 1),  // 600 rows: tiles that start mid-row
 };
 
 TEST(KernelsConv2d, MatchesNaive) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <memory>
 
+#include "ipress/core/allocator.h"
 #include "ipress/core/ops.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/pool.h"
@@ -143,14 +144,20 @@ Tensor max_pool2d(const Tensor& x, int64_t kernel, int64_t stride, int64_t paddi
   const kernels::Pool2dShape s = pool_shape("max_pool2d", x, kernel, stride, padding, true);
   Tensor out = empty(Shape{s.n, s.c, s.out_h(), s.out_w()});
   const bool grad = needs_grad({&x});
-  std::shared_ptr<std::vector<int64_t>> argmax;
-  if (grad) argmax = std::make_shared<std::vector<int64_t>>(static_cast<size_t>(out.numel()));
-  kernels::max_pool2d_forward(s, x.data(), out.data(), grad ? argmax->data() : nullptr);
+  // argmax (uninitialised; the kernel writes every element) from the caching allocator: the
+  // stem's is 16 MiB per training step, which malloc would map and clear again each time.
+  std::shared_ptr<int64_t> argmax;
+  if (grad) {
+    const size_t bytes = sizeof(int64_t) * static_cast<size_t>(out.numel());
+    argmax.reset(static_cast<int64_t*>(cached_allocate(bytes)),
+                 [bytes](int64_t* p) { cached_free(p, bytes); });
+  }
+  kernels::max_pool2d_forward(s, x.data(), out.data(), argmax.get());
   if (grad) {
     const Shape xs = x.shape();
     record_op("max_pool2d", out, {x}, [s, xs, argmax](const Tensor& g) {
       Tensor dx = empty(xs);
-      kernels::max_pool2d_backward(s, g.data(), argmax->data(), dx.data());
+      kernels::max_pool2d_backward(s, g.data(), argmax.get(), dx.data());
       return std::vector<Tensor>{dx};
     });
   }

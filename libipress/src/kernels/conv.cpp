@@ -259,12 +259,20 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
                               float* dx) {
   const int64_t K = s.kh * s.kw;
   float* wt = workspace(Slot::kWeight, static_cast<std::size_t>(s.c_in * s.c_out * K));
-  for (int64_t ci = 0; ci < s.c_in; ++ci)
-    for (int64_t co = 0; co < s.c_out; ++co) {
-      const float* src = weight + (co * s.c_in + ci) * K;
-      float* dst = wt + (ci * s.c_out + co) * K;
-      for (int64_t t = 0; t < K; ++t) dst[t] = src[K - 1 - t];
-    }
+  // Blocks of 16 input channels: each co reads one contiguous 16*K run of the weight and
+  // writes 16 short runs, so both sides stay in cache for the 512x512x3x3 weights.
+  constexpr int64_t kBlock = 16;
+  const int64_t blocks = (s.c_in + kBlock - 1) / kBlock;
+  const int nt = omp_in_parallel() ? 1 : detail::threads_for(double(s.c_in) * s.c_out * K, 1.0e5);
+  detail::parallel_for(nt, blocks, [&](int64_t bi) {
+    const int64_t ci0 = bi * kBlock, ci1 = std::min(s.c_in, ci0 + kBlock);
+    for (int64_t co = 0; co < s.c_out; ++co)
+      for (int64_t ci = ci0; ci < ci1; ++ci) {
+        const float* src = weight + (co * s.c_in + ci) * K;
+        float* dst = wt + (ci * s.c_out + co) * K;
+        for (int64_t t = 0; t < K; ++t) dst[t] = src[K - 1 - t];
+      }
+  });
   const ColGeom g{s.c_out,   s.out_h(), s.out_w(), s.kh,     s.kw,
                   1,         1,         s.dil_h * (s.kh - 1) - s.pad_h,
                   s.dil_w * (s.kw - 1) - s.pad_w,

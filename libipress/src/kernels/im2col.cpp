@@ -16,11 +16,55 @@ inline void valid_range(int64_t off, int64_t sw, int64_t w, int64_t ow, int64_t&
   lo = std::min(lo, ow);
   hi = std::max(lo, std::min(hi, ow));
 }
+
+// Stride-1 convolutions whose output is as wide as the input (3x3 pad 1 and the like): row
+// (c,i,j) of the column matrix is the channel plane shifted by (i*dh - ph)*w + (j*dw - pw), so
+// each row is one contiguous copy from its first to its last valid element, after which the
+// few positions that wrapped around a row edge (ow < lo or ow >= hi) are zeroed.
+void im2col_same_width(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0,
+                       int64_t c1, int64_t p0, int64_t p1) {
+  const int64_t plane = g.h * g.w;
+  for (int64_t c = c0; c < c1; ++c)
+    for (int64_t i = 0; i < g.kh; ++i) {
+      const int64_t ishift = i * g.dh - g.ph;
+      const int64_t oh_lo = std::clamp<int64_t>(-ishift, 0, g.oh);
+      const int64_t oh_hi = std::clamp<int64_t>(g.h - ishift, oh_lo, g.oh);
+      for (int64_t j = 0; j < g.kw; ++j) {
+        float* dst = col + ((c * g.kh + i) * g.kw + j) * ld - p0;
+        const int64_t off = j * g.dw - g.pw;
+        int64_t lo, hi;
+        valid_range(off, 1, g.w, g.ow, lo, hi);
+        int64_t a = p1, b = p1;  // copied range [a, b) of output positions
+        if (oh_lo < oh_hi && lo < hi) {
+          a = std::clamp(oh_lo * g.ow + lo, p0, p1);
+          b = std::clamp((oh_hi - 1) * g.ow + hi, a, p1);
+        }
+        if (a == b) a = b = p1;
+        std::memset(dst + p0, 0, sizeof(float) * (a - p0));
+        std::memset(dst + b, 0, sizeof(float) * (p1 - b));
+        if (a == b) continue;
+        // position p reads x[c * plane + p + ishift * w + off] (w == ow)
+        std::memcpy(dst + a, x + (c * plane + ishift * g.w + off + a), sizeof(float) * (b - a));
+        if (lo == 0 && hi == g.ow) continue;
+        for (int64_t oh = a / g.ow, oh_end = (b - 1) / g.ow; oh <= oh_end; ++oh) {
+          const int64_t r = oh * g.ow;
+          for (int64_t p = std::max(a, r), e = std::min(b, r + lo); p < e; ++p) dst[p] = 0.0f;
+          for (int64_t p = std::max(a, r + hi), e = std::min(b, r + g.ow); p < e; ++p)
+            dst[p] = 0.0f;
+        }
+      }
+    }
+}
+
 }  // namespace
 
 void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1,
             int64_t p0, int64_t p1) {
   if (p1 <= p0) return;
+  if (g.sh == 1 && g.sw == 1 && g.w == g.ow) {
+    im2col_same_width(g, x, col, ld, c0, c1, p0, p1);
+    return;
+  }
   const int64_t oh0 = p0 / g.ow, oh1 = (p1 - 1) / g.ow;
   for (int64_t c = c0; c < c1; ++c)
     for (int64_t i = 0; i < g.kh; ++i)
