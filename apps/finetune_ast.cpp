@@ -11,13 +11,16 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_option("--init", o->init, "generic AST checkpoint (pretrain-ast)")->required();
   sub->add_option("--out", o->out, "click detector checkpoint (safetensors)")->required();
   sub->add_option("--report", o->report, "JSON report (default: <out stem>.json)");
-  sub->add_option("--preset", o->preset, "quick (lr 1e-4, 4 epochs) or paper (lr 1e-5, 10 epochs)")->capture_default_str();
+  sub->add_option("--preset", o->preset,
+                  "quick (lr 1e-4, 14 epochs of <= 150 steps, foreign-sound mix 0.3) or paper (lr 1e-5, 10 full "
+                  "epochs, no mix)")
+      ->capture_default_str();
   sub->add_option("--epochs", o->epochs, "epochs (0: the preset's)");
   sub->add_option("--lr", o->lr, "peak learning rate (0: the preset's)");
   sub->add_option("--batch", o->batch, "windows per step")->capture_default_str();
   sub->add_option("--threads", o->threads, "threads (0: all cores)")->capture_default_str();
   sub->add_option("--seed", o->seed, "seed (shuffling, SpecAugment, head init)")->capture_default_str();
-  sub->add_option("--max-steps-per-epoch", o->max_steps_per_epoch, "cap optimiser steps per epoch (0: all windows)");
+  sub->add_option("--max-steps-per-epoch", o->max_steps_per_epoch, "cap optimiser steps per epoch (0: all windows; default: the preset's)");
   sub->add_option("--negatives-per-positive", o->negatives_per_positive,
                   "balanced sampling: other negatives per positive each epoch (0: all windows)")->capture_default_str();
   sub->add_option("--freq-mask", o->freq_mask, "SpecAugment frequency mask width (0: off)")->capture_default_str();
@@ -26,8 +29,8 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_flag("--no-probe", [o](int64_t) { o->probe = false; o->head_from_probe = false; },
                 "skip the linear probe on the generic encoder (the head then starts random)");
   sub->add_option("--distractor-mix", o->distractor_mix,
-                  "probability of mixing a segment of a foreign-sound track into a training window (0: off)")
-      ->capture_default_str();
+                  "probability of mixing a segment of a foreign-sound track into a training window (0: off; "
+                  "default: the preset's)");
   sub->add_flag("--random-head", [o](int64_t) { o->head_from_probe = false; },
                 "start the click head at random instead of from the linear probe (LP-FT)");
   sub->callback([o]() { audio::finetune_ast(*o); });

@@ -157,6 +157,7 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   EXPECT_EQ(click.task, "click");
   EXPECT_EQ(click.model->config().num_classes, 1);
   EXPECT_EQ(j["head_init"].get<std::string>(), "random");
+  EXPECT_DOUBLE_EQ(a.distractor_mix, 0.3);  // the quick preset's foreign-sound mixing (unset in o)
 
   // LP-FT: with the head from the probe and no training step (lr ~ 0), the model is the probe:
   // its valid metrics equal the probe's.
@@ -204,7 +205,10 @@ TEST(ClickFinetune, BadInputs) {
   o.data = dir.file("nolabels.h5");
   o.distractor_mix = 1.5;
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("distractor-mix"), std::string::npos) << e.what(); }
-  o.distractor_mix = 0;
+  o.distractor_mix.reset();
+  o.max_steps_per_epoch = -1;
+  try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("max-steps-per-epoch"), std::string::npos) << e.what(); }
+  o.max_steps_per_epoch.reset();
   o.data = dir.file("novalid.h5");
   testing_support::write_click_dataset(o.data, 3, 144000, true, 0.0);
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("valid"), std::string::npos) << e.what(); }

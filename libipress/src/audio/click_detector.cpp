@@ -382,11 +382,15 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
   if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
-  if (!(o.distractor_mix >= 0 && o.distractor_mix <= 1))
-    throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(o.distractor_mix));
-  if (o.distractor_mix > 0 && !(o.distractor_rate_hz > 0))
+  const bool quick = o.preset == "quick";
+  const double mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
+  const int64_t max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
+  if (!(mix >= 0 && mix <= 1))
+    throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(mix));
+  if (mix > 0 && !(o.distractor_rate_hz > 0))
     throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
-  const int epochs = o.epochs > 0 ? o.epochs : (o.preset == "paper" ? 10 : 4);
+  if (max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
+  const int epochs = o.epochs > 0 ? o.epochs : (quick ? 14 : 10);
   const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 1e-4);
   std::string report_path = o.report;
   if (report_path.empty()) {
@@ -494,7 +498,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     model->head_dense->bias.copy_(from_vector({probe.raw_bias()}, model->head_dense->bias.shape()));
   }
   rep.head_from_probe = lpft;
-  rep.distractor_mix = o.distractor_mix;
+  rep.distractor_mix = mix;
   init.model.reset();
 
   optim::AdamWOptions aopt;
@@ -502,7 +506,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   aopt.weight_decay = o.weight_decay;
   optim::AdamW opt(model->parameters(), aopt);
   int64_t steps_per_epoch = (epoch_windows + o.batch - 1) / o.batch;
-  if (o.max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, o.max_steps_per_epoch);
+  if (max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, max_steps_per_epoch);
   const int64_t total_steps = steps_per_epoch * epochs;
   optim::CosineWarmupSchedule sched(lr, std::min<int64_t>(100, total_steps / 10), total_steps);
 
@@ -520,7 +524,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
 
   std::vector<float> track;
   int64_t track_frames = 0;
-  if (o.distractor_mix > 0) {
+  if (mix > 0) {
     track = distractor_track_fbank(120.0, o.distractor_rate_hz, Generator::derive(o.seed, 3).next_u64());
     track_frames = static_cast<int64_t>(track.size()) / data::kWindowBins;
   }
@@ -560,7 +564,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       for (int64_t i = 0; i < b; ++i) {
         auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
         train_w.raw_window(e, t, raw.data());
-        if (o.distractor_mix > 0 && gen.uniform() < o.distractor_mix)
+        if (mix > 0 && gen.uniform() < mix)
           mix_log_mel(raw.data(), data::kWindowFrames, track,
                       static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(track_frames - data::kWindowFrames + 1))));
         // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be

@@ -23,6 +23,7 @@
 // 298 x 128, a dataset without button_state, an empty train/valid split, no positive windows.
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -104,8 +105,12 @@ struct FinetuneOptions {
   std::string init;      // AST checkpoint (generic encoder) to start from
   std::string out;       // ast_click.safetensors
   std::string report;    // JSON report (default: out with ".json" instead of ".safetensors")
-  std::string preset = "quick";  // "quick" (lr 1e-4 default) | "paper" (lr 1e-5, 10 epochs)
-  int epochs = 0;        // 0: preset's (quick 4, paper 10)
+  // Presets (fields left at 0 / unset take the preset's value):
+  //   quick  lr 1e-4, 14 epochs of at most 150 steps, foreign-sound mixing 0.3: valid F1 0.991,
+  //          FN 1.7 % on 40 demonstrations with ast-tiny at time stride 6 (bench/RESULTS.md)
+  //   paper  the paper's recipe: lr 1e-5, 10 epochs over all windows, no mixing
+  std::string preset = "quick";
+  int epochs = 0;        // 0: preset's
   double lr = 0;         // 0: preset's
   int batch = 8;
   int threads = 0;       // <= 0: all cores
@@ -115,7 +120,8 @@ struct FinetuneOptions {
   // so fine-tuning starts from the generic encoder's best linear click detector instead of a
   // random head whose first gradients distort the features. false, or probe false: a fresh head.
   bool head_from_probe = true;
-  int64_t max_steps_per_epoch = 0;  // > 0: at most this many optimiser steps per epoch (tests)
+  // > 0: at most this many optimiser steps (random batches) per epoch; 0: all windows; unset: preset's
+  std::optional<int64_t> max_steps_per_epoch;
   int stop_after_epochs = 0;  // > 0: return after this many epochs in this call (time-boxed runs; --resume continues)
   double weight_decay = 1e-2;
   // SpecAugment: frequency masks as AST; no time masks by default: a time mask over the few
@@ -135,10 +141,10 @@ struct FinetuneOptions {
   // bursts, sim/microphone.h) at distractor_rate_hz with no room or motor sound, 120 s, seeded by
   // seed. In 40 demonstrations a handful of distractors occur; a detector that never saw a foreign
   // click in a negative window calls every click a press (measured: 30 of 361 valid negatives).
-  // Off by default, because it pays only with more steps (bench/RESULTS.md): at 5 x 1200 windows
-  // mix 0.5 gave valid F1 0.866 against 0.922 without (which plateaus there, its false positives all
-  // distractor windows); at 8 x 1200 windows mix 0.3 gave 0.966 (FN 2.8 %, FP 1.9 %).
-  double distractor_mix = 0.0;
+  // It pays only with enough steps (bench/RESULTS.md): at 5 x 1200 windows mix 0.5 gave valid F1
+  // 0.866 against 0.922 without (which plateaus there, its false positives all distractor windows);
+  // at 8 x 1200 windows mix 0.3 gave 0.966, at 14 x 1200 0.991 (FN 1.7 %, FP 0). Unset: preset's.
+  std::optional<double> distractor_mix;
   double distractor_rate_hz = 0.7;
   // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
   // on one balanced draw of the training windows (seed-derived; the valid split is always whole).
