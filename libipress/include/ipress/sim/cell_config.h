@@ -55,8 +55,11 @@ struct CellConfig {
   bool render_shadows = true;     // shadow of the key light (an extra pass per frame)
   int render_msaa_samples = 0;    // multisample anti-aliasing (0 = off; 4 costs ~2x per frame)
   double camera_fovy_deg = 58.0;
-  std::array<double, 3> camera_pos_m = {0.0, -0.032, 0.07};     // in the EEF frame
-  std::array<double, 3> camera_target_m = {0.0, 0.005, -0.03};  // point it looks at, EEF frame
+  // Mounted 50 mm behind the tool axis: the fingertip hides the cap at contact, while during the
+  // approach the cap is in view in ~94 % of the expert's frames (at 32 mm the finger hid it in ~40 %:
+  // a button ahead of the tool sat behind the finger for whole stretches of the approach).
+  std::array<double, 3> camera_pos_m = {0.0, -0.05, 0.07};      // in the EEF frame
+  std::array<double, 3> camera_target_m = {0.0, 0.005, -0.04};  // point it looks at, EEF frame
 
   // microphone
   bool synthesize_audio = true;  // false: mic streams are silent (all zero)
