@@ -8,7 +8,9 @@
 //                         encoder), eval, no grad, batch 1: 108x144 (quick preset) and 216x288.
 // Args: (height, width, threads). Real time, and process CPU time, as the other benches.
 #include <benchmark/benchmark.h>
+#include <sys/resource.h>
 
+#include <algorithm>
 #include <vector>
 
 #include "ipress/core/autograd.h"
@@ -20,6 +22,12 @@
 
 namespace {
 using namespace ipress;
+
+long minor_faults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
 
 void BM_resnet_train_step(benchmark::State& state) {
   set_num_threads(int(state.range(2)));
@@ -37,7 +45,12 @@ void BM_resnet_train_step(benchmark::State& state) {
     return loss.item();
   };
   step();  // warm-up: Adam moments and the allocator's cache exist from here on, as in PyTorch's timing
+  const long faults0 = minor_faults();
   for (auto _ : state) benchmark::DoNotOptimize(step());
+  // Page faults per timed step (first touches of memory the process had not mapped, or had
+  // given back): 0 in steady state when every buffer is reused.
+  state.counters["faults_per_step"] =
+      double(minor_faults() - faults0) / double(std::max<int64_t>(1, state.iterations()));
   set_num_threads(0);
 }
 

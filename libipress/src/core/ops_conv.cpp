@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <memory>
 
-#include "ipress/core/allocator.h"
 #include "ipress/core/ops.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/pool.h"
@@ -144,14 +143,9 @@ Tensor max_pool2d(const Tensor& x, int64_t kernel, int64_t stride, int64_t paddi
   const kernels::Pool2dShape s = pool_shape("max_pool2d", x, kernel, stride, padding, true);
   Tensor out = empty(Shape{s.n, s.c, s.out_h(), s.out_w()});
   const bool grad = needs_grad({&x});
-  // argmax (uninitialised; the kernel writes every element) from the caching allocator: the
-  // stem's is 16 MiB per training step, which malloc would map and clear again each time.
-  std::shared_ptr<int64_t> argmax;
-  if (grad) {
-    const size_t bytes = sizeof(int64_t) * static_cast<size_t>(out.numel());
-    argmax.reset(static_cast<int64_t*>(cached_allocate(bytes)),
-                 [bytes](int64_t* p) { cached_free(p, bytes); });
-  }
+  // argmax uninitialised (the kernel writes every element; a std::vector would clear it first).
+  std::shared_ptr<int64_t[]> argmax;
+  if (grad) argmax.reset(new int64_t[static_cast<size_t>(out.numel())]);
   kernels::max_pool2d_forward(s, x.data(), out.data(), argmax.get());
   if (grad) {
     const Shape xs = x.shape();
