@@ -80,6 +80,11 @@ const Conv2dShape kShapes[] = {
     shape2d(3, 4, 1, 5, 3, 3, 3, 1, 1, 1, 1, 1, 1),     // one row: most taps fall in padding
     shape2d(1, 2, 2, 1, 3, 3, 3, 1, 1, 2, 1, 1, 1),     // one column, pad beyond the image
     shape2d(1, 40, 90, 37, 2, 3, 5, 1, 1, 1, 2, 1, 1),  // 600 rows: tiles that start mid-row
+    // stride 2 along rows (im2col's vector even-element copy): 16 outputs (one full vector, the
+    // last read is the row's last element), 33 = 2 vectors + 1, and a 1x1 with no padding
+    shape2d(2, 3, 7, 31, 2, 1, 1, 1, 2, 0, 0, 1, 1),
+    shape2d(1, 2, 6, 66, 3, 3, 3, 2, 2, 1, 1, 1, 1),
+    shape2d(2, 3, 5, 31, 2, 3, 3, 1, 2, 0, 0, 1, 1),
 };
 
 TEST(KernelsConv2d, MatchesNaive) {

@@ -6,6 +6,10 @@
 #include <algorithm>
 #include <cstring>
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 namespace ipress::kernels::detail {
 namespace {
 // Valid ow range [lo, hi) for tap offset off = j*dw - pw: 0 <= ow*sw + off < w.
@@ -15,6 +19,31 @@ inline void valid_range(int64_t off, int64_t sw, int64_t w, int64_t ow, int64_t&
   hi = (w - 1 - off) >= 0 ? (w - 1 - off) / sw + 1 : 0;
   lo = std::min(lo, ow);
   hi = std::max(lo, std::min(hi, ow));
+}
+
+// d[o] = s[2 * o] for o < n (stride-2 convolutions: ResNet's stem and downsampling layers). Only
+// s[0 .. 2n-2] is read (masked loads for the last element pair of each vector and the tail).
+inline void copy_stride2(float* d, const float* s, int64_t n) {
+  int64_t o = 0;
+#if defined(__AVX512F__)
+  const __m512i even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+  for (; o + 16 <= n; o += 16) {
+    const __m512 lo = _mm512_loadu_ps(s + 2 * o);
+    const __m512 hi = _mm512_maskz_loadu_ps(0x7FFF, s + 2 * o + 16);
+    _mm512_storeu_ps(d + o, _mm512_permutex2var_ps(lo, even, hi));
+  }
+  if (o < n) {
+    const int64_t cnt = 2 * (n - o) - 1;  // elements s[2o .. 2n-2]
+    const __mmask16 mlo = static_cast<__mmask16>(cnt >= 16 ? 0xFFFF : (1u << cnt) - 1u);
+    const __mmask16 mhi = static_cast<__mmask16>(cnt > 16 ? (1u << (cnt - 16)) - 1u : 0u);
+    const __m512 lo = _mm512_maskz_loadu_ps(mlo, s + 2 * o);
+    const __m512 hi = _mm512_maskz_loadu_ps(mhi, s + 2 * o + 16);
+    _mm512_mask_storeu_ps(d + o, static_cast<__mmask16>((1u << (n - o)) - 1u),
+                          _mm512_permutex2var_ps(lo, even, hi));
+    o = n;
+  }
+#endif
+  for (; o < n; ++o) d[o] = s[2 * o];
 }
 
 // Stride-1 convolutions whose output is as wide as the input (3x3 pad 1 and the like): row
@@ -40,8 +69,8 @@ void im2col_same_width(const ColGeom& g, const float* x, float* col, int64_t ld,
           b = std::clamp((oh_hi - 1) * g.ow + hi, a, p1);
         }
         if (a == b) a = b = p1;
-        std::memset(dst + p0, 0, sizeof(float) * (a - p0));
-        std::memset(dst + b, 0, sizeof(float) * (p1 - b));
+        if (a > p0) std::memset(dst + p0, 0, sizeof(float) * (a - p0));
+        if (p1 > b) std::memset(dst + b, 0, sizeof(float) * (p1 - b));
         if (a == b) continue;
         // position p reads x[c * plane + p + ishift * w + off] (w == ow)
         std::memcpy(dst + a, x + (c * plane + ishift * g.w + off + a), sizeof(float) * (b - a));
@@ -87,6 +116,8 @@ void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0
           for (int64_t o = a; o < vlo; ++o) d[o] = 0.0f;
           if (g.sw == 1) {
             std::memcpy(d + vlo, src + vlo, sizeof(float) * (vhi - vlo));
+          } else if (g.sw == 2) {
+            copy_stride2(d + vlo, src + 2 * vlo, vhi - vlo);
           } else {
             for (int64_t o = vlo; o < vhi; ++o) d[o] = src[o * g.sw];
           }
