@@ -99,6 +99,30 @@ TEST(KernelsConv2d, MatchesNaive) {
     }
 }
 
+// Deep-layer shapes (ResNet-18 layer4-like: few columns per image, > 8e6 FLOP) on 2 threads: the
+// backward runs the whole batch as one group with the gemms parallel inside (no per-thread
+// partial weight gradients). Checked against the naive twin, and bitwise on a repeat.
+TEST(KernelsConv2d, WholeBatchBackwardOnTwoThreads) {
+  const Conv2dShape shapes[] = {
+      shape2d(4, 64, 5, 6, 64, 3, 3, 1, 1, 1, 1, 1, 1),   // 3x3: weight gradient, dx as a conv
+      shape2d(4, 64, 10, 12, 64, 3, 3, 2, 2, 1, 1, 1, 1), // 3x3/2: dx through col2im
+      shape2d(8, 96, 10, 12, 128, 1, 1, 2, 2, 0, 0, 1, 1), // 1x1/2 downsample
+  };
+  uint64_t seed = 500;
+  for (const auto& s : shapes) {
+    Conv2dResult fast, again;
+    test::with_threads(2, [&] {
+      fast = run2d(s, false, true, seed);
+      again = run2d(s, false, true, seed);
+    });
+    const Conv2dResult ref = run2d(s, true, true, seed);
+    expect_close(fast, ref, "whole-batch shape #" + std::to_string(&s - shapes));
+    EXPECT_TRUE(test::bitwise_equal(fast.dw, again.dw));
+    EXPECT_TRUE(test::bitwise_equal(fast.dx, again.dx));
+    seed += 10;
+  }
+}
+
 TEST(KernelsConv2d, SkippedGradientsAndBadShapes) {
   const auto s = shape2d(3, 4, 10, 9, 5, 3, 3, 2, 2, 1, 1, 1, 1);
   const auto x = random_vec(s.n * s.c_in * s.h * s.w, 1), w = random_vec(5 * 4 * 9, 2);

@@ -138,10 +138,22 @@ void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, con
   }
 }
 
+// whole_batch: when the whole batch has at most kWholeBatchCols output columns (ResNet-18's
+// layer4: 8 x 63), run it as one group with im2col and gemm parallel inside: the weight
+// gradient is then one gemm with K = N*cols and no per-thread partial sums to reduce.
+constexpr int64_t kWholeBatchCols = 1024;
+
 void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
-                   const float* dy, float* dx, float* dweight, float* dbias) {
+                   const float* dy, float* dx, float* dweight, float* dbias,
+                   bool whole_batch = false) {
   const int64_t cols = g.cols(), rows = g.rows(), in_size = g.c * g.h * g.w;
-  const Plan p = make_plan(N, cols, rows, 4.0 * cout * rows * cols);
+  Plan p = make_plan(N, cols, rows, 4.0 * cout * rows * cols);
+  if (whole_batch && p.nt > 1 && N > 1 && N * cols <= kWholeBatchCols) {
+    p.bg = N;
+    p.groups = 1;
+    p.tile = cols;
+    p.parallel_groups = false;
+  }
   if (dbias) {
     detail::parallel_for(p.nt, cout, [&](int64_t co) {
       double acc = 0.0;
@@ -284,11 +296,11 @@ void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, 
                      float* dx, float* dweight, float* dbias) {
   check_shape(s, "conv2d_backward");
   if (dx && dx_as_conv(s) && !(s.kh == 1 && s.kw == 1)) {
-    conv_backward(geom(s), s.n, s.c_out, x, weight, dy, nullptr, dweight, dbias);
+    conv_backward(geom(s), s.n, s.c_out, x, weight, dy, nullptr, dweight, dbias, true);
     conv2d_data_grad_as_conv(s, weight, dy, dx);
     return;
   }
-  conv_backward(geom(s), s.n, s.c_out, x, weight, dy, dx, dweight, dbias);
+  conv_backward(geom(s), s.n, s.c_out, x, weight, dy, dx, dweight, dbias, true);
 }
 
 void conv1d_forward(const Conv1dShape& s, const float* x, const float* weight, const float* bias,
