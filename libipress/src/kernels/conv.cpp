@@ -132,7 +132,12 @@ void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, con
     });
   };
   if (p.parallel_groups) {
-    detail::parallel_for(p.nt, p.groups, [&](int64_t gi) { group(gi, 1); });
+    // Groups write disjoint outputs, each computed the same way on any thread: dynamic
+    // scheduling keeps the result bitwise fixed and lets a thread that keeps its core take over
+    // groups from one that lost it (the 2 cores here are shared).
+    const int64_t groups = p.groups;
+#pragma omp parallel for num_threads(p.nt) schedule(dynamic, 1)
+    for (int64_t gi = 0; gi < groups; ++gi) group(gi, 1);
   } else {
     for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, p.nt);
   }
@@ -142,6 +147,9 @@ void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, con
 // layer4: 8 x 63), run it as one group with im2col and gemm parallel inside: the weight
 // gradient is then one gemm with K = N*cols and no per-thread partial sums to reduce.
 constexpr int64_t kWholeBatchCols = 1024;
+// Budget for per-group weight-gradient parts (floats, 16 MiB); larger (many groups of big
+// weights: U-Net conv1d) falls back to per-thread parts.
+constexpr int64_t kGroupPartialFloats = int64_t(4) << 20;
 
 void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
                    const float* dy, float* dx, float* dweight, float* dbias,
@@ -223,8 +231,33 @@ void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, co
       }
     }
   };
-  if (p.parallel_groups) {
-    detail::parallel_sum(p.nt, p.groups, dweight, cout * rows,
+  const int64_t wsize = cout * rows;
+  if (p.parallel_groups && (!dweight || (p.groups - 1) * wsize <= kGroupPartialFloats)) {
+    // One weight-gradient part per group (group 0's is dweight itself), added in group order
+    // afterwards: groups can be scheduled dynamically (a thread that keeps its core takes
+    // over groups from one that lost it) and the result is still bitwise fixed.
+    float* parts = dweight ? workspace(Slot::kPartial, (p.groups - 1) * wsize) : nullptr;
+    const int64_t groups = p.groups;
+#pragma omp parallel num_threads(p.nt)
+    {
+#pragma omp for schedule(dynamic, 1)
+      for (int64_t gi = 0; gi < groups; ++gi)
+        group(gi, !dweight ? nullptr : gi == 0 ? dweight : parts + (gi - 1) * wsize, true, 1);
+      if (dweight) {
+        constexpr int64_t kChunk = 4096;  // floats of dweight per reduction chunk (stays in L1)
+#pragma omp for schedule(static)
+        for (int64_t e0 = 0; e0 < wsize; e0 += kChunk) {
+          const int64_t e1 = std::min(wsize, e0 + kChunk);
+          for (int64_t gi = 1; gi < groups; ++gi) {
+            const float* src = parts + (gi - 1) * wsize;
+#pragma omp simd
+            for (int64_t e = e0; e < e1; ++e) dweight[e] += src[e];
+          }
+        }
+      }
+    }
+  } else if (p.parallel_groups) {
+    detail::parallel_sum(p.nt, p.groups, dweight, wsize,
                          [&](int64_t gi, float* part, bool first) { group(gi, part, first, 1); });
   } else {
     for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, dweight, gi == 0, p.nt);
