@@ -1,11 +1,13 @@
 // Fast convolutions: im2col + gemm.
 // Batching: images are processed in groups of bg so that each gemm has about kTargetCols output
 // columns (deep ResNet stages have only 63-252 output pixels per image, too few for an
-// efficient gemm on their own). Threading: when the groups split evenly over the threads, each
-// thread runs whole groups with serial gemms (no synchronisation inside); otherwise (batch 1,
-// odd batches) groups run one after another with im2col and gemm parallel inside.
-// Weight gradients are summed per thread and reduced in thread order: deterministic for a given
-// thread count, equal to other thread counts up to float rounding.
+// efficient gemm on their own). Threading: when the groups split evenly over the threads, the
+// threads take whole groups (dynamically scheduled) with serial gemms (no synchronisation
+// inside); otherwise (batch 1, odd batches, and backward passes whose whole batch has at most
+// kWholeBatchCols columns) groups run one after another with im2col and gemm parallel inside.
+// Weight gradients are summed per group and reduced in group order (per thread, in thread order,
+// when the per-group parts would exceed kGroupPartialFloats): deterministic for a given thread
+// count, equal to other thread counts up to float rounding.
 #include <omp.h>
 
 #include <algorithm>
