@@ -46,6 +46,34 @@ inline void copy_stride2(float* d, const float* s, int64_t n) {
   for (; o < n; ++o) d[o] = s[2 * o];
 }
 
+// d[2 * o] += s[o] for o < n (col2im of stride-2 convolutions); only the even elements of
+// d[0 .. 2n-2] are read or written (masked loads and stores).
+inline void add_stride2(float* d, const float* s, int64_t n) {
+  int64_t o = 0;
+#if defined(__AVX512F__)
+  // lane 2k of the spread vector takes s[k] (lo half) or s[8 + k] (hi half)
+  const __m512i lo_idx = _mm512_set_epi32(0, 7, 0, 6, 0, 5, 0, 4, 0, 3, 0, 2, 0, 1, 0, 0);
+  const __m512i hi_idx = _mm512_set_epi32(0, 15, 0, 14, 0, 13, 0, 12, 0, 11, 0, 10, 0, 9, 0, 8);
+  constexpr __mmask16 kEven = 0x5555;
+  for (; o < n; o += 16) {
+    const int64_t r = std::min<int64_t>(16, n - o);
+    const __m512 v = _mm512_maskz_loadu_ps(static_cast<__mmask16>((1u << r) - 1u), s + o);
+    // even lanes k < r of the first 16 elements, k - 8 < r - 8 of the next 16
+    const __mmask16 mlo = static_cast<__mmask16>(kEven & ((1u << (2 * std::min<int64_t>(r, 8))) - 1u));
+    const __mmask16 mhi =
+        static_cast<__mmask16>(r > 8 ? kEven & ((1u << (2 * (r - 8))) - 1u) : 0u);
+    float* d0 = d + 2 * o;
+    const __m512 a = _mm512_maskz_loadu_ps(mlo, d0);
+    _mm512_mask_storeu_ps(d0, mlo, _mm512_add_ps(a, _mm512_permutexvar_ps(lo_idx, v)));
+    if (mhi) {
+      const __m512 b = _mm512_maskz_loadu_ps(mhi, d0 + 16);
+      _mm512_mask_storeu_ps(d0 + 16, mhi, _mm512_add_ps(b, _mm512_permutexvar_ps(hi_idx, v)));
+    }
+  }
+#endif
+  for (; o < n; ++o) d[2 * o] += s[o];
+}
+
 // Stride-1 convolutions whose output is as wide as the input (3x3 pad 1 and the like): row
 // (c,i,j) of the column matrix is the channel plane shifted by (i*dh - ph)*w + (j*dw - pw), so
 // each row is one contiguous copy from its first to its last valid element, after which the
@@ -147,6 +175,8 @@ void col2im_add(const ColGeom& g, const float* col, int64_t ld, float* x, int64_
           float* dst = x + (c * g.h + ih) * g.w + off;
           if (g.sw == 1) {
             for (int64_t o = vlo; o < vhi; ++o) dst[o] += sr[o];
+          } else if (g.sw == 2) {
+            add_stride2(dst + 2 * vlo, sr + vlo, vhi - vlo);
           } else {
             for (int64_t o = vlo; o < vhi; ++o) dst[o * g.sw] += sr[o];
           }
