@@ -1,5 +1,7 @@
 // im2col/col2im: per kernel tap (c,i,j), the valid output-column range is computed once so the
-// inner loop is a plain copy (memcpy when stride is 1) with zero fill only at the borders.
+// inner loop is a plain copy (memcpy when stride is 1, AVX-512 even-element copy / add when it
+// is 2) with zero fill only at the borders; stride-1 geometries whose output is as wide as the
+// input copy each row of the column matrix in one piece (im2col_same_width).
 // A column range [p0, p1) lets callers work on tiles that stay in cache.
 #include "im2col.h"
 
