@@ -39,7 +39,7 @@ void add_train_policy_command(CLI::App& app) {
   sub->add_option("--val-every", opt->val_every, "validation loss every N steps (0: at the end)")->capture_default_str();
   sub->add_option("--checkpoint-every", opt->checkpoint_every, "checkpoint every N steps (0: at the end)")
       ->capture_default_str();
-  sub->add_option("--encoder", opt->encoder, "override the image encoder (resnet18 | tiny)");
+  sub->add_option("--encoder", opt->encoder, "override the image encoder (resnet18 | small | tiny)");
   sub->add_option("--crop-fraction", opt->crop_fraction,
                   "crop side / image side (random crop in training, centre crop at evaluation; 1 = no crop; 0: "
                   "the preset's 0.9)");

@@ -1,10 +1,13 @@
 // diffusion/policy.h: strategy names, presets (crop = 90% of the image rounded down to even,
 // U-Net dims, DDIM steps, low-dim size per strategy), config JSON round trip, the global
 // condition's time-major layout and size, normalisers carried through a checkpoint, act()'s
-// history padding (one frame = that frame repeated) and input errors. Tiny encoder, small U-Net.
+// history padding (one frame = that frame repeated) and input errors. Tiny encoder, small U-Net;
+// the "small" encoder's layout, gradients and checkpoint.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
+#include <map>
 
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
@@ -172,4 +175,63 @@ TEST(Policy, ColorJitterChangesTrainingImagesOnly) {
   b.eval();
   EXPECT_EQ(enc(a, 5), enc(b, 5));
   EXPECT_EQ(enc(b, 5), enc(b, 6));  // centre crop, no randomness in eval
+}
+
+// The mid-size "small" encoder: its parameters sit under obs_encoder.* with the documented shapes,
+// one loss backward reaches every one of them (finite, not all zero), a checkpoint round trip
+// reproduces its encodings, and an unknown encoder name is refused with the known ones listed.
+TEST(Policy, SmallEncoderLayoutGradientsAndCheckpoint) {
+  PolicyConfig c = small_config(Strategy::Oracle);
+  c.encoder = "small";
+  Generator gen(6);
+  DiffusionPolicy policy(c, gen);
+  std::map<std::string, Shape> shapes;
+  for (const auto& [name, t] : policy.named_parameters())
+    if (name.rfind("obs_encoder.", 0) == 0) shapes[name] = t.shape();
+  EXPECT_EQ(shapes.size(), 16u);  // 4 convs, 3 GroupNorms, the Linear: weight and bias each
+  EXPECT_EQ(shapes["obs_encoder.conv1.weight"], Shape({32, 3, 5, 5}));
+  EXPECT_EQ(shapes["obs_encoder.conv3.weight"], Shape({64, 64, 3, 3}));
+  EXPECT_EQ(shapes["obs_encoder.keypoints.weight"], Shape({32, 64, 1, 1}));
+  EXPECT_EQ(shapes["obs_encoder.proj.weight"], Shape({8, 64}));  // 32 keypoints x (x, y) -> F = 8
+
+  policy.set_normalizers(LinearNormalizer({2.f, 2.f, 2.f}, {0.f, 0.f, 0.f}), LinearNormalizer({1.f}, {0.f}));
+  policy.train();
+  Generator dg(8);
+  PolicyBatch batch;
+  batch.images = uniform({4, 3, 20, 24}, 0.f, 1.f, dg);
+  batch.low_dim = from_vector({0.f, 0.f, 0.f, 1.f}, {2, 2, 1});
+  batch.actions = uniform({2, 16, 3}, -0.1f, 0.1f, dg);
+  policy.compute_loss(batch, dg).backward();
+  for (const auto& [name, t] : policy.named_parameters()) {
+    if (name.rfind("obs_encoder.", 0) != 0) continue;
+    ASSERT_TRUE(t.grad().defined()) << name;
+    double norm = 0;
+    for (float g : t.grad().to_vector()) {
+      ASSERT_TRUE(std::isfinite(g)) << name;
+      norm += double(g) * g;
+    }
+    EXPECT_GT(norm, 0.0) << name;
+  }
+
+  policy.eval();
+  NoGradGuard ng;
+  const Tensor enc = policy.encode_obs(batch.images, batch.low_dim, gen);
+  const std::string path = (std::filesystem::temp_directory_path() / "ipress_policy_small.safetensors").string();
+  io::CheckpointMeta meta;
+  meta.model_type = kPolicyModelType;
+  meta.model_config = policy.config().to_json();
+  io::save_checkpoint(path, policy, meta);
+  auto loaded = load_policy(path);
+  EXPECT_EQ(loaded->config().encoder, "small");
+  loaded->eval();
+  EXPECT_EQ(loaded->encode_obs(batch.images, batch.low_dim, gen).to_vector(), enc.to_vector());
+  std::filesystem::remove(path);
+
+  c.encoder = "medium";
+  try {
+    DiffusionPolicy bad(c, gen);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("known: resnet18, small, tiny"), std::string::npos) << e.what();
+  }
 }

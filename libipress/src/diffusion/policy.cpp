@@ -52,6 +52,38 @@ class TinyEncoder : public nn::UnaryModule {
   std::shared_ptr<nn::Linear> proj_;
 };
 
+// A mid-size conv encoder for CPU-budget runs (about 7x the tiny encoder's FLOPs, ~1/30 of
+// ResNet-18's at 96x128): conv5x5/2 (32) - GN - ReLU - conv3x3/2 (64) - GN - ReLU - conv3x3 (64) -
+// GN - ReLU - SpatialSoftmax(32 keypoints) - Linear(64, F). The third convolution keeps the
+// resolution so the keypoints see a wider context (receptive field 23 input pixels) at the same
+// localisation grid.
+class SmallEncoder : public nn::UnaryModule {
+ public:
+  SmallEncoder(int64_t feature_dim, Generator& gen) {
+    c1_ = register_module("conv1", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{3, 32, {5, 5}, {2, 2}, {2, 2}}, gen));
+    n1_ = register_module("norm1", std::make_shared<nn::GroupNorm>(8, 32));
+    c2_ = register_module("conv2", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{32, 64, {3, 3}, {2, 2}, {1, 1}}, gen));
+    n2_ = register_module("norm2", std::make_shared<nn::GroupNorm>(8, 64));
+    c3_ = register_module("conv3", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{64, 64, {3, 3}, {1, 1}, {1, 1}}, gen));
+    n3_ = register_module("norm3", std::make_shared<nn::GroupNorm>(8, 64));
+    kp_ = register_module("keypoints", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{64, 32}, gen));
+    proj_ = register_module("proj", std::make_shared<nn::Linear>(64, feature_dim, gen));
+  }
+  std::string type_name() const override { return "SmallEncoder"; }
+  Tensor forward(const Tensor& x) override {
+    Tensor h = relu(n1_->forward(c1_->forward(x)));
+    h = relu(n2_->forward(c2_->forward(h)));
+    h = relu(n3_->forward(c3_->forward(h)));
+    h = flatten(spatial_softmax(kp_->forward(h)), 1);
+    return proj_->forward(h);
+  }
+
+ private:
+  std::shared_ptr<nn::Conv2d> c1_, c2_, c3_, kp_;
+  std::shared_ptr<nn::GroupNorm> n1_, n2_, n3_;
+  std::shared_ptr<nn::Linear> proj_;
+};
+
 class NormalizerBuffers : public nn::Module {
  public:
   NormalizerBuffers(int64_t action_dim, int64_t low_dim, Tensor* as, Tensor* ao, Tensor* ls, Tensor* lo) {
@@ -178,10 +210,12 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
     ro.head = nn::ResNetHead::SpatialSoftmax;
     ro.feature_dim = c.feature_dim;
     encoder_ = register_module("obs_encoder", std::make_shared<nn::ResNet18>(ro, gen));
+  } else if (c.encoder == "small") {
+    encoder_ = register_module("obs_encoder", std::make_shared<SmallEncoder>(c.feature_dim, gen));
   } else if (c.encoder == "tiny") {
     encoder_ = register_module("obs_encoder", std::make_shared<TinyEncoder>(c.feature_dim, gen));
   } else {
-    throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, tiny)");
+    throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, small, tiny)");
   }
   nn::Unet1dOptions uo;
   uo.input_dim = c.action_dim;

@@ -8,7 +8,8 @@
 //   ConditionalUnet1D denoises normalised action trajectories (B, T, Da), epsilon prediction,
 //   DDPM (100 steps, squaredcos_cap_v2) in training, DDIM with K steps at inference.
 // Module children (checkpoint names): "obs_encoder.*" (nn::ResNet18 GroupNorm + SpatialSoftmax,
-// or the test-size "tiny" encoder), "model.*" (the U-Net). Normalisers are saved beside them.
+// or the mid-size "small" / test-size "tiny" encoder), "model.*" (the U-Net). Normalisers are
+// saved beside them.
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -54,7 +55,7 @@ struct PolicyConfig {
   int64_t action_dim = 3;
   int64_t image_height = 0, image_width = 0;  // input frames
   int64_t crop_height = 0, crop_width = 0;    // crop (about 90% of the input)
-  std::string encoder = "resnet18";   // "resnet18" (GroupNorm + SpatialSoftmax) | "tiny" (tests)
+  std::string encoder = "resnet18";   // "resnet18" (GroupNorm + SpatialSoftmax) | "small" (CPU budget) | "tiny" (tests)
   int64_t feature_dim = 64;           // encoder output per frame
   int64_t low_dim = 0;                // button state (1) and/or AST features per frame
   std::vector<int64_t> down_dims = {64, 128, 256};
