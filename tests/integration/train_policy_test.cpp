@@ -54,12 +54,16 @@ TEST(TrainPolicyCli, EveryStrategyTrainsAndEvaluates) {
     r = run_command(bin + " train-policy" + common + " --strategy " + c.strategy +
                     (c.ast.empty() ? "" : " --ast " + f(c.ast)) + " --out " + out);
     ASSERT_EQ(r.exit_code, 0) << c.strategy << "\n" << r.output;
-    if (c.strategy == "deep-fusion-embedding")  // the logits run built this AST's cache
+    if (c.strategy == "deep-fusion-embedding") {  // the logits run built this AST's cache
       EXPECT_NE(r.output.find("reused"), std::string::npos) << r.output;
+    }
     const ipress::io::CheckpointMeta meta = ipress::io::read_checkpoint_meta(out);
     const auto cfg = ipress::diffusion::PolicyConfig::from_json(meta.model_config);
     EXPECT_EQ(ipress::diffusion::strategy_name(cfg.strategy), c.strategy);
     EXPECT_EQ(cfg.low_dim, c.low_dim) << c.strategy;
+    EXPECT_EQ(meta.extra.at("seed"), "42");  // train-policy's default seed, recorded for reproduction
+    EXPECT_EQ(meta.extra.at("batch"), "4");
+    EXPECT_EQ(meta.extra.at("threads"), "2");
     if (!c.ast.empty()) {
       EXPECT_EQ(cfg.feature_hash, ipress::data::file_content_hash(f(c.ast))) << c.strategy;
       EXPECT_EQ(meta.extra.at(ipress::diffusion::kAstPathKey), f(c.ast));

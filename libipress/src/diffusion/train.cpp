@@ -230,7 +230,8 @@ TrainResult train_policy(const TrainOptions& o) {
     meta.model_config = cfg.to_json();
     meta.step = step;
     meta.extra = {{"strategy", strategy_name(cfg.strategy)}, {"preset", cfg.preset}, {"ast_hash", cfg.feature_hash},
-                  {"data", o.data_path}, {"weights", "ema"}};
+                  {"data", o.data_path}, {"weights", "ema"}, {"seed", std::to_string(o.seed)},
+                  {"batch", std::to_string(o.batch_size)}, {"threads", std::to_string(o.threads)}};
     if (!o.ast_path.empty()) {
       meta.extra[kAstPathKey] = o.ast_path;
       meta.extra[kAstTaskKey] = o.ast_task;
