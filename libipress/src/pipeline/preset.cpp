@@ -98,8 +98,8 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
   } else if (name == "quick") {
-    // Sized for results that mean something in well under an hour on 2 cores (measured: bench/
-    // RESULTS.md "Pipeline"; the 30-min goal is missed by the policy training).
+    // Sized for results that mean something in under an hour on 2 cores (measured 47 min: bench/
+    // RESULTS.md "Pipeline"; the 30-min goal is missed by policy training and fine-tuning).
     p.episodes = 40;
     p.image_height = 96;
     p.image_width = 128;
@@ -111,16 +111,17 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.pretrain_batch = 8;
     p.pretrain_valid_per_class = 6;
     // With button_state held for the 3-s window after a press, ~33 % of the windows are positive,
-    // so balanced sampling brings nothing. LP-FT at lr 1e-4 with foreign-sound mixing 0.3, six
-    // capped epochs (150 steps = 1 200 random windows each): valid F1 0.94 (bench/RESULTS.md, click
-    // detector run j); finetune-ast's own quick preset runs 14 such epochs for 0.99 (run i), which
-    // would cost this pipeline ~15 more minutes.
-    p.finetune_epochs = 6;
+    // so balanced sampling brings nothing. finetune-ast's quick preset: LP-FT at lr 1e-4 with
+    // foreign-sound mixing 0.3, 14 capped epochs (150 steps = 1 200 random windows each). Measured
+    // (bench/RESULTS.md, click detector): valid F1 0.991 on one 40-demo dataset (run i), 0.879 on
+    // this preset's own seed-0 data (6 epochs: 0.868, 8 minutes less).
+    p.finetune_epochs = 14;
     p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
     p.finetune_distractor_mix = 0.3;
-    // 400 steps left every policy at 0 % success; at 1500 the oracle reaches 68-75 % (3000 steps
-    // and a 4x larger U-Net add nothing: bench/RESULTS.md, "Pipeline").
+    // 400 steps left every policy at 0 % success; at 1500 the oracle reaches 68-75 % with seed 42
+    // but 2 % with seed 5 (3000 steps and a 4x larger U-Net add nothing: bench/RESULTS.md,
+    // "Pipeline").
     p.policy_steps = 1500;
     p.policy_batch = 32;
     p.policy_encoder = "tiny";
