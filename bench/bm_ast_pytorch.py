@@ -6,6 +6,7 @@
 Same model (the HF-semantics reference of scripts/golden/models_ast.py), same shapes: ast-base /
 ast-tiny encoder forward at batch 1 on a 298 x 128 input (no grad), and a train step at batch 4
 (forward, loss = mse(embedding, 0) + mse(logits, 0), backward, AdamW). torch.set_num_threads(2).
+`--click` times bench/bm_click.cpp's fine-tuning steps instead (see click_steps).
 Prints median wall and process-CPU milliseconds over the repeats after warm-up.
 
 If torch's BLAS is the reference netlib libblas (torch.__config__ says BLAS_INFO=generic and
@@ -45,7 +46,38 @@ def timed(fn, warmup, repeats):
     return statistics.median(wall), statistics.median(cpu)
 
 
+def click_steps():
+    """`--click`: twins of bench/bm_click.cpp's finetune-ast steps (one-logit head, BCE with logits
+    and pos_weight 60, AdamW lr 1e-4) at its batch sizes; prints windows/s beside the times."""
+    torch.set_num_threads(2)
+    torch.manual_seed(0)
+    cases = [("ast-tiny tstride 16", "ast-tiny", 16, 8), ("ast-tiny tstride 10", "ast-tiny", 10, 8),
+             ("ast-tiny tstride 6", "ast-tiny", 6, 8), ("ast-base", "ast-base", 10, 4)]
+    for label, preset, tstride, batch in cases:
+        p = dict(PRESETS[preset], tstride=tstride)
+        cfg = dict(p, mlp_ratio=4, max_length=298, num_mel_bins=128, num_classes=1, layer_norm_eps=1e-12)
+        model = ASTForAudioClassification(cfg)
+        model.train()
+        opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+        x = torch.randn(batch, 298, 128)
+        y = torch.zeros(batch, 1)
+        y[0] = 1.0
+        pw = torch.tensor([60.0])
+
+        def step():
+            opt.zero_grad()
+            _, _, logits = model(x)
+            F.binary_cross_entropy_with_logits(logits, y, pos_weight=pw).backward()
+            opt.step()
+
+        w, c = timed(step, 1, 2 if preset == "ast-base" else 5)
+        print(f"finetune {label} b{batch}: wall {w:.1f} ms, cpu {c:.1f} ms, {batch / w * 1e3:.2f} windows/s")
+
+
 def main():
+    if "--click" in sys.argv:
+        click_steps()
+        return
     mkldnn = "--mkldnn" in sys.argv
     torch.set_num_threads(2)
     torch.manual_seed(0)

@@ -1,9 +1,9 @@
 // Click-detector fine-tuning throughput in windows/s: one finetune-ast step (SpecAugment +
 // normalise of each raw window, AST forward with the one-logit head, BCE-with-logits with
-// pos_weight, backward, AdamW) at batch 8 (ast-tiny, stride 16 and the quick run's time stride 10)
-// and batch 4 (ast-base). Args: threads. The PyTorch figure for the same model and batch is
-// bench/bm_ast_pytorch.py's train step (the model cost dominates; window prep is < 1 %), measured
-// in the same session and written beside these in bench/RESULTS.md.
+// pos_weight, backward, AdamW) at batch 8 (ast-tiny, time stride 16, 10 and the quick preset's 6)
+// and batch 4 (ast-base). Args: threads. The PyTorch figure for the same model, batch and loss is
+// `bench/bm_ast_pytorch.py --click` (the model cost dominates; window prep is < 1 %), measured in
+// the same session and written beside these in bench/RESULTS.md.
 #include <benchmark/benchmark.h>
 
 #include <map>
@@ -37,7 +37,7 @@ void finetune_step(benchmark::State& state, const std::string& preset, int64_t t
   y[0] = 1.0f;
   const Tensor target = from_vector(y, Shape{batch, 1});
   audio::NormStats ns;
-  for (auto _ : state) {
+  const auto step = [&] {
     Tensor x = empty(Shape{batch, 298, 128});
     for (int64_t i = 0; i < batch; ++i) {
       std::vector<float> w = raw[static_cast<size_t>(i)];
@@ -49,19 +49,23 @@ void finetune_step(benchmark::State& state, const std::string& preset, int64_t t
     Tensor loss = bce_with_logits(m.forward(x).logits, target, pw);
     loss.backward();
     opt.step();
-    benchmark::DoNotOptimize(loss.item());
-  }
+    return loss.item();
+  };
+  step();  // untimed warm-up: AdamW's moments and the allocator's cache exist from here on (as in PyTorch's timing)
+  for (auto _ : state) benchmark::DoNotOptimize(step());
   state.counters["windows/s"] = benchmark::Counter(double(batch) * state.iterations(), benchmark::Counter::kIsRate);
   state.counters["tokens"] = double(cfg.num_tokens());
 }
 
 void BM_finetune_ast_tiny_b8(benchmark::State& s) { finetune_step(s, "ast-tiny", 0, 8); }
 void BM_finetune_ast_tiny_t10_b8(benchmark::State& s) { finetune_step(s, "ast-tiny", 10, 8); }
+void BM_finetune_ast_tiny_t6_b8(benchmark::State& s) { finetune_step(s, "ast-tiny", 6, 8); }  // the quick preset's
 void BM_finetune_ast_base_b4(benchmark::State& s) { finetune_step(s, "ast-base", 0, 4); }
 
 }  // namespace
 
 BENCHMARK(BM_finetune_ast_tiny_b8)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_finetune_ast_tiny_t10_b8)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_finetune_ast_tiny_t6_b8)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(5);
 BENCHMARK(BM_finetune_ast_base_b4)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(2);
 BENCHMARK_MAIN();
