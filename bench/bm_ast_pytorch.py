@@ -17,9 +17,7 @@ forward only; the attention's two batched matmuls stay on the BLAS, so the scrip
 alone ("attention bmm") to subtract.
 """
 import pathlib
-import statistics
 import sys
-import time
 
 import torch
 import torch.nn.functional as F
@@ -27,23 +25,12 @@ import torch.utils.mkldnn
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "scripts"))
 from golden.models_ast import ASTForAudioClassification  # noqa: E402
+from torch_timing import timed  # noqa: E402
 
 PRESETS = {
     "ast-base": dict(num_layers=12, hidden_size=768, num_heads=12, fstride=10, tstride=10),
     "ast-tiny": dict(num_layers=4, hidden_size=192, num_heads=3, fstride=16, tstride=16),
 }
-
-
-def timed(fn, warmup, repeats):
-    for _ in range(warmup):
-        fn()
-    wall, cpu = [], []
-    for _ in range(repeats):
-        w, c = time.perf_counter(), time.process_time()
-        fn()
-        wall.append((time.perf_counter() - w) * 1e3)
-        cpu.append((time.process_time() - c) * 1e3)
-    return statistics.median(wall), statistics.median(cpu)
 
 
 def click_steps():

@@ -13,25 +13,13 @@ torchvision's resnet18 with the same shapes as bm_resnet:
 Forwards: 2 warm-up, median of 20. Prints median wall and process-CPU (all threads) milliseconds.
 `--train-only` times the train step alone (for rounds alternating with bm_resnet's train step).
 """
-import statistics
 import sys
-import time
 
 import torch
 import torch.nn as nn
 import torchvision
 
-
-def timed(fn, warmup, repeats):
-    for _ in range(warmup):
-        fn()
-    wall, cpu = [], []
-    for _ in range(repeats):
-        w, c = time.perf_counter(), time.process_time()
-        fn()
-        wall.append((time.perf_counter() - w) * 1e3)
-        cpu.append((time.process_time() - c) * 1e3)
-    return statistics.median(wall), statistics.median(cpu)
+from torch_timing import timed
 
 
 def report(name, wall_cpu):
