@@ -119,9 +119,9 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
     p.finetune_distractor_mix = 0.3;
-    // 400 steps left every policy at 0 % success; at 1500 the oracle reaches 68-75 % with seed 42
-    // but 2 % with seed 5 (3000 steps and a 4x larger U-Net add nothing: bench/RESULTS.md,
-    // "Pipeline").
+    // 400 steps left every policy at 0 % success; at 1500 the oracle reaches 62-72 % with two of six
+    // training seeds and 2-8 % with the others (3000 steps and a 4x larger U-Net add nothing:
+    // bench/RESULTS.md, "Pipeline").
     p.policy_steps = 1500;
     p.policy_batch = 32;
     p.policy_encoder = "tiny";
