@@ -26,61 +26,48 @@ const std::vector<std::pair<Strategy, std::string>> kStrategies = {
     {Strategy::GenericEmbedding, "generic-embedding"},
 };
 
-// A small conv encoder for tests and smoke runs: conv5x5/2 (16) - GN - ReLU - conv3x3/2 (32) - GN -
-// ReLU - SpatialSoftmax(16 keypoints) - Linear(32, F) (no final ReLU: it starts features dead).
-class TinyEncoder : public nn::UnaryModule {
- public:
-  TinyEncoder(int64_t feature_dim, Generator& gen) {
-    c1_ = register_module("conv1", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{3, 16, {5, 5}, {2, 2}, {2, 2}}, gen));
-    n1_ = register_module("norm1", std::make_shared<nn::GroupNorm>(4, 16));
-    c2_ = register_module("conv2", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{16, 32, {3, 3}, {2, 2}, {1, 1}}, gen));
-    n2_ = register_module("norm2", std::make_shared<nn::GroupNorm>(4, 32));
-    kp_ = register_module("keypoints", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{32, 16}, gen));
-    proj_ = register_module("proj", std::make_shared<nn::Linear>(32, feature_dim, gen));
-  }
-  std::string type_name() const override { return "TinyEncoder"; }
-  Tensor forward(const Tensor& x) override {
-    Tensor h = relu(n1_->forward(c1_->forward(x)));
-    h = relu(n2_->forward(c2_->forward(h)));
-    h = flatten(spatial_softmax(kp_->forward(h)), 1);
-    return proj_->forward(h);
-  }
-
- private:
-  std::shared_ptr<nn::Conv2d> c1_, c2_, kp_;
-  std::shared_ptr<nn::GroupNorm> n1_, n2_;
-  std::shared_ptr<nn::Linear> proj_;
+// The conv encoders below ResNet-18: convolutions, each followed by GroupNorm and ReLU, then a 1x1
+// conv to K keypoint maps, SpatialSoftmax (K x (x, y)) and Linear(2K, F) (no final ReLU: it starts
+// features dead). Children "conv<i>", "norm<i>" (i from 1), "keypoints", "proj".
+//   tiny  (tests and smoke runs): conv5x5/2 (16) - conv3x3/2 (32), GN 4 groups, 16 keypoints.
+//   small (CPU-budget runs; ~7x tiny's FLOPs, ~1/30 of ResNet-18's at 96x128): conv5x5/2 (32) -
+//         conv3x3/2 (64) - conv3x3/1 (64), GN 8 groups, 32 keypoints. The third convolution keeps the
+//         resolution so the keypoints see a wider context (receptive field 23 input pixels) at the
+//         same localisation grid.
+struct ConvSpec {
+  int64_t out_channels, kernel, stride;
 };
 
-// A mid-size conv encoder for CPU-budget runs (about 7x the tiny encoder's FLOPs, ~1/30 of
-// ResNet-18's at 96x128): conv5x5/2 (32) - GN - ReLU - conv3x3/2 (64) - GN - ReLU - conv3x3 (64) -
-// GN - ReLU - SpatialSoftmax(32 keypoints) - Linear(64, F). The third convolution keeps the
-// resolution so the keypoints see a wider context (receptive field 23 input pixels) at the same
-// localisation grid.
-class SmallEncoder : public nn::UnaryModule {
+class ConvKeypointEncoder : public nn::UnaryModule {
  public:
-  SmallEncoder(int64_t feature_dim, Generator& gen) {
-    c1_ = register_module("conv1", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{3, 32, {5, 5}, {2, 2}, {2, 2}}, gen));
-    n1_ = register_module("norm1", std::make_shared<nn::GroupNorm>(8, 32));
-    c2_ = register_module("conv2", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{32, 64, {3, 3}, {2, 2}, {1, 1}}, gen));
-    n2_ = register_module("norm2", std::make_shared<nn::GroupNorm>(8, 64));
-    c3_ = register_module("conv3", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{64, 64, {3, 3}, {1, 1}, {1, 1}}, gen));
-    n3_ = register_module("norm3", std::make_shared<nn::GroupNorm>(8, 64));
-    kp_ = register_module("keypoints", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{64, 32}, gen));
-    proj_ = register_module("proj", std::make_shared<nn::Linear>(64, feature_dim, gen));
+  ConvKeypointEncoder(const std::vector<ConvSpec>& convs, int64_t groups, int64_t keypoints, int64_t feature_dim,
+                      Generator& gen) {
+    int64_t in = 3;
+    for (size_t i = 0; i < convs.size(); ++i) {
+      const ConvSpec& c = convs[i];
+      const std::string n = std::to_string(i + 1);
+      convs_.push_back(register_module(
+          "conv" + n, std::make_shared<nn::Conv2d>(
+                          nn::Conv2dOptions{in, c.out_channels, {c.kernel, c.kernel}, {c.stride, c.stride},
+                                            {c.kernel / 2, c.kernel / 2}},
+                          gen)));
+      norms_.push_back(register_module("norm" + n, std::make_shared<nn::GroupNorm>(groups, c.out_channels)));
+      in = c.out_channels;
+    }
+    kp_ = register_module("keypoints", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{in, keypoints}, gen));
+    proj_ = register_module("proj", std::make_shared<nn::Linear>(2 * keypoints, feature_dim, gen));
   }
-  std::string type_name() const override { return "SmallEncoder"; }
+  std::string type_name() const override { return "ConvKeypointEncoder"; }
   Tensor forward(const Tensor& x) override {
-    Tensor h = relu(n1_->forward(c1_->forward(x)));
-    h = relu(n2_->forward(c2_->forward(h)));
-    h = relu(n3_->forward(c3_->forward(h)));
-    h = flatten(spatial_softmax(kp_->forward(h)), 1);
-    return proj_->forward(h);
+    Tensor h = x;
+    for (size_t i = 0; i < convs_.size(); ++i) h = relu(norms_[i]->forward(convs_[i]->forward(h)));
+    return proj_->forward(flatten(spatial_softmax(kp_->forward(h)), 1));
   }
 
  private:
-  std::shared_ptr<nn::Conv2d> c1_, c2_, c3_, kp_;
-  std::shared_ptr<nn::GroupNorm> n1_, n2_, n3_;
+  std::vector<std::shared_ptr<nn::Conv2d>> convs_;
+  std::vector<std::shared_ptr<nn::GroupNorm>> norms_;
+  std::shared_ptr<nn::Conv2d> kp_;
   std::shared_ptr<nn::Linear> proj_;
 };
 
@@ -211,9 +198,12 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
     ro.feature_dim = c.feature_dim;
     encoder_ = register_module("obs_encoder", std::make_shared<nn::ResNet18>(ro, gen));
   } else if (c.encoder == "small") {
-    encoder_ = register_module("obs_encoder", std::make_shared<SmallEncoder>(c.feature_dim, gen));
+    encoder_ = register_module("obs_encoder", std::make_shared<ConvKeypointEncoder>(
+                                                  std::vector<ConvSpec>{{32, 5, 2}, {64, 3, 2}, {64, 3, 1}}, 8, 32,
+                                                  c.feature_dim, gen));
   } else if (c.encoder == "tiny") {
-    encoder_ = register_module("obs_encoder", std::make_shared<TinyEncoder>(c.feature_dim, gen));
+    encoder_ = register_module("obs_encoder", std::make_shared<ConvKeypointEncoder>(
+                                                  std::vector<ConvSpec>{{16, 5, 2}, {32, 3, 2}}, 4, 16, c.feature_dim, gen));
   } else {
     throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, small, tiny)");
   }
