@@ -29,6 +29,19 @@ PolicyConfig small_config(Strategy s) {
   return c;
 }
 
+// Saves `policy` as a policy checkpoint (its config as the model config) in the temp directory
+// under `file`, loads it back with load_policy and removes the file.
+std::shared_ptr<DiffusionPolicy> round_trip(const DiffusionPolicy& policy, const std::string& file) {
+  const std::string path = (std::filesystem::temp_directory_path() / file).string();
+  io::CheckpointMeta meta;
+  meta.model_type = kPolicyModelType;
+  meta.model_config = policy.config().to_json();
+  io::save_checkpoint(path, policy, meta);
+  auto loaded = load_policy(path);
+  std::filesystem::remove(path);
+  return loaded;
+}
+
 }  // namespace
 
 TEST(Policy, StrategiesAndPresets) {
@@ -82,12 +95,7 @@ TEST(Policy, GlobalConditionLayoutAndNormalisers) {
   EXPECT_THROW(policy.encode_obs(images, Tensor(), gen), Error);           // oracle needs the state
   EXPECT_THROW(policy.encode_obs(narrow(images, 0, 0, 3), low, gen), Error);  // 3 frames, To = 2
 
-  const std::string path = (std::filesystem::temp_directory_path() / "ipress_policy_test.safetensors").string();
-  io::CheckpointMeta meta;
-  meta.model_type = kPolicyModelType;
-  meta.model_config = policy.config().to_json();
-  io::save_checkpoint(path, policy, meta);
-  auto loaded = load_policy(path);
+  auto loaded = round_trip(policy, "ipress_policy_test.safetensors");
   EXPECT_EQ(loaded->action_normalizer().scale(), std::vector<float>({2.f, 2.f, 2.f}));
   EXPECT_EQ(loaded->low_dim_normalizer().offset(), std::vector<float>({-1.f}));
   loaded->eval();
@@ -216,16 +224,10 @@ TEST(Policy, SmallEncoderLayoutGradientsAndCheckpoint) {
   policy.eval();
   NoGradGuard ng;
   const Tensor enc = policy.encode_obs(batch.images, batch.low_dim, gen);
-  const std::string path = (std::filesystem::temp_directory_path() / "ipress_policy_small.safetensors").string();
-  io::CheckpointMeta meta;
-  meta.model_type = kPolicyModelType;
-  meta.model_config = policy.config().to_json();
-  io::save_checkpoint(path, policy, meta);
-  auto loaded = load_policy(path);
+  auto loaded = round_trip(policy, "ipress_policy_small.safetensors");
   EXPECT_EQ(loaded->config().encoder, "small");
   loaded->eval();
   EXPECT_EQ(loaded->encode_obs(batch.images, batch.low_dim, gen).to_vector(), enc.to_vector());
-  std::filesystem::remove(path);
 
   c.encoder = "medium";
   try {
