@@ -4,9 +4,7 @@ this machine in the same session. Needs Debian's torch/torchvision (/usr/bin/pyt
 from the repository root. The U-Net is scripts/golden/diffusion.py's Unet1D (the module the golden
 fixtures come from: the same architecture and 6.25 M parameters as nn::ConditionalUnet1D).
 Prints medians of wall time (perf_counter) and CPU time (process_time, all threads) in ms."""
-import statistics
 import sys
-import time
 
 import torch
 import torch.nn as nn
@@ -14,18 +12,7 @@ import torchvision
 
 sys.path.insert(0, "scripts")
 from golden.diffusion import Unet1D  # noqa: E402
-
-
-def med(f, n, warm=3):
-    for _ in range(warm):
-        f()
-    ts, cs = [], []
-    for _ in range(n):
-        t, c = time.perf_counter(), time.process_time()
-        f()
-        ts.append(time.perf_counter() - t)
-        cs.append(time.process_time() - c)
-    return statistics.median(ts) * 1e3, statistics.median(cs) * 1e3
+from torch_timing import timed  # noqa: E402
 
 
 class SpatialSoftmaxEncoder(nn.Module):
@@ -58,11 +45,11 @@ def main():
     for threads in (1, 2):
         torch.set_num_threads(threads)
         with torch.no_grad():
-            f = med(lambda: unet(x1, torch.tensor([42.0]), g1), 30)
-            d8 = med(lambda: [unet(x1, torch.tensor([float(12 * t)]), g1) for t in range(8)], 10)
-            e = med(lambda: enc(frame), 10)
-            act8 = med(lambda: (enc(frame), [unet(x1, torch.tensor([float(12 * t)]), g1) for t in range(8)]), 10)
-            act16 = med(lambda: (enc(frame), [unet(x1, torch.tensor([float(6 * t)]), g1) for t in range(16)]), 10)
+            f = timed(lambda: unet(x1, torch.tensor([42.0]), g1), 3, 30)
+            d8 = timed(lambda: [unet(x1, torch.tensor([float(12 * t)]), g1) for t in range(8)], 3, 10)
+            e = timed(lambda: enc(frame), 3, 10)
+            act8 = timed(lambda: (enc(frame), [unet(x1, torch.tensor([float(12 * t)]), g1) for t in range(8)]), 3, 10)
+            act16 = timed(lambda: (enc(frame), [unet(x1, torch.tensor([float(6 * t)]), g1) for t in range(16)]), 3, 10)
         print(f"threads {threads}: unet forward b1 {f[0]:.2f} ms wall / {f[1]:.2f} CPU; 8 forwards {d8[0]:.1f} / {d8[1]:.1f}; "
               f"encoder 1 frame 108x144 {e[0]:.1f} / {e[1]:.1f}; act K=8 {act8[0]:.1f} / {act8[1]:.1f}; "
               f"act K=16 {act16[0]:.1f} / {act16[1]:.1f}")
@@ -77,7 +64,7 @@ def main():
         nn.functional.mse_loss(unet(xb, tb, gb), eps).backward()
         opt.step()
 
-    s = med(step, 7)
+    s = timed(step, 3, 7)
     print(f"threads 2: unet train step b64 {s[0]:.0f} ms wall / {s[1]:.0f} CPU")
 
 
