@@ -63,7 +63,7 @@ TEST(TrainPolicyCli, EveryStrategyTrainsAndEvaluates) {
     EXPECT_EQ(cfg.low_dim, c.low_dim) << c.strategy;
     EXPECT_EQ(meta.extra.at("seed"), "42");  // train-policy's default seed, recorded for reproduction
     EXPECT_EQ(meta.extra.at("batch"), "4");
-    EXPECT_EQ(meta.extra.at("threads"), "2");
+    EXPECT_EQ(meta.extra.at("threads"), "2");  // --threads 2
     if (!c.ast.empty()) {
       EXPECT_EQ(cfg.feature_hash, ipress::data::file_content_hash(f(c.ast))) << c.strategy;
       EXPECT_EQ(meta.extra.at(ipress::diffusion::kAstPathKey), f(c.ast));

@@ -229,9 +229,10 @@ TrainResult train_policy(const TrainOptions& o) {
     meta.model_type = kPolicyModelType;
     meta.model_config = cfg.to_json();
     meta.step = step;
+    // The thread count as resolved (--threads 0 means all cores): with the seed it fixes the weights.
     meta.extra = {{"strategy", strategy_name(cfg.strategy)}, {"preset", cfg.preset}, {"ast_hash", cfg.feature_hash},
                   {"data", o.data_path}, {"weights", "ema"}, {"seed", std::to_string(o.seed)},
-                  {"batch", std::to_string(o.batch_size)}, {"threads", std::to_string(o.threads)}};
+                  {"batch", std::to_string(o.batch_size)}, {"threads", std::to_string(num_threads())}};
     if (!o.ast_path.empty()) {
       meta.extra[kAstPathKey] = o.ast_path;
       meta.extra[kAstTaskKey] = o.ast_task;
