@@ -5,6 +5,7 @@
 #include <string>
 
 #include "commands.h"
+#include "runtime_env.h"
 #include "ipress/pipeline/pipeline.h"
 
 namespace ipress::apps {
@@ -29,10 +30,15 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
   sub->add_option("--policy-batch", a->policy_batch, "override the preset's policy batch size");
+  sub->add_option("--parallel-training", a->options.parallel_training,
+                  "policies trained at once as child processes, threads split between them (0: one per thread; "
+                  "1: one after another)")
+      ->capture_default_str();
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
   sub->callback([a, sub]() {
     pipeline::PipelineOptions o = a->options;
+    o.executable = self_executable();
     o.preset = pipeline::pipeline_preset(a->preset);
     // Given overrides replace the preset's values (run_pipeline rejects unusable ones).
     auto given = [sub](const char* name) { return sub->get_option(name)->count() > 0; };

@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 
 namespace ipress::apps {
 
@@ -17,6 +18,12 @@ void ensure_passive_omp_wait(char** argv) {
   execv("/proc/self/exe", argv);
   // execv only returns on failure: run on with the default policy.
   std::fprintf(stderr, "ipress: warning: could not re-execute with OMP_WAIT_POLICY=PASSIVE\n");
+}
+
+std::string self_executable() {
+  std::error_code ec;
+  const std::filesystem::path p = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string() : p.string();
 }
 
 }  // namespace ipress::apps

@@ -1,9 +1,14 @@
 #pragma once
 
+#include <string>
+
 namespace ipress::apps {
 
 /// Re-executes the process with OMP_WAIT_POLICY=PASSIVE unless the variable is already set.
 /// Call first thing in main(); returns normally when nothing needs doing (or exec failed).
 void ensure_passive_omp_wait(char** argv);
+
+/// The running ipress executable's absolute path (for child processes), "" if unknown.
+std::string self_executable();
 
 }  // namespace ipress::apps

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -162,6 +163,11 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   EXPECT_EQ(first.size(), 1u + 1 + 1 + 2 + 12 + 1);
   for (const auto& [name, status] : first) EXPECT_EQ(status, "ran") << name;
   check_artefacts(dir);
+  // With 2 threads the six trainings ran two at a time, as `ipress train-policy` children of 1
+  // thread each, with their output in a log beside each policy.
+  EXPECT_NE(r.output.find("running 2 stages at once, 1 thread each"), std::string::npos) << r.output;
+  for (const char* s : {"generic-embedding", "oracle"})
+    EXPECT_TRUE(fs::file_size(dir / ("policy_" + std::string(s) + ".safetensors.stdout.log")) > 0) << s;
 
   // Again: everything is up to date.
   r = run_command(cmd);
@@ -196,6 +202,24 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   const std::set<std::string> rebuilt = {"evaluate oracle", "wasserstein-report"};
   for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, rebuilt.count(name) ? "ran" : "skipped") << name;
   EXPECT_NE(r.output.find("does not validate"), std::string::npos) << r.output;
+
+  // A child-process training is the in-process one: two policies of the first (parallel, 1
+  // thread each) run, retrained one after another in the pipeline's own process with 1 thread,
+  // are the same bytes.
+  auto bytes = [](const fs::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  const fs::path a = dir / "policy_generic-embedding.safetensors", b = dir / "policy_deep-fusion-embedding.safetensors";
+  const std::string a0 = bytes(a), b0 = bytes(b);
+  fs::remove(a);
+  fs::remove(b);
+  r = run_command(ipress_binary() + " pipeline --preset micro --ablations --threads 1 --parallel-training 1 --seed 3 --out " +
+                  dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output.find("stages at once"), std::string::npos) << r.output;
+  EXPECT_TRUE(bytes(a) == a0);
+  EXPECT_TRUE(bytes(b) == b0);
 }
 
 TEST(Pipeline, BadOptionsFailClearly) {

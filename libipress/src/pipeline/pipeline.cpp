@@ -13,6 +13,13 @@
 #include <sstream>
 #include <thread>
 
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <cerrno>
+#include <cstring>
+
 #include "ipress/audio/ast_pretrain.h"
 #include "ipress/audio/click_detector.h"
 #include "ipress/core/error.h"
@@ -66,11 +73,52 @@ struct Stage {
   std::function<void()> validate;    // throws if the outputs are not a valid result
   std::function<bool()> can_resume;  // partial work of an interrupted attempt exists
   std::vector<fs::path> partial;     // removed when starting over (not resuming)
+  // Optional: the same work as an `ipress` command line (arguments after the executable) for
+  // `threads` threads. Consecutive stages that have one may run at once as child processes
+  // (PipelineOptions::parallel_training); their output goes to child_log.
+  std::function<std::vector<std::string>(bool resume, int threads)> child_args;
+  fs::path child_log;
 };
+
+/// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
+/// (128 + signal when killed). Thread-safe (posix_spawn, no library state touched).
+int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log) {
+  std::vector<std::string> all;
+  all.push_back(executable);
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, executable.c_str(), &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  if (rc != 0) throw Error(executable + ": cannot start a child process (" + std::strerror(rc) + ")");
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) throw Error(executable + ": waitpid failed (" + std::strerror(errno) + ")");
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : 1;
+}
+
+/// The last lines of a child's log, for an error message.
+std::string log_tail(const fs::path& log, size_t lines = 6) {
+  std::ifstream f(log);
+  std::vector<std::string> all;
+  for (std::string line; std::getline(f, line);)
+    if (!line.empty()) all.push_back(line);
+  std::string out;
+  for (size_t i = all.size() > lines ? all.size() - lines : 0; i < all.size(); ++i) out += "\n  " + all[i];
+  return out;
+}
 
 class Runner {
  public:
-  explicit Runner(const PipelineOptions& o) : o_(o), dir_(o.out), records_(fs::path(o.out) / ".pipeline") {}
+  Runner(const PipelineOptions& o, int threads)
+      : o_(o), threads_(threads), dir_(o.out), records_(fs::path(o.out) / ".pipeline") {}
 
   void add(Stage s) { stages_.push_back(std::move(s)); }
 
@@ -80,7 +128,20 @@ class Runner {
     summary.report_dir = (dir_ / "report").string();
     summary.run_json = (dir_ / "run.json").string();
     std::set<std::string> ran;
-    for (size_t i = 0; i < stages_.size(); ++i) {
+    // A stage to run: its record and how it starts.
+    struct Pending {
+      size_t index;
+      StageOutcome out;
+      std::string fp;
+      fs::path record;
+      bool resume;
+      std::string error;  // set by a failed run
+    };
+    auto elapsed = [](std::chrono::steady_clock::time_point since) {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+    };
+    // Prints the header, skips an up-to-date stage (false) or readies it to run (true, *pending).
+    auto prepare = [&](size_t i, Pending* pending) {
       Stage& s = stages_[i];
       StageOutcome out;
       out.name = s.name;
@@ -97,7 +158,7 @@ class Runner {
         std::fflush(stdout);
         summary.stages.push_back(out);
         on_progress(summary);
-        continue;
+        return false;
       }
       out.reason = reason;
       const bool resume = rec.value("state", "") == "started" && rec.value("fingerprint", "") == fp && s.can_resume &&
@@ -112,36 +173,103 @@ class Runner {
       fs::create_directories(records_, ec);
       write_text_atomic(record, json{{"stage", s.name}, {"state", "started"}, {"fingerprint", fp},
                                      {"settings", s.settings}}.dump(2));
-      const auto ts = std::chrono::steady_clock::now();
-      try {
-        s.run(resume);
-        s.validate();
-      } catch (const std::exception& e) {
-        out.status = "failed";
-        out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
-        summary.stages.push_back(out);
-        summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        on_progress(summary);
-        throw Error("pipeline stage '" + s.name + "' failed: " + e.what() + "\n(the run resumes from this stage: "
-                    "run the same command again)");
+      *pending = Pending{i, out, fp, record, resume, ""};
+      return true;
+    };
+    // Validates a stage that ran and writes its completion record (in order, on this thread).
+    auto finish = [&](Pending& pd, double seconds) {
+      Stage& s = stages_[pd.index];
+      if (pd.error.empty()) {
+        try {
+          s.validate();
+        } catch (const std::exception& e) {
+          pd.error = e.what();
+        }
       }
-      out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
-      out.status = "ran";
+      pd.out.seconds = seconds;
+      if (!pd.error.empty()) {
+        pd.out.status = "failed";
+        summary.stages.push_back(pd.out);
+        summary.seconds = elapsed(t0);
+        on_progress(summary);
+        return false;
+      }
+      pd.out.status = "ran";
       ran.insert(s.name);
       for (const auto& p : s.outputs) hashes_.erase(p.string());
-      json done = {{"stage", s.name},    {"state", "done"},          {"fingerprint", fp},
-                   {"settings", s.settings}, {"seconds", out.seconds}, {"finished_utc", utc_now()}};
+      json done = {{"stage", s.name},    {"state", "done"},           {"fingerprint", pd.fp},
+                   {"settings", s.settings}, {"seconds", seconds}, {"finished_utc", utc_now()}};
       json inputs = json::object();
       for (const auto& p : s.inputs) inputs[rel(p)] = content_hash(p);
       done["inputs"] = inputs;
-      write_text_atomic(record, done.dump(2));
-      std::printf("   done in %.1f s\n", out.seconds);
+      write_text_atomic(pd.record, done.dump(2));
+      std::printf("   %s done in %.1f s\n", s.name.c_str(), seconds);
       std::fflush(stdout);
-      summary.stages.push_back(out);
-      summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      summary.stages.push_back(pd.out);
+      summary.seconds = elapsed(t0);
       on_progress(summary);
+      return true;
+    };
+    auto fail = [&](const Pending& pd) {
+      throw Error("pipeline stage '" + stages_[pd.index].name + "' failed: " + pd.error +
+                  "\n(the run resumes from this stage: run the same command again)");
+    };
+    const int parallel = o_.executable.empty() ? 1 : o_.parallel_training > 0 ? o_.parallel_training : threads_;
+    for (size_t i = 0; i < stages_.size();) {
+      // A wave: up to `parallel` stages to run among the consecutive ones with a command line
+      // (none needs another's output: the runner only groups stages of one kind, train-policy).
+      std::vector<Pending> wave;
+      size_t j = i;
+      do {
+        Pending pd;
+        if (prepare(j, &pd)) wave.push_back(std::move(pd));
+        ++j;
+      } while (parallel > 1 && stages_[i].child_args && j < stages_.size() && stages_[j].child_args &&
+               static_cast<int>(wave.size()) < parallel);
+      i = j;
+      if (wave.size() == 1) {
+        Pending& pd = wave.front();
+        const auto ts = std::chrono::steady_clock::now();
+        try {
+          stages_[pd.index].run(pd.resume);
+        } catch (const std::exception& e) {
+          pd.error = e.what();
+        }
+        if (!finish(pd, elapsed(ts))) fail(pd);
+        continue;
+      }
+      if (wave.empty()) continue;
+      // Child processes, threads split evenly; each stage's time is its own child's.
+      const int each = std::max(1, threads_ / static_cast<int>(wave.size()));
+      std::printf("\n   running %zu stages at once, %d thread%s each:", wave.size(), each, each == 1 ? "" : "s");
+      for (const Pending& pd : wave) std::printf(" %s (log %s)", stages_[pd.index].name.c_str(), rel(stages_[pd.index].child_log).c_str());
+      std::printf("\n");
+      std::fflush(stdout);
+      std::vector<double> seconds(wave.size(), 0.0);
+      std::vector<std::thread> workers;
+      for (size_t w = 0; w < wave.size(); ++w) {
+        Stage& s = stages_[wave[w].index];
+        const std::vector<std::string> args = s.child_args(wave[w].resume, each);
+        workers.emplace_back([&, w, args] {
+          const auto ts = std::chrono::steady_clock::now();
+          try {
+            const int rc = run_child(o_.executable, args, stages_[wave[w].index].child_log);
+            if (rc != 0)
+              wave[w].error = "child process exited with status " + std::to_string(rc) + " (log " +
+                              stages_[wave[w].index].child_log.string() + "):" + log_tail(stages_[wave[w].index].child_log);
+          } catch (const std::exception& e) {
+            wave[w].error = e.what();
+          }
+          seconds[w] = elapsed(ts);
+        });
+      }
+      for (auto& t : workers) t.join();
+      const Pending* failed = nullptr;
+      for (size_t w = 0; w < wave.size(); ++w)
+        if (!finish(wave[w], seconds[w]) && !failed) failed = &wave[w];
+      if (failed) fail(*failed);
     }
-    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary.seconds = elapsed(t0);
     return summary;
   }
 
@@ -198,6 +326,7 @@ class Runner {
   }
 
   const PipelineOptions& o_;
+  int threads_;
   fs::path dir_, records_;
   std::vector<Stage> stages_;
   std::map<std::string, std::string> hashes_;
@@ -282,7 +411,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (!o.import_hf.empty()) std::printf("  (pretrain-ast imports %s instead of training)\n", o.import_hf.c_str());
   std::fflush(stdout);
 
-  Runner runner(o);
+  Runner runner(o, threads);
   const json preset_json = json::parse(p.to_json());
 
   {
@@ -409,21 +538,29 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (need_generic_feats) feature_stage("generic", generic, feats_generic, "pretrain-ast");
   if (need_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
 
-  std::vector<std::string> eval_files;
+  // What each strategy hears: the AST it is bound to and the feature cache it trains on.
+  struct Hearing {
+    fs::path ast, cache;
+    std::string ast_stage, cache_stage;
+  };
+  auto hearing = [&](diffusion::Strategy strat) {
+    Hearing h;
+    if (strat == diffusion::Strategy::GenericEmbedding) {
+      h = {generic, feats_generic, "pretrain-ast", "features generic"};
+    } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
+      h = {click, feats_click, "finetune-ast", "features click"};
+    } else if (strat == diffusion::Strategy::SoftSensor) {
+      h.ast = click, h.ast_stage = "finetune-ast";
+    }
+    return h;
+  };
+  // Every policy's training first (consecutive, so they can run at once), then every evaluation.
   for (const std::string& name : strategies) {
     const diffusion::Strategy strat = diffusion::parse_strategy(name);
     const fs::path policy = dir / ("policy_" + name + ".safetensors");
-    const fs::path eval_file = dir / ("eval_" + name + ".h5");
-    // Which AST the strategy hears, and the feature cache it trains on.
-    fs::path ast, cache;
-    std::string ast_stage, cache_stage;
-    if (strat == diffusion::Strategy::GenericEmbedding) {
-      ast = generic, cache = feats_generic, ast_stage = "pretrain-ast", cache_stage = "features generic";
-    } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
-      ast = click, cache = feats_click, ast_stage = "finetune-ast", cache_stage = "features click";
-    } else if (strat == diffusion::Strategy::SoftSensor) {
-      ast = click, ast_stage = "finetune-ast";
-    }
+    const Hearing h = hearing(strat);
+    const fs::path ast = h.ast, cache = h.cache;
+    const std::string ast_stage = h.ast_stage, cache_stage = h.cache_stage;
     {
       Stage s;
       s.name = "train-policy " + name;
@@ -462,10 +599,39 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         t.encoder = p.policy_encoder;
         t.down_dims = p.policy_down_dims;
         t.crop_fraction = p.policy_crop_fraction;
+        if (p.policy_lr > 0) t.lr = p.policy_lr;
         t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
         const diffusion::TrainResult r = diffusion::train_policy(t);
         std::printf("   %lld steps, loss %.4g -> %.4g%s\n", static_cast<long long>(r.steps_done), r.first_loss,
                     r.last_loss, r.val_loss >= 0 ? (", valid " + std::to_string(r.val_loss)).c_str() : "");
+      };
+      // The same training as `ipress train-policy` (child process when trainings run at once).
+      s.child_log = policy.string() + ".stdout.log";
+      s.partial.push_back(s.child_log);
+      s.child_args = [&, name, policy, cache, seed, ast](bool resume, int child_threads) {
+        auto num = [](double v) {
+          char b[64];
+          std::snprintf(b, sizeof b, "%.17g", v);
+          return std::string(b);
+        };
+        std::vector<std::string> a = {"train-policy", "--data", demos.string(), "--strategy", name,
+                                      "--out", policy.string(), "--preset", p.policy_preset,
+                                      "--steps", std::to_string(p.policy_steps), "--batch", std::to_string(p.policy_batch),
+                                      "--threads", std::to_string(child_threads), "--seed", std::to_string(seed),
+                                      "--warmup-steps", std::to_string(p.policy_warmup_steps), "--checkpoint-every",
+                                      std::to_string(p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0)};
+        if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
+        if (!cache.empty()) a.insert(a.end(), {"--features", cache.string()});
+        if (!p.policy_encoder.empty()) a.insert(a.end(), {"--encoder", p.policy_encoder});
+        if (!p.policy_down_dims.empty()) {
+          std::string d;
+          for (int64_t x : p.policy_down_dims) d += (d.empty() ? "" : ",") + std::to_string(x);
+          a.insert(a.end(), {"--down-dims", d});
+        }
+        if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", num(p.policy_crop_fraction)});
+        if (p.policy_lr > 0) a.insert(a.end(), {"--lr", num(p.policy_lr)});
+        if (resume) a.push_back("--resume");
+        return a;
       };
       s.validate = [strat, policy, cache] {
         const auto pol = diffusion::load_policy(policy.string());
@@ -478,6 +644,15 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       };
       runner.add(std::move(s));
     }
+  }
+  std::vector<std::string> eval_files;
+  for (const std::string& name : strategies) {
+    const diffusion::Strategy strat = diffusion::parse_strategy(name);
+    const fs::path policy = dir / ("policy_" + name + ".safetensors");
+    const fs::path eval_file = dir / ("eval_" + name + ".h5");
+    const Hearing h = hearing(strat);
+    const fs::path ast = h.ast;
+    const std::string ast_stage = h.ast_stage;
     {
       Stage s;
       s.name = "evaluate " + name;

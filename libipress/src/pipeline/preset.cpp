@@ -31,7 +31,8 @@ std::string PipelinePreset::to_json() const {
                        {"encoder", policy_encoder.empty() ? std::string("preset's") : policy_encoder},
                        {"down_dims", policy_down_dims},
                        {"warmup_steps", policy_warmup_steps},
-                       {"crop_fraction", policy_crop_fraction}};
+                       {"crop_fraction", policy_crop_fraction},
+                       {"lr", policy_lr}};
   j["evaluate"] = {{"rollouts", rollouts},
                    {"video_first", video_first},
                    {"audio_latency_ms", audio_latency_ms},

@@ -48,6 +48,14 @@ struct PipelineOptions {
   /// A Hugging Face AST safetensors file (e.g. the AudioSet-trained model the paper starts from):
   /// the pretrain-ast stage converts it (audio/ast_pretrain.h import_hf) instead of training.
   std::string import_hf;
+  /// The ipress executable, for stages run as child processes; empty: every stage in this
+  /// process, one after another (the library's callers). The CLI passes its own.
+  std::string executable;
+  /// Policies trained at once as child processes `ipress train-policy`, the threads split evenly
+  /// between them (0: one per thread). Training a small policy does not use a second core (bench/
+  /// RESULTS.md, "Pipeline"), two trainings on one core each do. The results are those of
+  /// train-policy with that thread count. 1, or no executable: one after another with all threads.
+  int parallel_training = 0;
 };
 
 /// The strategies run for these options, in order.

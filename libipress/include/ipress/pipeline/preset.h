@@ -45,6 +45,7 @@ struct PipelinePreset {
   std::string policy_encoder;               // "" keeps the policy preset's (resnet18)
   std::vector<int64_t> policy_down_dims;    // empty keeps the policy preset's
   int64_t policy_warmup_steps = 500;
+  double policy_lr = 0;                     // 0: train-policy's (1e-4)
   double policy_crop_fraction = 0;          // 0: the policy preset's 0.9 (TrainOptions::crop_fraction)
   // evaluate (eval/rollouts.h)
   int64_t rollouts = 40;
