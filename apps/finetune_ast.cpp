@@ -23,6 +23,14 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_option("--max-steps-per-epoch", o->max_steps_per_epoch, "cap optimiser steps per epoch (0: all windows; default: the preset's)");
   sub->add_option("--negatives-per-positive", o->negatives_per_positive,
                   "balanced sampling: other negatives per positive each epoch (0: all windows)")->capture_default_str();
+  sub->add_option("--press-emphasis", o->press_emphasis,
+                  "draw the windows around each press (contact before it, the first steps of the press) this many "
+                  "times per epoch (1: off, the default)")
+      ->default_str("1");
+  sub->add_option("--onset-steps", o->onset_steps, "press emphasis: positive windows from the press onset on")
+      ->capture_default_str();
+  sub->add_option("--contact-steps", o->contact_steps, "press emphasis: negative windows before the press onset")
+      ->capture_default_str();
   sub->add_option("--freq-mask", o->freq_mask, "SpecAugment frequency mask width (0: off)")->capture_default_str();
   sub->add_option("--time-mask", o->time_mask, "SpecAugment time mask width (0: off)")->capture_default_str();
   sub->add_flag("--resume", o->resume, "continue from --out after its last finished epoch");

@@ -251,6 +251,50 @@ TEST(ClickFinetune, BalancedSamplingCountsAndWeight) {
   EXPECT_DOUBLE_EQ(r.pos_weight, double(hard + std::min(easy, pos)) / pos);
 }
 
+// Press emphasis: the windows from contact_steps before to onset_steps after each press onset of
+// the training split are counted by hand and come press_emphasis times into an epoch.
+TEST(ClickFinetune, PressEmphasisCountsTheWindowsAroundEachPress) {
+  ClickTempDir dir("finetune_emph");
+  const std::string data = dir.file("d.h5"), init = dir.file("g.safetensors");
+  testing_support::write_click_dataset(data, 4);
+  write_generic(init, 2);
+  FinetuneOptions o;
+  o.data = data;
+  o.init = init;
+  o.out = dir.file("e.safetensors");
+  o.epochs = 1;
+  o.batch = 4;
+  o.threads = 1;
+  o.max_steps_per_epoch = 1;
+  o.quiet = true;
+  o.probe = false;
+  o.onset_steps = 2;
+  o.contact_steps = 3;
+  data::DatasetReader reader(data);
+  int64_t around = 0, windows = 0;
+  for (const std::string& name : reader.mask("train")) {
+    const std::vector<uint8_t> y = reader.load(name).button_state;
+    windows += static_cast<int64_t>(y.size());
+    for (size_t p = 0; p < y.size(); ++p)
+      if (y[p] && (p == 0 || !y[p - 1]))
+        for (int64_t t = int64_t(p) - 3; t < int64_t(p) + 2; ++t) around += t >= 0 && t < int64_t(y.size());
+  }
+  ASSERT_GT(around, 0);
+  const FinetuneReport d = finetune_ast(o);  // unset: off
+  EXPECT_EQ(d.press_emphasis, 1);
+  EXPECT_EQ(d.emphasised_windows, 0);
+  o.press_emphasis = 4;
+  const FinetuneReport q = finetune_ast(o);
+  EXPECT_EQ(q.press_emphasis, 4);
+  EXPECT_EQ(q.emphasised_windows, around);
+  EXPECT_EQ(q.epoch_windows, windows + 3 * around);
+  std::ifstream rf(dir.file("e.json"));
+  EXPECT_EQ(nlohmann::json::parse(rf)["press_emphasis"]["weight"].get<int>(), 4);
+  EXPECT_EQ(d.epoch_windows, windows);
+  o.press_emphasis = 0;
+  try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("press-emphasis"), std::string::npos) << e.what(); }
+}
+
 // Foreign-sound mixing: power addition per mel cell, and a distractor track that holds events
 // well above its floor, the same for the same seed.
 TEST(ClickFinetune, DistractorTrackAndPowerAdditiveMixing) {

@@ -331,6 +331,9 @@ std::string FinetuneReport::json() const {
                               "sampled negatives / positives"
                             : "BCE-with-logits, pos_weight = negatives / positives of the training windows";
   j["windows_per_epoch"] = epoch_windows;
+  j["press_emphasis"] = {{"weight", press_emphasis}, {"windows", emphasised_windows},
+                         {"what", "windows from contact_steps before to onset_steps after each press onset, drawn "
+                                  "weight times per epoch"}};
   j["train_eval_windows"] = train_eval_windows;
   j["pos_weight"] = pos_weight;
   j["epochs"] = epochs;
@@ -390,6 +393,9 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (mix > 0 && !(o.distractor_rate_hz > 0))
     throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
   if (max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
+  const int emphasis = o.press_emphasis.value_or(1);
+  if (emphasis < 1 || o.onset_steps < 0 || o.contact_steps < 0)
+    throw Error("finetune-ast: --press-emphasis must be >= 1 (1: off) and the onset/contact step counts >= 0");
   const int epochs = o.epochs > 0 ? o.epochs : (quick ? 14 : 10);
   const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 1e-4);
   std::string report_path = o.report;
@@ -419,7 +425,8 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   rep.pos_weight = static_cast<double>(rep.train_windows - rep.train_positive) / rep.train_positive;
 
   // Windows of one epoch: all, or the balanced sample (see the header).
-  std::vector<int64_t> positives, hard, easy;
+  // emphasised: the windows around a press onset (FinetuneOptions::press_emphasis).
+  std::vector<int64_t> positives, hard, easy, emphasised;
   {
     int64_t k = 0;
     for (int64_t e = 0; e < train_w.num_episodes(); ++e) {
@@ -428,6 +435,9 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       for (int64_t t = 0; t < ep.num_steps; ++t)
         if (ep.labels[static_cast<size_t>(t)] && (t == 0 || !ep.labels[static_cast<size_t>(t - 1)])) press_steps.push_back(t);
       for (int64_t t = 0; t < ep.num_steps; ++t, ++k) {
+        bool around = false;
+        for (int64_t p : press_steps) around = around || (t >= p - o.contact_steps && t < p + o.onset_steps);
+        if (around) emphasised.push_back(k);
         if (ep.labels[static_cast<size_t>(t)]) { positives.push_back(k); continue; }
         bool near = false;
         for (int64_t p : press_steps) near = near || std::abs(t - p) <= o.hard_radius;
@@ -435,11 +445,17 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       }
     }
   }
+  if (emphasis == 1) emphasised.clear();
   const bool balanced = o.negatives_per_positive > 0;
   const int64_t n_easy = balanced ? std::min<int64_t>(static_cast<int64_t>(easy.size()),
                                                       o.negatives_per_positive * static_cast<int64_t>(positives.size()))
                                   : 0;
-  const int64_t epoch_windows = balanced ? static_cast<int64_t>(positives.size() + hard.size()) + n_easy : rep.train_windows;
+  // In balanced mode every emphasised window is already in the epoch (positive or within
+  // hard_radius) or may be drawn as an easy negative; its extra copies come on top either way.
+  const int64_t epoch_windows = (balanced ? static_cast<int64_t>(positives.size() + hard.size()) + n_easy : rep.train_windows) +
+                                static_cast<int64_t>(emphasised.size()) * (emphasis - 1);
+  rep.press_emphasis = emphasis;
+  rep.emphasised_windows = static_cast<int64_t>(emphasised.size());
   if (balanced) rep.pos_weight = static_cast<double>(epoch_windows - static_cast<int64_t>(positives.size())) / positives.size();
   rep.balanced = balanced;
   rep.epoch_windows = epoch_windows;
@@ -549,6 +565,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       order.resize(static_cast<size_t>(rep.train_windows));
       std::iota(order.begin(), order.end(), 0);
     }
+    for (int r = 1; r < emphasis; ++r) order.insert(order.end(), emphasised.begin(), emphasised.end());
     for (int64_t i = static_cast<int64_t>(order.size()) - 1; i > 0; --i)
       std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(gen.uniform_int(static_cast<uint64_t>(i + 1)))]);
     model->train();

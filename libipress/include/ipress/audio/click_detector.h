@@ -135,6 +135,17 @@ struct FinetuneOptions {
   // #sampled negatives / #positives. 0: every window every epoch (the paper's recipe).
   int negatives_per_positive = 0;
   int hard_radius = 3;
+  // Press emphasis (> 1): the windows around each press onset p of the training split are drawn
+  // press_emphasis times as often as the others in an epoch: the first onset_steps positives
+  // (p .. p + onset_steps - 1: the snap lies in the last ~200 ms of the window, where a detector
+  // fires late) and the contact_steps negatives before it (p - contact_steps .. p - 1: the
+  // fingertip touches and compresses the cap; its tap is heard, but it is not a press yet).
+  // These are where the errors are (bench/RESULTS.md, click detector). Measured at weight 4 on
+  // the quick pipeline's data: no gain (valid F1 0.875 after 11 of 14 epochs against 0.875 at
+  // epoch 12 without), so 1 (every window alike) is the default of both presets.
+  std::optional<int> press_emphasis;
+  int onset_steps = 2;
+  int contact_steps = 7;
   // Foreign-sound mixing: with this probability a training window gets a random 3-s segment of a
   // distractor track added (power addition per mel bin: log(e^a + e^b)), label unchanged. The
   // track is the cell microphone's own distractor process (foreign clicks, knocks, voice-like
@@ -163,6 +174,8 @@ struct FinetuneReport {
   double pos_weight = 1;
   bool balanced = false;
   int64_t epoch_windows = 0;  // windows trained per epoch
+  int press_emphasis = 1;     // draw weight of the windows around a press (FinetuneOptions)
+  int64_t emphasised_windows = 0;  // training windows with that weight
   int64_t train_eval_windows = 0;  // windows behind the train metrics and the probe's training set
   int epochs = 0;
   double lr = 0;
