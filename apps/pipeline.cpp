@@ -31,8 +31,8 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
   sub->add_option("--policy-batch", a->policy_batch, "override the preset's policy batch size");
   sub->add_option("--parallel-training", a->options.parallel_training,
-                  "policies trained at once as child processes, threads split between them (0: one per thread; "
-                  "1: one after another)")
+                  "policies trained, then evaluated, at once as child processes, threads split between them "
+                  "(0: one per thread; 1: one after another)")
       ->capture_default_str();
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");

@@ -166,8 +166,10 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   // With 2 threads the six trainings ran two at a time, as `ipress train-policy` children of 1
   // thread each, with their output in a log beside each policy.
   EXPECT_NE(r.output.find("running 2 stages at once, 1 thread each"), std::string::npos) << r.output;
-  for (const char* s : {"generic-embedding", "oracle"})
+  for (const char* s : {"generic-embedding", "oracle"}) {
     EXPECT_TRUE(fs::file_size(dir / ("policy_" + std::string(s) + ".safetensors.stdout.log")) > 0) << s;
+    EXPECT_TRUE(fs::file_size(dir / ("eval_" + std::string(s) + ".h5.stdout.log")) > 0) << s;
+  }
 
   // Again: everything is up to date.
   r = run_command(cmd);
@@ -210,8 +212,17 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
     std::ifstream f(p, std::ios::binary);
     return std::string(std::istreambuf_iterator<char>(f), {});
   };
+  // Their evaluations, also child processes in the first run, come out the same in-process.
+  auto peaks = [](const fs::path& p) {
+    auto f = ipress::data::h5::File::open(p.string(), ipress::data::h5::File::Mode::ReadOnly);
+    const auto d = f.open_group("data");
+    std::vector<double> v = {d.attr_double("success_rate")};
+    for (int64_t i = 0; i < d.attr_int("rollouts"); ++i) v.push_back(d.open_group("rollout_" + std::to_string(i)).attr_double("peak_fz"));
+    return v;
+  };
   const fs::path a = dir / "policy_generic-embedding.safetensors", b = dir / "policy_deep-fusion-embedding.safetensors";
   const std::string a0 = bytes(a), b0 = bytes(b);
+  const std::vector<double> ea = peaks(dir / "eval_generic-embedding.h5");
   fs::remove(a);
   fs::remove(b);
   r = run_command(ipress_binary() + " pipeline --preset micro --ablations --threads 1 --parallel-training 1 --seed 3 --out " +
@@ -220,6 +231,7 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   EXPECT_EQ(r.output.find("stages at once"), std::string::npos) << r.output;
   EXPECT_TRUE(bytes(a) == a0);
   EXPECT_TRUE(bytes(b) == b0);
+  EXPECT_EQ(peaks(dir / "eval_generic-embedding.h5"), ea);
 }
 
 TEST(Pipeline, BadOptionsFailClearly) {

@@ -74,9 +74,10 @@ struct Stage {
   std::function<bool()> can_resume;  // partial work of an interrupted attempt exists
   std::vector<fs::path> partial;     // removed when starting over (not resuming)
   // Optional: the same work as an `ipress` command line (arguments after the executable) for
-  // `threads` threads. Consecutive stages that have one may run at once as child processes
-  // (PipelineOptions::parallel_training); their output goes to child_log.
+  // `threads` threads. Consecutive stages of one group (none needing another's output) may run at
+  // once as child processes (PipelineOptions::parallel_training); their output goes to child_log.
   std::function<std::vector<std::string>(bool resume, int threads)> child_args;
+  std::string group;
   fs::path child_log;
 };
 
@@ -216,15 +217,15 @@ class Runner {
     };
     const int parallel = o_.executable.empty() ? 1 : o_.parallel_training > 0 ? o_.parallel_training : threads_;
     for (size_t i = 0; i < stages_.size();) {
-      // A wave: up to `parallel` stages to run among the consecutive ones with a command line
-      // (none needs another's output: the runner only groups stages of one kind, train-policy).
+      // A wave: up to `parallel` stages to run among the consecutive ones of one group.
       std::vector<Pending> wave;
       size_t j = i;
+      const bool groups = parallel > 1 && stages_[i].child_args && !stages_[i].group.empty();
       do {
         Pending pd;
         if (prepare(j, &pd)) wave.push_back(std::move(pd));
         ++j;
-      } while (parallel > 1 && stages_[i].child_args && j < stages_.size() && stages_[j].child_args &&
+      } while (groups && j < stages_.size() && stages_[j].child_args && stages_[j].group == stages_[i].group &&
                static_cast<int>(wave.size()) < parallel);
       i = j;
       if (wave.size() == 1) {
@@ -496,6 +497,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       f.max_steps_per_epoch = p.finetune_max_steps_per_epoch;
       f.negatives_per_positive = p.negatives_per_positive;
       f.distractor_mix = p.finetune_distractor_mix;
+      if (p.finetune_press_emphasis > 0) f.press_emphasis = p.finetune_press_emphasis;
       f.seed = seed_of(3);
       f.quiet = !o.progress;
       const audio::FinetuneReport r = audio::finetune_ast(f);
@@ -526,6 +528,14 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       f.force = true;
       f.quiet = !o.progress;
       data::ensure_feature_cache(f);
+    };
+    // The same cache as `ipress features` (the two caches need each other's AST neither).
+    s.group = "features";
+    s.child_log = out.string() + ".stdout.log";
+    s.partial.push_back(s.child_log);
+    s.child_args = [&, ast, out](bool, int child_threads) {
+      return std::vector<std::string>{"features", "--data", demos.string(), "--ast", ast.string(), "--out", out.string(),
+                                      "--threads", std::to_string(child_threads), "--force"};
     };
     s.validate = [demos, ast, out] {
       const data::FeatureCache c(out.string());
@@ -608,6 +618,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       // The same training as `ipress train-policy` (child process when trainings run at once).
       s.child_log = policy.string() + ".stdout.log";
       s.partial.push_back(s.child_log);
+      s.group = "train-policy";
       s.child_args = [&, name, policy, cache, seed, ast](bool resume, int child_threads) {
         auto num = [](double v) {
           char b[64];
@@ -678,6 +689,25 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         e.audio_latency_s = p.audio_latency_ms / 1000.0;
         const eval::EvaluationSummary r = eval::evaluate_checkpoint(e, policy.string(), ast.string());
         std::printf("   %s\n", eval::format_summary(name, r).c_str());
+      };
+      // The same evaluation as `ipress evaluate` (its results do not depend on the thread count).
+      s.child_log = eval_file.string() + ".stdout.log";
+      s.partial.push_back(s.child_log);
+      s.group = "evaluate";
+      s.child_args = [&, name, policy, eval_file, ast, seed](bool, int child_threads) {
+        auto num = [](double v) {
+          char b[64];
+          std::snprintf(b, sizeof b, "%.17g", v);
+          return std::string(b);
+        };
+        std::vector<std::string> a = {"evaluate", "--policy", policy.string(), "--name", name,
+                                      "--rollouts", std::to_string(p.rollouts), "--out", eval_file.string(),
+                                      "--seed", std::to_string(seed), "--threads", std::to_string(child_threads),
+                                      "--video-first", std::to_string(p.video_first), "--overwrite",
+                                      "--button", p.button_type, "--audio-latency-ms", num(p.audio_latency_ms)};
+        if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", num(p.rollout_time_limit_s)});
+        if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
+        return a;
       };
       const int64_t rollouts = p.rollouts;
       s.validate = [eval_file, name, rollouts] { validate_eval_file(eval_file, name, rollouts); };

@@ -24,7 +24,8 @@ std::string PipelinePreset::to_json() const {
                        {"batch", finetune_batch},
                        {"negatives_per_positive", negatives_per_positive},
                        {"probe", finetune_probe},
-                       {"distractor_mix", finetune_distractor_mix}};
+                       {"distractor_mix", finetune_distractor_mix},
+                       {"press_emphasis", finetune_press_emphasis}};
   j["train_policy"] = {{"preset", policy_preset},
                        {"steps", policy_steps},
                        {"batch", policy_batch},
@@ -46,11 +47,13 @@ std::string PipelinePreset::describe() const {
   for (int64_t d : policy_down_dims) dims += (dims.empty() ? "" : "-") + std::to_string(d);
   std::string limit = rollout_time_limit_s > 0 ? std::to_string(static_cast<int>(rollout_time_limit_s)) + " s"
                                                : std::string("cell default");
+  char lr[32] = "preset's";
+  if (policy_lr > 0) std::snprintf(lr, sizeof lr, "%g", policy_lr);
   std::snprintf(buf, sizeof buf,
                 "  collect       %lld demos, %dx%d images, button %s, valid fraction %.2f\n"
                 "  pretrain-ast  %s (tstride %lld), %lld steps x batch %d\n"
                 "  finetune-ast  preset %s, epochs %s, batch %d, %s%s%s\n"
-                "  train-policy  preset %s, encoder %s, U-Net %s, %lld steps x batch %lld\n"
+                "  train-policy  preset %s, encoder %s, U-Net %s, %lld steps x batch %lld, lr %s\n"
                 "  evaluate      %lld rollouts per policy (time limit %s), audio latency %.0f ms\n",
                 static_cast<long long>(episodes), image_height, image_width, button_type.c_str(), valid_fraction,
                 ast_preset.c_str(), static_cast<long long>(ast_tstride), static_cast<long long>(pretrain_steps),
@@ -68,7 +71,9 @@ std::string PipelinePreset::describe() const {
                     : "",
                 policy_preset.c_str(), policy_encoder.empty() ? "preset's" : policy_encoder.c_str(),
                 dims.empty() ? "preset's" : dims.c_str(), static_cast<long long>(policy_steps),
-                static_cast<long long>(policy_batch), static_cast<long long>(rollouts), limit.c_str(),
+                static_cast<long long>(policy_batch),
+                lr,
+                static_cast<long long>(rollouts), limit.c_str(),
                 audio_latency_ms);
   return buf;
 }
@@ -113,20 +118,26 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.pretrain_valid_per_class = 6;
     // With button_state held for the 3-s window after a press, ~33 % of the windows are positive,
     // so balanced sampling brings nothing. finetune-ast's quick preset: LP-FT at lr 1e-4 with
-    // foreign-sound mixing 0.3, 14 capped epochs (150 steps = 1 200 random windows each). Measured
-    // (bench/RESULTS.md, click detector): valid F1 0.991 on one 40-demo dataset (run i), 0.879 on
-    // this preset's own seed-0 data (6 epochs: 0.868, 8 minutes less).
-    p.finetune_epochs = 14;
+    // foreign-sound mixing 0.3, capped epochs (150 steps = 1 200 random windows each), here 6 of
+    // them instead of its 14 (bench/RESULTS.md, click detector and pipeline): on this preset's own
+    // seed-0 data 6, 8 and 14 epochs reached valid F1 0.868, 0.874 and 0.879 (FN 6.2, 7.4, 7.4 %);
+    // on run i's data 14 epochs reached 0.991, 0.965-0.991 from epoch 6 on. 6 instead of 14 save
+    // 9 of the pipeline's minutes.
+    p.finetune_epochs = 6;
     p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
     p.finetune_distractor_mix = 0.3;
-    // 400 steps left every policy at 0 % success; at 1500 the oracle reaches 62-72 % with two of six
-    // training seeds and 2-8 % with the others (3000 steps and a 4x larger U-Net add nothing:
-    // bench/RESULTS.md, "Pipeline").
+    // 400 steps left every policy at 0 % success; at 1500 (lr 1e-4) the oracle reached 62-72 % with
+    // two of six training seeds and 2-8 % with the others (3000 steps and a 4x larger U-Net added
+    // nothing: bench/RESULTS.md, "Pipeline"). The four trainings run two at a time, one thread each.
     p.policy_steps = 1500;
     p.policy_batch = 32;
     p.policy_encoder = "tiny";
     p.policy_warmup_steps = 100;
+    // lr 1e-3 instead of train-policy's 1e-4 (Diffusion Policy's, for ~100x the steps): the oracle
+    // at training seeds 1, 3, 5 went from 5, 5, 2 % (1e-4) over 15, 40, 80 % (3e-4) to 82, 72, 75 %
+    // (bench/RESULTS.md, "Pipeline").
+    p.policy_lr = 1e-3;
     p.rollouts = 40;
     p.video_first = 2;
     p.rollout_time_limit_s = 15;

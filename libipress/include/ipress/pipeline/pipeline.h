@@ -6,8 +6,8 @@
 //   finetune-ast             -> ast_click.safetensors         (audio/click_detector.h)
 //   features generic | click -> features_{generic,click}.h5   (data/feature_cache.h; only when a
 //                               strategy needs them)
-//   train-policy <S>         -> policy_<S>.safetensors        (diffusion/train.h), per strategy
-//   evaluate <S>             -> eval_<S>.h5                   (eval/rollouts.h), per strategy
+//   train-policy <S>         -> policy_<S>.safetensors        (diffusion/train.h), every strategy
+//   evaluate <S>             -> eval_<S>.h5                   (eval/rollouts.h), every strategy
 //   wasserstein-report       -> report/{report.md,report.json,forces.csv,forces.svg} (eval/report.h)
 // Strategies: generic-embedding, deep-fusion-embedding, deep-fusion-logits, soft-sensor (+ vision-only,
 // oracle with ablations), or an explicit list.
@@ -23,6 +23,13 @@
 // killing the run at any moment and starting it again resumes it. The thread count is not part of
 // any fingerprint (results are the same for the same thread count; a resumed run may use another).
 // Per-stage seeds are derived from the run seed (data::episode_seed(seed, stage number)).
+//
+// Parallel stages: with an executable (the CLI) and more than one thread, consecutive trainings
+// (then consecutive evaluations) run parallel_training at a time as `ipress train-policy` /
+// `ipress evaluate` child processes with the threads split evenly, their output in
+// <output>.stdout.log; a stage whose wave holds only it runs in this process with all threads.
+// A child's result is the in-process one at its thread count (policies bitwise; evaluations do not
+// depend on the thread count).
 //
 // run.json (written atomically at the end and after every stage): format "ipress.pipeline_run",
 // version, ipress_version, preset (all fields), seed, threads, ablations, strategies, stages
@@ -51,7 +58,7 @@ struct PipelineOptions {
   /// The ipress executable, for stages run as child processes; empty: every stage in this
   /// process, one after another (the library's callers). The CLI passes its own.
   std::string executable;
-  /// Policies trained at once as child processes `ipress train-policy`, the threads split evenly
+  /// Policies trained (and then evaluated) at once as child processes, the threads split evenly
   /// between them (0: one per thread). Training a small policy does not use a second core (bench/
   /// RESULTS.md, "Pipeline"), two trainings on one core each do. The results are those of
   /// train-policy with that thread count. 1, or no executable: one after another with all threads.
