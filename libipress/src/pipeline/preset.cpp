@@ -104,8 +104,8 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
   } else if (name == "quick") {
-    // Sized for results that mean something in under an hour on 2 cores (measured 47 min: bench/
-    // RESULTS.md "Pipeline"; the 30-min goal is missed by policy training and fine-tuning).
+    // Sized for the 30-min goal on 2 cores (measured 27 min 57 s with two stages at a time:
+    // bench/RESULTS.md, "Pipeline").
     p.episodes = 40;
     p.image_height = 96;
     p.image_width = 128;
