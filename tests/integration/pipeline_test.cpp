@@ -165,7 +165,7 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   check_artefacts(dir);
   // With 2 threads the six trainings ran two at a time, as `ipress train-policy` children of 1
   // thread each, with their output in a log beside each policy.
-  EXPECT_NE(r.output.find("running 2 stages at once, 1 thread each"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("running 6 stages, 2 at a time, 1 thread each"), std::string::npos) << r.output;
   for (const char* s : {"generic-embedding", "oracle"}) {
     EXPECT_TRUE(fs::file_size(dir / ("policy_" + std::string(s) + ".safetensors.stdout.log")) > 0) << s;
     EXPECT_TRUE(fs::file_size(dir / ("eval_" + std::string(s) + ".h5.stdout.log")) > 0) << s;
@@ -228,7 +228,7 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   r = run_command(ipress_binary() + " pipeline --preset micro --ablations --threads 1 --parallel-training 1 --seed 3 --out " +
                   dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_EQ(r.output.find("stages at once"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find(" at a time, "), std::string::npos) << r.output;
   EXPECT_TRUE(bytes(a) == a0);
   EXPECT_TRUE(bytes(b) == b0);
   EXPECT_EQ(peaks(dir / "eval_generic-embedding.h5"), ea);

@@ -12,6 +12,8 @@
 #include <set>
 #include <sstream>
 #include <thread>
+#include <mutex>
+#include <condition_variable>
 
 #include <fcntl.h>
 #include <spawn.h>
@@ -217,19 +219,20 @@ class Runner {
     };
     const int parallel = o_.executable.empty() ? 1 : o_.parallel_training > 0 ? o_.parallel_training : threads_;
     for (size_t i = 0; i < stages_.size();) {
-      // A wave: up to `parallel` stages to run among the consecutive ones of one group.
-      std::vector<Pending> wave;
-      size_t j = i;
-      const bool groups = parallel > 1 && stages_[i].child_args && !stages_[i].group.empty();
-      do {
+      // A group: the consecutive stages of one kind (none needs another's output). Its stages
+      // that must run go through `parallel` child-process slots, the next starting when one ends.
+      const bool grouped = parallel > 1 && stages_[i].child_args && !stages_[i].group.empty();
+      size_t j = i + 1;
+      while (grouped && j < stages_.size() && stages_[j].child_args && stages_[j].group == stages_[i].group) ++j;
+      const size_t first_outcome = summary.stages.size();
+      std::vector<Pending> todo;
+      for (size_t k = i; k < j; ++k) {
         Pending pd;
-        if (prepare(j, &pd)) wave.push_back(std::move(pd));
-        ++j;
-      } while (groups && j < stages_.size() && stages_[j].child_args && stages_[j].group == stages_[i].group &&
-               static_cast<int>(wave.size()) < parallel);
+        if (prepare(k, &pd)) todo.push_back(std::move(pd));
+      }
       i = j;
-      if (wave.size() == 1) {
-        Pending& pd = wave.front();
+      if (todo.size() == 1) {  // alone: in this process with all threads
+        Pending& pd = todo.front();
         const auto ts = std::chrono::steady_clock::now();
         try {
           stages_[pd.index].run(pd.resume);
@@ -239,35 +242,69 @@ class Runner {
         if (!finish(pd, elapsed(ts))) fail(pd);
         continue;
       }
-      if (wave.empty()) continue;
-      // Child processes, threads split evenly; each stage's time is its own child's.
-      const int each = std::max(1, threads_ / static_cast<int>(wave.size()));
-      std::printf("\n   running %zu stages at once, %d thread%s each:", wave.size(), each, each == 1 ? "" : "s");
-      for (const Pending& pd : wave) std::printf(" %s (log %s)", stages_[pd.index].name.c_str(), rel(stages_[pd.index].child_log).c_str());
-      std::printf("\n");
+      if (todo.empty()) continue;
+      const int slots = std::min<int>(parallel, static_cast<int>(todo.size()));
+      const int each = std::max(1, threads_ / slots);
+      std::printf("\n   running %zu stages, %d at a time, %d thread%s each (the output of each in <output>.stdout.log)\n",
+                  todo.size(), slots, each, each == 1 ? "" : "s");
       std::fflush(stdout);
-      std::vector<double> seconds(wave.size(), 0.0);
-      std::vector<std::thread> workers;
-      for (size_t w = 0; w < wave.size(); ++w) {
-        Stage& s = stages_[wave[w].index];
-        const std::vector<std::string> args = s.child_args(wave[w].resume, each);
-        workers.emplace_back([&, w, args] {
-          const auto ts = std::chrono::steady_clock::now();
-          try {
-            const int rc = run_child(o_.executable, args, stages_[wave[w].index].child_log);
-            if (rc != 0)
-              wave[w].error = "child process exited with status " + std::to_string(rc) + " (log " +
-                              stages_[wave[w].index].child_log.string() + "):" + log_tail(stages_[wave[w].index].child_log);
-          } catch (const std::exception& e) {
-            wave[w].error = e.what();
-          }
-          seconds[w] = elapsed(ts);
-        });
-      }
-      for (auto& t : workers) t.join();
+      std::mutex mu;
+      std::condition_variable cv;
+      std::vector<size_t> ended;
+      std::vector<double> seconds(todo.size(), 0.0);
+      std::vector<std::thread> workers(todo.size());
+      size_t next = 0;
+      int active = 0;
       const Pending* failed = nullptr;
-      for (size_t w = 0; w < wave.size(); ++w)
-        if (!finish(wave[w], seconds[w]) && !failed) failed = &wave[w];
+      auto start = [&](size_t w) {
+        Stage& s = stages_[todo[w].index];
+        const std::vector<std::string> args = s.child_args(todo[w].resume, each);
+        std::printf("   started %s\n", s.name.c_str());
+        std::fflush(stdout);
+        ++active;
+        workers[w] = std::thread([&, w, args] {
+          const auto ts = std::chrono::steady_clock::now();
+          const fs::path& log = stages_[todo[w].index].child_log;
+          std::string error;
+          try {
+            const int rc = run_child(o_.executable, args, log);
+            if (rc != 0)
+              error = "child process exited with status " + std::to_string(rc) + " (log " + log.string() + "):" +
+                      log_tail(log);
+          } catch (const std::exception& e) {
+            error = e.what();
+          }
+          std::lock_guard<std::mutex> lock(mu);
+          todo[w].error = error;
+          seconds[w] = elapsed(ts);
+          ended.push_back(w);
+          cv.notify_one();
+        });
+      };
+      while (next < todo.size() && active < slots) start(next++);
+      while (active > 0) {
+        std::vector<size_t> done;
+        {
+          std::unique_lock<std::mutex> lock(mu);
+          cv.wait(lock, [&] { return !ended.empty(); });
+          done.swap(ended);
+        }
+        for (size_t w : done) {
+          workers[w].join();
+          --active;
+          if (!finish(todo[w], seconds[w]) && !failed) failed = &todo[w];
+        }
+        // After a failure no new stage starts (those not started run on the next attempt).
+        while (!failed && next < todo.size() && active < slots) start(next++);
+      }
+      // The outcomes in stage order, as for stages run one after another.
+      auto order = [&](const StageOutcome& a) {
+        for (size_t k = 0; k < stages_.size(); ++k)
+          if (stages_[k].name == a.name) return k;
+        return stages_.size();
+      };
+      std::stable_sort(summary.stages.begin() + static_cast<std::ptrdiff_t>(first_outcome), summary.stages.end(),
+                       [&](const StageOutcome& a, const StageOutcome& b) { return order(a) < order(b); });
       if (failed) fail(*failed);
     }
     summary.seconds = elapsed(t0);

@@ -24,10 +24,11 @@
 // any fingerprint (results are the same for the same thread count; a resumed run may use another).
 // Per-stage seeds are derived from the run seed (data::episode_seed(seed, stage number)).
 //
-// Parallel stages: with an executable (the CLI) and more than one thread, consecutive trainings
-// (then consecutive evaluations) run parallel_training at a time as `ipress train-policy` /
-// `ipress evaluate` child processes with the threads split evenly, their output in
-// <output>.stdout.log; a stage whose wave holds only it runs in this process with all threads.
+// Parallel stages: with an executable (the CLI) and more than one thread, the two feature caches,
+// then the trainings, then the evaluations run parallel_training at a time as `ipress features` /
+// `train-policy` / `evaluate` child processes (the next one starting when one ends), the threads
+// split evenly, their output in <output>.stdout.log; a group with a single stage to run runs it in
+// this process with all threads.
 // A child's result is the in-process one at its thread count (policies bitwise; evaluations do not
 // depend on the thread count).
 //
