@@ -247,6 +247,10 @@ TEST(Pipeline, BadOptionsFailClearly) {
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("--rollouts must be >= 1, got 0"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(tmp.file("z")));
+  r = run_command(ipress_binary() + " pipeline --preset micro --parallel-training -1 --out " + tmp.file("p"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--parallel-training must be >= 0"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(tmp.file("p")));
 }
 
 TEST(Pipeline, ImportsAHuggingFaceAstInsteadOfPretraining) {

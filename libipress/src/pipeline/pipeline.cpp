@@ -1,26 +1,26 @@
 #include "ipress/pipeline/pipeline.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <thread>
-#include <mutex>
-#include <condition_variable>
 
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
-#include <cerrno>
-#include <cstring>
 
 #include "ipress/audio/ast_pretrain.h"
 #include "ipress/audio/click_detector.h"
@@ -105,6 +105,13 @@ int run_child(const std::string& executable, const std::vector<std::string>& arg
     if (errno != EINTR) throw Error(executable + ": waitpid failed (" + std::strerror(errno) + ")");
   if (WIFEXITED(status)) return WEXITSTATUS(status);
   return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : 1;
+}
+
+/// A number as a command-line argument that parses back to the same double.
+std::string arg_number(double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.17g", v);
+  return b;
 }
 
 /// The last lines of a child's log, for an error message.
@@ -418,6 +425,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (p.rollouts < 1) throw Error("pipeline: --rollouts must be >= 1, got " + std::to_string(p.rollouts));
   if (p.policy_steps < 1) throw Error("pipeline: --policy-steps must be >= 1, got " + std::to_string(p.policy_steps));
   if (p.policy_batch < 1) throw Error("pipeline: --policy-batch must be >= 1, got " + std::to_string(p.policy_batch));
+  if (o.parallel_training < 0)
+    throw Error("pipeline: --parallel-training must be >= 0 (0: one per thread), got " + std::to_string(o.parallel_training));
   const std::vector<std::string> strategies = pipeline_strategies(o);
   if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
     throw Error(o.import_hf + ": Hugging Face AST file not found");
@@ -622,7 +631,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       const std::string train_state = policy.string() + ".train.safetensors";
       s.partial = {train_state, policy.string() + ".log.jsonl", policy.string() + ".loss.svg"};
       s.can_resume = [train_state] { return fs::exists(train_state); };
-      s.run = [&, strat, policy, cache, seed, ast](bool resume) {
+      const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
+      s.run = [&, strat, policy, cache, seed, ast, checkpoint_every](bool resume) {
         // The AST checked for the strategy's task, its feature cache (made by the features stage,
         // reused here) and the source over it.
         const diffusion::AstBinding bind = diffusion::bind_ast(strat, ast.string(), demos.string(), policy.string(),
@@ -638,7 +648,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         t.resume = resume;
         t.seed = seed;
         t.warmup_steps = p.policy_warmup_steps;
-        t.checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
+        t.checkpoint_every = checkpoint_every;
         t.features = bind.features.get();
         t.ast_path = bind.path;
         t.ast_hash = bind.hash;
@@ -656,18 +666,13 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       s.child_log = policy.string() + ".stdout.log";
       s.partial.push_back(s.child_log);
       s.group = "train-policy";
-      s.child_args = [&, name, policy, cache, seed, ast](bool resume, int child_threads) {
-        auto num = [](double v) {
-          char b[64];
-          std::snprintf(b, sizeof b, "%.17g", v);
-          return std::string(b);
-        };
+      s.child_args = [&, name, policy, cache, seed, ast, checkpoint_every](bool resume, int child_threads) {
         std::vector<std::string> a = {"train-policy", "--data", demos.string(), "--strategy", name,
                                       "--out", policy.string(), "--preset", p.policy_preset,
                                       "--steps", std::to_string(p.policy_steps), "--batch", std::to_string(p.policy_batch),
                                       "--threads", std::to_string(child_threads), "--seed", std::to_string(seed),
                                       "--warmup-steps", std::to_string(p.policy_warmup_steps), "--checkpoint-every",
-                                      std::to_string(p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0)};
+                                      std::to_string(checkpoint_every)};
         if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
         if (!cache.empty()) a.insert(a.end(), {"--features", cache.string()});
         if (!p.policy_encoder.empty()) a.insert(a.end(), {"--encoder", p.policy_encoder});
@@ -676,8 +681,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
           for (int64_t x : p.policy_down_dims) d += (d.empty() ? "" : ",") + std::to_string(x);
           a.insert(a.end(), {"--down-dims", d});
         }
-        if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", num(p.policy_crop_fraction)});
-        if (p.policy_lr > 0) a.insert(a.end(), {"--lr", num(p.policy_lr)});
+        if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", arg_number(p.policy_crop_fraction)});
+        if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
         if (resume) a.push_back("--resume");
         return a;
       };
@@ -732,17 +737,12 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       s.partial.push_back(s.child_log);
       s.group = "evaluate";
       s.child_args = [&, name, policy, eval_file, ast, seed](bool, int child_threads) {
-        auto num = [](double v) {
-          char b[64];
-          std::snprintf(b, sizeof b, "%.17g", v);
-          return std::string(b);
-        };
         std::vector<std::string> a = {"evaluate", "--policy", policy.string(), "--name", name,
                                       "--rollouts", std::to_string(p.rollouts), "--out", eval_file.string(),
                                       "--seed", std::to_string(seed), "--threads", std::to_string(child_threads),
                                       "--video-first", std::to_string(p.video_first), "--overwrite",
-                                      "--button", p.button_type, "--audio-latency-ms", num(p.audio_latency_ms)};
-        if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", num(p.rollout_time_limit_s)});
+                                      "--button", p.button_type, "--audio-latency-ms", arg_number(p.audio_latency_ms)};
+        if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", arg_number(p.rollout_time_limit_s)});
         if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
         return a;
       };
