@@ -215,21 +215,29 @@ TEST(ClickFinetune, BadInputs) {
   EXPECT_FALSE(std::filesystem::exists(o.out));
 }
 
-TEST(ClickFinetune, BalancedSamplingCountsAndWeight) {
-  ClickTempDir dir("finetune_bal");
-  const std::string data = dir.file("d.h5"), init = dir.file("g.safetensors");
-  testing_support::write_click_dataset(data, 4);
-  write_generic(init, 2);
+namespace {
+// One epoch of one step of 4 windows, no probe, on 4 click episodes and a fresh generic encoder in dir.
+FinetuneOptions one_step_options(const ClickTempDir& dir, const std::string& out) {
   FinetuneOptions o;
-  o.data = data;
-  o.init = init;
-  o.out = dir.file("b.safetensors");
+  o.data = dir.file("d.h5");
+  o.init = dir.file("g.safetensors");
+  testing_support::write_click_dataset(o.data, 4);
+  write_generic(o.init, 2);
+  o.out = dir.file(out);
   o.epochs = 1;
   o.batch = 4;
   o.threads = 1;
   o.max_steps_per_epoch = 1;
   o.quiet = true;
   o.probe = false;
+  return o;
+}
+}  // namespace
+
+TEST(ClickFinetune, BalancedSamplingCountsAndWeight) {
+  ClickTempDir dir("finetune_bal");
+  FinetuneOptions o = one_step_options(dir, "b.safetensors");
+  const std::string data = o.data;
   o.negatives_per_positive = 1;
   o.hard_radius = 1;
   const FinetuneReport r = finetune_ast(o);
@@ -255,19 +263,8 @@ TEST(ClickFinetune, BalancedSamplingCountsAndWeight) {
 // the training split are counted by hand and come press_emphasis times into an epoch.
 TEST(ClickFinetune, PressEmphasisCountsTheWindowsAroundEachPress) {
   ClickTempDir dir("finetune_emph");
-  const std::string data = dir.file("d.h5"), init = dir.file("g.safetensors");
-  testing_support::write_click_dataset(data, 4);
-  write_generic(init, 2);
-  FinetuneOptions o;
-  o.data = data;
-  o.init = init;
-  o.out = dir.file("e.safetensors");
-  o.epochs = 1;
-  o.batch = 4;
-  o.threads = 1;
-  o.max_steps_per_epoch = 1;
-  o.quiet = true;
-  o.probe = false;
+  FinetuneOptions o = one_step_options(dir, "e.safetensors");
+  const std::string data = o.data;
   o.onset_steps = 2;
   o.contact_steps = 3;
   data::DatasetReader reader(data);
