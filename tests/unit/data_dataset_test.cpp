@@ -12,6 +12,7 @@
 
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
+#include "ipress/data/summary.h"
 #include "support/temp_dir.h"
 #include "unit/data_test_episode.h"
 
@@ -68,6 +69,83 @@ TEST(DataDataset, EpisodeRoundTrip) {
   EXPECT_EQ(dones.back(), 1);
   EXPECT_EQ(std::count(dones.begin(), dones.end(), 1), 1);
   EXPECT_EQ(f.open_dataset("demo_0/rewards").read<float>().back(), rec.success ? 1.0f : 0.0f);
+}
+
+TEST(DataDataset, PolicyInputRoundTripAndChecks) {
+  TempDir dir;
+  sim::EpisodeRecord rec = testing_support::synthetic_episode(42, 1);
+  const int64_t T = static_cast<int64_t>(rec.actions.size());
+  rec.policy_input_dim = 2;
+  rec.policy_input_kind = "logits";
+  for (int64_t i = 0; i < 2 * T; ++i) rec.policy_input.push_back(0.25f * static_cast<float>(i) - 1.0f);
+  {
+    h5::File f = h5::File::create(dir.file("e.h5"));
+    write_episode(f, "rollout_0", rec);
+    // a record without one writes no dataset, and reads back without one
+    write_episode(f, "rollout_1", testing_support::synthetic_episode(43, 2));
+  }
+  h5::File f = h5::File::open(dir.file("e.h5"));
+  EXPECT_TRUE(testing_support::same_episode(rec, read_episode(f, "rollout_0")));
+  EXPECT_EQ(f.open_dataset("rollout_0/obs/policy_input").shape(), (std::vector<uint64_t>{uint64_t(T), 2}));
+  EXPECT_FALSE(f.open_group("rollout_1").is_dataset("obs/policy_input"));
+  EXPECT_TRUE(read_episode(f, "rollout_1").policy_input.empty());
+
+  h5::File g = h5::File::create(dir.file("bad.h5"));
+  sim::EpisodeRecord short_input = rec;
+  short_input.policy_input.pop_back();
+  EXPECT_NE(error_of([&] { write_episode(g, "rollout_0", short_input); }).find("inconsistent policy input"),
+            std::string::npos);
+  sim::EpisodeRecord unnamed = rec;
+  unnamed.policy_input_kind.clear();
+  EXPECT_NE(error_of([&] { write_episode(g, "rollout_1", unnamed); }).find("inconsistent policy input"),
+            std::string::npos);
+}
+
+// inspect's click-detector line: rollouts with the soft-sensor's predicted state, against press_step.
+TEST(DataDataset, SummaryScoresTheDetectorsPredictedState) {
+  TempDir dir;
+  const std::string path = dir.file("eval.h5");
+  struct Case {
+    int press;  // -1: never pressed
+    std::vector<int> positive;
+  };
+  // early + latency 1; latency 0; never pressed but positive (early); pressed, never detected;
+  // latency 3
+  const std::vector<Case> cases = {{3, {1, 4, 5}}, {2, {2, 3}}, {-1, {0}}, {3, {}}, {1, {4}}};
+  {
+    h5::File f = h5::File::create(path);
+    h5::Group data = f.create_group("data");
+    std::vector<std::string> names;
+    for (size_t i = 0; i < cases.size(); ++i) {
+      sim::EpisodeRecord r = testing_support::synthetic_episode(200 + i, 2);  // T = 7
+      const int T = static_cast<int>(r.actions.size());
+      r.press_step = cases[i].press;
+      r.pressed = r.press_step >= 0;
+      r.success = r.retracted = r.pressed;
+      for (int t = 0; t < T; ++t) r.button_state[static_cast<size_t>(t)] = r.pressed && t >= r.press_step ? 1 : 0;
+      r.policy_input.assign(static_cast<size_t>(T), 0.0f);
+      for (int t : cases[i].positive) r.policy_input[static_cast<size_t>(t)] = 1.0f;
+      r.policy_input_dim = 1;
+      r.policy_input_kind = "predicted_state";
+      names.push_back(episode_name(EpisodeKind::Rollouts, static_cast<int64_t>(i)));
+      write_episode(data, names.back(), r);
+    }
+    DatasetInfo info;
+    info.kind = EpisodeKind::Rollouts;
+    info.env_json = R"({"button_type": "tactile_12mm"})";
+    finish_dataset(f, info, names, {});
+  }
+  const DatasetSummary s = summarize_dataset(path);
+  EXPECT_EQ(s.policy_input_kind, "predicted_state");
+  EXPECT_EQ(s.policy_input_dim, 1);
+  EXPECT_EQ(s.detector_early_positive, 2);
+  EXPECT_EQ(s.detector_detected, 3);
+  EXPECT_EQ(s.detector_missed, 1);
+  EXPECT_DOUBLE_EQ(s.detector_latency_median_steps, 1.0);  // latencies 1, 0, 3
+  const std::string text = format_summary(s);
+  EXPECT_NE(text.find("positive before the press in 2 of 5 rollouts; 3 of 4 presses detected, median latency 1 steps"),
+            std::string::npos)
+      << text;
 }
 
 TEST(DataDataset, InconsistentRecordIsRejected) {
@@ -193,6 +271,12 @@ TEST(DataDataset, ValidatorNamesTheProblem) {
   };
   std::string e = broken("version.h5", [](h5::File& f) { f.open_group("data").set_attr("schema_version", int64_t{99}); });
   EXPECT_NE(e.find("schema version 99"), std::string::npos) << e;
+  e = broken("kindless.h5", [](h5::File& f) {
+    h5::Group g = f.open_group("data/demo_1");
+    const uint64_t T = static_cast<uint64_t>(g.attr_int("num_samples"));
+    g.write_dataset("obs/policy_input", std::vector<float>(T, 0.0f), {T, 1});
+  });
+  EXPECT_NE(e.find("/data/demo_1/obs/policy_input: attribute 'kind' missing"), std::string::npos) << e;
   e = broken("missing.h5", [](h5::File& f) { f.open_group("data/demo_1/obs").remove("eef_pos"); });
   EXPECT_NE(e.find("/data/demo_1/obs/eef_pos: dataset missing"), std::string::npos) << e;
   e = broken("shape.h5", [](h5::File& f) {

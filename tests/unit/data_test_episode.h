@@ -46,7 +46,9 @@ inline bool same_episode(const ipress::sim::EpisodeRecord& a, const ipress::sim:
          a.mic_rate_hz == b.mic_rate_hz && a.mic_preroll_samples == b.mic_preroll_samples && a.mic == b.mic &&
          a.ft_rate_hz == b.ft_rate_hz && a.wrench == b.wrench && a.pressed == b.pressed && a.retracted == b.retracted &&
          a.success == b.success && a.protective_stop == b.protective_stop && a.timeout == b.timeout &&
-         a.press_step == b.press_step && a.peak_fz_n == b.peak_fz_n;
+         a.press_step == b.press_step && a.peak_fz_n == b.peak_fz_n && a.button_contact == b.button_contact &&
+         a.policy_input == b.policy_input && a.policy_input_dim == b.policy_input_dim &&
+         a.policy_input_kind == b.policy_input_kind;
 }
 
 }  // namespace testing_support

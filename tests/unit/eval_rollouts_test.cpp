@@ -44,7 +44,8 @@ eval::EvaluateOptions small_options(const std::string& out) {
 bool same_record(const sim::EpisodeRecord& a, const sim::EpisodeRecord& b) {
   return a.actions == b.actions && a.wrist_rgb == b.wrist_rgb && a.button_state == b.button_state &&
          a.eef_pos == b.eef_pos && a.mic == b.mic && a.wrench == b.wrench && a.seed == b.seed &&
-         a.peak_fz_n == b.peak_fz_n && a.success == b.success && a.press_step == b.press_step;
+         a.peak_fz_n == b.peak_fz_n && a.success == b.success && a.press_step == b.press_step &&
+         a.policy_input == b.policy_input && a.policy_input_kind == b.policy_input_kind;
 }
 
 }  // namespace
@@ -306,7 +307,13 @@ TEST(EvalRollouts, AstFeaturePoliciesUseTheLiveAst) {
     ASSERT_NO_THROW(data::validate_dataset(opt.out));
     data::DatasetReader r(opt.out);
     EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), name);
-    EXPECT_EQ(r.load("rollout_0").actions.size(), 5u);
+    const sim::EpisodeRecord rec = r.load("rollout_0");
+    EXPECT_EQ(rec.actions.size(), 5u);
+    // what the policy received is recorded: the live AST's logits or embedding at each step
+    EXPECT_EQ(rec.policy_input_dim, c.dim) << name;
+    EXPECT_EQ(rec.policy_input_kind, c.dim == 1 ? "logits" : "embedding") << name;
+    ASSERT_EQ(rec.policy_input.size(), 5u * static_cast<size_t>(c.dim)) << name;
+    for (float v : rec.policy_input) EXPECT_TRUE(std::isfinite(v)) << name;
   }
   fs::copy_file(dir.file("click.safetensors"), dir.file("copy.safetensors"));
   const std::string ckpt = dir.file("deep-fusion-logits.safetensors");
@@ -330,7 +337,36 @@ TEST(EvalRollouts, SoftSensorPolicyHearsTheClickDetector) {
   ASSERT_NO_THROW(data::validate_dataset(opt.out));
   data::DatasetReader r(opt.out);
   EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), "soft-sensor");
-  EXPECT_EQ(r.load("rollout_0").actions.size(), 5u);
+  const sim::EpisodeRecord rec = r.load("rollout_0");
+  EXPECT_EQ(rec.actions.size(), 5u);
+  // the detector's 0/1 decisions, one per step, in place of the instrumented state
+  EXPECT_EQ(rec.policy_input_kind, "predicted_state");
+  ASSERT_EQ(rec.policy_input.size(), 5u);
+  for (float v : rec.policy_input) EXPECT_TRUE(v == 0.0f || v == 1.0f) << v;
+}
+
+TEST(EvalRollouts, PolicyInputIsWhatThePolicyReceived) {
+  TempDir dir;
+  auto opt = small_options(dir.file("oracle.h5"));
+  opt.rollouts = 2;
+  opt.expert.rollout.time_limit_s = 1.0;
+  // the oracle receives the instrumented state itself: the recorded input equals obs/button_state
+  eval::evaluate_checkpoint(opt, save_policy(dir.file("oracle.safetensors"), diffusion::Strategy::Oracle));
+  data::DatasetReader oracle(opt.out);
+  for (const auto& name : oracle.episodes()) {
+    const sim::EpisodeRecord rec = oracle.load(name);
+    EXPECT_EQ(rec.policy_input_kind, "button_state") << name;
+    ASSERT_EQ(rec.policy_input_dim, 1) << name;
+    ASSERT_EQ(rec.policy_input.size(), rec.button_state.size()) << name;
+    for (size_t t = 0; t < rec.button_state.size(); ++t)
+      EXPECT_EQ(rec.policy_input[t], static_cast<float>(rec.button_state[t])) << name << " step " << t;
+  }
+  // vision-only receives nothing besides the image: no obs/policy_input
+  opt.out = dir.file("vision.h5");
+  eval::evaluate_checkpoint(opt, save_policy(dir.file("vision.safetensors"), diffusion::Strategy::VisionOnly));
+  data::DatasetReader vision(opt.out);
+  EXPECT_FALSE(vision.episode_group("rollout_0").is_dataset("obs/policy_input"));
+  EXPECT_EQ(vision.load("rollout_0").policy_input_dim, 0);
 }
 
 TEST(EvalRollouts, SamplerOverrides) {

@@ -61,6 +61,10 @@ h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::E
   if (!r.button_contact.empty() && r.button_contact.size() != T)
     throw Error(where + ": " + std::to_string(r.button_contact.size()) + " button contact samples for T=" +
                 std::to_string(T));
+  if (r.policy_input_dim < 0 || r.policy_input.size() != T * static_cast<uint64_t>(r.policy_input_dim) ||
+      (r.policy_input_dim > 0 && r.policy_input_kind.empty()))
+    throw Error(where + ": inconsistent policy input (" + std::to_string(r.policy_input.size()) + " values for T=" +
+                std::to_string(T) + " x " + std::to_string(r.policy_input_dim) + ", kind '" + r.policy_input_kind + "')");
   if (r.mic_preroll_samples < 0 || static_cast<uint64_t>(r.mic_preroll_samples) > r.mic.size())
     throw Error(where + ": mic pre-roll longer than the mic stream");
 
@@ -89,6 +93,9 @@ h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::E
   g.write_dataset("obs/button_state", r.button_state, {T});
   if (!r.button_contact.empty()) g.write_dataset("obs/button_contact", r.button_contact, {T});
   g.write_dataset("obs/eef_pos", flatten(r.eef_pos), {T, 3});
+  if (r.policy_input_dim > 0)
+    g.write_dataset("obs/policy_input", r.policy_input, {T, static_cast<uint64_t>(r.policy_input_dim)})
+        .set_attr("kind", r.policy_input_kind);
   const uint64_t S = r.mic.size();
   h5::Dataset mic = g.write_dataset("audio/mic", r.mic, {S}, h5::DatasetOptions{{48000}, storage.stream_gzip_level, true});
   mic.set_attr("rate_hz", r.mic_rate_hz);
@@ -123,6 +130,12 @@ sim::EpisodeRecord read_episode(const h5::Group& parent, const std::string& name
   r.button_state = g.open_dataset("obs/button_state").read<uint8_t>();
   if (g.is_dataset("obs/button_contact")) r.button_contact = g.open_dataset("obs/button_contact").read<uint8_t>();
   r.eef_pos = unflatten<float, 3>(g.open_dataset("obs/eef_pos").read<float>());
+  if (g.is_dataset("obs/policy_input")) {
+    const h5::Dataset in = g.open_dataset("obs/policy_input");
+    r.policy_input = in.read<float>();
+    r.policy_input_dim = static_cast<int64_t>(in.shape().at(1));
+    r.policy_input_kind = in.attr_string("kind");
+  }
   const h5::Dataset mic = g.open_dataset("audio/mic");
   r.mic = mic.read<float>();
   r.mic_rate_hz = mic.attr_double("rate_hz");
@@ -360,6 +373,12 @@ void validate_dataset(const std::string& path) {
     check_dataset(g, "obs/button_state", h5::DType::U8, {T});
     if (g.is_dataset("obs/button_contact")) check_dataset(g, "obs/button_contact", h5::DType::U8, {T});
     check_finite(check_dataset(g, "obs/eef_pos", h5::DType::F32, {T, 3}));
+    if (g.is_dataset("obs/policy_input")) {
+      const h5::Dataset in = check_dataset(g, "obs/policy_input", h5::DType::F32, {T, -1});
+      expect(in.shape()[1] > 0, in, "no values per step");
+      if (!in.has_attr("kind")) expect(false, in, "attribute 'kind' missing");
+      check_finite(in);
+    }
     const h5::Dataset mic = check_dataset(g, "audio/mic", h5::DType::F32, {-1});
     for (const char* a : {"rate_hz", "preroll_samples"})
       if (!mic.has_attr(a)) expect(false, mic, std::string("attribute '") + a + "' missing");

@@ -33,6 +33,7 @@ class DiffusionAdapter : public sim::Policy {
   void reset(uint64_t seed, const sim::Observation& first) override {
     gen_ = Generator::derive(seed, 300);
     history_.clear();
+    last_input_.clear();
     policy_->reset_cache();
     if (ast_) ast_->reset(first.mic);
   }
@@ -48,12 +49,23 @@ class DiffusionAdapter : public sim::Policy {
       else if (kind_ == diffusion::AstFeatureKind::Logits) f.low_dim = std::move(out.logits);
       else f.low_dim = {ast_->predicted_state(out)};
     }
+    last_input_ = f.low_dim;
     history_.push_back(std::move(f));
     const size_t keep = static_cast<size_t>(std::max<int64_t>(1, c.horizons.n_obs_steps));
     if (history_.size() > keep) history_.erase(history_.begin(), history_.end() - static_cast<std::ptrdiff_t>(keep));
     const diffusion::ActResult r = policy_->act(history_, gen_, steps_, ddpm_);
     if (r.action.size() != 3) throw Error("evaluate: the policy returned " + std::to_string(r.action.size()) + " action values, expected 3");
     return {r.action[0], r.action[1], r.action[2]};
+  }
+  std::vector<float> last_input() const override { return last_input_; }
+  std::string input_kind() const override {
+    if (policy_->config().strategy == diffusion::Strategy::Oracle) return "button_state";
+    switch (kind_) {
+      case diffusion::AstFeatureKind::Embedding: return "embedding";
+      case diffusion::AstFeatureKind::Logits: return "logits";
+      case diffusion::AstFeatureKind::None: break;
+    }
+    return ast_ ? "predicted_state" : "";
   }
 
  private:
@@ -63,6 +75,7 @@ class DiffusionAdapter : public sim::Policy {
   int64_t steps_ = 0;
   bool ddpm_ = false;
   std::vector<diffusion::ObsFrame> history_;
+  std::vector<float> last_input_;
   Generator gen_{0};
 };
 

@@ -34,6 +34,15 @@ EpisodeRecord run_episode(Cell& cell, Policy& policy, const std::array<double, 3
     if (config.end_when_retracted && rec.pressed && rec.retracted) break;
     const std::array<double, 3> a = policy.act(obs);
     rec.actions.push_back({static_cast<float>(a[0]), static_cast<float>(a[1]), static_cast<float>(a[2])});
+    const std::vector<float> input = policy.last_input();
+    if (t == 0) {
+      rec.policy_input_dim = static_cast<int64_t>(input.size());
+      rec.policy_input_kind = input.empty() ? std::string() : policy.input_kind();
+    } else if (static_cast<int64_t>(input.size()) != rec.policy_input_dim) {
+      throw Error("run_episode: the policy's input changed size from " + std::to_string(rec.policy_input_dim) +
+                  " to " + std::to_string(input.size()) + " values at step " + std::to_string(t));
+    }
+    rec.policy_input.insert(rec.policy_input.end(), input.begin(), input.end());
     if (obs.rgb.size() != frame) throw Error("run_episode: the cell returned an image of the wrong size");
     rec.wrist_rgb.insert(rec.wrist_rgb.end(), obs.rgb.begin(), obs.rgb.end());
     rec.button_state.push_back(obs.button_state);

@@ -19,6 +19,15 @@ struct DatasetSummary {
   double control_rate_hz = 0, mic_rate_hz = 0, ft_rate_hz = 0;
   double audio_seconds = 0;   // all mic samples of all episodes (pre-roll included)
   double preroll_seconds = 0; // of the first episode
+  // rollouts of `evaluate`: what the policy received besides the image (obs/policy_input); kind ""
+  // when no episode has it, "mixed" when they differ
+  std::string policy_input_kind;
+  int64_t policy_input_dim = 0;
+  // kind "predicted_state" (soft-sensor): the click detector's decisions against the instrumented
+  // button. Early = positive before the first reported press (or at all, in a rollout that never
+  // pressed); latency = steps from the press to the first positive at or after it.
+  int64_t detector_early_positive = 0, detector_detected = 0, detector_missed = 0;
+  double detector_latency_median_steps = 0;
 };
 
 /// Validates the file (data/dataset.h validate_dataset; ipress::Error on any problem) and summarises it.

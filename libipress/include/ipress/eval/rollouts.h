@@ -82,11 +82,12 @@ EvaluationSummary evaluate_expert(EvaluateOptions options);
 /// Strategies: vision-only; oracle (the true button state); soft-sensor: the click detector
 /// ast_path (an AST checkpoint of task "click" with one logit, from finetune-ast) on the live mic
 /// stream (eval/live_audio.h, options.audio_latency_s, the checkpoint's norm stats) gives the
-/// predicted state sigmoid(logit) >= click.threshold in place of the instrumented one. The
-/// AST-feature strategies (deep-fusion-*, generic-embedding) are not wired in yet: ipress::Error
-/// saying so. Also ipress::Error (before any output) for a missing file, a checkpoint that is not a
-/// diffusion policy, a soft-sensor policy without ast_path ("missing its AST") or with an AST that
-/// is not a one-logit click detector.
+/// predicted state sigmoid(logit) >= click.threshold in place of the instrumented one; the
+/// AST-feature strategies (deep-fusion-*, generic-embedding) get the live AST's logits or embedding.
+/// What the policy received besides the image is stored per step as obs/policy_input.
+/// ipress::Error (before any output) for a missing file, a checkpoint that is not a diffusion
+/// policy, a policy without its AST ("missing its AST"), an AST whose content hash, task or output
+/// size differs from the one the policy was trained with.
 EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string& policy_path,
                                       const std::string& ast_path = "");
 

@@ -24,6 +24,13 @@ struct EpisodeRecord {
   std::vector<uint8_t> button_contact;        // (T,) the switch itself at each tick (optional: empty
                                               // in records made without it)
   std::vector<std::array<float, 3>> eef_pos;  // (T,3) fingertip position in the cell frame [m]
+  // What a learned policy received besides the image at step t (rollouts of `evaluate` only; empty
+  // for demonstrations and for policies with no such input): (T, policy_input_dim), row-major.
+  // policy_input_kind names it: "button_state" (oracle), "predicted_state" (soft-sensor: the click
+  // detector's 0/1 decision on the live mic), "logits" or "embedding" (the AST-feature strategies).
+  std::vector<float> policy_input;
+  int64_t policy_input_dim = 0;
+  std::string policy_input_kind;
 
   // --- microphone: mono 48 kHz in [-1,1), 24-bit quantised ---
   double mic_rate_hz = 48000.0;

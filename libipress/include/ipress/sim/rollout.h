@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "ipress/sim/cell.h"
 #include "ipress/sim/episode.h"
@@ -20,6 +21,11 @@ class Policy {
   virtual std::array<double, 3> act(const Observation& obs) = 0;
   /// True when the policy has nothing more to do (the episode then ends before the next act()).
   virtual bool finished() const { return false; }
+  /// The low-dimensional input the latest act() gave the learned model besides the image (its
+  /// size the same at every step), and its name; empty for policies without one. run_episode
+  /// records it per step (EpisodeRecord::policy_input).
+  virtual std::vector<float> last_input() const { return {}; }
+  virtual std::string input_kind() const { return {}; }
 };
 
 struct RolloutConfig {
