@@ -136,12 +136,12 @@ TEST(DataDataset, SummaryScoresTheDetectorsPredictedState) {
     finish_dataset(f, info, names, {});
   }
   const DatasetSummary s = summarize_dataset(path);
-  EXPECT_EQ(s.policy_input_kind, "predicted_state");
-  EXPECT_EQ(s.policy_input_dim, 1);
-  EXPECT_EQ(s.detector_early_positive, 2);
-  EXPECT_EQ(s.detector_detected, 3);
-  EXPECT_EQ(s.detector_missed, 1);
-  EXPECT_DOUBLE_EQ(s.detector_latency_median_steps, 1.0);  // latencies 1, 0, 3
+  EXPECT_EQ(s.policy_input.kind, "predicted_state");
+  EXPECT_EQ(s.policy_input.dim, 1);
+  EXPECT_EQ(s.policy_input.early_positive, 2);
+  EXPECT_EQ(s.policy_input.detected, 3);
+  EXPECT_EQ(s.policy_input.missed, 1);
+  EXPECT_DOUBLE_EQ(s.policy_input.latency_median_steps, 1.0);  // latencies 1, 0, 3
   const std::string text = format_summary(s);
   EXPECT_NE(text.find("positive before the press in 2 of 5 rollouts; 3 of 4 presses detected, median latency 1 steps"),
             std::string::npos)

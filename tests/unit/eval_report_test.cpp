@@ -28,9 +28,15 @@ Report sample_report() {
   Report rep;
   rep.expert = row("expert", "expert", {3.0, 3.5, 4.0}, 3);
   rep.expert.episodes = {"demo_0", "demo_1", "demo_2"};
+  rep.expert.pressed = 3;
   rep.policies.push_back(row("fusion, v2", "deep-fusion-logits", {5.0, 6.0}, 4));
   rep.policies.back().w1_n = 2.25;
+  rep.policies.back().pressed = 3;
+  rep.policies.back().protective_stops = 1;
+  rep.policies.back().timeouts = 1;
   rep.policies.push_back(row("broken", "", {}, 5));
+  rep.policies.back().timeouts = 5;
+  rep.policies.back().input = {"predicted_state", 1, 4, 0, 0, 0.0};
   return rep;
 }
 
@@ -61,16 +67,27 @@ TEST(EvalReport, JsonHasNullsNotNaN) {
   EXPECT_TRUE(j["policies"][1]["peak_fz_n"].is_null());
   EXPECT_TRUE(j["policies"][1]["paper"].is_null());
   EXPECT_EQ(j["policies"][1]["w1_note"], "W undefined (no successful rollouts)");
+  EXPECT_EQ(j["policies"][0]["pressed"], 3);
+  EXPECT_EQ(j["policies"][0]["protective_stops"], 1);
+  EXPECT_EQ(j["policies"][0]["timeouts"], 1);
+  EXPECT_TRUE(j["policies"][0]["click_detector"].is_null());  // received logits, not the state
+  EXPECT_EQ(j["policies"][1]["click_detector"]["early_positive"], 4);
+  EXPECT_EQ(j["policies"][1]["click_detector"]["detected"], 0);
 }
 
 TEST(EvalReport, MarkdownAndCsv) {
   const Report rep = sample_report();
   const std::string md = report_markdown(rep);
   EXPECT_NE(md.find("| - | expert | demonstrations | 3 | 100% ["), std::string::npos) << md;
-  EXPECT_NE(md.find("| 1 | fusion, v2 | deep-fusion-logits | 4 | 50% [15,85] | 5.50 | 2.25 | 5.95 | 2.8 | 45-55 % |"),
+  EXPECT_NE(md.find("| 1 | fusion, v2 | deep-fusion-logits | 4 | 50% [15,85] | 3 | 1 | 1 | 5.50 | 2.25 | 5.95 | 2.8 | 45-55 % |"),
             std::string::npos)
       << md;
   EXPECT_NE(md.find("| - | broken | - | 5 | 0% [0,"), std::string::npos) << md;
+  EXPECT_NE(md.find("- broken: the click detector it received in place of the button state was positive before the "
+                    "press in 4 of 5 rollouts; 0 of 0 presses detected"),
+            std::string::npos)
+      << md;
+  EXPECT_EQ(md.find("- fusion, v2: the click detector"), std::string::npos) << md;
   EXPECT_NE(md.find("W undefined (no successful rollouts)"), std::string::npos);
   EXPECT_EQ(md.find("nan"), std::string::npos);
   const std::string csv = forces_csv(rep);

@@ -18,48 +18,62 @@ double quantile(std::vector<double> v, double q) {
   return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
-namespace {
-
-// One episode's obs/policy_input into the summary (validated already by validate_dataset).
-void add_policy_input(const h5::Group& g, const EpisodeMeta& m, bool& first, DatasetSummary& s,
-                      std::vector<double>& latencies) {
-  std::string kind;
-  int64_t dim = 0;
-  std::vector<float> input;
-  if (g.is_dataset("obs/policy_input")) {
-    const h5::Dataset d = g.open_dataset("obs/policy_input");
-    kind = d.attr_string("kind");
-    dim = static_cast<int64_t>(d.shape()[1]);
-    if (kind == "predicted_state" && dim == 1) input = d.read<float>();
+PolicyInputScore score_policy_input(const DatasetReader& reader) {
+  PolicyInputScore s;
+  std::vector<double> latencies;
+  bool first = true;
+  for (const std::string& name : reader.episodes()) {
+    const h5::Group g = reader.episode_group(name);
+    std::string kind;
+    int64_t dim = 0;
+    std::vector<float> input;
+    if (g.is_dataset("obs/policy_input")) {
+      const h5::Dataset d = g.open_dataset("obs/policy_input");
+      kind = d.attr_string("kind");
+      dim = static_cast<int64_t>(d.shape()[1]);
+      if (kind == "predicted_state" && dim == 1) input = d.read<float>();
+    }
+    if (first) {
+      s.kind = kind;
+      s.dim = dim;
+      first = false;
+    } else if (kind != s.kind || dim != s.dim) {
+      s.kind = "mixed";
+      s.dim = 0;
+    }
+    if (input.empty()) continue;
+    const int64_t press = g.attr_int("press_step"), T = static_cast<int64_t>(input.size());
+    bool early = false;
+    int64_t first_hit = -1;
+    for (int64_t t = 0; t < T; ++t) {
+      if (input[static_cast<size_t>(t)] < 0.5f) continue;
+      if (press < 0 || t < press) early = true;
+      else if (first_hit < 0) first_hit = t;
+    }
+    s.early_positive += early ? 1 : 0;
+    if (press < 0) continue;
+    if (first_hit >= 0) {
+      ++s.detected;
+      latencies.push_back(static_cast<double>(first_hit - press));
+    } else {
+      ++s.missed;
+    }
   }
-  if (first) {
-    s.policy_input_kind = kind;
-    s.policy_input_dim = dim;
-    first = false;
-  } else if (kind != s.policy_input_kind || dim != s.policy_input_dim) {
-    s.policy_input_kind = "mixed";
-    s.policy_input_dim = 0;
-  }
-  if (input.empty()) return;
-  const int64_t press = m.press_step, T = static_cast<int64_t>(input.size());
-  bool early = false;
-  int64_t first_hit = -1;
-  for (int64_t t = 0; t < T; ++t) {
-    if (input[static_cast<size_t>(t)] < 0.5f) continue;
-    if (press < 0 || t < press) early = true;
-    else if (first_hit < 0) first_hit = t;
-  }
-  s.detector_early_positive += early ? 1 : 0;
-  if (press < 0) return;
-  if (first_hit >= 0) {
-    ++s.detector_detected;
-    latencies.push_back(static_cast<double>(first_hit - press));
-  } else {
-    ++s.detector_missed;
-  }
+  if (s.kind != "predicted_state") s.early_positive = s.detected = s.missed = 0;
+  if (!latencies.empty()) s.latency_median_steps = quantile(latencies, 0.5);
+  return s;
 }
 
-}  // namespace
+std::string format_detector_score(const PolicyInputScore& s, int64_t episodes) {
+  if (s.kind != "predicted_state") return "";
+  char latency[64] = "", buf[256];
+  if (s.detected > 0) std::snprintf(latency, sizeof latency, ", median latency %g steps", s.latency_median_steps);
+  std::snprintf(buf, sizeof buf, "positive before the press in %lld of %lld rollouts; %lld of %lld presses detected%s",
+                static_cast<long long>(s.early_positive), static_cast<long long>(episodes),
+                static_cast<long long>(s.detected), static_cast<long long>(s.detected + s.missed), latency);
+  return buf;
+}
+
 
 DatasetSummary summarize_dataset(const std::string& path) {
   validate_dataset(path);
@@ -74,8 +88,7 @@ DatasetSummary summarize_dataset(const std::string& path) {
   s.ft_rate_hz = r.info().ft_rate_hz;
   s.train = static_cast<int64_t>(r.mask("train").size());
   s.valid = static_cast<int64_t>(r.mask("valid").size());
-  std::vector<double> peaks, latencies;
-  bool first_input = true;
+  std::vector<double> peaks;
   for (const std::string& name : r.episodes()) {
     const EpisodeMeta m = r.meta(name);
     if (s.episodes == 0) {
@@ -92,10 +105,9 @@ DatasetSummary summarize_dataset(const std::string& path) {
       peaks.push_back(m.peak_fz_n);
     }
     ++s.button_types[m.button_type];
-    add_policy_input(r.episode_group(name), m, first_input, s, latencies);
     s.audio_seconds += static_cast<double>(m.mic_samples) / s.mic_rate_hz;
   }
-  if (!latencies.empty()) s.detector_latency_median_steps = quantile(latencies, 0.5);
+  s.policy_input = score_policy_input(r);
   if (!peaks.empty()) {
     s.peak_fz_q25_n = quantile(peaks, 0.25);
     s.peak_fz_median_n = quantile(peaks, 0.5);
@@ -137,18 +149,11 @@ std::string format_summary(const DatasetSummary& s) {
   line("microphone:      %.1f s at %g Hz in total (pre-roll %.2f s per episode)", s.audio_seconds, s.mic_rate_hz,
        s.preroll_seconds);
   line("F/T sensor:      %g Hz", s.ft_rate_hz);
-  if (!s.policy_input_kind.empty())
-    line("policy input:    %s (%lld values per step; obs/policy_input)", s.policy_input_kind.c_str(),
-         static_cast<long long>(s.policy_input_dim));
-  if (s.policy_input_kind == "predicted_state") {
-    const int64_t pressed = s.detector_detected + s.detector_missed;
-    char latency[64] = "";
-    if (s.detector_detected > 0)
-      std::snprintf(latency, sizeof latency, ", median latency %g steps", s.detector_latency_median_steps);
-    line("click detector:  positive before the press in %lld of %lld rollouts; %lld of %lld presses detected%s",
-         static_cast<long long>(s.detector_early_positive), static_cast<long long>(s.episodes),
-         static_cast<long long>(s.detector_detected), static_cast<long long>(pressed), latency);
-  }
+  if (!s.policy_input.kind.empty())
+    line("policy input:    %s (%lld values per step; obs/policy_input)", s.policy_input.kind.c_str(),
+         static_cast<long long>(s.policy_input.dim));
+  const std::string detector = format_detector_score(s.policy_input, s.episodes);
+  if (!detector.empty()) line("click detector:  %s", detector.c_str());
   line("schema check:    ok");
   return out;
 }

@@ -47,6 +47,9 @@ FileContents read_file(const std::string& path, data::EpisodeKind expected) {
   r.file = path;
   for (const std::string& name : reader.episodes()) {
     const data::EpisodeMeta m = reader.meta(name);
+    r.pressed += m.pressed ? 1 : 0;
+    r.protective_stops += m.protective_stop ? 1 : 0;
+    r.timeouts += m.timeout ? 1 : 0;
     if (!m.success) continue;
     if (!std::isfinite(m.peak_fz_n)) throw Error(path + ": /data/" + name + ": peak_fz is not finite");
     r.episodes.push_back(name);
@@ -58,6 +61,7 @@ FileContents read_file(const std::string& path, data::EpisodeKind expected) {
   if (data.has_attr("policy")) r.name = data.attr_string("policy");
   if (r.name.empty()) r.name = fs::path(path).stem().string();
   if (data.has_attr("strategy")) r.strategy = data.attr_string("strategy");
+  if (expected == data::EpisodeKind::Rollouts) r.input = data::score_policy_input(reader);
   return out;
 }
 
@@ -112,7 +116,15 @@ json row_json(const PolicyResult& r) {
   j["success_rate"] = r.success.rate;
   j["success_ci95"] = {r.success.lower, r.success.upper};
   j["success_posterior_mean"] = r.success.posterior_mean;
+  j["pressed"] = r.pressed;
+  j["protective_stops"] = r.protective_stops;
+  j["timeouts"] = r.timeouts;
   j["peak_fz_n"] = summary_json(r.forces);
+  if (r.input.kind == "predicted_state")
+    j["click_detector"] = {{"early_positive", r.input.early_positive}, {"detected", r.input.detected},
+                           {"missed", r.input.missed}, {"latency_median_steps", r.input.latency_median_steps}};
+  else
+    j["click_detector"] = nullptr;
   if (r.paper) {
     j["paper"] = {{"median_peak_fz_n", r.paper->median_peak_fz_n},
                   {"w1_n", r.paper->w1_n ? json(*r.paper->w1_n) : json(nullptr)},
@@ -222,25 +234,41 @@ std::string report_markdown(const Report& report) {
   md << "Policies ranked by the 1-Wasserstein distance W between their peak-Fz sample (successful "
         "rollouts) and the expert's (successful demonstrations); lower is closer to the expert's gentle "
         "press. The paper's numbers (Section V) are beside ours.\n\n";
-  md << "| rank | policy | strategy | rollouts | SR [95 % CI] | median peak Fz [N] | W [N] | paper median [N] | paper W [N] | paper SR |\n";
-  md << "|---:|---|---|---:|---|---:|---:|---:|---:|---|\n";
+  md << "| rank | policy | strategy | rollouts | SR [95 % CI] | pressed | stops | timeouts | median peak Fz [N] | W [N] | "
+        "paper median [N] | paper W [N] | paper SR |\n";
+  md << "|---:|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
+  auto outcome_cols = [](const PolicyResult& r) {
+    return " | " + std::to_string(r.pressed) + " | " + std::to_string(r.protective_stops) + " | " +
+           std::to_string(r.timeouts);
+  };
   auto paper_cols = [](const PolicyResult& r) {
     if (!r.paper) return std::string("| - | - | - |");
     return "| " + fixed(r.paper->median_peak_fz_n, 2) + " | " + (r.paper->w1_n ? fixed(*r.paper->w1_n, 1) : "-") + " | " +
            (r.paper->success_rate.empty() ? "-" : r.paper->success_rate) + " |";
   };
-  md << "| - | expert | demonstrations | " << ex.success.trials << " | " << format_success_rate(ex.success) << " | "
-     << fixed(ex.forces->median, 2) << " | - " << paper_cols(ex) << "\n";
+  md << "| - | expert | demonstrations | " << ex.success.trials << " | " << format_success_rate(ex.success)
+     << outcome_cols(ex) << " | " << fixed(ex.forces->median, 2) << " | - " << paper_cols(ex) << "\n";
   int rank = 1;
   for (const PolicyResult& r : report.policies) {
     md << "| " << (r.w1_n ? std::to_string(rank++) : std::string("-")) << " | " << r.name << " | "
        << (r.strategy.empty() ? "-" : r.strategy) << " | " << r.success.trials << " | " << format_success_rate(r.success)
-       << " | " << (r.forces ? fixed(r.forces->median, 2) : std::string("-")) << " | "
+       << outcome_cols(r) << " | " << (r.forces ? fixed(r.forces->median, 2) : std::string("-")) << " | "
        << (r.w1_n ? fixed(*r.w1_n, 2) : std::string(kUndefinedW)) << " " << paper_cols(r) << "\n";
   }
   md << "\nSR: successes / rollouts with the equal-tailed 95 % credible interval of the Beta(s+1, n-s+1) "
-        "posterior (uniform prior). Medians and quartiles: linear interpolation between order statistics "
+        "posterior (uniform prior). Pressed: episodes in which the instrumented button reported a press; "
+        "stops: protective stops (|F| above the cell's limit); timeouts: the time limit passed without a press "
+        "followed by a retraction. Medians and quartiles: linear interpolation between order statistics "
         "(numpy's default). W: exact 1-Wasserstein distance between the empirical distributions, in N.\n\n";
+  for (const PolicyResult& r : report.policies) {
+    const std::string detector = data::format_detector_score(r.input, r.success.trials);
+    if (!detector.empty())
+      md << "- " << r.name << ": the click detector it received in place of the button state was " << detector
+         << " (obs/policy_input against the instrumented press).\n";
+  }
+  if (std::any_of(report.policies.begin(), report.policies.end(),
+                  [](const PolicyResult& r) { return r.input.kind == "predicted_state"; }))
+    md << "\n";
   md << "![peak force distributions](forces.svg)\n";
   return md.str();
 }

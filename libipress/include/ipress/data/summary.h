@@ -7,6 +7,25 @@
 
 namespace ipress::data {
 
+class DatasetReader;
+
+// What the policy of a rollout file received besides the image (obs/policy_input, SCHEMA.md).
+struct PolicyInputScore {
+  std::string kind;  // "" when no episode has it, "mixed" when the episodes differ
+  int64_t dim = 0;
+  // kind "predicted_state" (soft-sensor): the click detector's decisions against the instrumented
+  // button. Early = positive before the first reported press (or at all, in a rollout that never
+  // pressed); latency = steps from the press to the first positive at or after it.
+  int64_t early_positive = 0, detected = 0, missed = 0;
+  double latency_median_steps = 0;  // over the detected presses; 0 when none
+};
+
+/// Reads obs/policy_input of every episode (the file validated already).
+PolicyInputScore score_policy_input(const DatasetReader& reader);
+/// "positive before the press in 23 of 40 rollouts; 5 of 7 presses detected, median latency 1 steps"
+/// (kind "predicted_state"; "" otherwise).
+std::string format_detector_score(const PolicyInputScore& score, int64_t episodes);
+
 struct DatasetSummary {
   std::string path, kind, ipress_version;
   int schema_version = 0;
@@ -19,15 +38,7 @@ struct DatasetSummary {
   double control_rate_hz = 0, mic_rate_hz = 0, ft_rate_hz = 0;
   double audio_seconds = 0;   // all mic samples of all episodes (pre-roll included)
   double preroll_seconds = 0; // of the first episode
-  // rollouts of `evaluate`: what the policy received besides the image (obs/policy_input); kind ""
-  // when no episode has it, "mixed" when they differ
-  std::string policy_input_kind;
-  int64_t policy_input_dim = 0;
-  // kind "predicted_state" (soft-sensor): the click detector's decisions against the instrumented
-  // button. Early = positive before the first reported press (or at all, in a rollout that never
-  // pressed); latency = steps from the press to the first positive at or after it.
-  int64_t detector_early_positive = 0, detector_detected = 0, detector_missed = 0;
-  double detector_latency_median_steps = 0;
+  PolicyInputScore policy_input;  // rollouts of `evaluate`
 };
 
 /// Validates the file (data/dataset.h validate_dataset; ipress::Error on any problem) and summarises it.

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "ipress/data/summary.h"
 #include "ipress/eval/metrics.h"
 
 namespace ipress::eval {
@@ -44,6 +45,9 @@ struct PolicyResult {
   std::optional<SampleSummary> forces;   // summary of peak_fz_n; nullopt when empty
   std::optional<double> w1_n;            // W1 to the expert's sample; nullopt when undefined
   std::optional<PaperNumbers> paper;
+  // how the episodes ended (all of them): pressed at all, protective stops, timeouts
+  int64_t pressed = 0, protective_stops = 0, timeouts = 0;
+  data::PolicyInputScore input;  // rollouts: what the policy received (the soft-sensor's detector)
 };
 
 struct Report {
@@ -63,8 +67,11 @@ std::string report_markdown(const Report& report);
 /// {"format": "ipress.wasserstein_report", "version": 1, "definitions": {...}, "expert": row,
 ///  "policies": [row + "rank", "w1_n" (null when undefined, then also "w1_note")]} where a row is
 /// {name, strategy, file, episodes, successes, success_rate, success_ci95: [lo, hi],
-///  success_posterior_mean, peak_fz_n: {n, min, q1, median, q3, max, mean} | null,
-///  paper: {median_peak_fz_n, w1_n, success_rate} | null}. Forces in N.
+///  success_posterior_mean, pressed, protective_stops, timeouts,
+///  peak_fz_n: {n, min, q1, median, q3, max, mean} | null,
+///  paper: {median_peak_fz_n, w1_n, success_rate} | null,
+///  click_detector: {early_positive, detected, missed, latency_median_steps} | null (policies that
+///  received the detector's predicted state)}. Forces in N.
 std::string report_json(const Report& report);
 std::string forces_csv(const Report& report);   // header policy,episode,peak_fz_n; expert first
 /// A few lines for the terminal: one per row, the figure's labels ("name  SR 52% [37,67]  W=2.5 N").
