@@ -106,7 +106,11 @@ PipelinePreset pipeline_preset(const std::string& name) {
   } else if (name == "quick") {
     // Sized for the 30-min goal on 2 cores (measured 27 min 57 s with two stages at a time:
     // bench/RESULTS.md, "Pipeline").
-    p.episodes = 40;
+    // 80 demonstrations: with 40 the oracle's failures were the same start poses at every image
+    // size (96x128, 120x160, 240x320: 72-75 %); 80 fixed the ones starting behind the button
+    // (85 % at training seeds 1 and 3; bench/RESULTS.md, "Pipeline"). Costs ~2 min (collect,
+    // features, validation windows); the capped fine-tuning epochs and policy steps are unchanged.
+    p.episodes = 80;
     p.image_height = 96;
     p.image_width = 128;
     p.valid_fraction = 0.2;
