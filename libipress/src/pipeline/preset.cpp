@@ -104,11 +104,11 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
   } else if (name == "quick") {
-    // Sized for the 30-min goal on 2 cores (measured 27 min 57 s with two stages at a time:
-    // bench/RESULTS.md, "Pipeline").
+    // Sized for the 30-min goal on 2 cores (measured 22 min 18 s with two stages at a time from a
+    // queue: bench/RESULTS.md, "Pipeline").
     // 80 demonstrations: with 40 the oracle's failures were the same start poses at every image
     // size (96x128, 120x160, 240x320: 72-75 %); 80 fixed the ones starting behind the button
-    // (85 % at training seeds 1 and 3; bench/RESULTS.md, "Pipeline"). Costs ~2 min (collect,
+    // (85 % at training seeds 1 and 3; bench/RESULTS.md, "Pipeline"). Costs ~1 min (collect,
     // features, validation windows); the capped fine-tuning epochs and policy steps are unchanged.
     p.episodes = 80;
     p.image_height = 96;
