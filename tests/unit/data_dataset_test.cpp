@@ -277,6 +277,18 @@ TEST(DataDataset, ValidatorNamesTheProblem) {
     g.write_dataset("obs/policy_input", std::vector<float>(T, 0.0f), {T, 1});
   });
   EXPECT_NE(e.find("/data/demo_1/obs/policy_input: attribute 'kind' missing"), std::string::npos) << e;
+  auto with_input = [&](const std::string& name, const std::string& kind, uint64_t dim) {
+    return broken(name, [&](h5::File& f) {
+      h5::Group g = f.open_group("data/demo_1");
+      const uint64_t T = static_cast<uint64_t>(g.attr_int("num_samples"));
+      g.write_dataset("obs/policy_input", std::vector<float>(T * dim, 0.0f), {T, dim}).set_attr("kind", kind);
+    });
+  };
+  e = with_input("unknown_kind.h5", "pressure", 1);
+  EXPECT_NE(e.find("obs/policy_input: unknown kind 'pressure'"), std::string::npos) << e;
+  e = with_input("wide_state.h5", "predicted_state", 2);
+  EXPECT_NE(e.find("kind 'predicted_state' has one value per step, not 2"), std::string::npos) << e;
+  EXPECT_EQ(with_input("logits.h5", "logits", 2), "");  // a valid one
   e = broken("missing.h5", [](h5::File& f) { f.open_group("data/demo_1/obs").remove("eef_pos"); });
   EXPECT_NE(e.find("/data/demo_1/obs/eef_pos: dataset missing"), std::string::npos) << e;
   e = broken("shape.h5", [](h5::File& f) {

@@ -28,7 +28,46 @@ struct HoldStill : Policy {
   bool finished() const override { return stop_after >= 0 && calls >= stop_after; }
 };
 
+// Reports as its model input the step count and its double (or, from `widen_at`, one more value).
+struct Counting : HoldStill {
+  int widen_at = -1;
+  std::vector<float> last_input() const override {
+    std::vector<float> v = {float(calls), 2.0f * float(calls)};
+    if (widen_at >= 0 && calls > widen_at) v.push_back(0.0f);
+    return v;
+  }
+  std::string input_kind() const override { return "logits"; }
+};
+
 }  // namespace
+
+TEST(SimRollout, ThePolicysInputIsRecordedPerStep) {
+  SimCell cell(small_config());
+  Counting policy;
+  policy.stop_after = 4;
+  const EpisodeRecord r = run_episode(cell, policy, {0, 0, 0.05}, 1, RolloutConfig{}, "tactile_12mm");
+  EXPECT_EQ(r.policy_input_kind, "logits");
+  EXPECT_EQ(r.policy_input_dim, 2);
+  EXPECT_EQ(r.policy_input, (std::vector<float>{1, 2, 2, 4, 3, 6, 4, 8}));  // after each act()
+  // a policy without one records nothing
+  HoldStill still;
+  still.stop_after = 2;
+  const EpisodeRecord none = run_episode(cell, still, {0, 0, 0.05}, 1, RolloutConfig{}, "tactile_12mm");
+  EXPECT_TRUE(none.policy_input.empty());
+  EXPECT_EQ(none.policy_input_dim, 0);
+  EXPECT_EQ(none.policy_input_kind, "");
+  // an input that changes size is an error, not a ragged record
+  Counting widening;
+  widening.stop_after = 4;
+  widening.widen_at = 2;
+  try {
+    run_episode(cell, widening, {0, 0, 0.05}, 1, RolloutConfig{}, "tactile_12mm");
+    FAIL() << "ragged input accepted";
+  } catch (const ipress::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("input changed size from 2 to 3 values at step 2"), std::string::npos)
+        << e.what();
+  }
+}
 
 TEST(SimRollout, APolicyThatNeverPressesTimesOut) {
   SimCell cell(small_config());

@@ -353,6 +353,20 @@ void check_finite(const h5::Dataset& d) {
 
 }  // namespace
 
+std::optional<h5::Dataset> checked_policy_input(const h5::Group& g) {
+  if (!g.is_dataset("obs/policy_input")) return std::nullopt;
+  h5::Dataset in = check_dataset(g, "obs/policy_input", h5::DType::F32, {g.attr_int("num_samples"), -1});
+  const int64_t dim = static_cast<int64_t>(in.shape()[1]);
+  expect(dim > 0, in, "no values per step");
+  expect(in.has_attr("kind"), in, "attribute 'kind' missing");
+  const std::string kind = in.attr_string("kind");
+  expect(kind == "button_state" || kind == "predicted_state" || kind == "logits" || kind == "embedding", in,
+         "unknown kind '" + kind + "' (known: button_state, predicted_state, logits, embedding)");
+  expect(dim == 1 || (kind != "button_state" && kind != "predicted_state"), in,
+         "kind '" + kind + "' has one value per step, not " + std::to_string(dim));
+  return std::optional<h5::Dataset>(std::move(in));
+}
+
 void validate_dataset(const std::string& path) {
   DatasetReader reader(path);  // HDF5 + ipress + schema version + /data attrs
   const h5::Group data = reader.file().open_group("data");
@@ -373,12 +387,7 @@ void validate_dataset(const std::string& path) {
     check_dataset(g, "obs/button_state", h5::DType::U8, {T});
     if (g.is_dataset("obs/button_contact")) check_dataset(g, "obs/button_contact", h5::DType::U8, {T});
     check_finite(check_dataset(g, "obs/eef_pos", h5::DType::F32, {T, 3}));
-    if (g.is_dataset("obs/policy_input")) {
-      const h5::Dataset in = check_dataset(g, "obs/policy_input", h5::DType::F32, {T, -1});
-      expect(in.shape()[1] > 0, in, "no values per step");
-      if (!in.has_attr("kind")) expect(false, in, "attribute 'kind' missing");
-      check_finite(in);
-    }
+    if (const auto in = checked_policy_input(g)) check_finite(*in);
     const h5::Dataset mic = check_dataset(g, "audio/mic", h5::DType::F32, {-1});
     for (const char* a : {"rate_hz", "preroll_samples"})
       if (!mic.has_attr(a)) expect(false, mic, std::string("attribute '") + a + "' missing");

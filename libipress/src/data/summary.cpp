@@ -27,11 +27,10 @@ PolicyInputScore score_policy_input(const DatasetReader& reader) {
     std::string kind;
     int64_t dim = 0;
     std::vector<float> input;
-    if (g.is_dataset("obs/policy_input")) {
-      const h5::Dataset d = g.open_dataset("obs/policy_input");
-      kind = d.attr_string("kind");
-      dim = static_cast<int64_t>(d.shape()[1]);
-      if (kind == "predicted_state" && dim == 1) input = d.read<float>();
+    if (const auto d = checked_policy_input(g)) {
+      kind = d->attr_string("kind");
+      dim = static_cast<int64_t>(d->shape()[1]);
+      if (kind == "predicted_state") input = d->read<float>();
     }
     if (first) {
       s.kind = kind;
@@ -59,13 +58,13 @@ PolicyInputScore score_policy_input(const DatasetReader& reader) {
       ++s.missed;
     }
   }
-  if (s.kind != "predicted_state") s.early_positive = s.detected = s.missed = 0;
+  if (!s.scores_detector()) s.early_positive = s.detected = s.missed = 0;
   if (!latencies.empty()) s.latency_median_steps = quantile(latencies, 0.5);
   return s;
 }
 
 std::string format_detector_score(const PolicyInputScore& s, int64_t episodes) {
-  if (s.kind != "predicted_state") return "";
+  if (!s.scores_detector()) return "";
   char latency[64] = "", buf[256];
   if (s.detected > 0) std::snprintf(latency, sizeof latency, ", median latency %g steps", s.latency_median_steps);
   std::snprintf(buf, sizeof buf, "positive before the press in %lld of %lld rollouts; %lld of %lld presses detected%s",
@@ -73,7 +72,6 @@ std::string format_detector_score(const PolicyInputScore& s, int64_t episodes) {
                 static_cast<long long>(s.detected), static_cast<long long>(s.detected + s.missed), latency);
   return buf;
 }
-
 
 DatasetSummary summarize_dataset(const std::string& path) {
   validate_dataset(path);

@@ -27,7 +27,12 @@ class DiffusionAdapter : public sim::Policy {
         ast_(std::move(ast)),
         kind_(diffusion::ast_feature_kind(policy_->config().strategy)),
         steps_(steps),
-        ddpm_(ddpm) {
+        ddpm_(ddpm),
+        input_kind_(policy_->config().strategy == diffusion::Strategy::Oracle  ? "button_state"
+                    : kind_ == diffusion::AstFeatureKind::Embedding           ? "embedding"
+                    : kind_ == diffusion::AstFeatureKind::Logits              ? "logits"
+                    : ast_                                                    ? "predicted_state"
+                                                                              : "") {
     policy_->eval();
   }
   void reset(uint64_t seed, const sim::Observation& first) override {
@@ -58,15 +63,7 @@ class DiffusionAdapter : public sim::Policy {
     return {r.action[0], r.action[1], r.action[2]};
   }
   std::vector<float> last_input() const override { return last_input_; }
-  std::string input_kind() const override {
-    if (policy_->config().strategy == diffusion::Strategy::Oracle) return "button_state";
-    switch (kind_) {
-      case diffusion::AstFeatureKind::Embedding: return "embedding";
-      case diffusion::AstFeatureKind::Logits: return "logits";
-      case diffusion::AstFeatureKind::None: break;
-    }
-    return ast_ ? "predicted_state" : "";
-  }
+  std::string input_kind() const override { return input_kind_; }
 
  private:
   std::shared_ptr<diffusion::DiffusionPolicy> policy_;
@@ -75,6 +72,7 @@ class DiffusionAdapter : public sim::Policy {
   int64_t steps_ = 0;
   bool ddpm_ = false;
   std::vector<diffusion::ObsFrame> history_;
+  std::string input_kind_;  // obs/policy_input's kind (SCHEMA.md)
   std::vector<float> last_input_;
   Generator gen_{0};
 };

@@ -120,7 +120,7 @@ json row_json(const PolicyResult& r) {
   j["protective_stops"] = r.protective_stops;
   j["timeouts"] = r.timeouts;
   j["peak_fz_n"] = summary_json(r.forces);
-  if (r.input.kind == "predicted_state")
+  if (r.input.scores_detector())
     j["click_detector"] = {{"early_positive", r.input.early_positive}, {"detected", r.input.detected},
                            {"missed", r.input.missed}, {"latency_median_steps", r.input.latency_median_steps}};
   else
@@ -260,15 +260,15 @@ std::string report_markdown(const Report& report) {
         "stops: protective stops (|F| above the cell's limit); timeouts: the time limit passed without a press "
         "followed by a retraction. Medians and quartiles: linear interpolation between order statistics "
         "(numpy's default). W: exact 1-Wasserstein distance between the empirical distributions, in N.\n\n";
+  bool detector_lines = false;
   for (const PolicyResult& r : report.policies) {
     const std::string detector = data::format_detector_score(r.input, r.success.trials);
-    if (!detector.empty())
-      md << "- " << r.name << ": the click detector it received in place of the button state was " << detector
-         << " (obs/policy_input against the instrumented press).\n";
+    if (detector.empty()) continue;
+    md << "- " << r.name << ": the click detector it received in place of the button state was " << detector
+       << " (obs/policy_input against the instrumented press).\n";
+    detector_lines = true;
   }
-  if (std::any_of(report.policies.begin(), report.policies.end(),
-                  [](const PolicyResult& r) { return r.input.kind == "predicted_state"; }))
-    md << "\n";
+  if (detector_lines) md << "\n";
   md << "![peak force distributions](forces.svg)\n";
   return md.str();
 }

@@ -8,6 +8,7 @@
 //   /mask/train, /mask/valid   episode names (fixed-length strings)
 // One writer and one reader serve demonstrations (collect) and rollouts (evaluate).
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -111,5 +112,10 @@ class DatasetReader {
 /// num_samples, H, W), attrs, float datasets free of NaN/inf, masks naming existing episodes without
 /// overlap. Throws ipress::Error naming the file and the first offending object.
 void validate_dataset(const std::string& path);
+
+/// The kinds of obs/policy_input (SCHEMA.md) and their check: (num_samples, D) float32 with a known
+/// `kind` attribute, D = 1 for the two states. Returns the dataset, or std::nullopt when the episode
+/// has none; ipress::Error naming the file and the dataset otherwise. validate_dataset runs it.
+std::optional<h5::Dataset> checked_policy_input(const h5::Group& episode);
 
 }  // namespace ipress::data

@@ -18,9 +18,11 @@ struct PolicyInputScore {
   // pressed); latency = steps from the press to the first positive at or after it.
   int64_t early_positive = 0, detected = 0, missed = 0;
   double latency_median_steps = 0;  // over the detected presses; 0 when none
+  bool scores_detector() const { return kind == "predicted_state"; }
 };
 
-/// Reads obs/policy_input of every episode (the file validated already).
+/// Reads and checks obs/policy_input of every episode (data::checked_policy_input; ipress::Error
+/// naming the file for a malformed one).
 PolicyInputScore score_policy_input(const DatasetReader& reader);
 /// "positive before the press in 23 of 40 rollouts; 5 of 7 presses detected, median latency 1 steps"
 /// (kind "predicted_state"; "" otherwise).
