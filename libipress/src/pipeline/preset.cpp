@@ -104,15 +104,18 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
   } else if (name == "quick") {
-    // Sized for the 30-min goal on 2 cores (measured 22 min 18 s with two stages at a time from a
+    // Sized for the 30-min goal on 2 cores (measured 25 min 20 s with two stages at a time from a
     // queue: bench/RESULTS.md, "Pipeline").
     // 80 demonstrations: with 40 the oracle's failures were the same start poses at every image
     // size (96x128, 120x160, 240x320: 72-75 %); 80 fixed the ones starting behind the button
     // (85 % at training seeds 1 and 3; bench/RESULTS.md, "Pipeline"). Costs ~1 min (collect,
     // features, validation windows); the capped fine-tuning epochs and policy steps are unchanged.
+    // 72x96 frames for the small image encoder below: 1.4x the tiny encoder's training time at
+    // 96x128 (5.2-5.8 min against 3.8-3.9 min per policy in the pipeline; small at 96x128 is ~2x),
+    // and a better oracle than either at 96x128.
     p.episodes = 80;
-    p.image_height = 96;
-    p.image_width = 128;
+    p.image_height = 72;
+    p.image_width = 96;
     p.valid_fraction = 0.2;
     // Time stride 6: the only stride <= 10 whose patches tile all 298 frames (the press snap is in
     // the last 10 frames at the press step); 384 patches.
@@ -136,7 +139,13 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // nothing: bench/RESULTS.md, "Pipeline"). The four trainings run two at a time, one thread each.
     p.policy_steps = 1500;
     p.policy_batch = 32;
-    p.policy_encoder = "tiny";
+    // The small encoder (three convolutions, 32 keypoints) at 72x96: the tiny one (two, 16) at
+    // 96x128 brought the fingertip down 12-20 mm beside the cap whenever a start lay far out on the
+    // camera's viewing side and low (the cap's image row depends on both the offset and the
+    // height): oracle 85 / 72 % on two draws of 40 start poses (training seed 1), against 98 / 88 %
+    // for small at 72x96 and 95 / 82 % for small at 96x128, which trains 1.7x slower
+    // (bench/RESULTS.md, "Pipeline").
+    p.policy_encoder = "small";
     p.policy_warmup_steps = 100;
     // lr 1e-3 instead of train-policy's 1e-4 (Diffusion Policy's, for ~100x the steps): the oracle
     // at training seeds 1, 3, 5 went from 5, 5, 2 % (1e-4) over 15, 40, 80 % (3e-4) to 82, 72, 75 %
