@@ -27,9 +27,9 @@ void add_finetune_ast_command(CLI::App& app) {
                   "draw the windows around each press (contact before it, the first steps of the press) this many "
                   "times per epoch (1: off, the default)")
       ->default_str("1");
-  sub->add_option("--onset-steps", o->onset_steps, "press emphasis: positive windows from the press onset on")
+  sub->add_option("--onset-steps", o->onset_steps, "press emphasis and the report's error profile: positive windows from the press onset on")
       ->capture_default_str();
-  sub->add_option("--contact-steps", o->contact_steps, "press emphasis: negative windows before the press onset")
+  sub->add_option("--contact-steps", o->contact_steps, "press emphasis and the report's error profile: negative windows before the press onset")
       ->capture_default_str();
   sub->add_option("--freq-mask", o->freq_mask, "SpecAugment frequency mask width (0: off)")->capture_default_str();
   sub->add_option("--time-mask", o->time_mask, "SpecAugment time mask width (0: off)")->capture_default_str();

@@ -15,6 +15,7 @@
 
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
+#include "ipress/data/audio_windows.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/nn/linear.h"
 #include "unit/click_test_data.h"
@@ -43,6 +44,58 @@ TEST(ClickMetrics, ConfusionAndRatesMatchHandCounts) {
   EXPECT_DOUBLE_EQ(roc_auc({0.5f, 0.5f, 0.5f}, {1, 0, 1}), 0.5);
   EXPECT_DOUBLE_EQ(roc_auc({0.1f, 0.2f}, {1, 1}), 0.5);  // one class absent
   EXPECT_THROW(binary_metrics({0.1f}, {1, 0}), Error);
+}
+
+// error_profile against hand-placed errors: two 8-step episodes pressed at steps 3-4 and released
+// (labels 0 again from step 5), predictions equal to the labels except where flipped below.
+TEST(ClickMetrics, ErrorProfileLocatesErrorsAroundThePress) {
+  ClickTempDir dir("errors");
+  const std::string data = dir.file("d.h5");
+  data::CollectOptions c;
+  c.episodes = 2;
+  c.out = data;
+  c.seed = 3;
+  c.threads = 1;
+  c.progress = false;
+  c.overwrite = true;
+  data::collect_episodes(
+      c,
+      [](uint64_t seed, int64_t, int) {
+        sim::EpisodeRecord r = testing_support::click_episode(seed, 3);  // index 3: 8 steps
+        r.button_state = {0, 0, 0, 1, 1, 0, 0, 0};
+        r.press_step = 3;
+        return r;
+      },
+      R"({"source": "click_test"})");
+  data::DatasetReader reader(data);
+  const data::AudioWindows w(reader, {});
+  ASSERT_EQ(w.num_episodes(), 2);
+  ASSERT_EQ(w.size(), 16);
+  std::vector<float> prob;
+  for (int64_t e = 0; e < 2; ++e)
+    for (uint8_t y : w.episode(e).labels) prob.push_back(y ? 0.9f : 0.1f);
+  auto flip = [&](int64_t e, int64_t t) { float& p = prob[static_cast<size_t>(e * 8 + t)]; p = 1.0f - p; };
+  flip(1, 0);  // early FP: the onset (3) is more than contact_steps = 2 ahead
+  flip(1, 1);  // contact FP: 2 steps before the onset
+  flip(1, 6);  // FP after the press (released at 5)
+  flip(1, 3);  // FN at the onset (onset_steps = 1)
+  flip(1, 4);  // FN one step into the press: not an onset error
+  flip(0, 7);  // one FP after the press in the other episode
+  const ErrorProfile r = error_profile(w, prob, 0.5, /*onset_steps=*/1, /*contact_steps=*/2);
+  EXPECT_EQ(r.fn, 2);
+  EXPECT_EQ(r.fn_onset, 1);
+  EXPECT_EQ(r.fp, 4);
+  EXPECT_EQ(r.fp_contact, 1);
+  EXPECT_EQ(r.fp_after, 2);
+  ASSERT_EQ(r.fp_episodes.size(), 2u);
+  EXPECT_EQ(r.fp_episodes[0].first, w.episode(1).name);
+  EXPECT_EQ(r.fp_episodes[0].second, 3);
+  EXPECT_EQ(r.fp_episodes[1].second, 1);
+  // a wider contact window takes the early one too; at most one episode listed when asked
+  const ErrorProfile wide = error_profile(w, prob, 0.5, 1, 3, 1);
+  EXPECT_EQ(wide.fp_contact, 2);
+  EXPECT_EQ(wide.fp_episodes.size(), 1u);
+  EXPECT_THROW(error_profile(w, std::vector<float>(15, 0.f), 0.5, 1, 2), Error);
 }
 
 TEST(ClickMetrics, LogisticProbeSeparatesLinearlySeparableData) {
@@ -152,6 +205,11 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   std::ifstream rf(dir.file("a.json"));
   const nlohmann::json j = nlohmann::json::parse(rf);
   EXPECT_EQ(j["valid"]["confusion"]["tp"].get<int64_t>(), a.valid.tp);
+  EXPECT_EQ(a.valid_errors.fn, a.valid.fn);
+  EXPECT_EQ(a.valid_errors.fp, a.valid.fp);
+  EXPECT_EQ(a.train_errors.fp, a.train.fp);
+  EXPECT_EQ(j["errors"]["valid"]["fp"].get<int64_t>(), a.valid.fp);
+  EXPECT_EQ(j["errors"]["train"]["fn"].get<int64_t>(), a.train.fn);
   EXPECT_NE(j["imbalance"].get<std::string>().find("pos_weight"), std::string::npos);
   AstCheckpoint click = load_ast_checkpoint(o.out);
   EXPECT_EQ(click.task, "click");

@@ -143,6 +143,43 @@ LatencyStats detection_latency(const data::AudioWindows& windows, const std::vec
   return s;
 }
 
+ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold,
+                           int onset_steps, int contact_steps, int max_episodes) {
+  if (static_cast<int64_t>(prob.size()) != windows.size()) throw Error("error_profile: predictions do not match the windows");
+  ErrorProfile r;
+  std::vector<std::pair<int64_t, int64_t>> per_episode;  // (fp count, episode index)
+  int64_t offset = 0;
+  for (int64_t e = 0; e < windows.num_episodes(); ++e) {
+    const data::EpisodeAudio& ep = windows.episode(e);
+    std::vector<int64_t> onsets;
+    for (int64_t t = 0; t < ep.num_steps; ++t)
+      if (ep.labels[static_cast<size_t>(t)] && (t == 0 || !ep.labels[static_cast<size_t>(t - 1)])) onsets.push_back(t);
+    int64_t ep_fp = 0;
+    for (int64_t t = 0; t < ep.num_steps; ++t) {
+      const bool p = prob[static_cast<size_t>(offset + t)] >= threshold, y = ep.labels[static_cast<size_t>(t)] != 0;
+      if (p == y) continue;
+      // the latest onset <= t and the first onset > t (onsets are sorted)
+      const auto next = std::upper_bound(onsets.begin(), onsets.end(), t);
+      const bool has_prev = next != onsets.begin();
+      if (y) {
+        ++r.fn;
+        if (has_prev && t - *(next - 1) < onset_steps) ++r.fn_onset;
+      } else {
+        ++r.fp;
+        ++ep_fp;
+        if (next != onsets.end() && *next - t <= contact_steps) ++r.fp_contact;
+        else if (has_prev) ++r.fp_after;
+      }
+    }
+    if (ep_fp > 0) per_episode.push_back({ep_fp, e});
+    offset += ep.num_steps;
+  }
+  std::stable_sort(per_episode.begin(), per_episode.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (size_t i = 0; i < per_episode.size() && static_cast<int>(i) < max_episodes; ++i)
+    r.fp_episodes.push_back({windows.episode(per_episode[i].second).name, per_episode[i].first});
+  return r;
+}
+
 // ---- inference ----------------------------------------------------------------------------------
 
 WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const NormStats& norm, int batch,
@@ -307,6 +344,30 @@ json latency_json(const LatencyStats& s) {
               {"median_steps", s.median_steps}, {"max_steps", s.max_steps}};
 }
 
+json errors_json(const ErrorProfile& e) {
+  json worst = json::array();
+  for (const auto& [name, n] : e.fp_episodes) worst.push_back({{"episode", name}, {"fp", n}});
+  return json{{"fn", e.fn}, {"fn_onset", e.fn_onset}, {"fp", e.fp}, {"fp_contact", e.fp_contact},
+              {"fp_after_press", e.fp_after}, {"fp_early", e.fp - e.fp_contact - e.fp_after},
+              {"most_fp_episodes", worst}};
+}
+std::string errors_line(const char* split, const ErrorProfile& e, int onset_steps, int contact_steps) {
+  char buf[320];
+  std::snprintf(buf, sizeof buf,
+                "errors (%s): FN %lld (%lld in the first %d steps of a press), FP %lld (%lld in the %d steps before a "
+                "press, %lld after one, %lld earlier)",
+                split, static_cast<long long>(e.fn), static_cast<long long>(e.fn_onset), onset_steps,
+                static_cast<long long>(e.fp), static_cast<long long>(e.fp_contact), contact_steps,
+                static_cast<long long>(e.fp_after), static_cast<long long>(e.fp - e.fp_contact - e.fp_after));
+  std::string s = buf;
+  if (!e.fp_episodes.empty()) {
+    s += "; most FP: ";
+    for (size_t i = 0; i < e.fp_episodes.size(); ++i)
+      s += (i ? ", " : "") + e.fp_episodes[i].first + " " + std::to_string(e.fp_episodes[i].second);
+  }
+  return s + "\n";
+}
+
 std::vector<float> sigmoid_of(const std::vector<float>& logits) {
   std::vector<float> p(logits.size());
   for (size_t i = 0; i < p.size(); ++i) p[i] = 1.0f / (1.0f + std::exp(-logits[i]));
@@ -349,6 +410,10 @@ std::string FinetuneReport::json() const {
   j["train"] = metrics_json(train);
   j["valid"] = metrics_json(valid);
   j["latency"] = {{"train", latency_json(train_latency)}, {"valid", latency_json(valid_latency)}};
+  j["errors"] = {{"what", "false negatives in the first onset_steps of a press, false positives within contact_steps "
+                          "before one, after one, or earlier; the episodes with the most false positives"},
+                 {"onset_steps", onset_steps}, {"contact_steps", contact_steps}, {"valid", errors_json(valid_errors)}};
+  if (!balanced) j["errors"]["train"] = errors_json(train_errors);
   if (probed)
     j["linear_probe_generic"] = {{"what", "class-balanced logistic regression on the init (generic) encoder's pooled "
                                           "embedding after its head LayerNorm, trained on the train windows"},
@@ -376,6 +441,7 @@ std::string FinetuneReport::table() const {
                 static_cast<long long>(valid_latency.detected), static_cast<long long>(valid_latency.presses),
                 valid_latency.mean_steps, valid_latency.median_steps, valid_latency.max_steps);
   s << buf;
+  s << errors_line("valid", valid_errors, onset_steps, contact_steps);
   return s.str();
 }
 
@@ -633,6 +699,10 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   rep.valid = binary_metrics(pva, yva, o.threshold);
   if (!balanced) rep.train_latency = detection_latency(train_w, ptr, o.threshold);
   rep.valid_latency = detection_latency(valid_w, pva, o.threshold);
+  rep.onset_steps = o.onset_steps;
+  rep.contact_steps = o.contact_steps;
+  if (!balanced) rep.train_errors = error_profile(train_w, ptr, o.threshold, o.onset_steps, o.contact_steps);
+  rep.valid_errors = error_profile(valid_w, pva, o.threshold, o.onset_steps, o.contact_steps);
   write_text_atomic(report_path, rep.json());
   if (!o.quiet) std::fputs(rep.table().c_str(), stdout);
   return rep;

@@ -72,6 +72,20 @@ struct LatencyStats {
 };
 LatencyStats detection_latency(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold);
 
+/// Where the errors of prob (one per window, in windows' flat order) are, relative to the press
+/// onsets (steps t with label 1 after a 0 or at t = 0). A false negative at t is an onset error
+/// when t is fewer than onset_steps after the latest onset <= t. A false positive at t is a contact
+/// error when an onset follows within contact_steps, an after-press error when an onset precedes
+/// it (the hold expired), else an early one. fp_episodes: the episodes with false positives, most
+/// first (ties: episode order), at most max_episodes.
+struct ErrorProfile {
+  int64_t fn = 0, fn_onset = 0;
+  int64_t fp = 0, fp_contact = 0, fp_after = 0;  // fp - fp_contact - fp_after are early
+  std::vector<std::pair<std::string, int64_t>> fp_episodes;
+};
+ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold,
+                           int onset_steps, int contact_steps, int max_episodes = 3);
+
 /// AST outputs for every window of `windows` (in flat order), no gradient, eval mode.
 struct WindowOutputs {
   int64_t n = 0, dim = 0, classes = 0;
@@ -183,6 +197,8 @@ struct FinetuneReport {
   std::vector<BinaryMetrics> epoch_valid;
   BinaryMetrics train, valid;
   LatencyStats valid_latency, train_latency;
+  ErrorProfile valid_errors, train_errors;  // train: only when the train metrics cover all windows
+  int onset_steps = 2, contact_steps = 7;   // the error profile's bounds (FinetuneOptions)
   bool probed = false;
   bool head_from_probe = false;  // the click head started as the probe (LP-FT)
   double distractor_mix = 0;     // probability of foreign-sound mixing per training window
