@@ -96,6 +96,8 @@ TEST(ClickMetrics, ErrorProfileLocatesErrorsAroundThePress) {
   EXPECT_EQ(wide.fp_contact, 2);
   EXPECT_EQ(wide.fp_episodes.size(), 1u);
   EXPECT_THROW(error_profile(w, std::vector<float>(15, 0.f), 0.5, 1, 2), Error);
+  EXPECT_THROW(error_profile(w, prob, 0.5, -1, 2), Error);
+  EXPECT_EQ(data::press_onsets(w.episode(0)), (std::vector<int64_t>{3}));
 }
 
 TEST(ClickMetrics, LogisticProbeSeparatesLinearlySeparableData) {

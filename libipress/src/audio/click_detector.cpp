@@ -146,14 +146,14 @@ LatencyStats detection_latency(const data::AudioWindows& windows, const std::vec
 ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold,
                            int onset_steps, int contact_steps, int max_episodes) {
   if (static_cast<int64_t>(prob.size()) != windows.size()) throw Error("error_profile: predictions do not match the windows");
+  if (onset_steps < 0 || contact_steps < 0 || max_episodes < 0)
+    throw Error("error_profile: onset_steps, contact_steps and max_episodes must be >= 0");
   ErrorProfile r;
   std::vector<std::pair<int64_t, int64_t>> per_episode;  // (fp count, episode index)
   int64_t offset = 0;
   for (int64_t e = 0; e < windows.num_episodes(); ++e) {
     const data::EpisodeAudio& ep = windows.episode(e);
-    std::vector<int64_t> onsets;
-    for (int64_t t = 0; t < ep.num_steps; ++t)
-      if (ep.labels[static_cast<size_t>(t)] && (t == 0 || !ep.labels[static_cast<size_t>(t - 1)])) onsets.push_back(t);
+    const std::vector<int64_t> onsets = data::press_onsets(ep);
     int64_t ep_fp = 0;
     for (int64_t t = 0; t < ep.num_steps; ++t) {
       const bool p = prob[static_cast<size_t>(offset + t)] >= threshold, y = ep.labels[static_cast<size_t>(t)] != 0;
@@ -497,9 +497,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     int64_t k = 0;
     for (int64_t e = 0; e < train_w.num_episodes(); ++e) {
       const data::EpisodeAudio& ep = train_w.episode(e);
-      std::vector<int64_t> press_steps;
-      for (int64_t t = 0; t < ep.num_steps; ++t)
-        if (ep.labels[static_cast<size_t>(t)] && (t == 0 || !ep.labels[static_cast<size_t>(t - 1)])) press_steps.push_back(t);
+      const std::vector<int64_t> press_steps = data::press_onsets(ep);
       for (int64_t t = 0; t < ep.num_steps; ++t, ++k) {
         bool around = false;
         for (int64_t p : press_steps) around = around || (t >= p - o.contact_steps && t < p + o.onset_steps);

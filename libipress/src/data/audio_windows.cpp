@@ -156,4 +156,11 @@ audio::NormStats AudioWindows::norm_stats() const {
   return s;
 }
 
+std::vector<int64_t> press_onsets(const EpisodeAudio& ep) {
+  std::vector<int64_t> onsets;
+  for (size_t t = 0; t < ep.labels.size(); ++t)
+    if (ep.labels[t] && (t == 0 || !ep.labels[t - 1])) onsets.push_back(static_cast<int64_t>(t));
+  return onsets;
+}
+
 }  // namespace ipress::data

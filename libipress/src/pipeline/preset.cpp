@@ -111,8 +111,7 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // (85 % at training seeds 1 and 3; bench/RESULTS.md, "Pipeline"). Costs ~1 min (collect,
     // features, validation windows); the capped fine-tuning epochs and policy steps are unchanged.
     // 72x96 frames for the small image encoder below: 1.4x the tiny encoder's training time at
-    // 96x128 (5.2-5.8 min against 3.8-3.9 min per policy in the pipeline; small at 96x128 is ~2x),
-    // and a better oracle than either at 96x128.
+    // 96x128 (5.2-5.8 min against 3.8-3.9 min per policy in the pipeline; small at 96x128 is 1.7x).
     p.episodes = 80;
     p.image_height = 72;
     p.image_width = 96;
@@ -143,7 +142,8 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // 96x128 brought the fingertip down 12-20 mm beside the cap whenever a start lay far out on the
     // camera's viewing side and low (the cap's image row depends on both the offset and the
     // height): oracle 85 / 72 % on two draws of 40 start poses (training seed 1), against 98 / 88 %
-    // for small at 72x96 and 95 / 82 % for small at 96x128, which trains 1.7x slower
+    // for small at 72x96 and 95 / 82 % for small at 96x128. That is on one set of 80 demos; on the
+    // pipeline's own set (seed 0) both encoders reach 48-70 %, equal within the intervals
     // (bench/RESULTS.md, "Pipeline").
     p.policy_encoder = "small";
     p.policy_warmup_steps = 100;

@@ -43,6 +43,9 @@ struct EpisodeAudio {
   int64_t frames_per_step = 0;         // (aligned)
 };
 
+/// The press onsets of ep: the steps t with label 1 whose previous label is 0 (or t = 0), ascending.
+std::vector<int64_t> press_onsets(const EpisodeAudio& ep);
+
 class AudioWindows {
  public:
   /// Loads and preprocesses the named episodes of reader (all episodes if names is empty).
