@@ -152,13 +152,22 @@ TEST(DataCollect, FailingEpisodeKeepsCompletePartsAndResumeFinishes) {
   expect_same_data(out, dir.file("fresh.h5"));
 }
 
-// Crash safety: SIGKILL at several moments of a run; every time the final name holds nothing or a
-// complete file, and the parts directory only complete episodes; --resume then completes the run.
+// Crash safety: SIGKILL at several moments of a run (once 1, 4 and 10 episodes are complete, so
+// mid-way through writing the next; counted, not timed, so a loaded machine cannot make the kill
+// land before the first episode); every time the final name holds nothing or a complete file, and
+// the parts directory only complete episodes; --resume then completes the run.
 TEST(DataCollect, KilledRunLeavesOnlyCompleteDataAndResumes) {
   TempDir dir;
   const std::string out = dir.file("d.h5");
   const int n = 30;
-  for (int delay_ms : {150, 400, 700}) {
+  auto complete_parts = [&]() {
+    int k = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir.file("d.h5.parts"), ec))
+      if (e.path().extension() == ".h5") ++k;  // run.json, *.tmp of the episode being written
+    return k;
+  };
+  for (int kill_after : {1, 4, 10}) {
     const pid_t pid = ::fork();
     ASSERT_GE(pid, 0);
     if (pid == 0) {
@@ -171,10 +180,20 @@ TEST(DataCollect, KilledRunLeavesOnlyCompleteDataAndResumes) {
       }
       ::_exit(0);
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
-    ::kill(pid, SIGKILL);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
     int status = 0;
-    ::waitpid(pid, &status, 0);
+    bool exited = false;
+    while (complete_parts() < kill_after && std::chrono::steady_clock::now() < deadline) {
+      if (::waitpid(pid, &status, WNOHANG) == pid) {
+        exited = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    if (!exited) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+    }
     if (fs::exists(out)) {
       validate_dataset(out);  // complete, or it would not be at the final name
       EXPECT_EQ(DatasetReader(out).episodes().size(), static_cast<size_t>(n));
@@ -190,7 +209,7 @@ TEST(DataCollect, KilledRunLeavesOnlyCompleteDataAndResumes) {
       EXPECT_TRUE(f.open_group(group).has_attr("num_samples")) << name;
       ++complete;
     }
-    EXPECT_GT(complete, 0) << "killed after " << delay_ms << " ms";
+    EXPECT_GE(complete, kill_after) << "killed once " << kill_after << " episodes were complete";
   }
   if (!fs::exists(out)) {
     CollectOptions o = options(out, n, 2);

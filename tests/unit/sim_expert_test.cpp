@@ -33,7 +33,7 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
   ExpertConfig e;
   SimCell cell(c);
   const auto top = cell.button_top_pos();
-  std::vector<double> peaks;
+  std::vector<double> peaks, retract_speeds;
   for (uint64_t seed = 100; seed < 124; ++seed) {
     const EpisodeRecord r = run_expert_episode(cell, e, seed);
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -54,7 +54,9 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
     for (size_t t = 0; t < T; ++t) {
       contact_ticks += r.button_contact[t];
       EXPECT_LE(r.button_contact[t], r.button_state[t]) << "t " << t;
-      if (t >= static_cast<size_t>(r.press_step)) EXPECT_EQ(r.button_state[t], 1) << "t " << t;
+      if (t >= static_cast<size_t>(r.press_step)) {
+        EXPECT_EQ(r.button_state[t], 1) << "t " << t;
+      }
     }
     EXPECT_LE(contact_ticks, 2);
     EXPECT_LT(static_cast<double>(T - r.press_step) / r.control_rate_hz, c.button_report_hold_s);
@@ -69,6 +71,13 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
     // retract at the press tick, then the TCP ends well above the button
     EXPECT_GT(r.actions[r.press_step][2], 0.0f);
     EXPECT_GT(r.eef_pos.back()[2] - top[2], e.rollout.retract_height_m);
+    // the retraction's speed (the commanded step two ticks after the press, well before the goal
+    // height) lies in the drawn range
+    const auto& ar = r.actions[r.press_step + 2];
+    const double vr = std::sqrt(ar[0] * ar[0] + ar[1] * ar[1] + ar[2] * ar[2]) * r.control_rate_hz;
+    EXPECT_GE(vr, e.retract_speed_min_mps - 1e-6);
+    EXPECT_LE(vr, e.retract_speed_max_mps + 1e-6);
+    retract_speeds.push_back(vr);
     // every action within the expert's max step
     for (const auto& a : r.actions)
       EXPECT_LE(std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]), e.max_step_m + 1e-6);
@@ -85,6 +94,9 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
               median, peaks.back());
   EXPECT_GT(median, 2.5);
   EXPECT_LT(median, 4.5);
+  // drawn per episode, not one speed for all (a click detector would learn its sound)
+  std::sort(retract_speeds.begin(), retract_speeds.end());
+  EXPECT_GT(retract_speeds.back() - retract_speeds.front(), 0.5 * (e.retract_speed_max_mps - e.retract_speed_min_mps));
 }
 
 TEST(SimExpert, ZeroReportHoldGivesTheRawSwitchAndAShorterHoldEndsOnTime) {
@@ -190,8 +202,12 @@ TEST(SimExpert, ConfigJsonAndValidation) {
   const auto j = nlohmann::json::parse(expert_config_json(e));
   EXPECT_EQ(j.at("hold_s"), 1.5);
   EXPECT_EQ(j.at("rollout").at("time_limit_s"), 30.0);
-  EXPECT_EQ(j.size(), 16u);
+  EXPECT_EQ(j.size(), 17u);
+  EXPECT_EQ(j.at("retract_speed_max_mps"), e.retract_speed_max_mps);
   e.descent_speed_min_mps = 0;
+  EXPECT_THROW(validate_expert_config(e), ipress::Error);
+  e = ExpertConfig{};
+  e.retract_speed_min_mps = 0.07;  // above the max
   EXPECT_THROW(validate_expert_config(e), ipress::Error);
   e = ExpertConfig{};
   e.retract_height_m = 0.01;  // below the success criterion's height

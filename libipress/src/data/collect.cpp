@@ -216,7 +216,8 @@ std::string collection_env_json(const sim::CellConfig& cell, const sim::ExpertCo
                    {"descent_speed_min_mps", expert.descent_speed_min_mps},
                    {"descent_speed_max_mps", expert.descent_speed_max_mps},
                    {"retract_height_m", expert.retract_height_m},
-                   {"retract_speed_mps", expert.retract_speed_mps},
+                   {"retract_speed_min_mps", expert.retract_speed_min_mps},
+                   {"retract_speed_max_mps", expert.retract_speed_max_mps},
                    {"hold_s", expert.hold_s},
                    {"max_step_m", expert.max_step_m},
                    {"time_limit_s", expert.rollout.time_limit_s}};

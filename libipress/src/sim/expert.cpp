@@ -40,8 +40,9 @@ void validate_expert_config(const ExpertConfig& c) {
   require(c.via_lateral_m >= 0 && c.aim_error_m >= 0, "via_lateral_m and aim_error_m must be >= 0");
   require(c.retract_height_m > c.rollout.retract_height_m,
           "retract_height_m must exceed rollout.retract_height_m (the success criterion)");
-  require(c.retract_speed_mps > 0 && c.hold_s >= 0 && c.max_step_m > 0,
-          "retract_speed_mps, max_step_m must be > 0 and hold_s >= 0");
+  require(c.retract_speed_min_mps > 0 && c.retract_speed_max_mps >= c.retract_speed_min_mps,
+          "retraction speeds must be 0 < min <= max");
+  require(c.hold_s >= 0 && c.max_step_m > 0, "max_step_m must be > 0 and hold_s >= 0");
 }
 
 std::string expert_config_json(const ExpertConfig& c) {
@@ -58,7 +59,8 @@ std::string expert_config_json(const ExpertConfig& c) {
   j["descent_speed_min_mps"] = c.descent_speed_min_mps;
   j["descent_speed_max_mps"] = c.descent_speed_max_mps;
   j["retract_height_m"] = c.retract_height_m;
-  j["retract_speed_mps"] = c.retract_speed_mps;
+  j["retract_speed_min_mps"] = c.retract_speed_min_mps;
+  j["retract_speed_max_mps"] = c.retract_speed_max_mps;
   j["hold_s"] = c.hold_s;
   j["max_step_m"] = c.max_step_m;
   j["rollout"] = {{"time_limit_s", c.rollout.time_limit_s},
@@ -107,6 +109,8 @@ void ExpertPolicy::reset(uint64_t seed, const Observation& first) {
   const double speed = g.uniform(cfg_.approach_speed_min_mps, cfg_.approach_speed_max_mps);
   approach_s_ = std::max(0.5, length / speed);
   descent_mps_ = g.uniform(cfg_.descent_speed_min_mps, cfg_.descent_speed_max_mps);
+  // drawn last, so the draws above (and with them every approach) do not depend on it
+  retract_mps_ = g.uniform(cfg_.retract_speed_min_mps, cfg_.retract_speed_max_mps);
 }
 
 std::array<double, 3> ExpertPolicy::planned(double t_s) const {
@@ -133,8 +137,8 @@ std::array<double, 3> ExpertPolicy::act(const Observation& obs) {
     case Phase::Retract: {
       const double goal_z = top_[2] + cfg_.retract_height_m;
       const double dz = goal_z - p[2];
-      a = clip({p2_[0] - p[0], p2_[1] - p[1], dz}, cfg_.retract_speed_mps * dt_);
-      if (dz <= cfg_.retract_speed_mps * dt_) phase_ = Phase::Hold;
+      a = clip({p2_[0] - p[0], p2_[1] - p[1], dz}, retract_mps_ * dt_);
+      if (dz <= retract_mps_ * dt_) phase_ = Phase::Hold;
       break;
     }
     case Phase::Hold:

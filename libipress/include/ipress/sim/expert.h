@@ -1,9 +1,9 @@
 #pragma once
 // The automated expert of the demonstrations: start uniformly in a box above the button, a smooth
 // randomised approach (quadratic Bezier through a random via-point, minimum-jerk timing) to a point
-// a few millimetres above the cap, a slow final descent, retraction as soon as the instrumented
-// button_state reads 1 at a control tick, then a hold above the button. Actions are relative EEF
-// displacements at the control rate, clipped to max_step_m.
+// a few millimetres above the cap, a slow final descent, retraction (at a speed drawn per episode)
+// as soon as the instrumented button_state reads 1 at a control tick, then a hold above the button.
+// Actions are relative EEF displacements at the control rate, clipped to max_step_m.
 #include <array>
 #include <cstdint>
 #include <string>
@@ -34,7 +34,11 @@ struct ExpertConfig {
   double descent_speed_max_mps = 0.008;
   // retract and hold
   double retract_height_m = 0.03;  // above the cap top
-  double retract_speed_mps = 0.03;
+  // retraction speed, drawn per episode: a fixed speed puts the same motor sound after every press,
+  // a cue a click detector learns instead of the click (bench/RESULTS.md, "Click detector"). The
+  // slowest retraction and the hold end within the button's 3-s report hold.
+  double retract_speed_min_mps = 0.02;
+  double retract_speed_max_mps = 0.06;
   double hold_s = 1.0;
   double max_step_m = 0.01;  // per control tick
   RolloutConfig rollout;     // time limit and the success criterion's retract height
@@ -64,7 +68,7 @@ class ExpertPolicy : public Policy {
   double dt_;
   Phase phase_ = Phase::Approach;
   std::array<double, 3> p0_{}, via_{}, p2_{};  // Bezier control points
-  double approach_s_ = 1.0, descent_mps_ = 0.006;
+  double approach_s_ = 1.0, descent_mps_ = 0.006, retract_mps_ = 0.03;
   int tick_ = 0, hold_ticks_ = 0;
 };
 
