@@ -11,8 +11,11 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_option("--init", o->init, "generic AST checkpoint (pretrain-ast)")->required();
   sub->add_option("--out", o->out, "click detector checkpoint (safetensors)")->required();
   sub->add_option("--report", o->report, "JSON report (default: <out stem>.json)");
+  sub->add_option("--features", o->features_out,
+                  "also write the detector's feature cache for --data (what `ipress features` makes) from the final "
+                  "evaluation");
   sub->add_option("--preset", o->preset,
-                  "quick (lr 1e-4, 14 epochs of <= 150 steps, foreign-sound mix 0.3) or paper (lr 1e-5, 10 full "
+                  "quick (lr 2e-4, 16 epochs of <= 150 steps, foreign-sound mix 0.3) or paper (lr 1e-5, 10 full "
                   "epochs, no mix)")
       ->capture_default_str();
   sub->add_option("--epochs", o->epochs, "epochs (0: the preset's)");
@@ -39,6 +42,9 @@ void add_finetune_ast_command(CLI::App& app) {
   sub->add_option("--distractor-mix", o->distractor_mix,
                   "probability of mixing a segment of a foreign-sound track into a training window (0: off; "
                   "default: the preset's)");
+  sub->add_option("--motor-mix", o->motor_mix,
+                  "probability of mixing a segment of a track of the robot's own motion sound into a training window, so "
+                  "that the detector cannot key on the motion (0: off, the default)");
   sub->add_flag("--random-head", [o](int64_t) { o->head_from_probe = false; },
                 "start the click head at random instead of from the linear probe (LP-FT)");
   sub->callback([o]() { audio::finetune_ast(*o); });

@@ -20,7 +20,7 @@ void add_pipeline_command(CLI::App& app) {
   CLI::App* sub = app.add_subcommand(
       "pipeline", "the whole experiment, resumable: collect -> pretrain-ast -> finetune-ast -> train-policy -> "
                   "evaluate -> wasserstein-report");
-  sub->add_option("--preset", a->preset, "micro (test size) | quick (~25 min on 2 cores) | paper")->capture_default_str();
+  sub->add_option("--preset", a->preset, "micro (test size) | quick (~30 min on 2 cores) | paper")->capture_default_str();
   sub->add_option("--out", a->options.out, "run directory (runs/NAME); re-running resumes it")->required();
   sub->add_flag("--ablations", a->options.ablations, "also the vision-only and oracle policies");
   sub->add_option("--strategies", a->strategies, "comma-separated strategies instead of the paper's four (+ ablations)");

@@ -159,8 +159,9 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("report: "), std::string::npos) << r.output;
   const auto first = statuses(dir);
-  // collect, pretrain, finetune, 2 feature caches, 6 x (train + evaluate), report
-  EXPECT_EQ(first.size(), 1u + 1 + 1 + 2 + 12 + 1);
+  // collect, pretrain, finetune (which writes the click feature cache), the generic feature cache,
+  // 6 x (train + evaluate), report
+  EXPECT_EQ(first.size(), 1u + 1 + 1 + 1 + 12 + 1);
   for (const auto& [name, status] : first) EXPECT_EQ(status, "ran") << name;
   check_artefacts(dir);
   // With 2 threads the six trainings ran two at a time, as `ipress train-policy` children of 1

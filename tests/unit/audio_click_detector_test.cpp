@@ -16,6 +16,7 @@
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
 #include "ipress/data/audio_windows.h"
+#include "ipress/data/feature_cache.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/nn/linear.h"
 #include "unit/click_test_data.h"
@@ -193,6 +194,7 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   o.quiet = true;
   o.probe = true;
   o.head_from_probe = false;  // the resumed run below skips the probe, so both start from a random head
+  o.features_out = dir.file("a_feats.h5");
   const FinetuneReport a = finetune_ast(o);
   EXPECT_EQ(a.epoch_loss.size(), 2u);
   EXPECT_EQ(a.train.n, a.train_windows);
@@ -218,6 +220,34 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   EXPECT_EQ(click.model->config().num_classes, 1);
   EXPECT_EQ(j["head_init"].get<std::string>(), "random");
   EXPECT_DOUBLE_EQ(a.distractor_mix, 0.3);  // the quick preset's foreign-sound mixing (unset in o)
+
+  // The feature cache written from the final evaluation is the one `ipress features` makes from the
+  // checkpoint (other batch size: 16 instead of 2), and is valid for it.
+  {
+    data::FeatureCacheOptions f;
+    f.data = data;
+    f.ast = o.out;
+    f.out = dir.file("a_feats.h5");
+    f.threads = 1;
+    f.quiet = true;
+    EXPECT_EQ(data::ensure_feature_cache(f), data::CacheStatus::Reused);
+    f.out = dir.file("b_feats.h5");
+    EXPECT_EQ(data::ensure_feature_cache(f), data::CacheStatus::Built);
+    const data::FeatureCache fa(dir.file("a_feats.h5")), fb(f.out);
+    EXPECT_TRUE(fa.matches(o.out));
+    EXPECT_EQ(fa.ast_task(), "click");
+    ASSERT_EQ(fa.episodes(), fb.episodes());
+    ASSERT_EQ(fa.episodes().size(), 3u);
+    for (const std::string& ep : fa.episodes()) {
+      const std::vector<float> ea = fa.embedding(ep), eb = fb.embedding(ep), la = fa.logits(ep), lb = fb.logits(ep);
+      ASSERT_EQ(ea.size(), eb.size()) << ep;
+      ASSERT_EQ(la.size(), lb.size()) << ep;
+      for (size_t i = 0; i < ea.size(); ++i) ASSERT_NEAR(ea[i], eb[i], 1e-5f) << ep << " " << i;
+      for (size_t i = 0; i < la.size(); ++i) ASSERT_NEAR(la[i], lb[i], 1e-5f) << ep << " " << i;
+      EXPECT_EQ(fa.predicted_state(ep), fb.predicted_state(ep)) << ep;
+    }
+  }
+  o.features_out.clear();
 
   // LP-FT: with the head from the probe and no training step (lr ~ 0), the model is the probe:
   // its valid metrics equal the probe's.
@@ -249,6 +279,16 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
     if (name.rfind("optimizer.step", 0) != 0) {
       ASSERT_EQ(fa.get_f32(name).values, fc.get_f32(name).values) << name;
     }
+  // The final valid evaluation is the last epoch's validation pass (reused, not recomputed); a
+  // resumed run with every epoch done trains nothing and evaluates the checkpoint afresh: the same.
+  EXPECT_EQ(a.valid.tp, a.epoch_valid.back().tp);
+  EXPECT_EQ(a.valid.fp, a.epoch_valid.back().fp);
+  EXPECT_DOUBLE_EQ(a.valid.roc_auc, a.epoch_valid.back().roc_auc);
+  const FinetuneReport c3 = finetune_ast(c);
+  EXPECT_TRUE(c3.epoch_valid.empty());
+  EXPECT_EQ(c3.valid.tp, a.valid.tp);
+  EXPECT_EQ(c3.valid.fp, a.valid.fp);
+  EXPECT_DOUBLE_EQ(c3.valid.roc_auc, a.valid.roc_auc);
 }
 
 TEST(ClickFinetune, BadInputs) {
@@ -269,6 +309,14 @@ TEST(ClickFinetune, BadInputs) {
   o.max_steps_per_epoch = -1;
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("max-steps-per-epoch"), std::string::npos) << e.what(); }
   o.max_steps_per_epoch.reset();
+  o.data = dir.file("ok.h5");
+  testing_support::write_click_dataset(o.data, 3);
+  o.features_out = dir.file("f.h5");
+  o.negatives_per_positive = 2;  // the train evaluation is then a sample: no cache of every step
+  try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("--features"), std::string::npos) << e.what(); }
+  EXPECT_FALSE(std::filesystem::exists(o.features_out));
+  o.features_out.clear();
+  o.negatives_per_positive = 0;
   o.data = dir.file("novalid.h5");
   testing_support::write_click_dataset(o.data, 3, 144000, true, 0.0);
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("valid"), std::string::npos) << e.what(); }
@@ -379,4 +427,23 @@ TEST(ClickFinetune, DistractorTrackAndPowerAdditiveMixing) {
   for (size_t i = 0; i < m.size(); i += 17)
     EXPECT_NEAR(m[i], std::log(std::exp(double(w[i])) + std::exp(double(t[3 * 128 + i]))), 1e-5) << i;
   EXPECT_THROW(mix_log_mel(m.data(), 2, t, 4), Error);
+}
+
+// The motor track: segments at rest (the floor) and moving, far above it; deterministic per seed.
+TEST(ClickFinetune, MotorTrackMovesAndRests) {
+  const std::vector<float> track = motor_track_fbank(30.0, 0.075, 5);
+  ASSERT_EQ(track.size() % 128, 0u);
+  const int64_t frames = static_cast<int64_t>(track.size()) / 128;
+  EXPECT_NEAR(double(frames), 2998.0, 1.0);  // 30 s of 10-ms frames (two microphones: 15 s each)
+  std::vector<float> energy(static_cast<size_t>(frames), 0.0f);
+  for (int64_t f = 0; f < frames; ++f)
+    for (int64_t b = 0; b < 128; ++b) energy[size_t(f)] += track[size_t(f * 128 + b)] / 128.0f;
+  std::vector<float> sorted = energy;
+  std::sort(sorted.begin(), sorted.end());
+  const float quiet = sorted[sorted.size() / 20], loud = sorted[sorted.size() * 19 / 20];
+  EXPECT_GT(loud - quiet, 3.0f) << "no rest or no motion in 30 s";
+  EXPECT_EQ(motor_track_fbank(30.0, 0.075, 5), track);
+  EXPECT_NE(motor_track_fbank(30.0, 0.075, 6), track);
+  EXPECT_THROW(motor_track_fbank(2.0, 0.075, 5), Error);
+  EXPECT_THROW(motor_track_fbank(30.0, 0.0, 5), Error);
 }

@@ -8,7 +8,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <numeric>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -21,6 +23,7 @@
 #include "ipress/core/threads.h"
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/resample.h"
+#include "ipress/data/feature_cache.h"
 #include "ipress/optim/adam.h"
 #include "ipress/sim/microphone.h"
 #include "ipress/optim/schedule.h"
@@ -317,6 +320,43 @@ std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64
   return fbank(resample(audio48, mc.sample_rate_hz, 16000.0));
 }
 
+std::vector<float> motor_track_fbank(double seconds, double max_speed_mps, uint64_t seed) {
+  if (!(seconds >= 3.0) || !(max_speed_mps > 0)) throw Error("motor track: needs >= 3 s and a top speed > 0");
+  sim::MicrophoneConfig mc;
+  mc.room_noise_db_min = mc.room_noise_db_max = -140;  // below the 24-bit floor: the motor only
+  mc.rub_gain = 0;
+  mc.distractor_rate_hz = 0;
+  Generator g(seed);
+  const double tick_s = 0.1, physics_s = 0.001, ramp_s = 0.2, mic_s = 15.0;
+  std::vector<float> audio48;
+  double v = 0, from = 0, to = 0, seg_start = 0, seg_end = 0;
+  for (int64_t m = 0; m * mic_s < seconds; ++m) {
+    sim::Microphone mic(mc, sim::ClickSound{}, g.next_u64());
+    const double t0 = m * mic_s, length = std::min(mic_s, seconds - t0);
+    std::vector<sim::AcousticState> states;
+    for (int64_t tick = 0; (tick + 1) * tick_s <= length + 1e-9; ++tick) {
+      states.clear();
+      for (int64_t k = 0; k < 100; ++k) {
+        const double t = tick * tick_s + k * physics_s;  // this microphone's time
+        if (t0 + t >= seg_end) {                          // next segment
+          from = v;
+          to = g.uniform() < 1.0 / 3.0 ? 0.0 : g.uniform(0.05, 1.0) * max_speed_mps;
+          seg_start = t0 + t;
+          seg_end = seg_start + g.uniform(0.3, 3.0);
+        }
+        const double u = std::min(1.0, (t0 + t - seg_start) / ramp_s);
+        v = from + u * (to - from);
+        sim::AcousticState st;
+        st.time_s = t;
+        st.eef_velocity_mps = {0, 0, v};
+        states.push_back(st);
+      }
+      mic.synthesize(states, {}, (tick + 1) * tick_s, audio48);
+    }
+  }
+  return fbank(resample(audio48, mc.sample_rate_hz, 16000.0));
+}
+
 void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0) {
   const int64_t bins = data::kWindowBins;
   if (frame0 < 0 || (frame0 + frames) * bins > static_cast<int64_t>(track.size()))
@@ -402,6 +442,7 @@ std::string FinetuneReport::json() const {
   j["windows"] = {{"train", train_windows}, {"valid", valid_windows}, {"train_positive", train_positive},
                   {"valid_positive", valid_positive}};
   j["distractor_mix"] = distractor_mix;
+  j["motor_mix"] = motor_mix;
   j["head_init"] = head_from_probe ? "linear probe (LP-FT)" : "random";
   j["epoch_loss"] = epoch_loss;
   nlohmann::json ev = nlohmann::json::array();
@@ -447,23 +488,60 @@ std::string FinetuneReport::table() const {
 
 // ---- fine-tuning ------------------------------------------------------------------------------------
 
+namespace {
+
+// FinetuneOptions::features_out: the rows of the two splits' outputs in the dataset's episode order.
+void write_features(const FinetuneOptions& o, const data::DatasetReader& reader, const data::AudioWindows& train_w,
+                    const WindowOutputs& train_out, const data::AudioWindows& valid_w, const WindowOutputs& valid_out) {
+  std::map<std::string, std::pair<const WindowOutputs*, int64_t>> rows_of;  // episode -> (outputs, first row)
+  for (auto [w, out] : {std::pair{&train_w, &train_out}, std::pair{&valid_w, &valid_out}}) {
+    int64_t k = 0;
+    for (int64_t e = 0; e < w->num_episodes(); ++e) {
+      rows_of[w->episode(e).name] = {out, k};
+      k += w->episode(e).num_steps;
+    }
+  }
+  WindowOutputs all;
+  all.dim = train_out.dim;
+  all.classes = train_out.classes;
+  for (const std::string& name : reader.episodes()) {
+    const auto [out, k0] = rows_of.at(name);
+    const int64_t T = reader.meta(name).num_samples;
+    all.embedding.insert(all.embedding.end(), out->embedding.begin() + k0 * all.dim, out->embedding.begin() + (k0 + T) * all.dim);
+    all.logits.insert(all.logits.end(), out->logits.begin() + k0 * all.classes, out->logits.begin() + (k0 + T) * all.classes);
+    all.n += T;
+  }
+  char thr[32];  // the threshold as the checkpoint records it (click.threshold), so as `features` reads it
+  std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
+  data::write_feature_cache(o.features_out, o.data, o.out, "click", std::stod(thr), all);
+  if (!o.quiet) std::fprintf(stderr, "finetune-ast: wrote the feature cache %s (%lld steps)\n", o.features_out.c_str(),
+                             static_cast<long long>(all.n));
+}
+
+}  // namespace
+
 FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
   if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
   const bool quick = o.preset == "quick";
   const double mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
+  const double motor_mix = o.motor_mix.value_or(0.0);
   const int64_t max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
   if (!(mix >= 0 && mix <= 1))
     throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(mix));
   if (mix > 0 && !(o.distractor_rate_hz > 0))
     throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
+  if (!(motor_mix >= 0 && motor_mix <= 1))
+    throw Error("finetune-ast: --motor-mix is a probability in [0, 1], got " + std::to_string(motor_mix));
+  if (motor_mix > 0 && !(o.motor_max_speed_mps > 0))
+    throw Error("finetune-ast: motor_max_speed_mps must be > 0 when mixing motor sound");
   if (max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
   const int emphasis = o.press_emphasis.value_or(1);
   if (emphasis < 1 || o.onset_steps < 0 || o.contact_steps < 0)
     throw Error("finetune-ast: --press-emphasis must be >= 1 (1: off) and the onset/contact step counts >= 0");
-  const int epochs = o.epochs > 0 ? o.epochs : (quick ? 14 : 10);
-  const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 1e-4);
+  const int epochs = o.epochs > 0 ? o.epochs : (quick ? 16 : 10);
+  const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 2e-4);
   std::string report_path = o.report;
   if (report_path.empty()) {
     std::filesystem::path p(o.out);
@@ -523,6 +601,15 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (balanced) rep.pos_weight = static_cast<double>(epoch_windows - static_cast<int64_t>(positives.size())) / positives.size();
   rep.balanced = balanced;
   rep.epoch_windows = epoch_windows;
+  if (!o.features_out.empty()) {
+    if (balanced)
+      throw Error("finetune-ast: --features needs the final evaluation of every training window, not balanced sampling "
+                  "(--negatives-per-positive)");
+    if (train_names.size() + valid_names.size() != reader.episodes().size())
+      throw Error(o.data + ": --features needs every episode in /mask/train or /mask/valid (" +
+                  std::to_string(train_names.size() + valid_names.size()) + " of " +
+                  std::to_string(reader.episodes().size()) + " are)");
+  }
   // Train-split evaluation set: all windows, or (balanced) one seed-derived balanced draw.
   std::vector<int64_t> eval_train;
   if (balanced) {
@@ -579,6 +666,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   }
   rep.head_from_probe = lpft;
   rep.distractor_mix = mix;
+  rep.motor_mix = motor_mix;
   init.model.reset();
 
   optim::AdamWOptions aopt;
@@ -608,11 +696,18 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     track = distractor_track_fbank(120.0, o.distractor_rate_hz, Generator::derive(o.seed, 3).next_u64());
     track_frames = static_cast<int64_t>(track.size()) / data::kWindowBins;
   }
+  std::vector<float> motor;
+  int64_t motor_frames = 0;
+  if (motor_mix > 0) {
+    motor = motor_track_fbank(120.0, o.motor_max_speed_mps, Generator::derive(o.seed, 4).next_u64());
+    motor_frames = static_cast<int64_t>(motor.size()) / data::kWindowBins;
+  }
   const Tensor pos_weight = from_vector({static_cast<float>(rep.pos_weight)}, Shape{1});
   const int64_t wsize = data::kWindowFrames * data::kWindowBins;
   std::vector<float> raw(static_cast<size_t>(wsize));
   const auto t0 = std::chrono::steady_clock::now();
   int64_t trained_windows = 0;
+  std::optional<WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
   for (int epoch = start_epoch; epoch < epochs; ++epoch) {
     Generator gen = Generator::derive(o.seed, 1000 + static_cast<uint64_t>(epoch));
     std::vector<int64_t> order;
@@ -648,6 +743,9 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
         if (mix > 0 && gen.uniform() < mix)
           mix_log_mel(raw.data(), data::kWindowFrames, track,
                       static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(track_frames - data::kWindowFrames + 1))));
+        if (motor_mix > 0 && gen.uniform() < motor_mix)
+          mix_log_mel(raw.data(), data::kWindowFrames, motor,
+                      static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(motor_frames - data::kWindowFrames + 1))));
         // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
         // (0 - mean) / (2 std) = +2.6 for the cell's quiet audio (mean -10.6, std 2.0), a loud band
         // across the whole window that looks more like a click than the click does
@@ -672,6 +770,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     WindowOutputs vo = infer_windows(*model, valid_w, norm, o.batch);
     BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
     rep.epoch_valid.push_back(vm);
+    last_valid = std::move(vo);
     if (!o.quiet)
       std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, epochs,
                    rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
@@ -691,7 +790,8 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   rep.windows_per_second = rep.train_seconds > 0 ? trained_windows / rep.train_seconds : 0;
 
   WindowOutputs tro = infer_windows(*model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
-  WindowOutputs vao = infer_windows(*model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
+  const WindowOutputs vao = last_valid ? std::move(*last_valid)
+                                       : infer_windows(*model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
   const std::vector<float> ptr = sigmoid_of(tro.logits), pva = sigmoid_of(vao.logits);
   rep.train = binary_metrics(ptr, ytr_eval, o.threshold);
   rep.valid = binary_metrics(pva, yva, o.threshold);
@@ -701,6 +801,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   rep.contact_steps = o.contact_steps;
   if (!balanced) rep.train_errors = error_profile(train_w, ptr, o.threshold, o.onset_steps, o.contact_steps);
   rep.valid_errors = error_profile(valid_w, pva, o.threshold, o.onset_steps, o.contact_steps);
+  if (!o.features_out.empty()) write_features(o, reader, train_w, tro, valid_w, vao);
   write_text_atomic(report_path, rep.json());
   if (!o.quiet) std::fputs(rep.table().c_str(), stdout);
   return rep;

@@ -64,20 +64,32 @@ CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
   if (o.threads > 0) set_num_threads(o.threads);
   audio::AstCheckpoint ck = audio::load_ast_checkpoint(o.ast);
   AudioWindows windows(reader, {}, /*require_labels=*/false);
-  audio::WindowOutputs wo = audio::infer_windows(*ck.model, windows, ck.norm, o.batch, o.quiet ? "" : "features");
+  const audio::WindowOutputs wo = audio::infer_windows(*ck.model, windows, ck.norm, o.batch, o.quiet ? "" : "features");
   double threshold = 0.5;
   auto it = ck.meta.extra.find("click.threshold");
   if (it != ck.meta.extra.end()) threshold = std::stod(it->second);
-  const bool click = ck.task == "click" && wo.classes == 1;
+  write_feature_cache(o.out, o.data, o.ast, ck.task, threshold, wo);
+  if (!o.quiet) std::fprintf(stderr, "features: wrote %s (%lld steps, D=%lld, C=%lld)\n", o.out.c_str(),
+                             static_cast<long long>(windows.size()), static_cast<long long>(wo.dim), static_cast<long long>(wo.classes));
+  return CacheStatus::Built;
+}
 
-  const std::string tmp = o.out + ".tmp";
+void write_feature_cache(const std::string& out, const std::string& data_path, const std::string& ast, const std::string& task,
+                         double threshold, const audio::WindowOutputs& wo) {
+  DatasetReader reader(data_path);
+  if (wo.n != reader.info().total || static_cast<int64_t>(wo.embedding.size()) != wo.n * wo.dim ||
+      static_cast<int64_t>(wo.logits.size()) != wo.n * wo.classes)
+    throw Error(out + ": " + std::to_string(wo.n) + " feature rows for the " + std::to_string(reader.info().total) +
+                " steps of " + data_path);
+  const bool click = task == "click" && wo.classes == 1;
+  const std::string tmp = out + ".tmp";
   try {
     h5::File f = h5::File::create(tmp);
     f.set_attr("kind", "ast_features");
-    f.set_attr("ast_hash", hash);
-    f.set_attr("ast_path", o.ast);
-    f.set_attr("ast_task", ck.task);
-    f.set_attr("dataset_path", o.data);
+    f.set_attr("ast_hash", file_content_hash(ast));
+    f.set_attr("ast_path", ast);
+    f.set_attr("ast_task", task);
+    f.set_attr("dataset_path", data_path);
     f.set_attr("dataset_total", reader.info().total);
     f.set_attr("dataset_episodes", reader.episodes());
     f.set_attr("embedding_dim", wo.dim);
@@ -86,10 +98,9 @@ CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
     f.set_attr("ipress_version", version_string());
     h5::Group data = f.create_group("data");
     int64_t k0 = 0;
-    for (int64_t e = 0; e < windows.num_episodes(); ++e) {
-      const EpisodeAudio& ep = windows.episode(e);
-      const int64_t T = ep.num_steps;
-      h5::Group g = data.create_group(ep.name);
+    for (const std::string& name : reader.episodes()) {
+      const int64_t T = reader.meta(name).num_samples;
+      h5::Group g = data.create_group(name);
       g.write_dataset<float>("embedding", wo.embedding.data() + k0 * wo.dim, {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.dim)});
       g.write_dataset<float>("logits", wo.logits.data() + k0 * wo.classes, {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.classes)});
       std::vector<uint8_t> state(static_cast<size_t>(T), 0);
@@ -104,15 +115,12 @@ CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
       k0 += T;
     }
     f.close();
-    std::filesystem::rename(tmp, o.out);
+    std::filesystem::rename(tmp, out);
   } catch (...) {
     std::error_code ec;
     std::filesystem::remove(tmp, ec);
     throw;
   }
-  if (!o.quiet) std::fprintf(stderr, "features: wrote %s (%lld steps, D=%lld, C=%lld)\n", o.out.c_str(),
-                             static_cast<long long>(windows.size()), static_cast<long long>(wo.dim), static_cast<long long>(wo.classes));
-  return CacheStatus::Built;
 }
 
 FeatureCache::FeatureCache(const std::string& path) : path_(path) {

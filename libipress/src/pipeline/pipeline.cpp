@@ -439,6 +439,13 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
 
   const fs::path demos = dir / "demos.h5", generic = dir / "ast_generic.safetensors",
                  click = dir / "ast_click.safetensors", report_dir = dir / "report";
+  // A feature cache is a stage's valid output when it was made from this AST over these demos.
+  auto validate_cache = [demos](const fs::path& cache, const fs::path& ast) {
+    const data::FeatureCache c(cache.string());
+    require(c.matches(ast.string()), cache.string() + ": made from another AST than " + ast.string());
+    require(c.episodes() == data::DatasetReader(demos.string()).episodes(),
+            cache.string() + ": its episodes differ from " + demos.string() + "'s");
+  };
   const fs::path feats_generic = dir / "features_generic.h5", feats_click = dir / "features_click.h5";
   auto needs = [&](diffusion::Strategy want) {
     for (const auto& s : strategies)
@@ -448,6 +455,9 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   const bool need_generic_feats = needs(diffusion::Strategy::GenericEmbedding);
   const bool need_click_feats =
       needs(diffusion::Strategy::DeepFusionEmbedding) || needs(diffusion::Strategy::DeepFusionLogits);
+  // finetune-ast's final evaluation runs the detector over every window already (unless balanced
+  // sampling evaluates a sample), so it writes the click feature cache too: no features stage.
+  const bool finetune_writes_click_feats = need_click_feats && p.negatives_per_positive == 0;
 
   std::printf("pipeline: preset %s -> %s (seed %llu, %d threads)\n%s  policies      %s\n", p.name.c_str(),
               o.out.c_str(), static_cast<unsigned long long>(o.seed), threads, p.describe().c_str(), [&] {
@@ -524,6 +534,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     Stage s;
     s.name = s.key = "finetune-ast";
     s.outputs = {click};
+    if (finetune_writes_click_feats) s.outputs.push_back(feats_click);
     s.inputs = {demos, generic};
     s.after = {"collect", "pretrain-ast"};
     s.settings = {{"finetune_ast", preset_json["finetune_ast"]}, {"seed", seed_of(3)}};
@@ -543,17 +554,20 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       f.max_steps_per_epoch = p.finetune_max_steps_per_epoch;
       f.negatives_per_positive = p.negatives_per_positive;
       f.distractor_mix = p.finetune_distractor_mix;
+      f.motor_mix = p.finetune_motor_mix;
       if (p.finetune_press_emphasis > 0) f.press_emphasis = p.finetune_press_emphasis;
+      if (finetune_writes_click_feats) f.features_out = feats_click.string();
       f.seed = seed_of(3);
       f.quiet = !o.progress;
       const audio::FinetuneReport r = audio::finetune_ast(f);
       std::printf("   click detector valid F1 %.3f, FN rate %.3f (%lld windows)\n", r.valid.f1, r.valid.fn_rate,
                   static_cast<long long>(r.valid.n));
     };
-    s.validate = [click] {
+    s.validate = [&, click] {
       const audio::AstCheckpoint c = audio::load_ast_checkpoint(click.string());
       require(c.task == "click" && c.model->config().num_classes == 1,
               click.string() + ": not a one-logit click detector (task '" + c.task + "')");
+      if (finetune_writes_click_feats) validate_cache(feats_click, click);
     };
     runner.add(std::move(s));
   }
@@ -583,16 +597,11 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       return std::vector<std::string>{"features", "--data", demos.string(), "--ast", ast.string(), "--out", out.string(),
                                       "--threads", std::to_string(child_threads), "--force"};
     };
-    s.validate = [demos, ast, out] {
-      const data::FeatureCache c(out.string());
-      require(c.matches(ast.string()), out.string() + ": made from another AST than " + ast.string());
-      require(c.episodes() == data::DatasetReader(demos.string()).episodes(),
-              out.string() + ": its episodes differ from " + demos.string() + "'s");
-    };
+    s.validate = [&, ast, out] { validate_cache(out, ast); };
     runner.add(std::move(s));
   };
   if (need_generic_feats) feature_stage("generic", generic, feats_generic, "pretrain-ast");
-  if (need_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
+  if (need_click_feats && !finetune_writes_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
 
   // What each strategy hears: the AST it is bound to and the feature cache it trains on.
   struct Hearing {
@@ -604,7 +613,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     if (strat == diffusion::Strategy::GenericEmbedding) {
       h = {generic, feats_generic, "pretrain-ast", "features generic"};
     } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
-      h = {click, feats_click, "finetune-ast", "features click"};
+      h = {click, feats_click, "finetune-ast", finetune_writes_click_feats ? "finetune-ast" : "features click"};
     } else if (strat == diffusion::Strategy::SoftSensor) {
       h.ast = click, h.ast_stage = "finetune-ast";
     }

@@ -25,6 +25,7 @@ std::string PipelinePreset::to_json() const {
                        {"negatives_per_positive", negatives_per_positive},
                        {"probe", finetune_probe},
                        {"distractor_mix", finetune_distractor_mix},
+                       {"motor_mix", finetune_motor_mix},
                        {"press_emphasis", finetune_press_emphasis}};
   j["train_policy"] = {{"preset", policy_preset},
                        {"steps", policy_steps},
@@ -52,7 +53,7 @@ std::string PipelinePreset::describe() const {
   std::snprintf(buf, sizeof buf,
                 "  collect       %lld demos, %dx%d images, button %s, valid fraction %.2f\n"
                 "  pretrain-ast  %s (tstride %lld), %lld steps x batch %d\n"
-                "  finetune-ast  preset %s, epochs %s, batch %d, %s%s%s\n"
+                "  finetune-ast  preset %s, epochs %s, batch %d, %s%s%s%s\n"
                 "  train-policy  preset %s, encoder %s, U-Net %s, %lld steps x batch %lld, lr %s\n"
                 "  evaluate      %lld rollouts per policy (time limit %s), audio latency %.0f ms\n",
                 static_cast<long long>(episodes), image_height, image_width, button_type.c_str(), valid_fraction,
@@ -68,6 +69,9 @@ std::string PipelinePreset::describe() const {
                 finetune_distractor_mix > 0
                     ? (", foreign sounds mixed into " + std::to_string(static_cast<int>(100 * finetune_distractor_mix + 0.5)) +
                        " % of the windows").c_str()
+                    : "",
+                finetune_motor_mix > 0
+                    ? (", motor sound into " + std::to_string(static_cast<int>(100 * finetune_motor_mix + 0.5)) + " %").c_str()
                     : "",
                 policy_preset.c_str(), policy_encoder.empty() ? "preset's" : policy_encoder.c_str(),
                 dims.empty() ? "preset's" : dims.c_str(), static_cast<long long>(policy_steps),
@@ -104,8 +108,8 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
   } else if (name == "quick") {
-    // Sized for the 30-min goal on 2 cores (measured 25 min 20 s with two stages at a time from a
-    // queue: bench/RESULTS.md, "Pipeline").
+    // Sized for the 30-min goal on 2 cores (bench/RESULTS.md, "Pipeline"; two stages at a time
+    // from a queue).
     // 80 demonstrations: with 40 the oracle's failures were the same start poses at every image
     // size (96x128, 120x160, 240x320: 72-75 %); 80 fixed the ones starting behind the button
     // (85 % at training seeds 1 and 3; bench/RESULTS.md, "Pipeline"). Costs ~1 min (collect,
@@ -123,13 +127,13 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.pretrain_batch = 8;
     p.pretrain_valid_per_class = 6;
     // With button_state held for the 3-s window after a press, ~33 % of the windows are positive,
-    // so balanced sampling brings nothing. finetune-ast's quick preset: LP-FT at lr 1e-4 with
-    // foreign-sound mixing 0.3, capped epochs (150 steps = 1 200 random windows each), here 6 of
-    // them instead of its 14 (bench/RESULTS.md, click detector and pipeline): on this preset's own
-    // seed-0 data 6, 8 and 14 epochs reached valid F1 0.868, 0.874 and 0.879 (FN 6.2, 7.4, 7.4 %);
-    // on run i's data 14 epochs reached 0.991, 0.965-0.991 from epoch 6 on. 6 instead of 14 save
-    // 9 of the pipeline's minutes.
-    p.finetune_epochs = 6;
+    // so balanced sampling brings nothing. finetune-ast's quick preset: LP-FT at lr 2e-4 with
+    // foreign-sound mixing 0.3, capped epochs (150 steps = 1 200 random windows each), here 12 of
+    // them instead of its 16, for the 30-min goal. The detector learns the click in a sudden drop of
+    // the loss whose epoch depends on the seed: on this preset's data 12 epochs reached valid F1
+    // 0.929 (FN 3.9 %) at its fine-tuning seed and 0.993 (0.9 %) at seed 1, 16 epochs 0.994 (0.9 %)
+    // (bench/RESULTS.md, "Click detector").
+    p.finetune_epochs = 12;
     p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
     p.finetune_distractor_mix = 0.3;

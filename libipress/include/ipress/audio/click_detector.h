@@ -119,9 +119,15 @@ struct FinetuneOptions {
   std::string init;      // AST checkpoint (generic encoder) to start from
   std::string out;       // ast_click.safetensors
   std::string report;    // JSON report (default: out with ".json" instead of ".safetensors")
+  // Non-empty: also write the fine-tuned detector's feature cache for data (data/feature_cache.h,
+  // what `ipress features --ast <out>` makes) from the final evaluation, which already ran the
+  // model over every window. Needs every episode in /mask/train or /mask/valid and no balanced
+  // sampling (whose train evaluation is a sample).
+  std::string features_out;
   // Presets (fields left at 0 / unset take the preset's value):
-  //   quick  lr 1e-4, 14 epochs of at most 150 steps, foreign-sound mixing 0.3: valid F1 0.991,
-  //          FN 1.7 % on 40 demonstrations with ast-tiny at time stride 6 (bench/RESULTS.md)
+  //   quick  lr 2e-4, 16 epochs of at most 150 steps, foreign-sound mixing 0.3: valid F1 0.994,
+  //          FN 0.9 % on 80 demonstrations with ast-tiny at time stride 6 (bench/RESULTS.md,
+  //          "Click detector"; lr 1e-4 for 14 epochs reached 0.963 / 2.2 % there)
   //   paper  the paper's recipe: lr 1e-5, 10 epochs over all windows, no mixing
   std::string preset = "quick";
   int epochs = 0;        // 0: preset's
@@ -171,6 +177,15 @@ struct FinetuneOptions {
   // at 8 x 1200 windows mix 0.3 gave 0.966, at 14 x 1200 0.991 (FN 1.7 %, FP 0). Unset: preset's.
   std::optional<double> distractor_mix;
   double distractor_rate_hz = 0.7;
+  // Motor-sound mixing: with this probability a training window (either label) gets a random 3-s
+  // segment of a track of the robot's own motion sound added the same way. The expert retracts
+  // after every press and approaches differently, so the motor sound tells the label apart in the
+  // demonstrations: a detector keyed on it fires when a policy moves like a retraction. The track
+  // (motor_track_fbank) moves at constant speeds drawn up to motor_max_speed_mps, in segments
+  // of 0.3-3 s, some at rest. Off (0) unless set: at 0.5 and 12 epochs one of two seeds learnt the
+  // click by epoch 6 (valid F1 0.99), the other not by epoch 12 (bench/RESULTS.md).
+  std::optional<double> motor_mix;
+  double motor_max_speed_mps = 0.075;
   // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
   // on one balanced draw of the training windows (seed-derived; the valid split is always whole).
   uint64_t seed = 0;
@@ -180,6 +195,11 @@ struct FinetuneOptions {
 /// The distractor track of FinetuneOptions::distractor_mix: raw log-mel rows (frames x 128) of
 /// `seconds` of distractor-only microphone audio (48 kHz -> 16 kHz -> Kaldi fbank).
 std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64_t seed);
+/// FinetuneOptions::motor_mix's track: raw log-mel rows of `seconds` of the cell microphone's motor
+/// sound alone (no room noise, distractors or contact), the fingertip moving in segments of 0.3-3 s
+/// at constant speeds (a third at rest, the others uniform in 5-100 % of max_speed_mps) with 0.2-s ramps
+/// between them; a new microphone (motor pitch) every 15 s.
+std::vector<float> motor_track_fbank(double seconds, double max_speed_mps, uint64_t seed);
 /// Adds (power addition per cell) rows [frame0, frame0 + frames) of track to window (frames x 128).
 void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0);
 
@@ -202,6 +222,7 @@ struct FinetuneReport {
   bool probed = false;
   bool head_from_probe = false;  // the click head started as the probe (LP-FT)
   double distractor_mix = 0;     // probability of foreign-sound mixing per training window
+  double motor_mix = 0;          // probability of motor-sound mixing per training window
   BinaryMetrics probe_train, probe_valid;
   double train_seconds = 0, windows_per_second = 0;
   std::string json() const;

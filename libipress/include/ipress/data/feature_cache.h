@@ -19,6 +19,10 @@
 #include <string>
 #include <vector>
 
+namespace ipress::audio {
+struct WindowOutputs;
+}
+
 namespace ipress::data {
 
 /// "fnv1a64:<16 hex digits>" of the file's bytes.
@@ -38,6 +42,12 @@ enum class CacheStatus { Reused, Built };
 
 /// Makes sure options.out is a valid cache for (data, ast); returns what it did.
 CacheStatus ensure_feature_cache(const FeatureCacheOptions& options);
+
+/// Writes out (atomically: <out>.tmp, then rename) as the cache of (data, ast) from outputs computed
+/// elsewhere (finetune-ast's final evaluation): one row per step of every episode of data, in its
+/// episode order. task and threshold as the checkpoint's ("click" gets predicted_state).
+void write_feature_cache(const std::string& out, const std::string& data, const std::string& ast, const std::string& task,
+                         double threshold, const audio::WindowOutputs& rows);
 
 /// Reader of a feature cache file.
 class FeatureCache {

@@ -38,6 +38,7 @@ struct PipelinePreset {
   int negatives_per_positive = 0;           // 0: every window every epoch
   bool finetune_probe = true;
   double finetune_distractor_mix = 0;       // FinetuneOptions::distractor_mix
+  double finetune_motor_mix = 0;            // FinetuneOptions::motor_mix
   int finetune_press_emphasis = 0;          // FinetuneOptions::press_emphasis (0: finetune preset's)
   // train-policy (diffusion/train.h)
   std::string policy_preset = "quick";
