@@ -513,7 +513,7 @@ void write_features(const FinetuneOptions& o, const data::DatasetReader& reader,
   }
   char thr[32];  // the threshold as the checkpoint records it (click.threshold), so as `features` reads it
   std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
-  data::write_feature_cache(o.features_out, o.data, o.out, "click", std::stod(thr), all);
+  data::write_feature_cache(o.features_out, reader, o.out, "click", std::stod(thr), all);
   if (!o.quiet) std::fprintf(stderr, "finetune-ast: wrote the feature cache %s (%lld steps)\n", o.features_out.c_str(),
                              static_cast<long long>(all.n));
 }
@@ -526,7 +526,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
   const bool quick = o.preset == "quick";
   const double mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
-  const double motor_mix = o.motor_mix.value_or(0.0);
+  const double motor_mix = o.motor_mix;
   const int64_t max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
   if (!(mix >= 0 && mix <= 1))
     throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(mix));

@@ -68,15 +68,15 @@ CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
   double threshold = 0.5;
   auto it = ck.meta.extra.find("click.threshold");
   if (it != ck.meta.extra.end()) threshold = std::stod(it->second);
-  write_feature_cache(o.out, o.data, o.ast, ck.task, threshold, wo);
+  write_feature_cache(o.out, reader, o.ast, ck.task, threshold, wo);
   if (!o.quiet) std::fprintf(stderr, "features: wrote %s (%lld steps, D=%lld, C=%lld)\n", o.out.c_str(),
                              static_cast<long long>(windows.size()), static_cast<long long>(wo.dim), static_cast<long long>(wo.classes));
   return CacheStatus::Built;
 }
 
-void write_feature_cache(const std::string& out, const std::string& data_path, const std::string& ast, const std::string& task,
+void write_feature_cache(const std::string& out, const DatasetReader& reader, const std::string& ast, const std::string& task,
                          double threshold, const audio::WindowOutputs& wo) {
-  DatasetReader reader(data_path);
+  const std::string& data_path = reader.path();
   if (wo.n != reader.info().total || static_cast<int64_t>(wo.embedding.size()) != wo.n * wo.dim ||
       static_cast<int64_t>(wo.logits.size()) != wo.n * wo.classes)
     throw Error(out + ": " + std::to_string(wo.n) + " feature rows for the " + std::to_string(reader.info().total) +

@@ -184,7 +184,7 @@ struct FinetuneOptions {
   // (motor_track_fbank) moves at constant speeds drawn up to motor_max_speed_mps, in segments
   // of 0.3-3 s, some at rest. Off (0) unless set: at 0.5 and 12 epochs one of two seeds learnt the
   // click by epoch 6 (valid F1 0.99), the other not by epoch 12 (bench/RESULTS.md).
-  std::optional<double> motor_mix;
+  double motor_mix = 0;
   double motor_max_speed_mps = 0.075;
   // With balanced sampling the linear probe is trained, and the train-split metrics are computed,
   // on one balanced draw of the training windows (seed-derived; the valid split is always whole).

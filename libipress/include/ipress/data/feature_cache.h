@@ -25,6 +25,8 @@ struct WindowOutputs;
 
 namespace ipress::data {
 
+class DatasetReader;
+
 /// "fnv1a64:<16 hex digits>" of the file's bytes.
 std::string file_content_hash(const std::string& path);
 
@@ -46,7 +48,7 @@ CacheStatus ensure_feature_cache(const FeatureCacheOptions& options);
 /// Writes out (atomically: <out>.tmp, then rename) as the cache of (data, ast) from outputs computed
 /// elsewhere (finetune-ast's final evaluation): one row per step of every episode of data, in its
 /// episode order. task and threshold as the checkpoint's ("click" gets predicted_state).
-void write_feature_cache(const std::string& out, const std::string& data, const std::string& ast, const std::string& task,
+void write_feature_cache(const std::string& out, const DatasetReader& data, const std::string& ast, const std::string& task,
                          double threshold, const audio::WindowOutputs& rows);
 
 /// Reader of a feature cache file.
