@@ -43,6 +43,9 @@ void add_train_policy_command(CLI::App& app) {
   sub->add_option("--crop-fraction", opt->crop_fraction,
                   "crop side / image side (random crop in training, centre crop at evaluation; 1 = no crop; 0: "
                   "the preset's 0.9)");
+  sub->add_option("--keypoint-temperature", opt->keypoint_temperature,
+                  "SpatialSoftmax temperature T of the image encoder, softmax(logits / T) (0: Diffusion Policy's 1; the "
+                  "quick pipeline uses 0.1 with the small encoder)");
   sub->add_option("--down-dims", opt->down_dims, "override the U-Net's channels per level, e.g. 32,64,128")
       ->delimiter(',');
   sub->add_flag("--resume", opt->resume, "continue from <out>.train.safetensors");

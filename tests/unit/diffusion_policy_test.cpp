@@ -2,12 +2,13 @@
 // U-Net dims, DDIM steps, low-dim size per strategy), config JSON round trip, the global
 // condition's time-major layout and size, normalisers carried through a checkpoint, act()'s
 // history padding (one frame = that frame repeated) and input errors. Tiny encoder, small U-Net;
-// the "small" encoder's layout, gradients and checkpoint.
+// the "small" encoder's layout, gradients and checkpoint; the keypoint temperature.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <nlohmann/json.hpp>
 
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
@@ -235,5 +236,75 @@ TEST(Policy, SmallEncoderLayoutGradientsAndCheckpoint) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("known: resnet18, small, tiny"), std::string::npos) << e.what();
+  }
+}
+
+// keypoint_temperature T divides the keypoint logits before the spatial softmax, in every encoder:
+// a policy at T = 1/4 encodes exactly as one at T = 1 (same initial draws) whose keypoint conv,
+// weight and bias, is scaled by 4 (a power of two, so the scaling is exact in float), and
+// differently from the unscaled one. T is in the config JSON (a JSON without it loads as 1) and
+// survives a checkpoint; T <= 0 or NaN is refused.
+TEST(Policy, KeypointTemperatureDividesTheLogits) {
+  for (const std::string enc : {"tiny", "small", "resnet18"}) {
+    SCOPED_TRACE(enc);
+    const bool resnet = enc == "resnet18";
+    PolicyConfig plain = resnet ? preset_config("quick", Strategy::VisionOnly, 72, 80, 0) : small_config(Strategy::VisionOnly);
+    plain.encoder = enc;
+    plain.feature_dim = 8;
+    plain.down_dims = {16, 32, 64};
+    plain.step_embed_dim = 16;
+    PolicyConfig hot = plain;
+    hot.keypoint_temperature = 0.25;
+    Generator g1(3), g2(3), g3(3);
+    DiffusionPolicy a(hot, g1), b(plain, g2), unscaled(plain, g3);
+    {
+      NoGradGuard ng;
+      int scaled = 0;
+      for (auto& [name, t] : b.named_parameters())
+        if (name.find(resnet ? "obs_encoder.pool.nets." : "obs_encoder.keypoints.") == 0) {
+          t.copy_(t * 4.f);
+          ++scaled;
+        }
+      ASSERT_EQ(scaled, 2);  // weight and bias
+    }
+    a.eval();
+    b.eval();
+    unscaled.eval();
+    Generator dg(11);
+    const Tensor images = uniform({4, 3, plain.image_height, plain.image_width}, 0.f, 1.f, dg);
+    NoGradGuard ng;
+    const std::vector<float> ea = a.encode_obs(images, Tensor(), dg).to_vector();
+    const std::vector<float> eb = b.encode_obs(images, Tensor(), dg).to_vector();
+    const std::vector<float> eu = unscaled.encode_obs(images, Tensor(), dg).to_vector();
+    ASSERT_EQ(ea.size(), eb.size());
+    double max_diff = 0, max_change = 0;
+    for (size_t i = 0; i < ea.size(); ++i) {
+      max_diff = std::max(max_diff, std::fabs(double(ea[i]) - eb[i]));
+      max_change = std::max(max_change, std::fabs(double(ea[i]) - eu[i]));
+    }
+    EXPECT_LE(max_diff, 1e-6);
+    EXPECT_GT(max_change, 1e-3);
+    auto loaded = round_trip(a, "ipress_policy_kp_temperature.safetensors");
+    EXPECT_EQ(loaded->config().keypoint_temperature, 0.25);
+    loaded->eval();
+    EXPECT_EQ(loaded->encode_obs(images, Tensor(), dg).to_vector(), ea);
+  }
+
+  PolicyConfig c = small_config(Strategy::Oracle);
+  c.keypoint_temperature = 0.1;
+  EXPECT_EQ(PolicyConfig::from_json(c.to_json()).keypoint_temperature, 0.1);
+  auto j = nlohmann::json::parse(c.to_json());
+  j.erase("keypoint_temperature");
+  EXPECT_EQ(PolicyConfig::from_json(j.dump()).keypoint_temperature, 1.0);
+  for (double bad : {0.0, -1.0, std::nan("")}) {
+    c.keypoint_temperature = bad;
+    Generator gen(1);
+    try {
+      DiffusionPolicy p(c, gen);
+      FAIL() << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("keypoint_temperature must be a positive number"), std::string::npos)
+          << e.what();
+    }
   }
 }

@@ -228,7 +228,7 @@ TEST(DiffusionTrain, Errors) {
   EXPECT_THROW(train_policy(o), Error);  // nothing to resume
 }
 
-TEST(DiffusionTrain, CropFractionAndLearningRateOptions) {
+TEST(DiffusionTrain, CropFractionTemperatureAndLearningRateOptions) {
   const std::string data = make_demos("crop.h5");
   const std::string out = tmp_dir() + "/policy_crop.safetensors";
   TrainOptions o = small_options(data, out);
@@ -249,6 +249,21 @@ TEST(DiffusionTrain, CropFractionAndLearningRateOptions) {
     EXPECT_THROW(train_policy(o), Error) << bad;
   }
   o.crop_fraction = 0;
+  EXPECT_EQ(half.keypoint_temperature, 1.0);  // 0 keeps Diffusion Policy's
+  o.keypoint_temperature = 0.1;
+  train_policy(o);
+  EXPECT_EQ(load_policy(out)->config().keypoint_temperature, 0.1);
+  for (double bad : {-1.0, std::nan("")}) {
+    o.keypoint_temperature = bad;
+    try {
+      train_policy(o);
+      FAIL() << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("--keypoint-temperature must be a positive number"), std::string::npos)
+          << e.what();
+    }
+  }
+  o.keypoint_temperature = 0;
   o.lr = 0;
   EXPECT_THROW(train_policy(o), Error);
 }

@@ -1,6 +1,7 @@
 #include "ipress/diffusion/policy.h"
 
 #include <chrono>
+#include <cmath>
 
 #include <nlohmann/json.hpp>
 
@@ -27,8 +28,8 @@ const std::vector<std::pair<Strategy, std::string>> kStrategies = {
 };
 
 // The conv encoders below ResNet-18: convolutions, each followed by GroupNorm and ReLU, then a 1x1
-// conv to K keypoint maps, SpatialSoftmax (K x (x, y)) and Linear(2K, F) (no final ReLU: it starts
-// features dead). Children "conv<i>", "norm<i>" (i from 1), "keypoints", "proj".
+// conv to K keypoint maps, SpatialSoftmax (K x (x, y)) of the maps divided by the temperature, and
+// Linear(2K, F) (no final ReLU: it starts features dead). Children "conv<i>", "norm<i>" (i from 1), "keypoints", "proj".
 //   tiny  (tests and smoke runs): conv5x5/2 (16) - conv3x3/2 (32), GN 4 groups, 16 keypoints.
 //   small (CPU-budget runs; ~7x tiny's FLOPs, ~1/30 of ResNet-18's at 96x128): conv5x5/2 (32) -
 //         conv3x3/2 (64) - conv3x3/1 (64), GN 8 groups, 32 keypoints. The third convolution keeps the
@@ -41,7 +42,8 @@ struct ConvSpec {
 class ConvKeypointEncoder : public nn::UnaryModule {
  public:
   ConvKeypointEncoder(const std::vector<ConvSpec>& convs, int64_t groups, int64_t keypoints, int64_t feature_dim,
-                      Generator& gen) {
+                      double temperature, Generator& gen)
+      : inv_temperature_(float(1.0 / temperature)) {
     int64_t in = 3;
     for (size_t i = 0; i < convs.size(); ++i) {
       const ConvSpec& c = convs[i];
@@ -61,7 +63,9 @@ class ConvKeypointEncoder : public nn::UnaryModule {
   Tensor forward(const Tensor& x) override {
     Tensor h = x;
     for (size_t i = 0; i < convs_.size(); ++i) h = relu(norms_[i]->forward(convs_[i]->forward(h)));
-    return proj_->forward(flatten(spatial_softmax(kp_->forward(h)), 1));
+    Tensor logits = kp_->forward(h);
+    if (inv_temperature_ != 1.f) logits = logits * inv_temperature_;
+    return proj_->forward(flatten(spatial_softmax(logits), 1));
   }
 
  private:
@@ -69,6 +73,7 @@ class ConvKeypointEncoder : public nn::UnaryModule {
   std::vector<std::shared_ptr<nn::GroupNorm>> norms_;
   std::shared_ptr<nn::Conv2d> kp_;
   std::shared_ptr<nn::Linear> proj_;
+  float inv_temperature_;
 };
 
 class NormalizerBuffers : public nn::Module {
@@ -122,6 +127,7 @@ std::string PolicyConfig::to_json() const {
   j["crop_width"] = crop_width;
   j["encoder"] = encoder;
   j["feature_dim"] = feature_dim;
+  j["keypoint_temperature"] = keypoint_temperature;
   j["low_dim"] = low_dim;
   j["down_dims"] = down_dims;
   j["step_embed_dim"] = step_embed_dim;
@@ -146,6 +152,7 @@ PolicyConfig PolicyConfig::from_json(const std::string& text) {
     c.crop_width = j.at("crop_width").get<int64_t>();
     c.encoder = j.at("encoder").get<std::string>();
     c.feature_dim = j.at("feature_dim").get<int64_t>();
+    c.keypoint_temperature = j.value("keypoint_temperature", 1.0);  // absent before session 10
     c.low_dim = j.at("low_dim").get<int64_t>();
     c.down_dims = j.at("down_dims").get<std::vector<int64_t>>();
     c.step_embed_dim = j.at("step_embed_dim").get<int64_t>();
@@ -191,19 +198,24 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
                 std::to_string(c.image_width));
   if (c.action_dim <= 0 || c.low_dim < 0 || c.feature_dim <= 0)
     throw Error("DiffusionPolicy: action_dim and feature_dim must be positive, low_dim >= 0");
+  if (!(c.keypoint_temperature > 0) || !std::isfinite(c.keypoint_temperature))
+    throw Error("DiffusionPolicy: keypoint_temperature must be a positive number, got " +
+                std::to_string(c.keypoint_temperature));
   if (c.encoder == "resnet18") {
     nn::ResNet18Options ro;
     ro.norm = nn::ResNetNorm::GroupNorm;
     ro.head = nn::ResNetHead::SpatialSoftmax;
     ro.feature_dim = c.feature_dim;
+    ro.keypoint_temperature = c.keypoint_temperature;
     encoder_ = register_module("obs_encoder", std::make_shared<nn::ResNet18>(ro, gen));
   } else if (c.encoder == "small") {
     encoder_ = register_module("obs_encoder", std::make_shared<ConvKeypointEncoder>(
                                                   std::vector<ConvSpec>{{32, 5, 2}, {64, 3, 2}, {64, 3, 1}}, 8, 32,
-                                                  c.feature_dim, gen));
+                                                  c.feature_dim, c.keypoint_temperature, gen));
   } else if (c.encoder == "tiny") {
     encoder_ = register_module("obs_encoder", std::make_shared<ConvKeypointEncoder>(
-                                                  std::vector<ConvSpec>{{16, 5, 2}, {32, 3, 2}}, 4, 16, c.feature_dim, gen));
+                                                  std::vector<ConvSpec>{{16, 5, 2}, {32, 3, 2}}, 4, 16, c.feature_dim,
+                                                  c.keypoint_temperature, gen));
   } else {
     throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, small, tiny)");
   }

@@ -182,6 +182,12 @@ TrainResult train_policy(const TrainOptions& o) {
     cfg.crop_height = side(train.height);
     cfg.crop_width = side(train.width);
   }
+  if (o.keypoint_temperature != 0) {
+    if (!(o.keypoint_temperature > 0) || !std::isfinite(o.keypoint_temperature))
+      throw Error("train-policy: --keypoint-temperature must be a positive number, got " +
+                  std::to_string(o.keypoint_temperature));
+    cfg.keypoint_temperature = o.keypoint_temperature;
+  }
   if (o.features) cfg.feature_hash = o.features->hash();
   else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
   SequenceSampler sampler(train.lengths, cfg.horizons);

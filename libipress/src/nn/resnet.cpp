@@ -68,6 +68,7 @@ std::string ResNet18Options::to_json() const {
                                             : "spatial_softmax")
     << "\",\"num_classes\":" << num_classes << ",\"num_keypoints\":" << num_keypoints
     << ",\"feature_dim\":" << feature_dim << ",\"feature_relu\":" << (feature_relu ? "true" : "false")
+    << ",\"keypoint_temperature\":" << keypoint_temperature
     << "}";
   return s.str();
 }
@@ -108,6 +109,7 @@ ResNet18::ResNet18(const ResNet18Options& o, Generator& gen) : options_(o) {
   require(o.head != ResNetHead::Classifier || o.num_classes > 0, "num_classes must be positive");
   require(o.head != ResNetHead::SpatialSoftmax || (o.num_keypoints > 0 && o.feature_dim > 0),
           "num_keypoints and feature_dim must be positive");
+  require(o.keypoint_temperature > 0 && std::isfinite(o.keypoint_temperature), "keypoint_temperature must be positive");
   conv1 = register_module("conv1", make_conv(3, 64, 7, 2, 3, gen));
   bn1 = register_module("bn1", make_norm(o.norm, 64));
   layer1 = register_module("layer1", make_layer(64, 64, 1, o.norm, gen));
@@ -138,7 +140,9 @@ Tensor ResNet18::forward(const Tensor& x) {
     case ResNetHead::Classifier: return fc->forward(flatten(global_avg_pool2d(f), 1));
     case ResNetHead::GlobalAvgPool: return flatten(global_avg_pool2d(f), 1);
     case ResNetHead::SpatialSoftmax: {
-      Tensor y = proj->forward(flatten(spatial_softmax(keypoints->forward(f)), 1));
+      Tensor logits = keypoints->forward(f);
+      if (options_.keypoint_temperature != 1.0) logits = logits * float(1.0 / options_.keypoint_temperature);
+      Tensor y = proj->forward(flatten(spatial_softmax(logits), 1));
       return options_.feature_relu ? relu(y) : y;
     }
   }

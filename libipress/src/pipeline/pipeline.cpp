@@ -665,6 +665,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         t.encoder = p.policy_encoder;
         t.down_dims = p.policy_down_dims;
         t.crop_fraction = p.policy_crop_fraction;
+        t.keypoint_temperature = p.policy_keypoint_temperature;
         if (p.policy_lr > 0) t.lr = p.policy_lr;
         t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
         const diffusion::TrainResult r = diffusion::train_policy(t);
@@ -691,6 +692,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
           a.insert(a.end(), {"--down-dims", d});
         }
         if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", arg_number(p.policy_crop_fraction)});
+        if (p.policy_keypoint_temperature != 0)
+          a.insert(a.end(), {"--keypoint-temperature", arg_number(p.policy_keypoint_temperature)});
         if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
         if (resume) a.push_back("--resume");
         return a;

@@ -34,6 +34,7 @@ std::string PipelinePreset::to_json() const {
                        {"down_dims", policy_down_dims},
                        {"warmup_steps", policy_warmup_steps},
                        {"crop_fraction", policy_crop_fraction},
+                       {"keypoint_temperature", policy_keypoint_temperature},
                        {"lr", policy_lr}};
   j["evaluate"] = {{"rollouts", rollouts},
                    {"video_first", video_first},
@@ -50,6 +51,12 @@ std::string PipelinePreset::describe() const {
                                                : std::string("cell default");
   char lr[32] = "preset's";
   if (policy_lr > 0) std::snprintf(lr, sizeof lr, "%g", policy_lr);
+  std::string lr_text = lr;
+  if (policy_keypoint_temperature > 0) {
+    char t[48];
+    std::snprintf(t, sizeof t, ", keypoint temperature %g", policy_keypoint_temperature);
+    lr_text += t;
+  }
   std::snprintf(buf, sizeof buf,
                 "  collect       %lld demos, %dx%d images, button %s, valid fraction %.2f\n"
                 "  pretrain-ast  %s (tstride %lld), %lld steps x batch %d\n"
@@ -76,7 +83,7 @@ std::string PipelinePreset::describe() const {
                 policy_preset.c_str(), policy_encoder.empty() ? "preset's" : policy_encoder.c_str(),
                 dims.empty() ? "preset's" : dims.c_str(), static_cast<long long>(policy_steps),
                 static_cast<long long>(policy_batch),
-                lr,
+                lr_text.c_str(),
                 static_cast<long long>(rollouts), limit.c_str(),
                 audio_latency_ms);
   return buf;
@@ -155,6 +162,12 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // at training seeds 1, 3, 5 went from 5, 5, 2 % (1e-4) over 15, 40, 80 % (3e-4) to 82, 72, 75 %
     // (bench/RESULTS.md, "Pipeline").
     p.policy_lr = 1e-3;
+    // Keypoint temperature 0.1 (logits x 10 before the spatial softmax): at 1 the keypoint conv
+    // stays near its initial scale in 1500 steps, so the softmax over the 16x22 map stays flat and
+    // the cap's position reaches the keypoints diluted. On this preset's demonstrations the oracle
+    // at training seeds pipeline's, 1, 2 went from 55, 72, 80 % (T = 1) to 92, 90, 95 % (T = 0.1;
+    // 0.25 gave 88 % at the pipeline's seed) (bench/RESULTS.md, "Pipeline", session 10).
+    p.policy_keypoint_temperature = 0.1;
     p.rollouts = 40;
     p.video_first = 2;
     p.rollout_time_limit_s = 15;

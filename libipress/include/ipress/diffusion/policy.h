@@ -57,6 +57,10 @@ struct PolicyConfig {
   int64_t crop_height = 0, crop_width = 0;    // crop (about 90% of the input)
   std::string encoder = "resnet18";   // "resnet18" (GroupNorm + SpatialSoftmax) | "small" (CPU budget) | "tiny" (tests)
   int64_t feature_dim = 64;           // encoder output per frame
+  /// SpatialSoftmax temperature of every encoder: softmax(keypoint logits / T) over the map.
+  /// 1 is robomimic's / Diffusion Policy's; the quick pipeline trains its small encoder at 0.1
+  /// (bench/RESULTS.md, "Pipeline", session 10). Checkpoints without the key load as 1.
+  double keypoint_temperature = 1.0;
   int64_t low_dim = 0;                // button state (1) and/or AST features per frame
   std::vector<int64_t> down_dims = {64, 128, 256};
   int64_t step_embed_dim = 128;

@@ -53,6 +53,8 @@ struct TrainOptions {
   /// Crop side as a fraction of the image (random in training, centre at evaluation); 0 keeps the
   /// preset's 0.9; 1 = no crop (no shift augmentation). Rounded down to even sizes.
   double crop_fraction = 0;
+  /// SpatialSoftmax temperature of the image encoder (PolicyConfig::keypoint_temperature); 0 keeps 1.
+  double keypoint_temperature = 0;
   /// Training augmentation after the random crop (vision/color.h); {} turns it off.
   vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;

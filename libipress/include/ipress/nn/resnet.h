@@ -16,7 +16,8 @@
 //     SpatialSoftmax): pool.nets = Conv2d(512, num_keypoints, 1x1, bias) on the layer-4 map,
 //     softmax over H*W per keypoint, expected (x, y) in [-1,1] (x along the width), flattened
 //     [x0,y0,x1,y1,...] (N, 2K), proj = Linear(2K, feature_dim), then ReLU (robomimic's
-//     feature_activation) unless feature_relu = false. Names: pool.nets.{weight,bias},
+//     feature_activation) unless feature_relu = false; keypoint_temperature T divides the
+//     logits before the softmax (robomimic's temperature, default 1). Names: pool.nets.{weight,bias},
 //     proj.{weight,bias}.
 // Initialisation as torchvision: backbone convs kaiming_normal(fan_out, relu) = N(0, 2/fan_out),
 //   norm weight 1 / bias 0; fc, pool.nets and proj keep PyTorch's layer defaults (nn/conv.h,
@@ -45,6 +46,8 @@ struct ResNet18Options {
   int64_t num_keypoints = 32;  // SpatialSoftmax head
   int64_t feature_dim = 64;    // SpatialSoftmax head: proj output
   bool feature_relu = true;    // SpatialSoftmax head: ReLU after proj
+  /// SpatialSoftmax head: softmax(logits / T) over H*W (robomimic's temperature; 1 = its default).
+  double keypoint_temperature = 1.0;
 
   /// Output features per image of this head (num_classes, 512 or feature_dim).
   int64_t output_dim() const;

@@ -49,6 +49,7 @@ struct PipelinePreset {
   int64_t policy_warmup_steps = 500;
   double policy_lr = 0;                     // 0: train-policy's (1e-4)
   double policy_crop_fraction = 0;          // 0: the policy preset's 0.9 (TrainOptions::crop_fraction)
+  double policy_keypoint_temperature = 0;   // 0: Diffusion Policy's 1 (TrainOptions::keypoint_temperature)
   // evaluate (eval/rollouts.h)
   int64_t rollouts = 40;
   int64_t video_first = 2;                  // full frames for the first K rollouts (-1 = all)
