@@ -204,23 +204,12 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
 std::string collection_env_json(const sim::CellConfig& cell, const sim::ExpertConfig& expert) {
   nlohmann::json env;
   env["cell"] = nlohmann::json::parse(sim::cell_config_json(cell));
-  env["expert"] = {{"start_half_xy_m", expert.start_half_xy_m},
-                   {"start_min_height_m", expert.start_min_height_m},
-                   {"start_max_height_m", expert.start_max_height_m},
-                   {"approach_speed_min_mps", expert.approach_speed_min_mps},
-                   {"approach_speed_max_mps", expert.approach_speed_max_mps},
-                   {"via_lateral_m", expert.via_lateral_m},
-                   {"aim_error_m", expert.aim_error_m},
-                   {"descent_start_min_m", expert.descent_start_min_m},
-                   {"descent_start_max_m", expert.descent_start_max_m},
-                   {"descent_speed_min_mps", expert.descent_speed_min_mps},
-                   {"descent_speed_max_mps", expert.descent_speed_max_mps},
-                   {"retract_height_m", expert.retract_height_m},
-                   {"retract_speed_min_mps", expert.retract_speed_min_mps},
-                   {"retract_speed_max_mps", expert.retract_speed_max_mps},
-                   {"hold_s", expert.hold_s},
-                   {"max_step_m", expert.max_step_m},
-                   {"time_limit_s", expert.rollout.time_limit_s}};
+  // The expert's parameters as sim::expert_config_json writes them, with the rollout block reduced
+  // to a flat time_limit_s (the env layout of schema version 1).
+  nlohmann::json expert_json = nlohmann::json::parse(sim::expert_config_json(expert));
+  expert_json.erase("rollout");
+  expert_json["time_limit_s"] = expert.rollout.time_limit_s;
+  env["expert"] = std::move(expert_json);
   return env.dump();
 }
 

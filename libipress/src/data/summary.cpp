@@ -6,17 +6,9 @@
 #include <vector>
 
 #include "ipress/data/dataset.h"
+#include "ipress/eval/metrics.h"
 
 namespace ipress::data {
-
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
 
 PolicyInputScore score_policy_input(const DatasetReader& reader) {
   PolicyInputScore s;
@@ -59,7 +51,7 @@ PolicyInputScore score_policy_input(const DatasetReader& reader) {
     }
   }
   if (!s.scores_detector()) s.early_positive = s.detected = s.missed = 0;
-  if (!latencies.empty()) s.latency_median_steps = quantile(latencies, 0.5);
+  if (!latencies.empty()) s.latency_median_steps = eval::quantile(latencies, 0.5);
   return s;
 }
 
@@ -107,9 +99,9 @@ DatasetSummary summarize_dataset(const std::string& path) {
   }
   s.policy_input = score_policy_input(r);
   if (!peaks.empty()) {
-    s.peak_fz_q25_n = quantile(peaks, 0.25);
-    s.peak_fz_median_n = quantile(peaks, 0.5);
-    s.peak_fz_q75_n = quantile(peaks, 0.75);
+    s.peak_fz_q25_n = eval::quantile(peaks, 0.25);
+    s.peak_fz_median_n = eval::quantile(peaks, 0.5);
+    s.peak_fz_q75_n = eval::quantile(peaks, 0.75);
     s.peak_fz_min_n = *std::min_element(peaks.begin(), peaks.end());
     s.peak_fz_max_n = *std::max_element(peaks.begin(), peaks.end());
   }

@@ -634,7 +634,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       s.inputs = {demos};
       s.after = {"collect"};
       if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
-      if (!cache_stage.empty()) s.after.push_back(cache_stage);
+      if (!cache_stage.empty() && cache_stage != ast_stage) s.after.push_back(cache_stage);
       const uint64_t seed = seed_of(10 + static_cast<int64_t>(strat));  // the same whatever else runs
       s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
       const std::string train_state = policy.string() + ".train.safetensors";

@@ -47,7 +47,5 @@ struct DatasetSummary {
 DatasetSummary summarize_dataset(const std::string& path);
 /// Human-readable multi-line text of a summary.
 std::string format_summary(const DatasetSummary& s);
-/// Linear-interpolation quantile (numpy's default) of an unsorted sample; q in [0, 1]; empty -> 0.
-double quantile(std::vector<double> values, double q);
 
 }  // namespace ipress::data
