@@ -135,12 +135,12 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.pretrain_valid_per_class = 6;
     // With button_state held for the 3-s window after a press, ~33 % of the windows are positive,
     // so balanced sampling brings nothing. finetune-ast's quick preset: LP-FT at lr 2e-4 with
-    // foreign-sound mixing 0.3, capped epochs (150 steps = 1 200 random windows each), here 12 of
-    // them instead of its 16, for the 30-min goal. The detector learns the click in a sudden drop of
-    // the loss whose epoch depends on the seed: on this preset's data 12 epochs reached valid F1
-    // 0.929 (FN 3.9 %) at its fine-tuning seed and 0.993 (0.9 %) at seed 1, 16 epochs 0.994 (0.9 %)
-    // (bench/RESULTS.md, "Click detector").
-    p.finetune_epochs = 12;
+    // foreign-sound mixing 0.3 and 16 capped epochs (150 steps = 1 200 random windows each). The
+    // detector learns the click in a sudden drop of the loss whose epoch depends on the seed: on this
+    // preset's data 12 epochs reached valid F1 0.929 (FN 3.9 %) at its fine-tuning seed and 0.993
+    // (0.9 %) at seed 1, 16 epochs 0.994 (0.9 %) (bench/RESULTS.md, "Click detector"). The 4 epochs
+    // more cost ~3 min of the 30.
+    p.finetune_epochs = 16;
     p.finetune_max_steps_per_epoch = 150;
     p.finetune_batch = 8;
     p.finetune_distractor_mix = 0.3;
