@@ -315,8 +315,13 @@ TEST(ClickFinetune, BadInputs) {
   o.negatives_per_positive = 2;  // the train evaluation is then a sample: no cache of every step
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("--features"), std::string::npos) << e.what(); }
   EXPECT_FALSE(std::filesystem::exists(o.features_out));
-  o.features_out.clear();
   o.negatives_per_positive = 0;
+  for (const std::string& clash : {o.out, o.data}) {  // the cache would overwrite the checkpoint / its input
+    o.features_out = clash;
+    try { finetune_ast(o); FAIL() << clash; } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("its own file"), std::string::npos) << e.what(); }
+  }
+  EXPECT_FALSE(std::filesystem::exists(o.out));
+  o.features_out.clear();
   o.data = dir.file("novalid.h5");
   testing_support::write_click_dataset(o.data, 3, 144000, true, 0.0);
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("valid"), std::string::npos) << e.what(); }

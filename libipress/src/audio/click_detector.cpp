@@ -526,15 +526,14 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
   const bool quick = o.preset == "quick";
   const double mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
-  const double motor_mix = o.motor_mix;
   const int64_t max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
   if (!(mix >= 0 && mix <= 1))
     throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(mix));
   if (mix > 0 && !(o.distractor_rate_hz > 0))
     throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
-  if (!(motor_mix >= 0 && motor_mix <= 1))
-    throw Error("finetune-ast: --motor-mix is a probability in [0, 1], got " + std::to_string(motor_mix));
-  if (motor_mix > 0 && !(o.motor_max_speed_mps > 0))
+  if (!(o.motor_mix >= 0 && o.motor_mix <= 1))
+    throw Error("finetune-ast: --motor-mix is a probability in [0, 1], got " + std::to_string(o.motor_mix));
+  if (o.motor_mix > 0 && !(o.motor_max_speed_mps > 0))
     throw Error("finetune-ast: motor_max_speed_mps must be > 0 when mixing motor sound");
   if (max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
   const int emphasis = o.press_emphasis.value_or(1);
@@ -546,6 +545,15 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   if (report_path.empty()) {
     std::filesystem::path p(o.out);
     report_path = (p.parent_path() / (p.stem().string() + ".json")).string();
+  }
+  if (!o.features_out.empty()) {
+    const auto same = [](const std::string& a, const std::string& b) {
+      return std::filesystem::weakly_canonical(a) == std::filesystem::weakly_canonical(b);
+    };
+    if (same(o.features_out, o.out) || same(o.features_out, report_path) || same(o.features_out, o.data) ||
+        same(o.features_out, o.init))
+      throw Error("finetune-ast: --features " + o.features_out +
+                  " is the path of the checkpoint, the report, --data or --init; give the cache its own file");
   }
   if (o.threads > 0) set_num_threads(o.threads);
 
@@ -666,7 +674,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   }
   rep.head_from_probe = lpft;
   rep.distractor_mix = mix;
-  rep.motor_mix = motor_mix;
+  rep.motor_mix = o.motor_mix;
   init.model.reset();
 
   optim::AdamWOptions aopt;
@@ -698,7 +706,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   }
   std::vector<float> motor;
   int64_t motor_frames = 0;
-  if (motor_mix > 0) {
+  if (o.motor_mix > 0) {
     motor = motor_track_fbank(120.0, o.motor_max_speed_mps, Generator::derive(o.seed, 4).next_u64());
     motor_frames = static_cast<int64_t>(motor.size()) / data::kWindowBins;
   }
@@ -743,7 +751,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
         if (mix > 0 && gen.uniform() < mix)
           mix_log_mel(raw.data(), data::kWindowFrames, track,
                       static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(track_frames - data::kWindowFrames + 1))));
-        if (motor_mix > 0 && gen.uniform() < motor_mix)
+        if (o.motor_mix > 0 && gen.uniform() < o.motor_mix)
           mix_log_mel(raw.data(), data::kWindowFrames, motor,
                       static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(motor_frames - data::kWindowFrames + 1))));
         // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
