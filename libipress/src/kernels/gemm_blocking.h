@@ -1,0 +1,191 @@
+#pragma once
+// The blocked, threaded driver shared by the packed AVX-512 GEMMs (private to
+// libipress/src/kernels): float32 (gemm_avx512.cpp) and bfloat16-input (gemm_bf16.cpp).
+// A Panels type P supplies the element type of its packed panels, the block sizes, the packers
+// and the micro-kernels:
+//   using Packed; kMR, kNR (micro-tile), kKC (max K-block depth), kKStep (K blocks are a
+//   multiple of it deep, but the last), kMC, kNC;
+//   static int64_t depth(int64_t kc)   packed k steps of a kc-deep block (kc, or pairs);
+//   static void pack_a(trans_a, mc, kc, src, lda, Packed* dst)   kMR-row panels;
+//   static void pack_b(trans_b, kc, nc, src, ldb, Packed* dst)   kNR-column panels;
+//   static void kernel(mr, kc, const Packed* a, const Packed* b, float* c, ldc, nr, alpha, beta).
+// Determinism: the K blocks depend on K alone and every C element is summed in the same k order
+// whatever the tile position or thread count, so results do not depend on the thread count.
+#include <omp.h>
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+// GCC 12's unpack/shuffle intrinsics start from _mm512_undefined_ps(), which -Wmaybe-uninitialized
+// reports once they are inlined into transpose16 (a known false positive of the headers).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
+namespace ipress::kernels::detail {
+
+inline int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
+
+/// Mask of the first n of 16 lanes (n clamped to [0, 16]).
+inline __mmask16 lanes(int64_t n) {
+  return n >= 16 ? static_cast<__mmask16>(0xFFFF)
+                 : n <= 0 ? static_cast<__mmask16>(0) : static_cast<__mmask16>((1u << n) - 1u);
+}
+
+/// 64-byte aligned per-thread scratch of n elements (grows only); slot 0 or 1.
+template <class T>
+T* scratch(int slot, std::size_t n) {
+  static_assert(sizeof(T) == 4, "scratch holds 32-bit elements");
+  thread_local std::vector<T> buffers[2];
+  std::vector<T>& b = buffers[slot];
+  if (b.size() < n + 16) b.resize(n + 16);
+  const auto p = reinterpret_cast<std::uintptr_t>(b.data());
+  return reinterpret_cast<T*>((p + 63) & ~static_cast<std::uintptr_t>(63));
+}
+
+/// r[c] lane i becomes r[i] lane c: a 16x16 block of 32-bit elements transposed in registers
+/// (unpack within 128-bit lanes, then 128-bit lane shuffles).
+inline __attribute__((always_inline)) void transpose16_regs(__m512 r[16]) {
+  __m512 a[16];
+#pragma GCC unroll 8
+  for (int i = 0; i < 8; ++i) {  // a[2i], a[2i+1]: rows 2i, 2i+1 interleaved (cols 0,1 / 2,3)
+    a[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    a[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+#pragma GCC unroll 4
+  for (int i = 0; i < 4; ++i) {  // r[4i+j]: column 4L+j of rows 4i..4i+3 in 128-bit lane L
+    r[4 * i + 0] = _mm512_shuffle_ps(a[4 * i], a[4 * i + 2], 0x44);
+    r[4 * i + 1] = _mm512_shuffle_ps(a[4 * i], a[4 * i + 2], 0xEE);
+    r[4 * i + 2] = _mm512_shuffle_ps(a[4 * i + 1], a[4 * i + 3], 0x44);
+    r[4 * i + 3] = _mm512_shuffle_ps(a[4 * i + 1], a[4 * i + 3], 0xEE);
+  }
+  __m512 out[16];
+#pragma GCC unroll 4
+  for (int j = 0; j < 4; ++j) {  // gather lane L of r[j], r[4+j], r[8+j], r[12+j]
+    const __m512 c0 = _mm512_shuffle_f32x4(r[j], r[4 + j], 0x88);
+    const __m512 c1 = _mm512_shuffle_f32x4(r[j], r[4 + j], 0xDD);
+    const __m512 c2 = _mm512_shuffle_f32x4(r[8 + j], r[12 + j], 0x88);
+    const __m512 c3 = _mm512_shuffle_f32x4(r[8 + j], r[12 + j], 0xDD);
+    out[j] = _mm512_shuffle_f32x4(c0, c2, 0x88);
+    out[8 + j] = _mm512_shuffle_f32x4(c0, c2, 0xDD);
+    out[4 + j] = _mm512_shuffle_f32x4(c1, c3, 0x88);
+    out[12 + j] = _mm512_shuffle_f32x4(c1, c3, 0xDD);
+  }
+#pragma GCC unroll 16
+  for (int i = 0; i < 16; ++i) r[i] = out[i];
+}
+
+/// out[c] = (src[0 * ld + c], ..., src[15 * ld + c]) for c < 16; only rows r < nrows and
+/// columns c < ncols are read, the rest is zero.
+inline __attribute__((always_inline)) void transpose16(const float* src, int64_t ld,
+                                                      int64_t nrows, int64_t ncols,
+                                                      __m512 out[16]) {
+  const __mmask16 m = lanes(ncols);
+#pragma GCC unroll 16
+  for (int i = 0; i < 16; ++i)
+    out[i] = i < nrows ? _mm512_maskz_loadu_ps(m, src + i * ld) : _mm512_setzero_ps();
+  transpose16_regs(out);
+}
+
+/// The micro-tile's epilogue: C[i, j] = alpha * acc + beta * C[i, j] for i < R, j < nr <= 32,
+/// acc0/acc1 = columns 0-15 / 16-31 (C not read when beta == 0).
+template <int R>
+inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], const __m512 acc1[R],
+                                                      float* c, int64_t ldc, int64_t nr,
+                                                      float alpha, float beta) {
+  const __m512 va = _mm512_set1_ps(alpha), vb = _mm512_set1_ps(beta);
+  const __mmask16 m0 = lanes(nr), m1 = lanes(nr - 16);
+#pragma GCC unroll 14
+  for (int i = 0; i < R; ++i) {
+    float* ci = c + i * ldc;
+    __m512 r0 = _mm512_mul_ps(va, acc0[i]), r1 = _mm512_mul_ps(va, acc1[i]);
+    if (nr == 32) {
+      if (beta != 0.0f) {
+        r0 = _mm512_fmadd_ps(vb, _mm512_loadu_ps(ci), r0);
+        r1 = _mm512_fmadd_ps(vb, _mm512_loadu_ps(ci + 16), r1);
+      }
+      _mm512_storeu_ps(ci, r0);
+      _mm512_storeu_ps(ci + 16, r1);
+    } else {
+      if (beta != 0.0f) {
+        r0 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m0, ci), r0);
+        r1 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m1, ci + 16), r1);
+      }
+      _mm512_mask_storeu_ps(ci, m0, r0);
+      _mm512_mask_storeu_ps(ci + 16, m1, r1);
+    }
+  }
+}
+
+/// The serial product on rows [m0, m1) x columns [n0, n1) of C.
+template <class P>
+void gemm_block(bool trans_a, bool trans_b, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
+                int64_t K, float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                float beta, float* C, int64_t ldc) {
+  // K blocks depend on K only (balanced depth <= kKC): the per-element sum order is fixed.
+  const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
+  const int64_t rows = m1 - m0;
+  const int64_t mc_max = std::min(ceil_div(ceil_div(rows, ceil_div(rows, P::kMC)), P::kMR) * P::kMR,
+                                  ceil_div(rows, P::kMR) * P::kMR);
+  const int64_t cols = n1 - n0;
+  const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, P::kNC)), P::kNR) * P::kNR;
+  using T = typename P::Packed;
+  T* bp = scratch<T>(0, static_cast<std::size_t>(P::depth(kc_max) * nc_max));
+  T* ap = scratch<T>(1, static_cast<std::size_t>(P::depth(kc_max) * mc_max));
+  for (int64_t jc = n0; jc < n1; jc += nc_max) {
+    const int64_t nc = std::min(nc_max, n1 - jc);
+    for (int64_t pc = 0; pc < K; pc += kc_max) {
+      const int64_t kc = std::min(kc_max, K - pc), kd = P::depth(kc);
+      const float beta_k = pc == 0 ? beta : 1.0f;
+      P::pack_b(trans_b, kc, nc, trans_b ? B + jc * ldb + pc : B + pc * ldb + jc, ldb, bp);
+      for (int64_t ic = m0; ic < m1; ic += mc_max) {
+        const int64_t mc = std::min(mc_max, m1 - ic);
+        P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
+        for (int64_t jr = 0; jr < nc; jr += P::kNR) {
+          const int64_t nr = std::min<int64_t>(P::kNR, nc - jr);
+          for (int64_t ir = 0; ir < mc; ir += P::kMR) {
+            const int mr = static_cast<int>(std::min<int64_t>(P::kMR, mc - ir));
+            P::kernel(mr, kd, ap + ir * kd, bp + jr * kd, C + (ic + ir) * ldc + jc + jr, ldc, nr,
+                      alpha, beta_k);
+          }
+        }
+      }
+    }
+  }
+}
+
+/// The product on nt threads: C's larger dimension split (edges on whole micro-tiles) into one
+/// contiguous block per thread, each packing its own panels (no barriers, no shared scratch).
+template <class P>
+void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                   float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                   float beta, float* C, int64_t ldc) {
+  const bool split_n = N >= M;
+  const int64_t extent = split_n ? N : M, unit = split_n ? P::kNR : P::kMR;
+  nt = static_cast<int>(std::min<int64_t>(nt, ceil_div(extent, unit)));
+  if (nt <= 1) {
+    gemm_block<P>(trans_a, trans_b, 0, M, 0, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    return;
+  }
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num(), T = omp_get_num_threads();
+    const int64_t units = ceil_div(extent, unit);
+    const int64_t e0 = std::min(extent, units * t / T * unit);
+    const int64_t e1 = t == T - 1 ? extent : std::min(extent, units * (t + 1) / T * unit);
+    if (e1 > e0) {
+      if (split_n)
+        gemm_block<P>(trans_a, trans_b, 0, M, e0, e1, K, alpha, A, lda, B, ldb, beta, C, ldc);
+      else
+        gemm_block<P>(trans_a, trans_b, e0, e1, 0, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    }
+  }
+}
+
+}  // namespace ipress::kernels::detail
+
+#endif  // __AVX512F__
