@@ -14,6 +14,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/io/ast_import.h"
 #include "ipress/io/checkpoint.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/ast.h"
 
 namespace {
@@ -162,6 +163,41 @@ TEST(Ast, SameSeedSameModelAndOutput) {
   Tensor x = randn({1, 64, 32}, gx);
   EXPECT_EQ(a.forward(x).logits.to_vector(), b.forward(x).logits.to_vector());
   EXPECT_EQ(a.position_embeddings.to_vector(), b.position_embeddings.to_vector());
+}
+
+double relative_l2(const std::vector<float>& a, const std::vector<float>& b) {
+  double d = 0, n = 0;
+  for (size_t i = 0; i < a.size(); ++i) d += (double(a[i]) - b[i]) * (double(a[i]) - b[i]), n += double(b[i]) * b[i];
+  return std::sqrt(d / n);
+}
+
+// kMedium (bfloat16 matrix products, float32 sums) against float32 on ast-tiny at 298 x 128:
+// the embedding, logits and every parameter gradient stay within a few 1e-3 relative, and they
+// do differ (the products really ran in bfloat16).
+TEST(Ast, MediumMatmulPrecisionStaysCloseToFloat32) {
+  if (!kernels::bf16_matmul_available()) GTEST_SKIP() << "this build has no AVX512_BF16";
+  Generator gen(11);
+  nn::AST model(nn::ast_preset("ast-tiny", 298, 128, 5), gen);
+  const Tensor x = randn({2, 298, 128}, gen);
+  auto run = [&](kernels::MatmulPrecision p) {
+    const kernels::MatmulPrecisionScope scope(p);
+    model.zero_grad();
+    nn::AstOutput out = model.forward(x);
+    sum(mul(out.logits, out.logits)).backward();
+    std::vector<std::vector<float>> r = {out.embedding.to_vector(), out.logits.to_vector()};
+    for (const auto& kv : model.named_parameters()) r.push_back(kv.second.grad().to_vector());
+    return r;
+  };
+  const auto hi = run(kernels::MatmulPrecision::kHighest), med = run(kernels::MatmulPrecision::kMedium);
+  const auto names = model.named_parameters();
+  ASSERT_EQ(hi.size(), names.size() + 2);
+  const double emb = relative_l2(med[0], hi[0]), logits = relative_l2(med[1], hi[1]);
+  EXPECT_LT(emb, 2e-2);
+  EXPECT_GT(emb, 1e-4);
+  EXPECT_LT(logits, 2e-2);
+  for (size_t i = 0; i < names.size(); ++i)
+    if (names[i].first.find("attention.key.bias") == std::string::npos)  // 0 up to round-off
+      EXPECT_LT(relative_l2(med[i + 2], hi[i + 2]), 5e-2) << names[i].first;
 }
 
 // ---- import -------------------------------------------------------------------------------

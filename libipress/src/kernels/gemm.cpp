@@ -18,14 +18,18 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 
 #include "check.h"
 #include "gemm_avx512.h"
+#include "gemm_bf16.h"
 #include "gemm_small_n.h"
 #include "parallel.h"
 
 namespace ipress::kernels {
 namespace {
+
+std::atomic<MatmulPrecision> g_precision{MatmulPrecision::kHighest};
 
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using ConstMap = Eigen::Map<const RowMat, Eigen::Unaligned, Eigen::OuterStride<>>;
@@ -112,6 +116,10 @@ void gemm_run(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t 
   const bool few_columns = !trans_b && N <= detail::kSmallN;
   if (detail::kHaveGemmAvx512 && K > 0 && alpha != 0.0f && !few_columns &&
       detail::gemm_avx512_covers(M, N)) {
+    if (detail::kHaveGemmBf16 && matmul_precision() == MatmulPrecision::kMedium) {
+      detail::gemm_bf16(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+      return;
+    }
     detail::gemm_avx512(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     return;
   }
@@ -119,6 +127,24 @@ void gemm_run(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t 
 }
 
 }  // namespace
+
+void set_matmul_precision(MatmulPrecision precision) {
+  g_precision.store(precision, std::memory_order_relaxed);
+}
+
+MatmulPrecision matmul_precision() { return g_precision.load(std::memory_order_relaxed); }
+
+bool bf16_matmul_available() { return detail::kHaveGemmAvx512 && detail::kHaveGemmBf16; }
+
+MatmulPrecision parse_matmul_precision(const std::string& text) {
+  if (text == "highest") return MatmulPrecision::kHighest;
+  if (text == "medium") return MatmulPrecision::kMedium;
+  throw Error("unknown matmul precision '" + text + "' (expected highest or medium)");
+}
+
+const char* to_string(MatmulPrecision precision) {
+  return precision == MatmulPrecision::kMedium ? "medium" : "highest";
+}
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
           const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,

@@ -9,9 +9,40 @@
 // C must not alias A or B. Bad sizes or strides throw ipress::Error.
 // Threads: ipress::num_threads() (1 inside an OpenMP parallel region). On AVX-512 builds the
 // result does not depend on the thread count (same blocking and k order for every C element).
+// Precision: matmul_precision() (process-wide, as torch.set_float32_matmul_precision): kHighest
+// computes in float32; kMedium lets the packed products (M, N >= 2 and not the few-columns path)
+// round op(A) and op(B) to bfloat16 and accumulate in float32 (2x the multiply rate of float32
+// FMA on AVX512_BF16 CPUs; about 3 significant digits per product). Without AVX512_BF16,
+// kMedium computes as kHighest.
 #include <cstdint>
+#include <string>
 
 namespace ipress::kernels {
+
+enum class MatmulPrecision { kHighest, kMedium };
+
+void set_matmul_precision(MatmulPrecision precision);
+MatmulPrecision matmul_precision();
+/// True when kMedium really uses bfloat16 (the build targets AVX512_BF16).
+bool bf16_matmul_available();
+/// "highest" or "medium"; anything else throws ipress::Error naming the text.
+MatmulPrecision parse_matmul_precision(const std::string& text);
+const char* to_string(MatmulPrecision precision);
+
+/// Sets the precision for its lifetime and restores the previous one (tests, benchmarks).
+class MatmulPrecisionScope {
+ public:
+  explicit MatmulPrecisionScope(MatmulPrecision precision)
+      : previous_(matmul_precision()) {
+    set_matmul_precision(precision);
+  }
+  ~MatmulPrecisionScope() { set_matmul_precision(previous_); }
+  MatmulPrecisionScope(const MatmulPrecisionScope&) = delete;
+  MatmulPrecisionScope& operator=(const MatmulPrecisionScope&) = delete;
+
+ private:
+  MatmulPrecision previous_;
+};
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
           const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
