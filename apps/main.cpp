@@ -1,10 +1,13 @@
 // ipress: one binary, one file per subcommand under apps/.
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
+#include <string>
 
 #include "commands.h"
 #include "ipress/core/error.h"
 #include "ipress/core/version.h"
+#include "ipress/kernels/gemm.h"
 #include "runtime_env.h"
 
 int main(int argc, char** argv) {
@@ -13,6 +16,19 @@ int main(int argc, char** argv) {
                "fingertip audio, Diffusion Policy)"};
   app.set_version_flag("--version", "ipress " + ipress::version_string());
   app.require_subcommand(1);
+  // Process-wide, set before the subcommand runs; exported for pipeline's child processes.
+  app.add_option_function<std::string>(
+         "--matmul-precision",
+         [](const std::string& v) {
+           ipress::kernels::set_matmul_precision(ipress::kernels::parse_matmul_precision(v));
+           setenv("IPRESS_MATMUL_PRECISION", v.c_str(), 1);
+         },
+         "matrix products: highest (float32) or medium (bfloat16 inputs, float32 sums; ~2x the "
+         "multiply rate on AVX512_BF16 CPUs, ~3 significant digits per product), as "
+         "torch.set_float32_matmul_precision")
+      ->envname("IPRESS_MATMUL_PRECISION")
+      ->check(CLI::IsMember({"highest", "medium"}))
+      ->default_str("highest");
   ipress::apps::add_not_built_commands(app);
   ipress::apps::add_collect_command(app);
   ipress::apps::add_inspect_command(app);

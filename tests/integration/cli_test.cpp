@@ -1,8 +1,13 @@
-// The ipress tool's top level: version, help, and honest refusal of commands not built yet.
+// The ipress tool's top level: version, help, honest refusal of commands not built yet, and the
+// process-wide --matmul-precision option.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "ipress/core/version.h"
+#include "ipress/io/safetensors.h"
 #include "support/run_command.h"
+#include "support/temp_dir.h"
 
 using ipress::testing::ipress_binary;
 using ipress::testing::run_command;
@@ -30,4 +35,29 @@ TEST(Cli, NoSubcommandIsAnError) {
 TEST(Cli, UnknownSubcommandIsAnError) {
   const auto r = run_command(ipress_binary() + " frobnicate");
   EXPECT_NE(r.exit_code, 0);
+}
+
+// --matmul-precision (or IPRESS_MATMUL_PRECISION) sets kernels::MatmulPrecision for the whole
+// process; checkpoints record it; a bad value is refused before any work.
+TEST(Cli, MatmulPrecisionIsRecordedAndValidated) {
+  ipress::testing::TempDir dir;
+  const std::string common = " pretrain-ast --preset ast-tiny --steps 1 --batch 2 --valid-per-class 1 --threads 2 --out ";
+  auto r = run_command(ipress_binary() + " --matmul-precision bf16" + common + dir.file("bad.safetensors"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--matmul-precision"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("bad.safetensors")));
+  struct Case {
+    std::string prefix, suffix, expected;
+  };
+  const Case cases[] = {{"", "", "highest"},
+                        {"", " --matmul-precision medium", "medium"},
+                        {"IPRESS_MATMUL_PRECISION=medium ", "", "medium"}};
+  int i = 0;
+  for (const Case& c : cases) {
+    const std::string out = dir.file("ast" + std::to_string(i++) + ".safetensors");
+    r = run_command(c.prefix + ipress_binary() + c.suffix + common + out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(ipress::io::read_safetensors(out).metadata.at("ipress.matmul_precision"), c.expected)
+        << c.prefix << c.suffix;
+  }
 }

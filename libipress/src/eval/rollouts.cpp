@@ -19,6 +19,7 @@
 #include "ipress/data/collect.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/hdf5.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/sim/button.h"
 #include "ipress/sim/sim_cell.h"
 
@@ -172,6 +173,7 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
     d.set_attr("strategy", opt.strategy);
     d.set_attr("seed", opt.seed);
     d.set_attr("rollouts", opt.rollouts);
+    d.set_attr("matmul_precision", std::string(kernels::to_string(kernels::matmul_precision())));
     d.set_attr("successes", successes);
     d.set_attr("success_rate", summary.success.rate);
     d.set_attr("success_ci95_lower", summary.success.lower);

@@ -4,6 +4,7 @@
 
 #include "ipress/core/error.h"
 #include "ipress/core/version.h"
+#include "ipress/kernels/gemm.h"
 
 namespace ipress::io {
 namespace {
@@ -99,6 +100,8 @@ void save_checkpoint(const std::string& path, const nn::Module& model, const Che
   }
   f.metadata["ipress.schema_version"] = std::to_string(kCheckpointSchemaVersion);
   f.metadata["ipress.version"] = version_string();
+  // The precision the weights were trained (or exported) at: kernels::MatmulPrecision.
+  f.metadata["ipress.matmul_precision"] = kernels::to_string(kernels::matmul_precision());
   f.metadata["ipress.model_type"] = meta.model_type;
   f.metadata["ipress.model_config"] = meta.model_config;
   f.metadata["ipress.step"] = std::to_string(meta.step);

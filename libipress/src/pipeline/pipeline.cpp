@@ -36,6 +36,7 @@
 #include "ipress/diffusion/train.h"
 #include "ipress/eval/report.h"
 #include "ipress/eval/rollouts.h"
+#include "ipress/kernels/gemm.h"
 
 namespace ipress::pipeline {
 namespace fs = std::filesystem;
@@ -794,6 +795,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     j["preset"] = preset_json;
     j["seed"] = o.seed;
     j["threads"] = threads;
+    j["matmul_precision"] = kernels::to_string(kernels::matmul_precision());
     j["ablations"] = o.ablations;
     j["strategies"] = strategies;
     json stages = json::array();
