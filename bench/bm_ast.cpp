@@ -2,7 +2,9 @@
 // input, stride 10/10), and a train step (forward + backward + AdamW) at batch 4; ast-tiny (146
 // tokens) too. Args: threads. The train step's loss is mse(embedding, 0) + mse(logits, 0) (the
 // PyTorch twin, bench/bm_ast_pytorch.py, does the same). The PyTorch figure goes beside these in
-// bench/RESULTS.md, measured in the same session.
+// bench/RESULTS.md, measured in the same session. The `_medium` twins run at
+// MatmulPrecision::kMedium (bfloat16 matrix products, float32 sums), beside
+// `bm_ast_pytorch.py --bf16` (torch.autocast bfloat16).
 #include <benchmark/benchmark.h>
 
 #include <map>
@@ -12,6 +14,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/core/rng.h"
 #include "ipress/core/threads.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/ast.h"
 #include "ipress/optim/adam.h"
 
@@ -28,7 +31,11 @@ nn::AST& model(const std::string& preset) {
   return *m;
 }
 
-void forward(benchmark::State& state, const std::string& preset) {
+using kernels::MatmulPrecision;
+
+void forward(benchmark::State& state, const std::string& preset,
+             MatmulPrecision precision = MatmulPrecision::kHighest) {
+  const kernels::MatmulPrecisionScope scope(precision);
   set_num_threads(int(state.range(0)));
   nn::AST& m = model(preset);
   m.eval();
@@ -42,7 +49,9 @@ void forward(benchmark::State& state, const std::string& preset) {
   state.counters["tokens"] = double(m.config().num_tokens());
 }
 
-void train_step(benchmark::State& state, const std::string& preset) {
+void train_step(benchmark::State& state, const std::string& preset,
+                MatmulPrecision precision = MatmulPrecision::kHighest) {
+  const kernels::MatmulPrecisionScope scope(precision);
   set_num_threads(int(state.range(0)));
   nn::AST& m = model(preset);
   m.train();
@@ -65,6 +74,12 @@ void train_step(benchmark::State& state, const std::string& preset) {
 
 void BM_ast_base_forward_b1(benchmark::State& s) { forward(s, "ast-base"); }
 void BM_ast_base_train_step_b4(benchmark::State& s) { train_step(s, "ast-base"); }
+void BM_ast_base_forward_b1_medium(benchmark::State& s) {
+  forward(s, "ast-base", MatmulPrecision::kMedium);
+}
+void BM_ast_base_train_step_b4_medium(benchmark::State& s) {
+  train_step(s, "ast-base", MatmulPrecision::kMedium);
+}
 void BM_ast_tiny_forward_b1(benchmark::State& s) { forward(s, "ast-tiny"); }
 void BM_ast_tiny_train_step_b4(benchmark::State& s) { train_step(s, "ast-tiny"); }
 
@@ -72,6 +87,8 @@ void BM_ast_tiny_train_step_b4(benchmark::State& s) { train_step(s, "ast-tiny");
 
 BENCHMARK(BM_ast_base_forward_b1)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_base_train_step_b4)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ast_base_forward_b1_medium)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ast_base_train_step_b4_medium)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_tiny_forward_b1)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_tiny_train_step_b4)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

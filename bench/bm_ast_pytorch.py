@@ -6,7 +6,9 @@
 Same model (the HF-semantics reference of scripts/golden/models_ast.py), same shapes: ast-base /
 ast-tiny encoder forward at batch 1 on a 298 x 128 input (no grad), and a train step at batch 4
 (forward, loss = mse(embedding, 0) + mse(logits, 0), backward, AdamW). torch.set_num_threads(2).
-`--click` times bench/bm_click.cpp's fine-tuning steps instead (see click_steps).
+`--click` times bench/bm_click.cpp's fine-tuning steps instead (see click_steps). `--bf16` runs the
+forward and the train step under torch.autocast("cpu", dtype=torch.bfloat16) (Linears and matmuls in
+bfloat16 through oneDNN, the twin of bm_ast's `_medium` benchmarks, MatmulPrecision::kMedium).
 Prints median wall and process-CPU milliseconds over the repeats after warm-up.
 
 If torch's BLAS is the reference netlib libblas (torch.__config__ says BLAS_INFO=generic and
@@ -16,6 +18,7 @@ Linears and the patch Conv2d to oneDNN (torch.utils.mkldnn.to_mkldnn, inference 
 forward only; the attention's two batched matmuls stay on the BLAS, so the script also times them
 alone ("attention bmm") to subtract.
 """
+import contextlib
 import pathlib
 import sys
 
@@ -66,6 +69,12 @@ def main():
         click_steps()
         return
     mkldnn = "--mkldnn" in sys.argv
+    bf16 = "--bf16" in sys.argv
+
+    def precision():
+        return torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
+
+    tag = " (autocast bf16)" if bf16 else ""
     torch.set_num_threads(2)
     torch.manual_seed(0)
     for name, p in PRESETS.items():
@@ -86,11 +95,11 @@ def main():
             print(f"{name} attention bmm + softmax, all layers: wall {w:.1f} ms, cpu {c:.1f} ms")
 
         def fwd():
-            with torch.no_grad():
+            with torch.no_grad(), precision():
                 model(x1)
 
         w, c = timed(fwd, 2, 5 if name == "ast-base" else 20)
-        print(f"{name} forward b1{' (oneDNN linears)' if mkldnn else ''}: wall {w:.1f} ms, cpu {c:.1f} ms")
+        print(f"{name} forward b1{' (oneDNN linears)' if mkldnn else ''}{tag}: wall {w:.1f} ms, cpu {c:.1f} ms")
         if mkldnn:
             continue
         x4 = torch.randn(4, 298, 128)
@@ -99,13 +108,14 @@ def main():
 
         def step():
             opt.zero_grad()
-            _, emb, logits = model(x4)
-            loss = F.mse_loss(emb, torch.zeros_like(emb)) + F.mse_loss(logits, torch.zeros_like(logits))
+            with precision():
+                _, emb, logits = model(x4)
+                loss = F.mse_loss(emb, torch.zeros_like(emb)) + F.mse_loss(logits, torch.zeros_like(logits))
             loss.backward()
             opt.step()
 
         w, c = timed(step, 1, 2 if name == "ast-base" else 5)
-        print(f"{name} train step b4: wall {w:.1f} ms, cpu {c:.1f} ms")
+        print(f"{name} train step b4{tag}: wall {w:.1f} ms, cpu {c:.1f} ms")
 
 
 if __name__ == "__main__":

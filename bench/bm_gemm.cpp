@@ -4,7 +4,8 @@
 // beside Eigen on the same shapes, and the naive twin on a small shape. Args: M, N, K, threads.
 // BM_gemm_ipress_t / BM_eigen_gemm_t: the model shapes with their transposes (args M, N, K,
 // threads, op: 0 = A B, 1 = A B^T, 2 = A^T B): ipress's packed AVX-512 GEMM (gemm_avx512.h)
-// beside Eigen's product written the same way, same threads, same run.
+// beside Eigen's product written the same way, same threads, same run. BM_gemm_ipress_t_medium:
+// the same at MatmulPrecision::kMedium (bfloat16 inputs, float32 sums: gemm_bf16.h).
 #include "bench_util.h"
 #include "ipress/core/threads.h"
 #include "ipress/kernels/gemm.h"
@@ -47,7 +48,8 @@ void BM_gemm_split(benchmark::State& state) {
 }
 
 // op(A) op(B) for op code 0 = A B, 1 = A B^T, 2 = A^T B (operands stored as the op needs).
-void BM_gemm_ipress_t(benchmark::State& state) {
+void gemm_t(benchmark::State& state, ipress::kernels::MatmulPrecision p) {
+  const ipress::kernels::MatmulPrecisionScope precision(p);
   const int64_t M = state.range(0), N = state.range(1), K = state.range(2);
   ipress::set_num_threads(static_cast<int>(state.range(3)));
   const bool ta = state.range(4) == 2, tb = state.range(4) == 1;
@@ -59,6 +61,13 @@ void BM_gemm_ipress_t(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, 2.0 * M * N * K);
+}
+
+void BM_gemm_ipress_t(benchmark::State& state) {
+  gemm_t(state, ipress::kernels::MatmulPrecision::kHighest);
+}
+void BM_gemm_ipress_t_medium(benchmark::State& state) {
+  gemm_t(state, ipress::kernels::MatmulPrecision::kMedium);
 }
 
 void BM_eigen_gemm_t(benchmark::State& state) {
@@ -164,6 +173,7 @@ BENCHMARK(BM_eigen_gemm)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTi
 BENCHMARK(BM_gemm_ipress)->Apply(gemm_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_eigen_gemm_t)->Apply(model_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_ipress_t)->Apply(model_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_gemm_ipress_t_medium)->Apply(model_shapes)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_gemm_split)
     ->Args({2048, 2048, 2048, 2})
     ->Args({1400, 768, 768, 2})

@@ -6,6 +6,8 @@
 //   BM_resnet_forward     BatchNorm, classifier, eval mode, no grad, batch 1: 216x288 and 96x128.
 //   BM_resnet_gn_spatial  GroupNorm + SpatialSoftmax(32) + Linear(64,64) (Diffusion Policy's
 //                         encoder), eval, no grad, batch 1: 108x144 (quick preset) and 216x288.
+//   BM_resnet_train_step_medium  the train step at MatmulPrecision::kMedium (bfloat16 matrix
+//                         products, float32 sums; bm_resnet_pytorch.py --bf16 is its twin).
 // Args: (height, width, threads). Real time, and process CPU time, as the other benches.
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
@@ -17,6 +19,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/core/rng.h"
 #include "ipress/core/threads.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/resnet.h"
 #include "ipress/optim/adam.h"
 
@@ -29,7 +32,8 @@ long minor_faults() {
   return u.ru_minflt;
 }
 
-void BM_resnet_train_step(benchmark::State& state) {
+void train_step(benchmark::State& state, kernels::MatmulPrecision precision) {
+  const kernels::MatmulPrecisionScope scope(precision);
   set_num_threads(int(state.range(2)));
   Generator gen(0);
   nn::ResNet18 model({nn::ResNetNorm::BatchNorm, nn::ResNetHead::Classifier}, gen);
@@ -52,6 +56,13 @@ void BM_resnet_train_step(benchmark::State& state) {
   state.counters["faults_per_step"] =
       double(minor_faults() - faults0) / double(std::max<int64_t>(1, state.iterations()));
   set_num_threads(0);
+}
+
+void BM_resnet_train_step(benchmark::State& state) {
+  train_step(state, kernels::MatmulPrecision::kHighest);
+}
+void BM_resnet_train_step_medium(benchmark::State& state) {
+  train_step(state, kernels::MatmulPrecision::kMedium);
 }
 
 void run_forward(benchmark::State& state, const nn::ResNet18Options& options) {
@@ -80,6 +91,8 @@ void BM_resnet_gn_spatial(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_resnet_train_step)->Args({216, 288, 2})->Unit(benchmark::kMillisecond)
+    ->UseRealTime()->MeasureProcessCPUTime()->Iterations(3);
+BENCHMARK(BM_resnet_train_step_medium)->Args({216, 288, 2})->Unit(benchmark::kMillisecond)
     ->UseRealTime()->MeasureProcessCPUTime()->Iterations(3);
 BENCHMARK(BM_resnet_forward)->Args({216, 288, 1})->Args({216, 288, 2})->Args({96, 128, 1})
     ->Args({96, 128, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();

@@ -12,6 +12,8 @@ torchvision's resnet18 with the same shapes as bm_resnet:
                eval, batch 1: 108x144 and 216x288, 1 and 2 threads
 Forwards: 2 warm-up, median of 20. Prints median wall and process-CPU (all threads) milliseconds.
 `--train-only` times the train step alone (for rounds alternating with bm_resnet's train step).
+`--bf16` also times the train step under torch.autocast("cpu", dtype=torch.bfloat16) (convolutions
+and Linears in bfloat16 through oneDNN), the twin of bm_resnet's train_step_medium.
 """
 import sys
 
@@ -41,6 +43,15 @@ def main():
         adam.step()
 
     report("train step BN b8 216x288, 2 threads", timed(step, 2, 5))
+    if "--bf16" in sys.argv:
+        def step_bf16():
+            adam.zero_grad()
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                loss = nn.functional.cross_entropy(model(x), targets)
+            loss.backward()
+            adam.step()
+
+        report("train step BN b8 216x288, autocast bf16", timed(step_bf16, 2, 5))
     if "--train-only" in sys.argv:
         return
 
