@@ -38,24 +38,26 @@ struct Fp32Panels {
 
 // Packs op(B)(k, j), k < kc, j < nc into panels of kNR columns: panel p holds, for each k,
 // the kNR values op(B)(k, p*kNR + 0..31) (zero beyond nc). src points at op(B)(0, 0).
-void Fp32Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
-                         float* dst) {
-  if (!trans_b) {
-    // Row k of op(B) is contiguous: read it front to back (prefetcher-friendly), scattering its
-    // 32-float pieces to the panels.
-    for (int64_t k = 0; k < kc; ++k) {
-      const float* s = src + k * ldb;
-      float* d = dst + k * kNR;
-      for (int64_t j0 = 0; j0 < nc; j0 += kNR, d += kNR * kc) {
-        const int64_t w = std::min<int64_t>(kNR, nc - j0);
-        _mm512_store_ps(d, _mm512_maskz_loadu_ps(lanes(w), s + j0));
-        _mm512_store_ps(d + 16, _mm512_maskz_loadu_ps(lanes(w - 16), s + j0 + 16));
-      }
+// Packs kc rows of nc contiguous floats, row k starting at row(k), into kNR-column panels: each
+// row read front to back (prefetcher-friendly), its 32-float pieces scattered to the panels.
+template <class RowStart>
+void pack_rows(int64_t kc, int64_t nc, const RowStart& row, float* dst) {
+  for (int64_t k = 0; k < kc; ++k) {
+    const float* s = row(k);
+    float* d = dst + k * kNR;
+    for (int64_t j0 = 0; j0 < nc; j0 += kNR, d += kNR * kc) {
+      const int64_t w = std::min<int64_t>(kNR, nc - j0);
+      _mm512_store_ps(d, _mm512_maskz_loadu_ps(lanes(w), s + j0));
+      _mm512_store_ps(d + 16, _mm512_maskz_loadu_ps(lanes(w - 16), s + j0 + 16));
     }
-    return;
   }
-  // op(B)(k, j) = src[j * ldb + k]: each 16-row half of a panel is read as 16x16 blocks
-  // (contiguous along k) and transposed in registers.
+}
+
+// Packs op(B)(k, j) = column(j)[k], k < kc, j < nc (column j's k values contiguous from
+// column(j)) into kNR-column panels: each 16-column half of a panel is read as 16x16 blocks and
+// transposed in registers.
+template <class ColumnStart>
+void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, float* dst) {
   for (int64_t j0 = 0; j0 < nc; j0 += kNR) {
     float* d = dst + j0 * kc;
     for (int64_t half = 0; half < 2; ++half) {
@@ -64,16 +66,29 @@ void Fp32Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, 
         for (int64_t k = 0; k < kc; ++k) _mm512_store_ps(d + k * kNR + 16, _mm512_setzero_ps());
         continue;
       }
-      const float* s = src + (j0 + 16 * half) * ldb;
+      const float* s[16];
+      for (int64_t i = 0; i < 16; ++i) s[i] = i < rows ? column(j0 + 16 * half + i) : nullptr;
       for (int64_t k0 = 0; k0 < kc; k0 += 16) {
         const int64_t nk = std::min<int64_t>(16, kc - k0);
+        const __mmask16 m = lanes(nk);
         __m512 t[16];
-        transpose16(s + k0, ldb, rows, nk, t);
+#pragma GCC unroll 16
+        for (int i = 0; i < 16; ++i)
+          t[i] = i < rows ? _mm512_maskz_loadu_ps(m, s[i] + k0) : _mm512_setzero_ps();
+        transpose16_regs(t);
         for (int64_t kk = 0; kk < nk; ++kk)
           _mm512_store_ps(d + (k0 + kk) * kNR + 16 * half, t[kk]);
       }
     }
   }
+}
+
+void Fp32Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
+                        float* dst) {
+  if (trans_b)  // op(B)(k, j) = src[j * ldb + k]
+    pack_columns(kc, nc, [=](int64_t j) { return src + j * ldb; }, dst);
+  else
+    pack_rows(kc, nc, [=](int64_t k) { return src + k * ldb; }, dst);
 }
 
 // Packs op(A)(i, k), i < mc, k < kc into panels of kMR rows: panel p holds, for each k, the kMR
@@ -153,12 +168,31 @@ void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64
   gemm_threaded<Fp32Panels>(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
+void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                      const float* A, int64_t lda, const float* B, const int64_t* offset,
+                      float beta, float* C, int64_t ldc) {
+  if (trans_b) {
+    const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, float* dst) {
+      pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
+    };
+    gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+    return;
+  }
+  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, float* dst) {
+    pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
+  };
+  gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+}
+
 #else  // no AVX-512: never called (kHaveGemmAvx512 is false)
 
 bool gemm_avx512_covers(int64_t, int64_t) { return false; }
 
 void gemm_avx512(int, bool, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
                  const float*, int64_t, float, float*, int64_t) {}
+
+void gemm_avx512_rows(int, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
+                      const float*, const int64_t*, float, float*, int64_t) {}
 
 #endif
 

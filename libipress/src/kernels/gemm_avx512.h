@@ -31,4 +31,13 @@ void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64
                  float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
                  float beta, float* C, int64_t ldc);
 
+/// C (M, N) = alpha * A (M, K, row-major, row stride lda) * op(B) + beta * C with op(B) given by
+/// offsets into B: untransposed, row k of op(B) is the N floats at B + offset[k]; transposed
+/// (trans_b), column j of op(B) is the K floats at B + offset[j]. Rows may overlap (a
+/// convolution's column matrix read from a padded image, see conv.cpp). Same blocking, k order
+/// and threading as gemm_avx512. Requires M, N, K >= 1.
+void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                      const float* A, int64_t lda, const float* B, const int64_t* offset,
+                      float beta, float* C, int64_t ldc);
+
 }  // namespace ipress::kernels::detail

@@ -121,11 +121,12 @@ inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], cons
   }
 }
 
-/// The serial product on rows [m0, m1) x columns [n0, n1) of C.
-template <class P>
-void gemm_block(bool trans_a, bool trans_b, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
-                int64_t K, float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
-                float beta, float* C, int64_t ldc) {
+/// The serial product on rows [m0, m1) x columns [n0, n1) of C. pack_b(kc, nc, pc, jc, dst)
+/// packs op(B) rows [pc, pc + kc) x columns [jc, jc + nc) as P::pack_b does.
+template <class P, class PackB>
+void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
+                float alpha, const float* A, int64_t lda, const PackB& pack_b, float beta,
+                float* C, int64_t ldc) {
   // K blocks depend on K only (balanced depth <= kKC): the per-element sum order is fixed.
   const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
   const int64_t rows = m1 - m0;
@@ -141,7 +142,7 @@ void gemm_block(bool trans_a, bool trans_b, int64_t m0, int64_t m1, int64_t n0, 
     for (int64_t pc = 0; pc < K; pc += kc_max) {
       const int64_t kc = std::min(kc_max, K - pc), kd = P::depth(kc);
       const float beta_k = pc == 0 ? beta : 1.0f;
-      P::pack_b(trans_b, kc, nc, trans_b ? B + jc * ldb + pc : B + pc * ldb + jc, ldb, bp);
+      pack_b(kc, nc, pc, jc, bp);
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
         P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
@@ -160,15 +161,16 @@ void gemm_block(bool trans_a, bool trans_b, int64_t m0, int64_t m1, int64_t n0, 
 
 /// The product on nt threads: C's larger dimension split (edges on whole micro-tiles) into one
 /// contiguous block per thread, each packing its own panels (no barriers, no shared scratch).
-template <class P>
-void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
-                   float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
-                   float beta, float* C, int64_t ldc) {
+/// op(B) comes from pack_b (see gemm_block; called concurrently, so it must only read).
+template <class P, class PackB>
+void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K, float alpha,
+                          const float* A, int64_t lda, const PackB& pack_b, float beta, float* C,
+                          int64_t ldc) {
   const bool split_n = N >= M;
   const int64_t extent = split_n ? N : M, unit = split_n ? P::kNR : P::kMR;
   nt = static_cast<int>(std::min<int64_t>(nt, ceil_div(extent, unit)));
   if (nt <= 1) {
-    gemm_block<P>(trans_a, trans_b, 0, M, 0, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    gemm_block<P>(trans_a, 0, M, 0, N, K, alpha, A, lda, pack_b, beta, C, ldc);
     return;
   }
 #pragma omp parallel num_threads(nt)
@@ -179,11 +181,23 @@ void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int
     const int64_t e1 = t == T - 1 ? extent : std::min(extent, units * (t + 1) / T * unit);
     if (e1 > e0) {
       if (split_n)
-        gemm_block<P>(trans_a, trans_b, 0, M, e0, e1, K, alpha, A, lda, B, ldb, beta, C, ldc);
+        gemm_block<P>(trans_a, 0, M, e0, e1, K, alpha, A, lda, pack_b, beta, C, ldc);
       else
-        gemm_block<P>(trans_a, trans_b, e0, e1, 0, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+        gemm_block<P>(trans_a, e0, e1, 0, N, K, alpha, A, lda, pack_b, beta, C, ldc);
     }
   }
+}
+
+/// The same with op(B) a stored matrix (B, ldb; transposed if trans_b).
+template <class P>
+void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                   float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                   float beta, float* C, int64_t ldc) {
+  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc,
+                          typename P::Packed* dst) {
+    P::pack_b(trans_b, kc, nc, trans_b ? B + jc * ldb + pc : B + pc * ldb + jc, ldb, dst);
+  };
+  gemm_threaded_packed<P>(nt, trans_a, M, N, K, alpha, A, lda, pack_b, beta, C, ldc);
 }
 
 }  // namespace ipress::kernels::detail
