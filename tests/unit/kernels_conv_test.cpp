@@ -85,6 +85,11 @@ const Conv2dShape kShapes[] = {
     shape2d(2, 3, 7, 31, 2, 1, 1, 1, 2, 0, 0, 1, 1),
     shape2d(1, 2, 6, 66, 3, 3, 3, 2, 2, 1, 1, 1, 1),
     shape2d(2, 3, 5, 31, 2, 3, 3, 1, 2, 0, 0, 1, 1),
+    // stride 1 and outputs >= 32 wide (products read the column matrix from a padded copy of
+    // the image): no padding, dilation with asymmetric padding, an even non-square kernel
+    shape2d(2, 3, 9, 40, 4, 3, 3, 1, 1, 0, 0, 1, 1),
+    shape2d(3, 2, 12, 45, 3, 3, 3, 1, 1, 2, 3, 2, 2),
+    shape2d(1, 5, 6, 33, 2, 2, 4, 1, 1, 1, 2, 1, 1),
 };
 
 TEST(KernelsConv2d, MatchesNaive) {

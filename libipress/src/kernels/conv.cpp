@@ -12,7 +12,9 @@
 
 #include <algorithm>
 #include <cstring>
+#include <vector>
 
+#include "gemm_avx512.h"
 #include "im2col.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
@@ -65,6 +67,86 @@ Plan make_plan(int64_t N, int64_t cols, int64_t rows, double flops_per_image) {
   return p;
 }
 
+// Stride-1 convolutions with wide outputs skip im2col: the image is copied once with its zero
+// padding (cin x PH x PW), in which row (c, ky, kx) of the column matrix, laid out on the padded
+// width (output pixel (oy, ox) at column oy * PW + ox), is the contiguous run starting at
+// c*PH*PW + ky*dh*PW + kx*dw; the products read it there (gemm_avx512_rows). They cover
+// PW - ow junk columns per output row (dropped from y; zero in dy for the weight gradient), so
+// this is used only when they are few (ow >= 32: <= 6 %). float32 AVX-512 builds; at kMedium
+// the bfloat16 GEMM runs on im2col.
+bool uses_padded_rows(const ColGeom& g, int64_t cout) {
+  const bool bf16 = matmul_precision() == MatmulPrecision::kMedium && bf16_matmul_available();
+  return detail::kHaveGemmAvx512 && !bf16 && g.sh == 1 && g.sw == 1 && !g.identity() &&
+         g.ow >= 32 && cout >= 2;
+}
+
+struct PaddedImage {
+  const float* data;
+  const std::vector<int64_t>* offsets;  // per column-matrix row
+  int64_t pw, n;                        // padded width, columns oh * pw
+};
+
+// The padded copy of image xn (workspace kCol) and the column-matrix row offsets into it.
+PaddedImage pad_image(const ColGeom& g, const float* xn, int inner) {
+  const int64_t PH = g.h + 2 * g.ph, PW = g.w + 2 * g.pw, plane = PH * PW;
+  // Rows of the last channel run up to (kw - 1) * dw floats past its plane: zero slack.
+  const int64_t slack = (g.kw - 1) * g.dw + 16;
+  float* xp = workspace(Slot::kCol, static_cast<std::size_t>(g.c * plane + slack));
+  detail::parallel_for(inner, g.c, [&](int64_t c) {
+    float* d = xp + c * plane;
+    std::fill(d, d + g.ph * PW, 0.0f);
+    for (int64_t iy = 0; iy < g.h; ++iy) {
+      float* row = d + (g.ph + iy) * PW;
+      std::fill(row, row + g.pw, 0.0f);
+      std::memcpy(row + g.pw, xn + (c * g.h + iy) * g.w, sizeof(float) * g.w);
+      std::fill(row + g.pw + g.w, row + PW, 0.0f);
+    }
+    std::fill(d + (g.ph + g.h) * PW, d + plane, 0.0f);
+  });
+  std::fill(xp + g.c * plane, xp + g.c * plane + slack, 0.0f);
+  thread_local std::vector<int64_t> offsets;
+  const int64_t rows = g.rows(), taps = g.kh * g.kw;
+  offsets.resize(static_cast<std::size_t>(rows));
+  for (int64_t r = 0; r < rows; ++r) {
+    const int64_t c = r / taps, t = r % taps;
+    offsets[static_cast<std::size_t>(r)] = c * plane + (t / g.kw) * g.dh * PW + (t % g.kw) * g.dw;
+  }
+  return {xp, &offsets, PW, g.oh * PW};
+}
+
+// y (cout, oh, ow) of one image xn with uses_padded_rows's method, inner threads.
+void conv_forward_padded(const ColGeom& g, int64_t cout, const float* xn, const float* weight,
+                         const float* bias, float* yn, int inner) {
+  const PaddedImage xp = pad_image(g, xn, inner);
+  float* out = workspace(Slot::kTemp, static_cast<std::size_t>(cout * xp.n));
+  detail::gemm_avx512_rows(inner, false, cout, xp.n, g.rows(), 1.0f, weight, g.rows(), xp.data,
+                           xp.offsets->data(), 0.0f, out, xp.n);
+  detail::parallel_for(inner, cout, [&](int64_t co) {
+    const float bv = bias ? bias[co] : 0.0f;
+    for (int64_t oy = 0; oy < g.oh; ++oy) {
+      const float* s = out + co * xp.n + oy * xp.pw;
+      float* d = yn + (co * g.oh + oy) * g.ow;
+      for (int64_t ox = 0; ox < g.ow; ++ox) d[ox] = s[ox] + bv;
+    }
+  });
+}
+
+// dw (cout, rows) = beta * dw + dy (cout, oh*ow) x col(xn)^T with uses_padded_rows's method.
+void conv_weight_grad_padded(const ColGeom& g, int64_t cout, const float* xn, const float* dyn,
+                             float beta, float* dw, int inner) {
+  const PaddedImage xp = pad_image(g, xn, inner);
+  float* dyp = workspace(Slot::kTemp, static_cast<std::size_t>(cout * xp.n));
+  detail::parallel_for(inner, cout, [&](int64_t co) {
+    for (int64_t oy = 0; oy < g.oh; ++oy) {
+      float* d = dyp + co * xp.n + oy * xp.pw;
+      std::memcpy(d, dyn + (co * g.oh + oy) * g.ow, sizeof(float) * g.ow);
+      std::fill(d + g.ow, d + xp.pw, 0.0f);
+    }
+  });
+  detail::gemm_avx512_rows(inner, true, cout, g.rows(), xp.n, 1.0f, dyp, xp.n, xp.data,
+                           xp.offsets->data(), beta, dw, g.rows());
+}
+
 void gemm_nt(int nt, bool ta, bool tb, int64_t M, int64_t N, int64_t K, const float* A,
              int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
   if (nt <= 1) gemm_serial(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, beta, C, ldc);
@@ -108,6 +190,10 @@ void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, con
     const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
     if (nb == 1) {
       float* yn = y + b0 * cout * cols;
+      if (uses_padded_rows(g, cout)) {
+        conv_forward_padded(g, cout, x + b0 * in_size, weight, bias, yn, inner);
+        return;
+      }
       if (bias)
         detail::parallel_for(inner, cout, [&](int64_t co) {
           std::fill(yn + co * cols, yn + (co + 1) * cols, bias[co]);
@@ -187,9 +273,11 @@ void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, co
         detail::parallel_for(inner, g.c, [&](int64_t c) {
           std::fill(dxn + c * g.h * g.w, dxn + (c + 1) * g.h * g.w, 0.0f);
         });
+      const bool padded = dweight && uses_padded_rows(g, cout);
+      if (padded) conv_weight_grad_padded(g, cout, xn, dyn, first ? 0.0f : 1.0f, dw_part, inner);
       for (int64_t p0 = 0; p0 < cols; p0 += p.tile) {
         const int64_t p1 = std::min(cols, p0 + p.tile), pc = p1 - p0;
-        if (dweight) {
+        if (dweight && !padded) {
           int64_t ldc;
           const float* col = column_tile(g, xn, p0, p1, inner, ldc);
           gemm_nt(inner, false, true, cout, rows, pc, dyn + p0, cols, col, ldc,
