@@ -11,6 +11,10 @@ forward and the train step under torch.autocast("cpu", dtype=torch.bfloat16) (Li
 bfloat16 through oneDNN, the twin of bm_ast's `_medium` benchmarks, MatmulPrecision::kMedium).
 Prints median wall and process-CPU milliseconds over the repeats after warm-up.
 
+On AMD Zen 5 (family 26) Debian's OpenBLAS 0.3.21 falls back to its Haswell (AVX2) kernels
+(OPENBLAS_VERBOSE=2 prints the core); OPENBLAS_CORETYPE=SkylakeX selects its AVX-512 kernels,
+PyTorch's best configuration there (ast-base forward 318-321 ms against 475-562 ms, 2026-12-19).
+
 If torch's BLAS is the reference netlib libblas (torch.__config__ says BLAS_INFO=generic and
 /usr/lib/x86_64-linux-gnu/blas/libblas.so.3 is the only alternative, as on the 2026-12-12 machine),
 every nn.Linear runs at ~4 GFLOP/s and the figures mean nothing. `--mkldnn` then converts the

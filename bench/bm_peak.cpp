@@ -1,5 +1,7 @@
 // FMA peak of the cores: independent chains of AVX-512 (or AVX2) fused multiply-adds, enough
 // chains to hide the FMA latency on two ports. The ceiling every other bench is compared with.
+// BM_bf16_dot_peak: the same with VDPBF16PS (AVX512_BF16: two bfloat16 products per float32 lane
+// and instruction), the ceiling of MatmulPrecision::kMedium's GEMM.
 // gcc 12 warns falsely inside its own _mm512_reduce_add_ps.
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
@@ -56,6 +58,36 @@ void BM_fma_peak(benchmark::State& state) {
   state.SetLabel(kLanes == 16 ? "AVX-512" : "AVX2");
 }
 BENCHMARK(BM_fma_peak)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+
+#if defined(__AVX512BF16__)
+double bf16_dot_loop(float seed) {
+  __m512 acc[kChains];
+  for (int c = 0; c < kChains; ++c) acc[c] = _mm512_set1_ps(seed + c);
+  // bfloat16 1.0 (0x3F80) and 1e-3 (0x3A83) in every 16-bit lane
+  const __m512bh a = reinterpret_cast<__m512bh>(_mm512_set1_epi16(0x3F80));
+  const __m512bh b = reinterpret_cast<__m512bh>(_mm512_set1_epi16(0x3A83));
+  for (long i = 0; i < kIters; ++i)
+    for (int c = 0; c < kChains; ++c) acc[c] = _mm512_dpbf16_ps(acc[c], a, b);
+  __m512 s = acc[0];
+  for (int c = 1; c < kChains; ++c) s = _mm512_add_ps(s, acc[c]);
+  return _mm512_reduce_add_ps(s);
+}
+
+void BM_bf16_dot_peak(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    double sink = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : sink)
+    sink += bf16_dot_loop(static_cast<float>(omp_get_thread_num()));
+    benchmark::DoNotOptimize(sink);
+  }
+  // 32 products and 32 additions per instruction (16 lanes x 2 pairs)
+  const double flops = 2.0 * 32 * kChains * double(kIters) * threads;
+  state.counters["GFLOPS"] =
+      benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_bf16_dot_peak)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+#endif
 
 }  // namespace
 

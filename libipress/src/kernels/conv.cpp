@@ -1,4 +1,6 @@
-// Fast convolutions: im2col + gemm.
+// Fast convolutions: im2col + gemm; stride-1 convolutions with wide outputs pack the GEMM's
+// panels from a zero-padded copy of the image instead (forward and weight gradient,
+// uses_padded_rows).
 // Batching: images are processed in groups of bg so that each gemm has about kTargetCols output
 // columns (deep ResNet stages have only 63-252 output pixels per image, too few for an
 // efficient gemm on their own). Threading: when the groups split evenly over the threads, the
