@@ -126,13 +126,7 @@ template <int R>
 void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
                   int64_t ldc, int64_t nr, float alpha, float beta) {
   __m512 acc0[R], acc1[R];
-#pragma GCC unroll 14
-  for (int i = 0; i < R; ++i) {
-    acc0[i] = acc1[i] = _mm512_setzero_ps();
-    // C's tile is read or written only after the k loop: start fetching it now.
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
-  }
+  start_tile<R>(acc0, acc1, c, ldc);
   for (int64_t k = 0; k < kc; ++k, a += kMR, b += kNR) {
     const __m512 b0 = _mm512_load_ps(b), b1 = _mm512_load_ps(b + 16);
 #pragma GCC unroll 14

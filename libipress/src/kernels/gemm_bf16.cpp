@@ -147,12 +147,7 @@ template <int R>
 void micro_kernel(int64_t kp, const uint32_t* __restrict a, const uint32_t* __restrict b,
                   float* c, int64_t ldc, int64_t nr, float alpha, float beta) {
   __m512 acc0[R], acc1[R];
-#pragma GCC unroll 14
-  for (int i = 0; i < R; ++i) {
-    acc0[i] = acc1[i] = _mm512_setzero_ps();
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
-  }
+  start_tile<R>(acc0, acc1, c, ldc);
   for (int64_t p = 0; p < kp; ++p, a += kMR, b += kNR) {
     const __m512bh b0 = reinterpret_cast<__m512bh>(_mm512_load_si512(b));
     const __m512bh b1 = reinterpret_cast<__m512bh>(_mm512_load_si512(b + 16));

@@ -91,6 +91,19 @@ inline __attribute__((always_inline)) void transpose16(const float* src, int64_t
   transpose16_regs(out);
 }
 
+/// The micro-tile's prologue: zeroed accumulators, and C's tile (read or written only after the
+/// k loop) fetched meanwhile.
+template <int R>
+inline __attribute__((always_inline)) void start_tile(__m512 acc0[R], __m512 acc1[R],
+                                                      const float* c, int64_t ldc) {
+#pragma GCC unroll 14
+  for (int i = 0; i < R; ++i) {
+    acc0[i] = acc1[i] = _mm512_setzero_ps();
+    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
+  }
+}
+
 /// The micro-tile's epilogue: C[i, j] = alpha * acc + beta * C[i, j] for i < R, j < nr <= 32,
 /// acc0/acc1 = columns 0-15 / 16-31 (C not read when beta == 0).
 template <int R>
