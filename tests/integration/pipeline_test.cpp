@@ -233,6 +233,12 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   EXPECT_TRUE(bytes(a) == a0);
   EXPECT_TRUE(bytes(b) == b0);
   EXPECT_EQ(peaks(dir / "eval_generic-embedding.h5"), ea);
+
+  // Continued at another matmul precision: its outputs would differ, so every stage is redone.
+  r = run_command(ipress_binary() + " --matmul-precision medium" + cmd.substr(ipress_binary().size()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, "ran") << name;
+  EXPECT_EQ(read_json(dir / "run.json")["matmul_precision"], "medium");
 }
 
 TEST(Pipeline, BadOptionsFailClearly) {

@@ -337,6 +337,11 @@ class Runner {
 
   std::string fingerprint(const Stage& s) {
     std::string text = s.settings.dump();
+    // Outputs made with bfloat16 products differ from float32 ones: a run continued at another
+    // precision redoes its stages. (Only kMedium adds to the text, so float32 records made
+    // before the switch existed stay valid.)
+    if (kernels::matmul_precision() != kernels::MatmulPrecision::kHighest)
+      text += std::string("\nmatmul_precision ") + kernels::to_string(kernels::matmul_precision());
     for (const auto& p : s.inputs) text += "\n" + rel(p) + " " + content_hash(p);
     return fnv1a64_text(text);
   }
