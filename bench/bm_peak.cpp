@@ -44,17 +44,22 @@ double fma_loop(float seed) {
 }
 #endif
 
-void BM_fma_peak(benchmark::State& state) {
+// Runs loop on state.range(0) threads; flops_per_step = FLOP of one instruction of one chain.
+void run_peak(benchmark::State& state, double (*loop)(float), double flops_per_step) {
   const int threads = static_cast<int>(state.range(0));
   for (auto _ : state) {
     double sink = 0;
 #pragma omp parallel num_threads(threads) reduction(+ : sink)
-    sink += fma_loop(static_cast<float>(omp_get_thread_num()));
+    sink += loop(static_cast<float>(omp_get_thread_num()));
     benchmark::DoNotOptimize(sink);
   }
-  const double flops = 2.0 * kLanes * kChains * double(kIters) * threads;
+  const double flops = flops_per_step * kChains * double(kIters) * threads;
   state.counters["GFLOPS"] =
       benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+}
+
+void BM_fma_peak(benchmark::State& state) {
+  run_peak(state, fma_loop, 2.0 * kLanes);
   state.SetLabel(kLanes == 16 ? "AVX-512" : "AVX2");
 }
 BENCHMARK(BM_fma_peak)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
@@ -74,17 +79,7 @@ double bf16_dot_loop(float seed) {
 }
 
 void BM_bf16_dot_peak(benchmark::State& state) {
-  const int threads = static_cast<int>(state.range(0));
-  for (auto _ : state) {
-    double sink = 0;
-#pragma omp parallel num_threads(threads) reduction(+ : sink)
-    sink += bf16_dot_loop(static_cast<float>(omp_get_thread_num()));
-    benchmark::DoNotOptimize(sink);
-  }
-  // 32 products and 32 additions per instruction (16 lanes x 2 pairs)
-  const double flops = 2.0 * 32 * kChains * double(kIters) * threads;
-  state.counters["GFLOPS"] =
-      benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+  run_peak(state, bf16_dot_loop, 2.0 * 32);  // 16 lanes x 2 products, each with its addition
 }
 BENCHMARK(BM_bf16_dot_peak)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 #endif

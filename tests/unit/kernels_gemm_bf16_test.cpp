@@ -44,26 +44,16 @@ struct Case {
   int64_t M, N, K;
 };
 
+// Products of bfloat16 values are exact in float32; only the float32 sums round. Without the
+// rounding of the inputs the difference would be ~2^-9 sqrt(K) relative, far above the
+// tolerance. Few columns with B untransposed (N <= 16: batch-1 conv1d) stay on the float32 path.
 void run_case(bool ta, bool tb, Case c, float alpha, float beta, int64_t pad, uint64_t seed) {
-  const int64_t lda = (ta ? c.M : c.K) + pad, ldb = (tb ? c.K : c.N) + pad, ldc = c.N + pad;
-  const auto A = random_vec((ta ? c.K : c.M) * lda, seed);
-  const auto B = random_vec((tb ? c.N : c.K) * ldb, seed + 1);
-  auto C = random_vec(c.M * ldc, seed + 2);
-  auto C_ref = C;
-  {
-    MatmulPrecisionScope medium(MatmulPrecision::kMedium);
-    gemm(ta, tb, c.M, c.N, c.K, alpha, A.data(), lda, B.data(), ldb, beta, C.data(), ldc);
-  }
-  // Few columns with B untransposed (N <= 16: batch-1 conv1d) stay on the float32 path.
+  const MatmulPrecisionScope medium(MatmulPrecision::kMedium);
   const bool float32_path = !tb && c.N <= 16;
-  const auto Ar = float32_path ? A : rounded(A), Br = float32_path ? B : rounded(B);
-  gemm_naive(ta, tb, c.M, c.N, c.K, alpha, Ar.data(), lda, Br.data(), ldb, beta, C_ref.data(),
-             ldc);
-  // Products of bfloat16 values are exact in float32; only the float32 sums round. Without the
-  // rounding of the inputs the difference would be ~2^-9 sqrt(K) relative, far above this.
-  EXPECT_TRUE(all_close(C, C_ref, 1e-4, 1e-4))
-      << "ta=" << ta << " tb=" << tb << " M=" << c.M << " N=" << c.N << " K=" << c.K
-      << " alpha=" << alpha << " beta=" << beta << " pad=" << pad;
+  test::expect_gemm_matches_naive(ta, tb, c.M, c.N, c.K, alpha, beta, pad, seed,
+                                  [&](const std::vector<float>& v) {
+                                    return float32_path ? v : rounded(v);
+                                  });
 }
 
 TEST(KernelsGemmBf16, MatchesNaiveOnRoundedInputs) {

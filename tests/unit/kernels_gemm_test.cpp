@@ -19,17 +19,8 @@ struct Case {
 };
 
 void run_case(bool ta, bool tb, Case c, float alpha, float beta, int64_t pad, uint64_t seed) {
-  const int64_t lda = (ta ? c.M : c.K) + pad, ldb = (tb ? c.K : c.N) + pad, ldc = c.N + pad;
-  const auto A = random_vec((ta ? c.K : c.M) * lda, seed);
-  const auto B = random_vec((tb ? c.N : c.K) * ldb, seed + 1);
-  auto C = random_vec(c.M * ldc, seed + 2);
-  auto C_ref = C;
-  gemm(ta, tb, c.M, c.N, c.K, alpha, A.data(), lda, B.data(), ldb, beta, C.data(), ldc);
-  gemm_naive(ta, tb, c.M, c.N, c.K, alpha, A.data(), lda, B.data(), ldb, beta, C_ref.data(), ldc);
-  // float32 sums of K products of values in [-1,1]: 1e-4 relative to the largest entry.
-  EXPECT_TRUE(all_close(C, C_ref, 1e-4, 1e-4))
-      << "ta=" << ta << " tb=" << tb << " M=" << c.M << " N=" << c.N << " K=" << c.K
-      << " alpha=" << alpha << " beta=" << beta << " pad=" << pad;
+  test::expect_gemm_matches_naive(ta, tb, c.M, c.N, c.K, alpha, beta, pad, seed,
+                                  [](const std::vector<float>& v) { return v; });
 }
 
 TEST(KernelsGemm, MatchesNaiveAllTransposes) {

@@ -12,6 +12,7 @@
 
 #include "ipress/core/rng.h"
 #include "ipress/core/threads.h"
+#include "ipress/kernels/gemm.h"
 
 namespace ipress::kernels::test {
 
@@ -61,6 +62,25 @@ void with_threads(int n, F&& f) {
   set_num_threads(n);
   f();
   set_num_threads(prev);
+}
+
+/// gemm on random operands (op(A) M x K, op(B) K x N, C M x N, row strides padded by pad) against
+/// gemm_naive on reference(A), reference(B) (each a std::vector<float>): float32 sums of K
+/// products of values in [-1, 1], so 1e-4 relative to the largest entry.
+template <class Reference>
+void expect_gemm_matches_naive(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha,
+                               float beta, int64_t pad, uint64_t seed, const Reference& reference) {
+  const int64_t lda = (ta ? M : K) + pad, ldb = (tb ? K : N) + pad, ldc = N + pad;
+  const auto A = random_vec((ta ? K : M) * lda, seed);
+  const auto B = random_vec((tb ? N : K) * ldb, seed + 1);
+  auto C = random_vec(M * ldc, seed + 2);
+  auto C_ref = C;
+  gemm(ta, tb, M, N, K, alpha, A.data(), lda, B.data(), ldb, beta, C.data(), ldc);
+  const std::vector<float> Ar = reference(A), Br = reference(B);
+  gemm_naive(ta, tb, M, N, K, alpha, Ar.data(), lda, Br.data(), ldb, beta, C_ref.data(), ldc);
+  EXPECT_TRUE(all_close(C, C_ref, 1e-4, 1e-4))
+      << "ta=" << ta << " tb=" << tb << " M=" << M << " N=" << N << " K=" << K
+      << " alpha=" << alpha << " beta=" << beta << " pad=" << pad;
 }
 
 }  // namespace ipress::kernels::test

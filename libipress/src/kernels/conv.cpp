@@ -77,8 +77,7 @@ Plan make_plan(int64_t N, int64_t cols, int64_t rows, double flops_per_image) {
 // this is used only when they are few (ow >= 32: <= 6 %). float32 AVX-512 builds; at kMedium
 // the bfloat16 GEMM runs on im2col.
 bool uses_padded_rows(const ColGeom& g, int64_t cout) {
-  const bool bf16 = matmul_precision() == MatmulPrecision::kMedium && bf16_matmul_available();
-  return detail::kHaveGemmAvx512 && !bf16 && g.sh == 1 && g.sw == 1 && !g.identity() &&
+  return detail::kHaveGemmAvx512 && !bf16_matmul_active() && g.sh == 1 && g.sw == 1 && !g.identity() &&
          g.ow >= 32 && cout >= 2;
 }
 
@@ -92,7 +91,7 @@ struct PaddedImage {
 PaddedImage pad_image(const ColGeom& g, const float* xn, int inner) {
   const int64_t PH = g.h + 2 * g.ph, PW = g.w + 2 * g.pw, plane = PH * PW;
   // Rows of the last channel run up to (kw - 1) * dw floats past its plane: zero slack.
-  const int64_t slack = (g.kw - 1) * g.dw + 16;
+  const int64_t slack = (g.kw - 1) * g.dw;
   float* xp = workspace(Slot::kCol, static_cast<std::size_t>(g.c * plane + slack));
   detail::parallel_for(inner, g.c, [&](int64_t c) {
     float* d = xp + c * plane;

@@ -116,7 +116,7 @@ void gemm_run(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t 
   const bool few_columns = !trans_b && N <= detail::kSmallN;
   if (detail::kHaveGemmAvx512 && K > 0 && alpha != 0.0f && !few_columns &&
       detail::gemm_avx512_covers(M, N)) {
-    if (detail::kHaveGemmBf16 && matmul_precision() == MatmulPrecision::kMedium) {
+    if (bf16_matmul_active()) {
       detail::gemm_bf16(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
       return;
     }
@@ -134,7 +134,11 @@ void set_matmul_precision(MatmulPrecision precision) {
 
 MatmulPrecision matmul_precision() { return g_precision.load(std::memory_order_relaxed); }
 
-bool bf16_matmul_available() { return detail::kHaveGemmAvx512 && detail::kHaveGemmBf16; }
+bool bf16_matmul_available() { return detail::kHaveGemmBf16; }
+
+bool bf16_matmul_active() {
+  return detail::kHaveGemmBf16 && matmul_precision() == MatmulPrecision::kMedium;
+}
 
 MatmulPrecision parse_matmul_precision(const std::string& text) {
   if (text == "highest") return MatmulPrecision::kHighest;

@@ -151,7 +151,6 @@ void Fp32Panels::kernel(int mr, int64_t kc, const float* a, const float* b, floa
   kKernels[mr](kc, a, b, c, ldc, nr, alpha, beta);
 }
 
-
 }  // namespace
 
 bool gemm_avx512_covers(int64_t M, int64_t N) { return M >= 2 && N >= 2; }

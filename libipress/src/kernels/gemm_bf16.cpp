@@ -173,7 +173,6 @@ void Bf16Panels::kernel(int mr, int64_t kp, const uint32_t* a, const uint32_t* b
   kKernels[mr](kp, a, b, c, ldc, nr, alpha, beta);
 }
 
-
 }  // namespace
 
 void gemm_bf16(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,

@@ -25,6 +25,8 @@ void set_matmul_precision(MatmulPrecision precision);
 MatmulPrecision matmul_precision();
 /// True when kMedium really uses bfloat16 (the build targets AVX512_BF16).
 bool bf16_matmul_available();
+/// True when the packed products run in bfloat16 now (kMedium and bf16_matmul_available()).
+bool bf16_matmul_active();
 /// "highest" or "medium"; anything else throws ipress::Error naming the text.
 MatmulPrecision parse_matmul_precision(const std::string& text);
 const char* to_string(MatmulPrecision precision);
