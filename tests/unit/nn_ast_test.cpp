@@ -195,9 +195,11 @@ TEST(Ast, MediumMatmulPrecisionStaysCloseToFloat32) {
   EXPECT_LT(emb, 2e-2);
   EXPECT_GT(emb, 1e-4);
   EXPECT_LT(logits, 2e-2);
-  for (size_t i = 0; i < names.size(); ++i)
-    if (names[i].first.find("attention.key.bias") == std::string::npos)  // 0 up to round-off
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (names[i].first.find("attention.key.bias") == std::string::npos) {  // 0 up to round-off
       EXPECT_LT(relative_l2(med[i + 2], hi[i + 2]), 5e-2) << names[i].first;
+    }
+  }
 }
 
 // ---- import -------------------------------------------------------------------------------
