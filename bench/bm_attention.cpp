@@ -21,9 +21,13 @@ struct Buffers {
         v(random_vec(bh * l * d, 3)), out(bh * l * d), lse(bh * l), dout(random_vec(bh * l * d, 4)),
         dq(bh * l * d), dk(bh * l * d), dv(bh * l * d) {}
   void forward(bool naive) {
-    (naive ? ipress::kernels::sdpa_forward_naive : ipress::kernels::sdpa_forward)(
-        BH, L, L, D, D, 1.0f / std::sqrt(float(D)), q.data(), k.data(), v.data(), out.data(),
-        lse.data());
+    const float scale = 1.0f / std::sqrt(float(D));
+    if (naive)
+      ipress::kernels::sdpa_forward_naive(BH, L, L, D, D, scale, q.data(), k.data(), v.data(),
+                                          out.data(), lse.data());
+    else
+      ipress::kernels::sdpa_forward(BH, L, L, D, D, scale, q.data(), k.data(), v.data(),
+                                    out.data(), lse.data());
   }
   void backward() {
     ipress::kernels::sdpa_backward(BH, L, L, D, D, 1.0f / std::sqrt(float(D)), q.data(), k.data(),

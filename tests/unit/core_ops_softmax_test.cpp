@@ -85,6 +85,43 @@ TEST(OpsSoftmax, AttentionMatchesComposedOps) {
   EXPECT_THROW(scaled_dot_product_attention(zeros({2, 5, 4}), zeros({2, 7, 4}), zeros({2, 6, 6})), Error);
 }
 
+// Heads side by side in the last dim: the values and gradients of permuting them out, the
+// packed attention and merging back (the composition HF's ASTSelfAttention writes).
+TEST(OpsSoftmax, AttentionHeadsMatchesPermutedAttention) {
+  const int64_t B = 2, H = 3, Lq = 5, Lk = 7, D = 4, Dv = 2;
+  auto heads_out = [&](const Tensor& x, int64_t L, int64_t d) {
+    return permute(reshape(x, {B, L, H, d}), {0, 2, 1, 3});
+  };
+  auto composed = [&](const V& t) {
+    Tensor o = scaled_dot_product_attention(heads_out(t[0], Lq, D), heads_out(t[1], Lk, D),
+                                            heads_out(t[2], Lk, Dv), 0.6f);
+    return reshape(permute(o, {0, 2, 1, 3}), {B, Lq, H * Dv});
+  };
+  auto fused = [&](const V& t) { return scaled_dot_product_attention_heads(t[0], t[1], t[2], H, 0.6f); };
+  const V in = {rnd({B, Lq, H * D}, 12), rnd({B, Lk, H * D}, 13), rnd({B, Lk, H * Dv}, 14)};
+  V a = in, b = in;
+  for (auto& t : a) t = t.detach().clone().set_requires_grad();
+  for (auto& t : b) t = t.detach().clone().set_requires_grad();
+  Tensor ya = fused(a), yb = composed(b);
+  ASSERT_EQ(ya.shape(), (Shape{B, Lq, H * Dv}));
+  EXPECT_EQ(ya.to_vector(), yb.to_vector());
+  Tensor w = rnd({B, Lq, H * Dv}, 15);
+  sum(mul(ya, w)).backward();
+  sum(mul(yb, w)).backward();
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(a[i].grad().to_vector(), b[i].grad().to_vector()) << i;
+  EXPECT_TRUE(gradcheck(fused, in));
+  // Default scale 1/sqrt(D), like the packed op.
+  Tensor d = scaled_dot_product_attention_heads(in[0], in[1], in[2], H);
+  Tensor e = reshape(permute(scaled_dot_product_attention(heads_out(in[0], Lq, D), heads_out(in[1], Lk, D),
+                                                          heads_out(in[2], Lk, Dv)),
+                             {0, 2, 1, 3}),
+                     {B, Lq, H * Dv});
+  EXPECT_EQ(d.to_vector(), e.to_vector());
+  EXPECT_THROW(scaled_dot_product_attention_heads(in[0], in[1], in[2], 5), Error);  // 12 % 5
+  EXPECT_THROW(scaled_dot_product_attention_heads(in[0], in[1], zeros({B, Lk + 1, H * Dv}), H), Error);
+  EXPECT_THROW(scaled_dot_product_attention_heads(in[0], in[1], in[2], 0), Error);
+}
+
 TEST(OpsSoftmax, SpatialSoftmaxExpectedCoordinates) {
   // A sharp peak at (h=1, w=3) of a 3x4 map gives keypoint (x, y) = (linspace(-1,1,4)[3],
   // linspace(-1,1,3)[1]) = (1, 0).

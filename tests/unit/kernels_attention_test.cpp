@@ -31,11 +31,17 @@ Res run(int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv, bool naive, u
   r.dq.assign(q.size(), -5);
   r.dk.assign(k.size(), -5);
   r.dv.assign(v.size(), -5);
-  (naive ? sdpa_forward_naive : sdpa_forward)(BH, Lq, Lk, D, Dv, scale, q.data(), k.data(),
-                                              v.data(), r.out.data(), r.lse.data());
-  (naive ? sdpa_backward_naive : sdpa_backward)(BH, Lq, Lk, D, Dv, scale, q.data(), k.data(),
-                                                v.data(), r.out.data(), r.lse.data(), dout.data(),
-                                                r.dq.data(), r.dk.data(), r.dv.data());
+  if (naive) {
+    sdpa_forward_naive(BH, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), r.out.data(),
+                       r.lse.data());
+    sdpa_backward_naive(BH, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), r.out.data(),
+                        r.lse.data(), dout.data(), r.dq.data(), r.dk.data(), r.dv.data());
+  } else {
+    sdpa_forward(BH, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), r.out.data(),
+                 r.lse.data());
+    sdpa_backward(BH, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), r.out.data(),
+                  r.lse.data(), dout.data(), r.dq.data(), r.dk.data(), r.dv.data());
+  }
   return r;
 }
 
@@ -57,6 +63,68 @@ TEST(KernelsAttention, MatchesNaive) {
     EXPECT_TRUE(all_close(a.dv, b.dv, kRtol, kAtolRel, kFloor)) << what << " dv";
     seed += 10;
   }
+}
+
+// (B, L, H * D) rows with `pad` unused floats after the heads -> (B * H, L, D) packed.
+std::vector<float> to_packed(const std::vector<float>& x, int64_t B, int64_t L, int64_t H,
+                             int64_t D, int64_t ld) {
+  std::vector<float> out(B * H * L * D);
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t h = 0; h < H; ++h)
+      for (int64_t i = 0; i < L; ++i)
+        for (int64_t e = 0; e < D; ++e)
+          out[((b * H + h) * L + i) * D + e] = x[(b * L + i) * ld + h * D + e];
+  return out;
+}
+
+// Heads side by side in each row (SdpaLayout) give the bits of the same slices packed, and the
+// padding past the heads is neither read nor written.
+TEST(KernelsAttention, HeadsLayoutEqualsPackedSlices) {
+  const int64_t B = 2, H = 3, Lq = 70, Lk = 130, D = 16, Dv = 8, pad = 5;
+  const int64_t ldq = H * D + pad, ldk = H * D + pad + 2, ldv = H * Dv + pad, ldo = H * Dv + pad;
+  const float scale = 0.3f, sentinel = -7.f;
+  const auto q = random_vec(B * Lq * ldq, 1, -2, 2), k = random_vec(B * Lk * ldk, 2, -2, 2);
+  const auto v = random_vec(B * Lk * ldv, 3), dout = random_vec(B * Lq * ldo, 4);
+  const SdpaLayout layout{H, ldq, ldk, ldv, ldo};
+  std::vector<float> out(B * Lq * ldo, sentinel), lse(B * H * Lq);
+  std::vector<float> dq(q.size(), sentinel), dk(k.size(), sentinel), dv(v.size(), sentinel);
+  sdpa_forward(B * H, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), out.data(), lse.data(),
+               layout);
+  sdpa_backward(B * H, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), out.data(),
+                lse.data(), dout.data(), dq.data(), dk.data(), dv.data(), layout);
+
+  const auto pq = to_packed(q, B, Lq, H, D, ldq), pk = to_packed(k, B, Lk, H, D, ldk);
+  const auto pv = to_packed(v, B, Lk, H, Dv, ldv), pdout = to_packed(dout, B, Lq, H, Dv, ldo);
+  std::vector<float> pout(pdout.size()), plse(lse.size()), pdq(pq.size()), pdk(pk.size()),
+      pdv(pv.size());
+  sdpa_forward(B * H, Lq, Lk, D, Dv, scale, pq.data(), pk.data(), pv.data(), pout.data(),
+               plse.data());
+  sdpa_backward(B * H, Lq, Lk, D, Dv, scale, pq.data(), pk.data(), pv.data(), pout.data(),
+                plse.data(), pdout.data(), pdq.data(), pdk.data(), pdv.data());
+
+  EXPECT_TRUE(test::bitwise_equal(to_packed(out, B, Lq, H, Dv, ldo), pout));
+  EXPECT_TRUE(test::bitwise_equal(lse, plse));
+  EXPECT_TRUE(test::bitwise_equal(to_packed(dq, B, Lq, H, D, ldq), pdq));
+  EXPECT_TRUE(test::bitwise_equal(to_packed(dk, B, Lk, H, D, ldk), pdk));
+  EXPECT_TRUE(test::bitwise_equal(to_packed(dv, B, Lk, H, Dv, ldv), pdv));
+  auto padding_untouched = [&](const std::vector<float>& x, int64_t width, int64_t ld) {
+    for (size_t i = 0; i < x.size(); ++i)
+      if (int64_t(i) % ld >= width && x[i] != sentinel) return false;
+    return true;
+  };
+  EXPECT_TRUE(padding_untouched(out, H * Dv, ldo));
+  EXPECT_TRUE(padding_untouched(dq, H * D, ldq));
+  EXPECT_TRUE(padding_untouched(dk, H * D, ldk));
+  EXPECT_TRUE(padding_untouched(dv, H * Dv, ldv));
+  // A stride too short for the heads, or slices that are not whole heads, are refused.
+  SdpaLayout short_rows = layout;
+  short_rows.ldq = H * D - 1;
+  EXPECT_THROW(sdpa_forward(B * H, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(), out.data(),
+                            nullptr, short_rows),
+               Error);
+  EXPECT_THROW(sdpa_forward(B * H + 1, Lq, Lk, D, Dv, scale, q.data(), k.data(), v.data(),
+                            out.data(), nullptr, layout),
+               Error);
 }
 
 TEST(KernelsAttention, SkippedGradientsAndErrors) {

@@ -116,6 +116,45 @@ Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tens
   return out;
 }
 
+Tensor scaled_dot_product_attention_heads(const Tensor& q, const Tensor& k, const Tensor& v,
+                                          int64_t num_heads, float scale) {
+  const char* op = "scaled_dot_product_attention_heads";
+  check_input(op, q, "q");
+  check_input(op, k, "k");
+  check_input(op, v, "v");
+  const int64_t H = num_heads;
+  const bool ok = H > 0 && q.ndim() == 3 && k.ndim() == 3 && v.ndim() == 3 &&
+                  q.dim(0) == k.dim(0) && q.dim(0) == v.dim(0) && k.dim(1) == v.dim(1) &&
+                  q.dim(2) == k.dim(2) && q.dim(2) % H == 0 && v.dim(2) % H == 0;
+  if (!ok) {
+    throw Error(std::string(op) + ": q " + q.shape().str() + ", k " + k.shape().str() + ", v " +
+                v.shape().str() + " do not fit " + std::to_string(num_heads) +
+                " heads (need (B,Lq,H*D), (B,Lk,H*D), (B,Lk,H*Dv))");
+  }
+  const int64_t B = q.dim(0), Lq = q.dim(1), Lk = k.dim(1), D = q.dim(2) / H, Dv = v.dim(2) / H;
+  const float sc = scale > 0.f ? scale : 1.f / std::sqrt(static_cast<float>(D));
+  const kernels::SdpaLayout layout{H, H * D, H * D, H * Dv, H * Dv};
+  Tensor out = empty(Shape{B, Lq, H * Dv});
+  const bool grad = needs_grad({&q, &k, &v});
+  Tensor lse = grad ? empty(Shape{B * H, Lq}) : Tensor();
+  kernels::sdpa_forward(B * H, Lq, Lk, D, Dv, sc, q.data(), k.data(), v.data(), out.data(),
+                        grad ? lse.data() : nullptr, layout);
+  if (grad) {
+    const bool nq = q.requires_grad(), nk = k.requires_grad(), nv = v.requires_grad();
+    Tensor qs = q.detach(), ks = k.detach(), vs = v.detach(), os = out.detach();
+    record_op(op, out, {q, k, v}, [=](const Tensor& g) {
+      Tensor dq = nq ? empty(qs.shape()) : Tensor();
+      Tensor dk = nk ? empty(ks.shape()) : Tensor();
+      Tensor dv = nv ? empty(vs.shape()) : Tensor();
+      kernels::sdpa_backward(B * H, Lq, Lk, D, Dv, sc, qs.data(), ks.data(), vs.data(), os.data(),
+                             lse.data(), g.data(), nq ? dq.data() : nullptr,
+                             nk ? dk.data() : nullptr, nv ? dv.data() : nullptr, layout);
+      return std::vector<Tensor>{dq, dk, dv};
+    });
+  }
+  return out;
+}
+
 Tensor spatial_softmax(const Tensor& features) {
   check_input("spatial_softmax", features);
   if (features.ndim() != 4) {

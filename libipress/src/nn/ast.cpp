@@ -162,19 +162,13 @@ AstAttention::AstAttention(int64_t hidden, int64_t heads, Generator& gen) : head
 }
 
 Tensor AstAttention::forward(const Tensor& x) {
-  const int64_t B = x.dim(0), L = x.dim(1), D = x.dim(2), H = heads_, Dh = D / H;
-  // One (B*L, D) x (D, 3D) product for q, k and v (same values as three separate linears; the
-  // concatenation is on the tape, so each weight gets its own gradient).
-  Tensor w = concat({query->weight, key->weight, value->weight}, 0);
-  Tensor b = concat({query->bias, key->bias, value->bias}, 0);
-  Tensor qkv = reshape(linear(x, w, b), {B, L, 3, H, Dh});
-  Tensor heads = permute(qkv, {2, 0, 3, 1, 4});  // (3, B, H, L, Dh)
-  Tensor q = reshape(narrow(heads, 0, 0, 1), {B, H, L, Dh});
-  Tensor k = reshape(narrow(heads, 0, 1, 1), {B, H, L, Dh});
-  Tensor v = reshape(narrow(heads, 0, 2, 1), {B, H, L, Dh});
-  Tensor attn = scaled_dot_product_attention(q, k, v, float(1.0 / std::sqrt(double(Dh))));
-  Tensor merged = reshape(permute(attn, {0, 2, 1, 3}), {B, L, D});
-  return output->forward(merged);
+  const int64_t Dh = x.dim(2) / heads_;
+  // q, k, v as HF computes them, (B, L, D) each with the heads side by side; the attention reads
+  // them in place and writes its (B, L, D) output the same way (no head permutes).
+  Tensor attn = scaled_dot_product_attention_heads(query->forward(x), key->forward(x),
+                                                   value->forward(x), heads_,
+                                                   float(1.0 / std::sqrt(double(Dh))));
+  return output->forward(attn);
 }
 
 // ---- layer --------------------------------------------------------------------------------

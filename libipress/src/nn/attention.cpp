@@ -35,20 +35,19 @@ Tensor MultiheadAttention::forward(const Tensor& query, const Tensor& key, const
   Tensor q_in = options_.batch_first ? query : transpose(query, 0, 1);
   Tensor k_in = options_.batch_first ? key : transpose(key, 0, 1);
   Tensor v_in = options_.batch_first ? value : transpose(value, 0, 1);
-  const int64_t N = q_in.dim(0), Lq = q_in.dim(1), Lk = k_in.dim(1);
+  const int64_t N = q_in.dim(0), Lk = k_in.dim(1);
   if (k_in.dim(0) != N || v_in.dim(0) != N || v_in.dim(1) != Lk)
     throw Error("MultiheadAttention: batch/length mismatch between query " + shape_str(query) +
                 ", key " + shape_str(key) + " and value " + shape_str(value));
-  auto project = [&](const Tensor& x, int64_t chunk, int64_t L) {
+  auto project = [&](const Tensor& x, int64_t chunk) {  // (N,L,E), heads side by side
     Tensor w = narrow(in_proj_weight, 0, chunk * E, E);
     Tensor b = in_proj_bias.defined() ? narrow(in_proj_bias, 0, chunk * E, E) : Tensor();
-    // (N,L,E) -> (N,L,H,Dh) -> (N,H,L,Dh)
-    return permute(reshape(linear(x, w, b), {N, L, H, Dh}), {0, 2, 1, 3});
+    return linear(x, w, b);
   };
-  Tensor q = project(q_in, 0, Lq), k = project(k_in, 1, Lk), v = project(v_in, 2, Lk);
-  Tensor attn = scaled_dot_product_attention(q, k, v, float(1.0 / std::sqrt(double(Dh))));
-  Tensor merged = reshape(permute(attn, {0, 2, 1, 3}), {N, Lq, E});
-  Tensor out = out_proj->forward(merged);
+  Tensor attn = scaled_dot_product_attention_heads(project(q_in, 0), project(k_in, 1),
+                                                   project(v_in, 2), H,
+                                                   float(1.0 / std::sqrt(double(Dh))));
+  Tensor out = out_proj->forward(attn);
   return options_.batch_first ? out : transpose(out, 0, 1);
 }
 

@@ -149,6 +149,12 @@ Tensor dropout(const Tensor& x, float p, bool training, Generator& gen);
 /// softmax(q k^T * scale) v; scale <= 0 means 1/sqrt(D). One fused tape node. No mask.
 Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tensor& v,
                                     float scale = 0.f);
+/// The same over num_heads heads laid side by side in the last dim, as a Linear writes them:
+/// q (B,Lq,H*D), k (B,Lk,H*D), v (B,Lk,H*Dv) -> (B,Lq,H*Dv), head h on columns [h*D, (h+1)*D).
+/// Equal to reshaping to (B,L,H,D), permuting to (B,H,L,D), scaled_dot_product_attention and
+/// merging back, without those copies. scale <= 0 means 1/sqrt(D). One fused tape node.
+Tensor scaled_dot_product_attention_heads(const Tensor& q, const Tensor& k, const Tensor& v,
+                                          int64_t num_heads, float scale = 0.f);
 /// features (N,C,H,W) -> (N,C,2) expected (x, y) keypoints in [-1,1]: softmax over H*W per
 /// channel, x = linspace(-1,1,W) along width, y = linspace(-1,1,H) along height
 /// (robomimic / Diffusion Policy SpatialSoftmax, temperature 1). Flatten to (N,2C) for
