@@ -101,6 +101,37 @@ TEST(KernelsGemm, BatchedMatchesNaive) {
   }
 }
 
+// gemm_bias is, bit for bit, C filled with the bias rows and gemm with beta = 1, on every path:
+// packed (several K blocks, partial tiles), few columns, a single row, K = 0, and at kMedium.
+// Nothing past N in a padded row of C is written.
+TEST(KernelsGemm, BiasEqualsFilledCWithBetaOne) {
+  const Case cases[] = {{37, 45, 600}, {64, 32, 17}, {2, 2, 1}, {50, 9, 40}, {1, 70, 33}, {5, 6, 0}};
+  uint64_t seed = 300;
+  for (const MatmulPrecision precision : {MatmulPrecision::kHighest, MatmulPrecision::kMedium}) {
+    const MatmulPrecisionScope scope(precision);
+    for (const Case& c : cases)
+      for (const bool ta : {false, true})
+        for (const bool tb : {false, true}) {
+          const int64_t pad = 3, lda = (ta ? c.M : c.K) + pad, ldb = (tb ? c.K : c.N) + pad;
+          const int64_t ldc = c.N + pad;
+          const auto A = random_vec((ta ? c.K : c.M) * lda, seed);
+          const auto B = random_vec((tb ? c.N : c.K) * ldb, seed + 1);
+          const auto bias = random_vec(c.N, seed + 2);
+          std::vector<float> C(c.M * ldc, -9.f), ref(c.M * ldc, -9.f);
+          for (int64_t i = 0; i < c.M; ++i) std::copy(bias.begin(), bias.end(), ref.begin() + i * ldc);
+          gemm_bias(ta, tb, c.M, c.N, c.K, 0.7f, A.data(), lda, B.data(), ldb, bias.data(), C.data(), ldc);
+          gemm(ta, tb, c.M, c.N, c.K, 0.7f, A.data(), lda, B.data(), ldb, 1.0f, ref.data(), ldc);
+          EXPECT_TRUE(test::bitwise_equal(C, ref))
+              << to_string(precision) << " ta=" << ta << " tb=" << tb << " M=" << c.M
+              << " N=" << c.N << " K=" << c.K;
+          seed += 3;
+        }
+  }
+  std::vector<float> a(4), b(4), c(4);
+  EXPECT_THROW(gemm_bias(false, false, 2, 2, 2, 1.f, a.data(), 2, b.data(), 2, nullptr, c.data(), 2),
+               Error);
+}
+
 // Large enough (2*M*N*K >> 4e6 FLOP) that gemm really uses 2 threads. With the Eigen path the
 // blocking depends on the thread count, so 1 vs 2 threads agree to rounding (bitwise on AVX-512
 // builds, see kernels_gemm_avx512_test); a repeated run at the same thread count is bitwise

@@ -92,13 +92,12 @@ Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias) {
   so[so.size() - 1] = outf;
   Tensor out = empty(so);
   float* po = out.data();
-  if (bias.defined()) {
-    const float* pb = bias.data();
-    for (int64_t r = 0; r < rows; ++r)
-      for (int64_t j = 0; j < outf; ++j) po[r * outf + j] = pb[j];
-  }
-  kernels::gemm(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in,
-                bias.defined() ? 1.f : 0.f, po, outf);
+  if (bias.defined())
+    kernels::gemm_bias(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in,
+                       bias.data(), po, outf);
+  else
+    kernels::gemm(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in, 0.f, po,
+                  outf);
   if (needs_grad({&x, &weight, &bias})) {
     const bool need_x = x.requires_grad(), need_w = weight.requires_grad();
     const bool need_b = bias.defined() && bias.requires_grad();

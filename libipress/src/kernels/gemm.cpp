@@ -110,18 +110,23 @@ void gemm_threads(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int6
 // One product on nt threads: the packed AVX-512 GEMM (gemm_avx512.h) when the build has it and
 // the shape is a real matrix product, else the Eigen path above (few columns, single rows or
 // columns, K == 0 or alpha == 0, non-AVX-512 builds).
+// bias (N values, beta 0) is added in the packed products' epilogue, else written to C first.
 void gemm_run(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
               const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
-              int64_t ldc) {
+              int64_t ldc, const float* bias = nullptr) {
   const bool few_columns = !trans_b && N <= detail::kSmallN;
   if (detail::kHaveGemmAvx512 && K > 0 && alpha != 0.0f && !few_columns &&
       detail::gemm_avx512_covers(M, N)) {
     if (bf16_matmul_active()) {
-      detail::gemm_bf16(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+      detail::gemm_bf16(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, bias, C, ldc);
       return;
     }
-    detail::gemm_avx512(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    detail::gemm_avx512(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, bias, C, ldc);
     return;
+  }
+  if (bias) {
+    for (int64_t i = 0; i < M; ++i) std::copy(bias, bias + N, C + i * ldc);
+    beta = 1.0f;
   }
   gemm_threads(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
@@ -157,6 +162,16 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   if (M == 0 || N == 0) return;
   const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * M * N * K, 4.0e6);
   gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+}
+
+void gemm_bias(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+               const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
+               float* C, int64_t ldc) {
+  detail::check_gemm("gemm_bias", trans_a, trans_b, M, N, K, lda, ldb, ldc);
+  detail::require(bias != nullptr || M == 0 || N == 0, "gemm_bias: bias is null");
+  if (M == 0 || N == 0) return;
+  const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * M * N * K, 4.0e6);
+  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, 0.0f, C, ldc, bias);
 }
 
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,

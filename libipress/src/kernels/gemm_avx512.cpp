@@ -33,7 +33,7 @@ struct Fp32Panels {
   static void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
                      float* dst);
   static void kernel(int mr, int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
-                     int64_t nr, float alpha, float beta);
+                     int64_t nr, float alpha, float beta, const float* bias);
 };
 
 // Packs op(B)(k, j), k < kc, j < nc into panels of kNR columns: panel p holds, for each k,
@@ -124,7 +124,7 @@ void Fp32Panels::pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, 
 // C[i, j] = alpha * acc + beta * C[i, j] for i < R, j < nr (C not read when beta == 0).
 template <int R>
 void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
-                  int64_t ldc, int64_t nr, float alpha, float beta) {
+                  int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) {
   __m512 acc0[R], acc1[R];
   start_tile<R>(acc0, acc1, c, ldc);
   for (int64_t k = 0; k < kc; ++k, a += kMR, b += kNR) {
@@ -136,19 +136,19 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
       acc1[i] = _mm512_fmadd_ps(ai, b1, acc1[i]);
     }
   }
-  store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta);
+  store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta, bias);
 }
 
 using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, int64_t, float,
-                        float);
+                        float, const float*);
 constexpr Kernel kKernels[kMR + 1] = {
     nullptr,          micro_kernel<1>,  micro_kernel<2>,  micro_kernel<3>,  micro_kernel<4>,
     micro_kernel<5>,  micro_kernel<6>,  micro_kernel<7>,  micro_kernel<8>,  micro_kernel<9>,
     micro_kernel<10>, micro_kernel<11>, micro_kernel<12>, micro_kernel<13>, micro_kernel<14>};
 
 void Fp32Panels::kernel(int mr, int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
-                        int64_t nr, float alpha, float beta) {
-  kKernels[mr](kc, a, b, c, ldc, nr, alpha, beta);
+                        int64_t nr, float alpha, float beta, const float* bias) {
+  kKernels[mr](kc, a, b, c, ldc, nr, alpha, beta, bias);
 }
 
 }  // namespace
@@ -157,8 +157,9 @@ bool gemm_avx512_covers(int64_t M, int64_t N) { return M >= 2 && N >= 2; }
 
 void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
                  float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
-                 float beta, float* C, int64_t ldc) {
-  gemm_threaded<Fp32Panels>(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+                 float beta, const float* bias, float* C, int64_t ldc) {
+  gemm_threaded<Fp32Panels>(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, bias, C,
+                            ldc);
 }
 
 void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
@@ -168,13 +169,15 @@ void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, flo
     const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, float* dst) {
       pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
     };
-    gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+    gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
+                                     ldc);
     return;
   }
   const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, float* dst) {
     pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
   };
-  gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+  gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
+                                   ldc);
 }
 
 #else  // no AVX-512: never called (kHaveGemmAvx512 is false)
@@ -182,7 +185,7 @@ void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, flo
 bool gemm_avx512_covers(int64_t, int64_t) { return false; }
 
 void gemm_avx512(int, bool, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
-                 const float*, int64_t, float, float*, int64_t) {}
+                 const float*, int64_t, float, const float*, float*, int64_t) {}
 
 void gemm_avx512_rows(int, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
                       const float*, const int64_t*, float, float*, int64_t) {}

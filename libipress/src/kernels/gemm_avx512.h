@@ -27,9 +27,10 @@ bool gemm_avx512_covers(int64_t M, int64_t N);
 
 /// The product on nt threads (nt == 1: the calling thread only, safe inside a parallel region).
 /// Precondition: gemm_avx512_covers(M, N) and K >= 1.
+/// bias: nullptr, or N values added to C's columns (beta must be 0).
 void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
                  float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
-                 float beta, float* C, int64_t ldc);
+                 float beta, const float* bias, float* C, int64_t ldc);
 
 /// C (M, N) = alpha * A (M, K, row-major, row stride lda) * op(B) + beta * C with op(B) given by
 /// offsets into B: untransposed, row k of op(B) is the N floats at B + offset[k]; transposed

@@ -31,7 +31,7 @@ struct Bf16Panels {
   static void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
                      uint32_t* dst);
   static void kernel(int mr, int64_t kp, const uint32_t* a, const uint32_t* b, float* c,
-                     int64_t ldc, int64_t nr, float alpha, float beta);
+                     int64_t ldc, int64_t nr, float alpha, float beta, const float* bias);
 };
 
 // 32 floats (lo = elements 0-15, hi = 16-31) rounded to bfloat16, in order, as 16 32-bit lanes.
@@ -145,7 +145,8 @@ void Bf16Panels::pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, 
 // acc (R x 32) = sum over pairs p of a-pair(i, p) . b-pair(p, j), in p order; then the epilogue.
 template <int R>
 void micro_kernel(int64_t kp, const uint32_t* __restrict a, const uint32_t* __restrict b,
-                  float* c, int64_t ldc, int64_t nr, float alpha, float beta) {
+                  float* c, int64_t ldc, int64_t nr, float alpha, float beta,
+                  const float* bias) {
   __m512 acc0[R], acc1[R];
   start_tile<R>(acc0, acc1, c, ldc);
   for (int64_t p = 0; p < kp; ++p, a += kMR, b += kNR) {
@@ -158,33 +159,34 @@ void micro_kernel(int64_t kp, const uint32_t* __restrict a, const uint32_t* __re
       acc1[i] = _mm512_dpbf16_ps(acc1[i], ai, b1);
     }
   }
-  store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta);
+  store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta, bias);
 }
 
 using Kernel = void (*)(int64_t, const uint32_t*, const uint32_t*, float*, int64_t, int64_t,
-                        float, float);
+                        float, float, const float*);
 constexpr Kernel kKernels[kMR + 1] = {
     nullptr,          micro_kernel<1>,  micro_kernel<2>,  micro_kernel<3>,  micro_kernel<4>,
     micro_kernel<5>,  micro_kernel<6>,  micro_kernel<7>,  micro_kernel<8>,  micro_kernel<9>,
     micro_kernel<10>, micro_kernel<11>, micro_kernel<12>, micro_kernel<13>, micro_kernel<14>};
 
 void Bf16Panels::kernel(int mr, int64_t kp, const uint32_t* a, const uint32_t* b, float* c,
-                        int64_t ldc, int64_t nr, float alpha, float beta) {
-  kKernels[mr](kp, a, b, c, ldc, nr, alpha, beta);
+                        int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) {
+  kKernels[mr](kp, a, b, c, ldc, nr, alpha, beta, bias);
 }
 
 }  // namespace
 
 void gemm_bf16(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
-               const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
-               int64_t ldc) {
-  gemm_threaded<Bf16Panels>(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+               const float* A, int64_t lda, const float* B, int64_t ldb, float beta,
+               const float* bias, float* C, int64_t ldc) {
+  gemm_threaded<Bf16Panels>(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, bias, C,
+                            ldc);
 }
 
 #else  // no AVX512_BF16: never called (kHaveGemmBf16 is false)
 
 void gemm_bf16(int, bool, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
-               const float*, int64_t, float, float*, int64_t) {}
+               const float*, int64_t, float, const float*, float*, int64_t) {}
 
 #endif
 

@@ -21,7 +21,7 @@ constexpr bool kHaveGemmBf16 = false;
 /// The product on nt threads (nt == 1: the calling thread only). Precondition as gemm_avx512:
 /// gemm_avx512_covers(M, N) and K >= 1. Never called when kHaveGemmBf16 is false.
 void gemm_bf16(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
-               const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
-               int64_t ldc);
+               const float* A, int64_t lda, const float* B, int64_t ldb, float beta,
+               const float* bias, float* C, int64_t ldc);
 
 }  // namespace ipress::kernels::detail

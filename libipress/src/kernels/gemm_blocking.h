@@ -8,7 +8,10 @@
 //   static int64_t depth(int64_t kc)   packed k steps of a kc-deep block (kc, or pairs);
 //   static void pack_a(trans_a, mc, kc, src, lda, Packed* dst)   kMR-row panels;
 //   static void pack_b(trans_b, kc, nc, src, ldb, Packed* dst)   kNR-column panels;
-//   static void kernel(mr, kc, const Packed* a, const Packed* b, float* c, ldc, nr, alpha, beta).
+//   static void kernel(mr, kc, const Packed* a, const Packed* b, float* c, ldc, nr, alpha, beta,
+//                      bias)   store_tile's epilogue.
+// bias (optional, N values, with beta == 0): C = alpha * op(A) op(B) + bias[j] on column j, added
+// in the first K block's epilogue, the value of filling C with the bias and running beta = 1.
 // Determinism: the K blocks depend on K alone and every C element is summed in the same k order
 // whatever the tile position or thread count, so results do not depend on the thread count.
 #include <omp.h>
@@ -104,18 +107,27 @@ inline __attribute__((always_inline)) void start_tile(__m512 acc0[R], __m512 acc
   }
 }
 
-/// The micro-tile's epilogue: C[i, j] = alpha * acc + beta * C[i, j] for i < R, j < nr <= 32,
-/// acc0/acc1 = columns 0-15 / 16-31 (C not read when beta == 0).
+/// The micro-tile's epilogue: C[i, j] = alpha * acc + beta * C[i, j] (+ bias[j] if bias, with
+/// beta == 0) for i < R, j < nr <= 32, acc0/acc1 = columns 0-15 / 16-31 (C not read when
+/// beta == 0).
 template <int R>
 inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], const __m512 acc1[R],
                                                       float* c, int64_t ldc, int64_t nr,
-                                                      float alpha, float beta) {
+                                                      float alpha, float beta,
+                                                      const float* bias) {
   const __m512 va = _mm512_set1_ps(alpha), vb = _mm512_set1_ps(beta);
   const __mmask16 m0 = lanes(nr), m1 = lanes(nr - 16);
+  const __m512 bias0 = bias ? _mm512_maskz_loadu_ps(m0, bias) : _mm512_setzero_ps();
+  const __m512 bias1 = bias ? _mm512_maskz_loadu_ps(m1, bias + 16) : _mm512_setzero_ps();
+  const __m512 one = _mm512_set1_ps(1.0f);
 #pragma GCC unroll 14
   for (int i = 0; i < R; ++i) {
     float* ci = c + i * ldc;
     __m512 r0 = _mm512_mul_ps(va, acc0[i]), r1 = _mm512_mul_ps(va, acc1[i]);
+    if (bias) {  // as beta = 1 on C holding the bias (a plain add could be contracted with the mul)
+      r0 = _mm512_fmadd_ps(one, bias0, r0);
+      r1 = _mm512_fmadd_ps(one, bias1, r1);
+    }
     if (nr == 32) {
       if (beta != 0.0f) {
         r0 = _mm512_fmadd_ps(vb, _mm512_loadu_ps(ci), r0);
@@ -139,7 +151,7 @@ inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], cons
 template <class P, class PackB>
 void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
                 float alpha, const float* A, int64_t lda, const PackB& pack_b, float beta,
-                float* C, int64_t ldc) {
+                const float* bias, float* C, int64_t ldc) {
   // K blocks depend on K only (balanced depth <= kKC): the per-element sum order is fixed.
   const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
   const int64_t rows = m1 - m0;
@@ -155,6 +167,7 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
     for (int64_t pc = 0; pc < K; pc += kc_max) {
       const int64_t kc = std::min(kc_max, K - pc), kd = P::depth(kc);
       const float beta_k = pc == 0 ? beta : 1.0f;
+      const float* bias_k = pc == 0 && bias ? bias + jc : nullptr;
       pack_b(kc, nc, pc, jc, bp);
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
@@ -164,7 +177,7 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
           for (int64_t ir = 0; ir < mc; ir += P::kMR) {
             const int mr = static_cast<int>(std::min<int64_t>(P::kMR, mc - ir));
             P::kernel(mr, kd, ap + ir * kd, bp + jr * kd, C + (ic + ir) * ldc + jc + jr, ldc, nr,
-                      alpha, beta_k);
+                      alpha, beta_k, bias_k ? bias_k + jr : nullptr);
           }
         }
       }
@@ -177,13 +190,13 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
 /// op(B) comes from pack_b (see gemm_block; called concurrently, so it must only read).
 template <class P, class PackB>
 void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K, float alpha,
-                          const float* A, int64_t lda, const PackB& pack_b, float beta, float* C,
-                          int64_t ldc) {
+                          const float* A, int64_t lda, const PackB& pack_b, float beta,
+                          const float* bias, float* C, int64_t ldc) {
   const bool split_n = N >= M;
   const int64_t extent = split_n ? N : M, unit = split_n ? P::kNR : P::kMR;
   nt = static_cast<int>(std::min<int64_t>(nt, ceil_div(extent, unit)));
   if (nt <= 1) {
-    gemm_block<P>(trans_a, 0, M, 0, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+    gemm_block<P>(trans_a, 0, M, 0, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
     return;
   }
 #pragma omp parallel num_threads(nt)
@@ -194,9 +207,9 @@ void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K,
     const int64_t e1 = t == T - 1 ? extent : std::min(extent, units * (t + 1) / T * unit);
     if (e1 > e0) {
       if (split_n)
-        gemm_block<P>(trans_a, 0, M, e0, e1, K, alpha, A, lda, pack_b, beta, C, ldc);
+        gemm_block<P>(trans_a, 0, M, e0, e1, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
       else
-        gemm_block<P>(trans_a, e0, e1, 0, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+        gemm_block<P>(trans_a, e0, e1, 0, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
     }
   }
 }
@@ -205,12 +218,12 @@ void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K,
 template <class P>
 void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
                    float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
-                   float beta, float* C, int64_t ldc) {
+                   float beta, const float* bias, float* C, int64_t ldc) {
   const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc,
                           typename P::Packed* dst) {
     P::pack_b(trans_b, kc, nc, trans_b ? B + jc * ldb + pc : B + pc * ldb + jc, ldb, dst);
   };
-  gemm_threaded_packed<P>(nt, trans_a, M, N, K, alpha, A, lda, pack_b, beta, C, ldc);
+  gemm_threaded_packed<P>(nt, trans_a, M, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
 }
 
 }  // namespace ipress::kernels::detail

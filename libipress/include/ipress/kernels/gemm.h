@@ -49,6 +49,12 @@ class MatmulPrecisionScope {
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
           const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
           int64_t ldc);
+/// C (M,N) = alpha * op(A) * op(B) + bias, bias (N values) added to every row: the bits of C
+/// filled with the bias rows and gemm with beta = 1, in one pass over C (the packed products
+/// add it as they store each tile).
+void gemm_bias(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+               const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
+               float* C, int64_t ldc);
 /// Plain triple loop with double accumulation, single thread: the reference for gemm.
 void gemm_naive(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                 const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
