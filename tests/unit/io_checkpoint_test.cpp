@@ -13,6 +13,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/core/rng.h"
 #include "ipress/core/version.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/activation.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/norm.h"
@@ -104,6 +105,35 @@ TEST(Checkpoint, FileLayoutAndMetadata) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("no optimizer state"), std::string::npos) << e.what();
   }
+}
+
+// Resuming (optimizer state) at another matmul precision than training started with is refused
+// before anything is loaded; loading the weights alone (inference) is not.
+TEST(Checkpoint, ResumingAtAnotherMatmulPrecisionIsRejected) {
+  TempDir dir;
+  auto m = make_mlp(1);
+  optim::AdamW opt(m->parameters(), {1e-2});
+  train_steps(*m, opt, 2, 100);
+  const std::string path = dir.file("p.safetensors");
+  io::save_checkpoint(path, *m, {"mlp", kConfig, 2, {}}, &opt);  // at highest
+  auto fresh = make_mlp(2);
+  optim::AdamW fresh_opt(fresh->parameters(), {1e-2});
+  const std::vector<float> before = fresh->state_dict()[0].second.to_vector();
+  {
+    const kernels::MatmulPrecisionScope medium(kernels::MatmulPrecision::kMedium);
+    try {
+      io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt);
+      ADD_FAILURE() << "resumed at another precision";
+    } catch (const Error& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find(path), std::string::npos) << msg;
+      EXPECT_NE(msg.find("started at --matmul-precision highest, resuming at medium"), std::string::npos)
+          << msg;
+    }
+    EXPECT_EQ(fresh->state_dict()[0].second.to_vector(), before);
+    EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig));
+  }
+  EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt));
 }
 
 TEST(Checkpoint, AnotherModelOrConfigIsRejectedClearly) {

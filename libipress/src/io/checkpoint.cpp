@@ -139,6 +139,14 @@ CheckpointMeta load_checkpoint(const std::string& path, nn::Module& model, const
     const std::string kind = optimizer->options().decoupled_weight_decay ? "adamw" : "adam";
     if (f.metadata.at("ipress.optimizer") != kind)
       throw Error(path + ": checkpoint has " + f.metadata.at("ipress.optimizer") + " state, resuming with " + kind);
+    // Training resumed at another precision would mix two numerics in one run (checkpoints from
+    // before the precision was recorded were trained at highest).
+    const auto it = f.metadata.find("ipress.matmul_precision");
+    const std::string trained = it == f.metadata.end() ? "highest" : it->second;
+    const std::string now = kernels::to_string(kernels::matmul_precision());
+    if (trained != now)
+      throw Error(path + ": training was started at --matmul-precision " + trained + ", resuming at " + now +
+                  "; resume with --matmul-precision " + trained + " (or start a new run)");
     for (size_t i = 0; i < optimizer->params().size(); ++i)
       opt_names.push_back(param_name_of(params, optimizer->params()[i], i));
   }
