@@ -2,7 +2,9 @@
 // and 1 vs 2 threads (bitwise: each row is computed identically).
 #include "ipress/kernels/softmax.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "unit/kernels_test_util.h"
 
@@ -51,6 +53,50 @@ TEST(KernelsSoftmax, RowsSumToOneAndInPlace) {
   std::vector<float> big = {1000.0f, 1000.0f}, out(2);
   softmax_forward(1, 2, big.data(), out.data());
   EXPECT_FLOAT_EQ(out[0], 0.5f);
+}
+
+// The row exp itself (through softmax over two entries [x, 0]: y0 = e^x / (e^x + 1), so
+// e^x = y0 / y1 with y1 = 1 - y0 exactly where e^x << 1) against double precision over [-87, 0],
+// and the edge cases: -inf entries give exactly 0, a NaN stays NaN, a row of one is 1, and every
+// row length's tail (masked lanes) gives the values of the same elements in a long row.
+TEST(KernelsSoftmax, RowExpIsAccurateAndTailIndependent) {
+  double worst = 0;
+  for (int i = 0; i <= 2000; ++i) {
+    const float x = -87.0f * float(i) / 2000.0f;
+    std::vector<float> in = {x, 0.0f}, out(2);
+    softmax_forward(1, 2, in.data(), out.data());
+    const double ref = std::exp(double(x)) / (std::exp(double(x)) + 1.0);
+    worst = std::max(worst, std::fabs(out[0] - ref) / ref);
+  }
+  EXPECT_LT(worst, 3e-7) << worst;  // a few ulp of float (2^-24 = 6e-8), sum and division included
+  const float inf = std::numeric_limits<float>::infinity();
+  std::vector<float> masked = {1.0f, -inf, 2.0f, -inf}, y(4);
+  softmax_forward(1, 4, masked.data(), y.data());
+  EXPECT_EQ(y[1], 0.0f);
+  EXPECT_EQ(y[3], 0.0f);
+  EXPECT_NEAR(y[0] + y[2], 1.0f, 1e-6);
+  std::vector<float> nan_row = {1.0f, std::nanf(""), 0.5f}, z(3);
+  softmax_forward(1, 3, nan_row.data(), z.data());
+  EXPECT_TRUE(std::isnan(z[1]));
+  std::vector<float> one = {-3.0f}, w(1);
+  softmax_forward(1, 1, one.data(), w.data());
+  EXPECT_EQ(w[0], 1.0f);
+  // exp(x_i - max) of a prefix equals that of the whole row where both share the max (x_0).
+  const int64_t D = 37;
+  auto x = random_vec(D, 5, -10.0, 0.0);
+  x[0] = 1.0f;
+  std::vector<float> full(D);
+  log_softmax_forward(1, D, x.data(), full.data());
+  for (int64_t d = 1; d <= D; ++d) {
+    std::vector<float> part(d);
+    softmax_forward(1, d, x.data(), part.data());
+    // part_i * sum_d = exp(x_i - 1) = the full row's exp(x_i - 1) for every i < d
+    double sum = 0;
+    for (int64_t i = 0; i < d; ++i) sum += part[i];
+    EXPECT_NEAR(part[d - 1] / part[0], std::exp(full[d - 1] - full[0]), 1e-6 * std::exp(full[d - 1] - full[0]) + 1e-12)
+        << "row length " << d;
+    EXPECT_NEAR(sum, 1.0, 1e-6) << d;
+  }
 }
 
 TEST(KernelsSoftmax, OneThreadEqualsTwoThreads) {

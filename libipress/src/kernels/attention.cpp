@@ -21,7 +21,7 @@
 namespace ipress::kernels {
 namespace {
 
-constexpr int64_t kBq = 128;  // query rows per tile
+constexpr int64_t kBq = 140;  // query rows per tile: 10 micro-tiles of 14 rows (350 = 140 + 140 + 70)
 constexpr int64_t kBk = 384;  // keys per tile (forward; AST's 350 tokens fit one tile)
 constexpr int64_t kBkBwd = 128;
 

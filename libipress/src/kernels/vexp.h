@@ -1,6 +1,7 @@
 #pragma once
-// Vectorised exp over a row (private to libipress/src/kernels), through Eigen's packet exp
-// (AVX-512/AVX2 polynomial, ~1 ulp), defined in vexp.cpp so Eigen's array code is compiled once.
+// Vectorised exp and max over a row (private to libipress/src/kernels): on AVX-512 builds our
+// 16-lane exp (~2 ulp, vexp.cpp), else Eigen's packet exp; either way an element's result depends
+// only on its value, not on its position or the row's alignment.
 #include <cstdint>
 
 namespace ipress::kernels::detail {
