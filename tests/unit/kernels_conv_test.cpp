@@ -104,6 +104,43 @@ TEST(KernelsConv2d, MatchesNaive) {
     }
 }
 
+// At kMedium every product of a convolution (the padded-image forward and weight gradient, the
+// data gradient) takes bfloat16-rounded inputs: the naive convolution on rounded x, w and dy is
+// the reference within float32 summation, and the unrounded one is not. The bias gradient is a
+// float32 sum of dy, not a product, and is left out.
+TEST(KernelsConv2d, MediumPrecisionRoundsEveryProductsInputs) {
+  if (!bf16_matmul_available()) GTEST_SKIP() << "no AVX512_BF16";
+  const MatmulPrecisionScope medium(MatmulPrecision::kMedium);
+  const Conv2dShape shapes[] = {
+      shape2d(2, 3, 9, 40, 4, 3, 3, 1, 1, 0, 0, 1, 1),    // padded-image path
+      shape2d(3, 2, 12, 45, 3, 3, 3, 1, 1, 2, 3, 2, 2),   // same, dilated, asymmetric padding
+      shape2d(2, 8, 10, 36, 16, 3, 3, 1, 1, 1, 1, 1, 1),  // ResNet-like 3x3 same padding
+      shape2d(3, 4, 12, 9, 6, 3, 2, 2, 1, 1, 0, 1, 1),    // im2col path (stride 2)
+  };
+  uint64_t seed = 700;
+  for (const auto& s : shapes) {
+    const std::string what = "shape #" + std::to_string(&s - shapes);
+    const int64_t OH = s.out_h(), OW = s.out_w();
+    const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed);
+    const auto w = random_vec(s.c_out * s.c_in * s.kh * s.kw, seed + 1);
+    const auto dy = random_vec(s.n * s.c_out * OH * OW, seed + 2);
+    std::vector<float> y(dy.size()), dx(x.size()), dw(w.size());
+    conv2d_forward(s, x.data(), w.data(), nullptr, y.data());
+    conv2d_backward(s, x.data(), w.data(), dy.data(), dx.data(), dw.data(), nullptr);
+    const auto xr = test::rounded(x), wr = test::rounded(w), dyr = test::rounded(dy);
+    std::vector<float> y_ref(y.size()), dx_ref(dx.size()), dw_ref(dw.size());
+    conv2d_forward_naive(s, xr.data(), wr.data(), nullptr, y_ref.data());
+    conv2d_backward_naive(s, xr.data(), wr.data(), dyr.data(), dx_ref.data(), dw_ref.data(), nullptr);
+    EXPECT_TRUE(all_close(y, y_ref, kRtol, kAtolRel)) << what << " y";
+    EXPECT_TRUE(all_close(dx, dx_ref, kRtol, kAtolRel)) << what << " dx";
+    EXPECT_TRUE(all_close(dw, dw_ref, kRtol, kAtolRel)) << what << " dweight";
+    std::vector<float> y32(y.size());
+    conv2d_forward_naive(s, x.data(), w.data(), nullptr, y32.data());
+    EXPECT_FALSE(all_close(y, y32, kRtol, kAtolRel)) << what << ": the forward was not rounded";
+    seed += 10;
+  }
+}
+
 // Deep-layer shapes (ResNet-18 layer4-like: few columns per image, > 8e6 FLOP) on 2 threads: the
 // backward runs the whole batch as one group with the gemms parallel inside (no per-thread
 // partial weight gradients). Checked against the naive twin, and bitwise on a repeat.

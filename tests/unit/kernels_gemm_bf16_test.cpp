@@ -18,20 +18,8 @@ namespace {
 using test::all_close;
 using test::random_vec;
 
-float bf16_round(float x) {
-  uint32_t u;
-  std::memcpy(&u, &x, 4);
-  u += 0x7FFFu + ((u >> 16) & 1u);
-  u &= 0xFFFF0000u;
-  float y;
-  std::memcpy(&y, &u, 4);
-  return y;
-}
-
-std::vector<float> rounded(std::vector<float> v) {
-  for (float& x : v) x = bf16_round(x);
-  return v;
-}
+using test::bf16_round;
+using test::rounded;
 
 TEST(KernelsGemmBf16, RoundingHelperIsNearestEven) {
   EXPECT_EQ(bf16_round(1.0f), 1.0f);

@@ -51,6 +51,23 @@ inline ::testing::AssertionResult all_close(const std::vector<float>& a,
   return ::testing::AssertionSuccess();
 }
 
+/// x rounded to bfloat16, to nearest even (bit by bit, independent of the library's rounding).
+inline float bf16_round(float x) {
+  uint32_t u;
+  std::memcpy(&u, &x, 4);
+  u += 0x7FFFu + ((u >> 16) & 1u);
+  u &= 0xFFFF0000u;
+  float y;
+  std::memcpy(&y, &u, 4);
+  return y;
+}
+
+/// Every element rounded with bf16_round.
+inline std::vector<float> rounded(std::vector<float> v) {
+  for (float& x : v) x = bf16_round(x);
+  return v;
+}
+
 inline bool bitwise_equal(const std::vector<float>& a, const std::vector<float>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
 }

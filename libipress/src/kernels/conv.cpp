@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "gemm_avx512.h"
+#include "gemm_bf16.h"
 #include "im2col.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
@@ -69,23 +70,35 @@ Plan make_plan(int64_t N, int64_t cols, int64_t rows, double flops_per_image) {
   return p;
 }
 
-// Stride-1 convolutions with wide outputs skip im2col: the image is copied once with its zero
-// padding (cin x PH x PW), in which row (c, ky, kx) of the column matrix, laid out on the padded
-// width (output pixel (oy, ox) at column oy * PW + ox), is the contiguous run starting at
-// c*PH*PW + ky*dh*PW + kx*dw; the products read it there (gemm_avx512_rows). They cover
-// PW - ow junk columns per output row (dropped from y; zero in dy for the weight gradient), so
-// this is used only when they are few (ow >= 32: <= 6 %). float32 AVX-512 builds; at kMedium
-// the bfloat16 GEMM runs on im2col.
-bool uses_padded_rows(const ColGeom& g, int64_t cout) {
-  return detail::kHaveGemmAvx512 && !bf16_matmul_active() && g.sh == 1 && g.sw == 1 && !g.identity() &&
-         g.ow >= 32 && cout >= 2;
-}
-
 struct PaddedImage {
   const float* data;
   const std::vector<int64_t>* offsets;  // per column-matrix row
   int64_t pw, n;                        // padded width, columns oh * pw
 };
+
+// Stride-1 convolutions with wide outputs skip im2col: the image is copied once with its zero
+// padding (cin x PH x PW), in which row (c, ky, kx) of the column matrix, laid out on the padded
+// width (output pixel (oy, ox) at column oy * PW + ox), is the contiguous run starting at
+// c*PH*PW + ky*dh*PW + kx*dw; the products read it there (gemm_avx512_rows, or
+// gemm_bf16_rows at kMedium). They cover PW - ow junk columns per output row (dropped from y;
+// zero in dy for the weight gradient), so this is used only when they are few (ow >= 32:
+// <= 6 %). AVX-512 builds.
+bool uses_padded_rows(const ColGeom& g, int64_t cout) {
+  return detail::kHaveGemmAvx512 && g.sh == 1 && g.sw == 1 && !g.identity() && g.ow >= 32 &&
+         cout >= 2;
+}
+
+// The row-offset product at the current matmul precision.
+void rows_product(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, const float* A,
+                  int64_t lda, const PaddedImage& xp, float beta, float* C, int64_t ldc) {
+  if (bf16_matmul_active())
+    detail::gemm_bf16_rows(nt, trans_b, M, N, K, 1.0f, A, lda, xp.data, xp.offsets->data(), beta,
+                           C, ldc);
+  else
+    detail::gemm_avx512_rows(nt, trans_b, M, N, K, 1.0f, A, lda, xp.data, xp.offsets->data(),
+                             beta, C, ldc);
+}
+
 
 // The padded copy of image xn (workspace kCol) and the column-matrix row offsets into it.
 PaddedImage pad_image(const ColGeom& g, const float* xn, int inner) {
@@ -120,8 +133,7 @@ void conv_forward_padded(const ColGeom& g, int64_t cout, const float* xn, const 
                          const float* bias, float* yn, int inner) {
   const PaddedImage xp = pad_image(g, xn, inner);
   float* out = workspace(Slot::kTemp, static_cast<std::size_t>(cout * xp.n));
-  detail::gemm_avx512_rows(inner, false, cout, xp.n, g.rows(), 1.0f, weight, g.rows(), xp.data,
-                           xp.offsets->data(), 0.0f, out, xp.n);
+  rows_product(inner, false, cout, xp.n, g.rows(), weight, g.rows(), xp, 0.0f, out, xp.n);
   detail::parallel_for(inner, cout, [&](int64_t co) {
     const float bv = bias ? bias[co] : 0.0f;
     for (int64_t oy = 0; oy < g.oh; ++oy) {
@@ -144,8 +156,7 @@ void conv_weight_grad_padded(const ColGeom& g, int64_t cout, const float* xn, co
       std::fill(d + g.ow, d + xp.pw, 0.0f);
     }
   });
-  detail::gemm_avx512_rows(inner, true, cout, g.rows(), xp.n, 1.0f, dyp, xp.n, xp.data,
-                           xp.offsets->data(), beta, dw, g.rows());
+  rows_product(inner, true, cout, g.rows(), xp.n, dyp, xp.n, xp, beta, dw, g.rows());
 }
 
 void gemm_nt(int nt, bool ta, bool tb, int64_t M, int64_t N, int64_t K, const float* A,

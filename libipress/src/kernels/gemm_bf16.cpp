@@ -48,16 +48,16 @@ inline __m512i interleave_bf16(__m512 even, __m512 odd) {
   return _mm512_permutexvar_epi16(_mm512_load_si512(kIdx), to_bf16(even, odd));
 }
 
-// Rows r < nrows of src (row stride ld), k values [0, nk) with nk <= 32, as 16 pairs per row,
-// transposed: out[q] lane r = pair q of row r (zero past nrows or nk).
-inline __attribute__((always_inline)) void pairs_transposed(const float* src, int64_t ld,
-                                                           int64_t nrows, int64_t nk,
-                                                           __m512 out[16]) {
+// Rows r < nrows (row r's first k value at row(r)), k values [0, nk) with nk <= 32, as 16 pairs
+// per row, transposed: out[q] lane r = pair q of row r (zero past nrows or nk).
+template <class Row>
+inline __attribute__((always_inline)) void pairs_transposed(const Row& row, int64_t nrows,
+                                                           int64_t nk, __m512 out[16]) {
   const __mmask16 m0 = lanes(nk), m1 = lanes(nk - 16);
 #pragma GCC unroll 16
   for (int r = 0; r < 16; ++r) {
     if (r < nrows) {
-      const float* s = src + r * ld;
+      const float* s = row(r);
       out[r] = _mm512_castsi512_ps(
           to_bf16(_mm512_maskz_loadu_ps(m0, s), _mm512_maskz_loadu_ps(m1, s + 16)));
     } else {
@@ -67,29 +67,32 @@ inline __attribute__((always_inline)) void pairs_transposed(const float* src, in
   transpose16_regs(out);
 }
 
-// op(B)(k, j), k < kc, j < nc into kNR-column panels of ceil(kc / 2) pairs.
-void Bf16Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
-                         uint32_t* dst) {
+// Packs kc rows of nc floats, row k starting at row(k), into kNR-column panels of ceil(kc / 2)
+// pairs: rows 2p and 2p + 1 interleaved (the odd last row paired with zeros).
+template <class RowStart>
+void pack_rows(int64_t kc, int64_t nc, const RowStart& row, uint32_t* dst) {
   const int64_t kp = (kc + 1) / 2;
-  if (!trans_b) {
-    // Rows k and k+1 of op(B) are contiguous along j: interleave them.
-    for (int64_t p = 0; p < kp; ++p) {
-      const float* s0 = src + 2 * p * ldb;
-      const bool odd_tail = 2 * p + 1 >= kc;
-      uint32_t* d = dst + p * kNR;
-      for (int64_t j0 = 0; j0 < nc; j0 += kNR, d += kNR * kp) {
-        for (int h = 0; h < 2; ++h) {
-          const __mmask16 m = lanes(nc - j0 - 16 * h);
-          const __m512 e = _mm512_maskz_loadu_ps(m, s0 + j0 + 16 * h);
-          const __m512 o = odd_tail ? _mm512_setzero_ps()
-                                    : _mm512_maskz_loadu_ps(m, s0 + ldb + j0 + 16 * h);
-          _mm512_store_si512(d + 16 * h, interleave_bf16(e, o));
-        }
+  for (int64_t p = 0; p < kp; ++p) {
+    const float* s0 = row(2 * p);
+    const float* s1 = 2 * p + 1 < kc ? row(2 * p + 1) : nullptr;
+    uint32_t* d = dst + p * kNR;
+    for (int64_t j0 = 0; j0 < nc; j0 += kNR, d += kNR * kp) {
+      for (int h = 0; h < 2; ++h) {
+        const __mmask16 m = lanes(nc - j0 - 16 * h);
+        const __m512 e = _mm512_maskz_loadu_ps(m, s0 + j0 + 16 * h);
+        const __m512 o = s1 ? _mm512_maskz_loadu_ps(m, s1 + j0 + 16 * h) : _mm512_setzero_ps();
+        _mm512_store_si512(d + 16 * h, interleave_bf16(e, o));
       }
     }
-    return;
   }
-  // op(B)(k, j) = src[j * ldb + k]: column j's k values are contiguous.
+}
+
+// Packs op(B)(k, j) = column(j)[k], k < kc, j < nc (column j's k values contiguous from
+// column(j)) into kNR-column panels of pairs: blocks of 16 columns x 16 pairs transposed in
+// registers.
+template <class ColumnStart>
+void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, uint32_t* dst) {
+  const int64_t kp = (kc + 1) / 2;
   for (int64_t j0 = 0; j0 < nc; j0 += kNR) {
     uint32_t* d = dst + j0 * kp;
     for (int h = 0; h < 2; ++h) {
@@ -99,16 +102,26 @@ void Bf16Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, 
           _mm512_store_si512(d + p * kNR + 16, _mm512_setzero_si512());
         continue;
       }
-      const float* s = src + (j0 + 16 * h) * ldb;
+      const float* s[16];
+      for (int64_t i = 0; i < 16; ++i) s[i] = i < rows ? column(j0 + 16 * h + i) : nullptr;
       for (int64_t k0 = 0; k0 < kc; k0 += 32) {
         const int64_t nk = std::min<int64_t>(32, kc - k0), np = (nk + 1) / 2;
         __m512 t[16];
-        pairs_transposed(s + k0, ldb, rows, nk, t);
+        pairs_transposed([&](int r) { return s[r] + k0; }, rows, nk, t);
         for (int64_t q = 0; q < np; ++q)
           _mm512_store_si512(d + (k0 / 2 + q) * kNR + 16 * h, _mm512_castps_si512(t[q]));
       }
     }
   }
+}
+
+// op(B)(k, j), k < kc, j < nc into kNR-column panels of ceil(kc / 2) pairs.
+void Bf16Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
+                         uint32_t* dst) {
+  if (trans_b)  // op(B)(k, j) = src[j * ldb + k]
+    pack_columns(kc, nc, [=](int64_t j) { return src + j * ldb; }, dst);
+  else  // rows k and k + 1 of op(B) are contiguous along j
+    pack_rows(kc, nc, [=](int64_t k) { return src + k * ldb; }, dst);
 }
 
 // op(A)(i, k), i < mc, k < kc into kMR-row panels of ceil(kc / 2) pairs (14 of 16 lanes stored).
@@ -134,7 +147,7 @@ void Bf16Panels::pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, 
       for (int64_t k0 = 0; k0 < kc; k0 += 32) {
         const int64_t nk = std::min<int64_t>(32, kc - k0), np = (nk + 1) / 2;
         __m512 t[16];
-        pairs_transposed(s + k0, lda, h, nk, t);
+        pairs_transposed([&](int r) { return s + k0 + r * lda; }, h, nk, t);
         for (int64_t q = 0; q < np; ++q)
           _mm512_mask_storeu_epi32(d + (k0 / 2 + q) * kMR, kStore, _mm512_castps_si512(t[q]));
       }
@@ -183,10 +196,31 @@ void gemm_bf16(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t
                             ldc);
 }
 
+void gemm_bf16_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                    const float* A, int64_t lda, const float* B, const int64_t* offset,
+                    float beta, float* C, int64_t ldc) {
+  if (trans_b) {
+    const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, uint32_t* dst) {
+      pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
+    };
+    gemm_threaded_packed<Bf16Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
+                                     ldc);
+    return;
+  }
+  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, uint32_t* dst) {
+    pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
+  };
+  gemm_threaded_packed<Bf16Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
+                                   ldc);
+}
+
 #else  // no AVX512_BF16: never called (kHaveGemmBf16 is false)
 
 void gemm_bf16(int, bool, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
                const float*, int64_t, float, const float*, float*, int64_t) {}
+
+void gemm_bf16_rows(int, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
+                    const float*, const int64_t*, float, float*, int64_t) {}
 
 #endif
 

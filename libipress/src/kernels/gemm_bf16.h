@@ -24,4 +24,10 @@ void gemm_bf16(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t
                const float* A, int64_t lda, const float* B, int64_t ldb, float beta,
                const float* bias, float* C, int64_t ldc);
 
+/// gemm_avx512_rows (gemm_avx512.h) with bfloat16 panels: op(B)'s rows (or, if trans_b, its
+/// columns) read from B + offset[k].
+void gemm_bf16_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                    const float* A, int64_t lda, const float* B, const int64_t* offset,
+                    float beta, float* C, int64_t ldc);
+
 }  // namespace ipress::kernels::detail
