@@ -32,6 +32,10 @@ struct Fp32Panels {
                      float* dst);
   static void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
                      float* dst);
+  template <class RowStart>
+  static void pack_rows(int64_t kc, int64_t nc, const RowStart& row, float* dst);
+  template <class ColumnStart>
+  static void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, float* dst);
   static void kernel(int mr, int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
                      int64_t nr, float alpha, float beta, const float* bias);
 };
@@ -41,7 +45,7 @@ struct Fp32Panels {
 // Packs kc rows of nc contiguous floats, row k starting at row(k), into kNR-column panels: each
 // row read front to back (prefetcher-friendly), its 32-float pieces scattered to the panels.
 template <class RowStart>
-void pack_rows(int64_t kc, int64_t nc, const RowStart& row, float* dst) {
+void Fp32Panels::pack_rows(int64_t kc, int64_t nc, const RowStart& row, float* dst) {
   for (int64_t k = 0; k < kc; ++k) {
     const float* s = row(k);
     float* d = dst + k * kNR;
@@ -57,7 +61,7 @@ void pack_rows(int64_t kc, int64_t nc, const RowStart& row, float* dst) {
 // column(j)) into kNR-column panels: each 16-column half of a panel is read as 16x16 blocks and
 // transposed in registers.
 template <class ColumnStart>
-void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, float* dst) {
+void Fp32Panels::pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, float* dst) {
   for (int64_t j0 = 0; j0 < nc; j0 += kNR) {
     float* d = dst + j0 * kc;
     for (int64_t half = 0; half < 2; ++half) {
@@ -165,19 +169,7 @@ void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64
 void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                       const float* A, int64_t lda, const float* B, const int64_t* offset,
                       float beta, float* C, int64_t ldc) {
-  if (trans_b) {
-    const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, float* dst) {
-      pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
-    };
-    gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
-                                     ldc);
-    return;
-  }
-  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, float* dst) {
-    pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
-  };
-  gemm_threaded_packed<Fp32Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
-                                   ldc);
+  gemm_threaded_rows<Fp32Panels>(nt, trans_b, M, N, K, alpha, A, lda, B, offset, beta, C, ldc);
 }
 
 #else  // no AVX-512: never called (kHaveGemmAvx512 is false)

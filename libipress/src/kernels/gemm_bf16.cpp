@@ -30,6 +30,10 @@ struct Bf16Panels {
                      uint32_t* dst);
   static void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
                      uint32_t* dst);
+  template <class RowStart>
+  static void pack_rows(int64_t kc, int64_t nc, const RowStart& row, uint32_t* dst);
+  template <class ColumnStart>
+  static void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, uint32_t* dst);
   static void kernel(int mr, int64_t kp, const uint32_t* a, const uint32_t* b, float* c,
                      int64_t ldc, int64_t nr, float alpha, float beta, const float* bias);
 };
@@ -70,7 +74,7 @@ inline __attribute__((always_inline)) void pairs_transposed(const Row& row, int6
 // Packs kc rows of nc floats, row k starting at row(k), into kNR-column panels of ceil(kc / 2)
 // pairs: rows 2p and 2p + 1 interleaved (the odd last row paired with zeros).
 template <class RowStart>
-void pack_rows(int64_t kc, int64_t nc, const RowStart& row, uint32_t* dst) {
+void Bf16Panels::pack_rows(int64_t kc, int64_t nc, const RowStart& row, uint32_t* dst) {
   const int64_t kp = (kc + 1) / 2;
   for (int64_t p = 0; p < kp; ++p) {
     const float* s0 = row(2 * p);
@@ -91,7 +95,7 @@ void pack_rows(int64_t kc, int64_t nc, const RowStart& row, uint32_t* dst) {
 // column(j)) into kNR-column panels of pairs: blocks of 16 columns x 16 pairs transposed in
 // registers.
 template <class ColumnStart>
-void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, uint32_t* dst) {
+void Bf16Panels::pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, uint32_t* dst) {
   const int64_t kp = (kc + 1) / 2;
   for (int64_t j0 = 0; j0 < nc; j0 += kNR) {
     uint32_t* d = dst + j0 * kp;
@@ -199,19 +203,7 @@ void gemm_bf16(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t
 void gemm_bf16_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                     const float* A, int64_t lda, const float* B, const int64_t* offset,
                     float beta, float* C, int64_t ldc) {
-  if (trans_b) {
-    const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, uint32_t* dst) {
-      pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
-    };
-    gemm_threaded_packed<Bf16Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
-                                     ldc);
-    return;
-  }
-  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, uint32_t* dst) {
-    pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
-  };
-  gemm_threaded_packed<Bf16Panels>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C,
-                                   ldc);
+  gemm_threaded_rows<Bf16Panels>(nt, trans_b, M, N, K, alpha, A, lda, B, offset, beta, C, ldc);
 }
 
 #else  // no AVX512_BF16: never called (kHaveGemmBf16 is false)

@@ -8,6 +8,8 @@
 //   static int64_t depth(int64_t kc)   packed k steps of a kc-deep block (kc, or pairs);
 //   static void pack_a(trans_a, mc, kc, src, lda, Packed* dst)   kMR-row panels;
 //   static void pack_b(trans_b, kc, nc, src, ldb, Packed* dst)   kNR-column panels;
+//   static void pack_rows / pack_columns(kc, nc, start, Packed* dst)   the same from row or
+//     column start pointers (gemm_threaded_rows);
 //   static void kernel(mr, kc, const Packed* a, const Packed* b, float* c, ldc, nr, alpha, beta,
 //                      bias)   store_tile's epilogue.
 // bias (optional, N values, with beta == 0): C = alpha * op(A) op(B) + bias[j] on column j, added
@@ -224,6 +226,27 @@ void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int
     P::pack_b(trans_b, kc, nc, trans_b ? B + jc * ldb + pc : B + pc * ldb + jc, ldb, dst);
   };
   gemm_threaded_packed<P>(nt, trans_a, M, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
+}
+
+/// The product with op(B) read through offsets into B (gemm_avx512_rows): row k of op(B) at
+/// B + offset[k], or with trans_b column j at B + offset[j], packed by P::pack_rows /
+/// P::pack_columns(kc, nc, start, dst) (start(i): the first float of row / column i).
+template <class P>
+void gemm_threaded_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                        const float* A, int64_t lda, const float* B, const int64_t* offset,
+                        float beta, float* C, int64_t ldc) {
+  using T = typename P::Packed;
+  if (trans_b) {
+    const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, T* dst) {
+      P::pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
+    };
+    gemm_threaded_packed<P>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C, ldc);
+    return;
+  }
+  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, T* dst) {
+    P::pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
+  };
+  gemm_threaded_packed<P>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C, ldc);
 }
 
 }  // namespace ipress::kernels::detail
