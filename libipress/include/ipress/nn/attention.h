@@ -4,7 +4,7 @@
 // zeros, out_proj.weight (E,E) Linear default init, out_proj.bias (E) zeros.
 // batch_first: query (N,Lq,E), key/value (N,Lk,E) -> (N,Lq,E); otherwise (L,N,E) in and out.
 // Heads split E into num_heads chunks of E/num_heads; attention is the fused
-// scaled_dot_product_attention with scale 1/sqrt(E/num_heads).
+// scaled_dot_product_attention_heads (heads read in place) with scale 1/sqrt(E/num_heads).
 #include "ipress/core/rng.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/module.h"
