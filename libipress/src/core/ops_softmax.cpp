@@ -75,45 +75,56 @@ Tensor dropout(const Tensor& x, float p, bool training, Generator& gen) {
   return out;
 }
 
+namespace {
+
+// The fused attention's forward and tape node, for both layouts: BH slices placed as layout
+// says, out of shape out_shape; scale <= 0 means 1/sqrt(D).
+Tensor attention_node(const char* op, const Tensor& q, const Tensor& k, const Tensor& v,
+                      int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv, float scale,
+                      const Shape& out_shape, const kernels::SdpaLayout& layout) {
+  const float sc = scale > 0.f ? scale : 1.f / std::sqrt(static_cast<float>(D));
+  Tensor out = empty(out_shape);
+  const bool grad = needs_grad({&q, &k, &v});
+  Tensor lse = grad ? empty(Shape{BH, Lq}) : Tensor();
+  kernels::sdpa_forward(BH, Lq, Lk, D, Dv, sc, q.data(), k.data(), v.data(), out.data(),
+                        grad ? lse.data() : nullptr, layout);
+  if (grad) {
+    const bool nq = q.requires_grad(), nk = k.requires_grad(), nv = v.requires_grad();
+    Tensor qs = q.detach(), ks = k.detach(), vs = v.detach(), os = out.detach();
+    record_op(op, out, {q, k, v}, [=](const Tensor& g) {
+      Tensor dq = nq ? empty(qs.shape()) : Tensor();
+      Tensor dk = nk ? empty(ks.shape()) : Tensor();
+      Tensor dv = nv ? empty(vs.shape()) : Tensor();
+      kernels::sdpa_backward(BH, Lq, Lk, D, Dv, sc, qs.data(), ks.data(), vs.data(), os.data(),
+                             lse.data(), g.data(), nq ? dq.data() : nullptr,
+                             nk ? dk.data() : nullptr, nv ? dv.data() : nullptr, layout);
+      return std::vector<Tensor>{dq, dk, dv};
+    });
+  }
+  return out;
+}
+
+}  // namespace
+
 Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tensor& v,
                                     float scale) {
-  check_input("scaled_dot_product_attention", q, "q");
-  check_input("scaled_dot_product_attention", k, "k");
-  check_input("scaled_dot_product_attention", v, "v");
+  const char* op = "scaled_dot_product_attention";
+  check_input(op, q, "q");
+  check_input(op, k, "k");
+  check_input(op, v, "v");
   const Shape &sq = q.shape(), &sk = k.shape(), &sv = v.shape();
   bool ok = sq.size() >= 2 && sq.size() == sk.size() && sq.size() == sv.size() &&
             sq.back() == sk.back() && sk[sk.size() - 2] == sv[sv.size() - 2];
   for (int64_t i = 0; ok && i + 2 < sq.size(); ++i) ok = sq[i] == sk[i] && sq[i] == sv[i];
   if (!ok) {
-    throw Error("scaled_dot_product_attention: q " + sq.str() + ", k " + sk.str() + ", v " +
-                sv.str() + " do not fit (need (...,Lq,D), (...,Lk,D), (...,Lk,Dv))");
+    throw Error(std::string(op) + ": q " + sq.str() + ", k " + sk.str() + ", v " + sv.str() +
+                " do not fit (need (...,Lq,D), (...,Lk,D), (...,Lk,Dv))");
   }
   const int64_t nd = sq.size();
   const int64_t Lq = sq[nd - 2], D = sq[nd - 1], Lk = sk[nd - 2], Dv = sv[nd - 1];
-  const int64_t BH = q.numel() / (Lq * D);
-  const float sc = scale > 0.f ? scale : 1.f / std::sqrt(static_cast<float>(D));
   Shape so = sq;
   so[nd - 1] = Dv;
-  Tensor out = empty(so);
-  const bool grad = needs_grad({&q, &k, &v});
-  Tensor lse = grad ? empty(Shape{BH, Lq}) : Tensor();
-  kernels::sdpa_forward(BH, Lq, Lk, D, Dv, sc, q.data(), k.data(), v.data(), out.data(),
-                        grad ? lse.data() : nullptr);
-  if (grad) {
-    const bool nq = q.requires_grad(), nk = k.requires_grad(), nv = v.requires_grad();
-    Tensor qs = q.detach(), ks = k.detach(), vs = v.detach(), os = out.detach();
-    record_op("scaled_dot_product_attention", out, {q, k, v},
-              [=](const Tensor& g) {
-                Tensor dq = nq ? empty(qs.shape()) : Tensor();
-                Tensor dk = nk ? empty(ks.shape()) : Tensor();
-                Tensor dv = nv ? empty(vs.shape()) : Tensor();
-                kernels::sdpa_backward(BH, Lq, Lk, D, Dv, sc, qs.data(), ks.data(), vs.data(),
-                                       os.data(), lse.data(), g.data(), nq ? dq.data() : nullptr,
-                                       nk ? dk.data() : nullptr, nv ? dv.data() : nullptr);
-                return std::vector<Tensor>{dq, dk, dv};
-              });
-  }
-  return out;
+  return attention_node(op, q, k, v, q.numel() / (Lq * D), Lq, Lk, D, Dv, scale, so, {});
 }
 
 Tensor scaled_dot_product_attention_heads(const Tensor& q, const Tensor& k, const Tensor& v,
@@ -132,27 +143,8 @@ Tensor scaled_dot_product_attention_heads(const Tensor& q, const Tensor& k, cons
                 " heads (need (B,Lq,H*D), (B,Lk,H*D), (B,Lk,H*Dv))");
   }
   const int64_t B = q.dim(0), Lq = q.dim(1), Lk = k.dim(1), D = q.dim(2) / H, Dv = v.dim(2) / H;
-  const float sc = scale > 0.f ? scale : 1.f / std::sqrt(static_cast<float>(D));
-  const kernels::SdpaLayout layout{H, H * D, H * D, H * Dv, H * Dv};
-  Tensor out = empty(Shape{B, Lq, H * Dv});
-  const bool grad = needs_grad({&q, &k, &v});
-  Tensor lse = grad ? empty(Shape{B * H, Lq}) : Tensor();
-  kernels::sdpa_forward(B * H, Lq, Lk, D, Dv, sc, q.data(), k.data(), v.data(), out.data(),
-                        grad ? lse.data() : nullptr, layout);
-  if (grad) {
-    const bool nq = q.requires_grad(), nk = k.requires_grad(), nv = v.requires_grad();
-    Tensor qs = q.detach(), ks = k.detach(), vs = v.detach(), os = out.detach();
-    record_op(op, out, {q, k, v}, [=](const Tensor& g) {
-      Tensor dq = nq ? empty(qs.shape()) : Tensor();
-      Tensor dk = nk ? empty(ks.shape()) : Tensor();
-      Tensor dv = nv ? empty(vs.shape()) : Tensor();
-      kernels::sdpa_backward(B * H, Lq, Lk, D, Dv, sc, qs.data(), ks.data(), vs.data(), os.data(),
-                             lse.data(), g.data(), nq ? dq.data() : nullptr,
-                             nk ? dk.data() : nullptr, nv ? dv.data() : nullptr, layout);
-      return std::vector<Tensor>{dq, dk, dv};
-    });
-  }
-  return out;
+  return attention_node(op, q, k, v, B * H, Lq, Lk, D, Dv, scale, Shape{B, Lq, H * Dv},
+                        kernels::SdpaLayout{H, H * D, H * D, H * Dv, H * Dv});
 }
 
 Tensor spatial_softmax(const Tensor& features) {
