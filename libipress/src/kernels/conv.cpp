@@ -45,7 +45,7 @@ struct Plan {
 
 Plan make_plan(int64_t N, int64_t cols, int64_t rows, double flops_per_image) {
   Plan p;
-  p.nt = omp_in_parallel() ? 1 : detail::threads_for(flops_per_image * N, 4.0e6);
+  p.nt = detail::threads_for(flops_per_image * N, 4.0e6);
   const int64_t tile_cols = std::clamp<int64_t>(kTileFloats / rows, 256, 4096);
   if (cols > tile_cols + tile_cols / 2) {
     // Large images: one image per group, its columns in cache-sized tiles.
@@ -98,7 +98,6 @@ void rows_product(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, const f
     detail::gemm_avx512_rows(nt, trans_b, M, N, K, 1.0f, A, lda, xp.data, xp.offsets->data(),
                              beta, C, ldc);
 }
-
 
 // The padded copy of image xn (workspace kCol) and the column-matrix row offsets into it.
 PaddedImage pad_image(const ColGeom& g, const float* xn, int inner) {
@@ -410,7 +409,7 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
   // writes 16 short runs, so both sides stay in cache for the 512x512x3x3 weights.
   constexpr int64_t kBlock = 16;
   const int64_t blocks = (s.c_in + kBlock - 1) / kBlock;
-  const int nt = omp_in_parallel() ? 1 : detail::threads_for(double(s.c_in) * s.c_out * K, 1.0e5);
+  const int nt = detail::threads_for(double(s.c_in) * s.c_out * K, 1.0e5);
   detail::parallel_for(nt, blocks, [&](int64_t bi) {
     const int64_t ci0 = bi * kBlock, ci1 = std::min(s.c_in, ci0 + kBlock);
     for (int64_t co = 0; co < s.c_out; ++co)

@@ -30,8 +30,6 @@ struct Fp32Panels {
   static int64_t depth(int64_t kc) { return kc; }
   static void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
                      float* dst);
-  static void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
-                     float* dst);
   template <class RowStart>
   static void pack_rows(int64_t kc, int64_t nc, const RowStart& row, float* dst);
   template <class ColumnStart>
@@ -40,8 +38,8 @@ struct Fp32Panels {
                      int64_t nr, float alpha, float beta, const float* bias);
 };
 
-// Packs op(B)(k, j), k < kc, j < nc into panels of kNR columns: panel p holds, for each k,
-// the kNR values op(B)(k, p*kNR + 0..31) (zero beyond nc). src points at op(B)(0, 0).
+// op(B)(k, j), k < kc, j < nc in panels of kNR columns: panel p holds, for each k, the kNR
+// values op(B)(k, p*kNR + 0..31) (zero beyond nc).
 // Packs kc rows of nc contiguous floats, row k starting at row(k), into kNR-column panels: each
 // row read front to back (prefetcher-friendly), its 32-float pieces scattered to the panels.
 template <class RowStart>
@@ -85,14 +83,6 @@ void Fp32Panels::pack_columns(int64_t kc, int64_t nc, const ColumnStart& column,
       }
     }
   }
-}
-
-void Fp32Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
-                        float* dst) {
-  if (trans_b)  // op(B)(k, j) = src[j * ldb + k]
-    pack_columns(kc, nc, [=](int64_t j) { return src + j * ldb; }, dst);
-  else
-    pack_rows(kc, nc, [=](int64_t k) { return src + k * ldb; }, dst);
 }
 
 // Packs op(A)(i, k), i < mc, k < kc into panels of kMR rows: panel p holds, for each k, the kMR

@@ -28,8 +28,6 @@ struct Bf16Panels {
   static int64_t depth(int64_t kc) { return (kc + 1) / 2; }
   static void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
                      uint32_t* dst);
-  static void pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
-                     uint32_t* dst);
   template <class RowStart>
   static void pack_rows(int64_t kc, int64_t nc, const RowStart& row, uint32_t* dst);
   template <class ColumnStart>
@@ -117,15 +115,6 @@ void Bf16Panels::pack_columns(int64_t kc, int64_t nc, const ColumnStart& column,
       }
     }
   }
-}
-
-// op(B)(k, j), k < kc, j < nc into kNR-column panels of ceil(kc / 2) pairs.
-void Bf16Panels::pack_b(bool trans_b, int64_t kc, int64_t nc, const float* src, int64_t ldb,
-                         uint32_t* dst) {
-  if (trans_b)  // op(B)(k, j) = src[j * ldb + k]
-    pack_columns(kc, nc, [=](int64_t j) { return src + j * ldb; }, dst);
-  else  // rows k and k + 1 of op(B) are contiguous along j
-    pack_rows(kc, nc, [=](int64_t k) { return src + k * ldb; }, dst);
 }
 
 // op(A)(i, k), i < mc, k < kc into kMR-row panels of ceil(kc / 2) pairs (14 of 16 lanes stored).

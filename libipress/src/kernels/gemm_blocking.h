@@ -7,9 +7,10 @@
 //   multiple of it deep, but the last), kMC, kNC;
 //   static int64_t depth(int64_t kc)   packed k steps of a kc-deep block (kc, or pairs);
 //   static void pack_a(trans_a, mc, kc, src, lda, Packed* dst)   kMR-row panels;
-//   static void pack_b(trans_b, kc, nc, src, ldb, Packed* dst)   kNR-column panels;
-//   static void pack_rows / pack_columns(kc, nc, start, Packed* dst)   the same from row or
-//     column start pointers (gemm_threaded_rows);
+//   static void pack_rows(kc, nc, row, Packed* dst)   kNR-column panels of op(B) rows k < kc
+//     starting at row(k) (nc floats each);
+//   static void pack_columns(kc, nc, column, Packed* dst)   the same panels of op(B) columns
+//     j < nc starting at column(j) (kc floats each);
 //   static void kernel(mr, kc, const Packed* a, const Packed* b, float* c, ldc, nr, alpha, beta,
 //                      bias)   store_tile's epilogue.
 // bias (optional, N values, with beta == 0): C = alpha * op(A) op(B) + bias[j] on column j, added
@@ -149,7 +150,7 @@ inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], cons
 }
 
 /// The serial product on rows [m0, m1) x columns [n0, n1) of C. pack_b(kc, nc, pc, jc, dst)
-/// packs op(B) rows [pc, pc + kc) x columns [jc, jc + nc) as P::pack_b does.
+/// packs op(B) rows [pc, pc + kc) x columns [jc, jc + nc) into P's kNR-column panels.
 template <class P, class PackB>
 void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
                 float alpha, const float* A, int64_t lda, const PackB& pack_b, float beta,
@@ -216,37 +217,39 @@ void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K,
   }
 }
 
-/// The same with op(B) a stored matrix (B, ldb; transposed if trans_b).
-template <class P>
-void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
-                   float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
-                   float beta, const float* bias, float* C, int64_t ldc) {
-  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc,
+/// The same with op(B) given by where its rows (or, if trans_b, its columns) start: start(i)
+/// points at the first float of row i (column i), packed by P::pack_rows / P::pack_columns.
+template <class P, class Start>
+void gemm_threaded_starts(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                          float alpha, const float* A, int64_t lda, const Start& start,
+                          float beta, const float* bias, float* C, int64_t ldc) {
+  const auto pack_b = [&](int64_t kc, int64_t nc, int64_t pc, int64_t jc,
                           typename P::Packed* dst) {
-    P::pack_b(trans_b, kc, nc, trans_b ? B + jc * ldb + pc : B + pc * ldb + jc, ldb, dst);
+    if (trans_b)
+      P::pack_columns(kc, nc, [&](int64_t j) { return start(jc + j) + pc; }, dst);
+    else
+      P::pack_rows(kc, nc, [&](int64_t k) { return start(pc + k) + jc; }, dst);
   };
   gemm_threaded_packed<P>(nt, trans_a, M, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
 }
 
-/// The product with op(B) read through offsets into B (gemm_avx512_rows): row k of op(B) at
-/// B + offset[k], or with trans_b column j at B + offset[j], packed by P::pack_rows /
-/// P::pack_columns(kc, nc, start, dst) (start(i): the first float of row / column i).
+/// op(B) a stored matrix (B, row stride ldb; transposed if trans_b).
+template <class P>
+void gemm_threaded(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                   float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                   float beta, const float* bias, float* C, int64_t ldc) {
+  gemm_threaded_starts<P>(nt, trans_a, trans_b, M, N, K, alpha, A, lda,
+                          [=](int64_t i) { return B + i * ldb; }, beta, bias, C, ldc);
+}
+
+/// op(B) read through offsets into B (gemm_avx512_rows): row k of op(B) at B + offset[k], or
+/// with trans_b column j at B + offset[j].
 template <class P>
 void gemm_threaded_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                         const float* A, int64_t lda, const float* B, const int64_t* offset,
                         float beta, float* C, int64_t ldc) {
-  using T = typename P::Packed;
-  if (trans_b) {
-    const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, T* dst) {
-      P::pack_columns(kc, nc, [=](int64_t j) { return B + offset[jc + j] + pc; }, dst);
-    };
-    gemm_threaded_packed<P>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C, ldc);
-    return;
-  }
-  const auto pack_b = [=](int64_t kc, int64_t nc, int64_t pc, int64_t jc, T* dst) {
-    P::pack_rows(kc, nc, [=](int64_t k) { return B + offset[pc + k] + jc; }, dst);
-  };
-  gemm_threaded_packed<P>(nt, false, M, N, K, alpha, A, lda, pack_b, beta, nullptr, C, ldc);
+  gemm_threaded_starts<P>(nt, false, trans_b, M, N, K, alpha, A, lda,
+                          [=](int64_t i) { return B + offset[i]; }, beta, nullptr, C, ldc);
 }
 
 }  // namespace ipress::kernels::detail
