@@ -32,7 +32,7 @@ void check_sdpa(const char* op, int64_t BH, int64_t Lq, int64_t Lk, int64_t D, i
                       std::to_string(D) + " Dv=" + std::to_string(Dv));
 }
 
-int threads(double flops) { return omp_in_parallel() ? 1 : detail::threads_for(flops, 2.0e6); }
+int threads(double flops) { return detail::threads_for(flops, 2.0e6); }
 
 // Row strides and slice offsets of one operand under a layout.
 struct Operand {

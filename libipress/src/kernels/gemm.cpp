@@ -160,7 +160,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
           int64_t ldc) {
   detail::check_gemm("gemm", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   if (M == 0 || N == 0) return;
-  const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * M * N * K, 4.0e6);
+  const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
   gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
@@ -170,7 +170,7 @@ void gemm_bias(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, floa
   detail::check_gemm("gemm_bias", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   detail::require(bias != nullptr || M == 0 || N == 0, "gemm_bias: bias is null");
   if (M == 0 || N == 0) return;
-  const int nt = omp_in_parallel() ? 1 : detail::threads_for(2.0 * M * N * K, 4.0e6);
+  const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
   gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, 0.0f, C, ldc, bias);
 }
 
@@ -190,7 +190,7 @@ void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t 
   detail::check_gemm("gemm_batched", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   if (count == 0 || M == 0 || N == 0) return;
   const double flops = 2.0 * M * N * K;
-  const int nt = omp_in_parallel() ? 1 : detail::threads_for(flops * count, 4.0e6);
+  const int nt = detail::threads_for(flops * count, 4.0e6);
   // Many matrices: one serial product per matrix, split statically across threads (the same
   // thread count always gives the same result). Few: Eigen's parallel product for each.
   if (nt > 1 && count >= 2 * nt) {

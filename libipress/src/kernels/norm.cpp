@@ -30,7 +30,7 @@ void check_groups(const char* op, int64_t C, int64_t G) {
 }
 
 int threads(double elements) {
-  return omp_in_parallel() ? 1 : detail::threads_for(elements, 1.0e5);
+  return detail::threads_for(elements, 1.0e5);
 }
 
 // sum and sum of squares of x[0..n) in double.

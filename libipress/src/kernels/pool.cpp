@@ -21,7 +21,7 @@ namespace ipress::kernels {
 namespace {
 
 int threads(const Pool2dShape& s) {
-  return omp_in_parallel() ? 1 : detail::threads_for(double(s.n) * s.c * s.h * s.w, 1.0e5);
+  return detail::threads_for(double(s.n) * s.c * s.h * s.w, 1.0e5);
 }
 
 struct Window {

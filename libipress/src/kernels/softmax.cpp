@@ -15,7 +15,7 @@ namespace ipress::kernels {
 namespace {
 
 int threads(double elements) {
-  return omp_in_parallel() ? 1 : detail::threads_for(elements, 3.0e4);
+  return detail::threads_for(elements, 3.0e4);
 }
 
 inline float row_max(const float* x, int64_t D) { return detail::max_of(x, D); }

@@ -8,10 +8,11 @@
 #include <immintrin.h>
 
 #include <limits>
-// GCC 12's reduce intrinsics start from an undefined vector, which -W(maybe-)uninitialized
-// reports once inlined (the false positive gemm_blocking.h silences too).
+
+#include "gemm_blocking.h"  // lanes
+// GCC 12's reduce intrinsics start from an undefined vector, which -Wuninitialized reports once
+// inlined (gemm_blocking.h silences the -Wmaybe-uninitialized form of the same false positive).
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 #else
@@ -23,10 +24,6 @@ namespace ipress::kernels::detail {
 
 #if defined(__AVX512F__)
 namespace {
-
-inline __mmask16 tail_mask(int64_t n) {
-  return n >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << n) - 1u);
-}
 
 // exp(x) per lane, within ~2 ulp of exp. x = n ln2 + r with n = round(x log2 e) and |r| <=
 // ln2 / 2 (ln2 in two parts, so r is exact to float precision); exp(r) = 1 + r + r^2 p(r) with
@@ -56,7 +53,7 @@ float max_of(const float* x, int64_t n) {
   const __m512 lowest = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
   __m512 m = lowest;
   for (int64_t i = 0; i < n; i += 16)
-    m = _mm512_max_ps(m, _mm512_mask_loadu_ps(lowest, tail_mask(n - i), x + i));
+    m = _mm512_max_ps(m, _mm512_mask_loadu_ps(lowest, lanes(n - i), x + i));
   return _mm512_reduce_max_ps(m);
 }
 
@@ -64,7 +61,7 @@ float exp_shifted(const float* x, int64_t n, float shift, float* y) {
   const __m512 s = _mm512_set1_ps(shift);
   __m512 total = _mm512_setzero_ps();
   for (int64_t i = 0; i < n; i += 16) {
-    const __mmask16 k = tail_mask(n - i);
+    const __mmask16 k = lanes(n - i);
     const __m512 e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(k, x + i), s));
     _mm512_mask_storeu_ps(y + i, k, e);
     total = _mm512_add_ps(total, _mm512_maskz_mov_ps(k, e));
