@@ -46,6 +46,10 @@ void add_train_policy_command(CLI::App& app) {
   sub->add_option("--keypoint-temperature", opt->keypoint_temperature,
                   "SpatialSoftmax temperature T of the image encoder, softmax(logits / T) (0: Diffusion Policy's 1; the "
                   "quick pipeline uses 0.1 with the small encoder)");
+  sub->add_option("--pad-after", opt->pad_after,
+                  "steps past a demonstration's end a training window may reach, replicate-padded (-1: Diffusion "
+                  "Policy's Ta - 1 = 0; 14 = T - To makes every step an observation; the quick pipeline's)")
+      ->capture_default_str();
   sub->add_option("--down-dims", opt->down_dims, "override the U-Net's channels per level, e.g. 32,64,128")
       ->delimiter(',');
   sub->add_flag("--resume", opt->resume, "continue from <out>.train.safetensors");

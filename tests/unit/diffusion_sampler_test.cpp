@@ -35,3 +35,26 @@ TEST(Sampler, DiffusionPolicyDefaultsTa8AndShortEpisodes) {
   EXPECT_THROW(SequenceSampler({5}, {16, 2, 16}), ipress::Error);
   EXPECT_THROW(SequenceSampler({-1}, {}), ipress::Error);
 }
+
+TEST(Sampler, PadAfterCoversTheEpisodeEnd) {
+  // T 16, To 2, Ta 1: DP's pad_after = 0 puts the newest observation at most at L-15.
+  const HorizonOptions h{16, 2, 1};
+  SequenceSampler dp({20}, h);
+  EXPECT_EQ(dp.pad_after(), 0);
+  EXPECT_EQ(dp.window(dp.size() - 1).start + h.n_obs_steps - 1, 20 - 15);
+  // pad_after = T - To: starts -1 .. L-2, so every step 0..L-1 is the newest observation of a window.
+  SequenceSampler all({20}, h, 14);
+  ASSERT_EQ(all.size(), size_t(20 - 16 + 14 + 1 + 1));
+  std::vector<int> newest(20, 0);
+  for (size_t i = 0; i < all.size(); ++i) ++newest.at(size_t(all.step(i, h.n_obs_steps - 1)));
+  for (int c : newest) EXPECT_EQ(c, 1);
+  // the last window: observations L-2, L-1, then the last step replicated for every action past the end
+  const size_t last = all.size() - 1;
+  EXPECT_EQ(all.step(last, 0), 18);
+  EXPECT_EQ(all.step(last, 1), 19);
+  for (int64_t k = 2; k < 16; ++k) EXPECT_EQ(all.step(last, k), 19);
+  // an episode shorter than the horizon still gets windows when padding allows it
+  SequenceSampler short_ep({5}, h, 14);
+  EXPECT_EQ(short_ep.size(), size_t(5 - 16 + 14 + 1 + 1));
+  EXPECT_THROW(SequenceSampler({20}, h, 15), ipress::Error);  // observations past the end
+}

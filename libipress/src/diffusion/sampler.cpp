@@ -7,17 +7,20 @@
 
 namespace ipress::diffusion {
 
-SequenceSampler::SequenceSampler(const std::vector<int64_t>& lengths, const HorizonOptions& o)
-    : options_(o), lengths_(lengths) {
+SequenceSampler::SequenceSampler(const std::vector<int64_t>& lengths, const HorizonOptions& o, int64_t pad_after)
+    : options_(o), pad_after_(pad_after < 0 ? o.n_action_steps - 1 : pad_after), lengths_(lengths) {
   if (o.horizon <= 0 || o.n_obs_steps <= 0 || o.n_action_steps <= 0 || o.n_obs_steps > o.horizon ||
       o.n_action_steps > o.horizon - o.n_obs_steps + 1)
     throw Error("SequenceSampler: need 0 < To <= T and 0 < Ta <= T - To + 1, got T " + std::to_string(o.horizon) +
                 ", To " + std::to_string(o.n_obs_steps) + ", Ta " + std::to_string(o.n_action_steps));
+  if (pad_after_ > o.horizon - o.n_obs_steps)
+    throw Error("SequenceSampler: pad_after must be <= T - To = " + std::to_string(o.horizon - o.n_obs_steps) +
+                " (beyond that a window's observations lie past the episode's end), got " + std::to_string(pad_after_));
   for (size_t e = 0; e < lengths.size(); ++e) {
     const int64_t L = lengths[e];
     if (L < 0) throw Error("SequenceSampler: episode " + std::to_string(e) + " has negative length");
     if (L == 0) continue;
-    const int64_t first = -(o.n_obs_steps - 1), last = L - o.horizon + o.n_action_steps - 1;
+    const int64_t first = -(o.n_obs_steps - 1), last = L - o.horizon + pad_after_;
     for (int64_t s = first; s <= last; ++s) windows_.push_back({int64_t(e), s});
   }
 }

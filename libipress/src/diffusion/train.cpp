@@ -190,10 +190,10 @@ TrainResult train_policy(const TrainOptions& o) {
   }
   if (o.features) cfg.feature_hash = o.features->hash();
   else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
-  SequenceSampler sampler(train.lengths, cfg.horizons);
+  SequenceSampler sampler(train.lengths, cfg.horizons, o.pad_after);
   if (sampler.size() == 0)
     throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
-  SequenceSampler val_sampler(valid.lengths, cfg.horizons);
+  SequenceSampler val_sampler(valid.lengths, cfg.horizons, o.pad_after);
 
   Generator init_gen = Generator::derive(o.seed, 0);
   DiffusionPolicy policy(cfg, init_gen);
@@ -238,7 +238,8 @@ TrainResult train_policy(const TrainOptions& o) {
     // The thread count as resolved (--threads 0 means all cores): with the seed it fixes the weights.
     meta.extra = {{"strategy", strategy_name(cfg.strategy)}, {"preset", cfg.preset}, {"ast_hash", cfg.feature_hash},
                   {"data", o.data_path}, {"weights", "ema"}, {"seed", std::to_string(o.seed)},
-                  {"batch", std::to_string(o.batch_size)}, {"threads", std::to_string(num_threads())}};
+                  {"batch", std::to_string(o.batch_size)}, {"threads", std::to_string(num_threads())},
+                  {"pad_after", std::to_string(sampler.pad_after())}};
     if (!o.ast_path.empty()) {
       meta.extra[kAstPathKey] = o.ast_path;
       meta.extra[kAstTaskKey] = o.ast_task;

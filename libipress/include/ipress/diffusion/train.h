@@ -1,7 +1,8 @@
 #pragma once
 // Training of a DiffusionPolicy on an ipress demos file (datasets/SCHEMA.md), as Diffusion
 // Policy's train_diffusion_unet_hybrid_workspace:
-//   windows: SequenceSampler over /mask/train episodes (all episodes if the mask is empty);
+//   windows: SequenceSampler over /mask/train episodes (all episodes if the mask is empty), with
+//     TrainOptions::pad_after (DP's Ta - 1 by default);
 //     obs = first To steps (wrist_rgb in [0,1], low-dim per strategy), actions = all T steps;
 //   normalisers fitted on all training actions / low-dim rows and stored in the policy;
 //   AdamW lr 1e-4, betas (0.95, 0.999), eps 1e-8, weight decay 1e-6 over all parameters;
@@ -55,6 +56,10 @@ struct TrainOptions {
   double crop_fraction = 0;
   /// SpatialSoftmax temperature of the image encoder (PolicyConfig::keypoint_temperature); 0 keeps 1.
   double keypoint_temperature = 0;
+  /// Steps past an episode's end a training window may reach (diffusion/sampler.h, replicate
+  /// padding); < 0 keeps Diffusion Policy's Ta - 1, which with Ta = 1 never shows the policy the
+  /// last T - To steps of a demonstration as an observation. T - To (14) covers every step.
+  int64_t pad_after = -1;
   /// Training augmentation after the random crop (vision/color.h); {} turns it off.
   vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;
