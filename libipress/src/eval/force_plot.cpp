@@ -51,6 +51,24 @@ std::string tick_label(double v, double step) {
   return buf;
 }
 
+// A marker of shape `group % 4` (circle, square, triangle, diamond) centred at (x, y).
+std::string marker(int group, double x, double y) {
+  const double r = 2.6;
+  switch (group % 4) {
+    case 0:
+      return "<circle cx=\"" + fmt(x) + "\" cy=\"" + fmt(y) + "\" r=\"2.3\"/>";
+    case 1:
+      return "<rect x=\"" + fmt(x - r * 0.85) + "\" y=\"" + fmt(y - r * 0.85) + "\" width=\"" + fmt(1.7 * r) +
+             "\" height=\"" + fmt(1.7 * r) + "\"/>";
+    case 2:
+      return "<path d=\"M " + fmt(x) + " " + fmt(y - 1.2 * r) + " L " + fmt(x + 1.1 * r) + " " + fmt(y + 0.8 * r) + " L " +
+             fmt(x - 1.1 * r) + " " + fmt(y + 0.8 * r) + " Z\"/>";
+    default:
+      return "<path d=\"M " + fmt(x) + " " + fmt(y - 1.3 * r) + " L " + fmt(x + r) + " " + fmt(y) + " L " + fmt(x) + " " +
+             fmt(y + 1.3 * r) + " L " + fmt(x - r) + " " + fmt(y) + " Z\"/>";
+  }
+}
+
 const char* kFill[] = {"#9e9e9e", "#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3"};
 const char* kStroke[] = {"#424242", "#2a4a7f", "#a0522d", "#2f6b3c", "#8b2e31", "#4f3f8a", "#5e4a3a", "#a0527f"};
 
@@ -83,7 +101,14 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
   double lo = 0.0, hi = 0.0;
   bool any = false;
   size_t longest = 0;
+  std::vector<std::string> legend;  // group names, the longest list given
   for (const ForceSeries& s : series) {
+    if (!s.groups.empty() && s.groups.size() != s.values.size())
+      throw Error("force_plot_svg: series '" + s.label + "' has " + std::to_string(s.groups.size()) + " groups for " +
+                  std::to_string(s.values.size()) + " values");
+    for (int g : s.groups)
+      if (g < 0) throw Error("force_plot_svg: series '" + s.label + "' has a negative group");
+    if (s.group_names.size() > legend.size()) legend = s.group_names;
     longest = std::max(longest, s.label.size());
     for (double v : s.values) {
       if (!std::isfinite(v)) throw Error("force_plot_svg: series '" + s.label + "' has a non-finite value");
@@ -120,6 +145,14 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
          "\" fill=\"white\"/>\n";
   svg += "  <text x=\"" + fmt(o.width_px / 2.0) + "\" y=\"28\" text-anchor=\"middle\" font-size=\"16\" font-weight=\"bold\">" +
          xml_escape(o.title) + "</text>\n";
+  if (!legend.empty()) {
+    std::string entries = "  <g font-size=\"11\" fill=\"#424242\">\n";
+    double lx = x1 - 80.0 * static_cast<double>(legend.size());
+    for (size_t g = 0; g < legend.size(); ++g, lx += 80)
+      entries += "    " + marker(static_cast<int>(g), lx, 44) + "<text x=\"" + fmt(lx + 7) + "\" y=\"48\">" +
+                 xml_escape(legend[g]) + "</text>\n";
+    svg += entries + "  </g>\n";
+  }
 
   // Row backgrounds, then the grid and the axis.
   for (size_t r = 0; r < series.size(); ++r)
@@ -189,9 +222,18 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
            fmt(X(sum.median)) + "\" y2=\"" + fmt(yc + bh / 2 + 2) + "\" stroke=\"" + stroke + "\" stroke-width=\"2.5\"/>\n";
     // Points, jittered vertically within the violin's extent.
     svg += std::string("    <g fill=\"") + stroke + "\" fill-opacity=\"0.65\">\n";
-    for (double v : s.values) {
-      const double dy = (jitter.uniform() - 0.5) * 0.5 * rh;
-      svg += "      <circle cx=\"" + fmt(X(v)) + "\" cy=\"" + fmt(yc + dy) + "\" r=\"2.3\"/>\n";
+    int bands = 1;
+    for (int g : s.groups) bands = std::max(bands, g + 1);
+    for (size_t i = 0; i < s.values.size(); ++i) {
+      const double u = jitter.uniform() - 0.5;
+      if (s.groups.empty()) {
+        svg += "      <circle cx=\"" + fmt(X(s.values[i])) + "\" cy=\"" + fmt(yc + u * 0.5 * rh) + "\" r=\"2.3\"/>\n";
+        continue;
+      }
+      // each group in its own horizontal band of the row's middle 60 %, jittered within it
+      const int g = s.groups[i];
+      const double band = 0.6 * rh / bands;
+      svg += "      " + marker(g, X(s.values[i]), yc - 0.3 * rh + band * (g + 0.5) + u * 0.8 * band) + "\n";
     }
     svg += "    </g>\n  </g>\n";
   }

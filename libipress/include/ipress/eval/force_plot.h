@@ -15,6 +15,11 @@ struct ForceSeries {
   std::string label;           // e.g. "deep-fusion-embedding  SR 52% [37,67]  W=2.5 N"
   std::vector<double> values;  // peak forces [N], finite
   std::string empty_note = "no successful rollouts";
+  /// Optional, one per value: the value's group (e.g. its training seed, 0-based). Grouped points
+  /// are drawn in sub-bands of the row, one marker shape per group (circle, square, triangle,
+  /// diamond, then again), with a legend of group_names; the violin and box are of all values.
+  std::vector<int> groups = {};
+  std::vector<std::string> group_names = {};  // legend entries, index = group
 };
 
 struct ForcePlotOptions {
@@ -24,7 +29,8 @@ struct ForcePlotOptions {
   int row_height_px = 70;
 };
 
-/// Throws ipress::Error if a value is not finite or there are no series.
+/// Throws ipress::Error if a value is not finite, there are no series, or groups is neither empty
+/// nor one non-negative entry per value.
 std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePlotOptions& options = {});
 
 /// Gaussian kernel density of `values` at `x` with bandwidth h > 0 (exposed for tests).
