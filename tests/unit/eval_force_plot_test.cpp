@@ -86,3 +86,25 @@ TEST(EvalForcePlot, BadInputThrows) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(EvalForcePlot, GroupedPointsGetAShapeEachAndALegend) {
+  ForceSeries s;
+  s.label = "policy over 3 seeds";
+  s.values = {3.0, 3.5, 4.0, 4.5, 5.0, 6.0};
+  s.groups = {0, 0, 1, 1, 2, 2};
+  s.group_names = {"seed 1", "seed 2", "seed 3"};
+  const std::string svg = force_plot_svg({s});
+  // seed 1: circles (2 points + its legend marker), seed 2: squares, seed 3: triangles
+  EXPECT_EQ(count(svg, "<circle"), 3u) << svg;
+  EXPECT_EQ(count(svg, "<rect x=") - count(svg, "fill=\"white\"") - count(svg, "fill=\"#f5f5f5\""), 3u) << svg;
+  EXPECT_NE(svg.find(">seed 3</text>"), std::string::npos);
+  EXPECT_EQ(svg, force_plot_svg({s}));
+  s.groups = {0, 1};  // not one per value
+  EXPECT_THROW(force_plot_svg({s}), ipress::Error);
+  s.groups = {0, 0, 0, 0, 0, -1};
+  EXPECT_THROW(force_plot_svg({s}), ipress::Error);
+}
+
+}  // namespace
