@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -57,7 +58,8 @@ ipress::sim::EpisodeRecord tiny_record(const Episode& e, uint64_t seed) {
 }
 
 void write_file(const fs::path& path, ipress::data::EpisodeKind kind, const std::string& env,
-                const std::vector<Episode>& episodes, const std::string& policy = "", const std::string& strategy = "") {
+                const std::vector<Episode>& episodes, const std::string& policy = "", const std::string& strategy = "",
+                const std::string& training_seed = "", uint64_t eval_seed = 0) {
   h5::File f = h5::File::create(path.string());
   h5::Group data = f.require_group("data");
   std::vector<std::string> names;
@@ -71,6 +73,8 @@ void write_file(const fs::path& path, ipress::data::EpisodeKind kind, const std:
   ipress::data::finish_dataset(f, info, names, {});
   if (!policy.empty()) data.set_attr("policy", policy);
   if (!strategy.empty()) data.set_attr("strategy", strategy);
+  if (!training_seed.empty()) data.set_attr("training_seed", training_seed);
+  if (eval_seed != 0) data.set_attr("seed", eval_seed);
   f.close();
 }
 
@@ -234,22 +238,21 @@ TEST_F(WassersteinReport, NumbersMatchIndependentStatistics) {
 
   const std::string md = read_text(out / "report.md");
   EXPECT_NE(md.find("W undefined (no successful rollouts)"), std::string::npos) << md;
-  EXPECT_NE(md.find("| 1 | deep fusion emb | deep-fusion-embedding | 12 | 50% ["), std::string::npos) << md;
+  EXPECT_NE(md.find("| 1 | deep fusion emb | deep-fusion-embedding | 1 | 12 | 50% | 50% ["), std::string::npos) << md;
   for (const std::string& text : {md, read_text(out / "report.json"), read_text(out / "forces.svg")}) {
-    EXPECT_EQ(text.find("nan"), std::string::npos);
-    EXPECT_EQ(text.find("NaN"), std::string::npos);
-    EXPECT_EQ(text.find("inf"), std::string::npos);
+    // as numbers, not inside words ("provenance")
+    EXPECT_FALSE(std::regex_search(text, std::regex(R"(\b(nan|NaN|inf|-inf)\b)"))) << text;
   }
 
   // forces.csv: the header, then every successful episode, expert first
   std::istringstream csv(read_text(out / "forces.csv"));
   std::string line;
   std::getline(csv, line);
-  EXPECT_EQ(line, "policy,episode,peak_fz_n");
+  EXPECT_EQ(line, "policy,condition,training_seed,episode,peak_fz_n");
   std::vector<std::string> lines;
   while (std::getline(csv, line)) lines.push_back(line);
   ASSERT_EQ(lines.size(), expert_f.size() + successful_forces(near).size() + successful_forces(far).size());
-  EXPECT_EQ(lines.front().rfind("expert,demo_", 0), 0u) << lines.front();
+  EXPECT_EQ(lines.front().rfind("expert,,,demo_", 0), 0u) << lines.front();
   const double first = std::stod(lines.front().substr(lines.front().rfind(',') + 1));
   EXPECT_EQ(first, expert_f.front());  // %.17g round-trips exactly
 
@@ -266,6 +269,103 @@ TEST_F(WassersteinReport, NumbersMatchIndependentStatistics) {
   ASSERT_EQ(again.exit_code, 0) << again.output;
   for (const char* f : {"report.md", "report.json", "forces.csv", "forces.svg"})
     EXPECT_EQ(read_text(out / f), read_text(dir_ / "report2" / f)) << f;
+}
+
+// Several training seeds of one policy: one row each, pooled statistics computed here
+// independently, a seed without successes, the paired design detected from the shared evaluation
+// seed, and the bad cases (a training seed given twice, one name with two strategies).
+TEST_F(WassersteinReport, SeedsOfAPolicyArePooled) {
+  const std::vector<std::vector<Episode>> fusion = {episodes(10, 6, 5.0, 1.0, 20), episodes(10, 0, 5.0, 1.0, 21),
+                                                    episodes(10, 9, 4.2, 0.8, 22)};
+  const std::vector<std::vector<Episode>> soft = {episodes(10, 8, 7.5, 1.5, 23), episodes(10, 7, 8.0, 1.5, 24)};
+  std::vector<std::string> files;
+  for (size_t k = 0; k < fusion.size(); ++k) {
+    files.push_back("eval_fusion_s" + std::to_string(k) + ".h5");
+    write_file(dir_ / files.back(), ipress::data::EpisodeKind::Rollouts, kEnv, fusion[k], "deep-fusion-embedding",
+               "deep-fusion-embedding", std::to_string(100 + k), 77);
+  }
+  for (size_t k = 0; k < soft.size(); ++k) {
+    files.push_back("eval_soft_s" + std::to_string(k) + ".h5");
+    write_file(dir_ / files.back(), ipress::data::EpisodeKind::Rollouts, kEnv, soft[k], "soft-sensor", "soft-sensor",
+               std::to_string(200 + k), 77);
+  }
+  auto r = run_command(command(files));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const json j = json::parse(read_text(dir_ / "report" / "report.json"));
+  ASSERT_EQ(j["policies"].size(), 2u);
+  EXPECT_TRUE(j["bootstrap"]["paired"].get<bool>());
+  const auto expert_f = successful_forces(expert_);
+  const std::vector<std::pair<std::string, const std::vector<std::vector<Episode>>*>> want = {
+      {"deep-fusion-embedding", &fusion}, {"soft-sensor", &soft}};
+  for (const auto& [name, seeds] : want) {
+    const json* row = nullptr;
+    for (const json& p : j["policies"])
+      if (p["name"] == name) row = &p;
+    ASSERT_NE(row, nullptr) << name;
+    SCOPED_TRACE(name);
+    std::vector<double> pooled, rates;
+    int64_t n = 0;
+    ASSERT_EQ((*row)["seeds"].size(), seeds->size());
+    for (size_t k = 0; k < seeds->size(); ++k) {
+      const auto f = successful_forces((*seeds)[k]);
+      pooled.insert(pooled.end(), f.begin(), f.end());
+      n += static_cast<int64_t>((*seeds)[k].size());
+      rates.push_back(double(f.size()) / double((*seeds)[k].size()));
+      const json& s = (*row)["seeds"][k];
+      EXPECT_EQ(s["successes"].get<size_t>(), f.size());
+      if (f.empty()) EXPECT_TRUE(s["w1_n"].is_null());
+      else EXPECT_NEAR(s["w1_n"].get<double>(), w1_reference(f, expert_f), 1e-9);
+    }
+    EXPECT_EQ((*row)["episodes"].get<int64_t>(), n);
+    EXPECT_EQ((*row)["successes"].get<size_t>(), pooled.size());
+    EXPECT_NEAR((*row)["w1_n"].get<double>(), w1_reference(pooled, expert_f), 1e-9);
+    EXPECT_NEAR((*row)["peak_fz_n"]["median"].get<double>(), median_reference(pooled), 1e-12);
+    double mean = 0, ss = 0;
+    for (double x : rates) mean += x / rates.size();
+    for (double x : rates) ss += (x - mean) * (x - mean);
+    EXPECT_NEAR((*row)["seed_success_rate"]["mean"].get<double>(), mean, 1e-12);
+    EXPECT_NEAR((*row)["seed_success_rate"]["sd"].get<double>(), std::sqrt(ss / (rates.size() - 1)), 1e-12);
+    const double lo = (*row)["w1_ci95"][0], hi = (*row)["w1_ci95"][1];
+    EXPECT_LE(lo, (*row)["w1_n"].get<double>() + 0.5);
+    EXPECT_GT(hi, lo);
+  }
+  // the two probabilities of one pair add up to 1 (no undefined replicates here: every seed pool
+  // has successes in almost all replicates; ties are impossible for continuous forces)
+  double p_ab = -1, p_ba = -1;
+  for (const json& p : j["pairwise"]) {
+    if (p["a"] == "deep-fusion-embedding" && p["b"] == "soft-sensor") p_ab = p["p_a_lower"];
+    if (p["a"] == "soft-sensor" && p["b"] == "deep-fusion-embedding") p_ba = p["p_a_lower"];
+  }
+  EXPECT_NEAR(p_ab + p_ba, 1.0, 1e-12);
+  EXPECT_GT(p_ab, 0.9);  // fusion presses at ~4.6 N against soft-sensor's ~7.7 N, the expert at 3.4 N
+  const std::string md = read_text(dir_ / "report" / "report.md");
+  EXPECT_NE(md.find("| 1 | deep-fusion-embedding | deep-fusion-embedding | 3 | 30 | 60% / 0% / 90% | 50% ["), std::string::npos)
+      << md;
+  EXPECT_NE(read_text(dir_ / "report" / "report.json").find("seeds x start poses"), std::string::npos);
+  EXPECT_NE(md.find("resampling start poses jointly across policies (paired design)"), std::string::npos) << md;
+  const std::string svg = read_text(dir_ / "report" / "forces.svg");
+  EXPECT_NE(svg.find("seed 3"), std::string::npos);  // the legend of the seeds' markers
+  EXPECT_TRUE(balanced_xml(svg));
+
+  // the same training seed twice in one row
+  write_file(dir_ / "eval_dup.h5", ipress::data::EpisodeKind::Rollouts, kEnv, fusion[0], "deep-fusion-embedding",
+             "deep-fusion-embedding", "101", 77);
+  r = run_command(command({files[0], files[1], "eval_dup.h5"}, "report_dup"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("two evaluations of training seed 101"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "report_dup"));
+  // one name, two strategies
+  write_file(dir_ / "eval_other.h5", ipress::data::EpisodeKind::Rollouts, kEnv, fusion[0], "deep-fusion-embedding",
+             "soft-sensor", "999", 77);
+  r = run_command(command({files[0], "eval_other.h5"}, "report_mixed"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("with strategy 'soft-sensor'"), std::string::npos) << r.output;
+  // another evaluation seed: the comparison is no longer paired
+  write_file(dir_ / "eval_soft_other_poses.h5", ipress::data::EpisodeKind::Rollouts, kEnv, soft[0], "soft-sensor",
+             "soft-sensor", "300", 78);
+  r = run_command(command({files[0], "eval_soft_other_poses.h5"}, "report_unpaired"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(json::parse(read_text(dir_ / "report_unpaired" / "report.json"))["bootstrap"]["paired"].get<bool>());
 }
 
 TEST_F(WassersteinReport, OtherCellConfigurationIsRejected) {

@@ -24,19 +24,57 @@ PolicyResult row(const std::string& name, const std::string& strategy, std::vect
   return r;
 }
 
+// A policy of one seed whose file row is `r`.
+StrategyRow single(PolicyResult r) {
+  StrategyRow s;
+  s.name = r.name;
+  s.strategy = r.strategy;
+  s.success = r.success;
+  s.seed_success = seed_spread({r.success.rate});
+  s.peak_fz_n = r.peak_fz_n;
+  s.peak_seed.assign(r.peak_fz_n.size(), 0);
+  s.forces = r.forces;
+  s.w1_n = r.w1_n;
+  if (r.w1_n) s.seed_w1 = seed_spread({*r.w1_n});
+  s.pressed = r.pressed;
+  s.protective_stops = r.protective_stops;
+  s.timeouts = r.timeouts;
+  s.input = r.input;
+  s.paper = r.paper;
+  s.seeds = {r};
+  return s;
+}
+
 Report sample_report() {
   Report rep;
   rep.expert = row("expert", "expert", {3.0, 3.5, 4.0}, 3);
   rep.expert.episodes = {"demo_0", "demo_1", "demo_2"};
   rep.expert.pressed = 3;
-  rep.policies.push_back(row("fusion, v2", "deep-fusion-logits", {5.0, 6.0}, 4));
-  rep.policies.back().w1_n = 2.25;
-  rep.policies.back().pressed = 3;
-  rep.policies.back().protective_stops = 1;
-  rep.policies.back().timeouts = 1;
-  rep.policies.push_back(row("broken", "", {}, 5));
-  rep.policies.back().timeouts = 5;
-  rep.policies.back().input = {"predicted_state", 1, 4, 0, 0, 0.0};
+  PolicyResult fusion = row("fusion, v2", "deep-fusion-logits", {5.0, 6.0}, 4);
+  fusion.w1_n = 2.25;
+  fusion.pressed = 3;
+  fusion.protective_stops = 1;
+  fusion.timeouts = 1;
+  fusion.training_seed = "17";
+  rep.policies.push_back(single(fusion));
+  rep.policies.back().w1_ci95 = std::make_pair(1.5, 3.25);
+  PolicyResult broken = row("broken", "", {}, 5);
+  broken.timeouts = 5;
+  broken.input = {"predicted_state", 1, 4, 0, 0, 0.0};
+  rep.policies.push_back(single(broken));
+  rep.prob_lower = {{0.5, 0.875}, {0.125, 0.5}};
+  rep.paired = true;
+  rep.bootstrap_replicates = 8;
+  rep.bootstrap_seed = 3;
+  rep.provenance = {{"commit", "abc123"}, {"command", "ipress pipeline --seeds 1"}};
+  // another condition of the fusion policy
+  PolicyResult late = row("fusion, v2", "deep-fusion-logits", {7.0}, 4);
+  late.condition = "audio latency 300 ms";
+  late.audio_latency_ms = 300;
+  late.audio_latency_effective_ms = 300;
+  late.w1_n = 3.5;
+  rep.conditions.push_back(single(late));
+  rep.conditions.back().condition = late.condition;
   return rep;
 }
 
@@ -73,16 +111,35 @@ TEST(EvalReport, JsonHasNullsNotNaN) {
   EXPECT_TRUE(j["policies"][0]["click_detector"].is_null());  // received logits, not the state
   EXPECT_EQ(j["policies"][1]["click_detector"]["early_positive"], 4);
   EXPECT_EQ(j["policies"][1]["click_detector"]["detected"], 0);
+  // the study's additions
+  EXPECT_EQ(j["version"], 2);
+  EXPECT_EQ(j["provenance"]["commit"], "abc123");
+  EXPECT_DOUBLE_EQ(j["policies"][0]["w1_ci95"][1].get<double>(), 3.25);
+  EXPECT_TRUE(j["policies"][1]["w1_ci95"].is_null());
+  EXPECT_EQ(j["policies"][0]["seeds"][0]["training_seed"], "17");
+  EXPECT_TRUE(j["bootstrap"]["paired"].get<bool>());
+  ASSERT_EQ(j["pairwise"].size(), 2u);
+  EXPECT_EQ(j["pairwise"][0]["a"], "fusion, v2");
+  EXPECT_DOUBLE_EQ(j["pairwise"][0]["p_a_lower"].get<double>(), 0.875);
+  ASSERT_EQ(j["conditions"].size(), 1u);
+  EXPECT_EQ(j["conditions"][0]["condition"], "audio latency 300 ms");
+  EXPECT_DOUBLE_EQ(j["conditions"][0]["seeds"][0]["audio_latency_effective_ms"].get<double>(), 300.0);
 }
 
 TEST(EvalReport, MarkdownAndCsv) {
   const Report rep = sample_report();
   const std::string md = report_markdown(rep);
-  EXPECT_NE(md.find("| - | expert | demonstrations | 3 | 100% ["), std::string::npos) << md;
-  EXPECT_NE(md.find("| 1 | fusion, v2 | deep-fusion-logits | 4 | 50% [15,85] | 3 | 1 | 1 | 5.50 | 2.25 | 5.95 | 2.8 | 45-55 % |"),
+  EXPECT_NE(md.find("| - | expert | demonstrations | - | 3 | - | 100% ["), std::string::npos) << md;
+  EXPECT_NE(md.find("| 1 | fusion, v2 | deep-fusion-logits | 1 | 4 | 50% | 50% [15,85] | 50 % | 3 | 1 | 1 | 5.50 | "
+                    "2.2 | 2.25 [1.50, 3.25] | 5.95 | 2.8 | 45-55 % |"),
             std::string::npos)
       << md;
-  EXPECT_NE(md.find("| - | broken | - | 5 | 0% [0,"), std::string::npos) << md;
+  EXPECT_NE(md.find("| - | broken | - | 1 | 5 | 0% | 0% [0,"), std::string::npos) << md;
+  EXPECT_NE(md.find("- commit: abc123\n"), std::string::npos) << md;
+  EXPECT_EQ(md.find("P(W lower than the next)"), std::string::npos) << md;  // one ranked policy: no ranking to state
+  EXPECT_NE(md.find("| fusion, v2 | audio latency 300 ms | 300 ms (effective 300.0) | 1 | 25% | 25% ["), std::string::npos) << md;
+  EXPECT_NE(md.find("| fusion, v2 | main | - | 1 | 50% | 50% [15,85] | 5.50 | 2.25 [1.50, 3.25] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("Sommerfeld & Munk 2016"), std::string::npos);
   EXPECT_NE(md.find("- broken: the click detector it received in place of the button state was positive before the "
                     "press in 4 of 5 rollouts; 0 of 0 presses detected"),
             std::string::npos)
@@ -92,9 +149,10 @@ TEST(EvalReport, MarkdownAndCsv) {
   EXPECT_EQ(md.find("nan"), std::string::npos);
   const std::string csv = forces_csv(rep);
   EXPECT_EQ(csv,
-            "policy,episode,peak_fz_n\n"
-            "expert,demo_0,3\nexpert,demo_1,3.5\nexpert,demo_2,4\n"
-            "\"fusion, v2\",rollout_0,5\n\"fusion, v2\",rollout_1,6\n");
+            "policy,condition,training_seed,episode,peak_fz_n\n"
+            "expert,,,demo_0,3\nexpert,,,demo_1,3.5\nexpert,,,demo_2,4\n"
+            "\"fusion, v2\",,17,rollout_0,5\n\"fusion, v2\",,17,rollout_1,6\n"
+            "\"fusion, v2\",audio latency 300 ms,,rollout_0,7\n");
   const std::string summary = report_summary(rep);
   EXPECT_NE(summary.find("fusion, v2  SR 50% [15,85]  W=2.2 N"), std::string::npos) << summary;
   EXPECT_NE(summary.find("broken  SR 0% [0,"), std::string::npos) << summary;
