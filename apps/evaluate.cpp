@@ -24,6 +24,9 @@ void add_evaluate_command(CLI::App& app) {
       ->capture_default_str();
   sub->add_flag("--expert", *expert, "evaluate the scripted expert through the same loop instead");
   sub->add_option("--name", opt->policy_name, "the policy's name in the file and the report (default: the checkpoint's file stem)");
+  sub->add_option("--condition", opt->condition,
+                  "what this evaluation varies against the study's main one (e.g. \"audio latency 150 ms\"); "
+                  "wasserstein-report tabulates it apart from the main ranking");
   sub->add_option("--rollouts", opt->rollouts, "number of rollouts")->capture_default_str();
   sub->add_option("--out", opt->out, "output rollouts file (HDF5, layout in datasets/SCHEMA.md)")->required();
   sub->add_option("--seed", opt->seed, "run seed (rollout i uses a seed derived from it and i)")->capture_default_str();

@@ -14,7 +14,7 @@ int main(int argc, char** argv) {
   ipress::apps::ensure_passive_omp_wait(argv);
   CLI::App app{"ipress: instrumented learning of gentle button presses (simulated UR3e cell, "
                "fingertip audio, Diffusion Policy)"};
-  app.set_version_flag("--version", "ipress " + ipress::version_string());
+  app.set_version_flag("--version", "ipress " + ipress::version_string() + " (commit " + ipress::build_commit() + ")");
   app.require_subcommand(1);
   // Process-wide, set before the subcommand runs; exported for pipeline's child processes.
   app.add_option_function<std::string>(

@@ -3,7 +3,15 @@
 file(GLOB_RECURSE IPRESS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 file(GLOB_RECURSE IPRESS_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/include/ipress/*.h)
 
+# The commit the library is built from (version.h: build_commit()), refreshed at every build.
+add_custom_target(ipress_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${PROJECT_BINARY_DIR}/generated/ipress/commit.h
+          -P ${PROJECT_SOURCE_DIR}/cmake/ipress_commit.cmake
+  BYPRODUCTS ${PROJECT_BINARY_DIR}/generated/ipress/commit.h
+  COMMENT "" VERBATIM)
+
 add_library(ipress ${IPRESS_SOURCES} ${IPRESS_HEADERS})
+add_dependencies(ipress ipress_commit)
 add_library(ipress::ipress ALIAS ipress)
 set_target_properties(ipress PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
                                         POSITION_INDEPENDENT_CODE ON)

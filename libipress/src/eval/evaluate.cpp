@@ -1,4 +1,5 @@
 // evaluate_checkpoint: a trained Diffusion Policy through the evaluation loop (eval/rollouts.h).
+#include <cmath>
 #include <filesystem>
 #include <memory>
 #include <vector>
@@ -8,6 +9,7 @@
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/policy.h"
+#include "ipress/eval/live_audio.h"
 #include "ipress/eval/live_audio_ast.h"
 #include "ipress/eval/rollouts.h"
 #include "ipress/io/checkpoint.h"
@@ -139,6 +141,18 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   options.cell.image_width = static_cast<int>(config.image_width);
   if (options.policy_name.empty()) options.policy_name = std::filesystem::path(path).stem().string();
   options.strategy = diffusion::strategy_name(config.strategy);
+  if (options.training_seed.empty()) {
+    auto seed = meta.extra.find("seed");
+    if (seed != meta.extra.end()) options.training_seed = seed->second;
+  }
+  if (!ast_path.empty()) {
+    LiveAudioConfig probe;
+    probe.latency_s = options.audio_latency_s;
+    probe.mic_rate_hz = options.cell.mic.sample_rate_hz;
+    const auto block = static_cast<int64_t>(std::llround(probe.mic_rate_hz / options.cell.control_rate_hz));
+    const auto preroll = static_cast<int64_t>(std::llround(options.cell.mic_preroll_s * probe.mic_rate_hz));
+    options.audio_latency_effective_s = measure_effective_latency(probe, preroll, block).mean_s;
+  }
   // load once up front (bad files fail before any output), then one copy per further worker
   auto first = diffusion::load_policy(path);
   const double latency = options.audio_latency_s;

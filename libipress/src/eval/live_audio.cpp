@@ -76,4 +76,20 @@ std::vector<float> LiveAudio::features() const {
   return f;
 }
 
+EffectiveLatency measure_effective_latency(const LiveAudioConfig& config, int64_t preroll_samples,
+                                           int64_t block_samples, int ticks) {
+  if (block_samples < 1 || ticks < 1) throw Error("LiveAudio: the latency probe needs a positive block and tick count");
+  LiveAudio live(config);
+  live.reset(std::vector<float>(static_cast<size_t>(std::max<int64_t>(0, preroll_samples)), 0.0f));
+  const std::vector<float> block(static_cast<size_t>(block_samples), 0.0f);
+  EffectiveLatency out;
+  for (int t = 0; t < ticks; ++t) {
+    live.push(block);
+    const double l = live.effective_latency_s();
+    out.mean_s += l / ticks;
+    out.max_s = std::max(out.max_s, l);
+  }
+  return out;
+}
+
 }  // namespace ipress::eval

@@ -172,6 +172,12 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
     d.set_attr("policy", opt.policy_name);
     d.set_attr("strategy", opt.strategy);
     d.set_attr("seed", opt.seed);
+    if (!opt.condition.empty()) d.set_attr("condition", opt.condition);
+    if (!opt.training_seed.empty()) d.set_attr("training_seed", opt.training_seed);
+    if (opt.audio_latency_effective_s >= 0) {
+      d.set_attr("audio_latency_ms", 1000.0 * opt.audio_latency_s);
+      d.set_attr("audio_latency_effective_ms", 1000.0 * opt.audio_latency_effective_s);
+    }
     d.set_attr("rollouts", opt.rollouts);
     d.set_attr("matmul_precision", std::string(kernels::to_string(kernels::matmul_precision())));
     d.set_attr("successes", successes);

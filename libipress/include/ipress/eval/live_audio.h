@@ -57,4 +57,14 @@ class LiveAudio {
   int64_t base_ = 0;
 };
 
+/// The effective latency a policy sees on a stream fed `preroll_samples` at reset and then
+/// `block_samples` per control tick (LiveAudio's own arithmetic on the real path; it depends on the
+/// sample counts only): its mean and maximum over `ticks` ticks after the first. Errors: those of
+/// LiveAudio, non-positive block or ticks.
+struct EffectiveLatency {
+  double mean_s = 0, max_s = 0;
+};
+EffectiveLatency measure_effective_latency(const LiveAudioConfig& config, int64_t preroll_samples,
+                                           int64_t block_samples, int ticks = 100);
+
 }  // namespace ipress::eval

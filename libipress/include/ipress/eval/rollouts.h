@@ -14,6 +14,9 @@
 //   /data/rollout_<i> attrs  time_to_press_s (-1 if never pressed), images ("full" | "mean_1x1":
 //                            past --video-first K the frames are stored as their 1x1 mean colour)
 //   /data attrs              policy, strategy, seed, rollouts, successes, success_rate,
+//                            condition and training_seed (when given), audio_latency_ms and
+//                            audio_latency_effective_ms (mean over ticks, the resampler's lag
+//                            included; policies that hear an AST),
 //                            success_ci95_lower/upper (Beta(1,1) prior, equal-tailed),
 //                            success_posterior_mean, protective_stops, timeouts, and over the
 //                            successful rollouts peak_fz_n_median/_q1/_q3 (absent when there are
@@ -50,7 +53,13 @@ struct EvaluateOptions {
   sim::ExpertConfig expert;  // start box, time limit, retract height (and the expert itself)
   std::string policy_name;   // /data attr policy
   std::string strategy;      // /data attr strategy ("expert" for the scripted expert)
+  /// /data attr condition: "" for a study's main condition, else what differs (e.g. "audio latency
+  /// 150 ms"); wasserstein-report tabulates such evaluations apart from the main ranking.
+  std::string condition;
+  std::string training_seed;  // /data attr training_seed (evaluate_checkpoint: the checkpoint's)
   double audio_latency_s = 0.05;  // what the policy hears ends this long before "now" (soft-sensor)
+  /// Set by evaluate_checkpoint for policies that hear an AST (eval/live_audio.h probe); < 0: none.
+  double audio_latency_effective_s = -1;
   // sampler of a Diffusion Policy: DDIM with the checkpoint's K steps unless overridden, or DDPM over
   // all 100 training steps (slower; Diffusion Policy's training-time sampler)
   int64_t inference_steps = 0;  // DDIM steps; 0 = the checkpoint's num_inference_steps
