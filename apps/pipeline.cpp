@@ -26,6 +26,14 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--strategies", a->strategies, "comma-separated strategies instead of the paper's four (+ ablations)");
   sub->add_option("--threads", a->options.threads, "threads (0: all cores)")->capture_default_str();
   sub->add_option("--seed", a->options.seed, "run seed (each stage derives its own)")->capture_default_str();
+  sub->add_option("--seeds", a->options.seeds,
+                  "training seeds per policy (the multi-seed study): every strategy trained and evaluated at N seeds on "
+                  "the same demonstrations, detector and start poses; seed 1 is the single-seed run's, so adding seeds "
+                  "to a run reuses it")
+      ->capture_default_str();
+  sub->add_flag("--sweep", a->options.sweep,
+                "also evaluate the sweep strategies (soft-sensor, deep-fusion-embedding) at other audio latencies "
+                "(0, 150, 300 ms) and train and evaluate them with a weaker click detector (4 fine-tuning epochs)");
   sub->add_option("--episodes", a->episodes, "override the preset's number of demonstrations");
   sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
@@ -39,6 +47,7 @@ void add_pipeline_command(CLI::App& app) {
   sub->callback([a, sub]() {
     pipeline::PipelineOptions o = a->options;
     o.executable = self_executable();
+    o.command_line = command_line();
     o.preset = pipeline::pipeline_preset(a->preset);
     // Given overrides replace the preset's values (run_pipeline rejects unusable ones).
     auto given = [sub](const char* name) { return sub->get_option(name)->count() > 0; };

@@ -11,4 +11,8 @@ void ensure_passive_omp_wait(char** argv);
 /// The running ipress executable's absolute path (for child processes), "" if unknown.
 std::string self_executable();
 
+/// This process's command line (/proc/self/cmdline), arguments shell-quoted where needed, for
+/// provenance records; "" if unknown.
+std::string command_line();
+
 }  // namespace ipress::apps

@@ -18,6 +18,7 @@
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/policy.h"
+#include "ipress/io/checkpoint.h"
 #include "support/run_command.h"
 #include "support/temp_dir.h"
 
@@ -278,4 +279,96 @@ TEST(Pipeline, ImportsAHuggingFaceAstInsteadOfPretraining) {
                   " --out " + tmp.file("run2"));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("none.safetensors: Hugging Face AST file not found"), std::string::npos) << r.output;
+}
+
+// The multi-seed study and the sweep on the micro preset: adding a seed to a finished run reuses
+// its stages, the report groups the seeds of each policy, the sweep adds its conditions, and a
+// second run of the same command skips everything.
+TEST(Pipeline, StudyAddsSeedsAndTheSweepToAFinishedRun) {
+  ipress::testing::TempDir tmp;
+  const fs::path dir = tmp.path / "study";
+  const std::string base = ipress_binary() + " pipeline --preset micro --strategies oracle,soft-sensor,deep-fusion-embedding "
+                                             "--threads 2 --seed 5 --out " + dir.string();
+  auto r = run_command(base);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto one = statuses(dir);
+
+  r = run_command(base + " --seeds 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto two = statuses(dir);
+  for (const auto& [name, status] : two) {
+    const bool second_seed = name.find(" seed 2") != std::string::npos;
+    const bool expected_run = second_seed || name == "wasserstein-report";
+    EXPECT_EQ(status, expected_run ? "ran" : "skipped") << name;
+    if (!second_seed) {
+      EXPECT_TRUE(one.count(name)) << name;
+    }
+  }
+  EXPECT_EQ(two.size(), one.size() + 6);  // 3 trainings and 3 evaluations more
+  for (const char* s : {"oracle", "soft-sensor", "deep-fusion-embedding"}) {
+    EXPECT_TRUE(fs::exists(dir / ("policy_" + std::string(s) + "_s2.safetensors"))) << s;
+    EXPECT_TRUE(fs::exists(dir / ("eval_" + std::string(s) + "_s2.h5"))) << s;
+  }
+  json rep = read_json(dir / "report" / "report.json");
+  EXPECT_EQ(rep["version"], 2);
+  ASSERT_EQ(rep["policies"].size(), 3u);
+  EXPECT_TRUE(rep["bootstrap"]["paired"].get<bool>());
+  EXPECT_EQ(rep["pairwise"].size(), 6u);
+  EXPECT_NE(rep["provenance"]["command"].get<std::string>().find("--seeds 2"), std::string::npos);
+  EXPECT_NE(rep["provenance"]["ipress"].get<std::string>().find("commit"), std::string::npos);
+  EXPECT_EQ(rep["provenance"]["matmul precision"], "highest");
+  for (const json& p : rep["policies"]) {
+    SCOPED_TRACE(p["name"].get<std::string>());
+    ASSERT_EQ(p["seeds"].size(), 2u);
+    EXPECT_NE(p["seeds"][0]["training_seed"], p["seeds"][1]["training_seed"]);
+    EXPECT_EQ(p["seeds"][0]["eval_seed"], p["seeds"][1]["eval_seed"]);
+    EXPECT_EQ(p["episodes"], 4);  // 2 rollouts x 2 seeds
+    EXPECT_EQ(p["successes"].get<int64_t>(),
+              p["seeds"][0]["successes"].get<int64_t>() + p["seeds"][1]["successes"].get<int64_t>());
+    EXPECT_EQ(p["seed_success_rate"]["n"], 2);
+  }
+  // the training seed in each eval file is its checkpoint's
+  {
+    const auto f = ipress::data::h5::File::open((dir / "eval_oracle_s2.h5").string(), ipress::data::h5::File::Mode::ReadOnly);
+    const auto meta = ipress::io::read_checkpoint_meta((dir / "policy_oracle_s2.safetensors").string());
+    EXPECT_EQ(f.open_group("data").attr_string("training_seed"), meta.extra.at("seed"));
+  }
+
+  r = run_command(base + " --seeds 2 --sweep");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto sweep = statuses(dir);
+  for (const auto& [name, status] : sweep) {
+    const bool is_new = !two.count(name);
+    EXPECT_EQ(status, is_new || name == "wasserstein-report" ? "ran" : "skipped") << name;
+  }
+  // finetune-ast weak, 2 strategies x 2 seeds trained on it and evaluated, and their main policies
+  // at the 3 sweep latencies
+  EXPECT_EQ(sweep.size(), two.size() + 1 + 4 + 4 + 2 * 2 * 3);
+  EXPECT_TRUE(fs::exists(dir / "ast_click_weak.safetensors"));
+  EXPECT_TRUE(fs::exists(dir / "features_click_weak.h5"));
+  rep = read_json(dir / "report" / "report.json");
+  ASSERT_EQ(rep["policies"].size(), 3u);
+  ASSERT_EQ(rep["conditions"].size(), 2u * 3 + 2);
+  std::set<std::string> conditions;
+  for (const json& c : rep["conditions"]) {
+    conditions.insert(c["name"].get<std::string>() + " | " + c["condition"].get<std::string>());
+    EXPECT_EQ(c["seeds"].size(), 2u);
+    const json& s0 = c["seeds"][0];
+    ASSERT_TRUE(s0["audio_latency_ms"].is_number()) << c["condition"];
+    ASSERT_TRUE(s0["audio_latency_effective_ms"].is_number()) << c["condition"];
+    const double want = s0["audio_latency_ms"], got = s0["audio_latency_effective_ms"];
+    EXPECT_GE(got, want - 1e-6) << c["condition"];  // the resampler's lag comes on top, never off
+    EXPECT_LT(got, want + 40.0) << c["condition"];
+  }
+  EXPECT_TRUE(conditions.count("soft-sensor | audio latency 0 ms"));
+  EXPECT_TRUE(conditions.count("deep-fusion-embedding | audio latency 300 ms"));
+  EXPECT_TRUE(conditions.count("soft-sensor | weaker click detector (1 fine-tuning epoch)"));
+  EXPECT_NE(read_json(dir / "run.json")["sweep"], false);
+
+  r = run_command(base + " --seeds 2 --sweep");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, "skipped") << name;
+  r = run_command(base + " --seeds 0");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--seeds must be >= 1"), std::string::npos) << r.output;
 }

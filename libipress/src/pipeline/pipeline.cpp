@@ -383,18 +383,26 @@ class Runner {
   std::map<std::string, std::string> hashes_;
 };
 
+// A stage's record file name: its name with spaces as underscores ("train-policy_oracle_s2").
+std::string stage_key(const std::string& name) {
+  std::string k = name;
+  std::replace(k.begin(), k.end(), ' ', '_');
+  return k;
+}
+
 void require(bool ok, const std::string& what) {
   if (!ok) throw Error(what);
 }
 
-void validate_report_dir(const fs::path& dir, size_t policies) {
+void validate_report_dir(const fs::path& dir, size_t rows) {
   for (const char* f : {"report.md", "report.json", "forces.csv", "forces.svg"})
     require(fs::is_regular_file(dir / f) && fs::file_size(dir / f) > 0, (dir / f).string() + ": missing or empty");
   std::ifstream f(dir / "report.json");
   const json j = json::parse(f);
   require(j.value("format", "") == "ipress.wasserstein_report", (dir / "report.json").string() + ": not a report");
-  require(j["policies"].size() == policies, (dir / "report.json").string() + ": " + std::to_string(j["policies"].size()) +
-                                                " policies, expected " + std::to_string(policies));
+  const size_t n = j.value("policies", json::array()).size() + j.value("conditions", json::array()).size();
+  require(j.value("version", 0) == 2, (dir / "report.json").string() + ": an older report format");
+  require(n == rows, (dir / "report.json").string() + ": " + std::to_string(n) + " rows, expected " + std::to_string(rows));
 }
 
 void validate_eval_file(const fs::path& path, const std::string& strategy, int64_t rollouts) {
@@ -433,7 +441,11 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (p.policy_batch < 1) throw Error("pipeline: --policy-batch must be >= 1, got " + std::to_string(p.policy_batch));
   if (o.parallel_training < 0)
     throw Error("pipeline: --parallel-training must be >= 0 (0: one per thread), got " + std::to_string(o.parallel_training));
+  if (o.seeds < 1) throw Error("pipeline: --seeds must be >= 1, got " + std::to_string(o.seeds));
+  const int seeds = o.seeds;
   const std::vector<std::string> strategies = pipeline_strategies(o);
+  if (o.sweep)
+    for (const auto& sname : p.sweep_strategies) diffusion::parse_strategy(sname);  // throws listing the names
   if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
     throw Error(o.import_hf + ": Hugging Face AST file not found");
   const int threads = o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -475,6 +487,17 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   std::fflush(stdout);
 
   Runner runner(o, threads);
+  // What the report says made it.
+  auto provenance = [&]() {
+    std::vector<std::pair<std::string, std::string>> v = {
+        {"ipress", version_string() + ", commit " + build_commit()},
+        {"command", o.command_line.empty() ? std::string("(library call)") : o.command_line},
+        {"matmul precision", kernels::to_string(kernels::matmul_precision())},
+        {"preset", p.name + ", run seed " + std::to_string(o.seed) + ", " + std::to_string(seeds) + " training seed" +
+                       (seeds == 1 ? "" : "s") + " per policy"},
+        {"made", utc_now()}};
+    return v;
+  };
   const json preset_json = json::parse(p.to_json());
 
   {
@@ -536,23 +559,37 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     };
     runner.add(std::move(s));
   }
-  {
+  // The click detector; with the sweep also a weaker one (fewer epochs, same seed and data), which
+  // writes its own feature cache when deep fusion needs it.
+  // The sweep's strategies that this run trains (the preset's list, in the run's order).
+  std::vector<std::string> sweep_strategies;
+  if (o.sweep)
+    for (const auto& n : strategies)
+      if (std::count(p.sweep_strategies.begin(), p.sweep_strategies.end(), n)) sweep_strategies.push_back(n);
+  const bool weak_detector = !sweep_strategies.empty() && p.weak_finetune_epochs > 0;
+  const fs::path click_weak = dir / "ast_click_weak.safetensors", feats_click_weak = dir / "features_click_weak.h5";
+  auto finetune_stage = [&](const std::string& name, const fs::path& out, const fs::path& feats, int epochs,
+                            bool write_feats) {
     Stage s;
-    s.name = s.key = "finetune-ast";
-    s.outputs = {click};
-    if (finetune_writes_click_feats) s.outputs.push_back(feats_click);
+    s.name = name;
+    s.key = stage_key(name);
+    s.outputs = {out};
+    if (write_feats) s.outputs.push_back(feats);
     s.inputs = {demos, generic};
     s.after = {"collect", "pretrain-ast"};
-    s.settings = {{"finetune_ast", preset_json["finetune_ast"]}, {"seed", seed_of(3)}};
-    s.can_resume = [click] { return fs::exists(click); };
-    s.run = [&, demos, generic, click](bool resume) {
+    json settings = preset_json["finetune_ast"];
+    settings["epochs"] = epochs;  // the preset's for the detector itself (the same record as before the sweep)
+    s.settings = {{"finetune_ast", settings}, {"seed", seed_of(3)}};
+    s.can_resume = [out] { return fs::exists(out); };
+    const fs::path report = fs::path(out).replace_extension(".json");
+    s.run = [&, out, feats, epochs, write_feats, report](bool resume) {
       audio::FinetuneOptions f;
       f.data = demos.string();
       f.init = generic.string();
-      f.out = click.string();
-      f.report = (dir / "ast_click.json").string();
+      f.out = out.string();
+      f.report = report.string();
       f.preset = p.finetune_preset;
-      f.epochs = p.finetune_epochs;
+      f.epochs = epochs;
       f.batch = p.finetune_batch;
       f.threads = threads;
       f.resume = resume;
@@ -562,21 +599,30 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       f.distractor_mix = p.finetune_distractor_mix;
       f.motor_mix = p.finetune_motor_mix;
       if (p.finetune_press_emphasis > 0) f.press_emphasis = p.finetune_press_emphasis;
-      if (finetune_writes_click_feats) f.features_out = feats_click.string();
+      if (write_feats) f.features_out = feats.string();
       f.seed = seed_of(3);
       f.quiet = !o.progress;
       const audio::FinetuneReport r = audio::finetune_ast(f);
       std::printf("   click detector valid F1 %.3f, FN rate %.3f (%lld windows)\n", r.valid.f1, r.valid.fn_rate,
                   static_cast<long long>(r.valid.n));
     };
-    s.validate = [&, click] {
-      const audio::AstCheckpoint c = audio::load_ast_checkpoint(click.string());
+    s.validate = [&, out, feats, write_feats] {
+      const audio::AstCheckpoint c = audio::load_ast_checkpoint(out.string());
       require(c.task == "click" && c.model->config().num_classes == 1,
-              click.string() + ": not a one-logit click detector (task '" + c.task + "')");
-      if (finetune_writes_click_feats) validate_cache(feats_click, click);
+              out.string() + ": not a one-logit click detector (task '" + c.task + "')");
+      if (write_feats) validate_cache(feats, out);
     };
     runner.add(std::move(s));
-  }
+  };
+  finetune_stage("finetune-ast", click, feats_click, p.finetune_epochs, finetune_writes_click_feats);
+  const bool weak_needs_feats = weak_detector && [&] {
+    for (const auto& n : sweep_strategies)
+      if (diffusion::strategy_uses_features(diffusion::parse_strategy(n))) return true;
+    return false;
+  }();
+  if (weak_detector)
+    finetune_stage("finetune-ast weak", click_weak, feats_click_weak, p.weak_finetune_epochs,
+                   weak_needs_feats && p.negatives_per_positive == 0);
   auto feature_stage = [&](const std::string& which, const fs::path& ast, const fs::path& out, const std::string& ast_stage) {
     Stage s;
     s.name = "features " + which;
@@ -608,167 +654,240 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   };
   if (need_generic_feats) feature_stage("generic", generic, feats_generic, "pretrain-ast");
   if (need_click_feats && !finetune_writes_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
+  if (weak_needs_feats && p.negatives_per_positive != 0)
+    feature_stage("click-weak", click_weak, feats_click_weak, "finetune-ast weak");
 
-  // What each strategy hears: the AST it is bound to and the feature cache it trains on.
+  // What each strategy hears: the AST it is bound to and the feature cache it trains on (the weaker
+  // detector's for the sweep's weak-detector policies).
   struct Hearing {
     fs::path ast, cache;
     std::string ast_stage, cache_stage;
   };
-  auto hearing = [&](diffusion::Strategy strat) {
+  auto hearing = [&](diffusion::Strategy strat, bool weak) {
     Hearing h;
     if (strat == diffusion::Strategy::GenericEmbedding) {
       h = {generic, feats_generic, "pretrain-ast", "features generic"};
+    } else if (weak && (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits)) {
+      h = {click_weak, feats_click_weak, "finetune-ast weak",
+           p.negatives_per_positive == 0 ? "finetune-ast weak" : "features click-weak"};
     } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
       h = {click, feats_click, "finetune-ast", finetune_writes_click_feats ? "finetune-ast" : "features click"};
     } else if (strat == diffusion::Strategy::SoftSensor) {
-      h.ast = click, h.ast_stage = "finetune-ast";
+      h.ast = weak ? click_weak : click, h.ast_stage = weak ? "finetune-ast weak" : "finetune-ast";
     }
     return h;
   };
+  // The policies: every strategy at every training seed, then (sweep) the weak detector's. Seed
+  // index 0 keeps the names and seed of a single-seed run, so such a run is seed 1 of a study.
+  struct Policy {
+    std::string strategy, label;  // label: stage-name suffix ("oracle", "oracle seed 2", "soft-sensor weak")
+    diffusion::Strategy strat;
+    int seed_index;
+    bool weak;
+    uint64_t seed;
+    fs::path file;
+    Hearing hear;
+  };
+  std::vector<Policy> policies;
+  auto add_policy = [&](const std::string& name, int k, bool weak) {
+    Policy q;
+    q.strategy = name;
+    q.strat = diffusion::parse_strategy(name);
+    q.seed_index = k;
+    q.weak = weak;
+    const uint64_t first = seed_of(10 + static_cast<int64_t>(q.strat));  // the same whatever else runs
+    q.seed = k == 0 ? first : data::episode_seed(first, k);
+    const std::string suffix = std::string(weak ? "_weak" : "") + (k == 0 ? "" : "_s" + std::to_string(k + 1));
+    q.file = dir / ("policy_" + name + suffix + ".safetensors");
+    q.label = name + (weak ? " weak" : "") + (k == 0 ? "" : " seed " + std::to_string(k + 1));
+    q.hear = hearing(q.strat, weak);
+    policies.push_back(q);
+  };
+  for (int k = 0; k < seeds; ++k)
+    for (const std::string& name : strategies) add_policy(name, k, false);
+  if (weak_detector)
+    for (int k = 0; k < seeds; ++k)
+      for (const std::string& name : sweep_strategies) add_policy(name, k, true);
+
   // Every policy's training first (consecutive, so they can run at once), then every evaluation.
-  for (const std::string& name : strategies) {
-    const diffusion::Strategy strat = diffusion::parse_strategy(name);
-    const fs::path policy = dir / ("policy_" + name + ".safetensors");
-    const Hearing h = hearing(strat);
-    const fs::path ast = h.ast, cache = h.cache;
-    const std::string ast_stage = h.ast_stage, cache_stage = h.cache_stage;
-    {
-      Stage s;
-      s.name = "train-policy " + name;
-      s.key = "train-policy_" + name;
-      s.outputs = {policy};
-      s.inputs = {demos};
-      s.after = {"collect"};
-      if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
-      if (!cache_stage.empty() && cache_stage != ast_stage) s.after.push_back(cache_stage);
-      const uint64_t seed = seed_of(10 + static_cast<int64_t>(strat));  // the same whatever else runs
-      s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
-      const std::string train_state = policy.string() + ".train.safetensors";
-      s.partial = {train_state, policy.string() + ".log.jsonl", policy.string() + ".loss.svg"};
-      s.can_resume = [train_state] { return fs::exists(train_state); };
-      const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
-      s.run = [&, strat, policy, cache, seed, ast, checkpoint_every](bool resume) {
-        // The AST checked for the strategy's task, its feature cache (made by the features stage,
-        // reused here) and the source over it.
-        const diffusion::AstBinding bind = diffusion::bind_ast(strat, ast.string(), demos.string(), policy.string(),
-                                                               cache.string(), threads, !o.progress);
-        diffusion::TrainOptions t;
-        t.data_path = demos.string();
-        t.out_path = policy.string();
-        t.strategy = strat;
-        t.preset = p.policy_preset;
-        t.steps = p.policy_steps;
-        t.batch_size = p.policy_batch;
-        t.threads = threads;
-        t.resume = resume;
-        t.seed = seed;
-        t.warmup_steps = p.policy_warmup_steps;
-        t.checkpoint_every = checkpoint_every;
-        t.features = bind.features.get();
-        t.ast_path = bind.path;
-        t.ast_hash = bind.hash;
-        t.ast_task = bind.task;
-        t.encoder = p.policy_encoder;
-        t.down_dims = p.policy_down_dims;
-        t.crop_fraction = p.policy_crop_fraction;
-        t.keypoint_temperature = p.policy_keypoint_temperature;
-        if (p.policy_lr > 0) t.lr = p.policy_lr;
-        t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
-        const diffusion::TrainResult r = diffusion::train_policy(t);
-        std::printf("   %lld steps, loss %.4g -> %.4g%s\n", static_cast<long long>(r.steps_done), r.first_loss,
-                    r.last_loss, r.val_loss >= 0 ? (", valid " + std::to_string(r.val_loss)).c_str() : "");
-      };
-      // The same training as `ipress train-policy` (child process when trainings run at once).
-      s.child_log = policy.string() + ".stdout.log";
-      s.partial.push_back(s.child_log);
-      s.group = "train-policy";
-      s.child_args = [&, name, policy, cache, seed, ast, checkpoint_every](bool resume, int child_threads) {
-        std::vector<std::string> a = {"train-policy", "--data", demos.string(), "--strategy", name,
-                                      "--out", policy.string(), "--preset", p.policy_preset,
-                                      "--steps", std::to_string(p.policy_steps), "--batch", std::to_string(p.policy_batch),
-                                      "--threads", std::to_string(child_threads), "--seed", std::to_string(seed),
-                                      "--warmup-steps", std::to_string(p.policy_warmup_steps), "--checkpoint-every",
-                                      std::to_string(checkpoint_every)};
-        if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
-        if (!cache.empty()) a.insert(a.end(), {"--features", cache.string()});
-        if (!p.policy_encoder.empty()) a.insert(a.end(), {"--encoder", p.policy_encoder});
-        if (!p.policy_down_dims.empty()) {
-          std::string d;
-          for (int64_t x : p.policy_down_dims) d += (d.empty() ? "" : ",") + std::to_string(x);
-          a.insert(a.end(), {"--down-dims", d});
-        }
-        if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", arg_number(p.policy_crop_fraction)});
-        if (p.policy_keypoint_temperature != 0)
-          a.insert(a.end(), {"--keypoint-temperature", arg_number(p.policy_keypoint_temperature)});
-        if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
-        if (resume) a.push_back("--resume");
-        return a;
-      };
-      s.validate = [strat, policy, cache] {
-        const auto pol = diffusion::load_policy(policy.string());
-        require(pol->config().strategy == strat, policy.string() + ": strategy " +
-                                                     diffusion::strategy_name(pol->config().strategy) + ", expected " +
-                                                     diffusion::strategy_name(strat));
-        if (!cache.empty())
-          require(pol->config().feature_hash == data::FeatureCache(cache.string()).ast_hash(),
-                  policy.string() + ": trained on features of another AST than " + cache.string() + "'s");
-      };
-      runner.add(std::move(s));
-    }
+  for (const Policy& q : policies) {
+    const diffusion::Strategy strat = q.strat;
+    const fs::path policy = q.file;
+    const fs::path ast = q.hear.ast, cache = q.hear.cache;
+    const std::string ast_stage = q.hear.ast_stage, cache_stage = q.hear.cache_stage, name = q.strategy;
+    const uint64_t seed = q.seed;
+    Stage s;
+    s.name = "train-policy " + q.label;
+    s.key = stage_key(s.name);
+    s.outputs = {policy};
+    s.inputs = {demos};
+    s.after = {"collect"};
+    if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
+    if (!cache_stage.empty() && cache_stage != ast_stage) s.after.push_back(cache_stage);
+    s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
+    const std::string train_state = policy.string() + ".train.safetensors";
+    s.partial = {train_state, policy.string() + ".log.jsonl", policy.string() + ".loss.svg"};
+    s.can_resume = [train_state] { return fs::exists(train_state); };
+    const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
+    s.run = [&, strat, policy, cache, seed, ast, checkpoint_every](bool resume) {
+      // The AST checked for the strategy's task, its feature cache (made by the features stage,
+      // reused here) and the source over it.
+      const diffusion::AstBinding bind = diffusion::bind_ast(strat, ast.string(), demos.string(), policy.string(),
+                                                             cache.string(), threads, !o.progress);
+      diffusion::TrainOptions t;
+      t.data_path = demos.string();
+      t.out_path = policy.string();
+      t.strategy = strat;
+      t.preset = p.policy_preset;
+      t.steps = p.policy_steps;
+      t.batch_size = p.policy_batch;
+      t.threads = threads;
+      t.resume = resume;
+      t.seed = seed;
+      t.warmup_steps = p.policy_warmup_steps;
+      t.checkpoint_every = checkpoint_every;
+      t.features = bind.features.get();
+      t.ast_path = bind.path;
+      t.ast_hash = bind.hash;
+      t.ast_task = bind.task;
+      t.encoder = p.policy_encoder;
+      t.down_dims = p.policy_down_dims;
+      t.crop_fraction = p.policy_crop_fraction;
+      t.keypoint_temperature = p.policy_keypoint_temperature;
+      t.pad_after = p.policy_pad_after;
+      if (p.policy_lr > 0) t.lr = p.policy_lr;
+      t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
+      const diffusion::TrainResult r = diffusion::train_policy(t);
+      std::printf("   %lld steps, loss %.4g -> %.4g%s\n", static_cast<long long>(r.steps_done), r.first_loss,
+                  r.last_loss, r.val_loss >= 0 ? (", valid " + std::to_string(r.val_loss)).c_str() : "");
+    };
+    // The same training as `ipress train-policy` (child process when trainings run at once).
+    s.child_log = policy.string() + ".stdout.log";
+    s.partial.push_back(s.child_log);
+    s.group = "train-policy";
+    s.child_args = [&, name, policy, cache, seed, ast, checkpoint_every](bool resume, int child_threads) {
+      std::vector<std::string> a = {"train-policy", "--data", demos.string(), "--strategy", name,
+                                    "--out", policy.string(), "--preset", p.policy_preset,
+                                    "--steps", std::to_string(p.policy_steps), "--batch", std::to_string(p.policy_batch),
+                                    "--threads", std::to_string(child_threads), "--seed", std::to_string(seed),
+                                    "--warmup-steps", std::to_string(p.policy_warmup_steps), "--checkpoint-every",
+                                    std::to_string(checkpoint_every)};
+      if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
+      if (!cache.empty()) a.insert(a.end(), {"--features", cache.string()});
+      if (!p.policy_encoder.empty()) a.insert(a.end(), {"--encoder", p.policy_encoder});
+      if (!p.policy_down_dims.empty()) {
+        std::string d;
+        for (int64_t x : p.policy_down_dims) d += (d.empty() ? "" : ",") + std::to_string(x);
+        a.insert(a.end(), {"--down-dims", d});
+      }
+      if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", arg_number(p.policy_crop_fraction)});
+      if (p.policy_keypoint_temperature != 0)
+        a.insert(a.end(), {"--keypoint-temperature", arg_number(p.policy_keypoint_temperature)});
+      if (p.policy_pad_after >= 0) a.insert(a.end(), {"--pad-after", std::to_string(p.policy_pad_after)});
+      if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
+      if (resume) a.push_back("--resume");
+      return a;
+    };
+    s.validate = [strat, policy, cache] {
+      const auto pol = diffusion::load_policy(policy.string());
+      require(pol->config().strategy == strat, policy.string() + ": strategy " +
+                                                   diffusion::strategy_name(pol->config().strategy) + ", expected " +
+                                                   diffusion::strategy_name(strat));
+      if (!cache.empty())
+        require(pol->config().feature_hash == data::FeatureCache(cache.string()).ast_hash(),
+                policy.string() + ": trained on features of another AST than " + cache.string() + "'s");
+    };
+    runner.add(std::move(s));
   }
-  std::vector<std::string> eval_files;
-  for (const std::string& name : strategies) {
-    const diffusion::Strategy strat = diffusion::parse_strategy(name);
-    const fs::path policy = dir / ("policy_" + name + ".safetensors");
-    const fs::path eval_file = dir / ("eval_" + name + ".h5");
-    const Hearing h = hearing(strat);
-    const fs::path ast = h.ast;
-    const std::string ast_stage = h.ast_stage;
-    {
-      Stage s;
-      s.name = "evaluate " + name;
-      s.key = "evaluate_" + name;
-      s.outputs = {eval_file};
-      s.inputs = {policy};
-      s.after = {"train-policy " + name};
-      if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
-      const uint64_t seed = seed_of(100);  // the same start poses for every policy
-      s.settings = {{"evaluate", preset_json["evaluate"]}, {"button_type", p.button_type}, {"seed", seed}};
-      s.run = [&, name, policy, eval_file, ast, seed](bool) {
-        eval::EvaluateOptions e;
-        e.rollouts = p.rollouts;
-        e.out = eval_file.string();
-        e.seed = seed;
-        e.threads = threads;
-        e.video_first = p.video_first;
-        e.overwrite = true;
-        e.progress = o.progress;
-        e.cell.button_type = p.button_type;
-        if (p.rollout_time_limit_s > 0) e.expert.rollout.time_limit_s = p.rollout_time_limit_s;
-        e.policy_name = name;
-        e.audio_latency_s = p.audio_latency_ms / 1000.0;
-        const eval::EvaluationSummary r = eval::evaluate_checkpoint(e, policy.string(), ast.string());
-        std::printf("   %s\n", eval::format_summary(name, r).c_str());
-      };
-      // The same evaluation as `ipress evaluate` (its results do not depend on the thread count).
-      s.child_log = eval_file.string() + ".stdout.log";
-      s.partial.push_back(s.child_log);
-      s.group = "evaluate";
-      s.child_args = [&, name, policy, eval_file, ast, seed](bool, int child_threads) {
-        std::vector<std::string> a = {"evaluate", "--policy", policy.string(), "--name", name,
-                                      "--rollouts", std::to_string(p.rollouts), "--out", eval_file.string(),
-                                      "--seed", std::to_string(seed), "--threads", std::to_string(child_threads),
-                                      "--video-first", std::to_string(p.video_first), "--overwrite",
-                                      "--button", p.button_type, "--audio-latency-ms", arg_number(p.audio_latency_ms)};
-        if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", arg_number(p.rollout_time_limit_s)});
-        if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
-        return a;
-      };
-      const int64_t rollouts = p.rollouts;
-      s.validate = [eval_file, name, rollouts] { validate_eval_file(eval_file, name, rollouts); };
-      runner.add(std::move(s));
-    }
+
+  // Evaluations: every policy at the preset's latency on the same start poses; with the sweep, the
+  // sweep strategies' main policies also at the sweep's latencies (a condition each), and the weak
+  // detector's policies (condition "weaker click detector ...").
+  std::vector<std::string> eval_files, eval_stages;
+  const std::string weak_condition = "weaker click detector (" + std::to_string(p.weak_finetune_epochs) +
+                                     (p.weak_finetune_epochs == 1 ? " fine-tuning epoch)" : " fine-tuning epochs)");
+  auto evaluate_stage = [&](const Policy& q, double latency_ms, const std::string& condition) {
+    const std::string name = q.strategy;
+    const fs::path policy = q.file;
+    std::string suffix = policy.stem().string().substr(std::string("policy_").size());
+    const bool other_latency = latency_ms != p.audio_latency_ms;
+    char lat[32];
+    std::snprintf(lat, sizeof lat, "%g", latency_ms);
+    if (other_latency) suffix += std::string("_lat") + lat;
+    const fs::path eval_file = dir / ("eval_" + suffix + ".h5");
+    const fs::path ast = q.hear.ast;
+    const std::string ast_stage = q.hear.ast_stage;
+    Stage s;
+    s.name = "evaluate " + q.label + (other_latency ? std::string(" at ") + lat + " ms" : "");
+    s.key = stage_key(s.name);
+    s.outputs = {eval_file};
+    s.inputs = {policy};
+    s.after = {"train-policy " + q.label};
+    if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
+    const uint64_t seed = seed_of(100);  // the same start poses for every policy
+    json evaluate = preset_json["evaluate"];
+    if (other_latency) evaluate["audio_latency_ms"] = latency_ms;
+    s.settings = {{"evaluate", evaluate}, {"button_type", p.button_type}, {"seed", seed}};
+    if (!condition.empty()) s.settings["condition"] = condition;
+    s.run = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool) {
+      eval::EvaluateOptions e;
+      e.rollouts = p.rollouts;
+      e.out = eval_file.string();
+      e.seed = seed;
+      e.threads = threads;
+      e.video_first = p.video_first;
+      e.overwrite = true;
+      e.progress = o.progress;
+      e.cell.button_type = p.button_type;
+      if (p.rollout_time_limit_s > 0) e.expert.rollout.time_limit_s = p.rollout_time_limit_s;
+      e.policy_name = name;
+      e.condition = condition;
+      e.audio_latency_s = latency_ms / 1000.0;
+      const eval::EvaluationSummary r = eval::evaluate_checkpoint(e, policy.string(), ast.string());
+      std::printf("   %s\n", eval::format_summary(name, r).c_str());
+    };
+    // The same evaluation as `ipress evaluate` (its results do not depend on the thread count).
+    s.child_log = eval_file.string() + ".stdout.log";
+    s.partial.push_back(s.child_log);
+    s.group = "evaluate";
+    s.child_args = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool, int child_threads) {
+      std::vector<std::string> a = {"evaluate", "--policy", policy.string(), "--name", name,
+                                    "--rollouts", std::to_string(p.rollouts), "--out", eval_file.string(),
+                                    "--seed", std::to_string(seed), "--threads", std::to_string(child_threads),
+                                    "--video-first", std::to_string(p.video_first), "--overwrite",
+                                    "--button", p.button_type, "--audio-latency-ms", arg_number(latency_ms)};
+      if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", arg_number(p.rollout_time_limit_s)});
+      if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
+      if (!condition.empty()) a.insert(a.end(), {"--condition", condition});
+      return a;
+    };
+    const int64_t rollouts = p.rollouts;
+    s.validate = [eval_file, name, rollouts] { validate_eval_file(eval_file, name, rollouts); };
+    eval_stages.push_back(s.name);
+    runner.add(std::move(s));
     eval_files.push_back(eval_file.string());
+  };
+  for (const Policy& q : policies)
+    if (!q.weak) evaluate_stage(q, p.audio_latency_ms, "");
+  std::set<std::string> report_rows;  // (name, condition) rows of the report
+  for (const std::string& name : strategies) report_rows.insert(name);
+  if (o.sweep) {
+    for (double lat : p.sweep_latencies_ms) {
+      if (lat == p.audio_latency_ms) continue;
+      char c[64];
+      std::snprintf(c, sizeof c, "audio latency %g ms", lat);
+      for (const Policy& q : policies)
+        if (!q.weak && std::count(sweep_strategies.begin(), sweep_strategies.end(), q.strategy) &&
+            !q.hear.ast.empty()) {
+          evaluate_stage(q, lat, c);
+          report_rows.insert(q.strategy + "|" + c);
+        }
+    }
+    for (const Policy& q : policies)
+      if (q.weak) {
+        evaluate_stage(q, p.audio_latency_ms, weak_condition);
+        report_rows.insert(q.strategy + "|" + weak_condition);
+      }
   }
   {
     Stage s;
@@ -777,18 +896,19 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.inputs = {demos};
     s.after = {"collect"};
     for (const auto& e : eval_files) s.inputs.push_back(e);
-    for (const auto& n : strategies) s.after.push_back("evaluate " + n);
+    s.after.insert(s.after.end(), eval_stages.begin(), eval_stages.end());
     s.settings = json::object();
     s.run = [&, report_dir, demos, eval_files](bool) {
-      const eval::Report r = eval::build_report(demos.string(), eval_files);
+      eval::ReportOptions ro;
+      ro.provenance = provenance();
+      const eval::Report r = eval::build_report(demos.string(), eval_files, ro);
       eval::write_report(r, report_dir.string());
       std::printf("%s", eval::report_summary(r).c_str());
     };
-    const size_t n = eval_files.size();
-    s.validate = [report_dir, n] { validate_report_dir(report_dir, n); };
+    const size_t rows = report_rows.size();
+    s.validate = [report_dir, rows] { validate_report_dir(report_dir, rows); };
     runner.add(std::move(s));
   }
-
   const auto started = utc_now();
   auto write_run_json = [&](const PipelineSummary& sum) {
     json j;
@@ -799,6 +919,10 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     j["updated_utc"] = utc_now();
     j["preset"] = preset_json;
     j["seed"] = o.seed;
+    j["seeds"] = seeds;
+    j["sweep"] = o.sweep;
+    j["commit"] = build_commit();
+    j["command"] = o.command_line;
     j["threads"] = threads;
     j["matmul_precision"] = kernels::to_string(kernels::matmul_precision());
     j["ablations"] = o.ablations;

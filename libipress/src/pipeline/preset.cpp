@@ -36,10 +36,14 @@ std::string PipelinePreset::to_json() const {
                        {"crop_fraction", policy_crop_fraction},
                        {"keypoint_temperature", policy_keypoint_temperature},
                        {"lr", policy_lr}};
+  // Only when set, so that records of runs made before the field existed stay valid.
+  if (policy_pad_after >= 0) j["train_policy"]["pad_after"] = policy_pad_after;
   j["evaluate"] = {{"rollouts", rollouts},
                    {"video_first", video_first},
                    {"audio_latency_ms", audio_latency_ms},
                    {"time_limit_s", rollout_time_limit_s}};
+  j["sweep"] = {{"latencies_ms", sweep_latencies_ms}, {"strategies", sweep_strategies},
+                {"weak_finetune_epochs", weak_finetune_epochs}};
   return j.dump();
 }
 
@@ -114,6 +118,7 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.rollouts = 2;
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
+    p.weak_finetune_epochs = 1;  // the micro detector has 1 epoch of 2 steps; the sweep's has 1 too
   } else if (name == "quick") {
     // Sized for the 30-min goal on 2 cores (bench/RESULTS.md, "Pipeline"; two stages at a time
     // from a queue).

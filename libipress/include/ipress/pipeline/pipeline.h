@@ -9,6 +9,10 @@
 //   train-policy <S>         -> policy_<S>.safetensors        (diffusion/train.h), every strategy
 //   evaluate <S>             -> eval_<S>.h5                   (eval/rollouts.h), every strategy
 //   wasserstein-report       -> report/{report.md,report.json,forces.csv,forces.svg} (eval/report.h)
+// With seeds = N: train-policy and evaluate for every strategy at N training seeds
+// (policy_<S>_s<k>.safetensors, eval_<S>_s<k>.h5 for k >= 2). With the sweep: finetune-ast weak
+// (ast_click_weak.safetensors), the sweep strategies' policies on it (policy_<S>_weak[_s<k>]) and
+// their evaluations, and evaluations of the main policies at the sweep latencies (eval_<S>[_s<k>]_lat<L>.h5).
 // Strategies: generic-embedding, deep-fusion-embedding, deep-fusion-logits, soft-sensor (+ vision-only,
 // oracle with ablations), or an explicit list.
 //
@@ -52,6 +56,15 @@ struct PipelineOptions {
   std::vector<std::string> strategies;  // empty: the four paper strategies (+ ablations)
   int threads = 0;                      // <= 0: all cores
   uint64_t seed = 0;
+  /// Training seeds per policy (the multi-seed study): seed 1 is a single-seed run's (the same
+  /// files and records), seed k > 1 is data::episode_seed(seed 1, k - 1); every seed shares the
+  /// demonstrations and ASTs and is evaluated on the same start poses.
+  int seeds = 1;
+  /// The sweep of issue #18: the sweep strategies' policies also evaluated at the preset's
+  /// sweep_latencies_ms, and trained and evaluated with a weaker click detector (weak_finetune_epochs),
+  /// each a condition of the report.
+  bool sweep = false;
+  std::string command_line;             // recorded in run.json and the report (provenance)
   bool progress = true;                 // stage progress bars on a terminal
   /// A Hugging Face AST safetensors file (e.g. the AudioSet-trained model the paper starts from):
   /// the pretrain-ast stage converts it (audio/ast_pretrain.h import_hf) instead of training.

@@ -50,11 +50,17 @@ struct PipelinePreset {
   double policy_lr = 0;                     // 0: train-policy's (1e-4)
   double policy_crop_fraction = 0;          // 0: the policy preset's 0.9 (TrainOptions::crop_fraction)
   double policy_keypoint_temperature = 0;   // 0: Diffusion Policy's 1 (TrainOptions::keypoint_temperature)
+  int64_t policy_pad_after = -1;            // -1: Diffusion Policy's Ta - 1 (TrainOptions::pad_after)
   // evaluate (eval/rollouts.h)
   int64_t rollouts = 40;
   int64_t video_first = 2;                  // full frames for the first K rollouts (-1 = all)
   double audio_latency_ms = 50;
   double rollout_time_limit_s = 0;          // 0: the cell's default (sim/rollout.h)
+  // the sweep (PipelineOptions::sweep): evaluation latencies besides audio_latency_ms, and the
+  // fine-tuning epochs of the weaker click detector
+  std::vector<double> sweep_latencies_ms = {0, 150, 300};
+  std::vector<std::string> sweep_strategies = {"soft-sensor", "deep-fusion-embedding"};
+  int weak_finetune_epochs = 4;
 
   /// All fields as a JSON object (run.json "config", the printed parameters).
   std::string to_json() const;
