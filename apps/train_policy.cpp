@@ -50,6 +50,10 @@ void add_train_policy_command(CLI::App& app) {
                   "steps past a demonstration's end a training window may reach, replicate-padded (-1: Diffusion "
                   "Policy's Ta - 1 = 0; 14 = T - To makes every step an observation; the quick pipeline's)")
       ->capture_default_str();
+  sub->add_option("--low-dim-embed", opt->low_dim_embed,
+                  "width of a learned linear projection of the strategy's low-dim input (button state, AST logits "
+                  "or embedding) per frame before it joins the image features (0: concatenated as is)")
+      ->capture_default_str();
   sub->add_option("--down-dims", opt->down_dims, "override the U-Net's channels per level, e.g. 32,64,128")
       ->delimiter(',');
   sub->add_flag("--resume", opt->resume, "continue from <out>.train.safetensors");

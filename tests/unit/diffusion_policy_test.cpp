@@ -15,6 +15,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
+#include "ipress/vision/crop.h"
 
 using namespace ipress;
 using namespace ipress::diffusion;
@@ -307,4 +308,51 @@ TEST(Policy, KeypointTemperatureDividesTheLogits) {
           << e.what();
     }
   }
+}
+
+// The closed-loop path (act, on std::vectors, with the encoder cache) against the Tensor path
+// (predict_action: encode_obs + sample) on the same observations and the same noise, for a policy
+// whose 6-d AST-like input goes through the learned low-dim projection: a skew between training-
+// time encoding and inference would show here. Also the projection's layout and checkpoint keys.
+TEST(Policy, ActMatchesTheTensorPathWithALowDimProjection) {
+  PolicyConfig c = preset_config("quick", Strategy::DeepFusionEmbedding, 20, 24, 6);
+  c.encoder = "tiny";
+  c.feature_dim = 8;
+  c.down_dims = {16, 32, 64};
+  c.step_embed_dim = 16;
+  c.low_dim_embed = 4;
+  EXPECT_EQ(c.global_cond_dim(), 2 * (8 + 4));
+  Generator gen(11);
+  DiffusionPolicy policy(c, gen);
+  std::map<std::string, Shape> shapes;
+  for (const auto& [name, t] : policy.named_parameters()) shapes[name] = t.shape();
+  EXPECT_EQ(shapes.at("low_dim_encoder.weight"), Shape({4, 6}));
+  EXPECT_EQ(shapes.at("low_dim_encoder.bias"), Shape({4}));
+  policy.set_normalizers(LinearNormalizer({1.f, 1.f, 1.f}, {0.f, 0.f, 0.f}),
+                         LinearNormalizer({0.5f, 2.f, 1.f, 1.f, 0.25f, 1.f}, {0.f, -1.f, 0.5f, 0.f, 0.f, -0.5f}));
+  Generator fg(12);
+  std::vector<ObsFrame> hist(2);
+  std::vector<uint8_t> raw;
+  std::vector<float> low;
+  for (auto& f : hist) {
+    f.rgb.resize(20 * 24 * 3);
+    for (auto& v : f.rgb) v = uint8_t(fg.uniform_int(256));
+    for (int i = 0; i < 6; ++i) f.low_dim.push_back(float(fg.normal()));
+    raw.insert(raw.end(), f.rgb.begin(), f.rgb.end());
+    low.insert(low.end(), f.low_dim.begin(), f.low_dim.end());
+  }
+  Generator ga(13), gb(13);
+  const ActResult a = policy.act(hist, ga, 4);
+  const Tensor b = policy.predict_action(vision::frames_to_tensor(raw.data(), 2, 20, 24), from_vector(low, {1, 2, 6}), gb, 4);
+  const std::vector<float> va = a.trajectory.to_vector(), vb = b.to_vector();
+  ASSERT_EQ(va.size(), vb.size());
+  for (size_t i = 0; i < va.size(); ++i) EXPECT_NEAR(va[i], vb[i], 1e-5) << i;
+  // the low-dim input matters: another embedding, another trajectory
+  hist[1].low_dim[0] += 3.f;
+  Generator gc(13);
+  EXPECT_NE(policy.act(hist, gc, 4).trajectory.to_vector(), va);
+  // the config round-trips the width; a config without the key means none
+  EXPECT_EQ(PolicyConfig::from_json(c.to_json()).low_dim_embed, 4);
+  c.low_dim_embed = 0;
+  EXPECT_EQ(PolicyConfig::from_json(c.to_json()).to_json().find("low_dim_embed"), std::string::npos);
 }

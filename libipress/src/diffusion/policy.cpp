@@ -129,6 +129,7 @@ std::string PolicyConfig::to_json() const {
   j["feature_dim"] = feature_dim;
   j["keypoint_temperature"] = keypoint_temperature;
   j["low_dim"] = low_dim;
+  if (low_dim_embed > 0) j["low_dim_embed"] = low_dim_embed;  // absent: 0 (as before the option)
   j["down_dims"] = down_dims;
   j["step_embed_dim"] = step_embed_dim;
   j["kernel_size"] = kernel_size;
@@ -154,6 +155,7 @@ PolicyConfig PolicyConfig::from_json(const std::string& text) {
     c.feature_dim = j.at("feature_dim").get<int64_t>();
     c.keypoint_temperature = j.value("keypoint_temperature", 1.0);  // absent before session 10
     c.low_dim = j.at("low_dim").get<int64_t>();
+    c.low_dim_embed = j.value("low_dim_embed", int64_t{0});
     c.down_dims = j.at("down_dims").get<std::vector<int64_t>>();
     c.step_embed_dim = j.at("step_embed_dim").get<int64_t>();
     c.kernel_size = j.at("kernel_size").get<int64_t>();
@@ -196,8 +198,8 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
     throw Error("DiffusionPolicy: crop " + std::to_string(c.crop_height) + "x" + std::to_string(c.crop_width) +
                 " must be positive and fit the image " + std::to_string(c.image_height) + "x" +
                 std::to_string(c.image_width));
-  if (c.action_dim <= 0 || c.low_dim < 0 || c.feature_dim <= 0)
-    throw Error("DiffusionPolicy: action_dim and feature_dim must be positive, low_dim >= 0");
+  if (c.action_dim <= 0 || c.low_dim < 0 || c.feature_dim <= 0 || c.low_dim_embed < 0)
+    throw Error("DiffusionPolicy: action_dim and feature_dim must be positive, low_dim and low_dim_embed >= 0");
   if (!(c.keypoint_temperature > 0) || !std::isfinite(c.keypoint_temperature))
     throw Error("DiffusionPolicy: keypoint_temperature must be a positive number, got " +
                 std::to_string(c.keypoint_temperature));
@@ -219,6 +221,8 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
   } else {
     throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, small, tiny)");
   }
+  if (c.low_dim > 0 && c.low_dim_embed > 0)
+    low_encoder_ = register_module("low_dim_encoder", std::make_shared<nn::Linear>(c.low_dim, c.low_dim_embed, gen));
   nn::Unet1dOptions uo;
   uo.input_dim = c.action_dim;
   uo.global_cond_dim = c.global_cond_dim();
@@ -275,7 +279,9 @@ Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, 
       throw Error("DiffusionPolicy: expected low_dim (" + std::to_string(b) + "," + std::to_string(to) + "," +
                   std::to_string(c.low_dim) + ") for strategy " + strategy_name(c.strategy) + ", got " +
                   shape_str(low_dim));
-    feats = concat({feats, low_dim_normalizer().normalize(low_dim)}, 2);
+    Tensor low = low_dim_normalizer().normalize(low_dim);
+    if (low_encoder_) low = reshape(low_encoder_->forward(reshape(low, {b * to, c.low_dim})), {b, to, c.low_dim_embed});
+    feats = concat({feats, low}, 2);
   }
   return reshape(feats, {b, c.global_cond_dim()});
 }
@@ -386,17 +392,20 @@ ActResult DiffusionPolicy::act(const std::vector<ObsFrame>& history, Generator& 
   }
   for (int64_t k = 0; k < to; ++k)
     if (copy_of[size_t(k)] >= 0) next[size_t(k)] = next[size_t(copy_of[size_t(k)])];
-  // global condition, time-major: [features_t, normalised low-dim_t] for t = 0..To-1
+  // global condition, time-major: [features_t, normalised (and encoded) low-dim_t] for t = 0..To-1
+  std::vector<float> lows;
+  if (c.low_dim > 0) {
+    for (int64_t k = 0; k < to; ++k) lows.insert(lows.end(), frames[size_t(k)]->low_dim.begin(), frames[size_t(k)]->low_dim.end());
+    low_dim_normalizer().normalize_inplace(lows.data(), to);
+    if (low_encoder_) lows = low_encoder_->forward(from_vector(lows, {to, c.low_dim})).to_vector();
+  }
+  const int64_t lw = c.low_dim_width();
   std::vector<float> cond;
   cond.reserve(size_t(c.global_cond_dim()));
   for (int64_t k = 0; k < to; ++k) {
     const CachedFrame& cf = next[size_t(k)];
     cond.insert(cond.end(), cf.features.begin(), cf.features.end());
-    if (c.low_dim > 0) {
-      std::vector<float> low = frames[size_t(k)]->low_dim;
-      low_dim_normalizer().normalize_inplace(low.data(), 1);
-      cond.insert(cond.end(), low.begin(), low.end());
-    }
+    cond.insert(cond.end(), lows.begin() + k * lw, lows.begin() + (k + 1) * lw);
   }
   if (obs_cache_enabled_) obs_cache_ = std::move(next);
   Tensor x = sample(from_vector(cond, {1, c.global_cond_dim()}), gen, steps, ddpm);

@@ -188,6 +188,8 @@ TrainResult train_policy(const TrainOptions& o) {
                   std::to_string(o.keypoint_temperature));
     cfg.keypoint_temperature = o.keypoint_temperature;
   }
+  if (o.low_dim_embed < 0) throw Error("train-policy: --low-dim-embed must be >= 0, got " + std::to_string(o.low_dim_embed));
+  cfg.low_dim_embed = o.low_dim_embed;
   if (o.features) cfg.feature_hash = o.features->hash();
   else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
   SequenceSampler sampler(train.lengths, cfg.horizons, o.pad_after);

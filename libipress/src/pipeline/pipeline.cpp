@@ -755,6 +755,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       t.crop_fraction = p.policy_crop_fraction;
       t.keypoint_temperature = p.policy_keypoint_temperature;
       t.pad_after = p.policy_pad_after;
+      t.low_dim_embed = p.policy_low_dim_embed;
       if (p.policy_lr > 0) t.lr = p.policy_lr;
       t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
       const diffusion::TrainResult r = diffusion::train_policy(t);
@@ -784,6 +785,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       if (p.policy_keypoint_temperature != 0)
         a.insert(a.end(), {"--keypoint-temperature", arg_number(p.policy_keypoint_temperature)});
       if (p.policy_pad_after >= 0) a.insert(a.end(), {"--pad-after", std::to_string(p.policy_pad_after)});
+      if (p.policy_low_dim_embed > 0) a.insert(a.end(), {"--low-dim-embed", std::to_string(p.policy_low_dim_embed)});
       if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
       if (resume) a.push_back("--resume");
       return a;

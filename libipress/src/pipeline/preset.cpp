@@ -38,6 +38,7 @@ std::string PipelinePreset::to_json() const {
                        {"lr", policy_lr}};
   // Only when set, so that records of runs made before the field existed stay valid.
   if (policy_pad_after >= 0) j["train_policy"]["pad_after"] = policy_pad_after;
+  if (policy_low_dim_embed > 0) j["train_policy"]["low_dim_embed"] = policy_low_dim_embed;
   j["evaluate"] = {{"rollouts", rollouts},
                    {"video_first", video_first},
                    {"audio_latency_ms", audio_latency_ms},

@@ -3,7 +3,8 @@
 // notes sections 2-7) plus this project's low-dimensional inputs chosen by the strategy.
 //   per obs frame (To of them): image (3,H,W) in [0,1] -> crop (random in training, centre in
 //     eval; vision/crop.h) -> [-1,1] -> encoder -> F features; low-dim vector (normalised
-//     min-max: button state and/or AST features, see Strategy) appended;
+//     min-max: button state and/or AST features, see Strategy; optionally through a learned
+//     Linear, PolicyConfig::low_dim_embed) appended;
 //   global_cond = time-major concat over To frames -> (B, To * (F + D_low));
 //   ConditionalUnet1D denoises normalised action trajectories (B, T, Da), epsilon prediction,
 //   DDPM (100 steps, squaredcos_cap_v2) in training, DDIM with K steps at inference.
@@ -62,13 +63,21 @@ struct PolicyConfig {
   /// (bench/RESULTS.md, "Pipeline", session 10). Checkpoints without the key load as 1.
   double keypoint_temperature = 1.0;
   int64_t low_dim = 0;                // button state (1) and/or AST features per frame
+  /// > 0: the normalised low-dim input of each frame passes through a learned Linear(low_dim,
+  /// low_dim_embed) (child "low_dim_encoder") before it joins the image features, so a wide AST
+  /// embedding enters the global condition with about the weight of the image features instead of
+  /// low_dim separately min-max-scaled values (bench/RESULTS.md, "Study"). 0: concatenated as is
+  /// (Diffusion Policy's low-dim keys; checkpoints without the key).
+  int64_t low_dim_embed = 0;
   std::vector<int64_t> down_dims = {64, 128, 256};
   int64_t step_embed_dim = 128;
   int64_t kernel_size = 5;
   int64_t num_inference_steps = 8;    // DDIM K
   std::string feature_hash;           // FeatureSource::hash() for AST strategies
 
-  int64_t global_cond_dim() const { return horizons.n_obs_steps * (feature_dim + low_dim); }
+  /// What one frame adds to the global condition besides the image features.
+  int64_t low_dim_width() const { return low_dim > 0 && low_dim_embed > 0 ? low_dim_embed : low_dim; }
+  int64_t global_cond_dim() const { return horizons.n_obs_steps * (feature_dim + low_dim_width()); }
   std::string to_json() const;
   static PolicyConfig from_json(const std::string& text);  // throws on missing/bad fields
 };
@@ -148,6 +157,7 @@ class DiffusionPolicy : public nn::Module {
  private:
   PolicyConfig config_;
   std::shared_ptr<nn::UnaryModule> encoder_;
+  std::shared_ptr<nn::UnaryModule> low_encoder_;  // null unless low_dim_embed > 0
   std::shared_ptr<nn::ConditionalUnet1D> unet_;
   /// Denoising loop from the global condition (B, cond) -> normalised trajectory (no tape).
   Tensor sample(const Tensor& cond, Generator& gen, int64_t steps, bool ddpm);

@@ -60,6 +60,9 @@ struct TrainOptions {
   /// padding); < 0 keeps Diffusion Policy's Ta - 1, which with Ta = 1 never shows the policy the
   /// last T - To steps of a demonstration as an observation. T - To (14) covers every step.
   int64_t pad_after = -1;
+  /// PolicyConfig::low_dim_embed: > 0 passes the strategy's low-dim input through a learned
+  /// Linear to this width; 0 concatenates it as is.
+  int64_t low_dim_embed = 0;
   /// Training augmentation after the random crop (vision/color.h); {} turns it off.
   vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;
