@@ -364,6 +364,13 @@ TEST(Pipeline, StudyAddsSeedsAndTheSweepToAFinishedRun) {
   EXPECT_TRUE(conditions.count("deep-fusion-embedding | audio latency 300 ms"));
   EXPECT_TRUE(conditions.count("soft-sensor | weaker click detector (1 fine-tuning epoch)"));
   EXPECT_NE(read_json(dir / "run.json")["sweep"], false);
+  {  // the sweep's figure: both swept policies in the legend
+    std::ifstream f(dir / "report" / "sweep.svg");
+    const std::string svg((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    EXPECT_NE(svg.find(">soft-sensor</text>"), std::string::npos);
+    EXPECT_NE(svg.find(">deep-fusion-embedding</text>"), std::string::npos);
+    EXPECT_NE(svg.find("weaker click detector"), std::string::npos);
+  }
 
   r = run_command(base + " --seeds 2 --sweep");
   ASSERT_EQ(r.exit_code, 0) << r.output;

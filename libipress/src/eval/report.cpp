@@ -14,6 +14,7 @@
 #include "ipress/data/dataset.h"
 #include "ipress/data/hdf5.h"
 #include "ipress/eval/force_plot.h"
+#include "ipress/eval/sweep_plot.h"
 
 namespace ipress::eval {
 namespace {
@@ -358,6 +359,44 @@ std::string latency_text(const StrategyRow& r) {
   return t;
 }
 
+SweepPoint sweep_point(const StrategyRow& r) {
+  SweepPoint q;
+  const PolicyResult& s = r.seeds.front();
+  q.latency_ms = s.audio_latency_effective_ms.value_or(s.audio_latency_ms.value_or(0.0));
+  q.success = r.success.rate;
+  q.success_lo = r.success.lower;
+  q.success_hi = r.success.upper;
+  q.w1 = r.w1_n;
+  if (r.w1_ci95) q.w1_lo = r.w1_ci95->first, q.w1_hi = r.w1_ci95->second;
+  return q;
+}
+
+// The sweep figure's series: per strategy with conditions, its main row and the conditions at
+// other latencies as the line, the conditions at the main latency (a weaker detector) hollow.
+std::vector<SweepSeries> sweep_series(const Report& report) {
+  std::vector<SweepSeries> out;
+  for (const StrategyRow& main : report.policies) {
+    SweepSeries s;
+    s.name = main.name;
+    const std::optional<double> main_latency = main.seeds.front().audio_latency_ms;
+    for (const StrategyRow& c : report.conditions) {
+      if (c.name != main.name) continue;
+      const std::optional<double> lat = c.seeds.front().audio_latency_ms;
+      if (!lat) continue;
+      if (main_latency && *lat == *main_latency) {
+        s.others.push_back(sweep_point(c));
+        s.others_label = c.condition;
+      } else {
+        s.points.push_back(sweep_point(c));
+      }
+    }
+    if (s.points.empty() && s.others.empty()) continue;
+    if (main_latency) s.points.push_back(sweep_point(main));
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
 }  // namespace
 
 int64_t Report::seeds_max() const {
@@ -503,7 +542,7 @@ std::string report_markdown(const Report& report) {
     md << "\n";
   }
   if (!report.conditions.empty()) {
-    md << "## Other conditions\n\n";
+    md << "## Other conditions\n\n![success and W against the audio latency](sweep.svg)\n\n";
     md << "The same policies evaluated under other conditions (an audio latency sweep; a weaker click detector), on "
           "the same start poses. The main condition's row of each strategy is repeated for reference.\n\n";
     md << "| policy | condition | audio latency | seeds | SR per seed | SR pooled [95 % CI] | median peak Fz [N] | "
@@ -653,6 +692,11 @@ void write_report(const Report& report, const std::string& out_dir) {
                                                          {dir / "forces.csv", forces_csv(report)},
                                                          {dir / "forces.svg", svg},
                                                          {dir / "report.md", report_markdown(report)}};
+  const std::vector<SweepSeries> sweep = sweep_series(report);
+  if (!sweep.empty())
+    files.emplace_back(dir / "sweep.svg",
+                       sweep_plot_svg(sweep, "Audio latency and a weaker click detector (" +
+                                                 std::to_string(report.seeds_max()) + " training seeds each)"));
   write_all_atomically(files);
 }
 

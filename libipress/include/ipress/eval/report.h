@@ -133,8 +133,9 @@ std::string forces_csv(const Report& report);
 /// A few lines for the terminal: one per row, the figure's labels ("name  SR 52% [37,67]  W=2.5 N").
 std::string report_summary(const Report& report);
 
-/// Writes report.md, report.json, forces.csv and forces.svg into out_dir (created if needed): all
-/// four as "<name>.tmp" first, renamed once all are complete. Throws ipress::Error naming the path
+/// Writes report.md, report.json, forces.csv and forces.svg (and sweep.svg when there are
+/// conditions with an audio latency: eval/sweep_plot.h) into out_dir (created if needed): all as
+/// "<name>.tmp" first, renamed once all are complete. Throws ipress::Error naming the path
 /// on I/O failure (and removes the temporary files).
 void write_report(const Report& report, const std::string& out_dir);
 
