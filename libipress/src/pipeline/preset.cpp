@@ -174,6 +174,13 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // at training seeds pipeline's, 1, 2 went from 55, 72, 80 % (T = 1) to 92, 90, 95 % (T = 0.1;
     // 0.25 gave 88 % at the pipeline's seed) (bench/RESULTS.md, "Pipeline", session 10).
     p.policy_keypoint_temperature = 0.1;
+    // Every strategy's low-dim input through a learned Linear to 32 per frame: the AST embedding
+    // (192 values min-max-scaled one by one) otherwise outweighs the 64 image features in the
+    // global condition. On the pipeline's seed-0 data and detector, over training seeds pipeline's,
+    // 1, 2: deep-fusion-embedding 38/57/88 % -> 80/75/90 %, deep-fusion-logits 22/45/62 % ->
+    // 70/78/70 %, oracle 92 % -> 95/95/98 %, soft-sensor 92/88/92 % -> 85/95/92 %
+    // (bench/RESULTS.md, "Study").
+    p.policy_low_dim_embed = 32;
     p.rollouts = 40;
     p.video_first = 2;
     p.rollout_time_limit_s = 15;
