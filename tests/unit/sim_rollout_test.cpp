@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "ipress/core/error.h"
 #include "ipress/sim/sim_cell.h"
 
@@ -39,7 +41,36 @@ struct Counting : HoldStill {
   std::string input_kind() const override { return "logits"; }
 };
 
+// Keeps the microphone samples it is given at reset and at step 0.
+struct Listening : HoldStill {
+  std::vector<float> at_reset, at_step0;
+  void reset(uint64_t, const Observation& first) override { at_reset = first.mic; }
+  std::array<double, 3> act(const Observation& obs) override {
+    if (calls == 0) at_step0 = obs.mic;
+    return HoldStill::act(obs);
+  }
+};
+
 }  // namespace
+
+// The pre-roll reaches the policy as well as the record: a live AST fed nothing at reset hears
+// 3 s of digital silence that no training window contains (issue #18: every audio strategy's first
+// 30 ticks were out of distribution until this was fixed).
+TEST(SimRollout, ThePolicyHearsThePreRoll) {
+  CellConfig c = small_config();
+  c.synthesize_audio = true;
+  SimCell cell(c);
+  Listening policy;
+  policy.stop_after = 2;
+  const EpisodeRecord r = run_episode(cell, policy, {0, 0, 0.05}, 3, RolloutConfig{}, "tactile_12mm");
+  ASSERT_GT(r.mic_preroll_samples, 0);
+  ASSERT_EQ(static_cast<int64_t>(policy.at_reset.size()), r.mic_preroll_samples);
+  EXPECT_TRUE(std::equal(policy.at_reset.begin(), policy.at_reset.end(), r.mic.begin()));
+  EXPECT_EQ(policy.at_step0, policy.at_reset);
+  double energy = 0;
+  for (float v : policy.at_reset) energy += double(v) * v;
+  EXPECT_GT(energy, 0.0);  // room noise, not zeros
+}
 
 TEST(SimRollout, ThePolicysInputIsRecordedPerStep) {
   SimCell cell(small_config());

@@ -23,7 +23,7 @@ EpisodeRecord run_episode(Cell& cell, Policy& policy, const std::array<double, 3
   rec.image_height = obs.image_height;
   rec.image_width = obs.image_width;
   rec.mic_preroll_samples = static_cast<int64_t>(obs.mic.size());
-  rec.mic = std::move(obs.mic);
+  rec.mic = obs.mic;  // a copy: the policy hears the pre-roll too (its live AST's first windows)
   policy.reset(seed, obs);
 
   const size_t frame = static_cast<size_t>(obs.image_height) * obs.image_width * 3;
