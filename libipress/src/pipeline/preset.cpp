@@ -176,10 +176,9 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.policy_keypoint_temperature = 0.1;
     // Every strategy's low-dim input through a learned Linear to 32 per frame: the AST embedding
     // (192 values min-max-scaled one by one) otherwise outweighs the 64 image features in the
-    // global condition. On the pipeline's seed-0 data and detector, over training seeds pipeline's,
-    // 1, 2: deep-fusion-embedding 38/57/88 % -> 80/75/90 %, deep-fusion-logits 22/45/62 % ->
-    // 70/78/70 %, oracle 92 % -> 95/95/98 %, soft-sensor 92/88/92 % -> 85/95/92 %
-    // (bench/RESULTS.md, "Study").
+    // global condition. On the pipeline's seed-0 data and detector, pooled over three training
+    // seeds: deep-fusion-embedding 61 % -> 79 %, deep-fusion-logits 43 % -> 78 %, soft-sensor
+    // 91 % -> 89 %, oracle 93 % with it (the three-seed study, bench/RESULTS.md, "Study").
     p.policy_low_dim_embed = 32;
     p.rollouts = 40;
     p.video_first = 2;

@@ -6,8 +6,9 @@
 //          (lr 2e-4, foreign-sound mixing 0.3) for 16 epochs of 150 steps, the quick policy preset
 //          (U-Net 64-128-256, DDIM 8) with the small image encoder at keypoint temperature 0.1
 //          and the low-dim input through a learned projection to 32, 1500 steps of batch 32 at lr
-//          1e-3, 40 rollouts of at most 15 s: about 26 min on 2 cores (bench/RESULTS.md, "Pipeline";
-//          the reasons for each value beside it in preset.cpp).
+//          1e-3, 40 rollouts of at most 15 s: about 26 min on 2 cores (bench/RESULTS.md,
+//          "Pipeline", measured before the projection; the reasons for each value beside it in
+//          preset.cpp).
 //   paper  the paper's sizes where it gives them: ast-base, finetune-ast's paper preset (10 epochs,
 //          lr 1e-5), the paper policy preset (U-Net 256-512-1024, ResNet-18, DDIM 16) at 240x320,
 //          40 rollouts; 100 demos and 50 000 policy steps are our choice (days on a CPU).
