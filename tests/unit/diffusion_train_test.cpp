@@ -200,10 +200,16 @@ TEST(DiffusionTrain, ResumeEqualsOneRun) {
   TrainOptions ob = small_options(data, b);
   ob.steps = 30;
   ob.stop_after = 20;
+  std::filesystem::remove(b);
   EXPECT_EQ(train_policy(ob).steps_done, 20);
+  // Interrupted: the EMA weights so far are in the partial file, nothing at the policy's own path.
+  EXPECT_FALSE(std::filesystem::exists(b));
+  EXPECT_TRUE(std::filesystem::exists(b + ".ema-partial.safetensors"));
   ob.stop_after = 0;
   ob.resume = true;
   EXPECT_EQ(train_policy(ob).steps_done, 30);
+  EXPECT_TRUE(std::filesystem::exists(b));
+  EXPECT_FALSE(std::filesystem::exists(b + ".ema-partial.safetensors"));
   auto pa = load_policy(a), pb = load_policy(b);
   const auto sa = pa->state_dict(), sb = pb->state_dict();
   ASSERT_EQ(sa.size(), sb.size());

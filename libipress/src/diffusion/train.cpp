@@ -215,13 +215,18 @@ TrainResult train_policy(const TrainOptions& o) {
   optim::EmaModel ema(ema_policy);
   const optim::CosineWarmupSchedule schedule(o.lr, std::min(o.warmup_steps, o.steps), o.steps);
 
+  // Until the last step, the EMA weights go to ema_state, never to out_path: an interrupted run
+  // leaves no file at out_path that looks like a finished policy.
   const std::string train_state = o.out_path + ".train.safetensors";
+  const std::string ema_state = o.out_path + ".ema-partial.safetensors";
   int64_t step = 0;
   std::vector<LogRow> rows;
   if (o.resume) {
     if (!std::filesystem::exists(train_state)) throw Error("--resume: no " + train_state + " to resume from");
     step = io::load_checkpoint(train_state, policy, kPolicyModelType, cfg.to_json(), &opt).step;
-    io::load_checkpoint(o.out_path, ema_policy, kPolicyModelType, cfg.to_json());
+    // (runs written before ema_state existed kept the EMA weights at out_path)
+    io::load_checkpoint(std::filesystem::exists(ema_state) ? ema_state : o.out_path, ema_policy, kPolicyModelType,
+                        cfg.to_json());
     ema.set_optimization_step(step);
     std::ifstream log(o.out_path + ".log.jsonl");
     for (std::string line; std::getline(log, line);) {
@@ -246,9 +251,11 @@ TrainResult train_policy(const TrainOptions& o) {
       meta.extra[kAstPathKey] = o.ast_path;
       meta.extra[kAstTaskKey] = o.ast_task;
     }
-    io::save_checkpoint(o.out_path, ema_policy, meta);
+    const bool finished = step >= o.steps;
+    io::save_checkpoint(finished ? o.out_path : ema_state, ema_policy, meta);
     meta.extra["weights"] = "raw";
     io::save_checkpoint(train_state, policy, meta, &opt);
+    if (finished) std::filesystem::remove(ema_state);
     std::string text;
     for (const auto& r : rows) {
       nlohmann::json j = {{"step", r.step}, {"loss", r.loss}, {"lr", r.lr}};

@@ -726,7 +726,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     if (!cache_stage.empty() && cache_stage != ast_stage) s.after.push_back(cache_stage);
     s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
     const std::string train_state = policy.string() + ".train.safetensors";
-    s.partial = {train_state, policy.string() + ".log.jsonl", policy.string() + ".loss.svg"};
+    s.partial = {train_state, policy.string() + ".ema-partial.safetensors", policy.string() + ".log.jsonl",
+                 policy.string() + ".loss.svg"};
     s.can_resume = [train_state] { return fs::exists(train_state); };
     const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
     s.run = [&, strat, policy, cache, seed, ast, checkpoint_every](bool resume) {
