@@ -11,6 +11,7 @@
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/wav.h"
 #include "ipress/core/error.h"
+#include "ipress/sim/microphone.h"
 
 using namespace ipress;
 using namespace ipress::audio;
@@ -37,6 +38,85 @@ TEST(Corpus, DeterministicBalancedAndInRange) {
   EXPECT_NE(corpus_clip(3, o2), corpus_clip(3, o));
   EXPECT_THROW(synthesize(static_cast<int>(nc), 0, 0), Error);
   EXPECT_THROW(corpus_clip(-1, o), Error);
+}
+
+TEST(Corpus, MixturesAreReproducibleMultiLabelAndAddForegrounds) {
+  const int nc = static_cast<int>(corpus_classes().size());
+  CorpusOptions o;
+  o.seed = 9;
+  o.mix_probability = 1.0;  // always two foregrounds
+  int foregrounds = 0;
+  for (int64_t k = 0; k < 2 * nc; ++k) {
+    const MixedClip a = corpus_mixture(k, o), b = corpus_mixture(k, o);
+    EXPECT_EQ(a.samples, b.samples);
+    EXPECT_EQ(a.labels, b.labels);
+    ASSERT_EQ(a.samples.size(), size_t(kCorpusClipSamples));
+    ASSERT_EQ(a.labels.size(), 3u) << "clip " << k;
+    EXPECT_EQ(a.labels[0], k % nc);
+    for (size_t i = 0; i < a.labels.size(); ++i) {
+      EXPECT_GE(a.labels[i], 0);
+      EXPECT_LT(a.labels[i], nc);
+      for (size_t j = 0; j < i; ++j) EXPECT_NE(a.labels[i], a.labels[j]) << "a class twice in clip " << k;
+    }
+    foregrounds += static_cast<int>(a.labels.size()) - 1;
+    float peak = 0;
+    for (float v : a.samples) { ASSERT_TRUE(std::isfinite(v)); peak = std::max(peak, std::abs(v)); }
+    EXPECT_LT(peak, 1.0f);
+    // the same stream without foregrounds is another clip: the foregrounds are in it
+    CorpusOptions none = o;
+    none.mix_probability = 0;
+    const MixedClip c = corpus_mixture(k, none);
+    EXPECT_EQ(c.labels, std::vector<int>{static_cast<int>(k % nc)});
+    EXPECT_NE(c.samples, a.samples);
+  }
+  EXPECT_EQ(foregrounds, 4 * nc);
+  // At probability 0.5 about half the clips have a foreground (binomial, 200 clips: 100 +- 7).
+  o.mix_probability = 0.5;
+  int with = 0;
+  for (int64_t k = 0; k < 200; ++k) with += corpus_mixture(k, o).labels.size() > 1 ? 1 : 0;
+  EXPECT_GT(with, 70);
+  EXPECT_LT(with, 130);
+  EXPECT_THROW(corpus_mixture(-1, o), Error);
+  EXPECT_THROW(synthesize_mixture(nc, 0, 0, o), Error);
+}
+
+TEST(Corpus, SharesNoParameterRangeWithTheCellsClickSounds) {
+  // The generic encoder must not be taught the button: no damped-sinusoid family of the corpus may
+  // reach into the frequency x decay box of any mode of any button type's click (each widened by
+  // 3 of the per-press jitters the microphone draws, so it covers nearly every press).
+  namespace fs = std::filesystem;
+  struct Box {
+    std::string what;
+    double flo, fhi, dlo, dhi;
+  };
+  std::vector<Box> clicks;
+  for (const auto& e : fs::directory_iterator(IPRESS_SOURCE_DIR "/datasets/buttons")) {
+    if (e.path().extension() != ".json") continue;
+    const sim::ClickSound s = sim::load_click_sound(e.path().string());
+    for (const sim::ClickMode& m : s.modes)
+      clicks.push_back({e.path().filename().string() + " mode " + std::to_string(int(m.freq_hz)) + " Hz",
+                        m.freq_hz * (1 - 3 * s.freq_jitter), m.freq_hz * (1 + 3 * s.freq_jitter),
+                        m.decay_s * (1 - 3 * s.decay_jitter), m.decay_s * (1 + 3 * s.decay_jitter)});
+  }
+  ASSERT_GE(clicks.size(), 8u);  // two button types, four modes each
+  auto overlapped = [&](const ModalRange& r) {
+    std::string hit;
+    for (const Box& c : clicks)
+      if (r.freq_lo_hz <= c.fhi && c.flo <= r.freq_hi_hz && r.decay_lo_s <= c.dhi && c.dlo <= r.decay_hi_s)
+        hit += (hit.empty() ? "" : ", ") + c.what;
+    return hit;
+  };
+  ASSERT_GE(corpus_modal_ranges().size(), 5u);
+  for (const ModalRange& r : corpus_modal_ranges()) {
+    ASSERT_LE(r.freq_lo_hz, r.freq_hi_hz) << r.name;
+    ASSERT_LE(r.decay_lo_s, r.decay_hi_s) << r.name;
+    EXPECT_EQ(overlapped(r), "") << r.name << " (" << r.freq_lo_hz << "-" << r.freq_hi_hz << " Hz, "
+                                 << r.decay_lo_s * 1e3 << "-" << r.decay_hi_s * 1e3 << " ms) overlaps a click";
+  }
+  // The check has teeth: the corpus's clock ticks before this test (2-6 kHz, 1-4 ms) and its rain
+  // drops (1.5-7 kHz, 2-10 ms) overlap both buttons.
+  EXPECT_NE(overlapped({"old clock ticks", 2000, 6000, 0.001, 0.004}).find("tactile_12mm"), std::string::npos);
+  EXPECT_NE(overlapped({"old rain", 1500, 7000, 0.002, 0.01}).find("arcade_24mm"), std::string::npos);
 }
 
 TEST(Corpus, ClassesDifferInTheirMeanSpectrum) {

@@ -124,23 +124,35 @@ void noise_burst(Buf& x, Generator& g, int colour) {
   }
 }
 
+// The modal families (corpus_modal_ranges(), checked against the cell's click sounds by the tests):
+// frequency [Hz] and 1/e decay [s] ranges of every damped sinusoid drawn below.
+struct Range {
+  double flo, fhi, dlo, dhi;
+};
+constexpr Range kWood{150, 7600, 0.012, 0.06};     // a struck wooden object: short, low
+constexpr Range kMetal{400, 7600, 0.08, 1.2};      // metal: long ring
+constexpr Range kGlass{1500, 7600, 0.02, 0.4};     // glass: high, medium ring
+constexpr Range kDrop{1500, 7600, 0.012, 0.03};    // a rain drop's bubble resonance (rising)
+constexpr Range kTick{1500, 7600, 0.0002, 0.0009}; // a clock tick: sharp, sub-millisecond
+constexpr Range kKeyClick = kTick;                 // a key's click
+constexpr Range kKeyBody{200, 1000, 0.003, 0.015}; // a key's body thump
+
 // Modal synthesis: a struck object = sum of exponentially decaying inharmonic modes.
 void impact(Buf& x, Generator& g, int material) {
   const int events = 1 + static_cast<int>(g.uniform_int(4));
-  double flo, fhi, dlo, dhi;
-  if (material == 0) { flo = 150; fhi = 1500; dlo = 0.01; dhi = 0.06; }       // wood
-  else if (material == 1) { flo = 400; fhi = 6000; dlo = 0.3; dhi = 1.2; }    // metal
-  else { flo = 1500; fhi = 7000; dlo = 0.08; dhi = 0.4; }                      // glass
-  const double base = log_uniform(g, flo, fhi / 3);
+  const Range& r = material == 0 ? kWood : material == 1 ? kMetal : kGlass;
+  const double fhi_base = material == 0 ? 1500 : material == 1 ? 6000 : 7000;
+  const double dhi_base = material == 0 ? 0.06 : material == 1 ? 1.2 : 0.4;
+  const double base = log_uniform(g, r.flo, fhi_base / 3);
   const int modes = 4 + static_cast<int>(g.uniform_int(6));
   std::vector<double> f(modes), d(modes), a(modes);
   for (int m = 0; m < modes; ++m) {
-    f[m] = std::min(7600.0, base * (m == 0 ? 1.0 : g.uniform(1.2, 6.0)));
-    d[m] = g.uniform(dlo, dhi) / (1 + 0.3 * m);
+    f[m] = std::clamp(base * (m == 0 ? 1.0 : g.uniform(1.2, 6.0)), r.flo, r.fhi);
+    d[m] = std::clamp(g.uniform(r.dlo, r.dhi) / (1 + 0.3 * m), r.dlo, r.dhi);
     a[m] = g.uniform(0.2, 1.0) / (1 + m);
   }
   for (int e = 0; e < events; ++e) {
-    const double dur = std::min(2.5, 5 * dhi);
+    const double dur = std::min(2.5, 5 * dhi_base);
     const int64_t len = static_cast<int64_t>(dur * kFs);
     std::vector<double> ev(static_cast<size_t>(len));
     for (int m = 0; m < modes; ++m) {
@@ -182,12 +194,15 @@ void rain(Buf& x, Generator& g) {
   for (int64_t i = 0; i < kN; ++i) x[static_cast<size_t>(i)] += static_cast<float>(0.05 * bed[static_cast<size_t>(i)]);
   const int64_t drops = static_cast<int64_t>(rate * 3);
   for (int64_t d = 0; d < drops; ++d) {
-    const double f = log_uniform(g, 1500, 7000), dec = g.uniform(0.002, 0.01);
+    // the resonance rises by up to half over the drop, staying inside kDrop
+    const double f = log_uniform(g, kDrop.flo, kDrop.fhi / 1.5), dec = g.uniform(kDrop.dlo, kDrop.dhi);
     const int64_t len = static_cast<int64_t>(5 * dec * kFs);
     std::vector<double> ev(static_cast<size_t>(len));
+    double ph = 0;
     for (int64_t i = 0; i < len; ++i) {
       const double t = i / kFs;
-      ev[static_cast<size_t>(i)] = std::exp(-t / dec) * std::sin(2 * kPi * f * (1 + 0.5 * t / (5 * dec)) * t);
+      ph += 2 * kPi * f * (1 + 0.5 * t / (5 * dec)) / kFs;
+      ev[static_cast<size_t>(i)] = std::exp(-t / dec) * std::sin(ph);
     }
     add_at(x, static_cast<int64_t>(g.uniform(0, kN)), ev, g.uniform(0.05, 0.4));
   }
@@ -225,9 +240,9 @@ void vowels(Buf& x, Generator& g) {
   }
 }
 
-// A short mechanical click: noise transient through a resonance.
-std::vector<double> click(Generator& g, double f, double dec, double noise_ms) {
-  const int64_t len = static_cast<int64_t>((5 * dec + noise_ms / 1000) * kFs);
+// A short transient: a damped sinusoid (f, dec) with a noise burst of noise_ms at its start.
+std::vector<double> transient(Generator& g, double f, double dec, double noise_ms) {
+  const int64_t len = static_cast<int64_t>((5 * dec + noise_ms / 1000) * kFs) + 1;
   std::vector<double> ev(static_cast<size_t>(len));
   const int64_t nn = static_cast<int64_t>(noise_ms / 1000 * kFs);
   for (int64_t i = 0; i < len; ++i) {
@@ -237,23 +252,41 @@ std::vector<double> click(Generator& g, double f, double dec, double noise_ms) {
   return ev;
 }
 
-void ticks(Buf& x, Generator& g) {
-  const double period = 1.0 / g.uniform(1.0, 6.0), f = g.uniform(2000, 6000), dec = g.uniform(0.001, 0.004);
-  double t = g.uniform(0, period);
+// The span [t0, t1) of a texture's events: the whole clip, or (brief, a mixture's foreground) a
+// stretch of 0.05-0.6 s starting at a random time, its first event at its start.
+void event_span(Generator& g, bool brief, double first_max, double& t0, double& t1) {
+  if (!brief) { t0 = g.uniform(0, first_max); t1 = 3.0; return; }
+  const double span = g.uniform(0.05, 0.6);
+  t0 = g.uniform(0, 3.0 - span);
+  t1 = t0 + span;
+}
+
+void ticks(Buf& x, Generator& g, bool brief) {
+  // tick and tock: two resonances of one clock, alternating
+  const double period = 1.0 / g.uniform(1.0, 6.0);
+  const double f_tick = log_uniform(g, kTick.flo, kTick.fhi), f_tock = log_uniform(g, kTick.flo, kTick.fhi);
+  const double dec = g.uniform(kTick.dlo, kTick.dhi);
+  double t, t1;
+  event_span(g, brief, period, t, t1);
   bool alt = false;
-  while (t < 3.0) {
-    add_at(x, static_cast<int64_t>(t * kFs), click(g, alt ? f * 0.8 : f, dec, 1.0), 1.0);
+  while (t < t1) {
+    add_at(x, static_cast<int64_t>(t * kFs), transient(g, alt ? f_tock : f_tick, dec, 1.0), 1.0);
     alt = !alt;
     t += period;
   }
 }
 
-void typing(Buf& x, Generator& g) {
-  double t = g.uniform(0, 0.3);
-  const double fbase = g.uniform(800, 3000);
-  while (t < 3.0) {
-    add_at(x, static_cast<int64_t>(t * kFs), click(g, fbase * g.uniform(0.7, 1.4), g.uniform(0.003, 0.012), g.uniform(3, 12)),
-           g.uniform(0.3, 1.0));
+void typing(Buf& x, Generator& g, bool brief) {
+  // each key: a sharp click over the key's body thump, at irregular intervals
+  double t, t1;
+  event_span(g, brief, 0.3, t, t1);
+  const double f_click = log_uniform(g, kKeyClick.flo, kKeyClick.fhi), f_body = log_uniform(g, kKeyBody.flo, kKeyBody.fhi);
+  while (t < t1) {
+    const int64_t at = static_cast<int64_t>(t * kFs);
+    add_at(x, at, transient(g, std::clamp(f_click * g.uniform(0.8, 1.25), kKeyClick.flo, kKeyClick.fhi),
+                            g.uniform(kKeyClick.dlo, kKeyClick.dhi), g.uniform(3, 12)), g.uniform(0.3, 1.0));
+    add_at(x, at, transient(g, std::clamp(f_body * g.uniform(0.8, 1.25), kKeyBody.flo, kKeyBody.fhi),
+                            g.uniform(kKeyBody.dlo, kKeyBody.dhi), 0.0), g.uniform(0.2, 0.6));
     t += g.uniform(0.08, 0.35);
   }
 }
@@ -267,10 +300,19 @@ const std::vector<std::string>& corpus_classes() {
   return k;
 }
 
-std::vector<float> synthesize(int label, uint64_t seed, uint64_t stream, const CorpusOptions& options) {
-  const int nc = static_cast<int>(corpus_classes().size());
-  if (label < 0 || label >= nc) throw Error("corpus: class " + std::to_string(label) + " out of range [0, " + std::to_string(nc) + ")");
-  Generator g = Generator::derive(seed, stream);
+const std::vector<ModalRange>& corpus_modal_ranges() {
+  auto r = [](const char* name, const Range& v) { return ModalRange{name, v.flo, v.fhi, v.dlo, v.dhi}; };
+  static const std::vector<ModalRange> k = {r("impact_wood", kWood),        r("impact_metal", kMetal),
+                                            r("impact_glass", kGlass),      r("rain", kDrop),
+                                            r("clock_ticks", kTick),        r("typing/click", kKeyClick),
+                                            r("typing/body", kKeyBody)};
+  return k;
+}
+
+namespace {
+
+// One class's sound, unnormalised (brief: as a mixture's foreground).
+Buf render(int label, Generator& g, bool brief) {
   Buf x(kN, 0.0f);
   switch (label) {
     case 0: tone(x, g, false); break;
@@ -286,17 +328,25 @@ std::vector<float> synthesize(int label, uint64_t seed, uint64_t stream, const C
     case 10: engine(x, g); break;
     case 11: rain(x, g); break;
     case 12: vowels(x, g); break;
-    case 13: ticks(x, g); break;
-    default: typing(x, g); break;
+    case 13: ticks(x, g, brief); break;
+    default: typing(x, g, brief); break;
   }
-  // Peak-normalise the event(s), add a pink background at the drawn SNR, scale to a random gain.
-  double peak = 0, power = 0;
+  return x;
+}
+
+double peak_of(const Buf& x) {
+  double peak = 0;
+  for (float v : x) peak = std::max(peak, static_cast<double>(std::abs(v)));
+  return peak > 0 ? peak : 1.0;
+}
+
+// Peak-normalise the event(s), add a pink background at the drawn SNR, scale to a random gain.
+void finish(Buf& x, Generator& g, const CorpusOptions& options) {
+  const double peak = peak_of(x);
+  double power = 0;
   int64_t active = 0;
-  for (float v : x) {
-    peak = std::max(peak, static_cast<double>(std::abs(v)));
+  for (float v : x)
     if (std::abs(v) > 1e-4) { power += static_cast<double>(v) * v; ++active; }
-  }
-  if (peak <= 0) peak = 1;
   const double sig_power = active > 0 ? power / active / (peak * peak) : 1e-6;
   const double snr_db = g.uniform(options.snr_db_min, options.snr_db_max);
   std::vector<double> bg = pink(g, kN);
@@ -312,13 +362,56 @@ std::vector<float> synthesize(int label, uint64_t seed, uint64_t stream, const C
   }
   const double gain = g.uniform(0.05, 0.9) / std::max(peak2, 1e-9);
   for (int i = 0; i < kN; ++i) x[i] = static_cast<float>(std::clamp(y[i] * gain, -1.0, 0.99999));
+}
+
+int checked_label(int label) {
+  const int nc = static_cast<int>(corpus_classes().size());
+  if (label < 0 || label >= nc) throw Error("corpus: class " + std::to_string(label) + " out of range [0, " + std::to_string(nc) + ")");
+  return label;
+}
+
+}  // namespace
+
+std::vector<float> synthesize(int label, uint64_t seed, uint64_t stream, const CorpusOptions& options) {
+  Generator g = Generator::derive(seed, stream);
+  Buf x = render(checked_label(label), g, false);
+  finish(x, g, options);
   return x;
+}
+
+MixedClip synthesize_mixture(int label, uint64_t seed, uint64_t stream, const CorpusOptions& options) {
+  const int nc = static_cast<int>(corpus_classes().size());
+  Generator g = Generator::derive(seed, stream);
+  MixedClip c;
+  c.labels.push_back(checked_label(label));
+  Buf x = render(label, g, false);
+  const double base_peak = peak_of(x);
+  for (float& v : x) v = static_cast<float>(v / base_peak);
+  // up to two foregrounds of other classes, the second only with the first
+  for (int f = 0; f < 2 && g.uniform() < options.mix_probability; ++f) {
+    int other = 0;
+    do other = static_cast<int>(g.uniform_int(static_cast<uint64_t>(nc)));
+    while (std::find(c.labels.begin(), c.labels.end(), other) != c.labels.end());
+    c.labels.push_back(other);
+    Buf fg = render(other, g, true);
+    const double gain = std::pow(10.0, g.uniform(options.foreground_db_min, options.foreground_db_max) / 20.0) / peak_of(fg);
+    for (int i = 0; i < kN; ++i) x[i] += static_cast<float>(gain * fg[i]);
+  }
+  finish(x, g, options);
+  c.samples = std::move(x);
+  return c;
 }
 
 std::vector<float> corpus_clip(int64_t k, const CorpusOptions& options) {
   if (k < 0) throw Error("corpus: clip index " + std::to_string(k) + " is negative");
   const int64_t nc = static_cast<int64_t>(corpus_classes().size());
   return synthesize(static_cast<int>(k % nc), options.seed, static_cast<uint64_t>(k), options);
+}
+
+MixedClip corpus_mixture(int64_t k, const CorpusOptions& options) {
+  if (k < 0) throw Error("corpus: clip index " + std::to_string(k) + " is negative");
+  const int64_t nc = static_cast<int64_t>(corpus_classes().size());
+  return synthesize_mixture(static_cast<int>(k % nc), options.seed, static_cast<uint64_t>(k), options);
 }
 
 FolderCorpus load_folder_corpus(const std::string& dir) {
