@@ -15,6 +15,11 @@ void add_pretrain_ast_command(CLI::App& app) {
   sub->add_option("--steps", o->steps, "optimiser steps")->capture_default_str();
   sub->add_option("--batch", o->batch, "clips per step")->capture_default_str();
   sub->add_option("--lr", o->lr, "peak learning rate")->capture_default_str();
+  sub->add_option("--freq-mask", o->freq_mask, "SpecAugment: widest frequency mask (mel bins; -1: none for the procedural corpus, 48 for a folder)")->capture_default_str();
+  sub->add_option("--time-mask", o->time_mask, "SpecAugment: widest time mask (frames of 10 ms; -1: none for the procedural corpus, 56 for a folder)")->capture_default_str();
+  sub->add_option("--mix", o->mix_probability,
+                  "multi-label mixtures with binary cross-entropy (AudioSet-style): probability of a foreground sound (0: one class per clip)")
+      ->capture_default_str();
   sub->add_option("--threads", o->threads, "threads (0: all cores)")->capture_default_str();
   sub->add_option("--seed", o->seed, "seed")->capture_default_str();
   sub->add_option("--valid-per-class", o->valid_per_class, "held-out clips per class (procedural corpus)")->capture_default_str();

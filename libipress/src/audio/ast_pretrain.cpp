@@ -39,6 +39,27 @@ constexpr int kWin = 298 * 128;
 
 }  // namespace
 
+double average_precision(const std::vector<float>& scores, const std::vector<bool>& positive) {
+  if (scores.size() != positive.size())
+    throw Error("average_precision: " + std::to_string(scores.size()) + " scores for " + std::to_string(positive.size()) + " labels");
+  std::vector<size_t> idx(scores.size());
+  std::iota(idx.begin(), idx.end(), size_t{0});
+  std::stable_sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return scores[a] > scores[b]; });
+  // tied scores form one threshold: precision counted after the whole tie, as sklearn does
+  double hits = 0, sum = 0, total = 0;
+  for (bool p : positive) total += p ? 1 : 0;
+  if (total == 0) return -1;
+  for (size_t j = 0; j < idx.size();) {
+    size_t e = j;
+    double tie_hits = 0;
+    while (e < idx.size() && scores[idx[e]] == scores[idx[j]]) tie_hits += positive[idx[e++]] ? 1 : 0;
+    hits += tie_hits;
+    sum += tie_hits * hits / static_cast<double>(e);
+    j = e;
+  }
+  return sum / total;
+}
+
 std::string PretrainReport::json() const {
   nlohmann::json j;
   j["preset"] = preset;
@@ -47,6 +68,8 @@ std::string PretrainReport::json() const {
   j["steps"] = steps;
   j["loss"] = loss;
   j["heldout_accuracy"] = accuracy;
+  j["mix_probability"] = mix_probability;
+  if (mixture_clips > 0) j["heldout_mixture_map"] = {{"map", mixture_map}, {"clips", mixture_clips}};
   nlohmann::json pc = nlohmann::json::object();
   for (size_t c = 0; c < class_accuracy.size(); ++c)
     pc[classes[c]] = {{"accuracy", class_accuracy[c]}, {"n", class_count[c]}};
@@ -60,6 +83,7 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   if (o.threads > 0) set_num_threads(o.threads);
   PretrainReport rep;
   rep.preset = o.preset;
+  rep.mix_probability = o.from_folder.empty() && o.import_hf.empty() ? o.mix_probability : 0;
   const auto t0 = std::chrono::steady_clock::now();
 
   if (!o.import_hf.empty()) {
@@ -93,12 +117,20 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
 
   if (o.steps <= 0 || o.batch <= 0) throw Error("pretrain-ast: --steps and --batch must be positive");
   if (o.valid_per_class <= 0) throw Error("pretrain-ast: valid_per_class must be positive");
+  if (o.freq_mask < -1 || o.freq_mask > 128 || o.time_mask < -1 || o.time_mask > 298)
+    throw Error("pretrain-ast: --freq-mask must be in [0, 128] and --time-mask in [0, 298] (-1: the corpus's default), got " +
+                std::to_string(o.freq_mask) + " and " + std::to_string(o.time_mask));
+  const bool folder_input = !o.from_folder.empty();
+  const int freq_mask = o.freq_mask >= 0 ? o.freq_mask : folder_input ? 48 : 0;
+  const int time_mask = o.time_mask >= 0 ? o.time_mask : folder_input ? 56 : 0;
   const Fbank fb{FbankConfig{}};
   const bool folder = !o.from_folder.empty();
   FolderCorpus fc;
   std::vector<size_t> train_idx, valid_idx;
   CorpusOptions copt;
   copt.seed = o.seed;
+  copt.mix_probability = o.mix_probability;
+  const bool mixtures = !folder && o.mix_probability > 0;
   if (folder) {
     fc = load_folder_corpus(o.from_folder);
     rep.classes = fc.classes;
@@ -125,18 +157,24 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   } else {
     CorpusOptions vopt = copt;
     vopt.seed = o.seed + 1;
+    vfeat.resize(static_cast<size_t>(nc * o.valid_per_class));
     for (int64_t c = 0; c < nc; ++c)
-      for (int k = 0; k < o.valid_per_class; ++k) {
-        vfeat.push_back(features(synthesize(static_cast<int>(c), vopt.seed, static_cast<uint64_t>(c * 100000 + k), vopt)));
-        vlab.push_back(c);
-      }
+      for (int k = 0; k < o.valid_per_class; ++k) vlab.push_back(c);
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+    for (int64_t i = 0; i < nc * o.valid_per_class; ++i) {
+      const int64_t c = i / o.valid_per_class, k = i % o.valid_per_class;
+      vfeat[static_cast<size_t>(i)] =
+          features(synthesize(static_cast<int>(c), vopt.seed, static_cast<uint64_t>(c * 100000 + k), vopt));
+    }
   }
   // Normalisation statistics from a training sample (2 clips per class or up to 64 files).
   std::vector<std::vector<float>> sample;
   if (folder) {
     for (size_t i = 0; i < train_idx.size() && i < 64; ++i) sample.push_back(features(fc.clips[train_idx[i]]));
   } else {
-    for (int64_t k = 0; k < 2 * nc; ++k) sample.push_back(features(corpus_clip(k, copt)));
+    sample.resize(static_cast<size_t>(2 * nc));
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+    for (int64_t k = 0; k < 2 * nc; ++k) sample[static_cast<size_t>(k)] = features(corpus_clip(k, copt));
   }
   const NormStats norm = compute_norm_stats(sample);
   sample.clear();
@@ -163,29 +201,47 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   for (int64_t s = 0; s < o.steps; ++s) {
     Tensor x = empty(Shape{o.batch, 298, 128});
     std::vector<int64_t> y(static_cast<size_t>(o.batch));
+    std::vector<size_t> picked(static_cast<size_t>(o.batch));
     for (int i = 0; i < o.batch; ++i) {
-      std::vector<float> f;
       if (folder) {
         if (cursor >= order.size()) {
           Generator sh = Generator::derive(o.seed, 100 + static_cast<uint64_t>(epoch++));
           for (size_t j = order.size() - 1; j > 0; --j) std::swap(order[j], order[sh.uniform_int(j + 1)]);
           cursor = 0;
         }
-        const size_t idx = order[cursor++];
-        f = features(fc.clips[idx]);
-        y[static_cast<size_t>(i)] = fc.labels[idx];
+        picked[static_cast<size_t>(i)] = order[cursor++];
+        y[static_cast<size_t>(i)] = fc.labels[picked[static_cast<size_t>(i)]];
       } else {
-        const int64_t k = s * o.batch + i;
-        f = features(corpus_clip(k, copt));
-        y[static_cast<size_t>(i)] = k % nc;
+        y[static_cast<size_t>(i)] = (s * o.batch + i) % nc;
       }
-      spec_augment(f, 128, 48, 96, aug);
+    }
+    // The clips' synthesis and fbank in parallel (clip k has its own generator, so the result does
+    // not depend on the thread count), then the augmentation in order from its one stream.
+    std::vector<std::vector<float>> feats(static_cast<size_t>(o.batch));
+    Tensor multi_hot = mixtures ? zeros(Shape{o.batch, nc}) : Tensor();
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+    for (int i = 0; i < o.batch; ++i) {
+      const int64_t k = s * o.batch + i;
+      if (folder) {
+        feats[static_cast<size_t>(i)] = features(fc.clips[picked[static_cast<size_t>(i)]]);
+      } else if (mixtures) {
+        const MixedClip c = corpus_mixture(k, copt);
+        feats[static_cast<size_t>(i)] = features(c.samples);
+        for (int l : c.labels) multi_hot.data()[i * nc + l] = 1.0f;
+      } else {
+        feats[static_cast<size_t>(i)] = features(corpus_clip(k, copt));
+      }
+    }
+    for (int i = 0; i < o.batch; ++i) {
+      std::vector<float>& f = feats[static_cast<size_t>(i)];
+      if (freq_mask > 0 || time_mask > 0) spec_augment(f, 128, freq_mask, time_mask, aug);
       normalise(f, norm);
       std::copy(f.begin(), f.end(), x.data() + static_cast<int64_t>(i) * kWin);
     }
     opt.set_lr(sched.lr(s));
     opt.zero_grad();
-    Tensor loss = cross_entropy(model.forward(x).logits, y);
+    Tensor logits = model.forward(x).logits;
+    Tensor loss = mixtures ? bce_with_logits(logits, multi_hot) : cross_entropy(logits, y);
     loss.backward();
     opt.step();
     chunk_loss += loss.item();
@@ -227,14 +283,55 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
     for (int64_t c = 0; c < nc; ++c)
       if (rep.class_count[static_cast<size_t>(c)] > 0) rep.class_accuracy[static_cast<size_t>(c)] /= rep.class_count[static_cast<size_t>(c)];
     rep.accuracy = static_cast<double>(correct) / static_cast<double>(vfeat.size());
+    if (mixtures) {
+      // Held-out mixtures (seed + 1, streams apart from the single clips'): AudioSet's metric, the
+      // mean over classes of the average precision of the class's scores.
+      CorpusOptions vopt = copt;
+      vopt.seed = o.seed + 1;
+      const int64_t n = nc * o.valid_per_class;
+      std::vector<MixedClip> mix(static_cast<size_t>(n));
+      std::vector<std::vector<float>> mfeat(static_cast<size_t>(n));
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+      for (int64_t i = 0; i < n; ++i) {
+        mix[static_cast<size_t>(i)] = corpus_mixture(1000000 + i, vopt);
+        mfeat[static_cast<size_t>(i)] = features(mix[static_cast<size_t>(i)].samples);
+        normalise(mfeat[static_cast<size_t>(i)], norm);
+      }
+      std::vector<float> scores(static_cast<size_t>(n * nc));
+      for (int64_t k0 = 0; k0 < n; k0 += o.batch) {
+        const int64_t b = std::min<int64_t>(o.batch, n - k0);
+        Tensor x = empty(Shape{b, 298, 128});
+        for (int64_t i = 0; i < b; ++i) std::copy(mfeat[static_cast<size_t>(k0 + i)].begin(), mfeat[static_cast<size_t>(k0 + i)].end(), x.data() + i * kWin);
+        Tensor logits = model.forward(x).logits;
+        std::copy(logits.data(), logits.data() + b * nc, scores.begin() + k0 * nc);
+      }
+      double ap_sum = 0;
+      int64_t classes_with_positives = 0;
+      for (int64_t c = 0; c < nc; ++c) {
+        std::vector<float> sc;
+        std::vector<bool> pos;
+        for (int64_t i = 0; i < n; ++i) {
+          const auto& l = mix[static_cast<size_t>(i)].labels;
+          sc.push_back(scores[static_cast<size_t>(i * nc + c)]);
+          pos.push_back(std::find(l.begin(), l.end(), static_cast<int>(c)) != l.end());
+        }
+        const double ap = average_precision(sc, pos);
+        if (ap >= 0) { ap_sum += ap; ++classes_with_positives; }
+      }
+      rep.mixture_map = classes_with_positives > 0 ? ap_sum / static_cast<double>(classes_with_positives) : 0;
+      rep.mixture_clips = n;
+    }
   }
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   save_ast_checkpoint(o.out, model, norm, "generic", rep.classes, o.steps,
-                      {{"pretrain.source", rep.source}, {"pretrain.preset", o.preset}});
+                      {{"pretrain.source", rep.source}, {"pretrain.preset", o.preset},
+                       {"pretrain.spec_augment", std::to_string(freq_mask) + "," + std::to_string(time_mask)},
+                       {"pretrain.mix_probability", mixtures ? std::to_string(o.mix_probability) : "0"}});
   write_text_atomic(default_report(o.out, o.report), rep.json());
   if (!o.quiet)
-    std::fprintf(stdout, "pretrain-ast: %s, %lld steps, held-out accuracy %.3f over %zu clips (%lld classes)\n",
-                 o.preset.c_str(), static_cast<long long>(o.steps), rep.accuracy, vfeat.size(), static_cast<long long>(nc));
+    std::fprintf(stdout, "pretrain-ast: %s, %lld steps, held-out accuracy %.3f over %zu clips (%lld classes)%s\n",
+                 o.preset.c_str(), static_cast<long long>(o.steps), rep.accuracy, vfeat.size(), static_cast<long long>(nc),
+                 mixtures ? (", mixture mAP " + std::to_string(rep.mixture_map).substr(0, 5)).c_str() : "");
   return rep;
 }
 

@@ -546,12 +546,16 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       a.steps = p.pretrain_steps;
       a.batch = p.pretrain_batch;
       a.valid_per_class = p.pretrain_valid_per_class;
+      a.mix_probability = p.pretrain_mix;
+      a.freq_mask = p.pretrain_freq_mask;
+      a.time_mask = p.pretrain_time_mask;
       a.threads = threads;
       a.seed = seed_of(2);
       a.quiet = !o.progress;
       a.import_hf = o.import_hf;
       const audio::PretrainReport r = audio::pretrain_ast(a);
-      std::printf("   held-out accuracy %.3f on %zu classes\n", r.accuracy, r.classes.size());
+      std::printf("   held-out accuracy %.3f on %zu classes%s\n", r.accuracy, r.classes.size(),
+                  r.mixture_clips > 0 ? (", mixture mAP " + std::to_string(r.mixture_map).substr(0, 5)).c_str() : "");
     };
     s.validate = [generic] {
       const audio::AstCheckpoint c = audio::load_ast_checkpoint(generic.string());

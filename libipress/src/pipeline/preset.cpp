@@ -17,7 +17,8 @@ std::string PipelinePreset::to_json() const {
                   {"button_type", button_type}};
   j["pretrain_ast"] = {{"preset", ast_preset},          {"tstride", ast_tstride}, {"fstride", ast_fstride},
                        {"steps", pretrain_steps},       {"batch", pretrain_batch},
-                       {"valid_per_class", pretrain_valid_per_class}};
+                       {"valid_per_class", pretrain_valid_per_class}, {"mix", pretrain_mix},
+                       {"freq_mask", pretrain_freq_mask}, {"time_mask", pretrain_time_mask}};
   j["finetune_ast"] = {{"preset", finetune_preset},
                        {"epochs", finetune_epochs},
                        {"max_steps_per_epoch", finetune_max_steps_per_epoch},

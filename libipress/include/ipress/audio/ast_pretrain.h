@@ -3,11 +3,13 @@
 // conversion of a user's Hugging Face AST checkpoint.
 // Training: clips from audio/corpus.h (procedural: clip k of the training stream, an endless
 // balanced sequence; or --from-folder: every 5th file of each class held out, the rest shuffled
-// per epoch) -> Kaldi fbank 298 x 128 -> SpecAugment (freq 48, time 96: AST's AudioSet values) ->
+// per epoch) -> Kaldi fbank 298 x 128 -> SpecAugment (freq_mask, time_mask) ->
 // normalise with the statistics of a training sample (stored in the checkpoint) -> AST ->
-// cross entropy; AdamW (weight decay 1e-2), cosine schedule with 10 % linear warm-up.
+// cross entropy (or, mix_probability > 0, multi-label mixtures and binary cross-entropy); AdamW
+// (weight decay 1e-2), cosine schedule with 10 % linear warm-up.
 // Held-out: valid_per_class clips per class drawn with seed + 1 (procedural) or the held-out files;
-// the report (JSON) gives accuracy overall and per class.
+// the report (JSON) gives accuracy overall and per class, and (mixtures) the mean average precision
+// over held-out mixtures.
 // import_hf: load_hf_ast (io/ast_import.h) into the preset's model with the checkpoint's own class
 // count, AudioSet normalisation statistics; no training.
 // Output: an AST checkpoint (audio/click_detector.h conventions, task "generic").
@@ -29,6 +31,16 @@ struct PretrainOptions {
   int64_t steps = 300;
   int batch = 8;
   double lr = 3e-4;
+  // SpecAugment mask widths (bins, frames); -1: none for the procedural corpus (an endless stream
+  // that never repeats a clip leaves nothing to overfit, and masks only slow the learning: held-out
+  // accuracy 0.49 against 0.33 after 700 steps, bench/RESULTS.md), AST's AudioSet share for a
+  // folder (48 of 128 bins; 56 frames, as 192 of AudioSet's 1024). (96 frames, AST's ESC-50 value
+  // for 512, would hide a third of a 298-frame window and often the only event of a clip.)
+  int freq_mask = -1, time_mask = -1;
+  // Procedural corpus only: > 0 trains on multi-label mixtures (audio/corpus.h corpus_mixture, this
+  // probability of a foreground) with binary cross-entropy, as AST is trained on AudioSet; 0: one
+  // class per clip, cross-entropy.
+  double mix_probability = 0.5;
   std::string from_folder;
   std::string import_hf;
   int valid_per_class = 8;
@@ -42,7 +54,10 @@ struct PretrainReport {
   std::vector<std::string> classes;
   int64_t steps = 0;
   std::vector<double> loss;                 // mean loss per 10 % of the steps
-  double accuracy = 0;                      // held-out
+  double mix_probability = 0;
+  double accuracy = 0;                      // held-out, single-class clips (argmax)
+  double mixture_map = 0;                   // held-out mixtures: mean average precision (mixtures only)
+  int64_t mixture_clips = 0;
   std::vector<double> class_accuracy;       // held-out, per class
   std::vector<int64_t> class_count;
   double seconds = 0;
@@ -50,5 +65,9 @@ struct PretrainReport {
 };
 
 PretrainReport pretrain_ast(const PretrainOptions& options);
+
+/// Average precision of scores against binary labels (sklearn's average_precision_score: the mean
+/// of the precision at each positive's threshold, tied scores one threshold); -1 without positives.
+double average_precision(const std::vector<float>& scores, const std::vector<bool>& positive);
 
 }  // namespace ipress::audio

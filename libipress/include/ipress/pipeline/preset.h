@@ -2,7 +2,8 @@
 // The sizes of one `ipress pipeline` run: every stage's settings in one struct, named presets.
 //   micro  the integration test's: 4 demos at 24x32, ast-tiny a few steps, tiny image encoder,
 //          a few policy steps, 2 rollouts of at most 8 s (the whole pipeline in about a minute).
-//   quick  80 demos at 72x96, ast-tiny (time stride 6) 300 steps, finetune-ast's quick preset
+//   quick  80 demos at 72x96, ast-tiny (time stride 6) 300 steps of multi-label mixtures,
+//          finetune-ast's quick preset
 //          (lr 2e-4, foreign-sound mixing 0.3) for 16 epochs of 150 steps, the quick policy preset
 //          (U-Net 64-128-256, DDIM 8) with the small image encoder at keypoint temperature 0.1
 //          and the low-dim input through a learned projection to 32, 1500 steps of batch 32 at lr
@@ -17,6 +18,8 @@
 #include <cstdint>
 #include <string>
 #include <vector>
+
+#include "ipress/audio/ast_pretrain.h"
 
 namespace ipress::pipeline {
 
@@ -33,6 +36,9 @@ struct PipelinePreset {
   int64_t pretrain_steps = 300;
   int pretrain_batch = 8;
   int pretrain_valid_per_class = 8;
+  double pretrain_mix = audio::PretrainOptions{}.mix_probability;  // multi-label mixtures
+  int pretrain_freq_mask = audio::PretrainOptions{}.freq_mask;     // SpecAugment (-1: the corpus's)
+  int pretrain_time_mask = audio::PretrainOptions{}.time_mask;
   // finetune-ast (audio/click_detector.h)
   std::string finetune_preset = "quick";
   int finetune_epochs = 0;                  // 0: finetune preset's
