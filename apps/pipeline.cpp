@@ -33,7 +33,7 @@ void add_pipeline_command(CLI::App& app) {
       ->capture_default_str();
   sub->add_flag("--sweep", a->options.sweep,
                 "also evaluate the sweep strategies (soft-sensor, deep-fusion-embedding) at other audio latencies "
-                "(0, 150, 300 ms) and train and evaluate them with a weaker click detector (4 fine-tuning epochs)");
+                "(0, 150, 300 ms) and train and evaluate them with a weaker click detector (the preset's weak_finetune_epochs: 8 of quick's 16)");
   sub->add_option("--episodes", a->episodes, "override the preset's number of demonstrations");
   sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");

@@ -184,6 +184,10 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.rollouts = 40;
     p.video_first = 2;
     p.rollout_time_limit_s = 15;
+    // The sweep's weaker detector: 4 of the 16 epochs left it positive from the first ticks of
+    // nearly every rollout (valid F1 0.62, FP 44 %), so both strategies it fed collapsed to 0 % and
+    // the point separated nothing (bench/RESULTS.md, "Study", session 14); 8 is half the training.
+    p.weak_finetune_epochs = 8;
   } else if (name == "paper") {
     p.episodes = 100;
     p.ast_preset = "ast-base";

@@ -3,8 +3,8 @@
 //   micro  the integration test's: 4 demos at 24x32, ast-tiny a few steps, tiny image encoder,
 //          a few policy steps, 2 rollouts of at most 8 s (the whole pipeline in about a minute).
 //   quick  80 demos at 72x96, ast-tiny (time stride 6) 300 steps of multi-label mixtures,
-//          finetune-ast's quick preset
-//          (lr 2e-4, foreign-sound mixing 0.3) for 16 epochs of 150 steps, the quick policy preset
+//          finetune-ast's quick preset (lr 2e-4, foreign-sound mixing 0.3) for 16 epochs of 150
+//          steps (the sweep's weaker detector: 8), the quick policy preset
 //          (U-Net 64-128-256, DDIM 8) with the small image encoder at keypoint temperature 0.1
 //          and the low-dim input through a learned projection to 32, 1500 steps of batch 32 at lr
 //          1e-3, 40 rollouts of at most 15 s: about 26 min on 2 cores (bench/RESULTS.md,
