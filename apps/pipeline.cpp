@@ -14,6 +14,7 @@ void add_pipeline_command(CLI::App& app) {
   struct Args {
     std::string preset = "quick", out, strategies;
     int64_t episodes = 0, rollouts = 0, policy_steps = 0, policy_batch = 0;
+    int weak_epochs = 0;
     pipeline::PipelineOptions options;
   };
   auto a = std::make_shared<Args>();
@@ -33,7 +34,10 @@ void add_pipeline_command(CLI::App& app) {
       ->capture_default_str();
   sub->add_flag("--sweep", a->options.sweep,
                 "also evaluate the sweep strategies (soft-sensor, deep-fusion-embedding) at other audio latencies "
-                "(0, 150, 300 ms) and train and evaluate them with a weaker click detector (the preset's weak_finetune_epochs: 8 of quick's 16)");
+                "(0, 150, 300 ms) and train and evaluate them with a weaker click detector (--weak-detector-epochs)");
+  sub->add_option("--weak-detector-epochs", a->weak_epochs,
+                  "the sweep's weaker click detector: fine-tuning epochs (the preset's: 8 of quick's 16; 0: no weaker "
+                  "detector, the latency sweep only)");
   sub->add_option("--episodes", a->episodes, "override the preset's number of demonstrations");
   sub->add_option("--rollouts", a->rollouts, "override the preset's rollouts per policy");
   sub->add_option("--policy-steps", a->policy_steps, "override the preset's policy training steps");
@@ -55,6 +59,7 @@ void add_pipeline_command(CLI::App& app) {
     if (given("--rollouts")) o.preset.rollouts = a->rollouts;
     if (given("--policy-steps")) o.preset.policy_steps = a->policy_steps;
     if (given("--policy-batch")) o.preset.policy_batch = a->policy_batch;
+    if (given("--weak-detector-epochs")) o.preset.weak_finetune_epochs = a->weak_epochs;
     std::stringstream ss(a->strategies);
     for (std::string s; std::getline(ss, s, ',');)
       if (!s.empty()) o.strategies.push_back(s);

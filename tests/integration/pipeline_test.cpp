@@ -4,6 +4,7 @@
 // stage, deleting one policy re-runs only that policy, its evaluation and the report, and a changed
 // eval file makes only the report stale while an invalid one is rebuilt. Bad options fail clearly.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -259,6 +260,29 @@ TEST(Pipeline, BadOptionsFailClearly) {
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("--parallel-training must be >= 0"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(tmp.file("p")));
+  r = run_command(ipress_binary() + " pipeline --preset micro --sweep --weak-detector-epochs -2 --out " + tmp.file("w"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--weak-detector-epochs must be >= 0 (0: no weaker detector), got -2"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(tmp.file("w")));
+}
+
+TEST(Pipeline, ASecondRunOnTheSameDirectoryIsRefused) {
+  ipress::testing::TempDir tmp;
+  const std::string dir = tmp.file("run");
+  // The first run in the background; its pid from the shell.
+  auto r = run_command(ipress_binary() + " pipeline --preset micro --strategies oracle --threads 1 --out " + dir + " > " +
+                       tmp.file("first.log") + " 2>&1 & echo $!");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string pid = r.output.substr(0, r.output.find_first_not_of("0123456789"));
+  ASSERT_FALSE(pid.empty()) << r.output;
+  for (int i = 0; i < 300 && !fs::exists(dir + "/.pipeline.lock"); ++i) ::usleep(100000);
+  ASSERT_TRUE(fs::exists(dir + "/.pipeline.lock"));
+  r = run_command(ipress_binary() + " pipeline --preset micro --strategies oracle --threads 1 --out " + dir);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(dir + "/.pipeline: another process is writing this output (pid " + pid), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("pipeline refuses to run beside it"), std::string::npos) << r.output;
+  run_command("kill -9 " + pid);
 }
 
 TEST(Pipeline, ImportsAHuggingFaceAstInsteadOfPretraining) {

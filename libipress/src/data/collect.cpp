@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "ipress/core/error.h"
+#include "ipress/core/output_lock.h"
 #include "ipress/core/text_file.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/rng.h"
@@ -73,6 +74,7 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
   if (fs::exists(out, ec) && !opt.overwrite)
     throw Error(opt.out + ": already exists (pass --overwrite to replace it)");
   check_output_location(out);
+  const OutputLock lock(opt.out, "collect");  // one writer per output
 
   // The run's identity: resuming must not mix episodes of different settings.
   nlohmann::json run;

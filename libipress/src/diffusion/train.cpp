@@ -10,6 +10,7 @@
 
 #include "ipress/core/autograd.h"
 #include "ipress/core/error.h"
+#include "ipress/core/output_lock.h"
 #include "ipress/core/text_file.h"
 #include "ipress/core/ops.h"
 #include "ipress/core/threads.h"
@@ -161,6 +162,7 @@ TrainResult train_policy(const TrainOptions& o) {
   if (!(o.lr > 0) || !std::isfinite(o.lr) || o.warmup_steps < 0)
     throw Error("train-policy: --lr must be a positive number and --warmup-steps >= 0");
   if (o.out_path.empty()) throw Error("train-policy: --out is required");
+  const OutputLock lock(o.out_path, "train-policy");  // one writer per output
   if (o.threads > 0) set_num_threads(o.threads);
   data::DatasetReader reader(o.data_path);
   std::vector<std::string> train_eps = reader.mask("train"), valid_eps = reader.mask("valid");

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "ipress/core/error.h"
+#include "ipress/core/output_lock.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/rng.h"
 #include "ipress/data/collect.h"
@@ -65,6 +66,7 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   if (opt.video_first < -1) throw Error("evaluate: --video-first must be >= 0 (or -1 = all), got " + std::to_string(opt.video_first));
   if (!factory) throw Error("evaluate: no policy given");
   check_output(opt);
+  const OutputLock lock(opt.out, "evaluate");  // one writer per output
   sim::load_button_type(opt.cell.button_type);
   sim::validate_cell_config(opt.cell);
   sim::validate_expert_config(opt.expert);

@@ -25,6 +25,7 @@
 #include "ipress/audio/ast_pretrain.h"
 #include "ipress/audio/click_detector.h"
 #include "ipress/core/error.h"
+#include "ipress/core/output_lock.h"
 #include "ipress/core/text_file.h"
 #include "ipress/core/progress.h"
 #include "ipress/core/version.h"
@@ -442,6 +443,9 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (o.parallel_training < 0)
     throw Error("pipeline: --parallel-training must be >= 0 (0: one per thread), got " + std::to_string(o.parallel_training));
   if (o.seeds < 1) throw Error("pipeline: --seeds must be >= 1, got " + std::to_string(o.seeds));
+  if (p.weak_finetune_epochs < 0)
+    throw Error("pipeline: --weak-detector-epochs must be >= 0 (0: no weaker detector), got " +
+                std::to_string(p.weak_finetune_epochs));
   const int seeds = o.seeds;
   const std::vector<std::string> strategies = pipeline_strategies(o);
   if (o.sweep)
@@ -453,6 +457,8 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir)) throw Error(o.out + ": cannot create the run directory");
+  // One pipeline per run directory (its children lock their own outputs beneath it).
+  const OutputLock lock((dir / ".pipeline").string(), "pipeline");
   auto seed_of = [&](int64_t stage) { return data::episode_seed(o.seed, stage); };
 
   const fs::path demos = dir / "demos.h5", generic = dir / "ast_generic.safetensors",
