@@ -67,4 +67,7 @@ TEST(Pretrain, MixturesTrainMultiLabelAndSayItInTheReportAndCheckpoint) {
   EXPECT_EQ(load_ast_checkpoint(o.out).meta.extra.at("pretrain.spec_augment"), "0,30");
   o.time_mask = 400;
   EXPECT_THROW(pretrain_ast(o), Error);
+  o.time_mask = -1;
+  o.mix_probability = 1.5;
+  EXPECT_THROW(pretrain_ast(o), Error);  // not silently "always"
 }

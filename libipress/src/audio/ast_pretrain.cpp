@@ -83,7 +83,6 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   if (o.threads > 0) set_num_threads(o.threads);
   PretrainReport rep;
   rep.preset = o.preset;
-  rep.mix_probability = o.from_folder.empty() && o.import_hf.empty() ? o.mix_probability : 0;
   const auto t0 = std::chrono::steady_clock::now();
 
   if (!o.import_hf.empty()) {
@@ -120,17 +119,19 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   if (o.freq_mask < -1 || o.freq_mask > 128 || o.time_mask < -1 || o.time_mask > 298)
     throw Error("pretrain-ast: --freq-mask must be in [0, 128] and --time-mask in [0, 298] (-1: the corpus's default), got " +
                 std::to_string(o.freq_mask) + " and " + std::to_string(o.time_mask));
-  const bool folder_input = !o.from_folder.empty();
-  const int freq_mask = o.freq_mask >= 0 ? o.freq_mask : folder_input ? 48 : 0;
-  const int time_mask = o.time_mask >= 0 ? o.time_mask : folder_input ? 56 : 0;
+  if (!(o.mix_probability >= 0 && o.mix_probability <= 1))
+    throw Error("pretrain-ast: --mix must be in [0, 1], got " + std::to_string(o.mix_probability));
   const Fbank fb{FbankConfig{}};
   const bool folder = !o.from_folder.empty();
+  const int freq_mask = o.freq_mask >= 0 ? o.freq_mask : folder ? 48 : 0;
+  const int time_mask = o.time_mask >= 0 ? o.time_mask : folder ? 56 : 0;
   FolderCorpus fc;
   std::vector<size_t> train_idx, valid_idx;
   CorpusOptions copt;
   copt.seed = o.seed;
   copt.mix_probability = o.mix_probability;
   const bool mixtures = !folder && o.mix_probability > 0;
+  rep.mix_probability = mixtures ? o.mix_probability : 0;
   if (folder) {
     fc = load_folder_corpus(o.from_folder);
     rep.classes = fc.classes;
@@ -289,13 +290,14 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
       CorpusOptions vopt = copt;
       vopt.seed = o.seed + 1;
       const int64_t n = nc * o.valid_per_class;
-      std::vector<MixedClip> mix(static_cast<size_t>(n));
+      std::vector<std::vector<int>> mlabels(static_cast<size_t>(n));
       std::vector<std::vector<float>> mfeat(static_cast<size_t>(n));
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
       for (int64_t i = 0; i < n; ++i) {
-        mix[static_cast<size_t>(i)] = corpus_mixture(1000000 + i, vopt);
-        mfeat[static_cast<size_t>(i)] = features(mix[static_cast<size_t>(i)].samples);
+        MixedClip c = corpus_mixture(1000000 + i, vopt);
+        mfeat[static_cast<size_t>(i)] = features(c.samples);
         normalise(mfeat[static_cast<size_t>(i)], norm);
+        mlabels[static_cast<size_t>(i)] = std::move(c.labels);
       }
       std::vector<float> scores(static_cast<size_t>(n * nc));
       for (int64_t k0 = 0; k0 < n; k0 += o.batch) {
@@ -311,7 +313,7 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
         std::vector<float> sc;
         std::vector<bool> pos;
         for (int64_t i = 0; i < n; ++i) {
-          const auto& l = mix[static_cast<size_t>(i)].labels;
+          const auto& l = mlabels[static_cast<size_t>(i)];
           sc.push_back(scores[static_cast<size_t>(i * nc + c)]);
           pos.push_back(std::find(l.begin(), l.end(), static_cast<int>(c)) != l.end());
         }
