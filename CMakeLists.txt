@@ -20,6 +20,7 @@ option(IPRESS_BUILD_BENCH "Build the Google Benchmark programs" ${IPRESS_TOP_LEV
 option(IPRESS_BUILD_APPS "Build the ipress command-line tool" ON)
 option(IPRESS_NATIVE "Compile with -march=native" ON)
 option(IPRESS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(IPRESS_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; implies ASan + UBSan)" OFF)
 option(BUILD_SHARED_LIBS "Build libipress as a shared library" ON)
 
 include(GNUInstallDirs)
@@ -40,6 +41,19 @@ if(IPRESS_SANITIZE)
   target_link_options(ipress_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
+if(IPRESS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "IPRESS_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++-14 "
+                        "-DCMAKE_C_COMPILER=clang-14 (scripts/install-deps.sh installs them with IPRESS_FUZZ=1)")
+  endif()
+  # Coverage instrumentation for libFuzzer in every ipress object; the fuzzer's main only in the
+  # targets (tests/fuzz/CMakeLists.txt). -O1 with line tables: a third of -O2 -g's compile time on
+  # this 2-core machine, and still readable ASan stacks.
+  target_compile_options(ipress_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                                                -fno-sanitize-recover=undefined -O1 -gline-tables-only)
+  target_link_options(ipress_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
 configure_file(cmake/version.h.in ${PROJECT_BINARY_DIR}/generated/ipress/version.h @ONLY)
 
 add_subdirectory(libipress)
@@ -52,6 +66,10 @@ if(IPRESS_BUILD_TESTS)
 endif()
 if(IPRESS_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(IPRESS_FUZZ)
+  enable_testing()
+  add_subdirectory(tests/fuzz)
 endif()
 
 # ---- install and package export ---------------------------------------------------------------

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian package ipress needs to build, test and run. Idempotent: quiet and quick
 # when everything is present. Set IPRESS_WITH_PYTHON=1 to also install the fixture generator's
-# packages (python3-torch & co.; needed only by scripts/make_golden.py, never by the tests).
+# packages (python3-torch & co.; needed only by scripts/make_golden.py, never by the tests), and
+# IPRESS_WITH_FUZZ=1 clang-14 with libFuzzer for the fuzz targets.
 set -euo pipefail
 
 packages=(
@@ -11,6 +12,11 @@ packages=(
   libmujoco-dev libqhull-dev libosmesa6-dev
   libboost-math-dev libsoxr-dev libsndfile1-dev
 )
+if [ "${IPRESS_WITH_FUZZ:-0}" = "1" ]; then
+  # The libFuzzer targets (scripts/test.sh with IPRESS_FUZZ=ON): clang, its fuzzer runtime and
+  # the OpenMP runtime clang links.
+  packages+=(clang-14 libfuzzer-14-dev libomp-14-dev)
+fi
 if [ "${IPRESS_WITH_PYTHON:-0}" = "1" ]; then
   # libopenblas0-pthread: without it Debian's torch runs its matrix products on the reference BLAS,
   # which makes PyTorch comparison figures meaningless (bench/RESULTS.md).

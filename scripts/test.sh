@@ -2,11 +2,13 @@
 # The test command: installs dependencies, configures, builds and runs the whole ctest suite.
 # Exits non-zero on any failure. Options via environment:
 #   IPRESS_BUILD_DIR (default build), IPRESS_SANITIZE=ON (ASan+UBSan build, unit tests only),
-#   IPRESS_JOBS (default nproc).
+#   IPRESS_JOBS (default nproc), IPRESS_FUZZ=ON (after the suite, also builds the libFuzzer targets
+#   with clang-14 in build-fuzz and runs each for IPRESS_FUZZ_SECONDS, default 20; tests/fuzz/README.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-scripts/install-deps.sh
+fuzz=${IPRESS_FUZZ:-OFF}
+IPRESS_WITH_FUZZ=$([ "$fuzz" = "ON" ] && echo 1 || echo 0) scripts/install-deps.sh
 # Spinning OpenMP waits stall 2-thread kernels on small VMs (bench/RESULTS.md); libgomp reads this at load.
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
 jobs=${IPRESS_JOBS:-$(nproc)}
@@ -22,5 +24,13 @@ fi
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DIPRESS_SANITIZE="$sanitize" \
       -DIPRESS_BUILD_TESTS=ON -DIPRESS_BUILD_BENCH=ON >/dev/null
 cmake --build "$build" -j "$jobs"
-cd "$build"
-ctest --output-on-failure -j "$jobs" "${label_args[@]}"
+(cd "$build" && ctest --output-on-failure -j "$jobs" "${label_args[@]}")
+
+if [ "$fuzz" = "ON" ]; then
+  fuzz_build=${IPRESS_FUZZ_BUILD_DIR:-build-fuzz}
+  cmake -S . -B "$fuzz_build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang-14 \
+        -DCMAKE_CXX_COMPILER=clang++-14 -DIPRESS_FUZZ=ON -DBUILD_SHARED_LIBS=OFF -DIPRESS_BUILD_TESTS=OFF \
+        -DIPRESS_BUILD_BENCH=OFF -DIPRESS_BUILD_APPS=OFF -DIPRESS_FUZZ_SECONDS="${IPRESS_FUZZ_SECONDS:-20}" >/dev/null
+  cmake --build "$fuzz_build" -j "$jobs"
+  (cd "$fuzz_build" && ctest --output-on-failure -L fuzz)
+fi

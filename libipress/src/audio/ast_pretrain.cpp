@@ -21,6 +21,7 @@
 #include "ipress/core/rng.h"
 #include "ipress/core/threads.h"
 #include "ipress/io/ast_import.h"
+#include "ipress/io/checkpoint.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/optim/adam.h"
 #include "ipress/optim/schedule.h"
@@ -93,11 +94,19 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
     if (!from_config) {
       const io::SafetensorsFile f = io::read_safetensors(o.import_hf);
       int64_t classes = 527;
-      if (f.contains("classifier.dense.weight")) classes = f.at("classifier.dense.weight").shape.at(0);
+      if (f.contains("classifier.dense.weight")) {
+        const auto& shape = f.at("classifier.dense.weight").shape;
+        if (shape.size() != 2 || shape[0] < 1)
+          throw Error(o.import_hf + ": classifier.dense.weight is not a (classes, hidden) matrix");
+        classes = shape[0];
+      }
       cfg = nn::ast_preset(o.preset, 298, 128, classes);
     }
     Generator gen(o.seed);
-    nn::AST model(cfg, gen);
+    // config.json sizes the model before the weights are checked against it: build within what
+    // the weights file could fill.
+    const auto built = io::build_checkpoint_model(o.import_hf, [&] { return std::make_shared<nn::AST>(cfg, gen); });
+    nn::AST& model = *built;
     io::AstImportOptions io_opt;
     io_opt.head_seed = o.seed;
     io::AstImportReport ir = io::load_hf_ast(model, o.import_hf, io_opt);

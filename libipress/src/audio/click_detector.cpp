@@ -43,21 +43,38 @@ AstCheckpoint load_ast_checkpoint(const std::string& path) {
   io::CheckpointMeta meta = io::read_checkpoint_meta(path);
   if (meta.model_type != "ast")
     throw Error(path + ": holds a '" + meta.model_type + "' model, expected an AST checkpoint (model_type 'ast')");
-  nn::AstConfig cfg = nn::AstConfig::from_json(meta.model_config);
-  cfg.validate();
-  check_frontend(cfg, path);
   AstCheckpoint ck;
-  Generator gen(0);
-  ck.model = std::make_shared<nn::AST>(cfg, gen);
+  ck.model = io::build_checkpoint_model(path, [&] {
+    nn::AstConfig cfg = nn::AstConfig::from_json(meta.model_config);
+    cfg.validate();
+    check_frontend(cfg, path);
+    Generator gen(0);
+    return std::make_shared<nn::AST>(cfg, gen);
+  });
   ck.meta = io::load_checkpoint(path, *ck.model, "ast", meta.model_config);
   auto get = [&](const char* k) -> std::string {
     auto it = ck.meta.extra.find(k);
     return it == ck.meta.extra.end() ? std::string() : it->second;
   };
-  if (!get("audio.norm_mean").empty()) ck.norm.mean = std::stof(get("audio.norm_mean"));
-  if (!get("audio.norm_std").empty()) ck.norm.std = std::stof(get("audio.norm_std"));
+  auto number = [&](const char* k, float fallback) {
+    const std::string v = get(k);
+    if (v.empty()) return fallback;
+    char* end = nullptr;
+    const float x = std::strtof(v.c_str(), &end);
+    if (end == v.c_str() || *end != '\0' || !std::isfinite(x))
+      throw Error(path + ": metadata " + k + " is '" + v + "', not a finite number");
+    return x;
+  };
+  ck.norm.mean = number("audio.norm_mean", ck.norm.mean);
+  ck.norm.std = number("audio.norm_std", ck.norm.std);
+  if (!(ck.norm.std > 0)) throw Error(path + ": metadata audio.norm_std must be > 0");
   ck.task = get("ast.task");
-  if (!get("ast.classes").empty()) ck.classes = json::parse(get("ast.classes")).get<std::vector<std::string>>();
+  if (!get("ast.classes").empty()) {
+    const json names = json::parse(get("ast.classes"), nullptr, /*allow_exceptions=*/false);
+    if (!names.is_array() || !std::all_of(names.begin(), names.end(), [](const json& n) { return n.is_string(); }))
+      throw Error(path + ": metadata ast.classes is not a JSON list of names");
+    ck.classes = names.get<std::vector<std::string>>();
+  }
   return ck;
 }
 

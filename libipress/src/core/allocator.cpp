@@ -70,8 +70,31 @@ size_t allocator_round_size(size_t bytes) {
   return ((bytes + step - 1) / step) * step;
 }
 
+namespace {
+// The innermost AllocationBudget of this thread: bytes it allows (-1: none) and bytes taken so far.
+thread_local int64_t t_budget_bytes = -1;
+thread_local int64_t t_budget_used = 0;
+}  // namespace
+
+AllocationBudget::AllocationBudget(int64_t bytes) : outer_bytes_(t_budget_bytes), outer_used_(t_budget_used) {
+  t_budget_bytes = bytes < 0 ? 0 : bytes;
+  t_budget_used = 0;
+}
+
+AllocationBudget::~AllocationBudget() {
+  t_budget_bytes = outer_bytes_;
+  t_budget_used = outer_used_;
+}
+
 void* cached_allocate(size_t bytes) {
   const size_t size = allocator_round_size(bytes == 0 ? 1 : bytes);
+  if (t_budget_bytes >= 0) {
+    if (static_cast<int64_t>(size) > t_budget_bytes - t_budget_used)
+      throw AllocationBudgetExceeded("allocation of " + std::to_string(size) + " bytes exceeds the budget of " +
+                                     std::to_string(t_budget_bytes) + " bytes (" + std::to_string(t_budget_used) +
+                                     " already taken)");
+    t_budget_used += static_cast<int64_t>(size);
+  }
   Cache& c = cache();
   {
     std::lock_guard<std::mutex> lock(c.mutex);

@@ -421,8 +421,10 @@ std::shared_ptr<DiffusionPolicy> load_policy(const std::string& path) {
   const io::CheckpointMeta meta = io::read_checkpoint_meta(path);
   if (meta.model_type != kPolicyModelType)
     throw Error(path + ": holds a '" + meta.model_type + "' model, not a diffusion policy");
-  Generator gen(0);
-  auto policy = std::make_shared<DiffusionPolicy>(PolicyConfig::from_json(meta.model_config), gen);
+  auto policy = io::build_checkpoint_model(path, [&] {
+    Generator gen(0);
+    return std::make_shared<DiffusionPolicy>(PolicyConfig::from_json(meta.model_config), gen);
+  });
   io::load_checkpoint(path, *policy, kPolicyModelType, meta.model_config);
   return policy;
 }

@@ -1,5 +1,7 @@
 #include "ipress/io/checkpoint.h"
 
+#include <filesystem>
+
 #include <nlohmann/json.hpp>
 
 #include "ipress/core/error.h"
@@ -81,6 +83,12 @@ nn::NamedTensors named_tensors(const SafetensorsFile& file, const std::string& s
 
 void add_named_tensors(SafetensorsFile& file, const nn::NamedTensors& tensors, const std::string& prefix) {
   for (const auto& kv : tensors) file.add_f32(prefix + kv.first, kv.second.shape().vec(), kv.second.data());
+}
+
+int64_t model_budget_bytes(const std::string& path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  return 4 * static_cast<int64_t>(ec ? 0 : size) + (int64_t{256} << 20);
 }
 
 void save_checkpoint(const std::string& path, const nn::Module& model, const CheckpointMeta& meta,

@@ -162,7 +162,7 @@ class Runner {
       std::fflush(stdout);
       const std::string fp = fingerprint(s);
       const fs::path record = records_ / (s.key + ".json");
-      json rec = read_record(record);
+      const StageRecord rec = read_record(record);
       const std::string reason = up_to_date(s, rec, fp, ran);
       if (reason.empty()) {
         out.status = "skipped";
@@ -173,7 +173,7 @@ class Runner {
         return false;
       }
       out.reason = reason;
-      const bool resume = rec.value("state", "") == "started" && rec.value("fingerprint", "") == fp && s.can_resume &&
+      const bool resume = rec.state == "started" && rec.fingerprint == fp && s.can_resume &&
                           s.can_resume();
       std::printf("   running: %s%s\n", reason.c_str(), resume ? " (resuming the interrupted attempt)" : "");
       std::fflush(stdout);
@@ -347,26 +347,24 @@ class Runner {
     return fnv1a64_text(text);
   }
 
-  static json read_record(const fs::path& p) {
-    std::ifstream f(p);
-    if (!f) return json::object();
-    try {
-      return json::parse(f);
-    } catch (const std::exception&) {
-      return json::object();
-    }
+  static StageRecord read_record(const fs::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    if (!f) return {};
+    std::ostringstream text;
+    text << f.rdbuf();
+    return parse_stage_record(text.str());
   }
 
   /// "" when the stage can be skipped, else why it must run.
-  std::string up_to_date(const Stage& s, const json& rec, const std::string& fp, const std::set<std::string>& ran) {
+  std::string up_to_date(const Stage& s, const StageRecord& rec, const std::string& fp, const std::set<std::string>& ran) {
     std::error_code ec;
     for (const auto& p : s.outputs)
       if (!fs::exists(p, ec)) return "no output " + rel(p);
     for (const auto& a : s.after)
       if (ran.count(a)) return "input stage '" + a + "' re-ran";
-    if (rec.value("state", "") != "done") return "no completion record (interrupted or made outside the pipeline)";
-    if (rec.value("fingerprint", "") != fp) {
-      if (rec.contains("settings") && rec["settings"] != s.settings) return "settings changed";
+    if (rec.state != "done") return "no completion record (interrupted or made outside the pipeline)";
+    if (rec.fingerprint != fp) {
+      if (!rec.settings.empty() && rec.settings != s.settings.dump()) return "settings changed";
       return "inputs changed";
     }
     try {
@@ -955,6 +953,21 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   PipelineSummary summary = runner.run(write_run_json);
   write_run_json(summary);
   return summary;
+}
+
+StageRecord parse_stage_record(const std::string& text) {
+  const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return {};
+  auto text_of = [&](const char* key) {
+    const auto it = j.find(key);
+    return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
+  };
+  StageRecord r;
+  r.state = text_of("state");
+  r.fingerprint = text_of("fingerprint");
+  // (parse rejects invalid UTF-8, so dump() cannot throw; replace keeps it so if that changes)
+  if (const auto it = j.find("settings"); it != j.end()) r.settings = it->dump(-1, ' ', false, json::error_handler_t::replace);
+  return r;
 }
 
 std::string format_summary(const PipelineSummary& s) {

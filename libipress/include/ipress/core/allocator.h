@@ -10,6 +10,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "ipress/core/error.h"
+
 namespace ipress {
 
 struct AllocatorStats {
@@ -33,6 +35,28 @@ void release_cached_memory();
 /// lower limit are given back at once (largest first). Throws ipress::Error for limits < -1.
 void set_allocator_cache_limit(int64_t bytes);
 AllocatorStats allocator_stats();
+
+/// Thrown by cached_allocate when an AllocationBudget of the calling thread would be exceeded.
+class AllocationBudgetExceeded : public Error {
+ public:
+  using Error::Error;
+};
+
+/// While alive, tensor allocations made on the constructing thread may take at most `bytes` in
+/// total (rounded sizes; frees do not give budget back); the one that would pass it throws
+/// AllocationBudgetExceeded. For building a model whose size a file dictates: a checkpoint whose
+/// configuration asks for far more parameters than the file holds is refused before the memory is
+/// taken (io/checkpoint.h: model_budget_bytes). Budgets nest; the innermost applies.
+class AllocationBudget {
+ public:
+  explicit AllocationBudget(int64_t bytes);
+  ~AllocationBudget();
+  AllocationBudget(const AllocationBudget&) = delete;
+  AllocationBudget& operator=(const AllocationBudget&) = delete;
+
+ private:
+  int64_t outer_bytes_, outer_used_;
+};
 /// The size class a request of `bytes` is rounded up to.
 size_t allocator_round_size(size_t bytes);
 

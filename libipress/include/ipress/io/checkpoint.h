@@ -16,6 +16,8 @@
 #include <map>
 #include <string>
 
+#include "ipress/core/allocator.h"
+#include "ipress/core/error.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/nn/module.h"
 #include "ipress/optim/adam.h"
@@ -45,6 +47,29 @@ CheckpointMeta read_checkpoint_meta(const std::string& path);
 /// an optimizer is requested but the file has no optimiser state. Returns the file's metadata.
 CheckpointMeta load_checkpoint(const std::string& path, nn::Module& model, const std::string& model_type,
                                const std::string& model_config, optim::Adam* optimizer = nullptr);
+
+/// The memory a model built from the configuration of the checkpoint at `path` may take: every
+/// parameter is stored in the file (loading is strict), so 4 x the file's size + 256 MiB leaves
+/// room for construction temporaries while refusing a configuration that claims far more.
+int64_t model_budget_bytes(const std::string& path);
+
+/// Builds the model of a checkpoint: make() (which parses the configuration and constructs) under
+/// AllocationBudget(model_budget_bytes(path)). Any ipress::Error from make() comes out naming path
+/// (the configuration's own messages do not know the file); an exceeded budget says the
+/// configuration asks for more than the file holds.
+template <class Make>
+auto build_checkpoint_model(const std::string& path, Make&& make) -> decltype(make()) {
+  try {
+    AllocationBudget budget(model_budget_bytes(path));
+    return make();
+  } catch (const AllocationBudgetExceeded& e) {
+    throw Error(path + ": its model configuration needs more memory than its weights could fill (" + e.what() +
+                "); a corrupt or edited ipress.model_config?");
+  } catch (const Error& e) {
+    if (std::string(e.what()).find(path) != std::string::npos) throw;
+    throw Error(path + ": " + e.what());
+  }
+}
 
 /// Tensors of a safetensors file as (name, float32 tensor) pairs in sorted name order; float
 /// dtypes converted, integer dtypes (e.g. PyTorch's int64 num_batches_tracked) widened to float.

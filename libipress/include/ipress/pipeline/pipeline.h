@@ -100,6 +100,15 @@ struct PipelineSummary {
 /// Runs (or resumes) the pipeline, printing a header per stage on stdout.
 PipelineSummary run_pipeline(const PipelineOptions& options);
 
+/// What the runner reads of a stage's record (<out>/.pipeline/<stage key>.json): its state
+/// ("started" while the stage runs, "done" once its outputs validated), the fingerprint of its
+/// settings and inputs, and its settings (compact JSON, "" if absent). Never throws: a record that
+/// is not JSON, not an object, or holds fields of other types reads as empty (the stage reruns).
+struct StageRecord {
+  std::string state, fingerprint, settings;
+};
+StageRecord parse_stage_record(const std::string& text);
+
 /// The end-of-run table: stage, status, wall time, output; and where the report is.
 std::string format_summary(const PipelineSummary& summary);
 
