@@ -65,6 +65,32 @@ TEST(OutputLock, AKilledHoldersLockIsReleased) {
   ::close(ready[1]);
 }
 
+TEST(OutputLock, AWaitingLockIsGrantedWhenTheHolderFinishes) {
+  ipress::testing::TempDir dir;
+  const std::string out = dir.file("features.h5");
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {  // hold the lock for 300 ms, then exit (the kernel releases it)
+    const int fd = ::open((out + ".lock").c_str(), O_RDWR | O_CREAT, 0644);
+    if (fd < 0 || ::flock(fd, LOCK_EX | LOCK_NB) != 0) ::_exit(1);
+    const char c = 'x';
+    if (::write(ready[1], &c, 1) != 1) ::_exit(1);
+    ::usleep(300000);
+    ::_exit(0);
+  }
+  char c = 0;
+  ASSERT_EQ(::read(ready[0], &c, 1), 1);
+  EXPECT_THROW(OutputLock(out, "features"), Error);  // without waiting: refused
+  { const OutputLock waited(out, "features", /*wait=*/true); }  // blocks until the child exits
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);  // it held the lock as intended
+  ::close(ready[0]);
+  ::close(ready[1]);
+}
+
 TEST(OutputLock, AnUncreatableLockFileIsNamed) {
   ipress::testing::TempDir dir;
   const std::string out = dir.file("no/such/dir/eval.h5");

@@ -35,12 +35,16 @@ std::string process_name() {
 
 }  // namespace
 
-OutputLock::OutputLock(const std::string& path, const std::string& what) : lock_path_(path + ".lock") {
+OutputLock::OutputLock(const std::string& path, const std::string& what, bool wait) : lock_path_(path + ".lock") {
   for (;;) {
     fd_ = ::open(lock_path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd_ < 0)
       throw Error(lock_path_ + ": " + what + " cannot create its lock file (" + std::strerror(errno) + ")");
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    int rc;
+    do {
+      rc = ::flock(fd_, wait ? LOCK_EX : LOCK_EX | LOCK_NB);
+    } while (rc != 0 && errno == EINTR);
+    if (rc != 0) {
       const int err = errno;
       ::close(fd_);
       fd_ = -1;

@@ -13,8 +13,11 @@ namespace ipress {
 
 class OutputLock {
  public:
-  /// `what` names the command for the messages ("pipeline", "train-policy").
-  OutputLock(const std::string& path, const std::string& what);
+  /// `what` names the command for the messages ("pipeline", "train-policy"). wait = true blocks
+  /// until the holder releases the lock instead of refusing (for outputs several processes may
+  /// each need to bring up to date, such as a shared feature cache: the first rebuilds it, the
+  /// others then find it valid).
+  OutputLock(const std::string& path, const std::string& what, bool wait = false);
   ~OutputLock();
   OutputLock(const OutputLock&) = delete;
   OutputLock& operator=(const OutputLock&) = delete;
