@@ -15,6 +15,7 @@ void add_train_policy_command(CLI::App& app) {
   auto strategy = std::make_shared<std::string>();
   auto ast = std::make_shared<std::string>();
   auto features = std::make_shared<std::string>();
+  auto pooling = std::make_shared<std::string>("cls");
   opt->threads = int(std::max(1u, std::thread::hardware_concurrency()));
   CLI::App* sub = app.add_subcommand("train-policy", "train a Diffusion Policy with an integration strategy");
   sub->add_option("--data", opt->data_path, "demonstrations (HDF5 from collect)")->required();
@@ -54,18 +55,25 @@ void add_train_policy_command(CLI::App& app) {
                   "width of a learned linear projection of the strategy's low-dim input (button state, AST logits "
                   "or embedding) per frame before it joins the image features (0: concatenated as is)")
       ->capture_default_str();
+  sub->add_option("--ast-pooling", *pooling,
+                  "the AST vector an embedding strategy reads per step: cls (AST's pooled output) | patch-max "
+                  "(per channel, the maximum over the patch tokens; the quick pipeline's)")
+      ->check(CLI::IsMember({"cls", "patch-max"}))
+      ->capture_default_str();
   sub->add_option("--down-dims", opt->down_dims, "override the U-Net's channels per level, e.g. 32,64,128")
       ->delimiter(',');
   sub->add_flag("--resume", opt->resume, "continue from <out>.train.safetensors");
   sub->add_flag_callback("--no-color-jitter", [opt]() { opt->color_jitter = {}; },
                          "train without colour jitter (default: brightness 0.3, contrast 0.4, saturation 0.5, hue "
                          "0.08, sharpness 0.5)");
-  sub->callback([opt, strategy, ast, features]() {
+  sub->callback([opt, strategy, ast, features, pooling]() {
     opt->strategy = diffusion::parse_strategy(*strategy);
+    opt->ast_pooling = nn::parse_ast_pooling(*pooling);
     if (diffusion::required_ast_task(opt->strategy).empty() && !ast->empty())
       std::fprintf(stderr, "train-policy: strategy %s uses no AST; --ast %s ignored\n", strategy->c_str(), ast->c_str());
     const diffusion::AstBinding bind =
-        diffusion::bind_ast(opt->strategy, *ast, opt->data_path, opt->out_path, *features, opt->threads);
+        diffusion::bind_ast(opt->strategy, *ast, opt->data_path, opt->out_path, *features, opt->threads,
+                            /*quiet=*/false, opt->ast_pooling);
     opt->features = bind.features.get();
     opt->ast_path = bind.path;
     opt->ast_hash = bind.hash;

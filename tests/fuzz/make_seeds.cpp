@@ -127,6 +127,7 @@ int main(int argc, char** argv) {
     rows.dim = 4;
     rows.classes = 1;
     for (int64_t i = 0; i < rows.n * rows.dim; ++i) rows.embedding.push_back(float(i % 7) - 3.f);
+    for (int64_t i = 0; i < rows.n * rows.dim; ++i) rows.patch_max.push_back(float(i % 5));
     for (int64_t i = 0; i < rows.n; ++i) rows.logits.push_back(i % 3 ? -2.f : 2.f);
     write_feature_cache(fresh(dir / "feature_cache/features.h5"), reader, (dir / "checkpoint/ast_click.safetensors").string(),
                         "click", 0.5, rows);

@@ -10,6 +10,7 @@
 #include "ipress/audio/click_detector.h"
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
+#include "ipress/data/hdf5.h"
 #include "unit/click_test_data.h"
 
 using namespace ipress;
@@ -58,10 +59,14 @@ TEST(FeatureCache, ContentReuseAndRebuild) {
       const int64_t T = reader.meta(ep).num_samples;
       EXPECT_EQ(fc.num_steps(ep), T);
       const std::vector<float> e = fc.embedding(ep), l = fc.logits(ep);
+      const std::vector<float> pm = fc.embedding(ep, nn::AstPooling::PatchMax);
       const std::vector<uint8_t> s = fc.predicted_state(ep);
       ASSERT_EQ(e.size(), size_t(T * 192));
+      ASSERT_EQ(pm.size(), size_t(T * 192));
       ASSERT_EQ(l.size(), size_t(T));
       for (int64_t i = 0; i < T * 192; ++i) ASSERT_NEAR(e[i], ref.embedding[k0 * 192 + i], 1e-5);
+      for (int64_t i = 0; i < T * 192; ++i) ASSERT_NEAR(pm[i], ref.patch_max[k0 * 192 + i], 1e-5);
+      EXPECT_NE(pm, e);
       for (int64_t t = 0; t < T; ++t) {
         ASSERT_NEAR(l[t], ref.logits[k0 + t], 1e-5);
         EXPECT_EQ(s[t], 1.0 / (1.0 + std::exp(-l[t])) >= 0.5 ? 1 : 0);
@@ -81,6 +86,27 @@ TEST(FeatureCache, ContentReuseAndRebuild) {
   EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Reused);
   o.force = true;
   EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Built);
+  // A cache of format 1 (before embedding_patch_max): its cls embedding still reads, the
+  // patch-max one is an error naming the file, and ensure_feature_cache rebuilds it.
+  {
+    h5::File f = h5::File::open(out, h5::File::Mode::ReadWrite);
+    f.set_attr("format_version", int64_t{1});
+  }
+  {
+    FeatureCache old(out);
+    EXPECT_NO_THROW(old.embedding(old.episodes().front()));
+    std::string msg;
+    try {
+      old.embedding(old.episodes().front(), nn::AstPooling::PatchMax);
+    } catch (const Error& e) {
+      msg = e.what();
+    }
+    EXPECT_NE(msg.find(out), std::string::npos) << msg;
+    EXPECT_NE(msg.find("ipress features --force"), std::string::npos) << msg;
+  }
+  o.force = false;
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Built);
+  EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Reused);
   // Not a cache.
   EXPECT_THROW(FeatureCache{data}, Error);
   EXPECT_FALSE(std::filesystem::exists(out + ".tmp"));

@@ -74,6 +74,15 @@ TEST(Policy, StrategiesAndPresets) {
   const PolicyConfig back = PolicyConfig::from_json(p.to_json());
   EXPECT_EQ(back.to_json(), p.to_json());
   EXPECT_THROW(PolicyConfig::from_json("{\"strategy\":\"oracle\"}"), Error);
+  // ast_pooling: written only when not cls (older checkpoints read as cls), round-trips, checked.
+  EXPECT_EQ(p.to_json().find("ast_pooling"), std::string::npos);
+  EXPECT_EQ(back.ast_pooling, nn::AstPooling::Cls);
+  PolicyConfig pm = p;
+  pm.ast_pooling = nn::AstPooling::PatchMax;
+  EXPECT_EQ(PolicyConfig::from_json(pm.to_json()).ast_pooling, nn::AstPooling::PatchMax);
+  std::string bad = pm.to_json();
+  bad.replace(bad.find("patch-max"), 9, "mean");
+  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
 }
 
 TEST(Policy, GlobalConditionLayoutAndNormalisers) {

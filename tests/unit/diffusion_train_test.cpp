@@ -230,6 +230,15 @@ TEST(DiffusionTrain, Errors) {
   EXPECT_THROW(parse_strategy("audio-only"), Error);
   EXPECT_EQ(parse_strategy("soft-sensor"), Strategy::SoftSensor);
   o.strategy = Strategy::Oracle;
+  o.ast_pooling = nn::AstPooling::PatchMax;  // a pooling for a strategy that reads no embedding
+  try {
+    train_policy(o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("applies to the embedding strategies"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("not oracle"), std::string::npos) << e.what();
+  }
+  o.ast_pooling = nn::AstPooling::Cls;
   o.resume = true;
   EXPECT_THROW(train_policy(o), Error);  // nothing to resume
 }

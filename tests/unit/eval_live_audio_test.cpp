@@ -145,4 +145,21 @@ TEST(LiveAst, LiveFeaturesOfARecordedDemoEqualTheCachedOnes) {
   std::printf("live vs cached AST outputs over %lld windows: max |diff| embedding %.2e, logit %.2e\n",
               static_cast<long long>(compared), max_e, max_l);
   EXPECT_THROW(eval::LiveAst(data, 0.05), Error);  // not an AST checkpoint
+
+  // The patch-max embedding, live and cached, of the first episode.
+  eval::LiveAst live_max(ck, 0.1, nn::AstPooling::PatchMax);
+  const std::string ep = reader.episodes().front();
+  const sim::EpisodeRecord r = reader.load(ep);
+  const std::vector<float> pm = fc.embedding(ep, nn::AstPooling::PatchMax);
+  const size_t p = static_cast<size_t>(r.mic_preroll_samples), hop = 4800;
+  live_max.reset(std::vector<float>(r.mic.begin(), r.mic.begin() + static_cast<std::ptrdiff_t>(p)));
+  double max_pm = 0;
+  for (int64_t t = 1; t < static_cast<int64_t>(r.actions.size()); ++t) {
+    live_max.push(std::vector<float>(r.mic.begin() + static_cast<std::ptrdiff_t>(p + (t - 1) * hop),
+                                     r.mic.begin() + static_cast<std::ptrdiff_t>(p + t * hop)));
+    const eval::LiveAstOutput out = live_max.compute();
+    for (size_t k = 0; k < 192; ++k)
+      max_pm = std::max(max_pm, std::abs(double(out.embedding[k]) - pm[static_cast<size_t>(t - 1) * 192 + k]));
+  }
+  EXPECT_LE(max_pm, 1e-4);
 }

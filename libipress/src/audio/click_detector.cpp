@@ -220,6 +220,7 @@ WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, c
   out.dim = model.config().hidden_size;
   out.classes = model.config().num_classes;
   out.embedding.resize(static_cast<size_t>(out.n * out.dim));
+  out.patch_max.resize(static_cast<size_t>(out.n * out.dim));
   out.logits.resize(static_cast<size_t>(out.n * out.classes));
   const int64_t wsize = data::kWindowFrames * data::kWindowBins;
   std::unique_ptr<ProgressBar> bar;
@@ -233,6 +234,7 @@ WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, c
     }
     nn::AstOutput o = model.forward(x);
     std::copy(o.embedding.data(), o.embedding.data() + b * out.dim, out.embedding.begin() + k0 * out.dim);
+    std::copy(o.patch_max.data(), o.patch_max.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
     std::copy(o.logits.data(), o.logits.data() + b * out.classes, out.logits.begin() + k0 * out.classes);
     if (bar) bar->advance(b);
   }
@@ -525,6 +527,7 @@ void write_features(const FinetuneOptions& o, const data::DatasetReader& reader,
     const auto [out, k0] = rows_of.at(name);
     const int64_t T = reader.meta(name).num_samples;
     all.embedding.insert(all.embedding.end(), out->embedding.begin() + k0 * all.dim, out->embedding.begin() + (k0 + T) * all.dim);
+    all.patch_max.insert(all.patch_max.end(), out->patch_max.begin() + k0 * all.dim, out->patch_max.begin() + (k0 + T) * all.dim);
     all.logits.insert(all.logits.end(), out->logits.begin() + k0 * all.classes, out->logits.begin() + (k0 + T) * all.classes);
     all.n += T;
   }

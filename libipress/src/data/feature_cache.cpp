@@ -6,9 +6,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include "ipress/audio/click_detector.h"
 #include "ipress/core/error.h"
+#include "ipress/core/output_lock.h"
 #include "ipress/core/threads.h"
 #include "ipress/core/version.h"
 #include "ipress/data/audio_windows.h"
@@ -45,6 +47,8 @@ bool cache_valid(const std::string& out, const std::string& hash, const DatasetR
     if (f.attr_string("ast_hash") != hash) return false;
     if (f.attr_int("dataset_total") != reader.info().total) return false;
     if (f.attr_strings("dataset_episodes") != reader.episodes()) return false;
+    // Caches before format 2 have no embedding_patch_max.
+    if (!f.has_attr("format_version") || f.attr_int("format_version") < kFeatureCacheFormat) return false;
     return true;
   } catch (const Error&) {
     return false;
@@ -57,6 +61,15 @@ CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
   if (o.data.empty() || o.ast.empty() || o.out.empty()) throw Error("features: --data, --ast and --out are required");
   DatasetReader reader(o.data);
   const std::string hash = file_content_hash(o.ast);
+  // Trainings running at once may share one cache: the first to get here rebuilds a stale one,
+  // the others wait and then find it valid. A valid cache in a directory where no lock file can
+  // be made (read-only) is still reused.
+  std::optional<OutputLock> lock;
+  try {
+    lock.emplace(o.out, "features", /*wait=*/true);
+  } catch (const Error&) {
+    if (o.force || !cache_valid(o.out, hash, reader)) throw;
+  }
   if (!o.force && cache_valid(o.out, hash, reader)) {
     if (!o.quiet) std::fprintf(stderr, "features: %s is up to date for %s (%s), reused\n", o.out.c_str(), o.ast.c_str(), hash.c_str());
     return CacheStatus::Reused;
@@ -78,7 +91,7 @@ void write_feature_cache(const std::string& out, const DatasetReader& reader, co
                          double threshold, const audio::WindowOutputs& wo) {
   const std::string& data_path = reader.path();
   if (wo.n != reader.info().total || static_cast<int64_t>(wo.embedding.size()) != wo.n * wo.dim ||
-      static_cast<int64_t>(wo.logits.size()) != wo.n * wo.classes)
+      static_cast<int64_t>(wo.patch_max.size()) != wo.n * wo.dim || static_cast<int64_t>(wo.logits.size()) != wo.n * wo.classes)
     throw Error(out + ": " + std::to_string(wo.n) + " feature rows for the " + std::to_string(reader.info().total) +
                 " steps of " + data_path);
   const bool click = task == "click" && wo.classes == 1;
@@ -86,6 +99,7 @@ void write_feature_cache(const std::string& out, const DatasetReader& reader, co
   try {
     h5::File f = h5::File::create(tmp);
     f.set_attr("kind", "ast_features");
+    f.set_attr("format_version", kFeatureCacheFormat);
     f.set_attr("ast_hash", file_content_hash(ast));
     f.set_attr("ast_path", ast);
     f.set_attr("ast_task", task);
@@ -102,6 +116,8 @@ void write_feature_cache(const std::string& out, const DatasetReader& reader, co
       const int64_t T = reader.meta(name).num_samples;
       h5::Group g = data.create_group(name);
       g.write_dataset<float>("embedding", wo.embedding.data() + k0 * wo.dim, {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.dim)});
+      g.write_dataset<float>("embedding_patch_max", wo.patch_max.data() + k0 * wo.dim,
+                             {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.dim)});
       g.write_dataset<float>("logits", wo.logits.data() + k0 * wo.classes, {static_cast<uint64_t>(T), static_cast<uint64_t>(wo.classes)});
       std::vector<uint8_t> state(static_cast<size_t>(T), 0);
       std::vector<int64_t> cls(static_cast<size_t>(T), 0);
@@ -132,6 +148,7 @@ FeatureCache::FeatureCache(const std::string& path) : path_(path) {
   dim_ = f.attr_int("embedding_dim");
   classes_ = f.attr_int("num_classes");
   episodes_ = f.attr_strings("dataset_episodes");
+  format_ = f.has_attr("format_version") ? f.attr_int("format_version") : 1;
 }
 
 bool FeatureCache::matches(const std::string& ast_path) const { return file_content_hash(ast_path) == ast_hash_; }
@@ -145,7 +162,13 @@ std::vector<T> read_ep(const std::string& path, const std::vector<std::string>& 
 }
 }  // namespace
 
-std::vector<float> FeatureCache::embedding(const std::string& ep) const { return read_ep<float>(path_, episodes_, ep, "embedding"); }
+std::vector<float> FeatureCache::embedding(const std::string& ep, nn::AstPooling pooling) const {
+  if (pooling == nn::AstPooling::Cls) return read_ep<float>(path_, episodes_, ep, "embedding");
+  if (format_ < 2)
+    throw Error(path_ + ": a feature cache of format " + std::to_string(format_) + ", without the " +
+                nn::ast_pooling_name(pooling) + " embedding; rebuild it with `ipress features --force`");
+  return read_ep<float>(path_, episodes_, ep, "embedding_patch_max");
+}
 std::vector<float> FeatureCache::logits(const std::string& ep) const { return read_ep<float>(path_, episodes_, ep, "logits"); }
 std::vector<uint8_t> FeatureCache::predicted_state(const std::string& ep) const {
   return read_ep<uint8_t>(path_, episodes_, ep, "predicted_state");

@@ -45,14 +45,15 @@ void check_ast_task(Strategy s, const std::string& task, const std::string& ast_
               " is an AST of task '" + task + "'" + (task == "generic" ? " (the generic, not fine-tuned AST)" : ""));
 }
 
-CachedAstFeatures::CachedAstFeatures(const std::string& cache_path, AstFeatureKind kind) : path_(cache_path) {
+CachedAstFeatures::CachedAstFeatures(const std::string& cache_path, AstFeatureKind kind, nn::AstPooling pooling)
+    : path_(cache_path) {
   if (kind == AstFeatureKind::None) throw Error("CachedAstFeatures: kind must be Embedding or Logits");
   data::FeatureCache cache(cache_path);
   hash_ = cache.ast_hash();
   task_ = cache.ast_task();
   dim_ = kind == AstFeatureKind::Embedding ? cache.embedding_dim() : cache.num_classes();
   for (const auto& ep : cache.episodes()) {
-    std::vector<float> v = kind == AstFeatureKind::Embedding ? cache.embedding(ep) : cache.logits(ep);
+    std::vector<float> v = kind == AstFeatureKind::Embedding ? cache.embedding(ep, pooling) : cache.logits(ep);
     if (dim_ <= 0 || int64_t(v.size()) % dim_ != 0)
       throw Error(cache_path + ": episode " + ep + " holds " + std::to_string(v.size()) + " values, not rows of " +
                   std::to_string(dim_));
@@ -80,7 +81,7 @@ std::string default_feature_cache_path(const std::string& out_path, const std::s
 }
 
 AstBinding bind_ast(Strategy s, const std::string& ast_path, const std::string& data_path, const std::string& out_path,
-                    const std::string& cache_path, int threads, bool quiet) {
+                    const std::string& cache_path, int threads, bool quiet, nn::AstPooling pooling) {
   AstBinding b;
   const std::string need = required_ast_task(s);
   if (need.empty()) return b;
@@ -108,7 +109,7 @@ AstBinding bind_ast(Strategy s, const std::string& ast_path, const std::string& 
   fo.quiet = quiet;
   data::ensure_feature_cache(fo);
   b.cache_path = fo.out;
-  b.features = std::make_unique<CachedAstFeatures>(fo.out, kind);
+  b.features = std::make_unique<CachedAstFeatures>(fo.out, kind, pooling);
   if (b.features->hash() != b.hash)
     throw Error(fo.out + ": feature cache of AST " + b.features->hash() + ", not of " + ast_path + " (" + b.hash + ")");
   return b;

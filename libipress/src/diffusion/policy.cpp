@@ -130,6 +130,7 @@ std::string PolicyConfig::to_json() const {
   j["keypoint_temperature"] = keypoint_temperature;
   j["low_dim"] = low_dim;
   if (low_dim_embed > 0) j["low_dim_embed"] = low_dim_embed;  // absent: 0 (as before the option)
+  if (ast_pooling != nn::AstPooling::Cls) j["ast_pooling"] = nn::ast_pooling_name(ast_pooling);  // absent: cls
   j["down_dims"] = down_dims;
   j["step_embed_dim"] = step_embed_dim;
   j["kernel_size"] = kernel_size;
@@ -156,6 +157,7 @@ PolicyConfig PolicyConfig::from_json(const std::string& text) {
     c.keypoint_temperature = j.value("keypoint_temperature", 1.0);  // absent before session 10
     c.low_dim = j.at("low_dim").get<int64_t>();
     c.low_dim_embed = j.value("low_dim_embed", int64_t{0});
+    c.ast_pooling = nn::parse_ast_pooling(j.value("ast_pooling", std::string("cls")));
     c.down_dims = j.at("down_dims").get<std::vector<int64_t>>();
     c.step_embed_dim = j.at("step_embed_dim").get<int64_t>();
     c.kernel_size = j.at("kernel_size").get<int64_t>();

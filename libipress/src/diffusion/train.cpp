@@ -192,6 +192,11 @@ TrainResult train_policy(const TrainOptions& o) {
   }
   if (o.low_dim_embed < 0) throw Error("train-policy: --low-dim-embed must be >= 0, got " + std::to_string(o.low_dim_embed));
   cfg.low_dim_embed = o.low_dim_embed;
+  if (o.ast_pooling != nn::AstPooling::Cls && ast_feature_kind(o.strategy) != AstFeatureKind::Embedding)
+    throw Error(std::string("train-policy: --ast-pooling ") + nn::ast_pooling_name(o.ast_pooling) +
+                " applies to the embedding strategies (generic-embedding, deep-fusion-embedding), not " +
+                strategy_name(o.strategy));
+  cfg.ast_pooling = o.ast_pooling;
   if (o.features) cfg.feature_hash = o.features->hash();
   else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
   SequenceSampler sampler(train.lengths, cfg.horizons, o.pad_after);

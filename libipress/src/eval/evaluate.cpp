@@ -161,10 +161,11 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
     throw Error("evaluate: --inference-steps is DDIM's; DDPM always runs all training steps");
   const int64_t steps = options.inference_steps;
   const bool ddpm = options.ddpm;
-  return evaluate_policy(options, [first, path, ast_path, latency, steps, ddpm](sim::SimCell&,
-                                                                               int worker) -> std::unique_ptr<sim::Policy> {
+  const nn::AstPooling pooling = first->config().ast_pooling;
+  return evaluate_policy(options, [first, path, ast_path, latency, steps, ddpm, pooling](
+                                      sim::SimCell&, int worker) -> std::unique_ptr<sim::Policy> {
     std::unique_ptr<LiveAst> ast;
-    if (!ast_path.empty()) ast = std::make_unique<LiveAst>(ast_path, latency);
+    if (!ast_path.empty()) ast = std::make_unique<LiveAst>(ast_path, latency, pooling);
     return std::make_unique<DiffusionAdapter>(worker == 0 ? first : diffusion::load_policy(path), std::move(ast), steps,
                                               ddpm);
   });

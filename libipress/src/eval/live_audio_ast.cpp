@@ -7,7 +7,8 @@
 
 namespace ipress::eval {
 
-LiveAst::LiveAst(const std::string& ast_path, double latency_s) : ck_(audio::load_ast_checkpoint(ast_path)) {
+LiveAst::LiveAst(const std::string& ast_path, double latency_s, nn::AstPooling pooling)
+    : ck_(audio::load_ast_checkpoint(ast_path)), pooling_(pooling) {
   LiveAudioConfig c;
   c.latency_s = latency_s;
   c.norm = ck_.norm;
@@ -21,7 +22,7 @@ LiveAstOutput LiveAst::compute() {
   NoGradGuard no_grad;
   const Tensor x = from_vector(live_->features(), {1, live_->num_frames(), live_->num_bins()});
   const nn::AstOutput out = ck_.model->forward(x);
-  return {out.embedding.to_vector(), out.logits.to_vector()};
+  return {out.pooled(pooling_).to_vector(), out.logits.to_vector()};
 }
 
 float LiveAst::predicted_state(const LiveAstOutput& out) const {

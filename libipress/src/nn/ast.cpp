@@ -262,8 +262,17 @@ AstOutput AST::forward(const Tensor& fbank) {
   Tensor cls = squeeze(narrow(out.hidden, 1, 0, 1), 1);
   Tensor dist = squeeze(narrow(out.hidden, 1, 1, 1), 1);
   out.embedding = mul(add(cls, dist), 0.5f);
+  out.patch_max = max(narrow(out.hidden, 1, 2, config_.num_patches()), 1);
   out.logits = classify(out.embedding);
   return out;
+}
+
+const char* ast_pooling_name(AstPooling pooling) { return pooling == AstPooling::PatchMax ? "patch-max" : "cls"; }
+
+AstPooling parse_ast_pooling(const std::string& name) {
+  if (name == "cls") return AstPooling::Cls;
+  if (name == "patch-max") return AstPooling::PatchMax;
+  throw Error("unknown AST pooling '" + name + "' (known: cls, patch-max)");
 }
 
 }  // namespace ipress::nn

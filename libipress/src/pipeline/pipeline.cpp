@@ -733,16 +733,21 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
     if (!cache_stage.empty() && cache_stage != ast_stage) s.after.push_back(cache_stage);
     s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
+    // The pooling is an input of the embedding strategies only: the others' records stay as they were.
+    const nn::AstPooling pooling = diffusion::ast_feature_kind(strat) == diffusion::AstFeatureKind::Embedding
+                                       ? p.policy_ast_pooling
+                                       : nn::AstPooling::Cls;
+    if (pooling == nn::AstPooling::Cls) s.settings["train_policy"].erase("ast_pooling");
     const std::string train_state = policy.string() + ".train.safetensors";
     s.partial = {train_state, policy.string() + ".ema-partial.safetensors", policy.string() + ".log.jsonl",
                  policy.string() + ".loss.svg"};
     s.can_resume = [train_state] { return fs::exists(train_state); };
     const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
-    s.run = [&, strat, policy, cache, seed, ast, checkpoint_every](bool resume) {
+    s.run = [&, strat, policy, cache, seed, ast, checkpoint_every, pooling](bool resume) {
       // The AST checked for the strategy's task, its feature cache (made by the features stage,
       // reused here) and the source over it.
       const diffusion::AstBinding bind = diffusion::bind_ast(strat, ast.string(), demos.string(), policy.string(),
-                                                             cache.string(), threads, !o.progress);
+                                                             cache.string(), threads, !o.progress, pooling);
       diffusion::TrainOptions t;
       t.data_path = demos.string();
       t.out_path = policy.string();
@@ -765,6 +770,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       t.keypoint_temperature = p.policy_keypoint_temperature;
       t.pad_after = p.policy_pad_after;
       t.low_dim_embed = p.policy_low_dim_embed;
+      t.ast_pooling = pooling;
       if (p.policy_lr > 0) t.lr = p.policy_lr;
       t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
       const diffusion::TrainResult r = diffusion::train_policy(t);
@@ -775,7 +781,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.child_log = policy.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
     s.group = "train-policy";
-    s.child_args = [&, name, policy, cache, seed, ast, checkpoint_every](bool resume, int child_threads) {
+    s.child_args = [&, name, policy, cache, seed, ast, checkpoint_every, pooling](bool resume, int child_threads) {
       std::vector<std::string> a = {"train-policy", "--data", demos.string(), "--strategy", name,
                                     "--out", policy.string(), "--preset", p.policy_preset,
                                     "--steps", std::to_string(p.policy_steps), "--batch", std::to_string(p.policy_batch),
@@ -795,6 +801,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
         a.insert(a.end(), {"--keypoint-temperature", arg_number(p.policy_keypoint_temperature)});
       if (p.policy_pad_after >= 0) a.insert(a.end(), {"--pad-after", std::to_string(p.policy_pad_after)});
       if (p.policy_low_dim_embed > 0) a.insert(a.end(), {"--low-dim-embed", std::to_string(p.policy_low_dim_embed)});
+      if (pooling != nn::AstPooling::Cls) a.insert(a.end(), {"--ast-pooling", nn::ast_pooling_name(pooling)});
       if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
       if (resume) a.push_back("--resume");
       return a;

@@ -40,6 +40,8 @@ std::string PipelinePreset::to_json() const {
   // Only when set, so that records of runs made before the field existed stay valid.
   if (policy_pad_after >= 0) j["train_policy"]["pad_after"] = policy_pad_after;
   if (policy_low_dim_embed > 0) j["train_policy"]["low_dim_embed"] = policy_low_dim_embed;
+  // (recorded in the settings of the embedding strategies' trainings only: pipeline.cpp)
+  if (policy_ast_pooling != nn::AstPooling::Cls) j["train_policy"]["ast_pooling"] = nn::ast_pooling_name(policy_ast_pooling);
   j["evaluate"] = {{"rollouts", rollouts},
                    {"video_first", video_first},
                    {"audio_latency_ms", audio_latency_ms},
@@ -117,6 +119,7 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.policy_encoder = "tiny";
     p.policy_down_dims = {16, 32, 64};
     p.policy_warmup_steps = 2;
+    p.policy_ast_pooling = nn::AstPooling::PatchMax;  // as quick, so the tests run its path
     p.rollouts = 2;
     p.video_first = 0;
     p.rollout_time_limit_s = 4;
@@ -181,6 +184,13 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // seeds: deep-fusion-embedding 61 % -> 79 %, deep-fusion-logits 43 % -> 78 %, soft-sensor
     // 91 % -> 89 %, oracle 93 % with it (the three-seed study, bench/RESULTS.md, "Study").
     p.policy_low_dim_embed = 32;
+    // The embedding strategies read the maximum over the AST's patch tokens, not its pooled
+    // (cls + dist) output: the generic encoder's pooled output does not move when the click enters
+    // the 3-s window (salience 1.2; its policies failed, 8 %), its patch tokens do (click probe F1
+    // 0.81 -> 0.96). On the study's data, AST and seeds: generic-embedding 13/5/5 % -> 55/57/47 %,
+    // deep-fusion-embedding 78/73/70 % -> 80/65/45 % (its fine-tuned pooled output hears the click
+    // already); one recipe for both (bench/RESULTS.md, "Study", session 16).
+    p.policy_ast_pooling = nn::AstPooling::PatchMax;
     p.rollouts = 40;
     p.video_first = 2;
     p.rollout_time_limit_s = 15;

@@ -5,19 +5,24 @@
 // File layout (HDF5):
 //   /            attrs kind "ast_features", ast_hash ("fnv1a64:<16 hex>", of the checkpoint's bytes),
 //                ast_path, ast_task ("generic" | "click"), dataset_path, dataset_total (sum of T),
-//                dataset_episodes (list), embedding_dim D, num_classes C, threshold, ipress_version
-//   /data/<ep>/embedding        (T, D) float32   pooled AST embedding
+//                dataset_episodes (list), embedding_dim D, num_classes C, threshold, ipress_version,
+//                format_version (2; caches without it are format 1, without embedding_patch_max)
+//   /data/<ep>/embedding        (T, D) float32   pooled AST embedding (nn::AstPooling::Cls)
+//              embedding_patch_max (T, D) float32 max over the patch tokens (AstPooling::PatchMax)
 //              logits           (T, C) float32
 //              predicted_state  (T,)   uint8     click: sigmoid(logit) >= threshold; generic: 0
 //              predicted_class  (T,)   int64     argmax of the logits (0 for a one-logit head)
 // A cache is VALID for (dataset, checkpoint) when its ast_hash equals the checkpoint's current
-// content hash and its dataset_total / dataset_episodes equal the dataset's; ensure_feature_cache
+// content hash, its dataset_total / dataset_episodes equal the dataset's and its format is the
+// current one; ensure_feature_cache
 // reuses a valid cache and rebuilds (atomically: <out>.tmp then rename) otherwise.
 // Errors (ipress::Error): not an AST checkpoint / wrong input size (audio/click_detector.h), a
 // dataset without audio, opening a file that is not a feature cache, unknown episode.
 #include <cstdint>
 #include <string>
 #include <vector>
+
+#include "ipress/nn/ast.h"
 
 namespace ipress::audio {
 struct WindowOutputs;
@@ -26,6 +31,9 @@ struct WindowOutputs;
 namespace ipress::data {
 
 class DatasetReader;
+
+/// The feature cache format write_feature_cache writes (see the layout above).
+constexpr int64_t kFeatureCacheFormat = 2;
 
 /// "fnv1a64:<16 hex digits>" of the file's bytes.
 std::string file_content_hash(const std::string& path);
@@ -63,14 +71,14 @@ class FeatureCache {
   /// True if the cache was made from this checkpoint's current content.
   bool matches(const std::string& ast_path) const;
   /// (T, D), (T, C), (T,) row-major arrays of one episode.
-  std::vector<float> embedding(const std::string& episode) const;
+  std::vector<float> embedding(const std::string& episode, nn::AstPooling pooling = nn::AstPooling::Cls) const;
   std::vector<float> logits(const std::string& episode) const;
   std::vector<uint8_t> predicted_state(const std::string& episode) const;
   int64_t num_steps(const std::string& episode) const;
 
  private:
   std::string path_, ast_hash_, ast_task_;
-  int64_t dim_ = 0, classes_ = 0;
+  int64_t dim_ = 0, classes_ = 0, format_ = 1;
   std::vector<std::string> episodes_;
 };
 

@@ -43,8 +43,9 @@ constexpr const char* kAstHashKey = "ast_hash";
 /// memory. hash() is the cache's ast_hash.
 class CachedAstFeatures : public FeatureSource {
  public:
-  /// kind must be Embedding or Logits; throws if the file is not a feature cache.
-  CachedAstFeatures(const std::string& cache_path, AstFeatureKind kind);
+  /// kind must be Embedding or Logits (pooling: which embedding, ignored for logits); throws if
+  /// the file is not a feature cache or lacks that embedding.
+  CachedAstFeatures(const std::string& cache_path, AstFeatureKind kind, nn::AstPooling pooling = nn::AstPooling::Cls);
   int64_t dim() const override { return dim_; }
   std::vector<float> features(const std::string& episode, int64_t step) const override;
   std::string hash() const override { return hash_; }
@@ -69,7 +70,9 @@ struct AstBinding {
   std::unique_ptr<CachedAstFeatures> features;  // null for soft-sensor
 };
 /// Throws for a missing / unsuitable AST (see check_ast_task). cache_path "" = the default.
+/// pooling: the embedding the features source reads (embedding strategies only).
 AstBinding bind_ast(Strategy s, const std::string& ast_path, const std::string& data_path, const std::string& out_path,
-                    const std::string& cache_path = "", int threads = 0, bool quiet = false);
+                    const std::string& cache_path = "", int threads = 0, bool quiet = false,
+                    nn::AstPooling pooling = nn::AstPooling::Cls);
 
 }  // namespace ipress::diffusion

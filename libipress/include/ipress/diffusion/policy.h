@@ -21,6 +21,7 @@
 #include "ipress/diffusion/normalizer.h"
 #include "ipress/diffusion/sampler.h"
 #include "ipress/diffusion/scheduler.h"
+#include "ipress/nn/ast.h"
 #include "ipress/nn/module.h"
 #include "ipress/nn/unet1d.h"
 #include "ipress/vision/color.h"
@@ -69,6 +70,9 @@ struct PolicyConfig {
   /// low_dim separately min-max-scaled values (bench/RESULTS.md, "Study"). 0: concatenated as is
   /// (Diffusion Policy's low-dim keys; checkpoints without the key).
   int64_t low_dim_embed = 0;
+  /// Which AST vector the embedding strategies read per step (nn::AstPooling; "ast_pooling" in
+  /// the JSON, absent = cls, as before the option). Other strategies keep Cls.
+  nn::AstPooling ast_pooling = nn::AstPooling::Cls;
   std::vector<int64_t> down_dims = {64, 128, 256};
   int64_t step_embed_dim = 128;
   int64_t kernel_size = 5;

@@ -64,6 +64,9 @@ struct TrainOptions {
   /// PolicyConfig::low_dim_embed: > 0 passes the strategy's low-dim input through a learned
   /// Linear to this width; 0 concatenates it as is.
   int64_t low_dim_embed = 0;
+  /// PolicyConfig::ast_pooling: which AST vector an embedding strategy reads (the features source
+  /// must be of the same pooling: bind_ast). Cls for every other strategy.
+  nn::AstPooling ast_pooling = nn::AstPooling::Cls;
   /// Training augmentation after the random crop (vision/color.h); {} turns it off.
   vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;

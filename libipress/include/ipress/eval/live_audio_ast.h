@@ -18,13 +18,14 @@
 namespace ipress::eval {
 
 struct LiveAstOutput {
-  std::vector<float> embedding;  // (D)
+  std::vector<float> embedding;  // (D), pooled as LiveAst's pooling
   std::vector<float> logits;     // (C)
 };
 
 class LiveAst {
  public:
-  LiveAst(const std::string& ast_path, double latency_s);
+  /// pooling: which vector compute() returns as the embedding (the policy's PolicyConfig::ast_pooling).
+  LiveAst(const std::string& ast_path, double latency_s, nn::AstPooling pooling = nn::AstPooling::Cls);
   void reset(const std::vector<float>& preroll) { live_->reset(preroll); }
   void push(const std::vector<float>& block) { live_->push(block); }
   /// AST outputs of the current window.
@@ -39,6 +40,7 @@ class LiveAst {
   audio::AstCheckpoint ck_;
   std::unique_ptr<LiveAudio> live_;
   double threshold_ = 0.5;
+  nn::AstPooling pooling_ = nn::AstPooling::Cls;
 };
 
 }  // namespace ipress::eval

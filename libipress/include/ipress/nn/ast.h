@@ -89,11 +89,26 @@ class AstLayer : public Module {
   std::shared_ptr<LayerNorm> layernorm_before, layernorm_after;
 };
 
+/// How one vector per window is read from the last layer for a policy (DESIGN.md 7):
+///   Cls       (hidden[:,0] + hidden[:,1]) / 2: the pooled output the head classifies (AST's).
+///   PatchMax  per channel, the maximum over the patch tokens: an event that moves one token
+///             far sets the vector for as long as it stays in the window, however brief it is
+///             and however long the window (max-pooling over time is how audio taggers such as
+///             PANNs keep short events). bench/RESULTS.md, "Study", session 16.
+enum class AstPooling { Cls, PatchMax };
+/// "cls" / "patch-max".
+const char* ast_pooling_name(AstPooling pooling);
+/// Inverse of ast_pooling_name; throws ipress::Error listing the names otherwise.
+AstPooling parse_ast_pooling(const std::string& name);
+
 /// What AST::forward returns.
 struct AstOutput {
   Tensor hidden;     // (B, L, D) after the final LayerNorm
   Tensor embedding;  // (B, D) = (hidden[:,0] + hidden[:,1]) / 2
+  Tensor patch_max;  // (B, D) = max over l >= 2 of hidden[:, l]
   Tensor logits;     // (B, num_classes)
+  /// embedding or patch_max.
+  const Tensor& pooled(AstPooling pooling) const { return pooling == AstPooling::PatchMax ? patch_max : embedding; }
 };
 
 class AST : public Module {

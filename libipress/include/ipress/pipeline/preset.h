@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "ipress/audio/ast_pretrain.h"
+#include "ipress/nn/ast.h"
 
 namespace ipress::pipeline {
 
@@ -61,6 +62,7 @@ struct PipelinePreset {
   double policy_keypoint_temperature = 0;   // 0: Diffusion Policy's 1 (TrainOptions::keypoint_temperature)
   int64_t policy_pad_after = -1;            // -1: Diffusion Policy's Ta - 1 (TrainOptions::pad_after)
   int64_t policy_low_dim_embed = 0;         // 0: low-dim input concatenated as is (TrainOptions::low_dim_embed)
+  nn::AstPooling policy_ast_pooling = nn::AstPooling::Cls;  // the embedding strategies' (TrainOptions::ast_pooling)
   // evaluate (eval/rollouts.h)
   int64_t rollouts = 40;
   int64_t video_first = 2;                  // full frames for the first K rollouts (-1 = all)
