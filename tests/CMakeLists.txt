@@ -6,7 +6,8 @@ include(GoogleTest)
 
 add_library(ipress_test_support INTERFACE)
 target_include_directories(ipress_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(ipress_test_support INTERFACE ipress::ipress GTest::gtest_main ipress_flags)
+# (HDF5's C API too: tests that write files ipress's own writer cannot, such as corrupt ones)
+target_link_libraries(ipress_test_support INTERFACE ipress::ipress GTest::gtest_main ipress_flags HDF5::HDF5)
 target_compile_definitions(ipress_test_support INTERFACE
   IPRESS_FIXTURES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
   IPRESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

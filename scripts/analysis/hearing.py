@@ -1,7 +1,10 @@
 #!/usr/bin/python3
 """What a feature cache (`ipress features`) tells a policy about the press, measured on the demonstrations.
 
-  scripts/analysis/hearing.py FEATURES.h5 DEMOS.h5
+  scripts/analysis/hearing.py FEATURES.h5 DEMOS.h5 [DATASET]
+
+DATASET is the per-step vector to measure: embedding (the AST's pooled cls+dist output, default) or
+embedding_patch_max (the maximum over its patch tokens, train-policy --ast-pooling patch-max).
 
 Prints, for the per-step embeddings of FEATURES.h5 (z-scored per dimension over all steps):
 - click probe: F1 of a class-balanced logistic regression of obs/button_state, fitted on the
@@ -25,10 +28,10 @@ def episodes(features, demos, mask):
     return [n.decode() if isinstance(n, bytes) else n for n in demos["mask"][mask][:]]
 
 
-def main(feat_path, demo_path):
+def main(feat_path, demo_path, key="embedding"):
     F, D = h5py.File(feat_path, "r"), h5py.File(demo_path, "r")
     names = {m: episodes(F, D, m) for m in ("train", "valid")}
-    emb = {n: F["data"][n]["embedding"][:].astype(np.float64) for m in names for n in names[m]}
+    emb = {n: F["data"][n][key][:].astype(np.float64) for m in names for n in names[m]}
     every = np.concatenate(list(emb.values()))
     mu, sd = every.mean(0), every.std(0) + 1e-6
     z = {n: (e - mu) / sd for n, e in emb.items()}
@@ -72,7 +75,7 @@ def main(feat_path, demo_path):
     def clock(n):
         return z[n][:press[n]], np.arange(press[n]) / 10.0
 
-    print(f"{feat_path}: click probe F1 train {f1(Xt, yt):.3f} valid {f1(Xv, yv):.3f}; "
+    print(f"{feat_path} {key}: click probe F1 train {f1(Xt, yt):.3f} valid {f1(Xv, yv):.3f}; "
           f"between-episode share {between / Z.var(0).sum():.2f}; "
           f"click salience {np.median(nj / np.array(typical)):.1f} (press jump {np.median(nj):.2f}, "
           f"other steps {np.median(typical):.2f}), press-jump cosine {cos:.2f}; "
@@ -80,6 +83,6 @@ def main(feat_path, demo_path):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
+    if len(sys.argv) not in (3, 4):
         sys.exit(__doc__)
-    main(sys.argv[1], sys.argv[2])
+    main(*sys.argv[1:])

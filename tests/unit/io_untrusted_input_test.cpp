@@ -3,13 +3,16 @@
 // ipress::Error naming the file (or, for stage records, a record that reads as empty) instead of a
 // foreign exception, a crash or an allocation sized by the file.
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
 #include <filesystem>
+#include <limits>
 
 #include "ipress/audio/click_detector.h"
 #include "ipress/core/allocator.h"
 #include "ipress/core/error.h"
 #include "ipress/core/rng.h"
+#include "ipress/data/hdf5.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/io/safetensors.h"
@@ -153,4 +156,36 @@ TEST(UntrustedInput, StageRecordsOfAnyShapeReadAsEmptyInsteadOfThrowing) {
   const pipeline::StageRecord bad = parse_stage_record("{\"state\": \"done\", \"settings\": {\"x\": \"\xc3\x28\"}}");
   EXPECT_EQ(bad.state, "");
   EXPECT_EQ(bad.settings, "");
+}
+
+// A chunked dataset whose dataspace claims 2^40 floats with no chunk written: a legal HDF5 file of
+// a few KB (reads give the fill value) that would make a reader allocate 4 TiB.
+TEST(UntrustedInput, AnHdf5DatasetLargerThanItsFileCouldHoldIsRefusedBeforeAllocating) {
+  TempDir dir;
+  const std::string path = dir.file("huge.h5");
+  {
+    const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    const hsize_t dims[1] = {hsize_t{1} << 40}, chunk[1] = {1024};
+    const hid_t space = H5Screate_simple(1, dims, nullptr);
+    const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_chunk(dcpl, 1, chunk);
+    const hid_t d = H5Dcreate2(f, "big", H5T_IEEE_F32LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    ASSERT_GE(d, 0);
+    H5Dclose(d);
+    H5Pclose(dcpl);
+    H5Sclose(space);
+    H5Fclose(f);
+  }
+  ASSERT_LT(std::filesystem::file_size(path), 100000u);
+  const data::h5::File f = data::h5::File::open(path);
+  const data::h5::Dataset d = f.open_dataset("big");
+  std::string e = error_of([&] { (void)d.read<float>(); });
+  EXPECT_NE(e.find("more than its file"), std::string::npos) << e;
+  EXPECT_NE(e.find(path), std::string::npos) << e;
+  e = error_of([&] { (void)d.read_rows<float>(0, hsize_t{1} << 39); });
+  EXPECT_NE(e.find("more than its file"), std::string::npos) << e;
+  // a row range whose end wraps past 2^64 is out of range, not a tiny read
+  e = error_of([&] { (void)d.read_rows<float>(std::numeric_limits<uint64_t>::max(), 2); });
+  EXPECT_NE(e.find("out of range"), std::string::npos) << e;
+  EXPECT_EQ(d.read_rows<float>(5, 3), std::vector<float>(3, 0.f));  // a small read of it still works
 }

@@ -4,6 +4,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <numeric>
 #include <type_traits>
 
@@ -19,7 +20,12 @@ enum Kind { kObject = 0, kFile = 1, kType = 2, kSpace = 3, kPlist = 4, kAttr = 5
 
 // HDF5 prints a stack trace on every failed call unless told not to; ipress reports its own errors.
 struct SilenceHdf5 {
-  SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+  SilenceHdf5() {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    // Files come from elsewhere: a filter id in one must not make the library dlopen a plugin
+    // (HDF5_PLUGIN_PATH). ipress writes only the built-in deflate and shuffle filters.
+    H5PLset_loading_state(0);
+  }
 };
 void silence() { static SilenceHdf5 once; }
 
@@ -53,6 +59,30 @@ DType classify(hid_t type) {
     if (is_signed && size == 8) return DType::I64;
   }
   return DType::Other;
+}
+
+// Bytes of the file holding obj (0 if unknown).
+uint64_t file_bytes(hid_t obj) {
+  const hid_t f = H5Iget_file_id(obj);
+  if (f < 0) return 0;
+  hsize_t size = 0;
+  if (H5Fget_filesize(f, &size) < 0) size = 0;
+  H5Fclose(f);
+  return size;
+}
+
+// A read of `elements` values of `bytes_each` stored in obj's file must fit what the file could
+// hold: a corrupt dataspace otherwise sizes the buffer (2^60 elements: std::bad_alloc, or the
+// machine's memory). `stored_compressed` allows deflate's best ratio (~1032:1) over the file;
+// attributes are never compressed. Throws ipress::Error naming `where`.
+void check_fits_file(hid_t obj, uint64_t elements, uint64_t bytes_each, bool stored_compressed, const std::string& where) {
+  const uint64_t fb = file_bytes(obj);
+  if (fb == 0) return;
+  const long double need = static_cast<long double>(elements) * static_cast<long double>(bytes_each);
+  const long double can = static_cast<long double>(fb) * (stored_compressed ? 1100.0L : 1.0L) + 4096.0L;
+  if (need > can)
+    throw Error(where + ": claims " + std::to_string(elements) + " values (" + std::to_string(static_cast<double>(need)) +
+                " bytes), more than its file of " + std::to_string(fb) + " bytes can hold (corrupt dataspace?)");
 }
 
 std::vector<uint64_t> space_shape(hid_t space) {
@@ -240,7 +270,12 @@ std::vector<std::string> Node::attr_strings(const std::string& name) const {
   Handle t(H5Aget_type(a.id()), kType);
   if (H5Tget_class(t.id()) != H5T_STRING) throw Error(where() + ": attribute '" + name + "' is not a string");
   Handle s(H5Aget_space(a.id()), kSpace);
-  const auto n = static_cast<size_t>(H5Sget_simple_extent_npoints(s.id()));
+  const hssize_t np = H5Sget_simple_extent_npoints(s.id());
+  if (np < 0) throw Error(where() + ": attribute '" + name + "': unreadable dataspace");
+  const auto n = static_cast<size_t>(np);
+  // a variable-length string is a global-heap id in the attribute (>= 8 bytes)
+  check_fits_file(a.id(), n, H5Tis_variable_str(t.id()) > 0 ? 8 : std::max<size_t>(1, H5Tget_size(t.id())), false,
+                  where() + ": attribute '" + name + "'");
   return read_string_values(t.id(), n, [&](hid_t mem, void* buf) { return H5Aread(a.id(), mem, buf); },
                             where() + ": attribute '" + name + "'");
 }
@@ -255,8 +290,14 @@ std::vector<uint64_t> Dataset::shape() const {
   return space_shape(s.id());
 }
 uint64_t Dataset::num_elements() const {
-  const auto sh = shape();
-  return std::accumulate(sh.begin(), sh.end(), uint64_t{1}, std::multiplies<>());
+  uint64_t n = 1;
+  for (uint64_t d : shape()) {
+    // a wrapped product would size a buffer smaller than what H5Dread then writes into it
+    if (d != 0 && n > std::numeric_limits<uint64_t>::max() / d)
+      throw Error(where() + ": its dimensions multiply past 2^64 (corrupt dataspace)");
+    n *= d;
+  }
+  return n;
 }
 DType Dataset::dtype() const {
   Handle t(H5Dget_type(id()), kType);
@@ -266,6 +307,7 @@ DType Dataset::dtype() const {
 template <typename T>
 std::vector<T> Dataset::read() const {
   if (dtype() == DType::String) throw Error(where() + ": is a string dataset, expected numbers");
+  check_fits_file(id(), num_elements(), sizeof(T), true, where());
   std::vector<T> out(num_elements());
   if (!out.empty())
     check(H5Dread(id(), native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), where() + ": cannot read");
@@ -276,14 +318,19 @@ template <typename T>
 std::vector<T> Dataset::read_rows(uint64_t row, uint64_t count) const {
   const auto sh = shape();
   if (sh.empty()) throw Error(where() + ": read_rows on a scalar dataset");
-  if (row + count > sh[0])
+  if (count > sh[0] || row > sh[0] - count)  // (row + count could wrap)
     throw Error(where() + ": rows [" + std::to_string(row) + ", " + std::to_string(row + count) +
                 ") out of range (dataset has " + std::to_string(sh[0]) + ")");
   std::vector<hsize_t> start(sh.size(), 0), cnt(sh.begin(), sh.end());
   start[0] = row;
   cnt[0] = count;
   uint64_t n = 1;
-  for (hsize_t c : cnt) n *= c;
+  for (hsize_t c : cnt) {
+    if (c != 0 && n > std::numeric_limits<uint64_t>::max() / c)
+      throw Error(where() + ": its dimensions multiply past 2^64 (corrupt dataspace)");
+    n *= c;
+  }
+  check_fits_file(id(), n, sizeof(T), true, where());
   std::vector<T> out(n);
   if (n == 0) return out;
   Handle fspace(H5Dget_space(id()), kSpace);
@@ -297,6 +344,8 @@ std::vector<T> Dataset::read_rows(uint64_t row, uint64_t count) const {
 
 std::vector<std::string> Dataset::read_strings() const {
   Handle t(H5Dget_type(id()), kType);
+  check_fits_file(id(), num_elements(), H5Tis_variable_str(t.id()) > 0 ? 8 : std::max<size_t>(1, H5Tget_size(t.id())), true,
+                  where());
   return read_string_values(t.id(), num_elements(),
                             [&](hid_t mem, void* buf) { return H5Dread(id(), mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf); },
                             where());
