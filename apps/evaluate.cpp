@@ -49,6 +49,8 @@ void add_evaluate_command(CLI::App& app) {
     opt->cell.image_height = std::stoi(m[1]);
     opt->cell.image_width = std::stoi(m[2]);
     if (*expert == !policy->empty()) throw Error("evaluate: give exactly one of --policy FILE and --expert");
+    if (opt->ddpm && opt->inference_steps > 0)
+      throw Error("evaluate: --inference-steps is DDIM's; --ddpm always runs all training steps (give one of them)");
     if (*expert) {
       eval::evaluate_expert(*opt);
       return;

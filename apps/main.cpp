@@ -41,10 +41,35 @@ int main(int argc, char** argv) {
   ipress::apps::add_features_command(app);
   ipress::apps::add_train_policy_command(app);
   ipress::apps::add_pipeline_command(app);
+  // A first word that names no subcommand: say so (CLI11 would say only "A subcommand is required").
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--matmul-precision") {
+      ++i;
+      continue;
+    }
+    if (!a.empty() && a[0] == '-') continue;
+    bool known_name = true;
+    try {
+      (void)app.get_subcommand(a);
+    } catch (const CLI::OptionNotFound&) {
+      known_name = false;
+    }
+    if (!known_name) {
+      std::string known;
+      for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; }))
+        known += (known.empty() ? "" : ", ") + sub->get_name();
+      std::fprintf(stderr, "ipress: unknown subcommand '%s' (known: %s; ipress --help)\n", a.c_str(), known.c_str());
+      return 2;
+    }
+    break;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // CLI11 prints the message (or the help / version, which exit 0); a malformed command line is
+    // exit code 2, as for most Unix tools, not CLI11's own codes (105, 106, ...).
+    return app.exit(e) == 0 ? 0 : 2;
   } catch (const ipress::Error& e) {
     std::fprintf(stderr, "ipress: error: %s\n", e.what());
     return 1;

@@ -577,6 +577,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   }
   if (o.threads > 0) set_num_threads(o.threads);
 
+  data::validate_dataset(o.data);  // the whole schema first (as train-policy)
   data::DatasetReader reader(o.data);
   const std::vector<std::string> train_names = data::split_episodes(reader, "train");
   const std::vector<std::string> valid_names = data::split_episodes(reader, "valid");

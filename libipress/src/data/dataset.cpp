@@ -370,6 +370,10 @@ std::optional<h5::Dataset> checked_policy_input(const h5::Group& g) {
 void validate_dataset(const std::string& path) {
   DatasetReader reader(path);  // HDF5 + ipress + schema version + /data attrs
   const h5::Group data = reader.file().open_group("data");
+  // env (the cell's configuration): a JSON object, which the report compares between files.
+  if (const nlohmann::json env = nlohmann::json::parse(reader.info().env_json, nullptr, /*allow_exceptions=*/false);
+      !env.is_object())
+    throw Error(path + ": /data: attribute 'env' is not a JSON object (the cell's configuration)");
   int64_t total = 0;
   for (const std::string& name : reader.episodes()) {
     const h5::Group g = reader.episode_group(name);

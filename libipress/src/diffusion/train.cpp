@@ -164,6 +164,9 @@ TrainResult train_policy(const TrainOptions& o) {
   if (o.out_path.empty()) throw Error("train-policy: --out is required");
   const OutputLock lock(o.out_path, "train-policy");  // one writer per output
   if (o.threads > 0) set_num_threads(o.threads);
+  // The whole schema first (shapes against num_samples, no NaN or inf): a dataset from elsewhere
+  // with an image stack shorter than its actions, or NaN actions, trained before.
+  data::validate_dataset(o.data_path);
   data::DatasetReader reader(o.data_path);
   std::vector<std::string> train_eps = reader.mask("train"), valid_eps = reader.mask("valid");
   if (train_eps.empty()) train_eps = reader.episodes();
