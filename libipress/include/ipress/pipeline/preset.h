@@ -6,7 +6,8 @@
 //          finetune-ast's quick preset (lr 2e-4, foreign-sound mixing 0.3) for 16 epochs of 150
 //          steps (the sweep's weaker detector: 8), the quick policy preset
 //          (U-Net 64-128-256, DDIM 8) with the small image encoder at keypoint temperature 0.1
-//          and the low-dim input through a learned projection to 32, 1500 steps of batch 32 at lr
+//          and the low-dim input through a learned projection to 32, the embedding strategies
+//          reading the AST's patch tokens max-pooled, 1500 steps of batch 32 at lr
 //          1e-3, 40 rollouts of at most 15 s: about 26 min on 2 cores (bench/RESULTS.md,
 //          "Pipeline", measured before the projection; the reasons for each value beside it in
 //          preset.cpp).
