@@ -187,9 +187,10 @@ PipelinePreset pipeline_preset(const std::string& name) {
     // The embedding strategies read the maximum over the AST's patch tokens, not its pooled
     // (cls + dist) output: the generic encoder's pooled output does not move when the click enters
     // the 3-s window (salience 1.2; its policies failed, 8 %), its patch tokens do (click probe F1
-    // 0.81 -> 0.96). On the study's data, AST and seeds: generic-embedding 13/5/5 % -> 55/57/47 %,
-    // deep-fusion-embedding 78/73/70 % -> 80/65/45 % (its fine-tuned pooled output hears the click
-    // already); one recipe for both (bench/RESULTS.md, "Study", session 16).
+    // 0.87 -> 0.96). The three-seed study on the same data, ASTs and training seeds:
+    // generic-embedding 13/5/5 % -> 55/57/55 %, deep-fusion-embedding 78/73/70 % -> 83/80/90 %
+    // (whose fine-tuned pooled output hears the click already; it presses harder with patch-max,
+    // W 1.77 -> 3.22 N); one recipe for both (bench/RESULTS.md, "Study", session 16).
     p.policy_ast_pooling = nn::AstPooling::PatchMax;
     p.rollouts = 40;
     p.video_first = 2;
