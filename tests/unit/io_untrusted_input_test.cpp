@@ -189,3 +189,25 @@ TEST(UntrustedInput, AnHdf5DatasetLargerThanItsFileCouldHoldIsRefusedBeforeAlloc
   EXPECT_NE(e.find("out of range"), std::string::npos) << e;
   EXPECT_EQ(d.read_rows<float>(5, 3), std::vector<float>(3, 0.f));  // a small read of it still works
 }
+
+// fuzz_configs: a policy config whose down_dims hold a float such as 3.7e60 made nlohmann's
+// get<int64_t> convert out of range (undefined behaviour); an AST config's layer_norm_eps beyond
+// float's range likewise.
+TEST(UntrustedInput, ConfigIntegersThatAreFloatsOrHugeAreErrors) {
+  diffusion::PolicyConfig c = diffusion::preset_config("quick", diffusion::Strategy::Oracle, 20, 24, 0);
+  std::string text = c.to_json();
+  const std::string dims = "\"down_dims\":[64,128,256]";
+  ASSERT_NE(text.find(dims), std::string::npos) << text;
+  for (const char* bad : {"\"down_dims\":[64,3.7e60,256]", "\"down_dims\":[64,18446744073709551615,256]",
+                          "\"down_dims\":64"}) {
+    std::string t = text;
+    t.replace(t.find(dims), dims.size(), bad);
+    const std::string e = error_of([&] { diffusion::PolicyConfig::from_json(t); });
+    EXPECT_NE(e.find("'down_dims' must be a list of integers"), std::string::npos) << bad << ": " << e;
+  }
+  std::string t = text;
+  t.replace(t.find("\"horizon\":16"), 12, "\"horizon\":16.5");
+  EXPECT_NE(error_of([&] { diffusion::PolicyConfig::from_json(t); }).find("'horizon' must be an integer"), std::string::npos);
+  EXPECT_NE(error_of([] { nn::AstConfig::from_json(R"({"layer_norm_eps": 1e300})"); }).find("finite float"),
+            std::string::npos);
+}

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 
 #include <nlohmann/json.hpp>
 
@@ -139,29 +140,51 @@ std::string PolicyConfig::to_json() const {
   return j.dump();
 }
 
+namespace {
+// An integer field of a config: a JSON integer within int64 (nlohmann's get<int64_t> of a float
+// such as 3.7e60 is undefined behaviour; found by fuzz_configs).
+int64_t integer(const nlohmann::json& j, const char* key) {
+  const nlohmann::json& v = j.at(key);
+  if (!v.is_number_integer() || (v.is_number_unsigned() && v.get<uint64_t>() > uint64_t(INT64_MAX)))
+    throw Error(std::string("policy config: '") + key + "' must be an integer");
+  return v.get<int64_t>();
+}
+std::vector<int64_t> integers(const nlohmann::json& j, const char* key) {
+  const nlohmann::json& v = j.at(key);
+  if (!v.is_array()) throw Error(std::string("policy config: '") + key + "' must be a list of integers");
+  std::vector<int64_t> out;
+  for (const auto& x : v) {
+    if (!x.is_number_integer() || (x.is_number_unsigned() && x.get<uint64_t>() > uint64_t(INT64_MAX)))
+      throw Error(std::string("policy config: '") + key + "' must be a list of integers");
+    out.push_back(x.get<int64_t>());
+  }
+  return out;
+}
+}  // namespace
+
 PolicyConfig PolicyConfig::from_json(const std::string& text) {
   PolicyConfig c;
   try {
     const auto j = nlohmann::json::parse(text);
     c.strategy = parse_strategy(j.at("strategy").get<std::string>());
     c.preset = j.at("preset").get<std::string>();
-    c.horizons = {j.at("horizon").get<int64_t>(), j.at("n_obs_steps").get<int64_t>(),
-                  j.at("n_action_steps").get<int64_t>()};
-    c.action_dim = j.at("action_dim").get<int64_t>();
-    c.image_height = j.at("image_height").get<int64_t>();
-    c.image_width = j.at("image_width").get<int64_t>();
-    c.crop_height = j.at("crop_height").get<int64_t>();
-    c.crop_width = j.at("crop_width").get<int64_t>();
+    c.horizons = {integer(j, "horizon"), integer(j, "n_obs_steps"),
+                  integer(j, "n_action_steps")};
+    c.action_dim = integer(j, "action_dim");
+    c.image_height = integer(j, "image_height");
+    c.image_width = integer(j, "image_width");
+    c.crop_height = integer(j, "crop_height");
+    c.crop_width = integer(j, "crop_width");
     c.encoder = j.at("encoder").get<std::string>();
-    c.feature_dim = j.at("feature_dim").get<int64_t>();
+    c.feature_dim = integer(j, "feature_dim");
     c.keypoint_temperature = j.value("keypoint_temperature", 1.0);  // absent before session 10
-    c.low_dim = j.at("low_dim").get<int64_t>();
-    c.low_dim_embed = j.value("low_dim_embed", int64_t{0});
+    c.low_dim = integer(j, "low_dim");
+    c.low_dim_embed = j.contains("low_dim_embed") ? integer(j, "low_dim_embed") : 0;
     c.ast_pooling = nn::parse_ast_pooling(j.value("ast_pooling", std::string("cls")));
-    c.down_dims = j.at("down_dims").get<std::vector<int64_t>>();
-    c.step_embed_dim = j.at("step_embed_dim").get<int64_t>();
-    c.kernel_size = j.at("kernel_size").get<int64_t>();
-    c.num_inference_steps = j.at("num_inference_steps").get<int64_t>();
+    c.down_dims = integers(j, "down_dims");
+    c.step_embed_dim = integer(j, "step_embed_dim");
+    c.kernel_size = integer(j, "kernel_size");
+    c.num_inference_steps = integer(j, "num_inference_steps");
     c.feature_hash = j.at("feature_hash").get<std::string>();
   } catch (const nlohmann::json::exception& e) {
     throw Error(std::string("policy config: ") + e.what());

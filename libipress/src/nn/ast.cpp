@@ -102,7 +102,9 @@ AstConfig AstConfig::from_json(const std::string& text) {
     const std::string& k = it.key();
     const auto& v = it.value();
     if (k == "layer_norm_eps") {
-      if (!v.is_number()) throw Error("AstConfig::from_json: layer_norm_eps must be a number");
+      // (a double beyond float's range converts with undefined behaviour)
+      if (!v.is_number() || !(std::abs(v.get<double>()) <= 3.4e38))
+        throw Error("AstConfig::from_json: layer_norm_eps must be a finite float");
       c.layer_norm_eps = v.get<float>();
       continue;
     }
