@@ -105,16 +105,17 @@ TEST(Ast, ForwardShapesAndInputErrors) {
   for (int64_t b = 0; b < 3; ++b)
     for (int64_t d = 0; d < 16; ++d)
       EXPECT_NEAR(out.embedding.at({b, d}), 0.5f * (out.hidden.at({b, 0, d}) + out.hidden.at({b, 1, d})), 1e-6);
-  // patch_max is the per-channel maximum over the patch rows (l >= 2) of hidden
-  ASSERT_EQ(out.patch_max.shape(), Shape({3, 16}));
+  // PatchMax is the per-channel maximum over the patch rows (l >= 2) of hidden
+  const Tensor patch_max = nn::ast_pooled(out, nn::AstPooling::PatchMax);
+  ASSERT_EQ(patch_max.shape(), Shape({3, 16}));
   for (int64_t b = 0; b < 3; ++b)
     for (int64_t d = 0; d < 16; ++d) {
       float m = out.hidden.at({b, 2, d});
       for (int64_t l = 3; l < 12; ++l) m = std::max(m, out.hidden.at({b, l, d}));
-      EXPECT_EQ(out.patch_max.at({b, d}), m);
+      EXPECT_EQ(patch_max.at({b, d}), m);
     }
-  EXPECT_EQ(&out.pooled(nn::AstPooling::Cls), &out.embedding);
-  EXPECT_EQ(&out.pooled(nn::AstPooling::PatchMax), &out.patch_max);
+  const Tensor cls = nn::ast_pooled(out, nn::AstPooling::Cls);
+  for (int64_t i = 0; i < 3 * 16; ++i) EXPECT_EQ(cls.data()[i], out.embedding.data()[i]);
   const std::string msg = error_of([&] { model.forward(randn({3, 32, 64}, gen)); });
   EXPECT_NE(msg.find("expected fbank (B, 64, 32)"), std::string::npos) << msg;
   EXPECT_NE(msg.find("(3,32,64)"), std::string::npos) << msg;

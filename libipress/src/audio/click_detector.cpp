@@ -234,7 +234,8 @@ WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, c
     }
     nn::AstOutput o = model.forward(x);
     std::copy(o.embedding.data(), o.embedding.data() + b * out.dim, out.embedding.begin() + k0 * out.dim);
-    std::copy(o.patch_max.data(), o.patch_max.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
+    const Tensor pm = nn::ast_pooled(o, nn::AstPooling::PatchMax);
+    std::copy(pm.data(), pm.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
     std::copy(o.logits.data(), o.logits.data() + b * out.classes, out.logits.begin() + k0 * out.classes);
     if (bar) bar->advance(b);
   }

@@ -22,7 +22,7 @@ LiveAstOutput LiveAst::compute() {
   NoGradGuard no_grad;
   const Tensor x = from_vector(live_->features(), {1, live_->num_frames(), live_->num_bins()});
   const nn::AstOutput out = ck_.model->forward(x);
-  return {out.pooled(pooling_).to_vector(), out.logits.to_vector()};
+  return {nn::ast_pooled(out, pooling_).to_vector(), out.logits.to_vector()};
 }
 
 float LiveAst::predicted_state(const LiveAstOutput& out) const {

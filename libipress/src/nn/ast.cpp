@@ -264,9 +264,13 @@ AstOutput AST::forward(const Tensor& fbank) {
   Tensor cls = squeeze(narrow(out.hidden, 1, 0, 1), 1);
   Tensor dist = squeeze(narrow(out.hidden, 1, 1, 1), 1);
   out.embedding = mul(add(cls, dist), 0.5f);
-  out.patch_max = max(narrow(out.hidden, 1, 2, config_.num_patches()), 1);
   out.logits = classify(out.embedding);
   return out;
+}
+
+Tensor ast_pooled(const AstOutput& out, AstPooling pooling) {
+  if (pooling == AstPooling::Cls) return out.embedding;
+  return max(narrow(out.hidden, 1, 2, out.hidden.dim(1) - 2), 1);
 }
 
 const char* ast_pooling_name(AstPooling pooling) { return pooling == AstPooling::PatchMax ? "patch-max" : "cls"; }

@@ -90,7 +90,7 @@ ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<
 struct WindowOutputs {
   int64_t n = 0, dim = 0, classes = 0;
   std::vector<float> embedding;  // (n, dim)
-  std::vector<float> patch_max;  // (n, dim), nn::AstOutput::patch_max
+  std::vector<float> patch_max;  // (n, dim), nn::ast_pooled(.., PatchMax)
   std::vector<float> logits;     // (n, classes)
 };
 WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const NormStats& norm, int batch,

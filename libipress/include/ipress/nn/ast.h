@@ -105,11 +105,12 @@ AstPooling parse_ast_pooling(const std::string& name);
 struct AstOutput {
   Tensor hidden;     // (B, L, D) after the final LayerNorm
   Tensor embedding;  // (B, D) = (hidden[:,0] + hidden[:,1]) / 2
-  Tensor patch_max;  // (B, D) = max over l >= 2 of hidden[:, l]
   Tensor logits;     // (B, num_classes)
-  /// embedding or patch_max.
-  const Tensor& pooled(AstPooling pooling) const { return pooling == AstPooling::PatchMax ? patch_max : embedding; }
 };
+
+/// The vector a policy reads: embedding (Cls), or max over l >= 2 of hidden[:, l] (PatchMax,
+/// computed here, so that forward, which training runs, does no work for it).
+Tensor ast_pooled(const AstOutput& out, AstPooling pooling);
 
 class AST : public Module {
  public:
