@@ -73,7 +73,8 @@ if(IPRESS_FUZZ)
 endif()
 
 # ---- install and package export ---------------------------------------------------------------
-install(DIRECTORY libipress/include/ipress DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# Public headers only: the kernels' naive twins (kernels/naive.h) are the tests' and benchmarks' references.
+install(DIRECTORY libipress/include/ipress DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} PATTERN "naive.h" EXCLUDE)
 install(FILES ${PROJECT_BINARY_DIR}/generated/ipress/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ipress)
 install(EXPORT ipressTargets NAMESPACE ipress:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ipress)

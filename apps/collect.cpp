@@ -1,16 +1,16 @@
-// ipress collect: expert demonstrations in the simulated cell -> demos.h5 (data/collect.h).
+// ipress collect: expert demonstrations in the simulated cell -> demos.h5 (runs/collect.h).
 #include <cstdio>
 #include <regex>
 #include <thread>
 
 #include "commands.h"
-#include "ipress/core/error.h"
-#include "ipress/data/collect.h"
+#include "ipress/base/error.h"
+#include "ipress/runs/collect.h"
 
 namespace ipress::apps {
 
 void add_collect_command(CLI::App& app) {
-  auto opt = std::make_shared<data::CollectOptions>();
+  auto opt = std::make_shared<runs::CollectOptions>();
   auto image_size = std::make_shared<std::string>("240x320");
   opt->threads = std::max(1u, std::thread::hardware_concurrency());
   CLI::App* sub = app.add_subcommand("collect", "gather expert demonstrations in the simulated cell -> demos.h5");
@@ -29,7 +29,7 @@ void add_collect_command(CLI::App& app) {
       throw Error("collect: --image-size must look like 240x320 (height x width), got '" + *image_size + "'");
     opt->image_height = std::stoi(m[1]);
     opt->image_width = std::stoi(m[2]);
-    data::collect(*opt);
+    runs::collect(*opt);
   });
 }
 

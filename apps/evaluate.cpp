@@ -3,7 +3,7 @@
 #include <thread>
 
 #include "commands.h"
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/eval/rollouts.h"
 
 namespace ipress::apps {
@@ -39,6 +39,7 @@ void add_evaluate_command(CLI::App& app) {
                   "seconds of simulated time per rollout before a timeout (smoke tests; the default is the collection's)")
       ->capture_default_str();
   sub->add_flag("--overwrite", opt->overwrite, "replace an existing output");
+  sub->add_flag("--resume", opt->resume, "continue an interrupted run from <out>.parts (same policy and settings)");
   sub->add_option("--inference-steps", opt->inference_steps, "DDIM denoising steps (0: the checkpoint's)")
       ->capture_default_str();
   sub->add_flag("--ddpm", opt->ddpm, "sample with DDPM over all 100 training steps instead of DDIM (slower)");

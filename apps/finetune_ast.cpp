@@ -1,11 +1,11 @@
-// ipress finetune-ast: the binary click detector from button-state labels (audio/click_detector.h).
+// ipress finetune-ast: the binary click detector from button-state labels (ast/click_detector.h).
 #include "commands.h"
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
 
 namespace ipress::apps {
 
 void add_finetune_ast_command(CLI::App& app) {
-  auto o = std::make_shared<audio::FinetuneOptions>();
+  auto o = std::make_shared<ast::FinetuneOptions>();
   CLI::App* sub = app.add_subcommand("finetune-ast", "fine-tune the AST click detector on button-state labels");
   sub->add_option("--data", o->data, "demonstrations (HDF5, datasets/SCHEMA.md)")->required();
   sub->add_option("--init", o->init, "generic AST checkpoint (pretrain-ast)")->required();
@@ -47,7 +47,7 @@ void add_finetune_ast_command(CLI::App& app) {
                   "that the detector cannot key on the motion (0: off, the default)");
   sub->add_flag("--random-head", [o](int64_t) { o->head_from_probe = false; },
                 "start the click head at random instead of from the linear probe (LP-FT)");
-  sub->callback([o]() { audio::finetune_ast(*o); });
+  sub->callback([o]() { ast::finetune_ast(*o); });
 }
 
 }  // namespace ipress::apps

@@ -5,8 +5,8 @@
 #include <string>
 
 #include "commands.h"
-#include "ipress/core/error.h"
-#include "ipress/core/version.h"
+#include "ipress/base/error.h"
+#include "ipress/base/version.h"
 #include "ipress/kernels/gemm.h"
 #include "runtime_env.h"
 

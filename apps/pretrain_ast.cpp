@@ -1,11 +1,11 @@
-// ipress pretrain-ast: the generic AST encoder (audio/ast_pretrain.h).
+// ipress pretrain-ast: the generic AST encoder (ast/ast_pretrain.h).
 #include "commands.h"
-#include "ipress/audio/ast_pretrain.h"
+#include "ipress/ast/ast_pretrain.h"
 
 namespace ipress::apps {
 
 void add_pretrain_ast_command(CLI::App& app) {
-  auto o = std::make_shared<audio::PretrainOptions>();
+  auto o = std::make_shared<ast::PretrainOptions>();
   CLI::App* sub = app.add_subcommand("pretrain-ast", "train the generic audio encoder -> ast_generic.safetensors");
   sub->add_option("--preset", o->preset, "ast-tiny, ast-small or ast-base")->capture_default_str();
   sub->add_option("--out", o->out, "checkpoint (safetensors)")->required();
@@ -25,7 +25,7 @@ void add_pretrain_ast_command(CLI::App& app) {
   sub->add_option("--valid-per-class", o->valid_per_class, "held-out clips per class (procedural corpus)")->capture_default_str();
   sub->add_option("--from-folder", o->from_folder, "train on DIR/<class>/*.wav instead of the procedural corpus");
   sub->add_option("--import-hf", o->import_hf, "convert a Hugging Face AST safetensors file instead of training");
-  sub->callback([o]() { audio::pretrain_ast(*o); });
+  sub->callback([o]() { ast::pretrain_ast(*o); });
 }
 
 }  // namespace ipress::apps

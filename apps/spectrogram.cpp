@@ -4,7 +4,7 @@
 #include <string>
 
 #include "commands.h"
-#include "ipress/audio/spectrogram.h"
+#include "ipress/runs/spectrogram.h"
 
 namespace ipress::apps {
 
@@ -24,7 +24,7 @@ void add_spectrogram_command(CLI::App& app) {
   sub->add_option("--mean", a->options.stats.mean, "normalisation mean (AudioSet's by default)")->capture_default_str();
   sub->add_option("--std", a->options.stats.std, "normalisation std (x - mean) / (2 std)")->capture_default_str();
   sub->callback([a]() {
-    const audio::Spectrogram s = audio::spectrogram_file(a->in, a->out, a->png, a->options);
+    const audio::Spectrogram s = runs::spectrogram_file(a->in, a->out, a->png, a->options);
     std::printf("%s: %d frames x %d mel bins (%d computed at 16 kHz from %.0f Hz), mean %.7g, std %.7g\n",
                 a->in.c_str(), s.frames, s.bins, s.frames_computed, s.source_sample_rate_hz, s.stats.mean,
                 s.stats.std);

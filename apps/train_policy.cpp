@@ -4,7 +4,7 @@
 #include <thread>
 
 #include "commands.h"
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/train.h"
 

@@ -7,6 +7,6 @@ foreach(src ${bench_sources})
   target_link_libraries(${name} PRIVATE ipress::ipress benchmark::benchmark ipress_flags)
   # OpenMP so the reference measurements (plain Eigen products, the FMA peak loop) can use
   # the same threads as the library.
-  target_link_libraries(${name} PRIVATE OpenMP::OpenMP_CXX)
+  target_link_libraries(${name} PRIVATE OpenMP::OpenMP_CXX Eigen3::Eigen)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()

@@ -11,8 +11,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 
 namespace ipress::bench {
 

@@ -10,10 +10,10 @@
 #include <map>
 #include <memory>
 
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
 #include "ipress/kernels/gemm.h"
 #include "ipress/nn/ast.h"
 #include "ipress/optim/adam.h"

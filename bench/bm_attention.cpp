@@ -6,6 +6,7 @@
 
 #include "bench_util.h"
 #include "ipress/kernels/attention.h"
+#include "ipress/kernels/naive.h"
 
 namespace {
 using ipress::bench::random_vec;

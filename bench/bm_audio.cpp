@@ -8,7 +8,7 @@
 
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/resample.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 
 namespace {
 

@@ -10,9 +10,9 @@
 #include <memory>
 
 #include "ipress/audio/ast_input.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
 #include "ipress/nn/ast.h"
 #include "ipress/optim/adam.h"
 

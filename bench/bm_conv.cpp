@@ -4,6 +4,7 @@
 // (whose input needs no gradient, as in training). Args: stage index, threads.
 #include "bench_util.h"
 #include "ipress/kernels/conv.h"
+#include "ipress/kernels/naive.h"
 
 namespace {
 using ipress::bench::random_vec;

@@ -9,10 +9,10 @@
 #include <cmath>
 #include <filesystem>
 
-#include "ipress/core/rng.h"
-#include "ipress/data/collect.h"
+#include "ipress/audio/microphone.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/dataset.h"
-#include "ipress/sim/microphone.h"
+#include "ipress/runs/collect.h"
 
 namespace fs = std::filesystem;
 using namespace ipress;
@@ -28,28 +28,28 @@ fs::path bench_dir() {
 // 10 s of an episode streamed per 100-ms tick: motion, one contact with a snap and a release.
 void BM_mic_synthesis(benchmark::State& state) {
   const bool full = state.range(0) != 0;
-  sim::MicrophoneConfig cfg;
+  audio::MicrophoneConfig cfg;
   if (!full) cfg.distractor_rate_hz = 0;
-  const sim::ClickSound sound;
+  const audio::ClickSound sound;
   const double seconds = 10.0;
   for (auto _ : state) {
-    sim::Microphone mic(cfg, sound, 7);
+    audio::Microphone mic(cfg, sound, 7);
     std::vector<float> out;
     out.reserve(static_cast<size_t>(seconds * 48000));
     for (int tick = 0; tick < 100; ++tick) {
-      std::vector<sim::AcousticState> states;
-      std::vector<sim::AcousticEvent> events;
+      std::vector<audio::AcousticState> states;
+      std::vector<audio::AcousticEvent> events;
       if (full) {
         for (int k = 0; k < 100; ++k) {
-          sim::AcousticState s;
+          audio::AcousticState s;
           s.time_s = tick * 0.1 + k * 0.001;
           s.eef_velocity_mps = {0.02 * std::sin(s.time_s), 0.0, -0.01};
           if (tick >= 50 && tick < 55) s.contact_force_n = 2.0, s.sliding_speed_mps = 0.001;
           states.push_back(s);
         }
-        if (tick == 50) events.push_back({sim::AcousticEventKind::ContactOnset, 5.0, 0.006});
-        if (tick == 52) events.push_back({sim::AcousticEventKind::Snap, 5.23, 1.0});
-        if (tick == 55) events.push_back({sim::AcousticEventKind::Release, 5.51, 1.0});
+        if (tick == 50) events.push_back({audio::AcousticEventKind::ContactOnset, 5.0, 0.006});
+        if (tick == 52) events.push_back({audio::AcousticEventKind::Snap, 5.23, 1.0});
+        if (tick == 55) events.push_back({audio::AcousticEventKind::Release, 5.51, 1.0});
       }
       mic.synthesize(states, events, (tick + 1) * 0.1, out);
     }
@@ -73,9 +73,9 @@ void BM_mic_reference_normals(benchmark::State& state) {
 BENCHMARK(BM_mic_reference_normals)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // One 70-step episode at 240x320 (noise-free synthetic frames with some structure) to a part file.
-sim::EpisodeRecord bench_episode() {
+data::EpisodeRecord bench_episode() {
   Generator g(3);
-  sim::EpisodeRecord r;
+  data::EpisodeRecord r;
   r.button_type = "tactile_12mm";
   const int T = 70, H = 240, W = 320;
   r.image_height = H;
@@ -98,7 +98,7 @@ sim::EpisodeRecord bench_episode() {
 }
 
 void BM_write_episode(benchmark::State& state) {
-  const sim::EpisodeRecord rec = bench_episode();
+  const data::EpisodeRecord rec = bench_episode();
   data::StorageOptions storage;
   storage.image_gzip_level = static_cast<int>(state.range(0));
   const fs::path dir = bench_dir();
@@ -119,13 +119,13 @@ void BM_collect(benchmark::State& state) {
   const int episodes = 4;
   const fs::path dir = bench_dir();
   for (auto _ : state) {
-    data::CollectOptions o;
+    runs::CollectOptions o;
     o.episodes = episodes;
     o.out = (dir / "demos.h5").string();
     o.threads = threads;
     o.overwrite = true;
     o.progress = false;
-    data::collect(o);
+    runs::collect(o);
   }
   state.counters["episodes_per_min"] =
       benchmark::Counter(60.0 * episodes * state.iterations(), benchmark::Counter::kIsRate);

@@ -7,8 +7,9 @@
 // beside Eigen's product written the same way, same threads, same run. BM_gemm_ipress_t_medium:
 // the same at MatmulPrecision::kMedium (bfloat16 inputs, float32 sums: gemm_bf16.h).
 #include "bench_util.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/threads.h"
 #include "ipress/kernels/gemm.h"
+#include "ipress/kernels/naive.h"
 
 namespace {
 using ipress::bench::random_vec;

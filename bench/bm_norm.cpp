@@ -5,6 +5,7 @@
 // compulsory traffic (forward: read x, write y; backward: read x, dy, write dx).
 // Args: shape index, threads.
 #include "bench_util.h"
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/norm.h"
 #include "ipress/kernels/pool.h"
 #include "ipress/kernels/softmax.h"

@@ -10,9 +10,9 @@
 #include <chrono>
 
 #include "bench_util.h"
+#include "ipress/ast/click_detector.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
-#include "ipress/audio/click_detector.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/eval/live_audio_ast.h"
 #include "ipress/vision/color.h"
@@ -86,7 +86,7 @@ void BM_live_ast_tick(benchmark::State& state) {
   cfg.tstride = state.range(0);
   nn::AST model(cfg, gen);
   const std::string path = "/tmp/bm_policy_ast_" + std::to_string(state.range(0)) + ".safetensors";
-  audio::save_ast_checkpoint(path, model, {}, "click", {"pressed"}, 0);
+  ast::save_ast_checkpoint(path, model, {}, "click", {"pressed"}, 0);
   eval::LiveAst live(path, 0.05);
   std::vector<float> block(4800);
   for (auto& v : block) v = float(gen.normal(0, 0.01));

@@ -15,10 +15,10 @@
 #include <algorithm>
 #include <vector>
 
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
 #include "ipress/kernels/gemm.h"
 #include "ipress/nn/resnet.h"
 #include "ipress/optim/adam.h"

@@ -35,3 +35,19 @@ add_test(NAME consumer_find_package
           -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work
           -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
 set_tests_properties(consumer_find_package PROPERTIES LABELS integration TIMEOUT 600)
+
+# The layer graph (libipress/CMakeLists.txt's table): no include reaches up; and the check itself
+# reports a fixture tree's upward and sideways edges (and only those).
+add_test(NAME layering
+  COMMAND ${CMAKE_COMMAND} -DGRAPH=${IPRESS_LAYER_GRAPH_FILE} -DROOT=${PROJECT_SOURCE_DIR}
+          -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+add_test(NAME layering_reports_violations
+  COMMAND ${CMAKE_COMMAND} -DGRAPH=${IPRESS_LAYER_GRAPH_FILE} -DROOT=${CMAKE_CURRENT_SOURCE_DIR}/layering/reach_up
+          -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+set_tests_properties(layering PROPERTIES LABELS unit)
+set_tests_properties(layering_reports_violations PROPERTIES LABELS unit WILL_FAIL TRUE)
+add_test(NAME layering_names_violations
+  COMMAND ${CMAKE_COMMAND} -DGRAPH=${IPRESS_LAYER_GRAPH_FILE} -DROOT=${CMAKE_CURRENT_SOURCE_DIR}/layering/reach_up
+          -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+set_tests_properties(layering_names_violations PROPERTIES LABELS unit PASS_REGULAR_EXPRESSION
+  "nn/sideways.h:3: nn -> signal.*src/data/reach_up.cpp:4: data -> sim.*2 include edge")

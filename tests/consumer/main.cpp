@@ -1,5 +1,5 @@
 // A project outside the ipress tree, built against the installed package.
-#include <ipress/core/version.h>
+#include <ipress/base/version.h>
 #include <ipress/version.h>
 
 #include <cstdio>

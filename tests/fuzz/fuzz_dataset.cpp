@@ -17,7 +17,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   fuzz::run_expecting_clean_errors(path, [&] {
     data::DatasetReader r(path);
     for (const std::string& name : r.episodes()) {
-      const sim::EpisodeRecord e = r.load(name);
+      const data::EpisodeRecord e = r.load(name);
       (void)r.frames(name, 0, 1);
       (void)e;
     }

@@ -5,7 +5,7 @@
 #include <cstdlib>
 
 #include "fuzz_support.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/io/ast_import.h"
 #include "ipress/nn/ast.h"
 

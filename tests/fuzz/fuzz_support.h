@@ -12,7 +12,7 @@
 #include <cstdlib>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::fuzz {
 

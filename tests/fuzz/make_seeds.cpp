@@ -6,10 +6,10 @@
 #include <filesystem>
 #include <fstream>
 
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
 #include "ipress/audio/wav.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/policy.h"
@@ -24,8 +24,8 @@ using namespace ipress;
 namespace {
 
 // A synthetic episode with a short microphone track (no pre-roll), so the seed stays small.
-sim::EpisodeRecord small_episode(uint64_t seed, int64_t index) {
-  sim::EpisodeRecord r = testing_support::synthetic_episode(seed, index);
+data::EpisodeRecord small_episode(uint64_t seed, int64_t index) {
+  data::EpisodeRecord r = testing_support::synthetic_episode(seed, index);
   r.mic.erase(r.mic.begin(), r.mic.begin() + r.mic_preroll_samples);
   r.mic_preroll_samples = 0;
   return r;
@@ -35,7 +35,7 @@ void write_episodes(const std::string& path, data::EpisodeKind kind, int n) {
   data::DatasetInfo info;
   info.kind = kind;
   info.env_json = R"({"button_type": "tactile_12mm"})";
-  std::vector<sim::EpisodeRecord> eps;
+  std::vector<data::EpisodeRecord> eps;
   for (int i = 0; i < n; ++i) eps.push_back(small_episode(100 + i, i));
   data::write_dataset_file(path, info, eps);
 }
@@ -90,7 +90,7 @@ int main(int argc, char** argv) {
     meta.extra = {{"strategy", "deep-fusion-logits"}, {"weights", "ema"}};
     io::save_checkpoint(fresh(dir / "checkpoint/policy.safetensors"), policy, meta);
     nn::AST ast(tiny_ast(), g);
-    audio::save_ast_checkpoint(fresh(dir / "checkpoint/ast_click.safetensors"), ast, audio::NormStats{}, "click",
+    ast::save_ast_checkpoint(fresh(dir / "checkpoint/ast_click.safetensors"), ast, audio::NormStats{}, "click",
                                {"click"}, 5);
 
     // hf_import: the fuzz target's model (1 layer, 16 wide, 64 x 32 input, 3 classes) under
@@ -122,7 +122,7 @@ int main(int argc, char** argv) {
     // feature_cache: the cache of the demos under the tiny AST, from made-up window outputs.
     const std::string demos = (dir / "dataset/demos.h5").string();
     data::DatasetReader reader(demos);
-    audio::WindowOutputs rows;
+    data::WindowOutputs rows;
     rows.n = reader.info().total;
     rows.dim = 4;
     rows.classes = 1;

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/eval/study.h"
 #include "support/golden.h"
 

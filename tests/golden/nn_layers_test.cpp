@@ -3,8 +3,8 @@
 // Tolerance (float32): |ours - torch| <= 1e-5 + 1e-4 |torch|.
 #include <gtest/gtest.h>
 
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/nn/attention.h"
 #include "ipress/nn/conv.h"
 #include "ipress/nn/linear.h"

@@ -13,8 +13,8 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/nn/resnet.h"
 #include "support/golden.h"
 

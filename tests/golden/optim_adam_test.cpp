@@ -10,8 +10,8 @@
 #include <cstring>
 #include <memory>
 
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/nn/activation.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/sequential.h"

@@ -41,8 +41,8 @@ std::string read_bytes(const std::string& path) {
 
 // A synthetic episode tiled to T = 20 steps, long enough for the policy's 16-step horizon (so
 // that train-policy's own checks, not the horizon, meet the bad content).
-sim::EpisodeRecord long_episode(uint64_t seed, int64_t index) {
-  sim::EpisodeRecord r = testing_support::synthetic_episode(seed, index);
+data::EpisodeRecord long_episode(uint64_t seed, int64_t index) {
+  data::EpisodeRecord r = testing_support::synthetic_episode(seed, index);
   const size_t T0 = r.actions.size(), T = 20, px = r.wrist_rgb.size() / T0, ft = r.wrench.size() / T0;
   const size_t hop = (r.mic.size() - static_cast<size_t>(r.mic_preroll_samples)) / T0;
   for (size_t t = T0; t < T; ++t) {
@@ -60,7 +60,7 @@ void write_demos(const std::string& path, data::EpisodeKind kind = data::Episode
   data::DatasetInfo info;
   info.kind = kind;
   info.env_json = R"({"button_type": "tactile_12mm"})";
-  std::vector<sim::EpisodeRecord> eps;
+  std::vector<data::EpisodeRecord> eps;
   for (int i = 0; i < 3; ++i) eps.push_back(long_episode(300 + i, i));
   data::write_dataset_file(path, info, eps);
 }
@@ -150,7 +150,7 @@ TEST(BadInput, EveryKindGetsOneClearMessageAnExitCodeAndNoOutput) {
   {
     data::DatasetInfo info;
     info.env_json = R"({"button_type": "tactile_12mm"})";
-    std::vector<sim::EpisodeRecord> eps;
+    std::vector<data::EpisodeRecord> eps;
     for (int i = 0; i < 4; ++i) eps.push_back(testing_support::synthetic_episode(400 + i, i));
     data::write_dataset_file(split, info, eps, 0.5, 1);
   }

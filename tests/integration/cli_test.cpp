@@ -4,7 +4,7 @@
 
 #include <filesystem>
 
-#include "ipress/core/version.h"
+#include "ipress/base/version.h"
 #include "ipress/io/safetensors.h"
 #include "support/run_command.h"
 #include "support/temp_dir.h"

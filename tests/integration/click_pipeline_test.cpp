@@ -7,7 +7,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
 #include "support/run_command.h"
@@ -29,7 +29,7 @@ TEST(ClickPipeline, CollectPretrainFinetuneFeatures) {
   r = run_command(bin + " pretrain-ast --preset ast-tiny --steps 2 --batch 2 --valid-per-class 1 --threads 2 --out " + f("gen.safetensors"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   {
-    ipress::audio::AstCheckpoint g = ipress::audio::load_ast_checkpoint(f("gen.safetensors"));
+    ipress::ast::AstCheckpoint g = ipress::ast::load_ast_checkpoint(f("gen.safetensors"));
     EXPECT_EQ(g.task, "generic");
     EXPECT_EQ(g.model->config().num_classes, static_cast<int64_t>(g.classes.size()));
     std::ifstream rf(f("gen.json"));
@@ -42,7 +42,7 @@ TEST(ClickPipeline, CollectPretrainFinetuneFeatures) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("valid"), std::string::npos) << r.output;
   {
-    ipress::audio::AstCheckpoint c = ipress::audio::load_ast_checkpoint(f("click.safetensors"));
+    ipress::ast::AstCheckpoint c = ipress::ast::load_ast_checkpoint(f("click.safetensors"));
     EXPECT_EQ(c.task, "click");
     EXPECT_EQ(c.model->config().num_classes, 1);
     std::ifstream rf(f("click.json"));

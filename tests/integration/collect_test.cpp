@@ -2,15 +2,12 @@
 // clean, the same seed gives identical data whatever the thread count, another seed differs, bad
 // input fails clearly, and a SIGKILLed run leaves no incomplete file and resumes.
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
-#include <chrono>
 #include <filesystem>
-#include <thread>
 
 #include "ipress/data/dataset.h"
+#include "support/kill.h"
 #include "support/run_command.h"
 #include "support/temp_dir.h"
 
@@ -98,34 +95,18 @@ TEST(CollectCli, KilledRunLeavesNoIncompleteFileAndResumes) {
   TempDir dir;
   const std::string out = dir.file("k.h5");
   const int n = 6;
-  const pid_t pid = ::fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const std::string bin = ipress_binary(), eps = std::to_string(n);
-    ::execl(bin.c_str(), bin.c_str(), "collect", "--episodes", eps.c_str(), "--seed", "9", "--threads", "2",
-            "--image-size", "48x64", "--out", out.c_str(), static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
   // kill once the first episodes are written, well before the run can finish
-  const auto t0 = std::chrono::steady_clock::now();
-  int status = 0;
-  bool exited = false;
-  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
-    if (::waitpid(pid, &status, WNOHANG) == pid) {
-      exited = true;
-      break;
-    }
+  auto some_parts = [&] {
     int parts = 0;
     std::error_code ec;
     if (fs::exists(out + ".parts", ec))
       for (const auto& e : fs::directory_iterator(out + ".parts", ec)) parts += e.path().extension() == ".h5";
-    if (parts >= 1) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ASSERT_FALSE(exited) << "collect ended before it could be killed (status " << status << ")";
-  ::kill(pid, SIGKILL);
-  ::waitpid(pid, &status, 0);
-  ASSERT_TRUE(WIFSIGNALED(status)) << "collect finished before it could be killed";
+    return parts >= 1;
+  };
+  const auto k = ipress::testing::run_and_kill_when({"collect", "--episodes", std::to_string(n), "--seed", "9", "--threads",
+                                                     "2", "--image-size", "48x64", "--out", out},
+                                                    some_parts, 60);
+  ASSERT_TRUE(k.killed) << "collect ended before it could be killed (status " << k.status << ")";
   EXPECT_FALSE(fs::exists(out)) << "a killed run must not leave a file at the final name";
   int complete = 0;
   for (const auto& e : fs::directory_iterator(out + ".parts")) {

@@ -1,6 +1,7 @@
 // `ipress evaluate` end to end (small images, few rollouts): the scripted expert scores 100 %, the
 // file validates and `wasserstein-report` accepts it against a collected expert dataset of the same
-// cell; bad input gets a clear message, a non-zero exit and no output file.
+// cell; bad input gets a clear message, a non-zero exit and no output file; a SIGKILLed run leaves
+// no file at its final name and resumes to the same file as an uninterrupted run.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -8,6 +9,7 @@
 #include <fstream>
 
 #include "ipress/data/dataset.h"
+#include "support/kill.h"
 #include "support/run_command.h"
 #include "support/temp_dir.h"
 
@@ -94,4 +96,48 @@ TEST(EvaluateCli, BadInputIsRefusedWithoutOutput) {
 
   EXPECT_FALSE(fs::exists(out));
   EXPECT_FALSE(fs::exists(out + ".tmp"));
+}
+
+TEST(EvaluateCli, KilledRunLeavesNoIncompleteFileAndResumesToTheSameRollouts) {
+  TempDir dir;
+  const std::string ref = dir.file("ref.h5"), out = dir.file("k.h5");
+  const std::string args = "--expert --rollouts 6 --threads 2 --seed 5 --video-first 2 --out ";
+  auto r = evaluate(args + ref);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+
+  const std::string parts = out + ".parts";
+  auto some_parts = [&] {
+    int n = 0;
+    std::error_code ec;
+    if (fs::exists(parts, ec))
+      for (const auto& e : fs::directory_iterator(parts, ec)) n += e.path().extension() == ".h5";
+    return n >= 1;
+  };
+  const auto k = ipress::testing::run_and_kill_when({"evaluate", "--image-size", "24x32", "--expert", "--rollouts", "6",
+                                                     "--threads", "2", "--seed", "5", "--video-first", "2", "--out", out},
+                                                    some_parts);
+  ASSERT_TRUE(k.killed) << "evaluate ended before it could be killed (status " << k.status << ")";
+  EXPECT_FALSE(fs::exists(out)) << "a killed run must not leave a file at the final name";
+
+  r = evaluate(args + out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
+  r = evaluate("--expert --rollouts 6 --threads 2 --seed 6 --video-first 2 --resume --out " + out);
+  EXPECT_NE(r.exit_code, 0) << "parts of another seed must not be mixed in";
+  EXPECT_NE(r.output.find("other settings"), std::string::npos) << r.output;
+  r = evaluate(args + out + " --resume");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(fs::exists(parts));
+  ipress::data::validate_dataset(out);
+  const ipress::data::DatasetReader a(ref), b(out);
+  ASSERT_EQ(a.episodes(), b.episodes());
+  for (const std::string& e : a.episodes()) {
+    const auto x = a.load(e), y = b.load(e);
+    EXPECT_EQ(x.actions, y.actions) << e;
+    EXPECT_EQ(x.wrist_rgb, y.wrist_rgb) << e;
+    EXPECT_EQ(x.mic, y.mic) << e;
+    EXPECT_EQ(x.peak_fz_n, y.peak_fz_n) << e;
+    EXPECT_EQ(a.meta(e).num_samples, b.meta(e).num_samples) << e;
+  }
+  EXPECT_EQ(a.file().open_group("data").attr_double("success_rate"), b.file().open_group("data").attr_double("success_rate"));
 }

@@ -22,7 +22,7 @@ namespace {
 using ipress::testing::TempDir;
 
 // Episodes with 48x64 frames (mp4v wants sizes that are multiples of 8 or so).
-ipress::sim::EpisodeRecord episode(uint64_t seed, int64_t index) {
+ipress::data::EpisodeRecord episode(uint64_t seed, int64_t index) {
   auto r = testing_support::synthetic_episode(seed, index);
   const size_t T = r.actions.size();
   r.image_height = 48;
@@ -38,7 +38,7 @@ ipress::sim::EpisodeRecord episode(uint64_t seed, int64_t index) {
 TEST(ExportCli, WritesPlayableVideoAndExactWav) {
   TempDir dir;
   const std::string path = dir.file("d.h5");
-  ipress::sim::EpisodeRecord rec1;
+  ipress::data::EpisodeRecord rec1;
   {
     h5::File f = h5::File::create(path);
     h5::Group data = f.create_group("data");

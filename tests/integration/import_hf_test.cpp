@@ -8,7 +8,7 @@
 #include <fstream>
 #include <string>
 
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
 #include "ipress/core/autograd.h"
 #include "support/golden.h"
 #include "support/run_command.h"
@@ -27,7 +27,7 @@ TEST(ImportHf, CheckpointFromTheCliMatchesPyTorch) {
   const CommandResult r =
       run_command(ipress_binary() + " pretrain-ast --import-hf " + (kFixture / "model.safetensors").string() + " --out " + out);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  audio::AstCheckpoint ck = audio::load_ast_checkpoint(out);
+  ast::AstCheckpoint ck = ast::load_ast_checkpoint(out);
   EXPECT_EQ(ck.task, "generic");
   ASSERT_EQ(ck.classes.size(), 7u);
   EXPECT_EQ(ck.classes[0], "Speech");

@@ -15,7 +15,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/policy.h"
@@ -54,9 +54,9 @@ void check_artefacts(const fs::path& dir) {
   const ipress::data::DatasetReader demos((dir / "demos.h5").string());
   ASSERT_EQ(demos.episodes().size(), 4u);
 
-  const auto generic = ipress::audio::load_ast_checkpoint((dir / "ast_generic.safetensors").string());
+  const auto generic = ipress::ast::load_ast_checkpoint((dir / "ast_generic.safetensors").string());
   EXPECT_EQ(generic.task, "generic");
-  const auto click = ipress::audio::load_ast_checkpoint((dir / "ast_click.safetensors").string());
+  const auto click = ipress::ast::load_ast_checkpoint((dir / "ast_click.safetensors").string());
   EXPECT_EQ(click.task, "click");
   EXPECT_EQ(click.model->config().num_classes, 1);
   for (const char* which : {"generic", "click"}) {
@@ -292,7 +292,7 @@ TEST(Pipeline, ImportsAHuggingFaceAstInsteadOfPretraining) {
   auto r = run_command(ipress_binary() + " pipeline --preset micro --strategies generic-embedding --threads 2 --import-hf " +
                        hf + " --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const auto generic = ipress::audio::load_ast_checkpoint((dir / "ast_generic.safetensors").string());
+  const auto generic = ipress::ast::load_ast_checkpoint((dir / "ast_generic.safetensors").string());
   EXPECT_EQ(generic.task, "generic");
   EXPECT_EQ(generic.model->config().hidden_size, 32);  // the fixture's config.json, not ast-tiny's 192
   EXPECT_EQ(generic.classes.size(), 7u);

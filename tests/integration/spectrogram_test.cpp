@@ -14,7 +14,7 @@
 
 #include "ipress/audio/spectrogram.h"
 #include "ipress/audio/wav.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/hdf5.h"
 #include "support/run_command.h"
 

@@ -86,7 +86,7 @@ TEST(TrainPolicyCli, EveryStrategyTrainsAndEvaluates) {
     ipress::data::FeatureCache cache(f("demos.click.features.h5"));
     ipress::data::DatasetReader reader(f("demos.h5"));
     const std::string ep = reader.episodes().at(0);
-    const ipress::sim::EpisodeRecord rec = reader.load(ep);
+    const ipress::data::EpisodeRecord rec = reader.load(ep);
     const std::vector<float> emb = cache.embedding(ep), logits = cache.logits(ep);
     ipress::eval::LiveAst live(f("click.safetensors"), 0.1);
     const size_t p = size_t(rec.mic_preroll_samples), hop = size_t(rec.mic_rate_hz / rec.control_rate_hz);

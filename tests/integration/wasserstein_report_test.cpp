@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/hdf5.h"
 #include "support/run_command.h"
@@ -37,8 +37,8 @@ struct Episode {
 };
 
 // A tiny but schema-complete episode (2 steps of 4x4 images, a short mic stream).
-ipress::sim::EpisodeRecord tiny_record(const Episode& e, uint64_t seed) {
-  ipress::sim::EpisodeRecord r;
+ipress::data::EpisodeRecord tiny_record(const Episode& e, uint64_t seed) {
+  ipress::data::EpisodeRecord r;
   r.seed = seed;
   r.button_type = "tactile_12mm";
   r.image_height = 4;

@@ -14,9 +14,9 @@
 #include <sstream>
 #include <vector>
 
+#include "ipress/base/rng.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/core/tensor.h"
 
 namespace ipress::testing {

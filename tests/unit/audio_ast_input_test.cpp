@@ -7,7 +7,7 @@
 #include <cmath>
 #include <vector>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::audio {
 namespace {

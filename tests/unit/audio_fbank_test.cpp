@@ -4,6 +4,7 @@
 // Tolerance vs the plain reference: 1e-6 absolute on log values (both compute in double; the
 // result is rounded to float32).
 #include "ipress/audio/fbank.h"
+#include "ipress/kernels/naive.h"
 
 #include <gtest/gtest.h>
 
@@ -12,8 +13,8 @@
 #include <cmath>
 #include <vector>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 
 namespace ipress::audio {
 namespace {

@@ -9,8 +9,8 @@
 #include <cstdio>
 #include <vector>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 
 namespace ipress::audio {
 namespace {

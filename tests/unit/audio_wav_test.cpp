@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::audio {
 namespace {

@@ -6,8 +6,8 @@
 #include <filesystem>
 #include <string>
 
-#include "ipress/data/collect.h"
 #include "ipress/data/dataset.h"
+#include "ipress/runs/collect.h"
 #include "unit/data_test_episode.h"
 
 namespace testing_support {
@@ -15,8 +15,8 @@ namespace testing_support {
 /// 48-kHz sample index (into mic) of the snap of an episode with press step p.
 inline int64_t snap_sample(int64_t preroll, int64_t p) { return preroll + p * 4800 - 2400; }
 
-inline ipress::sim::EpisodeRecord click_episode(uint64_t seed, int64_t index, int64_t preroll = 144000) {
-  ipress::sim::EpisodeRecord r = synthetic_episode(seed, index);
+inline ipress::data::EpisodeRecord click_episode(uint64_t seed, int64_t index, int64_t preroll = 144000) {
+  ipress::data::EpisodeRecord r = synthetic_episode(seed, index);
   const int64_t T = static_cast<int64_t>(r.button_state.size());
   ipress::Generator g(seed + 17);
   r.mic_preroll_samples = preroll;
@@ -31,7 +31,7 @@ inline ipress::sim::EpisodeRecord click_episode(uint64_t seed, int64_t index, in
 /// Writes a dataset of n click episodes to path (valid_fraction 0.34, seed 3).
 inline void write_click_dataset(const std::string& path, int64_t n, int64_t preroll = 144000, bool labels = true,
                                 double valid_fraction = 0.34) {
-  ipress::data::CollectOptions o;
+  ipress::runs::CollectOptions o;
   o.episodes = n;
   o.out = path;
   o.seed = 3;
@@ -39,7 +39,7 @@ inline void write_click_dataset(const std::string& path, int64_t n, int64_t prer
   o.valid_fraction = valid_fraction;
   o.progress = false;
   o.overwrite = true;
-  ipress::data::collect_episodes(
+  ipress::runs::collect_episodes(
       o, [preroll](uint64_t seed, int64_t index, int) { return click_episode(seed, index, preroll); },
       R"({"source": "click_test"})");
   if (!labels) {

@@ -6,8 +6,8 @@
 #include <thread>
 #include <vector>
 
+#include "ipress/base/error.h"
 #include "ipress/core/allocator.h"
-#include "ipress/core/error.h"
 #include "ipress/core/tensor.h"
 
 using namespace ipress;

@@ -3,8 +3,8 @@
 
 #include <cmath>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 
 using namespace ipress;

@@ -2,9 +2,9 @@
 // stride/padding/dilation, errors.
 #include <gtest/gtest.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "support/gradcheck.h"
 
 using namespace ipress;

@@ -1,9 +1,9 @@
 // Reductions: values against direct loops, gradients, keepdim, errors.
 #include <gtest/gtest.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "support/gradcheck.h"
 
 using namespace ipress;

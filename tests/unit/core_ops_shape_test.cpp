@@ -1,10 +1,10 @@
 // Shape ops: values, views sharing storage, gradients, errors.
 #include <gtest/gtest.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
 #include "support/gradcheck.h"
 
 using namespace ipress;

@@ -3,8 +3,8 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/tensor.h"
 
 using namespace ipress;

@@ -11,7 +11,7 @@
 
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/resample.h"
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "unit/click_test_data.h"
 
 using namespace ipress;
@@ -22,7 +22,7 @@ namespace {
 
 // Reference: resample the whole mic (48 -> 16 kHz), take samples [P/3 + 1600 t - 48000, +48000),
 // Kaldi fbank of those samples.
-std::vector<float> reference_window(const sim::EpisodeRecord& r, int64_t t) {
+std::vector<float> reference_window(const data::EpisodeRecord& r, int64_t t) {
   std::vector<float> y = audio::resample(r.mic, 48000.0, 16000.0);
   const int64_t s = r.mic_preroll_samples / 3 + 1600 * t - 48000;
   std::vector<float> w(y.begin() + s, y.begin() + s + 48000);
@@ -43,7 +43,7 @@ void check_against_reference(int64_t preroll, bool expect_aligned) {
   AudioWindows w(reader, {});
   ASSERT_EQ(w.num_episodes(), 3);
   for (int64_t e = 0; e < 3; ++e) {
-    const sim::EpisodeRecord r = reader.load(reader.episodes()[static_cast<size_t>(e)]);
+    const data::EpisodeRecord r = reader.load(reader.episodes()[static_cast<size_t>(e)]);
     EXPECT_EQ(w.episode(e).aligned, expect_aligned);
     for (int64_t t : {int64_t(0), int64_t(r.press_step), static_cast<int64_t>(r.button_state.size()) - 1}) {
       std::vector<float> got(kWindowFrames * kWindowBins);
@@ -73,7 +73,7 @@ TEST(AudioWindows, SnapIsInTheLastFramesAtThePressStepAndLabelsAreButtonState) {
   AudioWindows w(reader, {});
   int64_t flat = 0;
   for (int64_t e = 0; e < w.num_episodes(); ++e) {
-    const sim::EpisodeRecord r = reader.load(w.episode(e).name);
+    const data::EpisodeRecord r = reader.load(w.episode(e).name);
     ASSERT_EQ(w.episode(e).labels, r.button_state);
     EXPECT_EQ(w.episode(e).press_step, r.press_step);
     for (int64_t t = 0; t < static_cast<int64_t>(r.button_state.size()); ++t, ++flat) {

@@ -10,28 +10,21 @@
 #include <fstream>
 #include <set>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/summary.h"
+#include "support/error_of.h"
 #include "support/temp_dir.h"
 #include "unit/data_test_episode.h"
 
 namespace fs = std::filesystem;
 using namespace ipress;
+using ipress::testing::error_of;
 using namespace ipress::data;
 
 namespace {
 
 using ipress::testing::TempDir;
-
-std::string error_of(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const ipress::Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 // A valid file with n synthetic demos; returns its path.
 std::string make_file(const TempDir& dir, const std::string& name, int n, EpisodeKind kind = EpisodeKind::Demos) {
@@ -56,13 +49,13 @@ std::string make_file(const TempDir& dir, const std::string& name, int n, Episod
 
 TEST(DataDataset, EpisodeRoundTrip) {
   TempDir dir;
-  const sim::EpisodeRecord rec = testing_support::synthetic_episode(42, 3);
+  const data::EpisodeRecord rec = testing_support::synthetic_episode(42, 3);
   {
     h5::File f = h5::File::create(dir.file("e.h5"));
     write_episode(f, "demo_0", rec);
   }
   h5::File f = h5::File::open(dir.file("e.h5"));
-  const sim::EpisodeRecord back = read_episode(f, "demo_0");
+  const data::EpisodeRecord back = read_episode(f, "demo_0");
   EXPECT_TRUE(testing_support::same_episode(rec, back));
   // rewards/dones for robomimic
   const auto dones = f.open_dataset("demo_0/dones").read<uint8_t>();
@@ -73,7 +66,7 @@ TEST(DataDataset, EpisodeRoundTrip) {
 
 TEST(DataDataset, PolicyInputRoundTripAndChecks) {
   TempDir dir;
-  sim::EpisodeRecord rec = testing_support::synthetic_episode(42, 1);
+  data::EpisodeRecord rec = testing_support::synthetic_episode(42, 1);
   const int64_t T = static_cast<int64_t>(rec.actions.size());
   rec.policy_input_dim = 2;
   rec.policy_input_kind = "logits";
@@ -91,11 +84,11 @@ TEST(DataDataset, PolicyInputRoundTripAndChecks) {
   EXPECT_TRUE(read_episode(f, "rollout_1").policy_input.empty());
 
   h5::File g = h5::File::create(dir.file("bad.h5"));
-  sim::EpisodeRecord short_input = rec;
+  data::EpisodeRecord short_input = rec;
   short_input.policy_input.pop_back();
   EXPECT_NE(error_of([&] { write_episode(g, "rollout_0", short_input); }).find("inconsistent policy input"),
             std::string::npos);
-  sim::EpisodeRecord unnamed = rec;
+  data::EpisodeRecord unnamed = rec;
   unnamed.policy_input_kind.clear();
   EXPECT_NE(error_of([&] { write_episode(g, "rollout_1", unnamed); }).find("inconsistent policy input"),
             std::string::npos);
@@ -117,7 +110,7 @@ TEST(DataDataset, SummaryScoresTheDetectorsPredictedState) {
     h5::Group data = f.create_group("data");
     std::vector<std::string> names;
     for (size_t i = 0; i < cases.size(); ++i) {
-      sim::EpisodeRecord r = testing_support::synthetic_episode(200 + i, 2);  // T = 7
+      data::EpisodeRecord r = testing_support::synthetic_episode(200 + i, 2);  // T = 7
       const int T = static_cast<int>(r.actions.size());
       r.press_step = cases[i].press;
       r.pressed = r.press_step >= 0;
@@ -151,7 +144,7 @@ TEST(DataDataset, SummaryScoresTheDetectorsPredictedState) {
 TEST(DataDataset, InconsistentRecordIsRejected) {
   TempDir dir;
   h5::File f = h5::File::create(dir.file("e.h5"));
-  sim::EpisodeRecord rec = testing_support::synthetic_episode(1, 0);
+  data::EpisodeRecord rec = testing_support::synthetic_episode(1, 0);
   rec.eef_pos.pop_back();
   EXPECT_NE(error_of([&] { write_episode(f, "demo_0", rec); }).find("inconsistent episode record"), std::string::npos);
   rec = testing_support::synthetic_episode(1, 0);
@@ -173,7 +166,7 @@ TEST(DataDataset, ReaderListsEpisodesInIndexOrderAndLoadsLazily) {
   int64_t total = 0;
   for (int i = 0; i < 12; ++i) total += static_cast<int64_t>(testing_support::synthetic_episode(100 + i, i).actions.size());
   EXPECT_EQ(r.info().total, total);
-  const sim::EpisodeRecord rec = testing_support::synthetic_episode(105, 5);
+  const data::EpisodeRecord rec = testing_support::synthetic_episode(105, 5);
   const EpisodeMeta m = r.meta("demo_5");
   EXPECT_EQ(m.num_samples, static_cast<int64_t>(rec.actions.size()));
   EXPECT_EQ(m.seed, rec.seed);
@@ -209,7 +202,7 @@ TEST(DataDataset, RolloutsUseTheSameLayout) {
 TEST(DataDataset, WholeFileWriterIsAtomicAndValid) {
   TempDir dir;
   const std::string path = dir.file("eval.h5");
-  std::vector<sim::EpisodeRecord> eps;
+  std::vector<data::EpisodeRecord> eps;
   for (int i = 0; i < 3; ++i) eps.push_back(testing_support::synthetic_episode(7 + i, i));
   DatasetInfo info;
   info.kind = EpisodeKind::Rollouts;

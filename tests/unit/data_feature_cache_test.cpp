@@ -1,5 +1,6 @@
 // data/feature_cache.h: shapes and content (equal to infer_windows on the same checkpoint; state =
 // sigmoid(logit) >= threshold), reuse while valid, rebuild when the checkpoint changes, errors.
+#include "ipress/ast/features.h"
 #include "ipress/data/feature_cache.h"
 
 #include <gtest/gtest.h>
@@ -7,14 +8,15 @@
 
 #include <cmath>
 
-#include "ipress/audio/click_detector.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/ast/click_detector.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/hdf5.h"
 #include "unit/click_test_data.h"
 
 using namespace ipress;
 using namespace ipress::data;
+using namespace ipress::ast;
 using testing_support::ClickTempDir;
 
 namespace {
@@ -24,7 +26,7 @@ void write_click_ckpt(const std::string& path, uint64_t seed) {
   audio::NormStats s;
   s.mean = -6.0f;
   s.std = 3.0f;
-  audio::save_ast_checkpoint(path, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
+  ast::save_ast_checkpoint(path, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
 }
 }  // namespace
 
@@ -51,9 +53,9 @@ TEST(FeatureCache, ContentReuseAndRebuild) {
     DatasetReader reader(data);
     ASSERT_EQ(fc.episodes(), reader.episodes());
     // Independent path: the same checkpoint run directly on the windows.
-    audio::AstCheckpoint m = audio::load_ast_checkpoint(ck);
+    ast::AstCheckpoint m = ast::load_ast_checkpoint(ck);
     AudioWindows w(reader, {});
-    audio::WindowOutputs ref = audio::infer_windows(*m.model, w, m.norm, 3);
+    data::WindowOutputs ref = ast::infer_windows(*m.model, w, m.norm, 3);
     int64_t k0 = 0;
     for (const std::string& ep : reader.episodes()) {
       const int64_t T = reader.meta(ep).num_samples;

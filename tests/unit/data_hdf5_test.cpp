@@ -9,10 +9,13 @@
 #include <filesystem>
 #include <fstream>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+
+#include "support/error_of.h"
 
 namespace fs = std::filesystem;
 using namespace ipress::data::h5;
+using ipress::testing::error_of;
 
 namespace {
 
@@ -27,16 +30,6 @@ struct TempDir {
   ~TempDir() { fs::remove_all(path); }
   std::string file(const std::string& name) const { return (path / name).string(); }
 };
-
-template <typename Fn>
-std::string error_of(Fn fn) {
-  try {
-    fn();
-  } catch (const ipress::Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 }  // namespace
 

@@ -4,14 +4,14 @@
 #include <cmath>
 #include <cstdint>
 
-#include "ipress/core/rng.h"
-#include "ipress/sim/episode.h"
+#include "ipress/base/rng.h"
+#include "ipress/data/episode.h"
 
 namespace testing_support {
 
-inline ipress::sim::EpisodeRecord synthetic_episode(uint64_t seed, int64_t index) {
+inline ipress::data::EpisodeRecord synthetic_episode(uint64_t seed, int64_t index) {
   ipress::Generator g(seed);
-  ipress::sim::EpisodeRecord r;
+  ipress::data::EpisodeRecord r;
   r.seed = seed;
   r.button_type = index % 2 ? "arcade_24mm" : "tactile_12mm";
   r.image_height = 8;
@@ -39,7 +39,7 @@ inline ipress::sim::EpisodeRecord synthetic_episode(uint64_t seed, int64_t index
   return r;
 }
 
-inline bool same_episode(const ipress::sim::EpisodeRecord& a, const ipress::sim::EpisodeRecord& b) {
+inline bool same_episode(const ipress::data::EpisodeRecord& a, const ipress::data::EpisodeRecord& b) {
   return a.seed == b.seed && a.button_type == b.button_type && a.control_rate_hz == b.control_rate_hz &&
          a.image_height == b.image_height && a.image_width == b.image_width && a.actions == b.actions &&
          a.wrist_rgb == b.wrist_rgb && a.button_state == b.button_state && a.eef_pos == b.eef_pos &&

@@ -7,9 +7,9 @@
 
 #include <filesystem>
 
-#include "ipress/audio/click_detector.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/ast/click_detector.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/feature_cache.h"
 #include "unit/click_test_data.h"
 
@@ -27,7 +27,7 @@ void write_ast(const std::string& path, const std::string& task, int64_t classes
   s.std = 3.0f;
   std::vector<std::string> names;
   for (int64_t i = 0; i < classes; ++i) names.push_back(classes == 1 ? "pressed" : "c" + std::to_string(i));
-  audio::save_ast_checkpoint(path, m, s, task, names, 0, {{"click.threshold", "0.5"}});
+  ast::save_ast_checkpoint(path, m, s, task, names, 0, {{"click.threshold", "0.5"}});
 }
 
 std::string error_of(const std::function<void()>& f) {

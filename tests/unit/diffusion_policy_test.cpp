@@ -1,8 +1,9 @@
 // diffusion/policy.h: strategy names, presets (crop = 90% of the image rounded down to even,
 // U-Net dims, DDIM steps, low-dim size per strategy), config JSON round trip, the global
 // condition's time-major layout and size, normalisers carried through a checkpoint, act()'s
-// history padding (one frame = that frame repeated) and input errors. Tiny encoder, small U-Net;
-// the "small" encoder's layout, gradients and checkpoint; the keypoint temperature.
+// history padding (one frame = that frame repeated) and input errors; act() against the Tensor path
+// tick by tick. Tiny encoder, small U-Net; the "small" encoder's layout, gradients and checkpoint;
+// the keypoint temperature.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,8 +11,8 @@
 #include <map>
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
@@ -364,4 +365,56 @@ TEST(Policy, ActMatchesTheTensorPathWithALowDimProjection) {
   EXPECT_EQ(PolicyConfig::from_json(c.to_json()).low_dim_embed, 4);
   c.low_dim_embed = 0;
   EXPECT_EQ(PolicyConfig::from_json(c.to_json()).to_json().find("low_dim_embed"), std::string::npos);
+}
+
+// The slow twin at model level: act() (frame cache, std::vector observation assembly, history
+// padding) against the Tensor path predict_action() (encode_obs on a (To,3,H,W) batch + sample)
+// on the same observations and the same noise, tick after tick of an episode, for a strategy
+// without low-dim input, one with a raw low-dim input and one with a learned projection. A skew
+// between what training sees (encode_obs) and what the robot runs (act) fails here.
+TEST(Policy, ActEqualsTheTensorPathTickByTick) {
+  for (const auto& [strategy, embed] : std::vector<std::pair<Strategy, int64_t>>{
+           {Strategy::VisionOnly, 0}, {Strategy::SoftSensor, 0}, {Strategy::DeepFusionLogits, 3}}) {
+    PolicyConfig c = preset_config("quick", strategy, 20, 24, /*ast_dim=*/2);
+    c.encoder = "tiny";
+    c.feature_dim = 8;
+    c.down_dims = {16, 32, 64};
+    c.step_embed_dim = 16;
+    c.low_dim_embed = embed;
+    Generator gen(21);
+    DiffusionPolicy policy(c, gen);
+    std::vector<float> low_scale(size_t(c.low_dim), 0.5f), low_offset(size_t(c.low_dim), 0.25f);
+    policy.set_normalizers(LinearNormalizer({2.f, 1.f, 0.5f}, {0.1f, -0.2f, 0.f}),
+                           c.low_dim > 0 ? LinearNormalizer(low_scale, low_offset) : LinearNormalizer());
+    const int64_t to = c.horizons.n_obs_steps, px = 20 * 24 * 3;
+    Generator fg(22);
+    std::vector<ObsFrame> history;
+    for (int tick = 0; tick < 4; ++tick) {
+      ObsFrame f;
+      f.rgb.resize(size_t(px));
+      for (auto& v : f.rgb) v = uint8_t(fg.uniform_int(256));
+      for (int64_t i = 0; i < c.low_dim; ++i) f.low_dim.push_back(float(fg.normal()));
+      history.push_back(f);
+      // the Tensor path's input: the last To frames, the earliest repeated at episode start
+      std::vector<uint8_t> raw;
+      std::vector<float> low;
+      for (int64_t k = 0; k < to; ++k) {
+        const ObsFrame& h = history[size_t(std::max<int64_t>(0, int64_t(history.size()) - to + k))];
+        raw.insert(raw.end(), h.rgb.begin(), h.rgb.end());
+        low.insert(low.end(), h.low_dim.begin(), h.low_dim.end());
+      }
+      const Tensor low_t = c.low_dim > 0 ? from_vector(low, {1, to, c.low_dim}) : Tensor();
+      Generator ga(100 + tick), gb(100 + tick);
+      const ActResult a = policy.act(history, ga, 4);
+      const Tensor b = policy.predict_action(vision::frames_to_tensor(raw.data(), to, 20, 24), low_t, gb, 4);
+      const std::vector<float> va = a.trajectory.to_vector(), vb = b.to_vector();
+      ASSERT_EQ(va.size(), vb.size());
+      double worst = 0;
+      for (size_t i = 0; i < va.size(); ++i) worst = std::max(worst, double(std::fabs(va[i] - vb[i])));
+      EXPECT_LT(worst, 1e-5) << strategy_name(strategy) << " tick " << tick;
+      for (int64_t d = 0; d < 3; ++d)  // the executed action is the trajectory's step To-1
+        EXPECT_NEAR(a.action[size_t(d)], vb[size_t((to - 1) * 3 + d)], 1e-5) << strategy_name(strategy) << " tick " << tick;
+      if (tick > 0 && to > 1) EXPECT_EQ(a.frames_encoded, 1) << "the cache encodes only the new frame";
+    }
+  }
 }

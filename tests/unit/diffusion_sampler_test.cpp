@@ -2,7 +2,7 @@
 // (counts L - T + Ta + To - 1 per episode), replicate padding at both ends, other horizons.
 #include <gtest/gtest.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/diffusion/sampler.h"
 
 using namespace ipress::diffusion;

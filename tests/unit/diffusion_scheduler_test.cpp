@@ -8,7 +8,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/diffusion/scheduler.h"
 

@@ -21,11 +21,11 @@
 #include <filesystem>
 #include <fstream>
 
-#include "ipress/core/error.h"
-#include "ipress/data/dataset.h"
-#include "ipress/diffusion/train.h"
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
+#include "ipress/data/dataset.h"
+#include "ipress/diffusion/train.h"
 #include "ipress/vision/crop.h"
 
 using namespace ipress;
@@ -47,8 +47,8 @@ std::array<float, 3> demo_action(int ep, int t) {
   return {0.004f, 0.001f, 0.f};
 }
 
-sim::EpisodeRecord demo(int ep) {
-  sim::EpisodeRecord r;
+data::EpisodeRecord demo(int ep) {
+  data::EpisodeRecord r;
   r.seed = uint64_t(ep);
   r.button_type = "tactile_12mm";
   r.image_height = kH;
@@ -124,7 +124,7 @@ TEST(DiffusionTrain, OverfitsTwoDemonstrations) {
     double err = 0;
     int64_t n = 0;
     for (int ep = 0; ep < 3; ++ep) {
-      const sim::EpisodeRecord rec = demo(ep);
+      const data::EpisodeRecord rec = demo(ep);
       const size_t px = size_t(kH * kW * 3);
       for (int t : {0, 5, 8}) {  // windows starting at t-1 (obs t-1, t), actions t-1 .. t+14
         std::vector<ObsFrame> hist;
@@ -156,7 +156,7 @@ TEST(DiffusionTrain, OverfitsTwoDemonstrations) {
     policy->eval();
     NoGradGuard ng;
     for (int ep = 0; ep < 3; ++ep) {
-      const sim::EpisodeRecord rec = demo(ep);
+      const data::EpisodeRecord rec = demo(ep);
       const size_t px = size_t(kH * kW * 3);
       for (int t : {0, 5, 8}) {
         std::vector<uint8_t> fr;

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace {
 

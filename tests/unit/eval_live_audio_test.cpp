@@ -7,15 +7,16 @@
 #include <cstdio>
 #include <vector>
 
+#include "ipress/ast/click_detector.h"
+#include "ipress/ast/features.h"
 #include "ipress/audio/ast_input.h"
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/resample.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
-#include "ipress/eval/live_audio.h"
-#include "ipress/audio/click_detector.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
+#include "ipress/eval/live_audio.h"
 #include "ipress/eval/live_audio_ast.h"
 #include "unit/click_test_data.h"
 
@@ -104,22 +105,22 @@ TEST(LiveAst, LiveFeaturesOfARecordedDemoEqualTheCachedOnes) {
     audio::NormStats s;
     s.mean = -6.0f;
     s.std = 3.0f;
-    audio::save_ast_checkpoint(ck, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
+    ast::save_ast_checkpoint(ck, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
   }
-  data::FeatureCacheOptions fo;
+  ast::FeatureCacheOptions fo;
   fo.data = data;
   fo.ast = ck;
   fo.out = cache;
   fo.threads = 1;
   fo.quiet = true;
-  data::ensure_feature_cache(fo);
+  ast::ensure_feature_cache(fo);
   data::FeatureCache fc(cache);
   data::DatasetReader reader(data);
   eval::LiveAst live(ck, 0.1);
   double max_e = 0, max_l = 0;
   int64_t compared = 0, state_equal = 0;
   for (const std::string& ep : reader.episodes()) {
-    const sim::EpisodeRecord r = reader.load(ep);
+    const data::EpisodeRecord r = reader.load(ep);
     const size_t p = static_cast<size_t>(r.mic_preroll_samples), hop = 4800;
     const int64_t T = static_cast<int64_t>(r.actions.size());
     const std::vector<float> emb = fc.embedding(ep), logits = fc.logits(ep);
@@ -149,7 +150,7 @@ TEST(LiveAst, LiveFeaturesOfARecordedDemoEqualTheCachedOnes) {
   // The patch-max embedding, live and cached, of the first episode.
   eval::LiveAst live_max(ck, 0.1, nn::AstPooling::PatchMax);
   const std::string ep = reader.episodes().front();
-  const sim::EpisodeRecord r = reader.load(ep);
+  const data::EpisodeRecord r = reader.load(ep);
   const std::vector<float> pm = fc.embedding(ep, nn::AstPooling::PatchMax);
   const size_t p = static_cast<size_t>(r.mic_preroll_samples), hop = 4800;
   live_max.reset(std::vector<float>(r.mic.begin(), r.mic.begin() + static_cast<std::ptrdiff_t>(p)));

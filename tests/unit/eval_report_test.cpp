@@ -9,6 +9,7 @@
 
 namespace {
 
+using namespace ipress;
 using namespace ipress::eval;
 
 PolicyResult row(const std::string& name, const std::string& strategy, std::vector<double> f, int64_t n) {

@@ -9,17 +9,17 @@
 #include <filesystem>
 #include <fstream>
 
-#include "ipress/core/error.h"
-#include "ipress/data/collect.h"
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
+#include "ipress/base/error.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/ast_features.h"
-#include "ipress/nn/ast.h"
 #include "ipress/diffusion/policy.h"
-#include "ipress/io/checkpoint.h"
-#include "ipress/nn/linear.h"
 #include "ipress/eval/rollouts.h"
+#include "ipress/io/checkpoint.h"
+#include "ipress/nn/ast.h"
+#include "ipress/nn/linear.h"
+#include "ipress/runs/collect.h"
 #include "ipress/sim/expert.h"
 #include "ipress/sim/sim_cell.h"
 #include "support/temp_dir.h"
@@ -41,7 +41,7 @@ eval::EvaluateOptions small_options(const std::string& out) {
   return o;
 }
 
-bool same_record(const sim::EpisodeRecord& a, const sim::EpisodeRecord& b) {
+bool same_record(const data::EpisodeRecord& a, const data::EpisodeRecord& b) {
   return a.actions == b.actions && a.wrist_rgb == b.wrist_rgb && a.button_state == b.button_state &&
          a.eef_pos == b.eef_pos && a.mic == b.mic && a.wrench == b.wrench && a.seed == b.seed &&
          a.peak_fz_n == b.peak_fz_n && a.success == b.success && a.press_step == b.press_step &&
@@ -73,7 +73,7 @@ TEST(EvalRollouts, ExpertScoresFullMarksAndMatchesItsDemonstrations) {
   EXPECT_EQ(reader.info().kind, data::EpisodeKind::Rollouts);
   ASSERT_EQ(reader.episodes().size(), 10u);
   EXPECT_EQ(reader.episodes()[9], "rollout_9");
-  EXPECT_EQ(reader.info().env_json, data::collection_env_json(opt.cell, opt.expert));
+  EXPECT_EQ(reader.info().env_json, runs::collection_env_json(opt.cell, opt.expert));
   const auto d = reader.file().open_group("data");
   EXPECT_EQ(d.attr_string("policy"), "expert");
   EXPECT_EQ(d.attr_string("strategy"), "expert");
@@ -92,12 +92,12 @@ TEST(EvalRollouts, ExpertScoresFullMarksAndMatchesItsDemonstrations) {
     EXPECT_FALSE(m.protective_stop || m.timeout) << name;
     EXPECT_TRUE(std::isfinite(m.peak_fz_n) && m.peak_fz_n > 0.5 && m.peak_fz_n < cell.protective_stop_force_n)
         << name << " peak " << m.peak_fz_n;
-    EXPECT_EQ(m.seed, data::episode_seed(opt.seed, i));
+    EXPECT_EQ(m.seed, runs::episode_seed(opt.seed, i));
     EXPECT_EQ(m.image_height, i < 2 ? 24 : 1) << name;  // --video-first 2
     EXPECT_NEAR(reader.episode_group(name).attr_double("time_to_press_s"), m.press_step / 10.0, 1e-12);
     if (i < 3) {  // the reference demonstrations (about 1 s each)
-      const sim::EpisodeRecord demo = sim::run_expert_episode(sim_cell, opt.expert, m.seed);
-      const sim::EpisodeRecord roll = reader.load(name);
+      const data::EpisodeRecord demo = sim::run_expert_episode(sim_cell, opt.expert, m.seed);
+      const data::EpisodeRecord roll = reader.load(name);
       EXPECT_EQ(roll.eef_pos.front(), demo.eef_pos.front()) << name;
       EXPECT_EQ(m.press_step, demo.press_step) << name;
       EXPECT_DOUBLE_EQ(m.peak_fz_n, demo.peak_fz_n) << name;
@@ -141,8 +141,8 @@ TEST(EvalRollouts, BadInputFailsWithoutOutput) {
   // a failing policy: its error comes out and no file is left
   auto bad = small_options(dir.file("bad.h5"));
   bad.rollouts = 2;
-  struct NanPolicy : sim::Policy {
-    std::array<double, 3> act(const sim::Observation&) override { return {std::nan(""), 0, 0}; }
+  struct NanPolicy : cell::Policy {
+    std::array<double, 3> act(const cell::Observation&) override { return {std::nan(""), 0, 0}; }
   };
   EXPECT_THROW(eval::evaluate_policy(bad, [](sim::SimCell&, int) { return std::make_unique<NanPolicy>(); }), Error);
   EXPECT_FALSE(fs::exists(bad.out));
@@ -246,7 +246,7 @@ TEST(EvalRollouts, CheckpointErrors) {
   EXPECT_NE(m.find("soft-sensor policy is missing its AST"), std::string::npos) << m;
   // an AST that is not a click detector (generic task, 3 classes)
   nn::AST generic(nn::ast_preset("ast-tiny", 298, 128, 3), gen);
-  audio::save_ast_checkpoint(dir.file("generic.safetensors"), generic, {}, "generic", {"a", "b", "c"}, 0);
+  ast::save_ast_checkpoint(dir.file("generic.safetensors"), generic, {}, "generic", {"a", "b", "c"}, 0);
   try {
     eval::evaluate_checkpoint(opt, soft, dir.file("generic.safetensors"));
     FAIL() << "generic AST accepted as click detector";
@@ -257,7 +257,7 @@ TEST(EvalRollouts, CheckpointErrors) {
   EXPECT_NE(message(logits).find("deep-fusion-logits policy is missing its AST"), std::string::npos) << message(logits);
   // the recorded AST: moved away -> not found (say --ast); replaced by another -> hash differs
   nn::AST click(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
-  audio::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
+  ast::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
   const std::string rec =
       save_policy(dir.file("policy_rec.safetensors"), diffusion::Strategy::DeepFusionLogits, dir.file("click.safetensors"));
   fs::rename(dir.file("click.safetensors"), dir.file("moved.safetensors"));
@@ -265,7 +265,7 @@ TEST(EvalRollouts, CheckpointErrors) {
   EXPECT_NE(e.find("AST checkpoint not found"), std::string::npos) << e;
   EXPECT_NE(e.find("pass --ast if it moved"), std::string::npos) << e;
   nn::AST other(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
-  audio::save_ast_checkpoint(dir.file("click.safetensors"), other, {}, "click", {"pressed"}, 0);
+  ast::save_ast_checkpoint(dir.file("click.safetensors"), other, {}, "click", {"pressed"}, 0);
   e = message(rec);
   EXPECT_NE(e.find("differs from the one"), std::string::npos) << e;
   // a generic AST given for the generic-embedding policy of the wrong feature size
@@ -285,9 +285,9 @@ TEST(EvalRollouts, AstFeaturePoliciesUseTheLiveAst) {
   TempDir dir;
   Generator gen(5);
   nn::AST click(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
-  audio::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
+  ast::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
   nn::AST generic(nn::ast_preset("ast-tiny", 298, 128, 3), gen);
-  audio::save_ast_checkpoint(dir.file("gen.safetensors"), generic, {}, "generic", {"a", "b", "c"}, 0);
+  ast::save_ast_checkpoint(dir.file("gen.safetensors"), generic, {}, "generic", {"a", "b", "c"}, 0);
   auto opt = small_options(dir.file("e.h5"));
   opt.rollouts = 1;
   opt.expert.rollout.time_limit_s = 0.5;
@@ -307,7 +307,7 @@ TEST(EvalRollouts, AstFeaturePoliciesUseTheLiveAst) {
     ASSERT_NO_THROW(data::validate_dataset(opt.out));
     data::DatasetReader r(opt.out);
     EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), name);
-    const sim::EpisodeRecord rec = r.load("rollout_0");
+    const data::EpisodeRecord rec = r.load("rollout_0");
     EXPECT_EQ(rec.actions.size(), 5u);
     // what the policy received is recorded: the live AST's logits or embedding at each step
     EXPECT_EQ(rec.policy_input_dim, c.dim) << name;
@@ -328,7 +328,7 @@ TEST(EvalRollouts, SoftSensorPolicyHearsTheClickDetector) {
   const std::string ckpt = save_policy(dir.file("policy_soft.safetensors"), diffusion::Strategy::SoftSensor);
   Generator gen(3);
   nn::AST click(nn::ast_preset("ast-tiny", 298, 128, 1), gen);
-  audio::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
+  ast::save_ast_checkpoint(dir.file("click.safetensors"), click, {}, "click", {"pressed"}, 0);
   auto opt = small_options(dir.file("soft.h5"));
   opt.rollouts = 1;
   opt.expert.rollout.time_limit_s = 0.5;
@@ -337,7 +337,7 @@ TEST(EvalRollouts, SoftSensorPolicyHearsTheClickDetector) {
   ASSERT_NO_THROW(data::validate_dataset(opt.out));
   data::DatasetReader r(opt.out);
   EXPECT_EQ(r.file().open_group("data").attr_string("strategy"), "soft-sensor");
-  const sim::EpisodeRecord rec = r.load("rollout_0");
+  const data::EpisodeRecord rec = r.load("rollout_0");
   EXPECT_EQ(rec.actions.size(), 5u);
   // the detector's 0/1 decisions, one per step, in place of the instrumented state
   EXPECT_EQ(rec.policy_input_kind, "predicted_state");
@@ -354,7 +354,7 @@ TEST(EvalRollouts, PolicyInputIsWhatThePolicyReceived) {
   eval::evaluate_checkpoint(opt, save_policy(dir.file("oracle.safetensors"), diffusion::Strategy::Oracle));
   data::DatasetReader oracle(opt.out);
   for (const auto& name : oracle.episodes()) {
-    const sim::EpisodeRecord rec = oracle.load(name);
+    const data::EpisodeRecord rec = oracle.load(name);
     EXPECT_EQ(rec.policy_input_kind, "button_state") << name;
     ASSERT_EQ(rec.policy_input_dim, 1) << name;
     ASSERT_EQ(rec.policy_input.size(), rec.button_state.size()) << name;

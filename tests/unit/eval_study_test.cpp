@@ -6,7 +6,7 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace {
 

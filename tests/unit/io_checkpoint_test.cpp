@@ -9,10 +9,10 @@
 
 #include <unistd.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/version.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
-#include "ipress/core/version.h"
 #include "ipress/kernels/gemm.h"
 #include "ipress/nn/activation.h"
 #include "ipress/nn/linear.h"

@@ -16,7 +16,7 @@
 
 #include <unistd.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace fs = std::filesystem;
 using namespace ipress::io;

@@ -8,31 +8,24 @@
 #include <filesystem>
 #include <limits>
 
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/allocator.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
 #include "ipress/data/hdf5.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/nn/ast.h"
 #include "ipress/pipeline/pipeline.h"
+#include "support/error_of.h"
 #include "support/temp_dir.h"
 
 using namespace ipress;
+using ipress::testing::error_of;
 using ipress::testing::TempDir;
 
 namespace {
-
-std::string error_of(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const ipress::Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 // Rewrites one metadata entry of a safetensors file in place.
 void set_metadata(const std::string& path, const std::string& key, const std::string& value) {
@@ -66,7 +59,7 @@ std::string tiny_ast_file(const TempDir& dir) {
   Generator g(2);
   nn::AST model(c, g);
   const std::string path = dir.file("ast.safetensors");
-  audio::save_ast_checkpoint(path, model, audio::NormStats{}, "click", {"click"}, 3);
+  ast::save_ast_checkpoint(path, model, audio::NormStats{}, "click", {"click"}, 3);
   return path;
 }
 
@@ -110,7 +103,7 @@ TEST(UntrustedInput, APolicyConfigThatDoesNotParseNamesTheFile) {
 TEST(UntrustedInput, AstCheckpointMetadataThatIsNotANumberOrAListNamesTheFile) {
   TempDir dir;
   const std::string path = tiny_ast_file(dir);
-  ASSERT_NO_THROW(audio::load_ast_checkpoint(path));
+  ASSERT_NO_THROW(ast::load_ast_checkpoint(path));
   for (const auto& [key, value, says] :
        std::vector<std::tuple<std::string, std::string, std::string>>{{"audio.norm_mean", "abc", "not a finite number"},
                                                                        {"audio.norm_mean", "1e99", "not a finite number"},
@@ -120,7 +113,7 @@ TEST(UntrustedInput, AstCheckpointMetadataThatIsNotANumberOrAListNamesTheFile) {
     const std::string copy = dir.file("ast_" + std::to_string(std::hash<std::string>()(value)) + ".safetensors");
     std::filesystem::copy_file(path, copy, std::filesystem::copy_options::overwrite_existing);
     set_metadata(copy, key, value);
-    const std::string e = error_of([&] { audio::load_ast_checkpoint(copy); });
+    const std::string e = error_of([&] { ast::load_ast_checkpoint(copy); });
     EXPECT_NE(e.find(copy), std::string::npos) << key << "=" << value << ": " << e;
     EXPECT_NE(e.find(says), std::string::npos) << key << "=" << value << ": " << e;
   }
@@ -134,7 +127,7 @@ TEST(UntrustedInput, AstConfigClaimingAHugeModelIsRefusedBeforeAllocating) {
   c.num_heads = 1;
   c.num_layers = 64;  // 64 x 12 x 2^28 floats
   set_metadata(path, "ipress.model_config", c.to_json());
-  const std::string e = error_of([&] { audio::load_ast_checkpoint(path); });
+  const std::string e = error_of([&] { ast::load_ast_checkpoint(path); });
   EXPECT_NE(e.find(path), std::string::npos) << e;
   EXPECT_NE(e.find("needs more memory than its weights"), std::string::npos) << e;
 }

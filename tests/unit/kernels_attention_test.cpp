@@ -2,10 +2,11 @@
 // cross the tile sizes (Lq, Lk not multiples of 64/128/256, Lq != Lk, D != Dv), skipped
 // gradients, and 1 vs 2 threads (bitwise: every tile is computed identically).
 #include "ipress/kernels/attention.h"
+#include "ipress/kernels/naive.h"
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

@@ -2,8 +2,9 @@
 // (stride, padding, dilation, non-square, batch 1 and 3, 1x1), with and without bias and with
 // gradients skipped; and 1 thread against 2 threads.
 #include "ipress/kernels/conv.h"
+#include "ipress/kernels/naive.h"
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "ipress/kernels/gemm.h"
+#include "ipress/kernels/naive.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

@@ -9,8 +9,9 @@
 #include <cstring>
 #include <limits>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/kernels/gemm.h"
+#include "ipress/kernels/naive.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

@@ -2,11 +2,12 @@
 // odd sizes, padded leading dimensions, alpha/beta; thread-count consistency; the few-columns
 // path (N <= 16, B not transposed: batch-1 conv1d) over every N and row remainder.
 #include "ipress/kernels/gemm.h"
+#include "ipress/kernels/naive.h"
 
 #include <cmath>
 #include <limits>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

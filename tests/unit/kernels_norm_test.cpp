@@ -1,9 +1,10 @@
 // Batch/group/layer norm fast kernels against the naive twins (affine and not, odd shapes,
 // batch 1 and 3, skipped gradients); bitwise equality of 1 and 2 threads; a closed-form check
 // that normalised output has zero mean and unit variance.
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/norm.h"
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

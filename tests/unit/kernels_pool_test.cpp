@@ -1,12 +1,13 @@
 // Max/avg pooling fast kernels against the naive twins (padding, stride, non-square, batch 1
 // and 3), ties and NaNs on the stem's shape, a hand-computed case, NaN propagation, bad shapes,
 // and 1 vs 2 threads (bitwise).
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/pool.h"
 
 #include <cmath>
 #include <limits>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "unit/kernels_test_util.h"
 
 namespace ipress::kernels {

@@ -1,5 +1,6 @@
 // softmax / log_softmax fast kernels against the naive twins, closed-form properties, aliasing,
 // and 1 vs 2 threads (bitwise: each row is computed identically).
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/softmax.h"
 
 #include <algorithm>

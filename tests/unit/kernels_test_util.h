@@ -10,9 +10,10 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/kernels/gemm.h"
+#include "ipress/kernels/naive.h"
 
 namespace ipress::kernels::test {
 

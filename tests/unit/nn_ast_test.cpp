@@ -9,8 +9,8 @@
 #include <fstream>
 #include <set>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/io/ast_import.h"
 #include "ipress/io/checkpoint.h"

@@ -3,14 +3,14 @@
 // sampling error of the variance is ~0.6 %). Deterministic inits are checked exactly.
 #include "ipress/nn/init.h"
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/attention.h"
 #include "ipress/nn/conv.h"
 #include "ipress/nn/linear.h"

@@ -6,9 +6,9 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/nn/activation.h"
 #include "ipress/nn/attention.h"
 #include "ipress/nn/conv.h"

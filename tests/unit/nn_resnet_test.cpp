@@ -9,14 +9,17 @@
 #include <set>
 #include <string>
 
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/nn/resnet.h"
 
+#include "support/error_of.h"
+
 using namespace ipress;
+using ipress::testing::error_of;
 using nn::ResNetHead;
 using nn::ResNetNorm;
 
@@ -26,16 +29,6 @@ std::set<std::string> keys(const nn::Module& m) {
   std::set<std::string> out;
   for (const auto& kv : m.state_dict()) out.insert(kv.first);
   return out;
-}
-
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 }  // namespace

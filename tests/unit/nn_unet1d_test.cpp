@@ -8,8 +8,8 @@
 #include <cmath>
 #include <set>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/nn/unet1d.h"
 

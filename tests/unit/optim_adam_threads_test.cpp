@@ -5,8 +5,8 @@
 #include <cmath>
 #include <vector>
 
-#include "ipress/core/rng.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/optim/adam.h"
 
 using namespace ipress;

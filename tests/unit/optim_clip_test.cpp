@@ -3,7 +3,7 @@
 
 #include <gtest/gtest.h>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 using namespace ipress;
 

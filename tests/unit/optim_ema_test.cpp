@@ -7,8 +7,8 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/norm.h"
 #include "ipress/nn/sequential.h"

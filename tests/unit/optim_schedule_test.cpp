@@ -5,7 +5,7 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 using namespace ipress::optim;
 

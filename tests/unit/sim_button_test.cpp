@@ -7,8 +7,9 @@
 #include <cstdlib>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
+using namespace ipress;
 using namespace ipress::sim;
 
 TEST(SimButton, CurvePassesThroughItsKnotsAndIsContinuous) {

@@ -8,10 +8,12 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
-#include "ipress/core/error.h"
-#include "ipress/sim/rollout.h"
+#include "ipress/base/error.h"
+#include "ipress/cell/rollout.h"
 
+using namespace ipress;
 using namespace ipress::sim;
+using namespace ipress::audio;
 
 namespace {
 
@@ -178,7 +180,7 @@ TEST(SimCell, ProtectiveStopTriggersWhenPushingFarTooHard) {
   SimCell cell(quiet_config());
   const auto top = cell.button_top_pos();
   cell.reset(3, {top[0], top[1], top[2] + 0.005});
-  Observation obs;
+  cell::Observation obs;
   int ticks = 0;
   for (; ticks < 40 && !obs.protective_stop; ++ticks) obs = cell.step({0, 0, -0.004});
   ASSERT_TRUE(obs.protective_stop);
@@ -193,10 +195,10 @@ TEST(SimCell, ProtectiveStopTriggersWhenPushingFarTooHard) {
   EXPECT_NEAR(obs.eef_pos[2], held[2], 5e-4);
 
   // through the episode loop: the episode ends as a failure
-  struct PushDown : Policy {
-    std::array<double, 3> act(const Observation&) override { return {0, 0, -0.004}; }
+  struct PushDown : cell::Policy {
+    std::array<double, 3> act(const cell::Observation&) override { return {0, 0, -0.004}; }
   } push;
-  const EpisodeRecord rec = run_episode(cell, push, {top[0], top[1], top[2] + 0.01}, 5, RolloutConfig{},
+  const data::EpisodeRecord rec = cell::run_episode(cell, push, {top[0], top[1], top[2] + 0.01}, 5, cell::RolloutConfig{},
                                         "tactile_12mm");
   EXPECT_TRUE(rec.protective_stop);
   EXPECT_FALSE(rec.success);
@@ -239,7 +241,7 @@ TEST(SimCell, TwoRenderersInTwoThreadsGiveTheSerialImages) {
     SimCell cell(c);
     const auto top = cell.button_top_pos();
     cell.reset(seed, {top[0] + 0.01, top[1], top[2] + 0.04});
-    Observation obs;
+    cell::Observation obs;
     for (int i = 0; i < 5; ++i) obs = cell.step({-0.002, 0, -0.005});
     out = obs.rgb;
   };
@@ -282,13 +284,13 @@ TEST(SimCell, TheMicrophoneHearsTheSnapWhereThePhysicsSnaps) {
   SimCell cell(c);
   const ButtonMechanics& m = cell.button().mechanics;
   const auto top = cell.button_top_pos();
-  const Observation first = cell.reset(9, {top[0], top[1], top[2] + 0.002});
+  const cell::Observation first = cell.reset(9, {top[0], top[1], top[2] + 0.002});
   const size_t preroll = first.mic.size();
   EXPECT_EQ(preroll, 144000u);
   std::vector<float> mic = first.mic;
   double t_snap = -1;
   for (int i = 0; i < 60; ++i) {
-    const Observation obs = cell.step({0, 0, -1e-4});
+    const cell::Observation obs = cell.step({0, 0, -1e-4});
     ASSERT_EQ(obs.mic.size(), 4800u);
     mic.insert(mic.end(), obs.mic.begin(), obs.mic.end());
     for (const auto& p : cell.last_trace())

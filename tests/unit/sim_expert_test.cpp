@@ -7,9 +7,10 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/sim/sim_cell.h"
 
+using namespace ipress;
 using namespace ipress::sim;
 
 namespace {
@@ -35,7 +36,7 @@ TEST(SimExpert, PressesAndRetractsEveryTimeWithAPaperLikePeakForce) {
   const auto top = cell.button_top_pos();
   std::vector<double> peaks, retract_speeds;
   for (uint64_t seed = 100; seed < 124; ++seed) {
-    const EpisodeRecord r = run_expert_episode(cell, e, seed);
+    const data::EpisodeRecord r = run_expert_episode(cell, e, seed);
     SCOPED_TRACE("seed " + std::to_string(seed));
     ASSERT_TRUE(r.success);
     EXPECT_TRUE(r.pressed && r.retracted);
@@ -108,7 +109,7 @@ TEST(SimExpert, ZeroReportHoldGivesTheRawSwitchAndAShorterHoldEndsOnTime) {
   for (double hold : {0.0, 0.5}) {
     c.button_report_hold_s = hold;
     SimCell cell(c);
-    const EpisodeRecord r = run_expert_episode(cell, e, 7);
+    const data::EpisodeRecord r = run_expert_episode(cell, e, 7);
     SCOPED_TRACE("hold " + std::to_string(hold));
     ASSERT_TRUE(r.success);
     int last_contact = -1;
@@ -132,7 +133,7 @@ TEST(SimExpert, TheArcadeButtonNeedsMoreForce) {
   c.render = false;
   c.synthesize_audio = false;
   c.button_type = "arcade_24mm";
-  const EpisodeRecord r = run_expert_episode(c, ExpertConfig{}, 5);
+  const data::EpisodeRecord r = run_expert_episode(c, ExpertConfig{}, 5);
   EXPECT_TRUE(r.success);
   EXPECT_EQ(r.button_type, "arcade_24mm");
   EXPECT_GT(r.peak_fz_n, 3.6);  // its actuation force is 4.2 N (tactile: 3.0 N)
@@ -145,7 +146,7 @@ TEST(SimExpert, ImagesChangeOnApproachAndTheFingertipHidesTheCapAtContact) {
   c.image_width = 160;
   for (uint64_t seed : {1, 2}) {
     SCOPED_TRACE("seed " + std::to_string(seed));
-    const EpisodeRecord r = run_expert_episode(c, ExpertConfig{}, seed);
+    const data::EpisodeRecord r = run_expert_episode(c, ExpertConfig{}, seed);
     ASSERT_TRUE(r.success);
     const int px = r.image_height * r.image_width;
     auto frame = [&](int t) { return r.wrist_rgb.data() + static_cast<size_t>(t) * px * 3; };
@@ -172,9 +173,9 @@ TEST(SimExpert, SameSeedSameRecordDifferentSeedsDiffer) {
   c.image_height = 24;
   c.image_width = 32;
   const ExpertConfig e;
-  const EpisodeRecord a = run_expert_episode(c, e, 42);
-  const EpisodeRecord b = run_expert_episode(c, e, 42);
-  const EpisodeRecord d = run_expert_episode(c, e, 43);
+  const data::EpisodeRecord a = run_expert_episode(c, e, 42);
+  const data::EpisodeRecord b = run_expert_episode(c, e, 42);
+  const data::EpisodeRecord d = run_expert_episode(c, e, 43);
   EXPECT_EQ(a.actions, b.actions);
   EXPECT_EQ(a.wrist_rgb, b.wrist_rgb);
   EXPECT_EQ(a.button_state, b.button_state);
@@ -190,7 +191,7 @@ TEST(SimExpert, SameSeedSameRecordDifferentSeedsDiffer) {
   // a reused cell gives the same record as a fresh one
   SimCell cell(c);
   run_expert_episode(cell, e, 7);
-  const EpisodeRecord again = run_expert_episode(cell, e, 42);
+  const data::EpisodeRecord again = run_expert_episode(cell, e, 42);
   EXPECT_EQ(again.wrench, a.wrench);
   EXPECT_EQ(again.wrist_rgb, a.wrist_rgb);
   EXPECT_EQ(again.mic, a.mic);

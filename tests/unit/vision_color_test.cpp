@@ -7,9 +7,9 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/threads.h"
 #include "ipress/vision/color.h"
 
 using namespace ipress;

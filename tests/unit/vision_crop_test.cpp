@@ -6,7 +6,7 @@
 
 #include <set>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/vision/crop.h"
 
 using namespace ipress;

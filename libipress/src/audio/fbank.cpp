@@ -7,7 +7,7 @@
 #include <cstring>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::audio {
 namespace {

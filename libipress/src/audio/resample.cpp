@@ -6,7 +6,7 @@
 #include <string>
 #include <utility>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::audio {
 namespace {

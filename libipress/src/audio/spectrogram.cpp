@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -11,20 +10,13 @@
 
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/resample.h"
-#include "ipress/core/error.h"
-#include "ipress/data/hdf5.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
 
 namespace ipress::audio {
 namespace {
 
 constexpr double kAstRateHz = 16000.0;
-
-void rename_or_throw(const std::string& tmp, const std::string& path, const char* op) {
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(std::string(op) + ": cannot rename '" + tmp + "' to '" + path + "'");
-  }
-}
 
 std::vector<uint8_t> encode_png(const Spectrogram& s) {
   RgbImage image = render_spectrogram(s);
@@ -34,21 +26,6 @@ std::vector<uint8_t> encode_png(const Spectrogram& s) {
   std::vector<uint8_t> bytes;
   if (!cv::imencode(".png", bgr, bytes)) throw Error("write_spectrogram_png: PNG encoding failed");
   return bytes;
-}
-
-void write_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw Error("write_spectrogram_png: cannot create '" + tmp + "'");
-    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-    f.close();
-    if (!f) {
-      std::remove(tmp.c_str());
-      throw Error("write_spectrogram_png: cannot write '" + tmp + "'");
-    }
-  }
-  rename_or_throw(tmp, path, "write_spectrogram_png");
 }
 
 }  // namespace
@@ -114,50 +91,8 @@ Spectrogram compute_spectrogram(const Audio& audio, const SpectrogramOptions& op
   return s;
 }
 
-void write_spectrogram_h5(const std::string& path, const Spectrogram& s) {
-  if (s.frames <= 0 || s.bins <= 0 || s.values.size() != static_cast<size_t>(s.frames) * s.bins) {
-    throw Error("write_spectrogram_h5: '" + path + "': empty or inconsistent spectrogram");
-  }
-  const std::string tmp = path + ".tmp";
-  try {
-    data::h5::File file = data::h5::File::create(tmp);
-    data::h5::Dataset d = file.write_dataset<float>(
-        "fbank", s.values, {static_cast<uint64_t>(s.frames), static_cast<uint64_t>(s.bins)});
-    d.set_attr("schema", "ipress.spectrogram");
-    d.set_attr("schema_version", 1);
-    d.set_attr("sample_rate_hz", s.sample_rate_hz);
-    d.set_attr("source_sample_rate_hz", s.source_sample_rate_hz);
-    d.set_attr("norm_mean", static_cast<double>(s.stats.mean));
-    d.set_attr("norm_std", static_cast<double>(s.stats.std));
-    d.set_attr("frames_computed", s.frames_computed);
-    d.set_attr("frame_shift_s", 0.010);
-    file.close();
-  } catch (const Error&) {
-    std::remove(tmp.c_str());
-    throw;
-  }
-  rename_or_throw(tmp, path, "write_spectrogram_h5");
-}
+std::vector<uint8_t> encode_spectrogram_png(const Spectrogram& s) { return encode_png(s); }
 
-void write_spectrogram_png(const std::string& path, const Spectrogram& s) { write_bytes(path, encode_png(s)); }
-
-Spectrogram spectrogram_file(const std::string& in_wav, const std::string& out_h5, const std::string& out_png,
-                             const SpectrogramOptions& options) {
-  if (out_h5.empty() && out_png.empty()) throw Error("spectrogram: nothing to write (give an HDF5 and/or a PNG output)");
-  const Spectrogram s = compute_spectrogram(read_wav(in_wav), options, in_wav);
-  // Encode first so that a failure leaves no file; if the PNG cannot be written after the HDF5
-  // was, remove the HDF5 too (all or nothing).
-  const std::vector<uint8_t> png = out_png.empty() ? std::vector<uint8_t>{} : encode_png(s);
-  if (!out_h5.empty()) write_spectrogram_h5(out_h5, s);
-  if (!out_png.empty()) {
-    try {
-      write_bytes(out_png, png);
-    } catch (const Error&) {
-      if (!out_h5.empty()) std::remove(out_h5.c_str());
-      throw;
-    }
-  }
-  return s;
-}
+void write_spectrogram_png(const std::string& path, const Spectrogram& s) { write_bytes_atomic(path, encode_png(s)); }
 
 }  // namespace ipress::audio

@@ -8,7 +8,8 @@
 #include <cstdio>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
 
 namespace ipress::audio {
 namespace {
@@ -83,14 +84,14 @@ void write_wav(const std::string& path, const float* interleaved, size_t frames,
     case WavFormat::Pcm24: info.format = SF_FORMAT_WAV | SF_FORMAT_PCM_24; bits = 24; break;
     case WavFormat::Float32: info.format = SF_FORMAT_WAV | SF_FORMAT_FLOAT; break;
   }
-  const std::string tmp = path + ".tmp";
+  AtomicOutput out(path, "write_wav");
+  const std::string tmp = out.tmp().string();
   SndFile file;
   file.f = sf_open(tmp.c_str(), SFM_WRITE, &info);
   if (file.f == nullptr) throw Error("write_wav: cannot create '" + tmp + "': " + sf_strerror(nullptr));
   auto fail = [&](const std::string& what) {
     const std::string message = "write_wav: " + what + " '" + tmp + "': " + sf_strerror(file.f);
     file.close();
-    std::remove(tmp.c_str());
     throw Error(message);
   };
   sf_count_t written = 0;
@@ -110,14 +111,8 @@ void write_wav(const std::string& path, const float* interleaved, size_t frames,
     written = sf_writef_int(file.f, q.data(), static_cast<sf_count_t>(frames));
   }
   if (written != static_cast<sf_count_t>(frames)) fail("write failed for");
-  if (file.close() != 0) {
-    std::remove(tmp.c_str());
-    throw Error("write_wav: cannot finish '" + tmp + "'");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error("write_wav: cannot rename '" + tmp + "' to '" + path + "'");
-  }
+  if (file.close() != 0) throw Error("write_wav: cannot finish '" + tmp + "'");
+  out.commit();
 }
 
 }  // namespace ipress::audio

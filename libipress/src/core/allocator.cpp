@@ -7,7 +7,7 @@
 #include <mutex>
 #include <vector>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 // Under AddressSanitizer, cached blocks are poisoned while free and the slack past the requested
 // size stays poisoned, so reuse does not hide use-after-free or overflow bugs.

@@ -4,7 +4,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "tensor_impl.h"
 
 namespace ipress {

@@ -1,8 +1,8 @@
 // softmax / log_softmax over any dim, dropout, fused attention and spatial softmax.
 #include <cmath>
 
+#include "ipress/base/rng.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/rng.h"
 #include "ipress/kernels/attention.h"
 #include "ipress/kernels/softmax.h"
 #include "ops_util.h"

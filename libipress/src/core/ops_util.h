@@ -4,10 +4,10 @@
 #include <string>
 #include <vector>
 
+#include "ipress/base/error.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/tensor.h"
-#include "ipress/core/threads.h"
 
 namespace ipress {
 namespace detail {

@@ -4,9 +4,9 @@
 #include <cmath>
 #include <cstring>
 
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/allocator.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
 #include "tensor_impl.h"
 
 namespace ipress {

@@ -6,7 +6,7 @@
 #include <cstring>
 
 #include "ipress/audio/resample.h"
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::data {
 

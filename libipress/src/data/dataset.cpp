@@ -5,9 +5,10 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
-#include "ipress/core/version.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/version.h"
 
 namespace ipress::data {
 namespace {
@@ -45,7 +46,7 @@ std::string episode_prefix(EpisodeKind k) { return k == EpisodeKind::Demos ? "de
 std::string episode_name(EpisodeKind k, int64_t index) { return episode_prefix(k) + "_" + std::to_string(index); }
 
 // ---- writing -----------------------------------------------------------------------------------
-h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::EpisodeRecord& r,
+h5::Group write_episode(h5::Group& parent, const std::string& name, const data::EpisodeRecord& r,
                         const StorageOptions& storage) {
   const std::string where = parent.file_name() + ": " + name;
   const uint64_t T = r.actions.size();
@@ -107,9 +108,9 @@ h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::E
   return g;
 }
 
-sim::EpisodeRecord read_episode(const h5::Group& parent, const std::string& name) {
+data::EpisodeRecord read_episode(const h5::Group& parent, const std::string& name) {
   const h5::Group g = parent.open_group(name);
-  sim::EpisodeRecord r;
+  data::EpisodeRecord r;
   r.seed = g.attr_uint("seed");
   r.button_type = g.attr_string("button_type");
   r.control_rate_hz = g.attr_double("control_rate_hz");
@@ -200,14 +201,14 @@ void split_train_valid(const std::vector<std::string>& names, double valid_fract
 }
 
 void write_dataset_file(const std::string& path, const DatasetInfo& info,
-                        const std::vector<sim::EpisodeRecord>& episodes, double valid_fraction, uint64_t split_seed,
+                        const std::vector<data::EpisodeRecord>& episodes, double valid_fraction, uint64_t split_seed,
                         bool overwrite) {
   std::error_code ec;
   if (std::filesystem::exists(path, ec) && !overwrite)
     throw Error(path + ": already exists (pass --overwrite to replace it)");
-  const std::string tmp = path + ".tmp";
-  try {
-    h5::File f = h5::File::create(tmp);
+  AtomicOutput out(path, "write_dataset_file");
+  {
+    h5::File f = h5::File::create(out.tmp().string());
     h5::Group data = f.create_group("data");
     std::vector<std::string> names;
     for (size_t i = 0; i < episodes.size(); ++i) {
@@ -218,15 +219,8 @@ void write_dataset_file(const std::string& path, const DatasetInfo& info,
     split_train_valid(names, valid_fraction, split_seed, train, valid);
     finish_dataset(f, info, train, valid);
     f.close();
-  } catch (...) {
-    std::filesystem::remove(tmp, ec);
-    throw;
   }
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw Error(path + ": cannot rename " + tmp + " into place");
-  }
+  out.commit();
 }
 
 // ---- reading -----------------------------------------------------------------------------------
@@ -290,7 +284,7 @@ EpisodeMeta DatasetReader::meta(const std::string& name) const {
   return m;
 }
 
-sim::EpisodeRecord DatasetReader::load(const std::string& name) const {
+data::EpisodeRecord DatasetReader::load(const std::string& name) const {
   h5::Group data = file_.open_group("data");
   return read_episode(data, name);
 }

@@ -7,7 +7,8 @@
 #include <opencv2/videoio.hpp>
 
 #include "ipress/audio/wav.h"
-#include "ipress/core/error.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
 #include "ipress/data/dataset.h"
 
 namespace fs = std::filesystem;
@@ -15,24 +16,11 @@ namespace fs = std::filesystem;
 namespace ipress::data {
 namespace {
 
-// "dir/out.mp4" -> "dir/out.tmp.mp4" (the container is chosen from the extension).
-std::string temp_name(const std::string& path) {
-  const fs::path p(path);
-  return (p.parent_path() / (p.stem().string() + ".tmp" + p.extension().string())).string();
-}
-
-void rename_into_place(const std::string& tmp, const std::string& path) {
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw Error(path + ": cannot rename the finished file into place");
-  }
-}
-
 void write_video(const DatasetReader& r, const std::string& name, const std::string& path, double fps, int64_t& frames) {
   const EpisodeMeta m = r.meta(name);
-  const std::string tmp = temp_name(path);
+  // dir/out.tmp.mp4: OpenCV chooses the container from the extension
+  AtomicOutput out(path, "export", AtomicOutput::TmpName::BeforeExtension);
+  const std::string tmp = out.tmp().string();
   const int H = static_cast<int>(m.image_height), W = static_cast<int>(m.image_width);
   cv::VideoWriter writer(tmp, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, cv::Size(W, H), true);
   if (!writer.isOpened()) throw Error(path + ": cannot open a video writer (mp4v; directory missing or not writable?)");
@@ -45,7 +33,7 @@ void write_video(const DatasetReader& r, const std::string& name, const std::str
   }
   writer.release();
   frames = m.num_samples;
-  rename_into_place(tmp, path);
+  out.commit();
 }
 
 void write_wav(const DatasetReader& r, const std::string& name, const std::string& path, bool with_preroll,

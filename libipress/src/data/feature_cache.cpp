@@ -6,14 +6,10 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <optional>
 
-#include "ipress/audio/click_detector.h"
-#include "ipress/core/error.h"
-#include "ipress/core/output_lock.h"
-#include "ipress/core/threads.h"
-#include "ipress/core/version.h"
-#include "ipress/data/audio_windows.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
+#include "ipress/base/version.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/hdf5.h"
 
@@ -37,9 +33,7 @@ std::string file_content_hash(const std::string& path) {
   return out;
 }
 
-namespace {
-
-bool cache_valid(const std::string& out, const std::string& hash, const DatasetReader& reader) {
+bool feature_cache_valid(const std::string& out, const std::string& hash, const DatasetReader& reader) {
   if (!std::filesystem::exists(out) || !h5::File::is_hdf5(out)) return false;
   try {
     h5::File f = h5::File::open(out);
@@ -55,49 +49,17 @@ bool cache_valid(const std::string& out, const std::string& hash, const DatasetR
   }
 }
 
-}  // namespace
-
-CacheStatus ensure_feature_cache(const FeatureCacheOptions& o) {
-  if (o.data.empty() || o.ast.empty() || o.out.empty()) throw Error("features: --data, --ast and --out are required");
-  DatasetReader reader(o.data);
-  const std::string hash = file_content_hash(o.ast);
-  // Trainings running at once may share one cache: the first to get here rebuilds a stale one,
-  // the others wait and then find it valid. A valid cache in a directory where no lock file can
-  // be made (read-only) is still reused.
-  std::optional<OutputLock> lock;
-  try {
-    lock.emplace(o.out, "features", /*wait=*/true);
-  } catch (const Error&) {
-    if (o.force || !cache_valid(o.out, hash, reader)) throw;
-  }
-  if (!o.force && cache_valid(o.out, hash, reader)) {
-    if (!o.quiet) std::fprintf(stderr, "features: %s is up to date for %s (%s), reused\n", o.out.c_str(), o.ast.c_str(), hash.c_str());
-    return CacheStatus::Reused;
-  }
-  if (o.threads > 0) set_num_threads(o.threads);
-  audio::AstCheckpoint ck = audio::load_ast_checkpoint(o.ast);
-  AudioWindows windows(reader, {}, /*require_labels=*/false);
-  const audio::WindowOutputs wo = audio::infer_windows(*ck.model, windows, ck.norm, o.batch, o.quiet ? "" : "features");
-  double threshold = 0.5;
-  auto it = ck.meta.extra.find("click.threshold");
-  if (it != ck.meta.extra.end()) threshold = std::stod(it->second);
-  write_feature_cache(o.out, reader, o.ast, ck.task, threshold, wo);
-  if (!o.quiet) std::fprintf(stderr, "features: wrote %s (%lld steps, D=%lld, C=%lld)\n", o.out.c_str(),
-                             static_cast<long long>(windows.size()), static_cast<long long>(wo.dim), static_cast<long long>(wo.classes));
-  return CacheStatus::Built;
-}
-
 void write_feature_cache(const std::string& out, const DatasetReader& reader, const std::string& ast, const std::string& task,
-                         double threshold, const audio::WindowOutputs& wo) {
+                         double threshold, const data::WindowOutputs& wo) {
   const std::string& data_path = reader.path();
   if (wo.n != reader.info().total || static_cast<int64_t>(wo.embedding.size()) != wo.n * wo.dim ||
       static_cast<int64_t>(wo.patch_max.size()) != wo.n * wo.dim || static_cast<int64_t>(wo.logits.size()) != wo.n * wo.classes)
     throw Error(out + ": " + std::to_string(wo.n) + " feature rows for the " + std::to_string(reader.info().total) +
                 " steps of " + data_path);
   const bool click = task == "click" && wo.classes == 1;
-  const std::string tmp = out + ".tmp";
-  try {
-    h5::File f = h5::File::create(tmp);
+  AtomicOutput out_file(out, "write_feature_cache");
+  {
+    h5::File f = h5::File::create(out_file.tmp().string());
     f.set_attr("kind", "ast_features");
     f.set_attr("format_version", kFeatureCacheFormat);
     f.set_attr("ast_hash", file_content_hash(ast));
@@ -131,12 +93,8 @@ void write_feature_cache(const std::string& out, const DatasetReader& reader, co
       k0 += T;
     }
     f.close();
-    std::filesystem::rename(tmp, out);
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw;
   }
+  out_file.commit();
 }
 
 FeatureCache::FeatureCache(const std::string& path) : path_(path) {

@@ -8,7 +8,7 @@
 #include <numeric>
 #include <type_traits>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::data::h5 {
 

@@ -5,8 +5,8 @@
 #include <cstdio>
 #include <vector>
 
+#include "ipress/base/metrics.h"
 #include "ipress/data/dataset.h"
-#include "ipress/eval/metrics.h"
 
 namespace ipress::data {
 
@@ -51,7 +51,7 @@ PolicyInputScore score_policy_input(const DatasetReader& reader) {
     }
   }
   if (!s.scores_detector()) s.early_positive = s.detected = s.missed = 0;
-  if (!latencies.empty()) s.latency_median_steps = eval::quantile(latencies, 0.5);
+  if (!latencies.empty()) s.latency_median_steps = ipress::quantile(latencies, 0.5);
   return s;
 }
 
@@ -99,9 +99,9 @@ DatasetSummary summarize_dataset(const std::string& path) {
   }
   s.policy_input = score_policy_input(r);
   if (!peaks.empty()) {
-    s.peak_fz_q25_n = eval::quantile(peaks, 0.25);
-    s.peak_fz_median_n = eval::quantile(peaks, 0.5);
-    s.peak_fz_q75_n = eval::quantile(peaks, 0.75);
+    s.peak_fz_q25_n = ipress::quantile(peaks, 0.25);
+    s.peak_fz_median_n = ipress::quantile(peaks, 0.5);
+    s.peak_fz_q75_n = ipress::quantile(peaks, 0.75);
     s.peak_fz_min_n = *std::min_element(peaks.begin(), peaks.end());
     s.peak_fz_max_n = *std::max_element(peaks.begin(), peaks.end());
   }

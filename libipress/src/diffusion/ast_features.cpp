@@ -1,8 +1,10 @@
 #include "ipress/diffusion/ast_features.h"
 
+
 #include <filesystem>
 
-#include "ipress/core/error.h"
+#include "ipress/ast/features.h"
+#include "ipress/base/error.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/io/checkpoint.h"
 
@@ -101,13 +103,13 @@ AstBinding bind_ast(Strategy s, const std::string& ast_path, const std::string& 
   b.hash = data::file_content_hash(ast_path);
   const AstFeatureKind kind = ast_feature_kind(s);
   if (kind == AstFeatureKind::None) return b;
-  data::FeatureCacheOptions fo;
+  ast::FeatureCacheOptions fo;
   fo.data = data_path;
   fo.ast = ast_path;
   fo.out = cache_path.empty() ? default_feature_cache_path(out_path, data_path, ast_path) : cache_path;
   fo.threads = threads;
   fo.quiet = quiet;
-  data::ensure_feature_cache(fo);
+  ast::ensure_feature_cache(fo);
   b.cache_path = fo.out;
   b.features = std::make_unique<CachedAstFeatures>(fo.out, kind, pooling);
   if (b.features->hash() != b.hash)

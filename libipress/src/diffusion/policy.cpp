@@ -6,11 +6,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/nn/conv.h"
+#include "ipress/nn/keypoint_encoder.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/norm.h"
 #include "ipress/nn/resnet.h"
@@ -26,55 +27,6 @@ const std::vector<std::pair<Strategy, std::string>> kStrategies = {
     {Strategy::DeepFusionLogits, "deep-fusion-logits"},
     {Strategy::DeepFusionEmbedding, "deep-fusion-embedding"},
     {Strategy::GenericEmbedding, "generic-embedding"},
-};
-
-// The conv encoders below ResNet-18: convolutions, each followed by GroupNorm and ReLU, then a 1x1
-// conv to K keypoint maps, SpatialSoftmax (K x (x, y)) of the maps divided by the temperature, and
-// Linear(2K, F) (no final ReLU: it starts features dead). Children "conv<i>", "norm<i>" (i from 1), "keypoints", "proj".
-//   tiny  (tests and smoke runs): conv5x5/2 (16) - conv3x3/2 (32), GN 4 groups, 16 keypoints.
-//   small (CPU-budget runs; ~7x tiny's FLOPs, ~1/30 of ResNet-18's at 96x128): conv5x5/2 (32) -
-//         conv3x3/2 (64) - conv3x3/1 (64), GN 8 groups, 32 keypoints. The third convolution keeps the
-//         resolution so the keypoints see a wider context (receptive field 23 input pixels) at the
-//         same localisation grid.
-struct ConvSpec {
-  int64_t out_channels, kernel, stride;
-};
-
-class ConvKeypointEncoder : public nn::UnaryModule {
- public:
-  ConvKeypointEncoder(const std::vector<ConvSpec>& convs, int64_t groups, int64_t keypoints, int64_t feature_dim,
-                      double temperature, Generator& gen)
-      : inv_temperature_(float(1.0 / temperature)) {
-    int64_t in = 3;
-    for (size_t i = 0; i < convs.size(); ++i) {
-      const ConvSpec& c = convs[i];
-      const std::string n = std::to_string(i + 1);
-      convs_.push_back(register_module(
-          "conv" + n, std::make_shared<nn::Conv2d>(
-                          nn::Conv2dOptions{in, c.out_channels, {c.kernel, c.kernel}, {c.stride, c.stride},
-                                            {c.kernel / 2, c.kernel / 2}},
-                          gen)));
-      norms_.push_back(register_module("norm" + n, std::make_shared<nn::GroupNorm>(groups, c.out_channels)));
-      in = c.out_channels;
-    }
-    kp_ = register_module("keypoints", std::make_shared<nn::Conv2d>(nn::Conv2dOptions{in, keypoints}, gen));
-    proj_ = register_module("proj", std::make_shared<nn::Linear>(2 * keypoints, feature_dim, gen));
-  }
-  std::string type_name() const override { return "ConvKeypointEncoder"; }
-  Tensor forward(const Tensor& x) override {
-    Tensor h = x;
-    for (size_t i = 0; i < convs_.size(); ++i) h = relu(norms_[i]->forward(convs_[i]->forward(h)));
-    Tensor logits = kp_->forward(h);
-    if (inv_temperature_ != 1.f) logits = logits * inv_temperature_;
-    return proj_->forward(flatten(spatial_softmax(logits), 1));
-  }
-
- private:
-  std::vector<std::shared_ptr<nn::Conv2d>> convs_;
-  std::vector<std::shared_ptr<nn::GroupNorm>> norms_;
-  std::shared_ptr<nn::Conv2d> kp_;
-  std::shared_ptr<nn::Linear> proj_;
-  float inv_temperature_;
 };
 
 class NormalizerBuffers : public nn::Module {
@@ -236,12 +188,18 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
     ro.keypoint_temperature = c.keypoint_temperature;
     encoder_ = register_module("obs_encoder", std::make_shared<nn::ResNet18>(ro, gen));
   } else if (c.encoder == "small") {
-    encoder_ = register_module("obs_encoder", std::make_shared<ConvKeypointEncoder>(
-                                                  std::vector<ConvSpec>{{32, 5, 2}, {64, 3, 2}, {64, 3, 1}}, 8, 32,
+    // The keypoint encoders below ResNet-18 (nn/keypoint_encoder.h):
+    //   tiny  (tests and smoke runs): conv5x5/2 (16) - conv3x3/2 (32), GN 4 groups, 16 keypoints.
+    //   small (CPU-budget runs; ~7x tiny's FLOPs, ~1/30 of ResNet-18's at 96x128): conv5x5/2 (32) -
+    //         conv3x3/2 (64) - conv3x3/1 (64), GN 8 groups, 32 keypoints. The third convolution keeps the
+    //         resolution so the keypoints see a wider context (receptive field 23 input pixels) at the
+    //         same localisation grid.
+    encoder_ = register_module("obs_encoder", std::make_shared<nn::ConvKeypointEncoder>(
+                                                  std::vector<nn::KeypointConv>{{32, 5, 2}, {64, 3, 2}, {64, 3, 1}}, 8, 32,
                                                   c.feature_dim, c.keypoint_temperature, gen));
   } else if (c.encoder == "tiny") {
-    encoder_ = register_module("obs_encoder", std::make_shared<ConvKeypointEncoder>(
-                                                  std::vector<ConvSpec>{{16, 5, 2}, {32, 3, 2}}, 4, 16, c.feature_dim,
+    encoder_ = register_module("obs_encoder", std::make_shared<nn::ConvKeypointEncoder>(
+                                                  std::vector<nn::KeypointConv>{{16, 5, 2}, {32, 3, 2}}, 4, 16, c.feature_dim,
                                                   c.keypoint_temperature, gen));
   } else {
     throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, small, tiny)");

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::diffusion {
 

@@ -8,12 +8,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
+#include "ipress/base/output_lock.h"
+#include "ipress/base/threads.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
-#include "ipress/core/output_lock.h"
-#include "ipress/core/text_file.h"
 #include "ipress/core/ops.h"
-#include "ipress/core/threads.h"
 #include "ipress/data/dataset.h"
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/io/checkpoint.h"
@@ -104,7 +104,7 @@ DemoSet load_demos(const std::string& path, const std::vector<std::string>& epis
   DemoSet d;
   d.low_dim = strategy_uses_button_state(strategy) ? 1 : strategy_uses_features(strategy) ? features->dim() : 0;
   for (const auto& name : episodes) {
-    sim::EpisodeRecord r = reader.load(name);
+    data::EpisodeRecord r = reader.load(name);
     const int64_t T = int64_t(r.actions.size());
     if (d.names.empty()) {
       d.height = r.image_height;
@@ -163,7 +163,7 @@ TrainResult train_policy(const TrainOptions& o) {
     throw Error("train-policy: --lr must be a positive number and --warmup-steps >= 0");
   if (o.out_path.empty()) throw Error("train-policy: --out is required");
   const OutputLock lock(o.out_path, "train-policy");  // one writer per output
-  if (o.threads > 0) set_num_threads(o.threads);
+  const ThreadCountScope thread_scope(o.threads);
   // The whole schema first (shapes against num_samples, no NaN or inf): a dataset from elsewhere
   // with an image stack shorter than its actions, or NaN actions, trained before.
   data::validate_dataset(o.data_path);

@@ -4,8 +4,8 @@
 #include <memory>
 #include <vector>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/policy.h"
@@ -18,10 +18,10 @@
 namespace ipress::eval {
 namespace {
 
-// sim::Policy over a DiffusionPolicy: keeps the last To observations and samples an action each tick.
+// cell::Policy over a DiffusionPolicy: keeps the last To observations and samples an action each tick.
 // The strategy's low-dim input per tick: the true button state (oracle), the live AST's predicted
 // state (soft-sensor), its embedding or logits (AST-feature strategies), nothing (vision-only).
-class DiffusionAdapter : public sim::Policy {
+class DiffusionAdapter : public cell::Policy {
  public:
   DiffusionAdapter(std::shared_ptr<diffusion::DiffusionPolicy> policy, std::unique_ptr<LiveAst> ast, int64_t steps,
                    bool ddpm)
@@ -37,14 +37,14 @@ class DiffusionAdapter : public sim::Policy {
                                                                               : "") {
     policy_->eval();
   }
-  void reset(uint64_t seed, const sim::Observation& first) override {
+  void reset(uint64_t seed, const cell::Observation& first) override {
     gen_ = Generator::derive(seed, 300);
     history_.clear();
     last_input_.clear();
     policy_->reset_cache();
     if (ast_) ast_->reset(first.mic);
   }
-  std::array<double, 3> act(const sim::Observation& obs) override {
+  std::array<double, 3> act(const cell::Observation& obs) override {
     const auto& c = policy_->config();
     diffusion::ObsFrame f;
     f.rgb = obs.rgb;
@@ -103,7 +103,7 @@ std::string resolve_ast(const std::string& policy_path, const io::CheckpointMeta
   if (!config.feature_hash.empty() && hash != config.feature_hash)
     throw Error(path + ": AST content hash " + hash + " differs from the one " + policy_path + " was trained with (" +
                 config.feature_hash + "); pass --ast with that AST (" + what + ")");
-  const audio::AstCheckpoint ck = audio::load_ast_checkpoint(path);
+  const ast::AstCheckpoint ck = ast::load_ast_checkpoint(path);
   diffusion::check_ast_task(config.strategy, ck.task, path);
   const int64_t classes = ck.model->config().num_classes;
   switch (diffusion::ast_feature_kind(config.strategy)) {
@@ -136,6 +136,7 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
                 "; policies are written by `ipress train-policy`)");
   const diffusion::PolicyConfig config = diffusion::PolicyConfig::from_json(meta.model_config);
   const std::string ast_path = resolve_ast(path, meta, config, ast_given);
+  options.policy_identity = data::file_content_hash(path) + (ast_path.empty() ? "" : " ast " + data::file_content_hash(ast_path));
   if (config.action_dim != 3) throw Error(path + ": action_dim " + std::to_string(config.action_dim) + ", expected 3");
   options.cell.image_height = static_cast<int>(config.image_height);
   options.cell.image_width = static_cast<int>(config.image_width);
@@ -163,7 +164,7 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   const bool ddpm = options.ddpm;
   const nn::AstPooling pooling = first->config().ast_pooling;
   return evaluate_policy(options, [first, path, ast_path, latency, steps, ddpm, pooling](
-                                      sim::SimCell&, int worker) -> std::unique_ptr<sim::Policy> {
+                                      sim::SimCell&, int worker) -> std::unique_ptr<cell::Policy> {
     std::unique_ptr<LiveAst> ast;
     if (!ast_path.empty()) ast = std::make_unique<LiveAst>(ast_path, latency, pooling);
     return std::make_unique<DiffusionAdapter>(worker == 0 ? first : diffusion::load_policy(path), std::move(ast), steps,

@@ -5,9 +5,9 @@
 #include <cstdio>
 #include <string>
 
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
-#include "ipress/eval/metrics.h"
+#include "ipress/base/error.h"
+#include "ipress/base/metrics.h"
+#include "ipress/base/rng.h"
 
 namespace ipress::eval {
 namespace {

@@ -2,13 +2,13 @@
 
 #include <cmath>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 
 namespace ipress::eval {
 
 LiveAst::LiveAst(const std::string& ast_path, double latency_s, nn::AstPooling pooling)
-    : ck_(audio::load_ast_checkpoint(ast_path)), pooling_(pooling) {
+    : ck_(ast::load_ast_checkpoint(ast_path)), pooling_(pooling) {
   LiveAudioConfig c;
   c.latency_s = latency_s;
   c.norm = ck_.norm;

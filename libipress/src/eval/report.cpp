@@ -10,7 +10,7 @@
 #include <sstream>
 #include <system_error>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/data/dataset.h"
 #include "ipress/data/hdf5.h"
 #include "ipress/eval/force_plot.h"

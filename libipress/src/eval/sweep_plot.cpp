@@ -4,7 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::eval {
 namespace {

@@ -7,8 +7,8 @@
 #include <set>
 #include <vector>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/io/checkpoint.h"
 
 namespace ipress::io {

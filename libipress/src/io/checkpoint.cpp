@@ -4,8 +4,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "ipress/core/error.h"
-#include "ipress/core/version.h"
+#include "ipress/base/error.h"
+#include "ipress/base/version.h"
 #include "ipress/kernels/gemm.h"
 
 namespace ipress::io {

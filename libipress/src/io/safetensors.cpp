@@ -11,7 +11,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "ipress/core/error.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
 
 namespace ipress::io {
 namespace {
@@ -416,23 +417,7 @@ std::vector<uint8_t> serialize_safetensors(const SafetensorsFile& file) {
 }
 
 void write_safetensors(const std::string& path, const SafetensorsFile& file) {
-  const std::vector<uint8_t> bytes = serialize_safetensors(file);
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(path + ": cannot open '" + tmp + "' for writing");
-    out.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error(path + ": write error (disk full?)");
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot rename '" + tmp + "' to it");
-  }
+  write_bytes_atomic(path, serialize_safetensors(file));
 }
 
 }  // namespace ipress::io

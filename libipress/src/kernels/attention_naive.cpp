@@ -4,6 +4,7 @@
 
 #include "check.h"
 #include "ipress/kernels/attention.h"
+#include "ipress/kernels/naive.h"
 
 namespace ipress::kernels {
 namespace {

@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "ipress/kernels/conv.h"
+#include "ipress/kernels/naive.h"
 
 namespace ipress::kernels {
 

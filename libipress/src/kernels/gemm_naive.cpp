@@ -1,5 +1,6 @@
 // Reference matrix products: plain loops, double accumulation, one thread.
 #include "ipress/kernels/gemm.h"
+#include "ipress/kernels/naive.h"
 
 #include "check.h"
 

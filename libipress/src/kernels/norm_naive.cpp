@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "check.h"
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/norm.h"
 
 namespace ipress::kernels {

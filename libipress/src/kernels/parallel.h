@@ -8,7 +8,7 @@
 #include <algorithm>
 #include <cstdint>
 
-#include "ipress/core/threads.h"
+#include "ipress/base/threads.h"
 
 namespace ipress::kernels::detail {
 

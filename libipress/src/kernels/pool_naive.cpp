@@ -4,7 +4,8 @@
 #include <limits>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/pool.h"
 
 namespace ipress::kernels {

@@ -2,6 +2,7 @@
 #include <cmath>
 
 #include "check.h"
+#include "ipress/kernels/naive.h"
 #include "ipress/kernels/softmax.h"
 
 namespace ipress::kernels {

@@ -1,6 +1,6 @@
 #include "ipress/nn/activation.h"
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/core/ops.h"
 
 namespace ipress::nn {

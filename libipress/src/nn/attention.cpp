@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/nn/init.h"
 

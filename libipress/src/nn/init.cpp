@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::nn::init {
 namespace {

@@ -3,8 +3,8 @@
 #include <map>
 #include <set>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 
 namespace ipress::nn {
 

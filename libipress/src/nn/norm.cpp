@@ -1,7 +1,7 @@
 #include "ipress/nn/norm.h"
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 
 namespace ipress::nn {

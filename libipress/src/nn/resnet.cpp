@@ -3,7 +3,7 @@
 #include <cmath>
 #include <sstream>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/io/safetensors.h"

@@ -1,6 +1,6 @@
 #include "ipress/nn/sequential.h"
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::nn {
 

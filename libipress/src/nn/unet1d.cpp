@@ -5,8 +5,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
-#include "ipress/core/error.h"
 #include "ipress/core/ops.h"
 #include "ipress/nn/activation.h"
 

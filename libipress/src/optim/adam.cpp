@@ -2,8 +2,8 @@
 
 #include <cmath>
 
-#include "ipress/core/error.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/error.h"
+#include "ipress/base/threads.h"
 
 namespace ipress::optim {
 

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <functional>
 
-#include "ipress/core/error.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/error.h"
+#include "ipress/base/threads.h"
 #include "ipress/nn/norm.h"
 
 namespace ipress::optim {

@@ -1,5 +1,6 @@
 #include "ipress/pipeline/pipeline.h"
 
+
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
@@ -22,15 +23,16 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "ipress/audio/ast_pretrain.h"
-#include "ipress/audio/click_detector.h"
-#include "ipress/core/error.h"
-#include "ipress/core/output_lock.h"
-#include "ipress/core/text_file.h"
-#include "ipress/core/progress.h"
-#include "ipress/core/version.h"
-#include "ipress/data/collect.h"
+#include "ipress/ast/ast_pretrain.h"
+#include "ipress/ast/click_detector.h"
+#include "ipress/ast/features.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
+#include "ipress/base/output_lock.h"
+#include "ipress/base/progress.h"
+#include "ipress/base/version.h"
 #include "ipress/data/dataset.h"
+#include "ipress/data/episode_store.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/diffusion/policy.h"
@@ -38,6 +40,7 @@
 #include "ipress/eval/report.h"
 #include "ipress/eval/rollouts.h"
 #include "ipress/kernels/gemm.h"
+#include "ipress/runs/collect.h"
 
 namespace ipress::pipeline {
 namespace fs = std::filesystem;
@@ -457,7 +460,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (ec || !fs::is_directory(dir)) throw Error(o.out + ": cannot create the run directory");
   // One pipeline per run directory (its children lock their own outputs beneath it).
   const OutputLock lock((dir / ".pipeline").string(), "pipeline");
-  auto seed_of = [&](int64_t stage) { return data::episode_seed(o.seed, stage); };
+  auto seed_of = [&](int64_t stage) { return runs::episode_seed(o.seed, stage); };
 
   const fs::path demos = dir / "demos.h5", generic = dir / "ast_generic.safetensors",
                  click = dir / "ast_click.safetensors", report_dir = dir / "report";
@@ -512,7 +515,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.partial = {demos.string() + ".parts"};
     s.can_resume = [demos] { return fs::exists(demos.string() + ".parts"); };
     s.run = [&, demos](bool resume) {
-      data::CollectOptions c;
+      runs::CollectOptions c;
       c.episodes = p.episodes;
       c.out = demos.string();
       c.seed = seed_of(1);
@@ -524,7 +527,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       c.resume = resume;
       c.overwrite = !resume;
       c.progress = o.progress;
-      const data::CollectSummary r = data::collect(c);
+      const runs::CollectSummary r = runs::collect(c);
       std::printf("   %lld episodes (%lld resumed), %lld successful, %lld steps\n", static_cast<long long>(r.episodes),
                   static_cast<long long>(r.resumed), static_cast<long long>(r.successes), static_cast<long long>(r.steps));
     };
@@ -541,7 +544,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       s.inputs = {fs::path(o.import_hf)};
     }
     s.run = [&, generic](bool) {
-      audio::PretrainOptions a;
+      ast::PretrainOptions a;
       a.preset = p.ast_preset;
       a.tstride = p.ast_tstride;
       a.fstride = p.ast_fstride;
@@ -557,12 +560,12 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       a.seed = seed_of(2);
       a.quiet = !o.progress;
       a.import_hf = o.import_hf;
-      const audio::PretrainReport r = audio::pretrain_ast(a);
+      const ast::PretrainReport r = ast::pretrain_ast(a);
       std::printf("   held-out accuracy %.3f on %zu classes%s\n", r.accuracy, r.classes.size(),
                   r.mixture_clips > 0 ? (", mixture mAP " + std::to_string(r.mixture_map).substr(0, 5)).c_str() : "");
     };
     s.validate = [generic] {
-      const audio::AstCheckpoint c = audio::load_ast_checkpoint(generic.string());
+      const ast::AstCheckpoint c = ast::load_ast_checkpoint(generic.string());
       require(c.task == "generic", generic.string() + ": task '" + c.task + "', expected 'generic'");
     };
     runner.add(std::move(s));
@@ -591,7 +594,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.can_resume = [out] { return fs::exists(out); };
     const fs::path report = fs::path(out).replace_extension(".json");
     s.run = [&, out, feats, epochs, write_feats, report](bool resume) {
-      audio::FinetuneOptions f;
+      ast::FinetuneOptions f;
       f.data = demos.string();
       f.init = generic.string();
       f.out = out.string();
@@ -610,12 +613,12 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       if (write_feats) f.features_out = feats.string();
       f.seed = seed_of(3);
       f.quiet = !o.progress;
-      const audio::FinetuneReport r = audio::finetune_ast(f);
+      const ast::FinetuneReport r = ast::finetune_ast(f);
       std::printf("   click detector valid F1 %.3f, FN rate %.3f (%lld windows)\n", r.valid.f1, r.valid.fn_rate,
                   static_cast<long long>(r.valid.n));
     };
     s.validate = [&, out, feats, write_feats] {
-      const audio::AstCheckpoint c = audio::load_ast_checkpoint(out.string());
+      const ast::AstCheckpoint c = ast::load_ast_checkpoint(out.string());
       require(c.task == "click" && c.model->config().num_classes == 1,
               out.string() + ": not a one-logit click detector (task '" + c.task + "')");
       if (write_feats) validate_cache(feats, out);
@@ -640,14 +643,14 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.after = {"collect", ast_stage};
     s.settings = json::object();
     s.run = [&, ast, out](bool) {
-      data::FeatureCacheOptions f;
+      ast::FeatureCacheOptions f;
       f.data = demos.string();
       f.ast = ast.string();
       f.out = out.string();
       f.threads = threads;
       f.force = true;
       f.quiet = !o.progress;
-      data::ensure_feature_cache(f);
+      ast::ensure_feature_cache(f);
     };
     // The same cache as `ipress features` (the two caches need each other's AST neither).
     s.group = "features";
@@ -704,7 +707,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     q.seed_index = k;
     q.weak = weak;
     const uint64_t first = seed_of(10 + static_cast<int64_t>(q.strat));  // the same whatever else runs
-    q.seed = k == 0 ? first : data::episode_seed(first, k);
+    q.seed = k == 0 ? first : runs::episode_seed(first, k);
     const std::string suffix = std::string(weak ? "_weak" : "") + (k == 0 ? "" : "_s" + std::to_string(k + 1));
     q.file = dir / ("policy_" + name + suffix + ".safetensors");
     q.label = name + (weak ? " weak" : "") + (k == 0 ? "" : " seed " + std::to_string(k + 1));
@@ -847,7 +850,10 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     if (other_latency) evaluate["audio_latency_ms"] = latency_ms;
     s.settings = {{"evaluate", evaluate}, {"button_type", p.button_type}, {"seed", seed}};
     if (!condition.empty()) s.settings["condition"] = condition;
-    s.run = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool) {
+    // Finished rollouts of a killed attempt are kept (data/episode_store.h) and reused.
+    s.partial = {data::EpisodeStore::parts_dir(eval_file.string())};
+    s.can_resume = [eval_file] { return fs::exists(data::EpisodeStore::parts_dir(eval_file.string())); };
+    s.run = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool resume) {
       eval::EvaluateOptions e;
       e.rollouts = p.rollouts;
       e.out = eval_file.string();
@@ -855,6 +861,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       e.threads = threads;
       e.video_first = p.video_first;
       e.overwrite = true;
+      e.resume = resume;
       e.progress = o.progress;
       e.cell.button_type = p.button_type;
       if (p.rollout_time_limit_s > 0) e.expert.rollout.time_limit_s = p.rollout_time_limit_s;
@@ -868,7 +875,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     s.child_log = eval_file.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
     s.group = "evaluate";
-    s.child_args = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool, int child_threads) {
+    s.child_args = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool resume, int child_threads) {
       std::vector<std::string> a = {"evaluate", "--policy", policy.string(), "--name", name,
                                     "--rollouts", std::to_string(p.rollouts), "--out", eval_file.string(),
                                     "--seed", std::to_string(seed), "--threads", std::to_string(child_threads),
@@ -877,6 +884,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", arg_number(p.rollout_time_limit_s)});
       if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
       if (!condition.empty()) a.insert(a.end(), {"--condition", condition});
+      if (resume) a.push_back("--resume");
       return a;
     };
     const int64_t rollouts = p.rollouts;

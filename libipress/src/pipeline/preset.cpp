@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::pipeline {
 

@@ -9,7 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::sim {
 namespace fs = std::filesystem;
@@ -109,7 +109,7 @@ ButtonType parse_button_type(const std::string& json_text, const std::string& na
       get_if(j.at("visual"), "cap_rgb", b.visual.cap_rgb);
       get_if(j.at("visual"), "housing_rgb", b.visual.housing_rgb);
     }
-    if (j.contains("sound")) b.sound = parse_click_sound(json_text, source);
+    if (j.contains("sound")) b.sound = audio::parse_click_sound(json_text, source);
   } catch (const nlohmann::json::exception& e) {
     throw Error("button file " + source + ": " + e.what());
   }

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/sim/button.h"
 
 namespace ipress::sim {
@@ -80,7 +80,7 @@ std::string cell_config_json(const CellConfig& c) {
   j["camera_target_m"] = c.camera_target_m;
   j["synthesize_audio"] = c.synthesize_audio;
   j["mic_preroll_s"] = c.mic_preroll_s;
-  const MicrophoneConfig& m = c.mic;
+  const audio::MicrophoneConfig& m = c.mic;
   j["mic"] = {{"sample_rate_hz", m.sample_rate_hz},
               {"bits", m.bits},
               {"room_noise_db_min", m.room_noise_db_min},
@@ -104,7 +104,7 @@ std::string cell_config_json(const CellConfig& c) {
   const ButtonMechanics& bm = b.mechanics;
   const ButtonGeometry& bg = b.geometry;
   nlohmann::ordered_json modes = nlohmann::ordered_json::array();
-  for (const ClickMode& mode : b.sound.modes)
+  for (const audio::ClickMode& mode : b.sound.modes)
     modes.push_back({{"freq_hz", mode.freq_hz}, {"decay_s", mode.decay_s}, {"amplitude", mode.amplitude}});
   j["button"] = {
       {"name", b.name},

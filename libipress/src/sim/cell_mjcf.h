@@ -3,7 +3,7 @@
 #include <array>
 #include <string>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/sim/button.h"
 #include "ipress/sim/cell_config.h"
 

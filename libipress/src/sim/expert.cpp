@@ -4,7 +4,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 #include "ipress/sim/sim_cell.h"
 
 namespace ipress::sim {
@@ -81,7 +81,7 @@ ExpertPolicy::ExpertPolicy(const ExpertConfig& config, const std::array<double, 
   validate_expert_config(cfg_);
 }
 
-void ExpertPolicy::reset(uint64_t seed, const Observation& first) {
+void ExpertPolicy::reset(uint64_t seed, const cell::Observation& first) {
   Generator g = Generator::derive(seed, 201);
   phase_ = Phase::Approach;
   tick_ = 0;
@@ -120,7 +120,7 @@ std::array<double, 3> ExpertPolicy::planned(double t_s) const {
   return q;
 }
 
-std::array<double, 3> ExpertPolicy::act(const Observation& obs) {
+std::array<double, 3> ExpertPolicy::act(const cell::Observation& obs) {
   const std::array<double, 3>& p = obs.eef_pos;
   std::array<double, 3> a = {0, 0, 0};
   if ((phase_ == Phase::Approach || phase_ == Phase::Descend) && obs.button_state) phase_ = Phase::Retract;
@@ -153,16 +153,16 @@ std::array<double, 3> ExpertPolicy::act(const Observation& obs) {
 
 bool ExpertPolicy::finished() const { return phase_ == Phase::Done; }
 
-EpisodeRecord run_expert_episode(SimCell& cell, const ExpertConfig& expert, uint64_t seed) {
+data::EpisodeRecord run_expert_episode(SimCell& cell, const ExpertConfig& expert, uint64_t seed) {
   validate_expert_config(expert);
   Generator g = Generator::derive(seed, 200);
   const auto top = cell.button_top_pos();
   const auto start = sample_start_pos(expert, top, g);
   ExpertPolicy policy(expert, top, cell.control_rate_hz());
-  return run_episode(cell, policy, start, seed, expert.rollout, cell.config().button_type);
+  return cell::run_episode(cell, policy, start, seed, expert.rollout, cell.config().button_type);
 }
 
-EpisodeRecord run_expert_episode(const CellConfig& cell_config, const ExpertConfig& expert, uint64_t seed) {
+data::EpisodeRecord run_expert_episode(const CellConfig& cell_config, const ExpertConfig& expert, uint64_t seed) {
   SimCell cell(cell_config);
   return run_expert_episode(cell, expert, seed);
 }

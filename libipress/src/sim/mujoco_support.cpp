@@ -5,7 +5,7 @@
 #include <cstring>
 #include <mutex>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::sim::detail {
 namespace {

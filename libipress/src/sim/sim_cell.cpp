@@ -5,8 +5,8 @@
 #include <limits>
 
 #include "cell_mjcf.h"
-#include "ipress/core/error.h"
-#include "ipress/core/rng.h"
+#include "ipress/base/error.h"
+#include "ipress/base/rng.h"
 #include "mujoco_support.h"
 
 namespace ipress::sim {
@@ -37,7 +37,7 @@ struct SimCell::Impl {
   mjData* d = nullptr;
   std::string xml;
   std::unique_ptr<OffscreenRenderer> renderer;
-  std::unique_ptr<Microphone> mic;
+  std::unique_ptr<audio::Microphone> mic;
 
   // model addresses
   int cap_q = 0, cap_v = 0, finger_q = 0, finger_v = 0, robot_q[3] = {0, 0, 0}, robot_v[3] = {0, 0, 0};
@@ -61,8 +61,8 @@ struct SimCell::Impl {
   int no_contact_steps = kContactRearmSteps;
   double prev_travel = 0, prev_cap_vel_in = 0, prev_tip_vz = 0;
   std::vector<PhysicsSample> trace;
-  std::vector<AcousticState> acoustic;
-  std::vector<AcousticEvent> events;
+  std::vector<audio::AcousticState> acoustic;
+  std::vector<audio::AcousticEvent> events;
 
   ~Impl() { free_model(); }
   void free_model() {
@@ -147,7 +147,7 @@ struct SimCell::Impl {
     return total;
   }
 
-  void physics_step(const std::array<double, 3>& target, double& peak_fz, Observation& obs) {
+  void physics_step(const std::array<double, 3>& target, double& peak_fz, cell::Observation& obs) {
     set_target(stopped ? hold : target);
     apply_forces();
     mj_step(m, d);
@@ -176,7 +176,7 @@ struct SimCell::Impl {
 
     // acoustic events from the physics
     if (touching && no_contact_steps >= kContactRearmSteps)
-      events.push_back({AcousticEventKind::ContactOnset, t - dt, std::max(0.0, -prev_tip_vz)});
+      events.push_back({audio::AcousticEventKind::ContactOnset, t - dt, std::max(0.0, -prev_tip_vz)});
     no_contact_steps = touching ? 0 : no_contact_steps + 1;
     auto crossing_time = [&](double level) {
       const double span = x - prev_travel;
@@ -185,19 +185,19 @@ struct SimCell::Impl {
     };
     if (!snapped && x >= mech.actuation_travel_m) {
       snapped = true;
-      events.push_back({AcousticEventKind::Snap, crossing_time(mech.actuation_travel_m), 1.0});
+      events.push_back({audio::AcousticEventKind::Snap, crossing_time(mech.actuation_travel_m), 1.0});
     } else if (snapped && x < mech.release_click_travel_m) {
       snapped = false;
-      events.push_back({AcousticEventKind::Release, crossing_time(mech.release_click_travel_m), 1.0});
+      events.push_back({audio::AcousticEventKind::Release, crossing_time(mech.release_click_travel_m), 1.0});
     }
     if (!bottomed && x >= mech.max_travel_m - 5e-5) {
       bottomed = true;
-      events.push_back({AcousticEventKind::BottomOut, t, std::max(0.0, prev_cap_vel_in)});
+      events.push_back({audio::AcousticEventKind::BottomOut, t, std::max(0.0, prev_cap_vel_in)});
     } else if (bottomed && x < mech.max_travel_m - 3e-4) {
       bottomed = false;
     }
 
-    AcousticState a;
+    audio::AcousticState a;
     a.time_s = t;
     for (int i = 0; i < 3; ++i) a.eef_velocity_mps[i] = d->qvel[robot_v[i]];
     a.contact_force_n = contact_force;
@@ -231,7 +231,7 @@ struct SimCell::Impl {
     prev_tip_vz = tip_vz;
   }
 
-  void observe(Observation& obs) {
+  void observe(cell::Observation& obs) {
     obs.step = tick;
     obs.time_s = tick / cfg.control_rate_hz;
     obs.image_height = cfg.image_height;
@@ -260,7 +260,7 @@ SimCell::SimCell(const CellConfig& config) : impl_(std::make_unique<Impl>()) {
 
 SimCell::~SimCell() = default;
 
-Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos) {
+cell::Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos) {
   Impl& s = *impl_;
   const auto top = button_top_pos();
   for (double v : start_pos)
@@ -312,10 +312,10 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
   s.events.clear();
   s.acoustic.clear();
 
-  Observation obs;
+  cell::Observation obs;
   const int64_t preroll = std::llround(s.cfg.mic_preroll_s * s.cfg.mic.sample_rate_hz);
   if (s.cfg.synthesize_audio) {
-    s.mic = std::make_unique<Microphone>(s.cfg.mic, s.button.sound, Generator::derive(seed, 103).next_u64());
+    s.mic = std::make_unique<audio::Microphone>(s.cfg.mic, s.button.sound, Generator::derive(seed, 103).next_u64());
     s.mic->synthesize_idle(s.cfg.mic_preroll_s, obs.mic);
   } else {
     s.mic.reset();
@@ -330,7 +330,7 @@ Observation SimCell::reset(uint64_t seed, const std::array<double, 3>& start_pos
   return obs;
 }
 
-Observation SimCell::step(const std::array<double, 3>& action_m) {
+cell::Observation SimCell::step(const std::array<double, 3>& action_m) {
   Impl& s = *impl_;
   if (!s.m) throw Error("SimCell::step called before reset");
   std::array<double, 3> a = action_m;
@@ -345,7 +345,7 @@ Observation SimCell::step(const std::array<double, 3>& action_m) {
   const std::array<double, 3> p1 = {p0[0] + a[0], p0[1] + a[1], p0[2] + a[2]};
   if (!s.stopped) s.command = p1;
 
-  Observation obs;
+  cell::Observation obs;
   obs.wrench.reserve(s.steps_per_tick);
   s.trace.clear();
   s.acoustic.clear();
@@ -383,7 +383,7 @@ const CellConfig& SimCell::config() const { return impl_->cfg; }
 const ButtonType& SimCell::button() const { return impl_->button; }
 const ButtonMechanics& SimCell::episode_mechanics() const { return impl_->mech; }
 const std::vector<PhysicsSample>& SimCell::last_trace() const { return impl_->trace; }
-const std::vector<AcousticEvent>& SimCell::last_events() const { return impl_->events; }
+const std::vector<audio::AcousticEvent>& SimCell::last_events() const { return impl_->events; }
 const std::string& SimCell::model_xml() const { return impl_->xml; }
 void SimCell::render(std::vector<uint8_t>& rgb) {
   if (!impl_->m) throw Error("SimCell::render called before reset");

@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/error.h"
-#include "ipress/core/threads.h"
+#include "ipress/base/error.h"
+#include "ipress/base/threads.h"
 
 namespace ipress::vision {
 namespace {

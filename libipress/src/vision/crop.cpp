@@ -4,7 +4,7 @@
 #include <cstring>
 #include <string>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress::vision {
 namespace {

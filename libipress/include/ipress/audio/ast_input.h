@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 
 namespace ipress::audio {
 

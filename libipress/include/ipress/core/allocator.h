@@ -10,7 +10,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "ipress/core/error.h"
+#include "ipress/base/error.h"
 
 namespace ipress {
 

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "ipress/data/episode.h"
 #include "ipress/data/hdf5.h"
-#include "ipress/sim/episode.h"
 
 namespace ipress::data {
 
@@ -33,10 +33,10 @@ struct StorageOptions {
 /// Writes one episode as group `name` under parent (datasets + per-episode attrs). Returns the group
 /// so that callers can add attributes (evaluate's rollout summaries). Throws ipress::Error if the
 /// record's arrays are inconsistent (sizes vs T, H, W) or the group exists.
-h5::Group write_episode(h5::Group& parent, const std::string& name, const sim::EpisodeRecord& record,
+h5::Group write_episode(h5::Group& parent, const std::string& name, const data::EpisodeRecord& record,
                         const StorageOptions& storage = {});
 /// Reads a whole episode back (the inverse of write_episode).
-sim::EpisodeRecord read_episode(const h5::Group& parent, const std::string& name);
+data::EpisodeRecord read_episode(const h5::Group& parent, const std::string& name);
 
 /// File-level metadata (the /data attributes).
 struct DatasetInfo {
@@ -64,7 +64,7 @@ void split_train_valid(const std::vector<std::string>& names, double valid_fract
 /// "<path>.tmp" and renamed when complete. Throws ipress::Error if path exists and !overwrite, or
 /// if it cannot be written (the temporary file is removed).
 void write_dataset_file(const std::string& path, const DatasetInfo& info,
-                        const std::vector<sim::EpisodeRecord>& episodes, double valid_fraction = 0.0,
+                        const std::vector<data::EpisodeRecord>& episodes, double valid_fraction = 0.0,
                         uint64_t split_seed = 0, bool overwrite = false);
 
 /// The attributes of one episode, without loading its arrays.
@@ -91,7 +91,7 @@ class DatasetReader {
   /// Episode names in index order (demo_0, demo_1, ..., demo_10).
   const std::vector<std::string>& episodes() const { return episodes_; }
   EpisodeMeta meta(const std::string& name) const;
-  sim::EpisodeRecord load(const std::string& name) const;
+  data::EpisodeRecord load(const std::string& name) const;
   /// Frames [t, t + count) of obs/wrist_rgb, (count,H,W,3).
   std::vector<uint8_t> frames(const std::string& name, int64_t t, int64_t count) const;
   /// /mask/<split> ("train" or "valid"); empty if the file has no such mask.

@@ -1,6 +1,6 @@
 #pragma once
-// Cached AST features of an episode file (`ipress features`, and train-policy through
-// ensure_feature_cache / FeatureCache): the AST is frozen during policy training, so its outputs
+// Cached AST features of an episode file: the file format, its writer and its reader (built by
+// ast::ensure_feature_cache, ast/features.h, for `ipress features` and train-policy): the AST is frozen during policy training, so its outputs
 // for the 3-s window ending at each step (data/audio_windows.h) are computed once.
 // File layout (HDF5):
 //   /            attrs kind "ast_features", ast_hash ("fnv1a64:<16 hex>", of the checkpoint's bytes),
@@ -14,23 +14,25 @@
 //              predicted_class  (T,)   int64     argmax of the logits (0 for a one-logit head)
 // A cache is VALID for (dataset, checkpoint) when its ast_hash equals the checkpoint's current
 // content hash, its dataset_total / dataset_episodes equal the dataset's and its format is the
-// current one; ensure_feature_cache
-// reuses a valid cache and rebuilds (atomically: <out>.tmp then rename) otherwise.
-// Errors (ipress::Error): not an AST checkpoint / wrong input size (audio/click_detector.h), a
-// dataset without audio, opening a file that is not a feature cache, unknown episode.
+// current one (feature_cache_valid).
+// Errors (ipress::Error): opening a file that is not a feature cache, unknown episode.
 #include <cstdint>
 #include <string>
 #include <vector>
 
 #include "ipress/nn/ast.h"
 
-namespace ipress::audio {
-struct WindowOutputs;
-}
-
 namespace ipress::data {
 
 class DatasetReader;
+
+/// AST outputs of windows in flat order (ast::infer_windows; the rows of a feature cache).
+struct WindowOutputs {
+  int64_t n = 0, dim = 0, classes = 0;
+  std::vector<float> embedding;  // (n, dim)
+  std::vector<float> patch_max;  // (n, dim), nn::ast_pooled(.., PatchMax)
+  std::vector<float> logits;     // (n, classes)
+};
 
 /// The feature cache format write_feature_cache writes (see the layout above).
 constexpr int64_t kFeatureCacheFormat = 2;
@@ -38,26 +40,15 @@ constexpr int64_t kFeatureCacheFormat = 2;
 /// "fnv1a64:<16 hex digits>" of the file's bytes.
 std::string file_content_hash(const std::string& path);
 
-struct FeatureCacheOptions {
-  std::string data;   // episode file
-  std::string ast;    // AST checkpoint
-  std::string out;    // feats.h5
-  int batch = 16;
-  int threads = 0;    // <= 0: all cores
-  bool force = false; // rebuild even if valid
-  bool quiet = false;
-};
-
-enum class CacheStatus { Reused, Built };
-
-/// Makes sure options.out is a valid cache for (data, ast); returns what it did.
-CacheStatus ensure_feature_cache(const FeatureCacheOptions& options);
+/// True when out is a feature cache of the current format made from the checkpoint whose content
+/// hash is ast_hash over exactly reader's episodes (never throws: anything unreadable is false).
+bool feature_cache_valid(const std::string& out, const std::string& ast_hash, const DatasetReader& reader);
 
 /// Writes out (atomically: <out>.tmp, then rename) as the cache of (data, ast) from outputs computed
 /// elsewhere (finetune-ast's final evaluation): one row per step of every episode of data, in its
 /// episode order. task and threshold as the checkpoint's ("click" gets predicted_state).
 void write_feature_cache(const std::string& out, const DatasetReader& data, const std::string& ast, const std::string& task,
-                         double threshold, const audio::WindowOutputs& rows);
+                         double threshold, const data::WindowOutputs& rows);
 
 /// Reader of a feature cache file.
 class FeatureCache {

@@ -7,7 +7,7 @@
 //                          predicted state (sigmoid(logit) >= click.threshold)        needs task "click"
 //   vision-only, oracle    no AST.
 // Task = the "ast.task" metadata pretrain-ast ("generic") and finetune-ast ("click") write
-// (audio/click_detector.h). The AST is frozen: training reads its outputs from the feature cache
+// (ast/click_detector.h). The AST is frozen: training reads its outputs from the feature cache
 // (data/feature_cache.h) through CachedAstFeatures; evaluation recomputes them live
 // (eval/live_audio_ast.h). Policy checkpoints record the AST's content hash (PolicyConfig::
 // feature_hash, data::file_content_hash) and, in the checkpoint metadata, its path and task
@@ -63,7 +63,7 @@ std::string default_feature_cache_path(const std::string& out_path, const std::s
                                        const std::string& ast_path);
 
 /// What train-policy needs of the AST for a strategy: the checked AST, its cache (built or reused
-/// via data::ensure_feature_cache when the strategy reads features) and the source over it.
+/// via ast::ensure_feature_cache when the strategy reads features) and the source over it.
 struct AstBinding {
   std::string path, hash, task;
   std::string cache_path;                  // empty when the strategy reads no features

@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/diffusion/normalizer.h"
 #include "ipress/diffusion/sampler.h"
 #include "ipress/diffusion/scheduler.h"

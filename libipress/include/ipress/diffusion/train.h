@@ -21,7 +21,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/progress.h"
+#include "ipress/base/progress.h"
 #include "ipress/diffusion/policy.h"
 
 namespace ipress::diffusion {

@@ -1,7 +1,7 @@
 #pragma once
 // The report's figure as a self-contained SVG document (no library): one horizontal row per
 // series, top to bottom in the given order, each a violin (Gaussian kernel density, Silverman's
-// bandwidth, cut one bandwidth beyond the data), a box (quartiles as in eval/metrics.h, median
+// bandwidth, cut one bandwidth beyond the data), a box (quartiles as in base/metrics.h, median
 // bar) and the individual values as jittered points, on a shared force axis with ticks; the label
 // is written left of its row with the sample size ("n = 12") under it.
 // A series without values is drawn as its label and a note. Same input -> same bytes (the jitter

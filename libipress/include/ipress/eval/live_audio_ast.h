@@ -1,5 +1,5 @@
 #pragma once
-// An AST (audio/click_detector.h checkpoint) listening to the live mic stream (eval/live_audio.h):
+// An AST (ast/click_detector.h checkpoint) listening to the live mic stream (eval/live_audio.h):
 // per control tick the window the policy may hear (latency_s before "now") -> fbank -> the
 // checkpoint's normalisation -> AST forward (eval mode, no tape) -> pooled embedding (D) and
 // logits (C), the same quantities data/feature_cache.h stores per step; predicted state =
@@ -7,12 +7,12 @@
 // one-logit click detector). With latency = one control period, the window at tick t+1 is the
 // cache's window of step t (tests/unit/eval_live_audio_test.cpp).
 // Each instance owns its model copy (one per evaluation worker). Errors: those of
-// audio::load_ast_checkpoint and LiveAudio.
+// ast::load_ast_checkpoint and LiveAudio.
 #include <memory>
 #include <string>
 #include <vector>
 
-#include "ipress/audio/click_detector.h"
+#include "ipress/ast/click_detector.h"
 #include "ipress/eval/live_audio.h"
 
 namespace ipress::eval {
@@ -33,11 +33,11 @@ class LiveAst {
   /// 1 if sigmoid(out.logits[0]) >= threshold(), else 0.
   float predicted_state(const LiveAstOutput& out) const;
   double threshold() const { return threshold_; }
-  const audio::AstCheckpoint& checkpoint() const { return ck_; }
+  const ast::AstCheckpoint& checkpoint() const { return ck_; }
   const LiveAudio& audio() const { return *live_; }
 
  private:
-  audio::AstCheckpoint ck_;
+  ast::AstCheckpoint ck_;
   std::unique_ptr<LiveAudio> live_;
   double threshold_ = 0.5;
   nn::AstPooling pooling_ = nn::AstPooling::Cls;

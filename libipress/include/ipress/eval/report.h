@@ -24,8 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "ipress/base/metrics.h"
 #include "ipress/data/summary.h"
-#include "ipress/eval/metrics.h"
 #include "ipress/eval/study.h"
 
 namespace ipress::eval {

@@ -2,10 +2,10 @@
 // `ipress evaluate`: closed-loop rollouts of a policy in the simulated cell -> a rollouts file
 // (data/dataset.h layout, kind "rollouts", episodes /data/rollout_<i>).
 //
-// Rollout i: seed = data::episode_seed(run seed, i); start pose drawn uniformly from the collection
+// Rollout i: seed = runs::episode_seed(run seed, i); start pose drawn uniformly from the collection
 // box (sim::sample_start_pos with Generator::derive(seed_i, 200), exactly as the expert's
 // demonstrations draw theirs); control at the cell's rate (10 Hz) in simulated time through
-// sim::run_episode with end_when_retracted. Success = pressed, then retracted by
+// cell::run_episode with end_when_retracted. Success = pressed, then retracted by
 // expert.rollout.retract_height_m above the cap, within expert.rollout.time_limit_s; a protective
 // stop or a timeout is a failure. Results depend only on the seed: rollouts run on `threads`
 // workers (one SimCell and one policy instance each) and are written in index order.
@@ -20,7 +20,7 @@
 //                            success_ci95_lower/upper (Beta(1,1) prior, equal-tailed),
 //                            success_posterior_mean, protective_stops, timeouts, and over the
 //                            successful rollouts peak_fz_n_median/_q1/_q3 (absent when there are
-//                            none; then peak_fz_note says so); env = data::collection_env_json(), the
+//                            none; then peak_fz_note says so); env = runs::collection_env_json(), the
 //                            same JSON `ipress collect` writes, so wasserstein-report matches it.
 // Errors (ipress::Error, nothing left at out): rollouts < 1, threads < 1, video_first < -1, empty
 // or existing out (without overwrite), a bad cell/expert config, the first error of a rollout.
@@ -30,10 +30,10 @@
 #include <optional>
 #include <string>
 
-#include "ipress/eval/metrics.h"
+#include "ipress/base/metrics.h"
+#include "ipress/cell/rollout.h"
 #include "ipress/sim/cell_config.h"
 #include "ipress/sim/expert.h"
-#include "ipress/sim/rollout.h"
 
 namespace ipress::sim {
 class SimCell;
@@ -48,6 +48,7 @@ struct EvaluateOptions {
   int threads = 1;
   int64_t video_first = -1;  // full frames for the first K rollouts only; -1 = all
   bool overwrite = false;
+  bool resume = false;       // reuse the finished rollouts of an interrupted run (data/episode_store.h)
   bool progress = true;      // bar on a terminal, one summary line otherwise
   sim::CellConfig cell;      // must equal the expert dataset's cell for wasserstein-report
   sim::ExpertConfig expert;  // start box, time limit, retract height (and the expert itself)
@@ -57,6 +58,9 @@ struct EvaluateOptions {
   /// 150 ms"); wasserstein-report tabulates such evaluations apart from the main ranking.
   std::string condition;
   std::string training_seed;  // /data attr training_seed (evaluate_checkpoint: the checkpoint's)
+  /// What the policy is, for --resume: rollouts of another policy are never mixed in
+  /// (evaluate_checkpoint: the content hashes of the checkpoint and its AST).
+  std::string policy_identity;
   double audio_latency_s = 0.05;  // what the policy hears ends this long before "now" (soft-sensor)
   /// Set by evaluate_checkpoint for policies that hear an AST (eval/live_audio.h probe); < 0: none.
   double audio_latency_effective_s = -1;
@@ -68,7 +72,7 @@ struct EvaluateOptions {
 
 /// Creates the policy of one worker (called once per worker thread, on that thread). The policy
 /// is reset by run_episode at the start of every rollout.
-using PolicyFactory = std::function<std::unique_ptr<sim::Policy>(sim::SimCell& cell, int worker)>;
+using PolicyFactory = std::function<std::unique_ptr<cell::Policy>(sim::SimCell& cell, int worker)>;
 
 struct EvaluationSummary {
   int64_t rollouts = 0, protective_stops = 0, timeouts = 0;
@@ -77,7 +81,8 @@ struct EvaluationSummary {
   double seconds = 0;                    // wall time (printed only)
 };
 
-/// Runs the rollouts and writes options.out (<out>.tmp, renamed when complete).
+/// Runs the rollouts and writes options.out: crash-safe and resumable (data/episode_store.h; each
+/// rollout a part as soon as it ends, the file assembled when all have).
 EvaluationSummary evaluate_policy(const EvaluateOptions& options, const PolicyFactory& factory);
 
 /// The scripted expert through the same loop (policy "expert", strategy "expert").

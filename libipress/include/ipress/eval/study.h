@@ -7,7 +7,7 @@
 // pipeline's design: "paired"). Per rollout: success and peak force (used where successful).
 //
 // Point estimates: per-seed success rate and W1 to the expert; the pooled success rate over all
-// S * n rollouts (Beta(1,1) credible interval, eval/metrics.h); mean and sample standard deviation
+// S * n rollouts (Beta(1,1) credible interval, base/metrics.h); mean and sample standard deviation
 // (n - 1) of the per-seed values; the pooled W1 between all successful rollouts of all seeds and
 // the expert's successful demonstrations.
 //
@@ -37,8 +37,8 @@
 #include <string>
 #include <vector>
 
-#include "ipress/core/rng.h"
-#include "ipress/eval/metrics.h"
+#include "ipress/base/metrics.h"
+#include "ipress/base/rng.h"
 
 namespace ipress::eval {
 

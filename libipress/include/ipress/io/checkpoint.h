@@ -16,8 +16,8 @@
 #include <map>
 #include <string>
 
+#include "ipress/base/error.h"
 #include "ipress/core/allocator.h"
-#include "ipress/core/error.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/nn/module.h"
 #include "ipress/optim/adam.h"

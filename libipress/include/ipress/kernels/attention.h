@@ -28,10 +28,5 @@ void sdpa_backward(int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv, fl
                    const float* lse, const float* dout, float* dq, float* dk, float* dv,
                    const SdpaLayout& layout = {});
 
-void sdpa_forward_naive(int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv, float scale,
-                        const float* q, const float* k, const float* v, float* out, float* lse);
-void sdpa_backward_naive(int64_t BH, int64_t Lq, int64_t Lk, int64_t D, int64_t Dv, float scale,
-                         const float* q, const float* k, const float* v, const float* out,
-                         const float* lse, const float* dout, float* dq, float* dk, float* dv);
 
 }  // namespace ipress::kernels

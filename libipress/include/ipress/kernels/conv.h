@@ -3,7 +3,7 @@
 // zero padding). Forward writes y; backward OVERWRITES dx, dweight, dbias, each of which may be
 // nullptr to skip that gradient. bias may be nullptr (no bias). Shapes with a non-positive size
 // or an empty output throw ipress::Error. Fast versions use im2col + gemm with OpenMP;
-// the _naive twins are plain single-threaded loops (double accumulation).
+// the _naive twins (kernels/naive.h) are plain single-threaded loops (double accumulation).
 #include <cstdint>
 
 namespace ipress::kernels {
@@ -21,10 +21,6 @@ void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, c
 // dy (N,Cout,OH,OW) -> dx (N,Cin,H,W), dweight (Cout,Cin,KH,KW), dbias (Cout)
 void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias);
-void conv2d_forward_naive(const Conv2dShape& s, const float* x, const float* weight,
-                          const float* bias, float* y);
-void conv2d_backward_naive(const Conv2dShape& s, const float* x, const float* weight,
-                           const float* dy, float* dx, float* dweight, float* dbias);
 
 struct Conv1dShape {
   int64_t n, c_in, l, c_out, k;
@@ -38,10 +34,6 @@ void conv1d_forward(const Conv1dShape& s, const float* x, const float* weight, c
 // dy (N,Cout,OL) -> dx (N,Cin,L), dweight (Cout,Cin,K), dbias (Cout)
 void conv1d_backward(const Conv1dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias);
-void conv1d_forward_naive(const Conv1dShape& s, const float* x, const float* weight,
-                          const float* bias, float* y);
-void conv1d_backward_naive(const Conv1dShape& s, const float* x, const float* weight,
-                           const float* dy, float* dx, float* dweight, float* dbias);
 
 struct ConvTranspose1dShape {
   int64_t n, c_in, l, c_out, k;
@@ -58,11 +50,6 @@ void conv_transpose1d_forward(const ConvTranspose1dShape& s, const float* x, con
 void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x,
                                const float* weight, const float* dy, float* dx, float* dweight,
                                float* dbias);
-void conv_transpose1d_forward_naive(const ConvTranspose1dShape& s, const float* x,
-                                    const float* weight, const float* bias, float* y);
-void conv_transpose1d_backward_naive(const ConvTranspose1dShape& s, const float* x,
-                                     const float* weight, const float* dy, float* dx,
-                                     float* dweight, float* dbias);
 
 /// Throw ipress::Error (naming op) if the shape is invalid or gives an empty output.
 void check_shape(const Conv2dShape& s, const char* op);

@@ -56,19 +56,12 @@ void gemm_bias(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, floa
                const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
                float* C, int64_t ldc);
 /// Plain triple loop with double accumulation, single thread: the reference for gemm.
-void gemm_naive(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
-                const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
-                int64_t ldc);
 
 /// count independent gemms; matrix i uses A + i*stride_a, B + i*stride_b, C + i*stride_c.
 void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t N, int64_t K,
                   float alpha, const float* A, int64_t lda, int64_t stride_a, const float* B,
                   int64_t ldb, int64_t stride_b, float beta, float* C, int64_t ldc,
                   int64_t stride_c);
-void gemm_batched_naive(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t N,
-                        int64_t K, float alpha, const float* A, int64_t lda, int64_t stride_a,
-                        const float* B, int64_t ldb, int64_t stride_b, float beta, float* C,
-                        int64_t ldc, int64_t stride_c);
 
 /// Single-threaded gemm for use inside a caller's own parallel region (no nested threading).
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,

@@ -36,26 +36,5 @@ void layer_norm_backward(int64_t R, int64_t D, const float* x, const float* gamm
                          const float* mean, const float* rstd, const float* dy, float* dx,
                          float* dgamma, float* dbeta);
 
-void batch_norm_forward_train_naive(int64_t N, int64_t C, int64_t S, const float* x,
-                                    const float* gamma, const float* beta, float eps, float* y,
-                                    float* mean, float* rstd);
-void batch_norm_forward_eval_naive(int64_t N, int64_t C, int64_t S, const float* x,
-                                   const float* gamma, const float* beta,
-                                   const float* running_mean, const float* running_var, float eps,
-                                   float* y);
-void batch_norm_backward_naive(int64_t N, int64_t C, int64_t S, const float* x,
-                               const float* gamma, const float* mean, const float* rstd,
-                               const float* dy, float* dx, float* dgamma, float* dbeta);
-void group_norm_forward_naive(int64_t N, int64_t C, int64_t S, int64_t G, const float* x,
-                              const float* gamma, const float* beta, float eps, float* y,
-                              float* mean, float* rstd);
-void group_norm_backward_naive(int64_t N, int64_t C, int64_t S, int64_t G, const float* x,
-                               const float* gamma, const float* mean, const float* rstd,
-                               const float* dy, float* dx, float* dgamma, float* dbeta);
-void layer_norm_forward_naive(int64_t R, int64_t D, const float* x, const float* gamma,
-                              const float* beta, float eps, float* y, float* mean, float* rstd);
-void layer_norm_backward_naive(int64_t R, int64_t D, const float* x, const float* gamma,
-                               const float* mean, const float* rstd, const float* dy, float* dx,
-                               float* dgamma, float* dbeta);
 
 }  // namespace ipress::kernels

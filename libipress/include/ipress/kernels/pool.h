@@ -23,11 +23,6 @@ void max_pool2d_backward(const Pool2dShape& s, const float* dy, const int64_t* a
 void avg_pool2d_forward(const Pool2dShape& s, const float* x, float* y);
 void avg_pool2d_backward(const Pool2dShape& s, const float* dy, float* dx);
 
-void max_pool2d_forward_naive(const Pool2dShape& s, const float* x, float* y, int64_t* argmax);
-void max_pool2d_backward_naive(const Pool2dShape& s, const float* dy, const int64_t* argmax,
-                               float* dx);
-void avg_pool2d_forward_naive(const Pool2dShape& s, const float* x, float* y);
-void avg_pool2d_backward_naive(const Pool2dShape& s, const float* dy, float* dx);
 
 /// Throw ipress::Error (naming op) if the shape is invalid.
 void check_shape(const Pool2dShape& s, const char* op, bool is_max);

@@ -13,9 +13,5 @@ void softmax_backward(int64_t R, int64_t D, const float* y, const float* dy, flo
 void log_softmax_forward(int64_t R, int64_t D, const float* x, float* y);
 void log_softmax_backward(int64_t R, int64_t D, const float* y, const float* dy, float* dx);
 
-void softmax_forward_naive(int64_t R, int64_t D, const float* x, float* y);
-void softmax_backward_naive(int64_t R, int64_t D, const float* y, const float* dy, float* dx);
-void log_softmax_forward_naive(int64_t R, int64_t D, const float* x, float* y);
-void log_softmax_backward_naive(int64_t R, int64_t D, const float* y, const float* dy, float* dx);
 
 }  // namespace ipress::kernels

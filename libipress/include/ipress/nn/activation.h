@@ -2,7 +2,7 @@
 // Parameter-free modules wrapping the ops of core/ops.h (so they can sit in a Sequential and
 // keep PyTorch's child indices): ReLU, GELU (exact erf), Mish, SiLU, Tanh, Sigmoid, Identity,
 // Flatten, and Dropout (own seeded Generator; active only in training mode).
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/module.h"
 
 namespace ipress::nn {

@@ -21,7 +21,7 @@
 #include <memory>
 #include <string>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/conv.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/module.h"

@@ -5,7 +5,7 @@
 // batch_first: query (N,Lq,E), key/value (N,Lk,E) -> (N,Lq,E); otherwise (L,N,E) in and out.
 // Heads split E into num_heads chunks of E/num_heads; attention is the fused
 // scaled_dot_product_attention_heads (heads read in place) with scale 1/sqrt(E/num_heads).
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/module.h"
 

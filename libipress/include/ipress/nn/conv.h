@@ -8,7 +8,7 @@
 // Bad options (non-positive sizes/strides, negative padding) throw ipress::Error.
 #include <array>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/module.h"
 
 namespace ipress::nn {

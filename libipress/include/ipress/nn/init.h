@@ -6,7 +6,7 @@
 // row-major order. Not recorded on the tape.
 #include <cstdint>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/tensor.h"
 
 namespace ipress::nn::init {

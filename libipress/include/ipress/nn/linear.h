@@ -2,7 +2,7 @@
 // nn::Linear: y = x W^T + b, x (..., in_features) -> (..., out_features). Parameters "weight"
 // (out, in) and "bias" (out) as PyTorch, initialised as PyTorch does: weight
 // kaiming_uniform(a=sqrt(5)) = U(-1/sqrt(in), 1/sqrt(in)), bias U(-1/sqrt(in), 1/sqrt(in)).
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/module.h"
 
 namespace ipress::nn {

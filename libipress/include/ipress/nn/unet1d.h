@@ -23,7 +23,7 @@
 #include <memory>
 #include <vector>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/nn/conv.h"
 #include "ipress/nn/linear.h"
 #include "ipress/nn/module.h"

@@ -1,9 +1,9 @@
 #pragma once
 // `ipress pipeline`: the whole experiment in one resumable run, calling the stages' library entry
 // points in order into one run directory:
-//   collect                  -> demos.h5                      (data/collect.h)
-//   pretrain-ast             -> ast_generic.safetensors       (audio/ast_pretrain.h; or import_hf)
-//   finetune-ast             -> ast_click.safetensors         (audio/click_detector.h)
+//   collect                  -> demos.h5                      (runs/collect.h)
+//   pretrain-ast             -> ast_generic.safetensors       (ast/ast_pretrain.h; or import_hf)
+//   finetune-ast             -> ast_click.safetensors         (ast/click_detector.h)
 //   features generic | click -> features_{generic,click}.h5   (data/feature_cache.h; only when a
 //                               strategy needs them)
 //   train-policy <S>         -> policy_<S>.safetensors        (diffusion/train.h), every strategy
@@ -26,7 +26,7 @@
 // the interrupted attempt had the same fingerprint). Every stage writes via temporary names, so
 // killing the run at any moment and starting it again resumes it. The thread count is not part of
 // any fingerprint (results are the same for the same thread count; a resumed run may use another).
-// Per-stage seeds are derived from the run seed (data::episode_seed(seed, stage number)).
+// Per-stage seeds are derived from the run seed (runs::episode_seed(seed, stage number)).
 //
 // Parallel stages: with an executable (the CLI) and more than one thread, the two feature caches,
 // then the trainings, then the evaluations run parallel_training at a time as `ipress features` /
@@ -57,7 +57,7 @@ struct PipelineOptions {
   int threads = 0;                      // <= 0: all cores
   uint64_t seed = 0;
   /// Training seeds per policy (the multi-seed study): seed 1 is a single-seed run's (the same
-  /// files and records), seed k > 1 is data::episode_seed(seed 1, k - 1); every seed shares the
+  /// files and records), seed k > 1 is runs::episode_seed(seed 1, k - 1); every seed shares the
   /// demonstrations and ASTs and is evaluated on the same start poses.
   int seeds = 1;
   /// The sweep of issue #18: the sweep strategies' policies also evaluated at the preset's
@@ -67,7 +67,7 @@ struct PipelineOptions {
   std::string command_line;             // recorded in run.json and the report (provenance)
   bool progress = true;                 // stage progress bars on a terminal
   /// A Hugging Face AST safetensors file (e.g. the AudioSet-trained model the paper starts from):
-  /// the pretrain-ast stage converts it (audio/ast_pretrain.h import_hf) instead of training.
+  /// the pretrain-ast stage converts it (ast/ast_pretrain.h import_hf) instead of training.
   std::string import_hf;
   /// The ipress executable, for stages run as child processes; empty: every stage in this
   /// process, one after another (the library's callers). The CLI passes its own.

@@ -8,9 +8,8 @@
 //          (U-Net 64-128-256, DDIM 8) with the small image encoder at keypoint temperature 0.1
 //          and the low-dim input through a learned projection to 32, the embedding strategies
 //          reading the AST's patch tokens max-pooled, 1500 steps of batch 32 at lr
-//          1e-3, 40 rollouts of at most 15 s: about 26 min on 2 cores (bench/RESULTS.md,
-//          "Pipeline", measured before the projection; the reasons for each value beside it in
-//          preset.cpp).
+//          1e-3, 40 rollouts of at most 15 s (the reason for each value beside it in preset.cpp;
+//          the measured times in bench/RESULTS.md, "Pipeline").
 //   paper  the paper's sizes where it gives them: ast-base, finetune-ast's paper preset (10 epochs,
 //          lr 1e-5), the paper policy preset (U-Net 256-512-1024, ResNet-18, DDIM 16) at 240x320,
 //          40 rollouts; 100 demos and 50 000 policy steps are our choice (days on a CPU).
@@ -20,7 +19,7 @@
 #include <string>
 #include <vector>
 
-#include "ipress/audio/ast_pretrain.h"
+#include "ipress/ast/ast_pretrain.h"
 #include "ipress/nn/ast.h"
 
 namespace ipress::pipeline {
@@ -32,16 +31,16 @@ struct PipelinePreset {
   int image_height = 240, image_width = 320;
   double valid_fraction = 0.1;
   std::string button_type = "tactile_12mm";
-  // pretrain-ast (audio/ast_pretrain.h)
+  // pretrain-ast (ast/ast_pretrain.h)
   std::string ast_preset = "ast-tiny";
   int64_t ast_tstride = 0, ast_fstride = 0;  // 0: the preset's
   int64_t pretrain_steps = 300;
   int pretrain_batch = 8;
   int pretrain_valid_per_class = 8;
-  double pretrain_mix = audio::PretrainOptions{}.mix_probability;  // multi-label mixtures
-  int pretrain_freq_mask = audio::PretrainOptions{}.freq_mask;     // SpecAugment (-1: the corpus's)
-  int pretrain_time_mask = audio::PretrainOptions{}.time_mask;
-  // finetune-ast (audio/click_detector.h)
+  double pretrain_mix = ast::PretrainOptions{}.mix_probability;  // multi-label mixtures
+  int pretrain_freq_mask = ast::PretrainOptions{}.freq_mask;     // SpecAugment (-1: the corpus's)
+  int pretrain_time_mask = ast::PretrainOptions{}.time_mask;
+  // finetune-ast (ast/click_detector.h)
   std::string finetune_preset = "quick";
   int finetune_epochs = 0;                  // 0: finetune preset's
   int64_t finetune_max_steps_per_epoch = 0;  // 0: all
@@ -68,7 +67,7 @@ struct PipelinePreset {
   int64_t rollouts = 40;
   int64_t video_first = 2;                  // full frames for the first K rollouts (-1 = all)
   double audio_latency_ms = 50;
-  double rollout_time_limit_s = 0;          // 0: the cell's default (sim/rollout.h)
+  double rollout_time_limit_s = 0;          // 0: the cell's default (cell/rollout.h)
   // the sweep (PipelineOptions::sweep): evaluation latencies besides audio_latency_ms, and the
   // fine-tuning epochs of the weaker click detector
   std::vector<double> sweep_latencies_ms = {0, 150, 300};

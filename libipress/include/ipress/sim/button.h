@@ -1,12 +1,12 @@
 #pragma once
 // Push-button types of the simulated cell: the mechanics (snap-action force-travel curve, electrical
 // contact with hysteresis), geometry and look of one button, read from datasets/buttons/<name>.json
-// ("mechanics", "geometry", "visual" objects; the "sound" object belongs to sim/microphone.h).
+// ("mechanics", "geometry", "visual" objects; the "sound" object belongs to audio/microphone.h).
 // Travel is in metres, 0 = cap at rest, positive = pressed in; forces in newtons.
 #include <string>
 #include <vector>
 
-#include "ipress/sim/microphone.h"
+#include "ipress/audio/microphone.h"
 
 namespace ipress::sim {
 
@@ -49,7 +49,7 @@ struct ButtonType {
   ButtonMechanics mechanics;
   ButtonGeometry geometry;
   ButtonVisual visual;
-  ClickSound sound;  // default ClickSound if the file has no "sound" object
+  audio::ClickSound sound;  // default ClickSound if the file has no "sound" object
 };
 
 /// Directory of the button files: $IPRESS_BUTTONS_DIR, else <exe dir>/../share/ipress/buttons, else

@@ -6,7 +6,7 @@
 #include <array>
 #include <string>
 
-#include "ipress/sim/microphone.h"
+#include "ipress/audio/microphone.h"
 
 namespace ipress::sim {
 
@@ -64,7 +64,7 @@ struct CellConfig {
   // microphone
   bool synthesize_audio = true;  // false: mic streams are silent (all zero)
   double mic_preroll_s = 3.0;    // idle audio before step 0 (>= 3 s: the first 3-s window is full)
-  MicrophoneConfig mic;
+  audio::MicrophoneConfig mic;
 };
 
 /// Throws ipress::Error naming the first invalid parameter.

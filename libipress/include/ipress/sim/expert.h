@@ -8,10 +8,10 @@
 #include <cstdint>
 #include <string>
 
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
+#include "ipress/cell/rollout.h"
+#include "ipress/data/episode.h"
 #include "ipress/sim/cell_config.h"
-#include "ipress/sim/episode.h"
-#include "ipress/sim/rollout.h"
 
 namespace ipress::sim {
 
@@ -41,7 +41,7 @@ struct ExpertConfig {
   double retract_speed_max_mps = 0.06;
   double hold_s = 1.0;
   double max_step_m = 0.01;  // per control tick
-  RolloutConfig rollout;     // time limit and the success criterion's retract height
+  cell::RolloutConfig rollout;     // time limit and the success criterion's retract height
 };
 
 /// Throws ipress::Error naming the first invalid parameter.
@@ -53,11 +53,11 @@ std::string expert_config_json(const ExpertConfig& config);
 std::array<double, 3> sample_start_pos(const ExpertConfig& config, const std::array<double, 3>& button_top,
                                        Generator& g);
 
-class ExpertPolicy : public Policy {
+class ExpertPolicy : public cell::Policy {
  public:
   ExpertPolicy(const ExpertConfig& config, const std::array<double, 3>& button_top, double control_rate_hz);
-  void reset(uint64_t seed, const Observation& first) override;
-  std::array<double, 3> act(const Observation& obs) override;
+  void reset(uint64_t seed, const cell::Observation& first) override;
+  std::array<double, 3> act(const cell::Observation& obs) override;
   bool finished() const override;
 
  private:
@@ -73,8 +73,8 @@ class ExpertPolicy : public Policy {
 };
 
 /// One demonstration in a fresh SimCell: start pose and all randomness from seed.
-EpisodeRecord run_expert_episode(const CellConfig& cell, const ExpertConfig& expert, uint64_t seed);
+data::EpisodeRecord run_expert_episode(const CellConfig& cell, const ExpertConfig& expert, uint64_t seed);
 /// The same on an existing cell (reuses its renderer; use one cell per thread).
-EpisodeRecord run_expert_episode(SimCell& cell, const ExpertConfig& expert, uint64_t seed);
+data::EpisodeRecord run_expert_episode(SimCell& cell, const ExpertConfig& expert, uint64_t seed);
 
 }  // namespace ipress::sim

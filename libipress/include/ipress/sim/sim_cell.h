@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
+#include "ipress/cell/cell.h"
 #include "ipress/sim/button.h"
-#include "ipress/sim/cell.h"
 #include "ipress/sim/cell_config.h"
 
 namespace ipress::sim {
@@ -36,7 +36,7 @@ struct PhysicsSample {
   std::array<double, 3> target_pos{};  // interpolated servo target
 };
 
-class SimCell : public Cell {
+class SimCell : public cell::Cell {
  public:
   /// Loads the button type and validates the config (ipress::Error on bad input).
   explicit SimCell(const CellConfig& config);
@@ -44,8 +44,8 @@ class SimCell : public Cell {
   SimCell(const SimCell&) = delete;
   SimCell& operator=(const SimCell&) = delete;
 
-  Observation reset(uint64_t seed, const std::array<double, 3>& start_pos) override;
-  Observation step(const std::array<double, 3>& action_m) override;
+  cell::Observation reset(uint64_t seed, const std::array<double, 3>& start_pos) override;
+  cell::Observation step(const std::array<double, 3>& action_m) override;
   double control_rate_hz() const override;
   double mic_rate_hz() const override;
   double ft_rate_hz() const override;
@@ -58,7 +58,7 @@ class SimCell : public Cell {
   /// Physics steps of the last step() call (empty after reset).
   const std::vector<PhysicsSample>& last_trace() const;
   /// Acoustic events of the last step() call (what the microphone was given).
-  const std::vector<AcousticEvent>& last_events() const;
+  const std::vector<audio::AcousticEvent>& last_events() const;
   /// Renders the wrist camera at the current state (H*W*3, row 0 = top; zeros if render is off).
   void render(std::vector<uint8_t>& rgb);
   /// The MJCF of the current episode's model.

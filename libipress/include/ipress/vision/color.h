@@ -13,7 +13,7 @@
 // [max(0, 1 - s), 1 + s] (as a RandomAdjustSharpness after the jitter); a zero strength disables
 // that op. All randomness from the given Generator, drawn image by image before the images are
 // processed in parallel (same result for any thread count). Wrong shapes (channel dim != 3) throw ipress::Error.
-#include "ipress/core/rng.h"
+#include "ipress/base/rng.h"
 #include "ipress/core/tensor.h"
 
 namespace ipress::vision {

@@ -1,0 +1,802 @@
+// Click detector fine-tuning and the shared AST checkpoint conventions (ast/click_detector.h).
+#include "ipress/ast/click_detector.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numeric>
+#include <optional>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "ipress/audio/fbank.h"
+#include "ipress/audio/microphone.h"
+#include "ipress/audio/resample.h"
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
+#include "ipress/base/progress.h"
+#include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
+#include "ipress/core/autograd.h"
+#include "ipress/core/ops.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/optim/adam.h"
+#include "ipress/optim/schedule.h"
+
+namespace ipress::ast {
+
+using nlohmann::json;
+
+void check_frontend(const nn::AstConfig& cfg, const std::string& what) {
+  if (cfg.max_length != data::kWindowFrames || cfg.num_mel_bins != data::kWindowBins)
+    throw Error(what + ": AST input size " + std::to_string(cfg.max_length) + " frames x " +
+                std::to_string(cfg.num_mel_bins) + " mel bins does not match the audio frontend's " +
+                std::to_string(data::kWindowFrames) + " x " + std::to_string(data::kWindowBins) + " (3 s at 16 kHz)");
+}
+
+AstCheckpoint load_ast_checkpoint(const std::string& path) {
+  io::CheckpointMeta meta = io::read_checkpoint_meta(path);
+  if (meta.model_type != "ast")
+    throw Error(path + ": holds a '" + meta.model_type + "' model, expected an AST checkpoint (model_type 'ast')");
+  AstCheckpoint ck;
+  ck.model = io::build_checkpoint_model(path, [&] {
+    nn::AstConfig cfg = nn::AstConfig::from_json(meta.model_config);
+    cfg.validate();
+    check_frontend(cfg, path);
+    Generator gen(0);
+    return std::make_shared<nn::AST>(cfg, gen);
+  });
+  ck.meta = io::load_checkpoint(path, *ck.model, "ast", meta.model_config);
+  auto get = [&](const char* k) -> std::string {
+    auto it = ck.meta.extra.find(k);
+    return it == ck.meta.extra.end() ? std::string() : it->second;
+  };
+  auto number = [&](const char* k, float fallback) {
+    const std::string v = get(k);
+    if (v.empty()) return fallback;
+    char* end = nullptr;
+    const float x = std::strtof(v.c_str(), &end);
+    if (end == v.c_str() || *end != '\0' || !std::isfinite(x))
+      throw Error(path + ": metadata " + k + " is '" + v + "', not a finite number");
+    return x;
+  };
+  ck.norm.mean = number("audio.norm_mean", ck.norm.mean);
+  ck.norm.std = number("audio.norm_std", ck.norm.std);
+  if (!(ck.norm.std > 0)) throw Error(path + ": metadata audio.norm_std must be > 0");
+  ck.task = get("ast.task");
+  if (!get("ast.classes").empty()) {
+    const json names = json::parse(get("ast.classes"), nullptr, /*allow_exceptions=*/false);
+    if (!names.is_array() || !std::all_of(names.begin(), names.end(), [](const json& n) { return n.is_string(); }))
+      throw Error(path + ": metadata ast.classes is not a JSON list of names");
+    ck.classes = names.get<std::vector<std::string>>();
+  }
+  return ck;
+}
+
+void save_ast_checkpoint(const std::string& path, const nn::AST& model, const audio::NormStats& norm, const std::string& task,
+                         const std::vector<std::string>& classes, int64_t step, std::map<std::string, std::string> extra,
+                         const optim::Adam* optimizer) {
+  io::CheckpointMeta meta;
+  meta.model_type = "ast";
+  meta.model_config = model.config().to_json();
+  meta.step = step;
+  meta.extra = std::move(extra);
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.9g", norm.mean);
+  meta.extra["audio.norm_mean"] = buf;
+  std::snprintf(buf, sizeof buf, "%.9g", norm.std);
+  meta.extra["audio.norm_std"] = buf;
+  meta.extra["ast.task"] = task;
+  meta.extra["ast.classes"] = json(classes).dump();
+  io::save_checkpoint(path, model, meta, optimizer);
+}
+
+// ---- metrics -----------------------------------------------------------------------------------
+
+
+
+LatencyStats detection_latency(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold) {
+  if (static_cast<int64_t>(prob.size()) != windows.size()) throw Error("detection_latency: predictions do not match the windows");
+  LatencyStats s;
+  std::vector<double> lat;
+  int64_t offset = 0;
+  for (int64_t e = 0; e < windows.num_episodes(); ++e) {
+    const data::EpisodeAudio& ep = windows.episode(e);
+    if (ep.press_step >= 0) {
+      ++s.presses;
+      for (int64_t t = ep.press_step; t < ep.num_steps; ++t)
+        if (prob[static_cast<size_t>(offset + t)] >= threshold) { lat.push_back(static_cast<double>(t - ep.press_step)); break; }
+    }
+    offset += ep.num_steps;
+  }
+  s.detected = static_cast<int64_t>(lat.size());
+  if (!lat.empty()) {
+    std::sort(lat.begin(), lat.end());
+    s.mean_steps = std::accumulate(lat.begin(), lat.end(), 0.0) / lat.size();
+    const size_t h = lat.size() / 2;
+    s.median_steps = lat.size() % 2 ? lat[h] : 0.5 * (lat[h - 1] + lat[h]);
+    s.max_steps = lat.back();
+  }
+  return s;
+}
+
+ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold,
+                           int onset_steps, int contact_steps, int max_episodes) {
+  if (static_cast<int64_t>(prob.size()) != windows.size()) throw Error("error_profile: predictions do not match the windows");
+  if (onset_steps < 0 || contact_steps < 0 || max_episodes < 0)
+    throw Error("error_profile: onset_steps, contact_steps and max_episodes must be >= 0");
+  ErrorProfile r;
+  std::vector<std::pair<int64_t, int64_t>> per_episode;  // (fp count, episode index)
+  int64_t offset = 0;
+  for (int64_t e = 0; e < windows.num_episodes(); ++e) {
+    const data::EpisodeAudio& ep = windows.episode(e);
+    const std::vector<int64_t> onsets = data::press_onsets(ep);
+    int64_t ep_fp = 0;
+    for (int64_t t = 0; t < ep.num_steps; ++t) {
+      const bool p = prob[static_cast<size_t>(offset + t)] >= threshold, y = ep.labels[static_cast<size_t>(t)] != 0;
+      if (p == y) continue;
+      // the latest onset <= t and the first onset > t (onsets are sorted)
+      const auto next = std::upper_bound(onsets.begin(), onsets.end(), t);
+      const bool has_prev = next != onsets.begin();
+      if (y) {
+        ++r.fn;
+        if (has_prev && t - *(next - 1) < onset_steps) ++r.fn_onset;
+      } else {
+        ++r.fp;
+        ++ep_fp;
+        if (next != onsets.end() && *next - t <= contact_steps) ++r.fp_contact;
+        else if (has_prev) ++r.fp_after;
+      }
+    }
+    if (ep_fp > 0) per_episode.push_back({ep_fp, e});
+    offset += ep.num_steps;
+  }
+  std::stable_sort(per_episode.begin(), per_episode.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (size_t i = 0; i < per_episode.size() && static_cast<int>(i) < max_episodes; ++i)
+    r.fp_episodes.push_back({windows.episode(per_episode[i].second).name, per_episode[i].first});
+  return r;
+}
+
+// ---- inference ----------------------------------------------------------------------------------
+
+data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const audio::NormStats& norm, int batch,
+                            const std::string& progress_label) {
+  std::vector<int64_t> all(static_cast<size_t>(windows.size()));
+  std::iota(all.begin(), all.end(), 0);
+  return infer_windows(model, windows, all, norm, batch, progress_label);
+}
+
+data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
+                            const audio::NormStats& norm, int batch, const std::string& progress_label) {
+  if (batch <= 0) throw Error("infer_windows: batch must be positive");
+  const bool was_training = model.is_training();
+  model.eval();
+  NoGradGuard no_grad;
+  data::WindowOutputs out;
+  out.n = static_cast<int64_t>(which.size());
+  out.dim = model.config().hidden_size;
+  out.classes = model.config().num_classes;
+  out.embedding.resize(static_cast<size_t>(out.n * out.dim));
+  out.patch_max.resize(static_cast<size_t>(out.n * out.dim));
+  out.logits.resize(static_cast<size_t>(out.n * out.classes));
+  const int64_t wsize = data::kWindowFrames * data::kWindowBins;
+  std::unique_ptr<ProgressBar> bar;
+  if (!progress_label.empty()) bar = std::make_unique<ProgressBar>(progress_label, out.n, "windows");
+  for (int64_t k0 = 0; k0 < out.n; k0 += batch) {
+    const int64_t b = std::min<int64_t>(batch, out.n - k0);
+    Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
+    for (int64_t i = 0; i < b; ++i) {
+      auto [e, t] = windows.locate(which[static_cast<size_t>(k0 + i)]);
+      windows.window(e, t, x.data() + i * wsize, norm);
+    }
+    nn::AstOutput o = model.forward(x);
+    std::copy(o.embedding.data(), o.embedding.data() + b * out.dim, out.embedding.begin() + k0 * out.dim);
+    const Tensor pm = nn::ast_pooled(o, nn::AstPooling::PatchMax);
+    std::copy(pm.data(), pm.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
+    std::copy(o.logits.data(), o.logits.data() + b * out.classes, out.logits.begin() + k0 * out.classes);
+    if (bar) bar->advance(b);
+  }
+  if (bar) bar->finish();
+  model.train(was_training);
+  return out;
+}
+
+LogisticProbe fit_logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train, int64_t dim,
+                                 double l2) {
+  const int64_t n = static_cast<int64_t>(y_train.size());
+  if (dim <= 0 || static_cast<int64_t>(x_train.size()) != n * dim)
+    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
+  if (n == 0) throw Error("logistic_probe: no training rows");
+  using Mat = Eigen::MatrixXd;
+  using Vec = Eigen::VectorXd;
+  Mat X(n, dim + 1);
+  Vec mu = Vec::Zero(dim), sd = Vec::Zero(dim);
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t j = 0; j < dim; ++j) mu[j] += x_train[i * dim + j];
+  mu /= static_cast<double>(n);
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t j = 0; j < dim; ++j) { const double d = x_train[i * dim + j] - mu[j]; sd[j] += d * d; }
+  for (int64_t j = 0; j < dim; ++j) sd[j] = std::sqrt(sd[j] / std::max<int64_t>(1, n - 1)) + 1e-8;
+  for (int64_t i = 0; i < n; ++i) {
+    for (int64_t j = 0; j < dim; ++j) X(i, j) = (x_train[i * dim + j] - mu[j]) / sd[j];
+    X(i, dim) = 1.0;
+  }
+  int64_t npos = 0;
+  for (uint8_t y : y_train) npos += y != 0;
+  const double wpos = npos > 0 ? 0.5 * n / npos : 1.0, wneg = npos < n ? 0.5 * n / (n - npos) : 1.0;
+  Vec w = Vec::Zero(dim + 1);
+  for (int it = 0; it < 30; ++it) {
+    Vec z = X * w;
+    Vec g = Vec::Zero(dim + 1);
+    Vec s(n);
+    for (int64_t i = 0; i < n; ++i) {
+      const double p = 1.0 / (1.0 + std::exp(-z[i]));
+      const double c = y_train[i] ? wpos : wneg;
+      g += c * (p - (y_train[i] ? 1.0 : 0.0)) * X.row(i).transpose();
+      s[i] = c * std::max(p * (1 - p), 1e-12);
+    }
+    g /= static_cast<double>(n);
+    Mat H = X.transpose() * s.asDiagonal() * X / static_cast<double>(n);
+    for (int64_t j = 0; j < dim; ++j) { H(j, j) += l2; g[j] += l2 * w[j]; }
+    H(dim, dim) += 1e-9;
+    Vec delta = H.ldlt().solve(g);
+    w -= delta;
+    if (delta.norm() < 1e-8 * (1 + w.norm())) break;
+  }
+  LogisticProbe probe;
+  probe.mean.assign(mu.data(), mu.data() + dim);
+  probe.scale.assign(sd.data(), sd.data() + dim);
+  probe.weight.assign(w.data(), w.data() + dim);
+  probe.bias = w[dim];
+  return probe;
+}
+
+std::vector<float> LogisticProbe::predict(const std::vector<float>& x) const {
+  const int64_t dim = static_cast<int64_t>(weight.size());
+  if (dim == 0 || x.size() % static_cast<size_t>(dim) != 0)
+    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
+  const int64_t m = static_cast<int64_t>(x.size()) / dim;
+  std::vector<float> p(static_cast<size_t>(m));
+  for (int64_t i = 0; i < m; ++i) {
+    double z = bias;
+    for (int64_t j = 0; j < dim; ++j) z += weight[j] * (x[i * dim + j] - mean[j]) / scale[j];
+    p[static_cast<size_t>(i)] = static_cast<float>(1.0 / (1.0 + std::exp(-z)));
+  }
+  return p;
+}
+
+std::vector<float> LogisticProbe::raw_weight() const {
+  std::vector<float> r(weight.size());
+  for (size_t j = 0; j < weight.size(); ++j) r[j] = static_cast<float>(weight[j] / scale[j]);
+  return r;
+}
+
+float LogisticProbe::raw_bias() const {
+  double b = bias;
+  for (size_t j = 0; j < weight.size(); ++j) b -= weight[j] * mean[j] / scale[j];
+  return static_cast<float>(b);
+}
+
+std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
+                                  const std::vector<float>& x_eval, int64_t dim, double l2) {
+  if (dim <= 0 || x_eval.size() % static_cast<size_t>(dim) != 0)
+    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
+  return fit_logistic_probe(x_train, y_train, dim, l2).predict(x_eval);
+}
+
+std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64_t seed) {
+  if (!(seconds >= 3.0) || !(rate_hz > 0)) throw Error("distractor track: needs >= 3 s and a rate > 0");
+  audio::MicrophoneConfig mc;
+  mc.room_noise_db_min = mc.room_noise_db_max = -140;  // below the 24-bit floor: distractors only
+  mc.motor_hum_gain = mc.motor_noise_gain = 0;
+  mc.rub_gain = 0;
+  mc.distractor_rate_hz = rate_hz;
+  audio::Microphone mic(mc, audio::ClickSound{}, seed);
+  std::vector<float> audio48;
+  mic.synthesize_idle(seconds, audio48);
+  return audio::fbank(audio::resample(audio48, mc.sample_rate_hz, 16000.0));
+}
+
+std::vector<float> motor_track_fbank(double seconds, double max_speed_mps, uint64_t seed) {
+  if (!(seconds >= 3.0) || !(max_speed_mps > 0)) throw Error("motor track: needs >= 3 s and a top speed > 0");
+  audio::MicrophoneConfig mc;
+  mc.room_noise_db_min = mc.room_noise_db_max = -140;  // below the 24-bit floor: the motor only
+  mc.rub_gain = 0;
+  mc.distractor_rate_hz = 0;
+  Generator g(seed);
+  const double tick_s = 0.1, physics_s = 0.001, ramp_s = 0.2, mic_s = 15.0;
+  std::vector<float> audio48;
+  double v = 0, from = 0, to = 0, seg_start = 0, seg_end = 0;
+  for (int64_t m = 0; m * mic_s < seconds; ++m) {
+    audio::Microphone mic(mc, audio::ClickSound{}, g.next_u64());
+    const double t0 = m * mic_s, length = std::min(mic_s, seconds - t0);
+    std::vector<audio::AcousticState> states;
+    for (int64_t tick = 0; (tick + 1) * tick_s <= length + 1e-9; ++tick) {
+      states.clear();
+      for (int64_t k = 0; k < 100; ++k) {
+        const double t = tick * tick_s + k * physics_s;  // this microphone's time
+        if (t0 + t >= seg_end) {                          // next segment
+          from = v;
+          to = g.uniform() < 1.0 / 3.0 ? 0.0 : g.uniform(0.05, 1.0) * max_speed_mps;
+          seg_start = t0 + t;
+          seg_end = seg_start + g.uniform(0.3, 3.0);
+        }
+        const double u = std::min(1.0, (t0 + t - seg_start) / ramp_s);
+        v = from + u * (to - from);
+        audio::AcousticState st;
+        st.time_s = t;
+        st.eef_velocity_mps = {0, 0, v};
+        states.push_back(st);
+      }
+      mic.synthesize(states, {}, (tick + 1) * tick_s, audio48);
+    }
+  }
+  return audio::fbank(audio::resample(audio48, mc.sample_rate_hz, 16000.0));
+}
+
+void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0) {
+  const int64_t bins = data::kWindowBins;
+  if (frame0 < 0 || (frame0 + frames) * bins > static_cast<int64_t>(track.size()))
+    throw Error("mix_log_mel: rows " + std::to_string(frame0) + ".." + std::to_string(frame0 + frames) +
+                " outside the track of " + std::to_string(track.size() / bins) + " frames");
+  const float* src = track.data() + frame0 * bins;
+  for (int64_t i = 0; i < frames * bins; ++i) {
+    const float a = window[i], b = src[i];
+    const float hi = std::max(a, b), lo = std::min(a, b);
+    window[i] = hi + std::log1p(std::exp(lo - hi));
+  }
+}
+
+// ---- report ----------------------------------------------------------------------------------------
+
+namespace {
+
+json metrics_json(const BinaryMetrics& m) {
+  return json{{"n", m.n}, {"threshold", m.threshold}, {"precision", m.precision}, {"recall", m.recall}, {"f1", m.f1},
+              {"accuracy", m.accuracy}, {"fn_rate", m.fn_rate}, {"fp_rate", m.fp_rate}, {"roc_auc", m.roc_auc},
+              {"confusion", {{"tp", m.tp}, {"fp", m.fp}, {"tn", m.tn}, {"fn", m.fn}}}};
+}
+json latency_json(const LatencyStats& s) {
+  return json{{"presses", s.presses}, {"detected", s.detected}, {"mean_steps", s.mean_steps},
+              {"median_steps", s.median_steps}, {"max_steps", s.max_steps}};
+}
+
+json errors_json(const ErrorProfile& e) {
+  json worst = json::array();
+  for (const auto& [name, n] : e.fp_episodes) worst.push_back({{"episode", name}, {"fp", n}});
+  return json{{"fn", e.fn}, {"fn_onset", e.fn_onset}, {"fp", e.fp}, {"fp_contact", e.fp_contact},
+              {"fp_after_press", e.fp_after}, {"fp_early", e.fp - e.fp_contact - e.fp_after},
+              {"most_fp_episodes", worst}};
+}
+std::string errors_line(const char* split, const ErrorProfile& e, int onset_steps, int contact_steps) {
+  char buf[320];
+  std::snprintf(buf, sizeof buf,
+                "errors (%s): FN %lld (%lld in the first %d steps of a press), FP %lld (%lld in the %d steps before a "
+                "press, %lld after one, %lld earlier)",
+                split, static_cast<long long>(e.fn), static_cast<long long>(e.fn_onset), onset_steps,
+                static_cast<long long>(e.fp), static_cast<long long>(e.fp_contact), contact_steps,
+                static_cast<long long>(e.fp_after), static_cast<long long>(e.fp - e.fp_contact - e.fp_after));
+  std::string s = buf;
+  if (!e.fp_episodes.empty()) {
+    s += "; most FP: ";
+    for (size_t i = 0; i < e.fp_episodes.size(); ++i)
+      s += (i ? ", " : "") + e.fp_episodes[i].first + " " + std::to_string(e.fp_episodes[i].second);
+  }
+  return s + "\n";
+}
+
+std::vector<float> sigmoid_of(const std::vector<float>& logits) {
+  std::vector<float> p(logits.size());
+  for (size_t i = 0; i < p.size(); ++i) p[i] = 1.0f / (1.0f + std::exp(-logits[i]));
+  return p;
+}
+
+std::vector<uint8_t> all_labels(const data::AudioWindows& w) {
+  std::vector<uint8_t> y;
+  y.reserve(static_cast<size_t>(w.size()));
+  for (int64_t e = 0; e < w.num_episodes(); ++e)
+    y.insert(y.end(), w.episode(e).labels.begin(), w.episode(e).labels.end());
+  return y;
+}
+
+}  // namespace
+
+std::string FinetuneReport::json() const {
+  nlohmann::json j;
+  j["model_head"] = "one logit, p(pressed) = sigmoid(logit)";
+  j["imbalance"] = balanced ? "balanced sampling (all positives, all negatives within hard_radius steps of a press, "
+                              "a fresh random sample of the other negatives each epoch) + BCE-with-logits, pos_weight = "
+                              "sampled negatives / positives"
+                            : "BCE-with-logits, pos_weight = negatives / positives of the training windows";
+  j["windows_per_epoch"] = epoch_windows;
+  j["press_emphasis"] = {{"weight", press_emphasis}, {"windows", emphasised_windows},
+                         {"what", "windows from contact_steps before to onset_steps after each press onset, drawn "
+                                  "weight times per epoch"}};
+  j["train_eval_windows"] = train_eval_windows;
+  j["pos_weight"] = pos_weight;
+  j["epochs"] = epochs;
+  j["lr"] = lr;
+  j["windows"] = {{"train", train_windows}, {"valid", valid_windows}, {"train_positive", train_positive},
+                  {"valid_positive", valid_positive}};
+  j["distractor_mix"] = distractor_mix;
+  j["motor_mix"] = motor_mix;
+  j["head_init"] = head_from_probe ? "linear probe (LP-FT)" : "random";
+  j["epoch_loss"] = epoch_loss;
+  nlohmann::json ev = nlohmann::json::array();
+  for (const auto& m : epoch_valid) ev.push_back(metrics_json(m));
+  j["epoch_valid"] = ev;
+  j["train"] = metrics_json(train);
+  j["valid"] = metrics_json(valid);
+  j["latency"] = {{"train", latency_json(train_latency)}, {"valid", latency_json(valid_latency)}};
+  j["errors"] = {{"what", "false negatives in the first onset_steps of a press, false positives within contact_steps "
+                          "before one, after one, or earlier; the episodes with the most false positives"},
+                 {"onset_steps", onset_steps}, {"contact_steps", contact_steps}, {"valid", errors_json(valid_errors)}};
+  if (!balanced) j["errors"]["train"] = errors_json(train_errors);
+  if (probed)
+    j["linear_probe_generic"] = {{"what", "class-balanced logistic regression on the init (generic) encoder's pooled "
+                                          "embedding after its head LayerNorm, trained on the train windows"},
+                                 {"train", metrics_json(probe_train)}, {"valid", metrics_json(probe_valid)}};
+  j["train_seconds"] = train_seconds;
+  j["windows_per_second"] = windows_per_second;
+  return j.dump(2) + "\n";
+}
+
+std::string FinetuneReport::table() const {
+  std::ostringstream s;
+  char buf[256];
+  s << "split        n   prec    rec     F1  FNrate FPrate  ROC-AUC  thr   TP   FP    TN   FN\n";
+  auto row = [&](const char* name, const BinaryMetrics& m) {
+    std::snprintf(buf, sizeof buf, "%-9s %5lld %6.4f %6.4f %6.4f %6.4f %6.4f %7.4f %5.2f %4lld %4lld %5lld %4lld\n", name,
+                  static_cast<long long>(m.n), m.precision, m.recall, m.f1, m.fn_rate, m.fp_rate, m.roc_auc, m.threshold,
+                  static_cast<long long>(m.tp), static_cast<long long>(m.fp), static_cast<long long>(m.tn),
+                  static_cast<long long>(m.fn));
+    s << buf;
+  };
+  row("train", train);
+  row("valid", valid);
+  if (probed) { row("probe-tr", probe_train); row("probe-va", probe_valid); }
+  std::snprintf(buf, sizeof buf, "detection latency (valid): %lld/%lld presses detected, mean %.2f, median %.1f, max %.0f steps\n",
+                static_cast<long long>(valid_latency.detected), static_cast<long long>(valid_latency.presses),
+                valid_latency.mean_steps, valid_latency.median_steps, valid_latency.max_steps);
+  s << buf;
+  s << errors_line("valid", valid_errors, onset_steps, contact_steps);
+  return s.str();
+}
+
+// ---- fine-tuning ------------------------------------------------------------------------------------
+
+namespace {
+
+// FinetuneOptions::features_out: the rows of the two splits' outputs in the dataset's episode order.
+void write_features(const FinetuneOptions& o, const data::DatasetReader& reader, const data::AudioWindows& train_w,
+                    const data::WindowOutputs& train_out, const data::AudioWindows& valid_w, const data::WindowOutputs& valid_out) {
+  std::map<std::string, std::pair<const data::WindowOutputs*, int64_t>> rows_of;  // episode -> (outputs, first row)
+  for (auto [w, out] : {std::pair{&train_w, &train_out}, std::pair{&valid_w, &valid_out}}) {
+    int64_t k = 0;
+    for (int64_t e = 0; e < w->num_episodes(); ++e) {
+      rows_of[w->episode(e).name] = {out, k};
+      k += w->episode(e).num_steps;
+    }
+  }
+  data::WindowOutputs all;
+  all.dim = train_out.dim;
+  all.classes = train_out.classes;
+  for (const std::string& name : reader.episodes()) {
+    const auto [out, k0] = rows_of.at(name);
+    const int64_t T = reader.meta(name).num_samples;
+    all.embedding.insert(all.embedding.end(), out->embedding.begin() + k0 * all.dim, out->embedding.begin() + (k0 + T) * all.dim);
+    all.patch_max.insert(all.patch_max.end(), out->patch_max.begin() + k0 * all.dim, out->patch_max.begin() + (k0 + T) * all.dim);
+    all.logits.insert(all.logits.end(), out->logits.begin() + k0 * all.classes, out->logits.begin() + (k0 + T) * all.classes);
+    all.n += T;
+  }
+  char thr[32];  // the threshold as the checkpoint records it (click.threshold), so as `features` reads it
+  std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
+  data::write_feature_cache(o.features_out, reader, o.out, "click", std::stod(thr), all);
+  if (!o.quiet) std::fprintf(stderr, "finetune-ast: wrote the feature cache %s (%lld steps)\n", o.features_out.c_str(),
+                             static_cast<long long>(all.n));
+}
+
+}  // namespace
+
+FinetuneReport finetune_ast(const FinetuneOptions& o) {
+  if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
+  if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
+  if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
+  const bool quick = o.preset == "quick";
+  const double mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
+  const int64_t max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
+  if (!(mix >= 0 && mix <= 1))
+    throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(mix));
+  if (mix > 0 && !(o.distractor_rate_hz > 0))
+    throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
+  if (!(o.motor_mix >= 0 && o.motor_mix <= 1))
+    throw Error("finetune-ast: --motor-mix is a probability in [0, 1], got " + std::to_string(o.motor_mix));
+  if (o.motor_mix > 0 && !(o.motor_max_speed_mps > 0))
+    throw Error("finetune-ast: motor_max_speed_mps must be > 0 when mixing motor sound");
+  if (max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
+  const int emphasis = o.press_emphasis.value_or(1);
+  if (emphasis < 1 || o.onset_steps < 0 || o.contact_steps < 0)
+    throw Error("finetune-ast: --press-emphasis must be >= 1 (1: off) and the onset/contact step counts >= 0");
+  const int epochs = o.epochs > 0 ? o.epochs : (quick ? 16 : 10);
+  const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 2e-4);
+  std::string report_path = o.report;
+  if (report_path.empty()) {
+    std::filesystem::path p(o.out);
+    report_path = (p.parent_path() / (p.stem().string() + ".json")).string();
+  }
+  if (!o.features_out.empty()) {
+    const auto same = [](const std::string& a, const std::string& b) {
+      return std::filesystem::weakly_canonical(a) == std::filesystem::weakly_canonical(b);
+    };
+    if (same(o.features_out, o.out) || same(o.features_out, report_path) || same(o.features_out, o.data) ||
+        same(o.features_out, o.init))
+      throw Error("finetune-ast: --features " + o.features_out +
+                  " is the path of the checkpoint, the report, --data or --init; give the cache its own file");
+  }
+  const ThreadCountScope thread_scope(o.threads);
+
+  data::validate_dataset(o.data);  // the whole schema first (as train-policy)
+  data::DatasetReader reader(o.data);
+  const std::vector<std::string> train_names = data::split_episodes(reader, "train");
+  const std::vector<std::string> valid_names = data::split_episodes(reader, "valid");
+  AstCheckpoint init = load_ast_checkpoint(o.init);
+
+  data::AudioWindows train_w(reader, train_names), valid_w(reader, valid_names);
+  const audio::NormStats norm = train_w.norm_stats();
+  const std::vector<uint8_t> ytr = all_labels(train_w), yva = all_labels(valid_w);
+  FinetuneReport rep;
+  rep.epochs = epochs;
+  rep.lr = lr;
+  rep.train_windows = train_w.size();
+  rep.valid_windows = valid_w.size();
+  for (uint8_t y : ytr) rep.train_positive += y;
+  for (uint8_t y : yva) rep.valid_positive += y;
+  if (rep.train_positive == 0)
+    throw Error(o.data + ": the training split has no window with button_state 1 (no presses to learn)");
+  rep.pos_weight = static_cast<double>(rep.train_windows - rep.train_positive) / rep.train_positive;
+
+  // Windows of one epoch: all, or the balanced sample (see the header).
+  // emphasised: the windows around a press onset (FinetuneOptions::press_emphasis).
+  std::vector<int64_t> positives, hard, easy, emphasised;
+  {
+    int64_t k = 0;
+    for (int64_t e = 0; e < train_w.num_episodes(); ++e) {
+      const data::EpisodeAudio& ep = train_w.episode(e);
+      const std::vector<int64_t> press_steps = data::press_onsets(ep);
+      for (int64_t t = 0; t < ep.num_steps; ++t, ++k) {
+        bool around = false;
+        for (int64_t p : press_steps) around = around || (t >= p - o.contact_steps && t < p + o.onset_steps);
+        if (around) emphasised.push_back(k);
+        if (ep.labels[static_cast<size_t>(t)]) { positives.push_back(k); continue; }
+        bool near = false;
+        for (int64_t p : press_steps) near = near || std::abs(t - p) <= o.hard_radius;
+        (near ? hard : easy).push_back(k);
+      }
+    }
+  }
+  if (emphasis == 1) emphasised.clear();
+  const bool balanced = o.negatives_per_positive > 0;
+  const int64_t n_easy = balanced ? std::min<int64_t>(static_cast<int64_t>(easy.size()),
+                                                      o.negatives_per_positive * static_cast<int64_t>(positives.size()))
+                                  : 0;
+  // In balanced mode every emphasised window is already in the epoch (positive or within
+  // hard_radius) or may be drawn as an easy negative; its extra copies come on top either way.
+  const int64_t epoch_windows = (balanced ? static_cast<int64_t>(positives.size() + hard.size()) + n_easy : rep.train_windows) +
+                                static_cast<int64_t>(emphasised.size()) * (emphasis - 1);
+  rep.press_emphasis = emphasis;
+  rep.emphasised_windows = static_cast<int64_t>(emphasised.size());
+  if (balanced) rep.pos_weight = static_cast<double>(epoch_windows - static_cast<int64_t>(positives.size())) / positives.size();
+  rep.balanced = balanced;
+  rep.epoch_windows = epoch_windows;
+  if (!o.features_out.empty()) {
+    if (balanced)
+      throw Error("finetune-ast: --features needs the final evaluation of every training window, not balanced sampling "
+                  "(--negatives-per-positive)");
+    if (train_names.size() + valid_names.size() != reader.episodes().size())
+      throw Error(o.data + ": --features needs every episode in /mask/train or /mask/valid (" +
+                  std::to_string(train_names.size() + valid_names.size()) + " of " +
+                  std::to_string(reader.episodes().size()) + " are)");
+  }
+  // Train-split evaluation set: all windows, or (balanced) one seed-derived balanced draw.
+  std::vector<int64_t> eval_train;
+  if (balanced) {
+    eval_train = positives;
+    eval_train.insert(eval_train.end(), hard.begin(), hard.end());
+    std::vector<int64_t> pool = easy;
+    Generator eg = Generator::derive(o.seed, 2);
+    for (int64_t i = 0; i < n_easy; ++i) {
+      const int64_t j = i + static_cast<int64_t>(eg.uniform_int(static_cast<uint64_t>(pool.size() - i)));
+      std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
+      eval_train.push_back(pool[static_cast<size_t>(i)]);
+    }
+    std::sort(eval_train.begin(), eval_train.end());
+  } else {
+    eval_train.resize(static_cast<size_t>(rep.train_windows));
+    std::iota(eval_train.begin(), eval_train.end(), 0);
+  }
+  rep.train_eval_windows = static_cast<int64_t>(eval_train.size());
+  std::vector<uint8_t> ytr_eval;
+  for (int64_t k : eval_train) ytr_eval.push_back(ytr[static_cast<size_t>(k)]);
+
+  // Linear probe on the generic encoder (the premise: it is not a click detector already).
+  LogisticProbe probe;
+  if (o.probe) {
+    data::WindowOutputs etr = infer_windows(*init.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
+    data::WindowOutputs eva = infer_windows(*init.model, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
+    auto head_features = [&](const data::WindowOutputs& w) {
+      NoGradGuard ng;
+      return init.model->head_layernorm->forward(from_vector(w.embedding, Shape{w.n, w.dim})).to_vector();
+    };
+    const std::vector<float> ztr = head_features(etr), zva = head_features(eva);
+    probe = fit_logistic_probe(ztr, ytr_eval, etr.dim);
+    rep.probe_train = binary_metrics(probe.predict(ztr), ytr_eval, o.threshold);
+    rep.probe_valid = binary_metrics(probe.predict(zva), yva, o.threshold);
+    rep.probed = true;
+  }
+
+  // The click model: the init encoder with a fresh one-logit head.
+  nn::AstConfig cfg = init.model->config();
+  cfg.num_classes = 1;
+  Generator head_gen = Generator::derive(o.seed, 1);
+  auto model = std::make_shared<nn::AST>(cfg, head_gen);
+  {
+    nn::NamedTensors keep;
+    for (auto& kv : init.model->state_dict())
+      if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
+    model->load_state_dict(keep, /*strict=*/false);
+  }
+  const bool lpft = o.head_from_probe && o.probe;
+  if (lpft) {
+    NoGradGuard ng;
+    model->head_dense->weight.copy_(from_vector(probe.raw_weight(), model->head_dense->weight.shape()));
+    model->head_dense->bias.copy_(from_vector({probe.raw_bias()}, model->head_dense->bias.shape()));
+  }
+  rep.head_from_probe = lpft;
+  rep.distractor_mix = mix;
+  rep.motor_mix = o.motor_mix;
+  init.model.reset();
+
+  optim::AdamWOptions aopt;
+  aopt.lr = lr;
+  aopt.weight_decay = o.weight_decay;
+  optim::AdamW opt(model->parameters(), aopt);
+  int64_t steps_per_epoch = (epoch_windows + o.batch - 1) / o.batch;
+  if (max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, max_steps_per_epoch);
+  const int64_t total_steps = steps_per_epoch * epochs;
+  optim::CosineWarmupSchedule sched(lr, std::min<int64_t>(100, total_steps / 10), total_steps);
+
+  int start_epoch = 0;
+  int64_t step = 0;
+  if (o.resume && std::filesystem::exists(o.out)) {
+    io::CheckpointMeta meta = io::load_checkpoint(o.out, *model, "ast", cfg.to_json(), &opt);
+    auto it = meta.extra.find("finetune.epochs_done");
+    if (it == meta.extra.end()) throw Error(o.out + ": not a finetune-ast checkpoint (no finetune.epochs_done)");
+    start_epoch = std::stoi(it->second);
+    step = meta.step;
+    auto lit = meta.extra.find("finetune.epoch_loss");
+    if (lit != meta.extra.end()) rep.epoch_loss = json::parse(lit->second).get<std::vector<double>>();
+  }
+
+  std::vector<float> track;
+  int64_t track_frames = 0;
+  if (mix > 0) {
+    track = distractor_track_fbank(120.0, o.distractor_rate_hz, Generator::derive(o.seed, 3).next_u64());
+    track_frames = static_cast<int64_t>(track.size()) / data::kWindowBins;
+  }
+  std::vector<float> motor;
+  int64_t motor_frames = 0;
+  if (o.motor_mix > 0) {
+    motor = motor_track_fbank(120.0, o.motor_max_speed_mps, Generator::derive(o.seed, 4).next_u64());
+    motor_frames = static_cast<int64_t>(motor.size()) / data::kWindowBins;
+  }
+  const Tensor pos_weight = from_vector({static_cast<float>(rep.pos_weight)}, Shape{1});
+  const int64_t wsize = data::kWindowFrames * data::kWindowBins;
+  std::vector<float> raw(static_cast<size_t>(wsize));
+  const auto t0 = std::chrono::steady_clock::now();
+  int64_t trained_windows = 0;
+  std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
+  for (int epoch = start_epoch; epoch < epochs; ++epoch) {
+    Generator gen = Generator::derive(o.seed, 1000 + static_cast<uint64_t>(epoch));
+    std::vector<int64_t> order;
+    if (balanced) {
+      order = positives;
+      order.insert(order.end(), hard.begin(), hard.end());
+      std::vector<int64_t> pool = easy;
+      for (int64_t i = 0; i < n_easy; ++i) {  // partial Fisher-Yates: n_easy distinct easy negatives
+        const int64_t j = i + static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(pool.size() - i)));
+        std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
+        order.push_back(pool[static_cast<size_t>(i)]);
+      }
+    } else {
+      order.resize(static_cast<size_t>(rep.train_windows));
+      std::iota(order.begin(), order.end(), 0);
+    }
+    for (int r = 1; r < emphasis; ++r) order.insert(order.end(), emphasised.begin(), emphasised.end());
+    for (int64_t i = static_cast<int64_t>(order.size()) - 1; i > 0; --i)
+      std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(gen.uniform_int(static_cast<uint64_t>(i + 1)))]);
+    model->train();
+    double loss_sum = 0;
+    ProgressBar bar("finetune-ast epoch " + std::to_string(epoch + 1) + "/" + std::to_string(epochs),
+                    std::min(steps_per_epoch * o.batch, epoch_windows), "windows",
+                    o.quiet ? ProgressBar::Mode::Quiet : ProgressBar::Mode::Auto);
+    for (int64_t s = 0; s < steps_per_epoch; ++s) {
+      const int64_t k0 = s * o.batch;
+      const int64_t b = std::min<int64_t>(o.batch, epoch_windows - k0);
+      Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
+      std::vector<float> yv(static_cast<size_t>(b));
+      for (int64_t i = 0; i < b; ++i) {
+        auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
+        train_w.raw_window(e, t, raw.data());
+        if (mix > 0 && gen.uniform() < mix)
+          mix_log_mel(raw.data(), data::kWindowFrames, track,
+                      static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(track_frames - data::kWindowFrames + 1))));
+        if (o.motor_mix > 0 && gen.uniform() < o.motor_mix)
+          mix_log_mel(raw.data(), data::kWindowFrames, motor,
+                      static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(motor_frames - data::kWindowFrames + 1))));
+        // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
+        // (0 - mean) / (2 std) = +2.6 for the cell's quiet audio (mean -10.6, std 2.0), a loud band
+        // across the whole window that looks more like a click than the click does
+        audio::spec_augment(raw, data::kWindowBins, o.freq_mask, o.time_mask, gen, norm.mean);
+        audio::normalise(raw, norm);
+        std::copy(raw.begin(), raw.end(), x.data() + i * wsize);
+        yv[static_cast<size_t>(i)] = train_w.label(e, t);
+      }
+      opt.set_lr(sched.lr(step));
+      opt.zero_grad();
+      nn::AstOutput out = model->forward(x);
+      Tensor loss = bce_with_logits(out.logits, from_vector(yv, Shape{b, 1}), pos_weight);
+      loss.backward();
+      opt.step();
+      ++step;
+      loss_sum += loss.item();
+      trained_windows += b;
+      bar.advance(b);
+    }
+    bar.finish();
+    rep.epoch_loss.push_back(loss_sum / std::max<int64_t>(1, steps_per_epoch));
+    data::WindowOutputs vo = infer_windows(*model, valid_w, norm, o.batch);
+    BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
+    rep.epoch_valid.push_back(vm);
+    last_valid = std::move(vo);
+    if (!o.quiet)
+      std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, epochs,
+                   rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
+    char thr[32];
+    std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
+    save_ast_checkpoint(o.out, *model, norm, "click", {"pressed"}, step,
+                        {{"finetune.epochs_done", std::to_string(epoch + 1)},
+                         {"finetune.epoch_loss", json(rep.epoch_loss).dump()},
+                         {"finetune.data", o.data}, {"finetune.init", o.init}, {"click.threshold", thr}},
+                        &opt);
+    if (o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < epochs) {
+      rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      return rep;  // checkpoint written; --resume continues
+    }
+  }
+  rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  rep.windows_per_second = rep.train_seconds > 0 ? trained_windows / rep.train_seconds : 0;
+
+  data::WindowOutputs tro = infer_windows(*model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
+  const data::WindowOutputs vao = last_valid ? std::move(*last_valid)
+                                       : infer_windows(*model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
+  const std::vector<float> ptr = sigmoid_of(tro.logits), pva = sigmoid_of(vao.logits);
+  rep.train = binary_metrics(ptr, ytr_eval, o.threshold);
+  rep.valid = binary_metrics(pva, yva, o.threshold);
+  if (!balanced) rep.train_latency = detection_latency(train_w, ptr, o.threshold);
+  rep.valid_latency = detection_latency(valid_w, pva, o.threshold);
+  rep.onset_steps = o.onset_steps;
+  rep.contact_steps = o.contact_steps;
+  if (!balanced) rep.train_errors = error_profile(train_w, ptr, o.threshold, o.onset_steps, o.contact_steps);
+  rep.valid_errors = error_profile(valid_w, pva, o.threshold, o.onset_steps, o.contact_steps);
+  if (!o.features_out.empty()) write_features(o, reader, train_w, tro, valid_w, vao);
+  write_text_atomic(report_path, rep.json());
+  if (!o.quiet) std::fputs(rep.table().c_str(), stdout);
+  return rep;
+}
+
+}  // namespace ipress::ast
