@@ -73,8 +73,9 @@ if(IPRESS_FUZZ)
 endif()
 
 # ---- install and package export ---------------------------------------------------------------
-# Public headers only: the kernels' naive twins (kernels/naive.h) are the tests' and benchmarks' references.
-install(DIRECTORY libipress/include/ipress DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} PATTERN "naive.h" EXCLUDE)
+# Public headers only: the kernels' naive twins (kernels/naive.h) are the tests' and benchmarks'
+# references, and the pipeline's stage runner (pipeline/runner.h) is its internal machinery.
+install(DIRECTORY libipress/include/ipress DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} PATTERN "naive.h" EXCLUDE PATTERN "runner.h" EXCLUDE)
 install(FILES ${PROJECT_BINARY_DIR}/generated/ipress/version.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ipress)
 install(EXPORT ipressTargets NAMESPACE ipress:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/ipress)

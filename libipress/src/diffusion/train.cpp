@@ -157,11 +157,195 @@ PolicyBatch make_batch(const DemoSet& d, const SequenceSampler& s, const std::ve
   return batch;
 }
 
-TrainResult train_policy(const TrainOptions& o) {
+namespace {
+
+void check_options(const TrainOptions& o) {
   if (o.steps <= 0 || o.batch_size <= 0) throw Error("train-policy: --steps and --batch must be positive");
   if (!(o.lr > 0) || !std::isfinite(o.lr) || o.warmup_steps < 0)
     throw Error("train-policy: --lr must be a positive number and --warmup-steps >= 0");
   if (o.out_path.empty()) throw Error("train-policy: --out is required");
+  if (o.crop_fraction != 0 && !(o.crop_fraction > 0 && o.crop_fraction <= 1))
+    throw Error("train-policy: --crop-fraction must be in (0, 1], got " + std::to_string(o.crop_fraction));
+  if (o.keypoint_temperature != 0 && (!(o.keypoint_temperature > 0) || !std::isfinite(o.keypoint_temperature)))
+    throw Error("train-policy: --keypoint-temperature must be a positive number, got " +
+                std::to_string(o.keypoint_temperature));
+  if (o.low_dim_embed < 0) throw Error("train-policy: --low-dim-embed must be >= 0, got " + std::to_string(o.low_dim_embed));
+  if (o.ast_pooling != nn::AstPooling::Cls && ast_feature_kind(o.strategy) != AstFeatureKind::Embedding)
+    throw Error(std::string("train-policy: --ast-pooling ") + nn::ast_pooling_name(o.ast_pooling) +
+                " applies to the embedding strategies (generic-embedding, deep-fusion-embedding), not " +
+                strategy_name(o.strategy));
+}
+
+// The preset's policy for these demonstrations with the options' overrides.
+PolicyConfig policy_config(const TrainOptions& o, const DemoSet& train) {
+  PolicyConfig cfg = preset_config(o.preset, o.strategy, train.height, train.width, train.low_dim);
+  if (!o.encoder.empty()) cfg.encoder = o.encoder;
+  if (!o.down_dims.empty()) cfg.down_dims = o.down_dims;
+  if (o.step_embed_dim > 0) cfg.step_embed_dim = o.step_embed_dim;
+  if (o.crop_fraction != 0) {
+    auto side = [&](int64_t n) {
+      return o.crop_fraction == 1 ? n : std::max<int64_t>(2, int64_t(o.crop_fraction * double(n)) / 2 * 2);
+    };
+    cfg.crop_height = side(train.height);
+    cfg.crop_width = side(train.width);
+  }
+  if (o.keypoint_temperature != 0) cfg.keypoint_temperature = o.keypoint_temperature;
+  cfg.low_dim_embed = o.low_dim_embed;
+  cfg.ast_pooling = o.ast_pooling;
+  if (o.features) cfg.feature_hash = o.features->hash();
+  else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
+  return cfg;
+}
+
+// One training run: the policy, its EMA copy, the optimiser and the log, step by step.
+// Until the last step, the EMA weights go to ema_state, never to out_path: an interrupted run
+// leaves no file at out_path that looks like a finished policy.
+class Trainer {
+ public:
+  Trainer(const TrainOptions& o, const DemoSet& train, const DemoSet& valid, const PolicyConfig& cfg,
+          Generator&& init_gen)
+      : o_(o), train_(train), valid_(valid), cfg_(cfg), init_gen_(std::move(init_gen)),
+        sampler_(train.lengths, cfg.horizons, o.pad_after), val_sampler_(valid.lengths, cfg.horizons, o.pad_after),
+        policy_(cfg, init_gen_), ema_policy_(cfg, init_gen_),
+        opt_(policy_.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6}), ema_(ema_policy_),
+        schedule_(o.lr, std::min(o.warmup_steps, o.steps), o.steps),
+        train_state_(o.out_path + ".train.safetensors"), ema_state_(o.out_path + ".ema-partial.safetensors") {
+    if (sampler_.size() == 0)
+      throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
+    fit_normalizers();
+    policy_.set_color_jitter(o.color_jitter);
+    ema_policy_.load_state_dict(policy_.state_dict());
+    ema_policy_.eval();
+  }
+
+  /// Continues from train_state (weights, optimiser, step), the EMA weights and the log.
+  void resume() {
+    if (!std::filesystem::exists(train_state_)) throw Error("--resume: no " + train_state_ + " to resume from");
+    step_ = io::load_checkpoint(train_state_, policy_, kPolicyModelType, cfg_.to_json(), &opt_).step;
+    // (runs written before ema_state existed kept the EMA weights at out_path)
+    io::load_checkpoint(std::filesystem::exists(ema_state_) ? ema_state_ : o_.out_path, ema_policy_, kPolicyModelType,
+                        cfg_.to_json());
+    ema_.set_optimization_step(step_);
+    std::ifstream log(o_.out_path + ".log.jsonl");
+    for (std::string line; std::getline(log, line);) {
+      const auto j = nlohmann::json::parse(line);
+      if (j.at("step").get<int64_t>() > step_) break;
+      rows_.push_back({j.at("step").get<int64_t>(), j.at("loss").get<double>(), j.at("lr").get<double>(),
+                       j.contains("val_loss") ? j.at("val_loss").get<double>() : -1.0});
+    }
+  }
+
+  /// Trains until step `stop`, logging and checkpointing on the way.
+  TrainResult train_until(int64_t stop) {
+    TrainResult result;
+    ProgressBar bar("train-policy", o_.steps, "steps", o_.progress);
+    bar.advance(step_, false);
+    policy_.train();
+    double acc = 0;
+    int64_t acc_n = 0;
+    bool first_logged = false;
+    while (step_ < stop) {
+      const double loss = train_step();
+      acc += loss;
+      ++acc_n;
+      bar.advance();
+      const bool val_now = o_.val_every > 0 && step_ % o_.val_every == 0;
+      if (step_ % std::max<int64_t>(1, o_.log_every) == 0 || step_ == stop || val_now) {
+        LogRow r{step_, acc / double(acc_n), schedule_.lr(step_ - 1), -1};
+        if (val_now || step_ == stop) r.val_loss = validation_loss(ema_policy_, valid_, val_sampler_, o_.batch_size, o_.seed);
+        if (!first_logged) result.first_loss = r.loss;
+        first_logged = true;
+        result.last_loss = r.loss;
+        if (r.val_loss >= 0) result.val_loss = r.val_loss;
+        rows_.push_back(r);
+        acc = 0;
+        acc_n = 0;
+      }
+      if (o_.checkpoint_every > 0 && step_ % o_.checkpoint_every == 0 && step_ < o_.steps) save();
+    }
+    save();
+    char extra[128];
+    std::snprintf(extra, sizeof extra, "loss %.4g", result.last_loss);
+    bar.finish(extra);
+    result.steps_done = step_;
+    return result;
+  }
+
+ private:
+  void fit_normalizers() {
+    std::vector<float> a, l;
+    for (const auto& v : train_.actions) a.insert(a.end(), v.begin(), v.end());
+    for (const auto& v : train_.low) l.insert(l.end(), v.begin(), v.end());
+    const int64_t rows = int64_t(a.size()) / train_.action_dim;
+    policy_.set_normalizers(LinearNormalizer::fit(a.data(), rows, train_.action_dim),
+                            train_.low_dim > 0 ? LinearNormalizer::fit(l.data(), rows, train_.low_dim) : LinearNormalizer());
+  }
+
+  // One optimiser step; returns its loss. One random stream per step: a resumed run draws what
+  // an uninterrupted one would.
+  double train_step() {
+    Generator gen = Generator::derive(o_.seed, uint64_t(1000 + step_));
+    std::vector<size_t> idx(size_t(o_.batch_size));
+    for (auto& i : idx) i = size_t(gen.uniform_int(sampler_.size()));
+    opt_.set_lr(schedule_.lr(step_));
+    opt_.zero_grad();
+    Tensor loss = policy_.compute_loss(make_batch(train_, sampler_, idx), gen);
+    loss.backward();
+    opt_.step();
+    ema_.step(policy_);
+    ++step_;
+    return double(loss.item());
+  }
+
+  // The EMA weights (at out_path once finished), the raw weights with the optimiser, the log.
+  void save() {
+    io::CheckpointMeta meta;
+    meta.model_type = kPolicyModelType;
+    meta.model_config = cfg_.to_json();
+    meta.step = step_;
+    // The thread count as resolved (--threads 0 means all cores): with the seed it fixes the weights.
+    meta.extra = {{"strategy", strategy_name(cfg_.strategy)}, {"preset", cfg_.preset}, {"ast_hash", cfg_.feature_hash},
+                  {"data", o_.data_path}, {"weights", "ema"}, {"seed", std::to_string(o_.seed)},
+                  {"batch", std::to_string(o_.batch_size)}, {"threads", std::to_string(num_threads())},
+                  {"pad_after", std::to_string(sampler_.pad_after())}};
+    if (!o_.ast_path.empty()) {
+      meta.extra[kAstPathKey] = o_.ast_path;
+      meta.extra[kAstTaskKey] = o_.ast_task;
+    }
+    const bool finished = step_ >= o_.steps;
+    io::save_checkpoint(finished ? o_.out_path : ema_state_, ema_policy_, meta);
+    meta.extra["weights"] = "raw";
+    io::save_checkpoint(train_state_, policy_, meta, &opt_);
+    if (finished) std::filesystem::remove(ema_state_);
+    std::string text;
+    for (const auto& r : rows_) {
+      nlohmann::json j = {{"step", r.step}, {"loss", r.loss}, {"lr", r.lr}};
+      if (r.val_loss >= 0) j["val_loss"] = r.val_loss;
+      text += j.dump() + "\n";
+    }
+    write_text_atomic(o_.out_path + ".log.jsonl", text);
+    write_text_atomic(o_.out_path + ".loss.svg", loss_svg(rows_));
+  }
+
+  const TrainOptions& o_;
+  const DemoSet& train_;
+  const DemoSet& valid_;
+  PolicyConfig cfg_;
+  Generator init_gen_;
+  SequenceSampler sampler_, val_sampler_;
+  DiffusionPolicy policy_, ema_policy_;
+  optim::AdamW opt_;
+  optim::EmaModel ema_;
+  const optim::CosineWarmupSchedule schedule_;
+  const std::string train_state_, ema_state_;
+  int64_t step_ = 0;
+  std::vector<LogRow> rows_;
+};
+
+}  // namespace
+
+TrainResult train_policy(const TrainOptions& o) {
+  check_options(o);
   const OutputLock lock(o.out_path, "train-policy");  // one writer per output
   const ThreadCountScope thread_scope(o.threads);
   // The whole schema first (shapes against num_samples, no NaN or inf): a dataset from elsewhere
@@ -173,153 +357,9 @@ TrainResult train_policy(const TrainOptions& o) {
   if (train_eps.empty()) throw Error(o.data_path + ": no episodes to train on");
   const DemoSet train = load_demos(o.data_path, train_eps, o.strategy, o.features, o.feature_hint);
   const DemoSet valid = valid_eps.empty() ? DemoSet{} : load_demos(o.data_path, valid_eps, o.strategy, o.features, o.feature_hint);
-
-  PolicyConfig cfg = preset_config(o.preset, o.strategy, train.height, train.width, train.low_dim);
-  if (!o.encoder.empty()) cfg.encoder = o.encoder;
-  if (!o.down_dims.empty()) cfg.down_dims = o.down_dims;
-  if (o.step_embed_dim > 0) cfg.step_embed_dim = o.step_embed_dim;
-  if (o.crop_fraction != 0) {
-    if (!(o.crop_fraction > 0 && o.crop_fraction <= 1))
-      throw Error("train-policy: --crop-fraction must be in (0, 1], got " + std::to_string(o.crop_fraction));
-    auto side = [&](int64_t n) {
-      return o.crop_fraction == 1 ? n : std::max<int64_t>(2, int64_t(o.crop_fraction * double(n)) / 2 * 2);
-    };
-    cfg.crop_height = side(train.height);
-    cfg.crop_width = side(train.width);
-  }
-  if (o.keypoint_temperature != 0) {
-    if (!(o.keypoint_temperature > 0) || !std::isfinite(o.keypoint_temperature))
-      throw Error("train-policy: --keypoint-temperature must be a positive number, got " +
-                  std::to_string(o.keypoint_temperature));
-    cfg.keypoint_temperature = o.keypoint_temperature;
-  }
-  if (o.low_dim_embed < 0) throw Error("train-policy: --low-dim-embed must be >= 0, got " + std::to_string(o.low_dim_embed));
-  cfg.low_dim_embed = o.low_dim_embed;
-  if (o.ast_pooling != nn::AstPooling::Cls && ast_feature_kind(o.strategy) != AstFeatureKind::Embedding)
-    throw Error(std::string("train-policy: --ast-pooling ") + nn::ast_pooling_name(o.ast_pooling) +
-                " applies to the embedding strategies (generic-embedding, deep-fusion-embedding), not " +
-                strategy_name(o.strategy));
-  cfg.ast_pooling = o.ast_pooling;
-  if (o.features) cfg.feature_hash = o.features->hash();
-  else if (!o.ast_hash.empty()) cfg.feature_hash = o.ast_hash;
-  SequenceSampler sampler(train.lengths, cfg.horizons, o.pad_after);
-  if (sampler.size() == 0)
-    throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
-  SequenceSampler val_sampler(valid.lengths, cfg.horizons, o.pad_after);
-
-  Generator init_gen = Generator::derive(o.seed, 0);
-  DiffusionPolicy policy(cfg, init_gen);
-  DiffusionPolicy ema_policy(cfg, init_gen);
-  {
-    std::vector<float> a, l;
-    for (const auto& v : train.actions) a.insert(a.end(), v.begin(), v.end());
-    for (const auto& v : train.low) l.insert(l.end(), v.begin(), v.end());
-    const int64_t rows = int64_t(a.size()) / train.action_dim;
-    policy.set_normalizers(LinearNormalizer::fit(a.data(), rows, train.action_dim),
-                           train.low_dim > 0 ? LinearNormalizer::fit(l.data(), rows, train.low_dim) : LinearNormalizer());
-  }
-  policy.set_color_jitter(o.color_jitter);
-  ema_policy.load_state_dict(policy.state_dict());
-  ema_policy.eval();
-  optim::AdamW opt(policy.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6});
-  optim::EmaModel ema(ema_policy);
-  const optim::CosineWarmupSchedule schedule(o.lr, std::min(o.warmup_steps, o.steps), o.steps);
-
-  // Until the last step, the EMA weights go to ema_state, never to out_path: an interrupted run
-  // leaves no file at out_path that looks like a finished policy.
-  const std::string train_state = o.out_path + ".train.safetensors";
-  const std::string ema_state = o.out_path + ".ema-partial.safetensors";
-  int64_t step = 0;
-  std::vector<LogRow> rows;
-  if (o.resume) {
-    if (!std::filesystem::exists(train_state)) throw Error("--resume: no " + train_state + " to resume from");
-    step = io::load_checkpoint(train_state, policy, kPolicyModelType, cfg.to_json(), &opt).step;
-    // (runs written before ema_state existed kept the EMA weights at out_path)
-    io::load_checkpoint(std::filesystem::exists(ema_state) ? ema_state : o.out_path, ema_policy, kPolicyModelType,
-                        cfg.to_json());
-    ema.set_optimization_step(step);
-    std::ifstream log(o.out_path + ".log.jsonl");
-    for (std::string line; std::getline(log, line);) {
-      const auto j = nlohmann::json::parse(line);
-      if (j.at("step").get<int64_t>() > step) break;
-      rows.push_back({j.at("step").get<int64_t>(), j.at("loss").get<double>(), j.at("lr").get<double>(),
-                      j.contains("val_loss") ? j.at("val_loss").get<double>() : -1.0});
-    }
-  }
-
-  auto save_all = [&]() {
-    io::CheckpointMeta meta;
-    meta.model_type = kPolicyModelType;
-    meta.model_config = cfg.to_json();
-    meta.step = step;
-    // The thread count as resolved (--threads 0 means all cores): with the seed it fixes the weights.
-    meta.extra = {{"strategy", strategy_name(cfg.strategy)}, {"preset", cfg.preset}, {"ast_hash", cfg.feature_hash},
-                  {"data", o.data_path}, {"weights", "ema"}, {"seed", std::to_string(o.seed)},
-                  {"batch", std::to_string(o.batch_size)}, {"threads", std::to_string(num_threads())},
-                  {"pad_after", std::to_string(sampler.pad_after())}};
-    if (!o.ast_path.empty()) {
-      meta.extra[kAstPathKey] = o.ast_path;
-      meta.extra[kAstTaskKey] = o.ast_task;
-    }
-    const bool finished = step >= o.steps;
-    io::save_checkpoint(finished ? o.out_path : ema_state, ema_policy, meta);
-    meta.extra["weights"] = "raw";
-    io::save_checkpoint(train_state, policy, meta, &opt);
-    if (finished) std::filesystem::remove(ema_state);
-    std::string text;
-    for (const auto& r : rows) {
-      nlohmann::json j = {{"step", r.step}, {"loss", r.loss}, {"lr", r.lr}};
-      if (r.val_loss >= 0) j["val_loss"] = r.val_loss;
-      text += j.dump() + "\n";
-    }
-    write_text_atomic(o.out_path + ".log.jsonl", text);
-    write_text_atomic(o.out_path + ".loss.svg", loss_svg(rows));
-  };
-
-  TrainResult result;
-  ProgressBar bar("train-policy", o.steps, "steps", o.progress);
-  bar.advance(step, false);
-  policy.train();
-  double acc = 0;
-  int64_t acc_n = 0;
-  bool first_logged = false;
-  const int64_t stop = o.stop_after > 0 ? std::min(o.steps, o.stop_after) : o.steps;
-  for (; step < stop;) {
-    // One stream per step: a resumed run draws what an uninterrupted one would.
-    Generator gen = Generator::derive(o.seed, uint64_t(1000 + step));
-    std::vector<size_t> idx(size_t(o.batch_size));
-    for (auto& i : idx) i = size_t(gen.uniform_int(sampler.size()));
-    const double lr = schedule.lr(step);
-    opt.set_lr(lr);
-    opt.zero_grad();
-    Tensor loss = policy.compute_loss(make_batch(train, sampler, idx), gen);
-    loss.backward();
-    opt.step();
-    ema.step(policy);
-    ++step;
-    acc += double(loss.item());
-    ++acc_n;
-    bar.advance();
-    const bool val_now = o.val_every > 0 && step % o.val_every == 0;
-    if (step % std::max<int64_t>(1, o.log_every) == 0 || step == stop || val_now) {
-      LogRow r{step, acc / double(acc_n), lr, -1};
-      if (val_now || step == stop) r.val_loss = validation_loss(ema_policy, valid, val_sampler, o.batch_size, o.seed);
-      if (!first_logged) result.first_loss = r.loss;
-      first_logged = true;
-      result.last_loss = r.loss;
-      if (r.val_loss >= 0) result.val_loss = r.val_loss;
-      rows.push_back(r);
-      acc = 0;
-      acc_n = 0;
-    }
-    if (o.checkpoint_every > 0 && step % o.checkpoint_every == 0 && step < o.steps) save_all();
-  }
-  save_all();
-  char extra[128];
-  std::snprintf(extra, sizeof extra, "loss %.4g", result.last_loss);
-  bar.finish(extra);
-  result.steps_done = step;
-  return result;
+  Trainer trainer(o, train, valid, policy_config(o, train), Generator::derive(o.seed, 0));
+  if (o.resume) trainer.resume();
+  return trainer.train_until(o.stop_after > 0 ? std::min(o.steps, o.stop_after) : o.steps);
 }
 
 }  // namespace ipress::diffusion

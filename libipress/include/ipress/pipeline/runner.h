@@ -1,0 +1,105 @@
+#pragma once
+// The resumable stage runner under `ipress pipeline` (pipeline internals: not installed).
+//
+// A run is a list of stages in order. Each stage names its outputs, its input files, the earlier
+// stages it depends on and its settings (JSON); its fingerprint is a hash of the settings and of
+// its inputs' content (plus the matmul precision when it is not float32's). A stage is skipped when
+// <out>/.pipeline/<key>.json records it done with the current fingerprint, no stage in `after` ran
+// in this invocation, and its outputs exist and validate; otherwise it runs, after its old outputs
+// and partial files are removed, unless the record says an attempt with the same fingerprint was
+// interrupted and can_resume() finds its partial work: then run(resume = true). Records are written
+// atomically before ("started") and after ("done", with the inputs' hashes) each stage.
+//
+// Child slots: with an executable and parallel > 1, consecutive stages of one group that have
+// child_args run as child processes, `parallel` at a time, the threads split between them, each
+// one's output in its child_log; outcomes are reported in stage order. A group with one stage to
+// run runs it in this process with all threads.
+// Errors: the first failing stage's message, prefixed with its name; the stages not yet started
+// stay for the next attempt.
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "ipress/pipeline/pipeline.h"
+
+namespace ipress::pipeline {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+/// One stage of a run: what it makes from what, and how.
+struct Stage {
+  std::string name;                  // "train-policy oracle"
+  std::string key;                   // file-name-safe record name
+  std::vector<fs::path> outputs;     // files or directories; the first is the main one
+  std::vector<fs::path> inputs;      // files whose content the outputs depend on
+  std::vector<std::string> after;    // stages whose re-run makes this one stale
+  json settings;                     // what shapes the output
+  std::function<void(bool resume)> run;
+  std::function<void()> validate;    // throws if the outputs are not a valid result
+  std::function<bool()> can_resume;  // partial work of an interrupted attempt exists
+  std::vector<fs::path> partial;     // removed when starting over (not resuming)
+  // Optional: the same work as an `ipress` command line (arguments after the executable) for
+  // `threads` threads. Consecutive stages of one group (none needing another's output) may run at
+  // once as child processes (RunnerOptions::parallel); their output goes to child_log.
+  std::function<std::vector<std::string>(bool resume, int threads)> child_args;
+  std::string group;
+  fs::path child_log;
+};
+
+struct RunnerOptions {
+  std::string out;         // the run directory; records in <out>/.pipeline
+  int threads = 1;         // all the run may use
+  std::string executable;  // for child processes; empty: every stage in this process
+  int parallel = 0;        // child slots (0: one per thread)
+};
+
+class Runner {
+ public:
+  explicit Runner(RunnerOptions options);
+  void add(Stage stage);
+  /// Runs or skips every stage in order; on_progress sees the summary after each stage.
+  PipelineSummary run(const std::function<void(const PipelineSummary&)>& on_progress);
+  /// p relative to the run directory (as records and run.json store paths).
+  std::string rel(const fs::path& p) const;
+
+ private:
+  struct Pending;     // a stage about to run
+  struct Invocation;  // what one run() has done so far
+  /// Prints the stage's header; false if it is up to date (skipped), else readies it in *pending.
+  bool prepare(Invocation& inv, size_t index, Pending* pending);
+  /// Validates a stage that ran and writes its completion record; false if it failed.
+  bool finish(Invocation& inv, Pending& pending, double seconds);
+  [[noreturn]] void fail(const Pending& pending) const;
+  void run_here(Invocation& inv, Pending& pending);
+  /// A group's stages as child processes, `slots` at a time.
+  void run_children(Invocation& inv, std::vector<Pending>& todo, int slots);
+  std::string content_hash(const fs::path& p);
+  std::string fingerprint(const Stage& s);
+  static StageRecord read_record(const fs::path& p);
+  /// "" when the stage can be skipped, else why it must run.
+  std::string up_to_date(const Stage& s, const StageRecord& rec, const std::string& fp, const std::set<std::string>& ran);
+
+  RunnerOptions o_;
+  int threads_;
+  fs::path dir_, records_;
+  std::vector<Stage> stages_;
+  std::map<std::string, std::string> hashes_;
+};
+
+/// A stage's record file name: its name with spaces as underscores ("train-policy_oracle_s2").
+std::string stage_key(const std::string& name);
+/// A number as a command-line argument that parses back to the same double.
+std::string arg_number(double v);
+/// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
+/// (128 + signal when killed). Thread-safe.
+int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log);
+/// The time now as "2026-12-24T03:07:20Z".
+std::string utc_now();
+
+}  // namespace ipress::pipeline

@@ -1,0 +1,374 @@
+// The resumable stage runner of `ipress pipeline` (pipeline/runner.h).
+#include "ipress/pipeline/runner.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "ipress/base/atomic_file.h"
+#include "ipress/base/error.h"
+#include "ipress/data/feature_cache.h"
+#include "ipress/kernels/gemm.h"
+
+namespace ipress::pipeline {
+namespace {
+
+std::string fnv1a64_text(const std::string& text) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+
+
+/// The last lines of a child's log, for an error message.
+std::string log_tail(const fs::path& log, size_t lines = 6) {
+  std::ifstream f(log);
+  std::vector<std::string> all;
+  for (std::string line; std::getline(f, line);)
+    if (!line.empty()) all.push_back(line);
+  std::string out;
+  for (size_t i = all.size() > lines ? all.size() - lines : 0; i < all.size(); ++i) out += "\n  " + all[i];
+  return out;
+}
+
+}  // namespace
+
+std::string utc_now() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+/// A number as a command-line argument that parses back to the same double.
+std::string arg_number(double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.17g", v);
+  return b;
+}
+
+/// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
+/// (128 + signal when killed). Thread-safe (posix_spawn, no library state touched).
+int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log) {
+  std::vector<std::string> all;
+  all.push_back(executable);
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, executable.c_str(), &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  if (rc != 0) throw Error(executable + ": cannot start a child process (" + std::strerror(rc) + ")");
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) throw Error(executable + ": waitpid failed (" + std::strerror(errno) + ")");
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : 1;
+}
+
+// A stage's record file name: its name with spaces as underscores ("train-policy_oracle_s2").
+std::string stage_key(const std::string& name) {
+  std::string k = name;
+  std::replace(k.begin(), k.end(), ' ', '_');
+  return k;
+}
+
+Runner::Runner(RunnerOptions options)
+    : o_(std::move(options)), threads_(o_.threads > 0 ? o_.threads : 1), dir_(o_.out),
+      records_(fs::path(o_.out) / ".pipeline") {}
+
+void Runner::add(Stage s) { stages_.push_back(std::move(s)); }
+
+// A stage to run: its record and how it starts.
+struct Runner::Pending {
+  size_t index;
+  StageOutcome out;
+  std::string fp;
+  fs::path record;
+  bool resume;
+  std::string error;  // set by a failed run
+};
+
+// What one run() has done so far.
+struct Runner::Invocation {
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  PipelineSummary summary;
+  std::set<std::string> ran;
+  std::function<void(const PipelineSummary&)> on_progress;
+  double elapsed() const { return seconds_since(t0); }
+  static double seconds_since(std::chrono::steady_clock::time_point since) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+  }
+};
+
+PipelineSummary Runner::run(const std::function<void(const PipelineSummary&)>& on_progress) {
+  Invocation inv;
+  inv.on_progress = on_progress;
+  inv.summary.report_dir = (dir_ / "report").string();
+  inv.summary.run_json = (dir_ / "run.json").string();
+  const int parallel = o_.executable.empty() ? 1 : o_.parallel > 0 ? o_.parallel : threads_;
+  for (size_t i = 0; i < stages_.size();) {
+    // A group: the consecutive stages of one kind (none needs another's output). Its stages
+    // that must run go through `parallel` child-process slots, the next starting when one ends.
+    const bool grouped = parallel > 1 && stages_[i].child_args && !stages_[i].group.empty();
+    size_t j = i + 1;
+    while (grouped && j < stages_.size() && stages_[j].child_args && stages_[j].group == stages_[i].group) ++j;
+    std::vector<Pending> todo;
+    for (size_t k = i; k < j; ++k) {
+      Pending pd;
+      if (prepare(inv, k, &pd)) todo.push_back(std::move(pd));
+    }
+    i = j;
+    if (todo.size() == 1) run_here(inv, todo.front());  // alone: in this process with all threads
+    else if (!todo.empty()) run_children(inv, todo, std::min<int>(parallel, static_cast<int>(todo.size())));
+  }
+  inv.summary.seconds = inv.elapsed();
+  return inv.summary;
+}
+
+bool Runner::prepare(Invocation& inv, size_t i, Pending* pending) {
+  Stage& s = stages_[i];
+  StageOutcome out;
+  out.name = s.name;
+  for (const auto& p : s.outputs) out.outputs.push_back(p.string());
+  std::printf("\n== [%zu/%zu] %s -> %s\n", i + 1, stages_.size(), s.name.c_str(), rel(s.outputs.front()).c_str());
+  std::fflush(stdout);
+  const std::string fp = fingerprint(s);
+  const fs::path record = records_ / (s.key + ".json");
+  const StageRecord rec = read_record(record);
+  const std::string reason = up_to_date(s, rec, fp, inv.ran);
+  if (reason.empty()) {
+    out.status = "skipped";
+    std::printf("   skipped: up to date (fingerprint %s)\n", fp.c_str());
+    std::fflush(stdout);
+    inv.summary.stages.push_back(out);
+    inv.on_progress(inv.summary);
+    return false;
+  }
+  out.reason = reason;
+  const bool resume = rec.state == "started" && rec.fingerprint == fp && s.can_resume && s.can_resume();
+  std::printf("   running: %s%s\n", reason.c_str(), resume ? " (resuming the interrupted attempt)" : "");
+  std::fflush(stdout);
+  std::error_code ec;
+  if (!resume) {
+    for (const auto& p : s.outputs) fs::remove_all(p, ec);
+    for (const auto& p : s.partial) fs::remove_all(p, ec);
+  }
+  fs::create_directories(records_, ec);
+  write_text_atomic(record, json{{"stage", s.name}, {"state", "started"}, {"fingerprint", fp},
+                                 {"settings", s.settings}}.dump(2));
+  *pending = Pending{i, out, fp, record, resume, ""};
+  return true;
+}
+
+bool Runner::finish(Invocation& inv, Pending& pd, double seconds) {
+  Stage& s = stages_[pd.index];
+  if (pd.error.empty()) {
+    try {
+      s.validate();
+    } catch (const std::exception& e) {
+      pd.error = e.what();
+    }
+  }
+  pd.out.seconds = seconds;
+  if (!pd.error.empty()) {
+    pd.out.status = "failed";
+    inv.summary.stages.push_back(pd.out);
+    inv.summary.seconds = inv.elapsed();
+    inv.on_progress(inv.summary);
+    return false;
+  }
+  pd.out.status = "ran";
+  inv.ran.insert(s.name);
+  for (const auto& p : s.outputs) hashes_.erase(p.string());
+  json done = {{"stage", s.name},    {"state", "done"},           {"fingerprint", pd.fp},
+               {"settings", s.settings}, {"seconds", seconds}, {"finished_utc", utc_now()}};
+  json inputs = json::object();
+  for (const auto& p : s.inputs) inputs[rel(p)] = content_hash(p);
+  done["inputs"] = inputs;
+  write_text_atomic(pd.record, done.dump(2));
+  std::printf("   %s done in %.1f s\n", s.name.c_str(), seconds);
+  std::fflush(stdout);
+  inv.summary.stages.push_back(pd.out);
+  inv.summary.seconds = inv.elapsed();
+  inv.on_progress(inv.summary);
+  return true;
+}
+
+void Runner::fail(const Pending& pd) const {
+  throw Error("pipeline stage '" + stages_[pd.index].name + "' failed: " + pd.error +
+              "\n(the run resumes from this stage: run the same command again)");
+}
+
+void Runner::run_here(Invocation& inv, Pending& pd) {
+  const auto ts = std::chrono::steady_clock::now();
+  try {
+    stages_[pd.index].run(pd.resume);
+  } catch (const std::exception& e) {
+    pd.error = e.what();
+  }
+  if (!finish(inv, pd, Invocation::seconds_since(ts))) fail(pd);
+}
+
+void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots) {
+  const size_t first_outcome = inv.summary.stages.size();
+  const int each = std::max(1, threads_ / slots);
+  std::printf("\n   running %zu stages, %d at a time, %d thread%s each (the output of each in <output>.stdout.log)\n",
+              todo.size(), slots, each, each == 1 ? "" : "s");
+  std::fflush(stdout);
+  std::mutex mu;
+  std::condition_variable cv;
+  std::vector<size_t> ended;
+  std::vector<double> seconds(todo.size(), 0.0);
+  std::vector<std::thread> workers(todo.size());
+  size_t next = 0;
+  int active = 0;
+  const Pending* failed = nullptr;
+  auto start = [&](size_t w) {
+    Stage& s = stages_[todo[w].index];
+    const std::vector<std::string> args = s.child_args(todo[w].resume, each);
+    std::printf("   started %s\n", s.name.c_str());
+    std::fflush(stdout);
+    ++active;
+    workers[w] = std::thread([&, w, args] {
+      const auto ts = std::chrono::steady_clock::now();
+      const fs::path& log = stages_[todo[w].index].child_log;
+      std::string error;
+      try {
+        const int rc = run_child(o_.executable, args, log);
+        if (rc != 0)
+          error = "child process exited with status " + std::to_string(rc) + " (log " + log.string() + "):" + log_tail(log);
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      todo[w].error = error;
+      seconds[w] = Invocation::seconds_since(ts);
+      ended.push_back(w);
+      cv.notify_one();
+    });
+  };
+  while (next < todo.size() && active < slots) start(next++);
+  while (active > 0) {
+    std::vector<size_t> done;
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      cv.wait(lock, [&] { return !ended.empty(); });
+      done.swap(ended);
+    }
+    for (size_t w : done) {
+      workers[w].join();
+      --active;
+      if (!finish(inv, todo[w], seconds[w]) && !failed) failed = &todo[w];
+    }
+    // After a failure no new stage starts (those not started run on the next attempt).
+    while (!failed && next < todo.size() && active < slots) start(next++);
+  }
+  // The outcomes in stage order, as for stages run one after another.
+  auto order = [&](const StageOutcome& a) {
+    for (size_t k = 0; k < stages_.size(); ++k)
+      if (stages_[k].name == a.name) return k;
+    return stages_.size();
+  };
+  std::stable_sort(inv.summary.stages.begin() + static_cast<std::ptrdiff_t>(first_outcome), inv.summary.stages.end(),
+                   [&](const StageOutcome& a, const StageOutcome& b) { return order(a) < order(b); });
+  if (failed) fail(*failed);
+}
+
+std::string Runner::rel(const fs::path& p) const {
+  std::error_code ec;
+  const fs::path r = fs::relative(p, dir_, ec);
+  return ec || r.empty() ? p.string() : r.string();
+}
+
+std::string Runner::content_hash(const fs::path& p) {
+  auto it = hashes_.find(p.string());
+  if (it != hashes_.end()) return it->second;
+  std::error_code ec;
+  const std::string h = fs::is_regular_file(p, ec) ? data::file_content_hash(p.string()) : std::string("missing");
+  hashes_[p.string()] = h;
+  return h;
+}
+
+std::string Runner::fingerprint(const Stage& s) {
+  std::string text = s.settings.dump();
+  // Outputs made with bfloat16 products differ from float32 ones: a run continued at another
+  // precision redoes its stages. (Only kMedium adds to the text, so float32 records made
+  // before the switch existed stay valid.)
+  if (kernels::matmul_precision() != kernels::MatmulPrecision::kHighest)
+    text += std::string("\nmatmul_precision ") + kernels::to_string(kernels::matmul_precision());
+  for (const auto& p : s.inputs) text += "\n" + rel(p) + " " + content_hash(p);
+  return fnv1a64_text(text);
+}
+
+StageRecord Runner::read_record(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  if (!f) return {};
+  std::ostringstream text;
+  text << f.rdbuf();
+  return parse_stage_record(text.str());
+}
+
+/// "" when the stage can be skipped, else why it must run.
+std::string Runner::up_to_date(const Stage& s, const StageRecord& rec, const std::string& fp,
+                              const std::set<std::string>& ran) {
+  std::error_code ec;
+  for (const auto& p : s.outputs)
+    if (!fs::exists(p, ec)) return "no output " + rel(p);
+  for (const auto& a : s.after)
+    if (ran.count(a)) return "input stage '" + a + "' re-ran";
+  if (rec.state != "done") return "no completion record (interrupted or made outside the pipeline)";
+  if (rec.fingerprint != fp) {
+    if (!rec.settings.empty() && rec.settings != s.settings.dump()) return "settings changed";
+    return "inputs changed";
+  }
+  try {
+    s.validate();
+  } catch (const std::exception& e) {
+    return std::string("output does not validate: ") + e.what();
+  }
+  return "";
+}
+
+StageRecord parse_stage_record(const std::string& text) {
+  const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return {};
+  auto text_of = [&](const char* key) {
+    const auto it = j.find(key);
+    return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
+  };
+  StageRecord r;
+  r.state = text_of("state");
+  r.fingerprint = text_of("fingerprint");
+  // (parse rejects invalid UTF-8, so dump() cannot throw; replace keeps it so if that changes)
+  if (const auto it = j.find("settings"); it != j.end()) r.settings = it->dump(-1, ' ', false, json::error_handler_t::replace);
+  return r;
+}
+
+}  // namespace ipress::pipeline

@@ -1,0 +1,215 @@
+// pipeline/runner.h on fake stages that write small text files: a second run skips everything;
+// a changed input reruns its stage and the stages after it; changed settings, a missing output and
+// an output that no longer validates rerun the stage; a failing stage stops the run with its name,
+// and the next run resumes it (run(resume = true) when its partial work survived) after skipping
+// the stages before it; child-process slots run a group's stages at once and report them in order,
+// and a failing child names its log.
+#include "ipress/pipeline/runner.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "ipress/base/error.h"
+#include "support/error_of.h"
+#include "support/temp_dir.h"
+
+using namespace ipress;
+using namespace ipress::pipeline;
+using ipress::testing::error_of;
+using ipress::testing::TempDir;
+
+namespace {
+
+std::string read(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+void write(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
+
+// Three stages: a <- input.txt, b <- a (after a), c <- settings only. Each run appends its name to
+// `log` and writes its output from its inputs; `fail` makes a stage throw (once, if `once`).
+struct Fake {
+  fs::path dir;
+  std::string log;
+  std::map<std::string, int> fail;  // stage -> number of failures left
+  std::map<std::string, bool> resumed;
+  json c_settings = {{"size", 1}};
+  bool b_valid = true;
+
+  Runner runner() {
+    RunnerOptions o;
+    o.out = dir.string();
+    Runner r(o);
+    auto stage = [&](const std::string& name, std::vector<fs::path> inputs, std::vector<std::string> after, json settings,
+                     std::function<void()> make) {
+      Stage s;
+      s.name = s.key = name;
+      s.outputs = {dir / (name + ".out")};
+      s.inputs = std::move(inputs);
+      s.after = std::move(after);
+      s.settings = std::move(settings);
+      s.partial = {dir / (name + ".partial")};
+      s.can_resume = [this, name] { return fs::exists(dir / (name + ".partial")); };
+      s.run = [this, name, make](bool resume) {
+        log += name + (resume ? "(resume) " : " ");
+        resumed[name] = resume;
+        write(dir / (name + ".partial"), "half");
+        if (fail[name] > 0) {
+          --fail[name];
+          throw Error(name + " exploded");
+        }
+        make();
+        fs::remove(dir / (name + ".partial"));
+      };
+      s.validate = [this, name] {
+        if (!fs::exists(dir / (name + ".out"))) throw Error(name + ".out missing");
+        if (name == "b" && !b_valid) throw Error("b.out is not valid");
+      };
+      r.add(std::move(s));
+    };
+    stage("a", {dir / "input.txt"}, {}, json{{"k", "a"}}, [this] { write(dir / "a.out", "A(" + read(dir / "input.txt") + ")"); });
+    stage("b", {dir / "a.out"}, {"a"}, json{{"k", "b"}}, [this] { write(dir / "b.out", "B(" + read(dir / "a.out") + ")"); });
+    stage("c", {}, {}, c_settings, [this] { write(dir / "c.out", "C" + c_settings.dump()); });
+    return r;
+  }
+
+  std::vector<std::string> statuses(const PipelineSummary& s) {
+    std::vector<std::string> v;
+    for (const auto& st : s.stages) v.push_back(st.name + ":" + st.status);
+    return v;
+  }
+
+  PipelineSummary run() {
+    log.clear();
+    Runner r = runner();
+    return r.run([](const PipelineSummary&) {});
+  }
+};
+
+using V = std::vector<std::string>;
+
+}  // namespace
+
+TEST(PipelineRunner, SkipsWhatIsUpToDateAndRerunsWhatIsStale) {
+  TempDir tmp;
+  Fake f;
+  f.dir = tmp.file("run");
+  fs::create_directories(f.dir);
+  write(f.dir / "input.txt", "1");
+  EXPECT_EQ(f.statuses(f.run()), (V{"a:ran", "b:ran", "c:ran"}));
+  EXPECT_EQ(read(f.dir / "b.out"), "B(A(1))");
+  EXPECT_EQ(f.statuses(f.run()), (V{"a:skipped", "b:skipped", "c:skipped"}));
+  EXPECT_EQ(f.log, "");
+
+  write(f.dir / "input.txt", "2");  // a's input changed: a reruns, and b after it
+  const PipelineSummary s = f.run();
+  EXPECT_EQ(f.statuses(s), (V{"a:ran", "b:ran", "c:skipped"}));
+  EXPECT_EQ(s.stages[0].reason, "inputs changed");
+  EXPECT_EQ(s.stages[1].reason, "input stage 'a' re-ran");
+  EXPECT_EQ(read(f.dir / "b.out"), "B(A(2))");
+
+  f.c_settings = {{"size", 2}};  // settings changed
+  const PipelineSummary s2 = f.run();
+  EXPECT_EQ(f.statuses(s2), (V{"a:skipped", "b:skipped", "c:ran"}));
+  EXPECT_EQ(s2.stages[2].reason, "settings changed");
+
+  fs::remove(f.dir / "a.out");  // a missing output: a reruns, so does b
+  EXPECT_EQ(f.statuses(f.run()), (V{"a:ran", "b:ran", "c:skipped"}));
+
+  f.b_valid = false;  // an output that no longer validates: rerun (and then fails validation)
+  const std::string msg = error_of([&] { f.run(); });
+  EXPECT_NE(msg.find("pipeline stage 'b' failed: b.out is not valid"), std::string::npos) << msg;
+  f.b_valid = true;
+  EXPECT_EQ(f.statuses(f.run()), (V{"a:skipped", "b:ran", "c:skipped"}));
+}
+
+TEST(PipelineRunner, AFailedStageStopsTheRunAndTheNextRunResumesIt) {
+  TempDir tmp;
+  Fake f;
+  f.dir = tmp.file("run");
+  fs::create_directories(f.dir);
+  write(f.dir / "input.txt", "1");
+  f.fail["b"] = 1;
+  const std::string msg = error_of([&] { f.run(); });
+  EXPECT_NE(msg.find("pipeline stage 'b' failed: b exploded"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("run the same command again"), std::string::npos) << msg;
+  EXPECT_EQ(f.log, "a b ");  // c never started
+  EXPECT_FALSE(fs::exists(f.dir / "c.out"));
+  EXPECT_TRUE(fs::exists(f.dir / "b.partial"));
+  // the next run skips a and resumes b's interrupted attempt (same fingerprint, partial work kept)
+  const PipelineSummary s = f.run();
+  EXPECT_EQ(f.statuses(s), (V{"a:skipped", "b:ran", "c:ran"}));
+  EXPECT_EQ(f.log, "b(resume) c ");
+  EXPECT_EQ(read(f.dir / "b.out"), "B(A(1))");
+
+  // partial work of an attempt with another fingerprint is removed, not resumed
+  f.fail["b"] = 1;
+  write(f.dir / "input.txt", "2");
+  EXPECT_NE(error_of([&] { f.run(); }), "");
+  write(f.dir / "input.txt", "3");
+  f.run();
+  EXPECT_FALSE(f.resumed["b"]);
+  EXPECT_EQ(read(f.dir / "b.out"), "B(A(3))");
+}
+
+TEST(PipelineRunner, ChildSlotsRunAGroupAtOnceAndReportInStageOrder) {
+  TempDir tmp;
+  const fs::path dir = tmp.file("run");
+  fs::create_directories(dir);
+  auto make = [&](int fail_at) {
+    RunnerOptions o;
+    o.out = dir.string();
+    o.threads = 2;
+    o.executable = "/bin/sh";
+    o.parallel = 2;
+    Runner r(o);
+    for (int k = 0; k < 3; ++k) {
+      const std::string name = "job " + std::to_string(k);
+      Stage s;
+      s.name = name;
+      s.key = stage_key(name);
+      s.outputs = {dir / ("job" + std::to_string(k) + ".out")};
+      s.settings = json{{"k", k}};
+      s.group = "jobs";
+      s.child_log = dir / ("job" + std::to_string(k) + ".log");
+      const fs::path out = s.outputs.front();
+      s.run = [](bool) { FAIL() << "a grouped stage runs as a child"; };
+      // k = 0 sleeps, so a later job ends first: outcomes must still come in stage order
+      s.child_args = [out, k, fail_at](bool, int threads) {
+        const std::string body = k == fail_at ? "echo broken >&2; exit 3"
+                                              : (k == 0 ? "sleep 0.3; " : "") + std::string("echo threads=") +
+                                                    std::to_string(threads) + " > '" + out.string() + "'";
+        return std::vector<std::string>{"-c", body};
+      };
+      s.validate = [out] {
+        if (!fs::exists(out)) throw Error(out.string() + " missing");
+      };
+      r.add(std::move(s));
+    }
+    return r;
+  };
+  Runner r = make(-1);
+  const PipelineSummary s = r.run([](const PipelineSummary&) {});
+  ASSERT_EQ(s.stages.size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(s.stages[size_t(k)].name, "job " + std::to_string(k));
+    EXPECT_EQ(s.stages[size_t(k)].status, "ran");
+    EXPECT_EQ(read(dir / ("job" + std::to_string(k) + ".out")), "threads=1\n");  // 2 threads over 2 slots
+  }
+  EXPECT_TRUE(fs::exists(dir / ".pipeline" / "job_0.json"));
+  // a failing child: the error names the stage, the status and the log's last lines (two stages
+  // to run, so that they go through the child slots)
+  fs::remove(dir / "job1.out");
+  fs::remove(dir / "job2.out");
+  Runner bad = make(1);
+  const std::string msg = error_of([&] { bad.run([](const PipelineSummary&) {}); });
+  EXPECT_NE(msg.find("pipeline stage 'job 1' failed: child process exited with status 3"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("broken"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("job1.log"), std::string::npos) << msg;
+}
