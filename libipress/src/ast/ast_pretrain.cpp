@@ -60,50 +60,45 @@ std::string PretrainReport::json() const {
   return j.dump(2) + "\n";
 }
 
-PretrainReport pretrain_ast(const PretrainOptions& o) {
-  if (o.out.empty()) throw Error("pretrain-ast: --out is required");
-  const ThreadCountScope thread_scope(o.threads);
-  PretrainReport rep;
-  rep.preset = o.preset;
-  const auto t0 = std::chrono::steady_clock::now();
+namespace {
 
-  if (!o.import_hf.empty()) {
-    // the architecture from the checkpoint's config.json (HF layout), else the preset's
-    nn::AstConfig cfg;
-    std::vector<std::string> names;
-    const bool from_config = io::hf_model_config(o.import_hf, 298, 128, cfg, &names);
-    if (!from_config) {
-      const io::SafetensorsFile f = io::read_safetensors(o.import_hf);
-      int64_t classes = 527;
-      if (f.contains("classifier.dense.weight")) {
-        const auto& shape = f.at("classifier.dense.weight").shape;
-        if (shape.size() != 2 || shape[0] < 1)
-          throw Error(o.import_hf + ": classifier.dense.weight is not a (classes, hidden) matrix");
-        classes = shape[0];
-      }
-      cfg = nn::ast_preset(o.preset, 298, 128, classes);
+// --import-hf: the Hugging Face checkpoint converted, its classes named.
+PretrainReport import_hf_checkpoint(const PretrainOptions& o, PretrainReport rep) {
+  // the architecture from the checkpoint's config.json (HF layout), else the preset's
+  nn::AstConfig cfg;
+  std::vector<std::string> names;
+  const bool from_config = io::hf_model_config(o.import_hf, 298, 128, cfg, &names);
+  if (!from_config) {
+    const io::SafetensorsFile f = io::read_safetensors(o.import_hf);
+    int64_t classes = 527;
+    if (f.contains("classifier.dense.weight")) {
+      const auto& shape = f.at("classifier.dense.weight").shape;
+      if (shape.size() != 2 || shape[0] < 1)
+        throw Error(o.import_hf + ": classifier.dense.weight is not a (classes, hidden) matrix");
+      classes = shape[0];
     }
-    Generator gen(o.seed);
-    // config.json sizes the model before the weights are checked against it: build within what
-    // the weights file could fill.
-    const auto built = io::build_checkpoint_model(o.import_hf, [&] { return std::make_shared<nn::AST>(cfg, gen); });
-    nn::AST& model = *built;
-    io::AstImportOptions io_opt;
-    io_opt.head_seed = o.seed;
-    io::AstImportReport ir = io::load_hf_ast(model, o.import_hf, io_opt);
-    rep.source = o.import_hf;
-    rep.classes = names;
-    for (int64_t c = static_cast<int64_t>(rep.classes.size()); c < cfg.num_classes; ++c)
-      rep.classes.push_back("class_" + std::to_string(c));
-    save_ast_checkpoint(o.out, model, audio::NormStats{}, "generic", rep.classes, 0,
-                        {{"pretrain.source", "hf-import"},
-                         {"pretrain.position_embeddings_adapted", ir.position_embeddings_adapted ? "1" : "0"},
-                         {"pretrain.new_head", ir.new_head ? "1" : "0"}});
-    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    write_text_atomic(default_report(o.out, o.report), rep.json());
-    return rep;
+    cfg = nn::ast_preset(o.preset, 298, 128, classes);
   }
+  Generator gen(o.seed);
+  // config.json sizes the model before the weights are checked against it: build within what
+  // the weights file could fill.
+  const auto built = io::build_checkpoint_model(o.import_hf, [&] { return std::make_shared<nn::AST>(cfg, gen); });
+  nn::AST& model = *built;
+  io::AstImportOptions io_opt;
+  io_opt.head_seed = o.seed;
+  io::AstImportReport ir = io::load_hf_ast(model, o.import_hf, io_opt);
+  rep.source = o.import_hf;
+  rep.classes = names;
+  for (int64_t c = static_cast<int64_t>(rep.classes.size()); c < cfg.num_classes; ++c)
+    rep.classes.push_back("class_" + std::to_string(c));
+  save_ast_checkpoint(o.out, model, audio::NormStats{}, "generic", rep.classes, 0,
+                      {{"pretrain.source", "hf-import"},
+                       {"pretrain.position_embeddings_adapted", ir.position_embeddings_adapted ? "1" : "0"},
+                       {"pretrain.new_head", ir.new_head ? "1" : "0"}});
+  return rep;
+}
 
+void check_training_options(const PretrainOptions& o) {
   if (o.steps <= 0 || o.batch <= 0) throw Error("pretrain-ast: --steps and --batch must be positive");
   if (o.valid_per_class <= 0) throw Error("pretrain-ast: valid_per_class must be positive");
   if (o.freq_mask < -1 || o.freq_mask > 128 || o.time_mask < -1 || o.time_mask > 298)
@@ -111,77 +106,94 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
                 std::to_string(o.freq_mask) + " and " + std::to_string(o.time_mask));
   if (!(o.mix_probability >= 0 && o.mix_probability <= 1))
     throw Error("pretrain-ast: --mix must be in [0, 1], got " + std::to_string(o.mix_probability));
-  const audio::Fbank fb{audio::FbankConfig{}};
-  const bool folder = !o.from_folder.empty();
-  const int freq_mask = o.freq_mask >= 0 ? o.freq_mask : folder ? 48 : 0;
-  const int time_mask = o.time_mask >= 0 ? o.time_mask : folder ? 56 : 0;
+}
+
+// What the encoder learns from: a folder of labelled recordings (every 5th file of a class held
+// out) or the procedural corpus (single clips, or multi-label mixtures).
+struct TrainingCorpus {
+  bool folder = false, mixtures = false;
   FolderCorpus fc;
   std::vector<size_t> train_idx, valid_idx;
   CorpusOptions copt;
-  copt.seed = o.seed;
-  copt.mix_probability = o.mix_probability;
-  const bool mixtures = !folder && o.mix_probability > 0;
-  rep.mix_probability = mixtures ? o.mix_probability : 0;
-  if (folder) {
-    fc = load_folder_corpus(o.from_folder);
-    rep.classes = fc.classes;
+  int freq_mask = 0, time_mask = 0;  // SpecAugment as resolved
+  int64_t classes = 0;
+  audio::Fbank fb{audio::FbankConfig{}};
+  std::vector<float> features(const std::vector<float>& clip) const { return fb.compute(clip); }
+};
+
+void open_corpus(const PretrainOptions& o, TrainingCorpus& c, PretrainReport& rep) {
+  c.folder = !o.from_folder.empty();
+  c.freq_mask = o.freq_mask >= 0 ? o.freq_mask : c.folder ? 48 : 0;
+  c.time_mask = o.time_mask >= 0 ? o.time_mask : c.folder ? 56 : 0;
+  c.copt.seed = o.seed;
+  c.copt.mix_probability = o.mix_probability;
+  c.mixtures = !c.folder && o.mix_probability > 0;
+  rep.mix_probability = c.mixtures ? o.mix_probability : 0;
+  if (c.folder) {
+    c.fc = load_folder_corpus(o.from_folder);
+    rep.classes = c.fc.classes;
     rep.source = o.from_folder;
-    std::vector<int> seen(fc.classes.size(), 0);
-    for (size_t i = 0; i < fc.clips.size(); ++i) {
-      const int n = seen[static_cast<size_t>(fc.labels[i])]++;
-      (n % 5 == 4 ? valid_idx : train_idx).push_back(i);
+    std::vector<int> seen(c.fc.classes.size(), 0);
+    for (size_t i = 0; i < c.fc.clips.size(); ++i) {
+      const int n = seen[static_cast<size_t>(c.fc.labels[i])]++;
+      (n % 5 == 4 ? c.valid_idx : c.train_idx).push_back(i);
     }
-    if (train_idx.empty() || valid_idx.empty())
+    if (c.train_idx.empty() || c.valid_idx.empty())
       throw Error(o.from_folder + ": too few files for a held-out split (every 5th file of a class is held out)");
   } else {
     rep.classes = corpus_classes();
     rep.source = "procedural";
   }
-  const int64_t nc = static_cast<int64_t>(rep.classes.size());
+  c.classes = static_cast<int64_t>(rep.classes.size());
+}
 
-  auto features = [&](const std::vector<float>& clip) { return fb.compute(clip); };
-  // Held-out windows (raw log-mel) and labels.
-  std::vector<std::vector<float>> vfeat;
-  std::vector<int64_t> vlab;
-  if (folder) {
-    for (size_t i : valid_idx) { vfeat.push_back(features(fc.clips[i])); vlab.push_back(fc.labels[i]); }
-  } else {
-    CorpusOptions vopt = copt;
-    vopt.seed = o.seed + 1;
-    vfeat.resize(static_cast<size_t>(nc * o.valid_per_class));
-    for (int64_t c = 0; c < nc; ++c)
-      for (int k = 0; k < o.valid_per_class; ++k) vlab.push_back(c);
-#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
-    for (int64_t i = 0; i < nc * o.valid_per_class; ++i) {
-      const int64_t c = i / o.valid_per_class, k = i % o.valid_per_class;
-      vfeat[static_cast<size_t>(i)] =
-          features(synthesize(static_cast<int>(c), vopt.seed, static_cast<uint64_t>(c * 100000 + k), vopt));
+// Held-out windows (raw log-mel) and labels.
+void held_out_windows(const TrainingCorpus& c, const PretrainOptions& o, std::vector<std::vector<float>>& vfeat,
+                      std::vector<int64_t>& vlab) {
+  const int64_t nc = c.classes;
+  if (c.folder) {
+    for (size_t i : c.valid_idx) {
+      vfeat.push_back(c.features(c.fc.clips[i]));
+      vlab.push_back(c.fc.labels[i]);
     }
+    return;
   }
-  // Normalisation statistics from a training sample (2 clips per class or up to 64 files).
-  std::vector<std::vector<float>> sample;
-  if (folder) {
-    for (size_t i = 0; i < train_idx.size() && i < 64; ++i) sample.push_back(features(fc.clips[train_idx[i]]));
-  } else {
-    sample.resize(static_cast<size_t>(2 * nc));
+  CorpusOptions vopt = c.copt;
+  vopt.seed = o.seed + 1;
+  vfeat.resize(static_cast<size_t>(nc * o.valid_per_class));
+  for (int64_t k = 0; k < nc; ++k)
+    for (int j = 0; j < o.valid_per_class; ++j) vlab.push_back(k);
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
-    for (int64_t k = 0; k < 2 * nc; ++k) sample[static_cast<size_t>(k)] = features(corpus_clip(k, copt));
+  for (int64_t i = 0; i < nc * o.valid_per_class; ++i) {
+    const int64_t k = i / o.valid_per_class, j = i % o.valid_per_class;
+    vfeat[static_cast<size_t>(i)] =
+        c.features(synthesize(static_cast<int>(k), vopt.seed, static_cast<uint64_t>(k * 100000 + j), vopt));
   }
-  const audio::NormStats norm = audio::compute_norm_stats(sample);
-  sample.clear();
+}
 
-  nn::AstConfig cfg = nn::ast_preset(o.preset, 298, 128, nc);
-  if (o.fstride > 0) cfg.fstride = o.fstride;
-  if (o.tstride > 0) cfg.tstride = o.tstride;
-  cfg.validate();
-  Generator init_gen = Generator::derive(o.seed, 7);
-  nn::AST model(cfg, init_gen);
+// Normalisation statistics from a training sample (2 clips per class or up to 64 files).
+audio::NormStats training_norm(const TrainingCorpus& c) {
+  std::vector<std::vector<float>> sample;
+  if (c.folder) {
+    for (size_t i = 0; i < c.train_idx.size() && i < 64; ++i) sample.push_back(c.features(c.fc.clips[c.train_idx[i]]));
+  } else {
+    sample.resize(static_cast<size_t>(2 * c.classes));
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+    for (int64_t k = 0; k < 2 * c.classes; ++k) sample[static_cast<size_t>(k)] = c.features(corpus_clip(k, c.copt));
+  }
+  return audio::compute_norm_stats(sample);
+}
+
+// The training loop: o.steps batches of o.batch clips; rep.loss gets the mean loss of every tenth.
+void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOptions& o, const audio::NormStats& norm,
+                   PretrainReport& rep) {
+  const int64_t nc = c.classes;
   optim::AdamWOptions aopt;
   aopt.lr = o.lr;
   optim::AdamW opt(model.parameters(), aopt);
   optim::CosineWarmupSchedule sched(o.lr, o.steps / 10, o.steps);
   Generator aug = Generator::derive(o.seed, 8);
-  std::vector<size_t> order = train_idx;
+  std::vector<size_t> order = c.train_idx;
   size_t cursor = order.size();
   int64_t epoch = 0;
   ProgressBar bar("pretrain-ast", o.steps * o.batch, "clips", o.quiet ? ProgressBar::Mode::Quiet : ProgressBar::Mode::Auto);
@@ -194,14 +206,14 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
     std::vector<int64_t> y(static_cast<size_t>(o.batch));
     std::vector<size_t> picked(static_cast<size_t>(o.batch));
     for (int i = 0; i < o.batch; ++i) {
-      if (folder) {
+      if (c.folder) {
         if (cursor >= order.size()) {
           Generator sh = Generator::derive(o.seed, 100 + static_cast<uint64_t>(epoch++));
           for (size_t j = order.size() - 1; j > 0; --j) std::swap(order[j], order[sh.uniform_int(j + 1)]);
           cursor = 0;
         }
         picked[static_cast<size_t>(i)] = order[cursor++];
-        y[static_cast<size_t>(i)] = fc.labels[picked[static_cast<size_t>(i)]];
+        y[static_cast<size_t>(i)] = c.fc.labels[picked[static_cast<size_t>(i)]];
       } else {
         y[static_cast<size_t>(i)] = (s * o.batch + i) % nc;
       }
@@ -209,30 +221,30 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
     // The clips' synthesis and fbank in parallel (clip k has its own generator, so the result does
     // not depend on the thread count), then the augmentation in order from its one stream.
     std::vector<std::vector<float>> feats(static_cast<size_t>(o.batch));
-    Tensor multi_hot = mixtures ? zeros(Shape{o.batch, nc}) : Tensor();
+    Tensor multi_hot = c.mixtures ? zeros(Shape{o.batch, nc}) : Tensor();
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
     for (int i = 0; i < o.batch; ++i) {
       const int64_t k = s * o.batch + i;
-      if (folder) {
-        feats[static_cast<size_t>(i)] = features(fc.clips[picked[static_cast<size_t>(i)]]);
-      } else if (mixtures) {
-        const MixedClip c = corpus_mixture(k, copt);
-        feats[static_cast<size_t>(i)] = features(c.samples);
-        for (int l : c.labels) multi_hot.data()[i * nc + l] = 1.0f;
+      if (c.folder) {
+        feats[static_cast<size_t>(i)] = c.features(c.fc.clips[picked[static_cast<size_t>(i)]]);
+      } else if (c.mixtures) {
+        const MixedClip m = corpus_mixture(k, c.copt);
+        feats[static_cast<size_t>(i)] = c.features(m.samples);
+        for (int l : m.labels) multi_hot.data()[i * nc + l] = 1.0f;
       } else {
-        feats[static_cast<size_t>(i)] = features(corpus_clip(k, copt));
+        feats[static_cast<size_t>(i)] = c.features(corpus_clip(k, c.copt));
       }
     }
     for (int i = 0; i < o.batch; ++i) {
       std::vector<float>& f = feats[static_cast<size_t>(i)];
-      if (freq_mask > 0 || time_mask > 0) audio::spec_augment(f, 128, freq_mask, time_mask, aug);
+      if (c.freq_mask > 0 || c.time_mask > 0) audio::spec_augment(f, 128, c.freq_mask, c.time_mask, aug);
       audio::normalise(f, norm);
       std::copy(f.begin(), f.end(), x.data() + static_cast<int64_t>(i) * kWin);
     }
     opt.set_lr(sched.lr(s));
     opt.zero_grad();
     Tensor logits = model.forward(x).logits;
-    Tensor loss = mixtures ? bce_with_logits(logits, multi_hot) : cross_entropy(logits, y);
+    Tensor loss = c.mixtures ? bce_with_logits(logits, multi_hot) : cross_entropy(logits, y);
     loss.backward();
     opt.step();
     chunk_loss += loss.item();
@@ -246,84 +258,131 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   }
   bar.finish();
   rep.steps = o.steps;
+}
 
-  // Held-out accuracy.
-  model.eval();
-  {
-    NoGradGuard ng;
-    rep.class_accuracy.assign(static_cast<size_t>(nc), 0.0);
-    rep.class_count.assign(static_cast<size_t>(nc), 0);
-    int64_t correct = 0;
-    for (size_t k0 = 0; k0 < vfeat.size(); k0 += static_cast<size_t>(o.batch)) {
-      const int64_t b = std::min<int64_t>(o.batch, static_cast<int64_t>(vfeat.size() - k0));
-      Tensor x = empty(Shape{b, 298, 128});
-      for (int64_t i = 0; i < b; ++i) {
-        std::vector<float> f = vfeat[k0 + static_cast<size_t>(i)];
-        audio::normalise(f, norm);
-        std::copy(f.begin(), f.end(), x.data() + i * kWin);
-      }
-      Tensor logits = model.forward(x).logits;
-      const float* l = logits.data();
-      for (int64_t i = 0; i < b; ++i) {
-        const int64_t pred = std::max_element(l + i * nc, l + (i + 1) * nc) - (l + i * nc);
-        const int64_t t = vlab[k0 + static_cast<size_t>(i)];
-        rep.class_count[static_cast<size_t>(t)] += 1;
-        if (pred == t) { rep.class_accuracy[static_cast<size_t>(t)] += 1; ++correct; }
-      }
+// Held-out accuracy, overall and per class (eval mode, no tape).
+void held_out_accuracy(nn::AST& model, const std::vector<std::vector<float>>& vfeat, const std::vector<int64_t>& vlab,
+                       int64_t nc, int batch, const audio::NormStats& norm, PretrainReport& rep) {
+  NoGradGuard ng;
+  rep.class_accuracy.assign(static_cast<size_t>(nc), 0.0);
+  rep.class_count.assign(static_cast<size_t>(nc), 0);
+  int64_t correct = 0;
+  for (size_t k0 = 0; k0 < vfeat.size(); k0 += static_cast<size_t>(batch)) {
+    const int64_t b = std::min<int64_t>(batch, static_cast<int64_t>(vfeat.size() - k0));
+    Tensor x = empty(Shape{b, 298, 128});
+    for (int64_t i = 0; i < b; ++i) {
+      std::vector<float> f = vfeat[k0 + static_cast<size_t>(i)];
+      audio::normalise(f, norm);
+      std::copy(f.begin(), f.end(), x.data() + i * kWin);
     }
-    for (int64_t c = 0; c < nc; ++c)
-      if (rep.class_count[static_cast<size_t>(c)] > 0) rep.class_accuracy[static_cast<size_t>(c)] /= rep.class_count[static_cast<size_t>(c)];
-    rep.accuracy = static_cast<double>(correct) / static_cast<double>(vfeat.size());
-    if (mixtures) {
-      // Held-out mixtures (seed + 1, streams apart from the single clips'): AudioSet's metric, the
-      // mean over classes of the average precision of the class's scores.
-      CorpusOptions vopt = copt;
-      vopt.seed = o.seed + 1;
-      const int64_t n = nc * o.valid_per_class;
-      std::vector<std::vector<int>> mlabels(static_cast<size_t>(n));
-      std::vector<std::vector<float>> mfeat(static_cast<size_t>(n));
-#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
-      for (int64_t i = 0; i < n; ++i) {
-        MixedClip c = corpus_mixture(1000000 + i, vopt);
-        mfeat[static_cast<size_t>(i)] = features(c.samples);
-        audio::normalise(mfeat[static_cast<size_t>(i)], norm);
-        mlabels[static_cast<size_t>(i)] = std::move(c.labels);
+    Tensor logits = model.forward(x).logits;
+    const float* l = logits.data();
+    for (int64_t i = 0; i < b; ++i) {
+      const int64_t pred = std::max_element(l + i * nc, l + (i + 1) * nc) - (l + i * nc);
+      const int64_t t = vlab[k0 + static_cast<size_t>(i)];
+      rep.class_count[static_cast<size_t>(t)] += 1;
+      if (pred == t) {
+        rep.class_accuracy[static_cast<size_t>(t)] += 1;
+        ++correct;
       }
-      std::vector<float> scores(static_cast<size_t>(n * nc));
-      for (int64_t k0 = 0; k0 < n; k0 += o.batch) {
-        const int64_t b = std::min<int64_t>(o.batch, n - k0);
-        Tensor x = empty(Shape{b, 298, 128});
-        for (int64_t i = 0; i < b; ++i) std::copy(mfeat[static_cast<size_t>(k0 + i)].begin(), mfeat[static_cast<size_t>(k0 + i)].end(), x.data() + i * kWin);
-        Tensor logits = model.forward(x).logits;
-        std::copy(logits.data(), logits.data() + b * nc, scores.begin() + k0 * nc);
-      }
-      double ap_sum = 0;
-      int64_t classes_with_positives = 0;
-      for (int64_t c = 0; c < nc; ++c) {
-        std::vector<float> sc;
-        std::vector<bool> pos;
-        for (int64_t i = 0; i < n; ++i) {
-          const auto& l = mlabels[static_cast<size_t>(i)];
-          sc.push_back(scores[static_cast<size_t>(i * nc + c)]);
-          pos.push_back(std::find(l.begin(), l.end(), static_cast<int>(c)) != l.end());
-        }
-        const double ap = average_precision(sc, pos);
-        if (ap >= 0) { ap_sum += ap; ++classes_with_positives; }
-      }
-      rep.mixture_map = classes_with_positives > 0 ? ap_sum / static_cast<double>(classes_with_positives) : 0;
-      rep.mixture_clips = n;
     }
   }
-  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (int64_t c = 0; c < nc; ++c)
+    if (rep.class_count[static_cast<size_t>(c)] > 0) rep.class_accuracy[static_cast<size_t>(c)] /= rep.class_count[static_cast<size_t>(c)];
+  rep.accuracy = static_cast<double>(correct) / static_cast<double>(vfeat.size());
+}
+
+// Held-out mixtures (seed + 1, streams apart from the single clips'): AudioSet's metric, the mean
+// over classes of the average precision of the class's scores.
+void held_out_mixture_map(nn::AST& model, const TrainingCorpus& c, const PretrainOptions& o, const audio::NormStats& norm,
+                          PretrainReport& rep) {
+  NoGradGuard ng;
+  const int64_t nc = c.classes;
+  CorpusOptions vopt = c.copt;
+  vopt.seed = o.seed + 1;
+  const int64_t n = nc * o.valid_per_class;
+  std::vector<std::vector<int>> mlabels(static_cast<size_t>(n));
+  std::vector<std::vector<float>> mfeat(static_cast<size_t>(n));
+#pragma omp parallel for schedule(dynamic) num_threads(num_threads())
+  for (int64_t i = 0; i < n; ++i) {
+    MixedClip m = corpus_mixture(1000000 + i, vopt);
+    mfeat[static_cast<size_t>(i)] = c.features(m.samples);
+    audio::normalise(mfeat[static_cast<size_t>(i)], norm);
+    mlabels[static_cast<size_t>(i)] = std::move(m.labels);
+  }
+  std::vector<float> scores(static_cast<size_t>(n * nc));
+  for (int64_t k0 = 0; k0 < n; k0 += o.batch) {
+    const int64_t b = std::min<int64_t>(o.batch, n - k0);
+    Tensor x = empty(Shape{b, 298, 128});
+    for (int64_t i = 0; i < b; ++i)
+      std::copy(mfeat[static_cast<size_t>(k0 + i)].begin(), mfeat[static_cast<size_t>(k0 + i)].end(), x.data() + i * kWin);
+    Tensor logits = model.forward(x).logits;
+    std::copy(logits.data(), logits.data() + b * nc, scores.begin() + k0 * nc);
+  }
+  double ap_sum = 0;
+  int64_t classes_with_positives = 0;
+  for (int64_t k = 0; k < nc; ++k) {
+    std::vector<float> sc;
+    std::vector<bool> pos;
+    for (int64_t i = 0; i < n; ++i) {
+      const auto& l = mlabels[static_cast<size_t>(i)];
+      sc.push_back(scores[static_cast<size_t>(i * nc + k)]);
+      pos.push_back(std::find(l.begin(), l.end(), static_cast<int>(k)) != l.end());
+    }
+    const double ap = average_precision(sc, pos);
+    if (ap >= 0) {
+      ap_sum += ap;
+      ++classes_with_positives;
+    }
+  }
+  rep.mixture_map = classes_with_positives > 0 ? ap_sum / static_cast<double>(classes_with_positives) : 0;
+  rep.mixture_clips = n;
+}
+
+}  // namespace
+
+PretrainReport pretrain_ast(const PretrainOptions& o) {
+  if (o.out.empty()) throw Error("pretrain-ast: --out is required");
+  const ThreadCountScope thread_scope(o.threads);
+  PretrainReport rep;
+  rep.preset = o.preset;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto seconds = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  if (!o.import_hf.empty()) {
+    rep = import_hf_checkpoint(o, rep);
+    rep.seconds = seconds();
+    write_text_atomic(default_report(o.out, o.report), rep.json());
+    return rep;
+  }
+  check_training_options(o);
+  TrainingCorpus corpus;
+  open_corpus(o, corpus, rep);
+  std::vector<std::vector<float>> vfeat;
+  std::vector<int64_t> vlab;
+  held_out_windows(corpus, o, vfeat, vlab);
+  const audio::NormStats norm = training_norm(corpus);
+
+  nn::AstConfig cfg = nn::ast_preset(o.preset, 298, 128, corpus.classes);
+  if (o.fstride > 0) cfg.fstride = o.fstride;
+  if (o.tstride > 0) cfg.tstride = o.tstride;
+  cfg.validate();
+  Generator init_gen = Generator::derive(o.seed, 7);
+  nn::AST model(cfg, init_gen);
+  train_encoder(model, corpus, o, norm, rep);
+  model.eval();
+  held_out_accuracy(model, vfeat, vlab, corpus.classes, o.batch, norm, rep);
+  if (corpus.mixtures) held_out_mixture_map(model, corpus, o, norm, rep);
+  rep.seconds = seconds();
   save_ast_checkpoint(o.out, model, norm, "generic", rep.classes, o.steps,
                       {{"pretrain.source", rep.source}, {"pretrain.preset", o.preset},
-                       {"pretrain.spec_augment", std::to_string(freq_mask) + "," + std::to_string(time_mask)},
-                       {"pretrain.mix_probability", mixtures ? std::to_string(o.mix_probability) : "0"}});
+                       {"pretrain.spec_augment", std::to_string(corpus.freq_mask) + "," + std::to_string(corpus.time_mask)},
+                       {"pretrain.mix_probability", corpus.mixtures ? std::to_string(o.mix_probability) : "0"}});
   write_text_atomic(default_report(o.out, o.report), rep.json());
   if (!o.quiet)
     std::fprintf(stdout, "pretrain-ast: %s, %lld steps, held-out accuracy %.3f over %zu clips (%lld classes)%s\n",
-                 o.preset.c_str(), static_cast<long long>(o.steps), rep.accuracy, vfeat.size(), static_cast<long long>(nc),
-                 mixtures ? (", mixture mAP " + std::to_string(rep.mixture_map).substr(0, 5)).c_str() : "");
+                 o.preset.c_str(), static_cast<long long>(o.steps), rep.accuracy, vfeat.size(),
+                 static_cast<long long>(corpus.classes),
+                 corpus.mixtures ? (", mixture mAP " + std::to_string(rep.mixture_map).substr(0, 5)).c_str() : "");
   return rep;
 }
 

@@ -503,246 +503,283 @@ void write_features(const FinetuneOptions& o, const data::DatasetReader& reader,
 
 }  // namespace
 
-FinetuneReport finetune_ast(const FinetuneOptions& o) {
+namespace {
+
+// The options resolved against the preset (quick or paper), checked.
+struct FinetuneSettings {
+  double mix = 0;                   // distractor mixing probability
+  int64_t max_steps_per_epoch = 0;  // 0: all
+  int emphasis = 1;                 // press emphasis (1: off)
+  int epochs = 0;
+  double lr = 0;
+  std::string report_path;
+};
+
+FinetuneSettings resolve_settings(const FinetuneOptions& o) {
   if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
   if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
   const bool quick = o.preset == "quick";
-  const double mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
-  const int64_t max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
-  if (!(mix >= 0 && mix <= 1))
-    throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(mix));
-  if (mix > 0 && !(o.distractor_rate_hz > 0))
+  FinetuneSettings s;
+  s.mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
+  s.max_steps_per_epoch = o.max_steps_per_epoch.value_or(quick ? 150 : 0);
+  if (!(s.mix >= 0 && s.mix <= 1))
+    throw Error("finetune-ast: --distractor-mix is a probability in [0, 1], got " + std::to_string(s.mix));
+  if (s.mix > 0 && !(o.distractor_rate_hz > 0))
     throw Error("finetune-ast: distractor_rate_hz must be > 0 when mixing foreign sounds");
   if (!(o.motor_mix >= 0 && o.motor_mix <= 1))
     throw Error("finetune-ast: --motor-mix is a probability in [0, 1], got " + std::to_string(o.motor_mix));
   if (o.motor_mix > 0 && !(o.motor_max_speed_mps > 0))
     throw Error("finetune-ast: motor_max_speed_mps must be > 0 when mixing motor sound");
-  if (max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
-  const int emphasis = o.press_emphasis.value_or(1);
-  if (emphasis < 1 || o.onset_steps < 0 || o.contact_steps < 0)
+  if (s.max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
+  s.emphasis = o.press_emphasis.value_or(1);
+  if (s.emphasis < 1 || o.onset_steps < 0 || o.contact_steps < 0)
     throw Error("finetune-ast: --press-emphasis must be >= 1 (1: off) and the onset/contact step counts >= 0");
-  const int epochs = o.epochs > 0 ? o.epochs : (quick ? 16 : 10);
-  const double lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 2e-4);
-  std::string report_path = o.report;
-  if (report_path.empty()) {
+  s.epochs = o.epochs > 0 ? o.epochs : (quick ? 16 : 10);
+  s.lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 2e-4);
+  s.report_path = o.report;
+  if (s.report_path.empty()) {
     std::filesystem::path p(o.out);
-    report_path = (p.parent_path() / (p.stem().string() + ".json")).string();
+    s.report_path = (p.parent_path() / (p.stem().string() + ".json")).string();
   }
   if (!o.features_out.empty()) {
     const auto same = [](const std::string& a, const std::string& b) {
       return std::filesystem::weakly_canonical(a) == std::filesystem::weakly_canonical(b);
     };
-    if (same(o.features_out, o.out) || same(o.features_out, report_path) || same(o.features_out, o.data) ||
+    if (same(o.features_out, o.out) || same(o.features_out, s.report_path) || same(o.features_out, o.data) ||
         same(o.features_out, o.init))
       throw Error("finetune-ast: --features " + o.features_out +
                   " is the path of the checkpoint, the report, --data or --init; give the cache its own file");
   }
-  const ThreadCountScope thread_scope(o.threads);
+  return s;
+}
 
-  data::validate_dataset(o.data);  // the whole schema first (as train-policy)
-  data::DatasetReader reader(o.data);
-  const std::vector<std::string> train_names = data::split_episodes(reader, "train");
-  const std::vector<std::string> valid_names = data::split_episodes(reader, "valid");
-  AstCheckpoint init = load_ast_checkpoint(o.init);
-
-  data::AudioWindows train_w(reader, train_names), valid_w(reader, valid_names);
-  const audio::NormStats norm = train_w.norm_stats();
-  const std::vector<uint8_t> ytr = all_labels(train_w), yva = all_labels(valid_w);
-  FinetuneReport rep;
-  rep.epochs = epochs;
-  rep.lr = lr;
-  rep.train_windows = train_w.size();
-  rep.valid_windows = valid_w.size();
-  for (uint8_t y : ytr) rep.train_positive += y;
-  for (uint8_t y : yva) rep.valid_positive += y;
-  if (rep.train_positive == 0)
-    throw Error(o.data + ": the training split has no window with button_state 1 (no presses to learn)");
-  rep.pos_weight = static_cast<double>(rep.train_windows - rep.train_positive) / rep.train_positive;
-
-  // Windows of one epoch: all, or the balanced sample (see the header).
-  // emphasised: the windows around a press onset (FinetuneOptions::press_emphasis).
+// Which training windows (flat indices) an epoch draws: all of them, or the balanced sample
+// (positives, hard negatives within hard_radius of a press, n_easy easy ones); the emphasised
+// windows around a press onset come emphasis - 1 extra times on top.
+struct EpochPlan {
   std::vector<int64_t> positives, hard, easy, emphasised;
-  {
-    int64_t k = 0;
-    for (int64_t e = 0; e < train_w.num_episodes(); ++e) {
-      const data::EpisodeAudio& ep = train_w.episode(e);
-      const std::vector<int64_t> press_steps = data::press_onsets(ep);
-      for (int64_t t = 0; t < ep.num_steps; ++t, ++k) {
-        bool around = false;
-        for (int64_t p : press_steps) around = around || (t >= p - o.contact_steps && t < p + o.onset_steps);
-        if (around) emphasised.push_back(k);
-        if (ep.labels[static_cast<size_t>(t)]) { positives.push_back(k); continue; }
-        bool near = false;
-        for (int64_t p : press_steps) near = near || std::abs(t - p) <= o.hard_radius;
-        (near ? hard : easy).push_back(k);
+  bool balanced = false;
+  int64_t n_easy = 0, train_windows = 0, windows = 0;
+  int emphasis = 1;
+};
+
+EpochPlan plan_epochs(const data::AudioWindows& train_w, const FinetuneOptions& o, int emphasis) {
+  EpochPlan plan;
+  plan.train_windows = train_w.size();
+  plan.emphasis = emphasis;
+  int64_t k = 0;
+  for (int64_t e = 0; e < train_w.num_episodes(); ++e) {
+    const data::EpisodeAudio& ep = train_w.episode(e);
+    const std::vector<int64_t> press_steps = data::press_onsets(ep);
+    for (int64_t t = 0; t < ep.num_steps; ++t, ++k) {
+      bool around = false;
+      for (int64_t p : press_steps) around = around || (t >= p - o.contact_steps && t < p + o.onset_steps);
+      if (around) plan.emphasised.push_back(k);
+      if (ep.labels[static_cast<size_t>(t)]) {
+        plan.positives.push_back(k);
+        continue;
       }
+      bool near = false;
+      for (int64_t p : press_steps) near = near || std::abs(t - p) <= o.hard_radius;
+      (near ? plan.hard : plan.easy).push_back(k);
     }
   }
-  if (emphasis == 1) emphasised.clear();
-  const bool balanced = o.negatives_per_positive > 0;
-  const int64_t n_easy = balanced ? std::min<int64_t>(static_cast<int64_t>(easy.size()),
-                                                      o.negatives_per_positive * static_cast<int64_t>(positives.size()))
-                                  : 0;
+  if (emphasis == 1) plan.emphasised.clear();
+  plan.balanced = o.negatives_per_positive > 0;
+  plan.n_easy = plan.balanced ? std::min<int64_t>(static_cast<int64_t>(plan.easy.size()),
+                                                  o.negatives_per_positive * static_cast<int64_t>(plan.positives.size()))
+                              : 0;
   // In balanced mode every emphasised window is already in the epoch (positive or within
   // hard_radius) or may be drawn as an easy negative; its extra copies come on top either way.
-  const int64_t epoch_windows = (balanced ? static_cast<int64_t>(positives.size() + hard.size()) + n_easy : rep.train_windows) +
-                                static_cast<int64_t>(emphasised.size()) * (emphasis - 1);
-  rep.press_emphasis = emphasis;
-  rep.emphasised_windows = static_cast<int64_t>(emphasised.size());
-  if (balanced) rep.pos_weight = static_cast<double>(epoch_windows - static_cast<int64_t>(positives.size())) / positives.size();
-  rep.balanced = balanced;
-  rep.epoch_windows = epoch_windows;
-  if (!o.features_out.empty()) {
-    if (balanced)
-      throw Error("finetune-ast: --features needs the final evaluation of every training window, not balanced sampling "
-                  "(--negatives-per-positive)");
-    if (train_names.size() + valid_names.size() != reader.episodes().size())
-      throw Error(o.data + ": --features needs every episode in /mask/train or /mask/valid (" +
-                  std::to_string(train_names.size() + valid_names.size()) + " of " +
-                  std::to_string(reader.episodes().size()) + " are)");
+  plan.windows = (plan.balanced ? static_cast<int64_t>(plan.positives.size() + plan.hard.size()) + plan.n_easy
+                                : plan.train_windows) +
+                 static_cast<int64_t>(plan.emphasised.size()) * (emphasis - 1);
+  return plan;
+}
+
+// The balanced sample's positives and hard negatives plus n_easy easy ones drawn from gen
+// (partial Fisher-Yates: distinct), in that order.
+std::vector<int64_t> balanced_draw(const EpochPlan& plan, Generator& gen) {
+  std::vector<int64_t> out = plan.positives;
+  out.insert(out.end(), plan.hard.begin(), plan.hard.end());
+  std::vector<int64_t> pool = plan.easy;
+  for (int64_t i = 0; i < plan.n_easy; ++i) {
+    const int64_t j = i + static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(pool.size() - i)));
+    std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
+    out.push_back(pool[static_cast<size_t>(i)]);
   }
-  // Train-split evaluation set: all windows, or (balanced) one seed-derived balanced draw.
-  std::vector<int64_t> eval_train;
-  if (balanced) {
-    eval_train = positives;
-    eval_train.insert(eval_train.end(), hard.begin(), hard.end());
-    std::vector<int64_t> pool = easy;
-    Generator eg = Generator::derive(o.seed, 2);
-    for (int64_t i = 0; i < n_easy; ++i) {
-      const int64_t j = i + static_cast<int64_t>(eg.uniform_int(static_cast<uint64_t>(pool.size() - i)));
-      std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
-      eval_train.push_back(pool[static_cast<size_t>(i)]);
-    }
-    std::sort(eval_train.begin(), eval_train.end());
+  return out;
+}
+
+// The train-split evaluation set: all windows, or (balanced) one seed-derived balanced draw.
+std::vector<int64_t> train_eval_windows(const EpochPlan& plan, uint64_t seed) {
+  std::vector<int64_t> eval;
+  if (plan.balanced) {
+    Generator eg = Generator::derive(seed, 2);
+    eval = balanced_draw(plan, eg);
+    std::sort(eval.begin(), eval.end());
   } else {
-    eval_train.resize(static_cast<size_t>(rep.train_windows));
-    std::iota(eval_train.begin(), eval_train.end(), 0);
+    eval.resize(static_cast<size_t>(plan.train_windows));
+    std::iota(eval.begin(), eval.end(), 0);
   }
-  rep.train_eval_windows = static_cast<int64_t>(eval_train.size());
-  std::vector<uint8_t> ytr_eval;
-  for (int64_t k : eval_train) ytr_eval.push_back(ytr[static_cast<size_t>(k)]);
+  return eval;
+}
 
-  // Linear probe on the generic encoder (the premise: it is not a click detector already).
-  LogisticProbe probe;
-  if (o.probe) {
-    data::WindowOutputs etr = infer_windows(*init.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
-    data::WindowOutputs eva = infer_windows(*init.model, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
-    auto head_features = [&](const data::WindowOutputs& w) {
-      NoGradGuard ng;
-      return init.model->head_layernorm->forward(from_vector(w.embedding, Shape{w.n, w.dim})).to_vector();
-    };
-    const std::vector<float> ztr = head_features(etr), zva = head_features(eva);
-    probe = fit_logistic_probe(ztr, ytr_eval, etr.dim);
-    rep.probe_train = binary_metrics(probe.predict(ztr), ytr_eval, o.threshold);
-    rep.probe_valid = binary_metrics(probe.predict(zva), yva, o.threshold);
-    rep.probed = true;
+// One epoch's windows in training order (drawn from the epoch's generator).
+std::vector<int64_t> epoch_order(const EpochPlan& plan, Generator& gen) {
+  std::vector<int64_t> order;
+  if (plan.balanced) {
+    order = balanced_draw(plan, gen);
+  } else {
+    order.resize(static_cast<size_t>(plan.train_windows));
+    std::iota(order.begin(), order.end(), 0);
   }
+  for (int r = 1; r < plan.emphasis; ++r) order.insert(order.end(), plan.emphasised.begin(), plan.emphasised.end());
+  for (int64_t i = static_cast<int64_t>(order.size()) - 1; i > 0; --i)
+    std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(gen.uniform_int(static_cast<uint64_t>(i + 1)))]);
+  return order;
+}
 
-  // The click model: the init encoder with a fresh one-logit head.
-  nn::AstConfig cfg = init.model->config();
-  cfg.num_classes = 1;
-  Generator head_gen = Generator::derive(o.seed, 1);
-  auto model = std::make_shared<nn::AST>(cfg, head_gen);
-  {
-    nn::NamedTensors keep;
-    for (auto& kv : init.model->state_dict())
-      if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
-    model->load_state_dict(keep, /*strict=*/false);
-  }
-  const bool lpft = o.head_from_probe && o.probe;
-  if (lpft) {
+// Linear probe on the generic encoder's pooled embedding after its head LayerNorm (the premise:
+// it is not a click detector already); fills the report's probe metrics.
+LogisticProbe probe_encoder(nn::AST& encoder, const data::AudioWindows& train_w, const std::vector<int64_t>& eval_train,
+                            const std::vector<uint8_t>& ytr_eval, const data::AudioWindows& valid_w,
+                            const std::vector<uint8_t>& yva, const audio::NormStats& norm, const FinetuneOptions& o,
+                            FinetuneReport& rep) {
+  data::WindowOutputs etr = infer_windows(encoder, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
+  data::WindowOutputs eva = infer_windows(encoder, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
+  auto head_features = [&](const data::WindowOutputs& w) {
     NoGradGuard ng;
-    model->head_dense->weight.copy_(from_vector(probe.raw_weight(), model->head_dense->weight.shape()));
-    model->head_dense->bias.copy_(from_vector({probe.raw_bias()}, model->head_dense->bias.shape()));
+    return encoder.head_layernorm->forward(from_vector(w.embedding, Shape{w.n, w.dim})).to_vector();
+  };
+  const std::vector<float> ztr = head_features(etr), zva = head_features(eva);
+  LogisticProbe probe = fit_logistic_probe(ztr, ytr_eval, etr.dim);
+  rep.probe_train = binary_metrics(probe.predict(ztr), ytr_eval, o.threshold);
+  rep.probe_valid = binary_metrics(probe.predict(zva), yva, o.threshold);
+  rep.probed = true;
+  return probe;
+}
+
+// The click model: the init encoder with a fresh one-logit head (or the probe's, LP-FT).
+std::shared_ptr<nn::AST> click_model(const nn::AST& init, uint64_t seed, const LogisticProbe* head) {
+  nn::AstConfig cfg = init.config();
+  cfg.num_classes = 1;
+  Generator head_gen = Generator::derive(seed, 1);
+  auto model = std::make_shared<nn::AST>(cfg, head_gen);
+  nn::NamedTensors keep;
+  for (auto& kv : init.state_dict())
+    if (kv.first.rfind("classifier.dense.", 0) != 0) keep.push_back(kv);
+  model->load_state_dict(keep, /*strict=*/false);
+  if (head) {
+    NoGradGuard ng;
+    model->head_dense->weight.copy_(from_vector(head->raw_weight(), model->head_dense->weight.shape()));
+    model->head_dense->bias.copy_(from_vector({head->raw_bias()}, model->head_dense->bias.shape()));
   }
-  rep.head_from_probe = lpft;
-  rep.distractor_mix = mix;
-  rep.motor_mix = o.motor_mix;
-  init.model.reset();
+  return model;
+}
 
-  optim::AdamWOptions aopt;
-  aopt.lr = lr;
-  aopt.weight_decay = o.weight_decay;
-  optim::AdamW opt(model->parameters(), aopt);
-  int64_t steps_per_epoch = (epoch_windows + o.batch - 1) / o.batch;
-  if (max_steps_per_epoch > 0) steps_per_epoch = std::min(steps_per_epoch, max_steps_per_epoch);
-  const int64_t total_steps = steps_per_epoch * epochs;
-  optim::CosineWarmupSchedule sched(lr, std::min<int64_t>(100, total_steps / 10), total_steps);
+// Foreign sound and motor sound (log-mel tracks) mixed into training windows.
+struct MixTracks {
+  std::vector<float> distractor, motor;
+  int64_t distractor_frames = 0, motor_frames = 0;
+};
 
-  int start_epoch = 0;
-  int64_t step = 0;
-  if (o.resume && std::filesystem::exists(o.out)) {
-    io::CheckpointMeta meta = io::load_checkpoint(o.out, *model, "ast", cfg.to_json(), &opt);
+MixTracks mix_tracks(const FinetuneOptions& o, double mix) {
+  MixTracks m;
+  if (mix > 0) {
+    m.distractor = distractor_track_fbank(120.0, o.distractor_rate_hz, Generator::derive(o.seed, 3).next_u64());
+    m.distractor_frames = static_cast<int64_t>(m.distractor.size()) / data::kWindowBins;
+  }
+  if (o.motor_mix > 0) {
+    m.motor = motor_track_fbank(120.0, o.motor_max_speed_mps, Generator::derive(o.seed, 4).next_u64());
+    m.motor_frames = static_cast<int64_t>(m.motor.size()) / data::kWindowBins;
+  }
+  return m;
+}
+
+// One training window as the model sees it: mixing, SpecAugment, normalisation (draws from gen).
+void training_window(const data::AudioWindows& train_w, int64_t e, int64_t t, const MixTracks& tracks, double mix,
+                     const FinetuneOptions& o, const audio::NormStats& norm, Generator& gen, std::vector<float>& raw) {
+  train_w.raw_window(e, t, raw.data());
+  if (mix > 0 && gen.uniform() < mix)
+    mix_log_mel(raw.data(), data::kWindowFrames, tracks.distractor,
+                static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(tracks.distractor_frames - data::kWindowFrames + 1))));
+  if (o.motor_mix > 0 && gen.uniform() < o.motor_mix)
+    mix_log_mel(raw.data(), data::kWindowFrames, tracks.motor,
+                static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(tracks.motor_frames - data::kWindowFrames + 1))));
+  // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
+  // (0 - mean) / (2 std) = +2.6 for the cell's quiet audio (mean -10.6, std 2.0), a loud band
+  // across the whole window that looks more like a click than the click does
+  audio::spec_augment(raw, data::kWindowBins, o.freq_mask, o.time_mask, gen, norm.mean);
+  audio::normalise(raw, norm);
+}
+
+// The fine-tuning loop's state: the model, its optimiser and schedule, the epoch plan.
+struct Finetuner {
+  const FinetuneOptions& o;
+  const FinetuneSettings& s;
+  const data::AudioWindows& train_w;
+  const EpochPlan& plan;
+  const audio::NormStats& norm;
+  std::shared_ptr<nn::AST> model;
+  optim::AdamW opt;
+  int64_t steps_per_epoch;
+  optim::CosineWarmupSchedule sched;
+  MixTracks tracks;
+  Tensor pos_weight;
+  int64_t step = 0, trained_windows = 0;
+
+  Finetuner(const FinetuneOptions& o_, const FinetuneSettings& s_, const data::AudioWindows& train_w_, const EpochPlan& plan_,
+            const audio::NormStats& norm_, std::shared_ptr<nn::AST> model_, double pos_weight_)
+      : o(o_), s(s_), train_w(train_w_), plan(plan_), norm(norm_), model(std::move(model_)),
+        opt(model->parameters(), adamw_options(s_.lr, o_.weight_decay)),
+        steps_per_epoch(epoch_steps(plan_.windows, o_.batch, s_.max_steps_per_epoch)),
+        sched(s_.lr, std::min<int64_t>(100, steps_per_epoch * s_.epochs / 10), steps_per_epoch * s_.epochs),
+        tracks(mix_tracks(o_, s_.mix)), pos_weight(from_vector({static_cast<float>(pos_weight_)}, Shape{1})) {}
+
+  static optim::AdamWOptions adamw_options(double lr, double weight_decay) {
+    optim::AdamWOptions a;
+    a.lr = lr;
+    a.weight_decay = weight_decay;
+    return a;
+  }
+  static int64_t epoch_steps(int64_t windows, int batch, int64_t max_steps) {
+    int64_t n = (windows + batch - 1) / batch;
+    return max_steps > 0 ? std::min(n, max_steps) : n;
+  }
+
+  /// Continues from the checkpoint at out (weights, optimiser, step, the epoch losses); returns
+  /// the number of epochs done.
+  int resume(FinetuneReport& rep) {
+    io::CheckpointMeta meta = io::load_checkpoint(o.out, *model, "ast", model->config().to_json(), &opt);
     auto it = meta.extra.find("finetune.epochs_done");
     if (it == meta.extra.end()) throw Error(o.out + ": not a finetune-ast checkpoint (no finetune.epochs_done)");
-    start_epoch = std::stoi(it->second);
     step = meta.step;
     auto lit = meta.extra.find("finetune.epoch_loss");
     if (lit != meta.extra.end()) rep.epoch_loss = json::parse(lit->second).get<std::vector<double>>();
+    return std::stoi(it->second);
   }
 
-  std::vector<float> track;
-  int64_t track_frames = 0;
-  if (mix > 0) {
-    track = distractor_track_fbank(120.0, o.distractor_rate_hz, Generator::derive(o.seed, 3).next_u64());
-    track_frames = static_cast<int64_t>(track.size()) / data::kWindowBins;
-  }
-  std::vector<float> motor;
-  int64_t motor_frames = 0;
-  if (o.motor_mix > 0) {
-    motor = motor_track_fbank(120.0, o.motor_max_speed_mps, Generator::derive(o.seed, 4).next_u64());
-    motor_frames = static_cast<int64_t>(motor.size()) / data::kWindowBins;
-  }
-  const Tensor pos_weight = from_vector({static_cast<float>(rep.pos_weight)}, Shape{1});
-  const int64_t wsize = data::kWindowFrames * data::kWindowBins;
-  std::vector<float> raw(static_cast<size_t>(wsize));
-  const auto t0 = std::chrono::steady_clock::now();
-  int64_t trained_windows = 0;
-  std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
-  for (int epoch = start_epoch; epoch < epochs; ++epoch) {
+  /// One epoch; returns its mean loss.
+  double train_epoch(int epoch) {
     Generator gen = Generator::derive(o.seed, 1000 + static_cast<uint64_t>(epoch));
-    std::vector<int64_t> order;
-    if (balanced) {
-      order = positives;
-      order.insert(order.end(), hard.begin(), hard.end());
-      std::vector<int64_t> pool = easy;
-      for (int64_t i = 0; i < n_easy; ++i) {  // partial Fisher-Yates: n_easy distinct easy negatives
-        const int64_t j = i + static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(pool.size() - i)));
-        std::swap(pool[static_cast<size_t>(i)], pool[static_cast<size_t>(j)]);
-        order.push_back(pool[static_cast<size_t>(i)]);
-      }
-    } else {
-      order.resize(static_cast<size_t>(rep.train_windows));
-      std::iota(order.begin(), order.end(), 0);
-    }
-    for (int r = 1; r < emphasis; ++r) order.insert(order.end(), emphasised.begin(), emphasised.end());
-    for (int64_t i = static_cast<int64_t>(order.size()) - 1; i > 0; --i)
-      std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(gen.uniform_int(static_cast<uint64_t>(i + 1)))]);
+    const std::vector<int64_t> order = epoch_order(plan, gen);
     model->train();
     double loss_sum = 0;
-    ProgressBar bar("finetune-ast epoch " + std::to_string(epoch + 1) + "/" + std::to_string(epochs),
-                    std::min(steps_per_epoch * o.batch, epoch_windows), "windows",
+    ProgressBar bar("finetune-ast epoch " + std::to_string(epoch + 1) + "/" + std::to_string(s.epochs),
+                    std::min(steps_per_epoch * o.batch, plan.windows), "windows",
                     o.quiet ? ProgressBar::Mode::Quiet : ProgressBar::Mode::Auto);
-    for (int64_t s = 0; s < steps_per_epoch; ++s) {
-      const int64_t k0 = s * o.batch;
-      const int64_t b = std::min<int64_t>(o.batch, epoch_windows - k0);
+    const int64_t wsize = data::kWindowFrames * data::kWindowBins;
+    std::vector<float> raw(static_cast<size_t>(wsize));
+    for (int64_t k = 0; k < steps_per_epoch; ++k) {
+      const int64_t k0 = k * o.batch;
+      const int64_t b = std::min<int64_t>(o.batch, plan.windows - k0);
       Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
       std::vector<float> yv(static_cast<size_t>(b));
       for (int64_t i = 0; i < b; ++i) {
         auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
-        train_w.raw_window(e, t, raw.data());
-        if (mix > 0 && gen.uniform() < mix)
-          mix_log_mel(raw.data(), data::kWindowFrames, track,
-                      static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(track_frames - data::kWindowFrames + 1))));
-        if (o.motor_mix > 0 && gen.uniform() < o.motor_mix)
-          mix_log_mel(raw.data(), data::kWindowFrames, motor,
-                      static_cast<int64_t>(gen.uniform_int(static_cast<uint64_t>(motor_frames - data::kWindowFrames + 1))));
-        // masks at the dataset mean (normalised 0): AST's 0 before normalisation would be
-        // (0 - mean) / (2 std) = +2.6 for the cell's quiet audio (mean -10.6, std 2.0), a loud band
-        // across the whole window that looks more like a click than the click does
-        audio::spec_augment(raw, data::kWindowBins, o.freq_mask, o.time_mask, gen, norm.mean);
-        audio::normalise(raw, norm);
+        training_window(train_w, e, t, tracks, s.mix, o, norm, gen, raw);
         std::copy(raw.begin(), raw.end(), x.data() + i * wsize);
         yv[static_cast<size_t>(i)] = train_w.label(e, t);
       }
@@ -758,43 +795,111 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
       bar.advance(b);
     }
     bar.finish();
-    rep.epoch_loss.push_back(loss_sum / std::max<int64_t>(1, steps_per_epoch));
-    data::WindowOutputs vo = infer_windows(*model, valid_w, norm, o.batch);
-    BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
-    rep.epoch_valid.push_back(vm);
-    last_valid = std::move(vo);
-    if (!o.quiet)
-      std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, epochs,
-                   rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
+    return loss_sum / std::max<int64_t>(1, steps_per_epoch);
+  }
+
+  void save(int epochs_done, const FinetuneReport& rep) {
     char thr[32];
     std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
     save_ast_checkpoint(o.out, *model, norm, "click", {"pressed"}, step,
-                        {{"finetune.epochs_done", std::to_string(epoch + 1)},
+                        {{"finetune.epochs_done", std::to_string(epochs_done)},
                          {"finetune.epoch_loss", json(rep.epoch_loss).dump()},
                          {"finetune.data", o.data}, {"finetune.init", o.init}, {"click.threshold", thr}},
                         &opt);
-    if (o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < epochs) {
+  }
+};
+
+}  // namespace
+
+FinetuneReport finetune_ast(const FinetuneOptions& o) {
+  const FinetuneSettings s = resolve_settings(o);
+  const ThreadCountScope thread_scope(o.threads);
+  data::validate_dataset(o.data);  // the whole schema first (as train-policy)
+  data::DatasetReader reader(o.data);
+  const std::vector<std::string> train_names = data::split_episodes(reader, "train");
+  const std::vector<std::string> valid_names = data::split_episodes(reader, "valid");
+  AstCheckpoint init = load_ast_checkpoint(o.init);
+
+  data::AudioWindows train_w(reader, train_names), valid_w(reader, valid_names);
+  const audio::NormStats norm = train_w.norm_stats();
+  const std::vector<uint8_t> ytr = all_labels(train_w), yva = all_labels(valid_w);
+  FinetuneReport rep;
+  rep.epochs = s.epochs;
+  rep.lr = s.lr;
+  rep.train_windows = train_w.size();
+  rep.valid_windows = valid_w.size();
+  for (uint8_t y : ytr) rep.train_positive += y;
+  for (uint8_t y : yva) rep.valid_positive += y;
+  if (rep.train_positive == 0)
+    throw Error(o.data + ": the training split has no window with button_state 1 (no presses to learn)");
+  rep.pos_weight = static_cast<double>(rep.train_windows - rep.train_positive) / rep.train_positive;
+
+  const EpochPlan plan = plan_epochs(train_w, o, s.emphasis);
+  rep.press_emphasis = s.emphasis;
+  rep.emphasised_windows = static_cast<int64_t>(plan.emphasised.size());
+  if (plan.balanced)
+    rep.pos_weight = static_cast<double>(plan.windows - static_cast<int64_t>(plan.positives.size())) / plan.positives.size();
+  rep.balanced = plan.balanced;
+  rep.epoch_windows = plan.windows;
+  if (!o.features_out.empty()) {
+    if (plan.balanced)
+      throw Error("finetune-ast: --features needs the final evaluation of every training window, not balanced sampling "
+                  "(--negatives-per-positive)");
+    if (train_names.size() + valid_names.size() != reader.episodes().size())
+      throw Error(o.data + ": --features needs every episode in /mask/train or /mask/valid (" +
+                  std::to_string(train_names.size() + valid_names.size()) + " of " +
+                  std::to_string(reader.episodes().size()) + " are)");
+  }
+  const std::vector<int64_t> eval_train = train_eval_windows(plan, o.seed);
+  rep.train_eval_windows = static_cast<int64_t>(eval_train.size());
+  std::vector<uint8_t> ytr_eval;
+  for (int64_t k : eval_train) ytr_eval.push_back(ytr[static_cast<size_t>(k)]);
+
+  LogisticProbe probe;
+  if (o.probe) probe = probe_encoder(*init.model, train_w, eval_train, ytr_eval, valid_w, yva, norm, o, rep);
+  rep.head_from_probe = o.head_from_probe && o.probe;
+  rep.distractor_mix = s.mix;
+  rep.motor_mix = o.motor_mix;
+  Finetuner ft(o, s, train_w, plan, norm, click_model(*init.model, o.seed, rep.head_from_probe ? &probe : nullptr),
+               rep.pos_weight);
+  init.model.reset();
+  const int start_epoch = o.resume && std::filesystem::exists(o.out) ? ft.resume(rep) : 0;
+
+  const auto t0 = std::chrono::steady_clock::now();
+  std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
+  for (int epoch = start_epoch; epoch < s.epochs; ++epoch) {
+    rep.epoch_loss.push_back(ft.train_epoch(epoch));
+    data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch);
+    const BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
+    rep.epoch_valid.push_back(vm);
+    last_valid = std::move(vo);
+    if (!o.quiet)
+      std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, s.epochs,
+                   rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
+    ft.save(epoch + 1, rep);
+    if (o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < s.epochs) {
       rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       return rep;  // checkpoint written; --resume continues
     }
   }
   rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  rep.windows_per_second = rep.train_seconds > 0 ? trained_windows / rep.train_seconds : 0;
+  rep.windows_per_second = rep.train_seconds > 0 ? ft.trained_windows / rep.train_seconds : 0;
 
-  data::WindowOutputs tro = infer_windows(*model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
+  // The final evaluation (the last epoch's validation pass is the validation one).
+  data::WindowOutputs tro = infer_windows(*ft.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
   const data::WindowOutputs vao = last_valid ? std::move(*last_valid)
-                                       : infer_windows(*model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
+                                             : infer_windows(*ft.model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
   const std::vector<float> ptr = sigmoid_of(tro.logits), pva = sigmoid_of(vao.logits);
   rep.train = binary_metrics(ptr, ytr_eval, o.threshold);
   rep.valid = binary_metrics(pva, yva, o.threshold);
-  if (!balanced) rep.train_latency = detection_latency(train_w, ptr, o.threshold);
+  if (!plan.balanced) rep.train_latency = detection_latency(train_w, ptr, o.threshold);
   rep.valid_latency = detection_latency(valid_w, pva, o.threshold);
   rep.onset_steps = o.onset_steps;
   rep.contact_steps = o.contact_steps;
-  if (!balanced) rep.train_errors = error_profile(train_w, ptr, o.threshold, o.onset_steps, o.contact_steps);
+  if (!plan.balanced) rep.train_errors = error_profile(train_w, ptr, o.threshold, o.onset_steps, o.contact_steps);
   rep.valid_errors = error_profile(valid_w, pva, o.threshold, o.onset_steps, o.contact_steps);
   if (!o.features_out.empty()) write_features(o, reader, train_w, tro, valid_w, vao);
-  write_text_atomic(report_path, rep.json());
+  write_text_atomic(s.report_path, rep.json());
   if (!o.quiet) std::fputs(rep.table().c_str(), stdout);
   return rep;
 }
