@@ -91,7 +91,27 @@ std::vector<std::string> pipeline_strategies(const PipelineOptions& o) {
   return s;
 }
 
-PipelineSummary run_pipeline(const PipelineOptions& o) {
+namespace {
+
+// What each strategy hears: the AST it is bound to and the feature cache it trains on (the weaker
+// detector's for the sweep's weak-detector policies).
+struct Hearing {
+  fs::path ast, cache;
+  std::string ast_stage, cache_stage;
+};
+
+// One policy of the run: a strategy at one training seed, with the main or the weak detector.
+struct Policy {
+  std::string strategy, label;  // label: stage-name suffix ("oracle", "oracle seed 2", "soft-sensor weak")
+  diffusion::Strategy strat;
+  int seed_index;
+  bool weak;
+  uint64_t seed;
+  fs::path file;
+  Hearing hear;
+};
+
+void check_options(const PipelineOptions& o) {
   if (o.out.empty()) throw Error("pipeline: --out DIR is required");
   const PipelinePreset& p = o.preset;
   if (p.episodes < 2) throw Error("pipeline: --episodes must be >= 2 (train and valid split), got " + std::to_string(p.episodes));
@@ -104,79 +124,121 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   if (p.weak_finetune_epochs < 0)
     throw Error("pipeline: --weak-detector-epochs must be >= 0 (0: no weaker detector), got " +
                 std::to_string(p.weak_finetune_epochs));
-  const int seeds = o.seeds;
-  const std::vector<std::string> strategies = pipeline_strategies(o);
+  pipeline_strategies(o);  // throws listing the names
   if (o.sweep)
     for (const auto& sname : p.sweep_strategies) diffusion::parse_strategy(sname);  // throws listing the names
   if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
     throw Error(o.import_hf + ": Hugging Face AST file not found");
-  const int threads = o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const fs::path dir(o.out);
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec || !fs::is_directory(dir)) throw Error(o.out + ": cannot create the run directory");
-  // One pipeline per run directory (its children lock their own outputs beneath it).
-  const OutputLock lock((dir / ".pipeline").string(), "pipeline");
-  auto seed_of = [&](int64_t stage) { return runs::episode_seed(o.seed, stage); };
+}
 
-  const fs::path demos = dir / "demos.h5", generic = dir / "ast_generic.safetensors",
-                 click = dir / "ast_click.safetensors", report_dir = dir / "report";
+// One run of the experiment: its files, and its stages added to the runner in order (the stages'
+// functions read the members; the experiment outlives the runner's run).
+class Experiment {
+ public:
+  explicit Experiment(const PipelineOptions& o)
+      : o(o), p(o.preset), seeds(o.seeds), strategies(pipeline_strategies(o)),
+        threads(o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()))),
+        dir(o.out), runner(runner_options(o, threads)), preset_json(json::parse(p.to_json())) {
+    if (o.sweep)
+      for (const auto& n : strategies)
+        if (std::count(p.sweep_strategies.begin(), p.sweep_strategies.end(), n)) sweep_strategies.push_back(n);
+    need_generic_feats = needs(diffusion::Strategy::GenericEmbedding);
+    need_click_feats = needs(diffusion::Strategy::DeepFusionEmbedding) || needs(diffusion::Strategy::DeepFusionLogits);
+    // finetune-ast's final evaluation runs the detector over every window already (unless balanced
+    // sampling evaluates a sample), so it writes the click feature cache too: no features stage.
+    finetune_writes_click_feats = need_click_feats && p.negatives_per_positive == 0;
+    weak_detector = !sweep_strategies.empty() && p.weak_finetune_epochs > 0;
+    weak_needs_feats = false;
+    if (weak_detector)
+      for (const auto& n : sweep_strategies)
+        weak_needs_feats = weak_needs_feats || diffusion::strategy_uses_features(diffusion::parse_strategy(n));
+    weak_condition = "weaker click detector (" + std::to_string(p.weak_finetune_epochs) +
+                     (p.weak_finetune_epochs == 1 ? " fine-tuning epoch)" : " fine-tuning epochs)");
+  }
+
+  void print_header() const {
+    std::string list;
+    for (const auto& x : strategies) list += (list.empty() ? "" : ", ") + x;
+    std::printf("pipeline: preset %s -> %s (seed %llu, %d threads)\n%s  policies      %s\n", p.name.c_str(),
+                o.out.c_str(), static_cast<unsigned long long>(o.seed), threads, p.describe().c_str(), list.c_str());
+    if (!o.import_hf.empty()) std::printf("  (pretrain-ast imports %s instead of training)\n", o.import_hf.c_str());
+    std::fflush(stdout);
+  }
+
+  /// Every stage, in the order they run.
+  void add_stages() {
+    add_collect();
+    add_pretrain();
+    // The click detector; with the sweep also a weaker one (fewer epochs, same seed and data), which
+    // writes its own feature cache when deep fusion needs it.
+    add_finetune("finetune-ast", click, feats_click, p.finetune_epochs, finetune_writes_click_feats);
+    if (weak_detector)
+      add_finetune("finetune-ast weak", click_weak, feats_click_weak, p.weak_finetune_epochs,
+                   weak_needs_feats && p.negatives_per_positive == 0);
+    if (need_generic_feats) add_features("generic", generic, feats_generic, "pretrain-ast");
+    if (need_click_feats && !finetune_writes_click_feats) add_features("click", click, feats_click, "finetune-ast");
+    if (weak_needs_feats && p.negatives_per_positive != 0)
+      add_features("click-weak", click_weak, feats_click_weak, "finetune-ast weak");
+    // The policies: every strategy at every training seed, then (sweep) the weak detector's. Seed
+    // index 0 keeps the names and seed of a single-seed run, so such a run is seed 1 of a study.
+    for (int k = 0; k < seeds; ++k)
+      for (const std::string& name : strategies) add_policy(name, k, false);
+    if (weak_detector)
+      for (int k = 0; k < seeds; ++k)
+        for (const std::string& name : sweep_strategies) add_policy(name, k, true);
+    // Every policy's training first (consecutive, so they can run at once), then every evaluation.
+    for (const Policy& q : policies) add_training(q);
+    add_evaluations();
+    add_report();
+  }
+
+  PipelineSummary run() {
+    started = utc_now();
+    PipelineSummary summary = runner.run([this](const PipelineSummary& s) { write_run_json(s); });
+    write_run_json(summary);
+    return summary;
+  }
+
+ private:
+  static RunnerOptions runner_options(const PipelineOptions& o, int threads) {
+    RunnerOptions ro;
+    ro.out = o.out;
+    ro.threads = threads;
+    ro.executable = o.executable;
+    ro.parallel = o.parallel_training;
+    return ro;
+  }
+  uint64_t seed_of(int64_t stage) const { return runs::episode_seed(o.seed, stage); }
+  bool needs(diffusion::Strategy want) const {
+    for (const auto& s : strategies)
+      if (diffusion::parse_strategy(s) == want) return true;
+    return false;
+  }
   // A feature cache is a stage's valid output when it was made from this AST over these demos.
-  auto validate_cache = [demos](const fs::path& cache, const fs::path& ast) {
+  void validate_cache(const fs::path& cache, const fs::path& ast) const {
     const data::FeatureCache c(cache.string());
     require(c.matches(ast.string()), cache.string() + ": made from another AST than " + ast.string());
     require(c.episodes() == data::DatasetReader(demos.string()).episodes(),
             cache.string() + ": its episodes differ from " + demos.string() + "'s");
-  };
-  const fs::path feats_generic = dir / "features_generic.h5", feats_click = dir / "features_click.h5";
-  auto needs = [&](diffusion::Strategy want) {
-    for (const auto& s : strategies)
-      if (diffusion::parse_strategy(s) == want) return true;
-    return false;
-  };
-  const bool need_generic_feats = needs(diffusion::Strategy::GenericEmbedding);
-  const bool need_click_feats =
-      needs(diffusion::Strategy::DeepFusionEmbedding) || needs(diffusion::Strategy::DeepFusionLogits);
-  // finetune-ast's final evaluation runs the detector over every window already (unless balanced
-  // sampling evaluates a sample), so it writes the click feature cache too: no features stage.
-  const bool finetune_writes_click_feats = need_click_feats && p.negatives_per_positive == 0;
-
-  std::printf("pipeline: preset %s -> %s (seed %llu, %d threads)\n%s  policies      %s\n", p.name.c_str(),
-              o.out.c_str(), static_cast<unsigned long long>(o.seed), threads, p.describe().c_str(), [&] {
-                std::string s;
-                for (const auto& x : strategies) s += (s.empty() ? "" : ", ") + x;
-                return s;
-              }().c_str());
-  if (!o.import_hf.empty()) std::printf("  (pretrain-ast imports %s instead of training)\n", o.import_hf.c_str());
-  std::fflush(stdout);
-
-  RunnerOptions ro;
-  ro.out = o.out;
-  ro.threads = threads;
-  ro.executable = o.executable;
-  ro.parallel = o.parallel_training;
-  Runner runner(ro);
+  }
   // What the report says made it.
-  auto provenance = [&]() {
-    std::vector<std::pair<std::string, std::string>> v = {
-        {"ipress", version_string() + ", commit " + build_commit()},
-        {"command", o.command_line.empty() ? std::string("(library call)") : o.command_line},
-        {"matmul precision", kernels::to_string(kernels::matmul_precision())},
-        {"preset", p.name + ", run seed " + std::to_string(o.seed) + ", " + std::to_string(seeds) + " training seed" +
-                       (seeds == 1 ? "" : "s") + " per policy"},
-        {"made", utc_now()}};
-    return v;
-  };
-  const json preset_json = json::parse(p.to_json());
+  std::vector<std::pair<std::string, std::string>> provenance() const {
+    return {{"ipress", version_string() + ", commit " + build_commit()},
+            {"command", o.command_line.empty() ? std::string("(library call)") : o.command_line},
+            {"matmul precision", kernels::to_string(kernels::matmul_precision())},
+            {"preset", p.name + ", run seed " + std::to_string(o.seed) + ", " + std::to_string(seeds) + " training seed" +
+                           (seeds == 1 ? "" : "s") + " per policy"},
+            {"made", utc_now()}};
+  }
 
-  {
+  void add_collect() {
     Stage s;
     s.name = s.key = "collect";
     s.outputs = {demos};
     s.settings = {{"collect", preset_json["collect"]}, {"seed", seed_of(1)}};
     s.partial = {demos.string() + ".parts"};
-    s.can_resume = [demos] { return fs::exists(demos.string() + ".parts"); };
-    s.run = [&, demos](bool resume) {
+    s.can_resume = [this] { return fs::exists(demos.string() + ".parts"); };
+    s.run = [&](bool resume) {
       runs::CollectOptions c;
       c.episodes = p.episodes;
       c.out = demos.string();
@@ -193,10 +255,11 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       std::printf("   %lld episodes (%lld resumed), %lld successful, %lld steps\n", static_cast<long long>(r.episodes),
                   static_cast<long long>(r.resumed), static_cast<long long>(r.successes), static_cast<long long>(r.steps));
     };
-    s.validate = [demos] { data::validate_dataset(demos.string()); };
+    s.validate = [this] { data::validate_dataset(demos.string()); };
     runner.add(std::move(s));
   }
-  {
+
+  void add_pretrain() {
     Stage s;
     s.name = s.key = "pretrain-ast";
     s.outputs = {generic};
@@ -205,7 +268,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       s.settings = {{"import_hf", fs::path(o.import_hf).filename().string()}, {"preset", p.ast_preset}};
       s.inputs = {fs::path(o.import_hf)};
     }
-    s.run = [&, generic](bool) {
+    s.run = [&](bool) {
       ast::PretrainOptions a;
       a.preset = p.ast_preset;
       a.tstride = p.ast_tstride;
@@ -226,23 +289,14 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       std::printf("   held-out accuracy %.3f on %zu classes%s\n", r.accuracy, r.classes.size(),
                   r.mixture_clips > 0 ? (", mixture mAP " + std::to_string(r.mixture_map).substr(0, 5)).c_str() : "");
     };
-    s.validate = [generic] {
+    s.validate = [this] {
       const ast::AstCheckpoint c = ast::load_ast_checkpoint(generic.string());
       require(c.task == "generic", generic.string() + ": task '" + c.task + "', expected 'generic'");
     };
     runner.add(std::move(s));
   }
-  // The click detector; with the sweep also a weaker one (fewer epochs, same seed and data), which
-  // writes its own feature cache when deep fusion needs it.
-  // The sweep's strategies that this run trains (the preset's list, in the run's order).
-  std::vector<std::string> sweep_strategies;
-  if (o.sweep)
-    for (const auto& n : strategies)
-      if (std::count(p.sweep_strategies.begin(), p.sweep_strategies.end(), n)) sweep_strategies.push_back(n);
-  const bool weak_detector = !sweep_strategies.empty() && p.weak_finetune_epochs > 0;
-  const fs::path click_weak = dir / "ast_click_weak.safetensors", feats_click_weak = dir / "features_click_weak.h5";
-  auto finetune_stage = [&](const std::string& name, const fs::path& out, const fs::path& feats, int epochs,
-                            bool write_feats) {
+
+  void add_finetune(const std::string& name, const fs::path& out, const fs::path& feats, int epochs, bool write_feats) {
     Stage s;
     s.name = name;
     s.key = stage_key(name);
@@ -286,17 +340,9 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       if (write_feats) validate_cache(feats, out);
     };
     runner.add(std::move(s));
-  };
-  finetune_stage("finetune-ast", click, feats_click, p.finetune_epochs, finetune_writes_click_feats);
-  const bool weak_needs_feats = weak_detector && [&] {
-    for (const auto& n : sweep_strategies)
-      if (diffusion::strategy_uses_features(diffusion::parse_strategy(n))) return true;
-    return false;
-  }();
-  if (weak_detector)
-    finetune_stage("finetune-ast weak", click_weak, feats_click_weak, p.weak_finetune_epochs,
-                   weak_needs_feats && p.negatives_per_positive == 0);
-  auto feature_stage = [&](const std::string& which, const fs::path& ast, const fs::path& out, const std::string& ast_stage) {
+  }
+
+  void add_features(const std::string& which, const fs::path& ast, const fs::path& out, const std::string& ast_stage) {
     Stage s;
     s.name = "features " + which;
     s.key = "features_" + which;
@@ -324,19 +370,9 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     };
     s.validate = [&, ast, out] { validate_cache(out, ast); };
     runner.add(std::move(s));
-  };
-  if (need_generic_feats) feature_stage("generic", generic, feats_generic, "pretrain-ast");
-  if (need_click_feats && !finetune_writes_click_feats) feature_stage("click", click, feats_click, "finetune-ast");
-  if (weak_needs_feats && p.negatives_per_positive != 0)
-    feature_stage("click-weak", click_weak, feats_click_weak, "finetune-ast weak");
+  }
 
-  // What each strategy hears: the AST it is bound to and the feature cache it trains on (the weaker
-  // detector's for the sweep's weak-detector policies).
-  struct Hearing {
-    fs::path ast, cache;
-    std::string ast_stage, cache_stage;
-  };
-  auto hearing = [&](diffusion::Strategy strat, bool weak) {
+  Hearing hearing(diffusion::Strategy strat, bool weak) const {
     Hearing h;
     if (strat == diffusion::Strategy::GenericEmbedding) {
       h = {generic, feats_generic, "pretrain-ast", "features generic"};
@@ -349,20 +385,9 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       h.ast = weak ? click_weak : click, h.ast_stage = weak ? "finetune-ast weak" : "finetune-ast";
     }
     return h;
-  };
-  // The policies: every strategy at every training seed, then (sweep) the weak detector's. Seed
-  // index 0 keeps the names and seed of a single-seed run, so such a run is seed 1 of a study.
-  struct Policy {
-    std::string strategy, label;  // label: stage-name suffix ("oracle", "oracle seed 2", "soft-sensor weak")
-    diffusion::Strategy strat;
-    int seed_index;
-    bool weak;
-    uint64_t seed;
-    fs::path file;
-    Hearing hear;
-  };
-  std::vector<Policy> policies;
-  auto add_policy = [&](const std::string& name, int k, bool weak) {
+  }
+
+  void add_policy(const std::string& name, int k, bool weak) {
     Policy q;
     q.strategy = name;
     q.strat = diffusion::parse_strategy(name);
@@ -375,15 +400,9 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     q.label = name + (weak ? " weak" : "") + (k == 0 ? "" : " seed " + std::to_string(k + 1));
     q.hear = hearing(q.strat, weak);
     policies.push_back(q);
-  };
-  for (int k = 0; k < seeds; ++k)
-    for (const std::string& name : strategies) add_policy(name, k, false);
-  if (weak_detector)
-    for (int k = 0; k < seeds; ++k)
-      for (const std::string& name : sweep_strategies) add_policy(name, k, true);
+  }
 
-  // Every policy's training first (consecutive, so they can run at once), then every evaluation.
-  for (const Policy& q : policies) {
+  void add_training(const Policy& q) {
     const diffusion::Strategy strat = q.strat;
     const fs::path policy = q.file;
     const fs::path ast = q.hear.ast, cache = q.hear.cache;
@@ -483,13 +502,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     runner.add(std::move(s));
   }
 
-  // Evaluations: every policy at the preset's latency on the same start poses; with the sweep, the
-  // sweep strategies' main policies also at the sweep's latencies (a condition each), and the weak
-  // detector's policies (condition "weaker click detector ...").
-  std::vector<std::string> eval_files, eval_stages;
-  const std::string weak_condition = "weaker click detector (" + std::to_string(p.weak_finetune_epochs) +
-                                     (p.weak_finetune_epochs == 1 ? " fine-tuning epoch)" : " fine-tuning epochs)");
-  auto evaluate_stage = [&](const Policy& q, double latency_ms, const std::string& condition) {
+  void add_evaluation(const Policy& q, double latency_ms, const std::string& condition) {
     const std::string name = q.strategy;
     const fs::path policy = q.file;
     std::string suffix = policy.stem().string().substr(std::string("policy_").size());
@@ -554,30 +567,34 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     eval_stages.push_back(s.name);
     runner.add(std::move(s));
     eval_files.push_back(eval_file.string());
-  };
-  for (const Policy& q : policies)
-    if (!q.weak) evaluate_stage(q, p.audio_latency_ms, "");
-  std::set<std::string> report_rows;  // (name, condition) rows of the report
-  for (const std::string& name : strategies) report_rows.insert(name);
-  if (o.sweep) {
+  }
+
+  // Evaluations: every policy at the preset's latency on the same start poses; with the sweep, the
+  // sweep strategies' main policies also at the sweep's latencies (a condition each), and the weak
+  // detector's policies (condition "weaker click detector ...").
+  void add_evaluations() {
+    for (const Policy& q : policies)
+      if (!q.weak) add_evaluation(q, p.audio_latency_ms, "");
+    for (const std::string& name : strategies) report_rows.insert(name);
+    if (!o.sweep) return;
     for (double lat : p.sweep_latencies_ms) {
       if (lat == p.audio_latency_ms) continue;
       char c[64];
       std::snprintf(c, sizeof c, "audio latency %g ms", lat);
       for (const Policy& q : policies)
-        if (!q.weak && std::count(sweep_strategies.begin(), sweep_strategies.end(), q.strategy) &&
-            !q.hear.ast.empty()) {
-          evaluate_stage(q, lat, c);
+        if (!q.weak && std::count(sweep_strategies.begin(), sweep_strategies.end(), q.strategy) && !q.hear.ast.empty()) {
+          add_evaluation(q, lat, c);
           report_rows.insert(q.strategy + "|" + c);
         }
     }
     for (const Policy& q : policies)
       if (q.weak) {
-        evaluate_stage(q, p.audio_latency_ms, weak_condition);
+        add_evaluation(q, p.audio_latency_ms, weak_condition);
         report_rows.insert(q.strategy + "|" + weak_condition);
       }
   }
-  {
+
+  void add_report() {
     Stage s;
     s.name = s.key = "wasserstein-report";
     s.outputs = {report_dir};
@@ -586,7 +603,7 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     for (const auto& e : eval_files) s.inputs.push_back(e);
     s.after.insert(s.after.end(), eval_stages.begin(), eval_stages.end());
     s.settings = json::object();
-    s.run = [&, report_dir, demos, eval_files](bool) {
+    s.run = [&](bool) {
       eval::ReportOptions ro;
       ro.provenance = provenance();
       const eval::Report r = eval::build_report(demos.string(), eval_files, ro);
@@ -594,11 +611,11 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
       std::printf("%s", eval::report_summary(r).c_str());
     };
     const size_t rows = report_rows.size();
-    s.validate = [report_dir, rows] { validate_report_dir(report_dir, rows); };
+    s.validate = [this, rows] { validate_report_dir(report_dir, rows); };
     runner.add(std::move(s));
   }
-  const auto started = utc_now();
-  auto write_run_json = [&](const PipelineSummary& sum) {
+
+  void write_run_json(const PipelineSummary& sum) {
     json j;
     j["format"] = "ipress.pipeline_run";
     j["version"] = 1;
@@ -626,10 +643,44 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
     j["total_seconds"] = sum.seconds;
     j["report"] = runner.rel(report_dir / "report.md");
     write_text_atomic(dir / "run.json", j.dump(2) + "\n");
-  };
-  PipelineSummary summary = runner.run(write_run_json);
-  write_run_json(summary);
-  return summary;
+  }
+
+  const PipelineOptions& o;
+  const PipelinePreset& p;
+  const int seeds;
+  const std::vector<std::string> strategies;
+  const int threads;
+  const fs::path dir;
+  const fs::path demos = dir / "demos.h5", generic = dir / "ast_generic.safetensors", click = dir / "ast_click.safetensors",
+                 report_dir = dir / "report", feats_generic = dir / "features_generic.h5",
+                 feats_click = dir / "features_click.h5", click_weak = dir / "ast_click_weak.safetensors",
+                 feats_click_weak = dir / "features_click_weak.h5";
+  Runner runner;
+  const json preset_json;
+  std::vector<std::string> sweep_strategies;  // the sweep's strategies this run trains, in its order
+  bool need_generic_feats = false, need_click_feats = false, finetune_writes_click_feats = false;
+  bool weak_detector = false, weak_needs_feats = false;
+  std::string weak_condition;
+  std::vector<Policy> policies;
+  std::vector<std::string> eval_files, eval_stages;
+  std::set<std::string> report_rows;  // (name, condition) rows of the report
+  std::string started;
+};
+
+}  // namespace
+
+PipelineSummary run_pipeline(const PipelineOptions& o) {
+  check_options(o);
+  const fs::path dir(o.out);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) throw Error(o.out + ": cannot create the run directory");
+  // One pipeline per run directory (its children lock their own outputs beneath it).
+  const OutputLock lock((dir / ".pipeline").string(), "pipeline");
+  Experiment experiment(o);
+  experiment.print_header();
+  experiment.add_stages();
+  return experiment.run();
 }
 
 std::string format_summary(const PipelineSummary& s) {
