@@ -96,19 +96,32 @@ double silverman_bandwidth(const std::vector<double>& values) {
   return 0.9 * spread * std::pow(static_cast<double>(values.size()), -0.2);
 }
 
-std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePlotOptions& o) {
+namespace {
+
+// The value axis and the plot's geometry.
+struct Layout {
+  double axis_lo = 0, axis_hi = 1, step = 1;
+  double x0 = 0, x1 = 0, top = 56, rh = 0, plot_bottom = 0;
+  int height = 0;
+  std::vector<std::string> legend;  // group names, the longest list given
+  double X(double v) const { return x0 + (v - axis_lo) / (axis_hi - axis_lo) * (x1 - x0); }
+};
+
+// Checks the series and lays the plot out: an axis over every value with room for the violins'
+// tails (one bandwidth beyond the data), labels as wide as the longest.
+Layout layout(const std::vector<ForceSeries>& series, const ForcePlotOptions& o) {
   if (series.empty()) throw Error("force_plot_svg: no series to draw");
+  Layout L;
   double lo = 0.0, hi = 0.0;
   bool any = false;
   size_t longest = 0;
-  std::vector<std::string> legend;  // group names, the longest list given
   for (const ForceSeries& s : series) {
     if (!s.groups.empty() && s.groups.size() != s.values.size())
       throw Error("force_plot_svg: series '" + s.label + "' has " + std::to_string(s.groups.size()) + " groups for " +
                   std::to_string(s.values.size()) + " values");
     for (int g : s.groups)
       if (g < 0) throw Error("force_plot_svg: series '" + s.label + "' has a negative group");
-    if (s.group_names.size() > legend.size()) legend = s.group_names;
+    if (s.group_names.size() > L.legend.size()) L.legend = s.group_names;
     longest = std::max(longest, s.label.size());
     for (double v : s.values) {
       if (!std::isfinite(v)) throw Error("force_plot_svg: series '" + s.label + "' has a non-finite value");
@@ -117,7 +130,6 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
       any = true;
     }
   }
-  // Room for the violins' tails (one bandwidth beyond the data).
   for (const ForceSeries& s : series)
     if (!s.values.empty()) {
       const double h = silverman_bandwidth(s.values);
@@ -125,17 +137,24 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
       if (lo < 0.0) lo = std::min(lo, *std::min_element(s.values.begin(), s.values.end()) - h);
     }
   if (!any || hi <= lo) hi = lo + 1.0;
-  const double step = nice_step((hi - lo) * 1.08, 8);
-  const double axis_lo = std::floor(lo / step) * step;
-  const double axis_hi = std::ceil(hi / step) * step;
-
+  L.step = nice_step((hi - lo) * 1.08, 8);
+  L.axis_lo = std::floor(lo / L.step) * L.step;
+  L.axis_hi = std::ceil(hi / L.step) * L.step;
   const int label_w = static_cast<int>(std::clamp<size_t>(longest * 7 + 24, 160, static_cast<size_t>(o.width_px / 2)));
-  const double x0 = label_w, x1 = o.width_px - 30;
-  const double top = 56, rh = o.row_height_px;
-  const double plot_bottom = top + rh * static_cast<double>(series.size());
-  const int height = static_cast<int>(plot_bottom + 58);
-  auto X = [&](double v) { return x0 + (v - axis_lo) / (axis_hi - axis_lo) * (x1 - x0); };
+  L.x0 = label_w;
+  L.x1 = o.width_px - 30;
+  L.rh = o.row_height_px;
+  L.plot_bottom = L.top + L.rh * static_cast<double>(series.size());
+  L.height = static_cast<int>(L.plot_bottom + 58);
+  return L;
+}
 
+// The frame: title, legend, row backgrounds, grid and axis.
+std::string frame_svg(const Layout& L, size_t rows, const ForcePlotOptions& o) {
+  const double x0 = L.x0, x1 = L.x1, top = L.top, rh = L.rh, plot_bottom = L.plot_bottom, step = L.step;
+  const double axis_lo = L.axis_lo, axis_hi = L.axis_hi;
+  const int height = L.height;
+  auto X = [&](double v) { return L.X(v); };
   std::string svg;
   svg += "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
   svg += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + std::to_string(o.width_px) + "\" height=\"" +
@@ -145,17 +164,16 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
          "\" fill=\"white\"/>\n";
   svg += "  <text x=\"" + fmt(o.width_px / 2.0) + "\" y=\"28\" text-anchor=\"middle\" font-size=\"16\" font-weight=\"bold\">" +
          xml_escape(o.title) + "</text>\n";
-  if (!legend.empty()) {
+  if (!L.legend.empty()) {
     std::string entries = "  <g font-size=\"11\" fill=\"#424242\">\n";
-    double lx = x1 - 80.0 * static_cast<double>(legend.size());
-    for (size_t g = 0; g < legend.size(); ++g, lx += 80)
+    double lx = x1 - 80.0 * static_cast<double>(L.legend.size());
+    for (size_t g = 0; g < L.legend.size(); ++g, lx += 80)
       entries += "    " + marker(static_cast<int>(g), lx, 44) + "<text x=\"" + fmt(lx + 7) + "\" y=\"48\">" +
-                 xml_escape(legend[g]) + "</text>\n";
+                 xml_escape(L.legend[g]) + "</text>\n";
     svg += entries + "  </g>\n";
   }
-
   // Row backgrounds, then the grid and the axis.
-  for (size_t r = 0; r < series.size(); ++r)
+  for (size_t r = 0; r < rows; ++r)
     if (r % 2 == 1)
       svg += "  <rect x=\"" + fmt(x0) + "\" y=\"" + fmt(top + rh * r) + "\" width=\"" + fmt(x1 - x0) + "\" height=\"" +
              fmt(rh) + "\" fill=\"#f5f5f5\"/>\n";
@@ -176,67 +194,81 @@ std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePl
          xml_escape(o.axis_label) + "</text>\n";
   svg += "  </g>\n";
 
-  Generator jitter(0x1f0ce5);
-  for (size_t r = 0; r < series.size(); ++r) {
-    const ForceSeries& s = series[r];
-    const double yc = top + rh * (static_cast<double>(r) + 0.5);
-    const char* fill = kFill[r % 8];
-    const char* stroke = kStroke[r % 8];
-    svg += "  <g>\n";
-    svg += "    <text x=\"" + fmt(x0 - 10) + "\" y=\"" + fmt(yc + 4) + "\" text-anchor=\"end\" font-size=\"12\" xml:space=\"preserve\">" +
-           xml_escape(s.label) + "</text>\n";
-    svg += "    <text x=\"" + fmt(x0 - 10) + "\" y=\"" + fmt(yc + 18) +
-           "\" text-anchor=\"end\" font-size=\"10\" fill=\"#757575\">n = " + std::to_string(s.values.size()) + "</text>\n";
-    if (s.values.empty()) {
-      svg += "    <text x=\"" + fmt(x0 + 12) + "\" y=\"" + fmt(yc + 4) + "\" font-size=\"12\" font-style=\"italic\" fill=\"#757575\">" +
-             xml_escape(s.empty_note) + "</text>\n  </g>\n";
+  return svg;
+}
+
+// One row: label and count, violin, box and the (jittered) points.
+std::string row_svg(const ForceSeries& s, size_t r, const Layout& L, Generator& jitter) {
+  const double top = L.top, rh = L.rh, axis_lo = L.axis_lo, axis_hi = L.axis_hi, x0 = L.x0;
+  auto X = [&](double v) { return L.X(v); };
+  std::string svg;
+  const double yc = top + rh * (static_cast<double>(r) + 0.5);
+  const char* fill = kFill[r % 8];
+  const char* stroke = kStroke[r % 8];
+  svg += "  <g>\n";
+  svg += "    <text x=\"" + fmt(x0 - 10) + "\" y=\"" + fmt(yc + 4) + "\" text-anchor=\"end\" font-size=\"12\" xml:space=\"preserve\">" +
+         xml_escape(s.label) + "</text>\n";
+  svg += "    <text x=\"" + fmt(x0 - 10) + "\" y=\"" + fmt(yc + 18) +
+         "\" text-anchor=\"end\" font-size=\"10\" fill=\"#757575\">n = " + std::to_string(s.values.size()) + "</text>\n";
+  if (s.values.empty()) {
+    svg += "    <text x=\"" + fmt(x0 + 12) + "\" y=\"" + fmt(yc + 4) + "\" font-size=\"12\" font-style=\"italic\" fill=\"#757575\">" +
+           xml_escape(s.empty_note) + "</text>\n  </g>\n";
+    return svg;
+  }
+  const SampleSummary sum = summarize(s.values);
+  const double h = silverman_bandwidth(s.values);
+  // Violin: density on a grid from min - h to max + h, its maximum scaled to 42 % of the row.
+  const int grid = 96;
+  const double a = std::max(axis_lo, sum.min - h), b = std::min(axis_hi, sum.max + h);
+  std::vector<double> xs(grid), ds(grid);
+  double dmax = 0.0;
+  for (int k = 0; k < grid; ++k) {
+    xs[k] = a + (b - a) * k / (grid - 1);
+    ds[k] = gaussian_kde(s.values, h, xs[k]);
+    dmax = std::max(dmax, ds[k]);
+  }
+  const double half = 0.42 * rh;
+  std::string path = "M " + fmt(X(xs[0])) + " " + fmt(yc);
+  for (int k = 0; k < grid; ++k) path += " L " + fmt(X(xs[k])) + " " + fmt(yc - half * ds[k] / dmax);
+  for (int k = grid - 1; k >= 0; --k) path += " L " + fmt(X(xs[k])) + " " + fmt(yc + half * ds[k] / dmax);
+  path += " Z";
+  svg += std::string("    <path d=\"") + path + "\" fill=\"" + fill + "\" fill-opacity=\"0.35\" stroke=\"" + stroke +
+         "\" stroke-width=\"1\"/>\n";
+  // Box: whiskers min..max, quartile box, median bar.
+  const double bh = 0.16 * rh;
+  svg += std::string("    <line x1=\"") + fmt(X(sum.min)) + "\" y1=\"" + fmt(yc) + "\" x2=\"" + fmt(X(sum.max)) + "\" y2=\"" +
+         fmt(yc) + "\" stroke=\"" + stroke + "\" stroke-width=\"1\"/>\n";
+  svg += std::string("    <rect x=\"") + fmt(X(sum.q1)) + "\" y=\"" + fmt(yc - bh / 2) + "\" width=\"" +
+         fmt(std::max(1.0, X(sum.q3) - X(sum.q1))) + "\" height=\"" + fmt(bh) + "\" fill=\"white\" fill-opacity=\"0.8\" stroke=\"" +
+         stroke + "\" stroke-width=\"1.2\"/>\n";
+  svg += std::string("    <line x1=\"") + fmt(X(sum.median)) + "\" y1=\"" + fmt(yc - bh / 2 - 2) + "\" x2=\"" +
+         fmt(X(sum.median)) + "\" y2=\"" + fmt(yc + bh / 2 + 2) + "\" stroke=\"" + stroke + "\" stroke-width=\"2.5\"/>\n";
+  // Points, jittered vertically within the violin's extent.
+  svg += std::string("    <g fill=\"") + stroke + "\" fill-opacity=\"0.65\">\n";
+  int bands = 1;
+  for (int g : s.groups) bands = std::max(bands, g + 1);
+  for (size_t i = 0; i < s.values.size(); ++i) {
+    const double u = jitter.uniform() - 0.5;
+    if (s.groups.empty()) {
+      svg += "      <circle cx=\"" + fmt(X(s.values[i])) + "\" cy=\"" + fmt(yc + u * 0.5 * rh) + "\" r=\"2.3\"/>\n";
       continue;
     }
-    const SampleSummary sum = summarize(s.values);
-    const double h = silverman_bandwidth(s.values);
-    // Violin: density on a grid from min - h to max + h, its maximum scaled to 42 % of the row.
-    const int grid = 96;
-    const double a = std::max(axis_lo, sum.min - h), b = std::min(axis_hi, sum.max + h);
-    std::vector<double> xs(grid), ds(grid);
-    double dmax = 0.0;
-    for (int k = 0; k < grid; ++k) {
-      xs[k] = a + (b - a) * k / (grid - 1);
-      ds[k] = gaussian_kde(s.values, h, xs[k]);
-      dmax = std::max(dmax, ds[k]);
-    }
-    const double half = 0.42 * rh;
-    std::string path = "M " + fmt(X(xs[0])) + " " + fmt(yc);
-    for (int k = 0; k < grid; ++k) path += " L " + fmt(X(xs[k])) + " " + fmt(yc - half * ds[k] / dmax);
-    for (int k = grid - 1; k >= 0; --k) path += " L " + fmt(X(xs[k])) + " " + fmt(yc + half * ds[k] / dmax);
-    path += " Z";
-    svg += std::string("    <path d=\"") + path + "\" fill=\"" + fill + "\" fill-opacity=\"0.35\" stroke=\"" + stroke +
-           "\" stroke-width=\"1\"/>\n";
-    // Box: whiskers min..max, quartile box, median bar.
-    const double bh = 0.16 * rh;
-    svg += std::string("    <line x1=\"") + fmt(X(sum.min)) + "\" y1=\"" + fmt(yc) + "\" x2=\"" + fmt(X(sum.max)) + "\" y2=\"" +
-           fmt(yc) + "\" stroke=\"" + stroke + "\" stroke-width=\"1\"/>\n";
-    svg += std::string("    <rect x=\"") + fmt(X(sum.q1)) + "\" y=\"" + fmt(yc - bh / 2) + "\" width=\"" +
-           fmt(std::max(1.0, X(sum.q3) - X(sum.q1))) + "\" height=\"" + fmt(bh) + "\" fill=\"white\" fill-opacity=\"0.8\" stroke=\"" +
-           stroke + "\" stroke-width=\"1.2\"/>\n";
-    svg += std::string("    <line x1=\"") + fmt(X(sum.median)) + "\" y1=\"" + fmt(yc - bh / 2 - 2) + "\" x2=\"" +
-           fmt(X(sum.median)) + "\" y2=\"" + fmt(yc + bh / 2 + 2) + "\" stroke=\"" + stroke + "\" stroke-width=\"2.5\"/>\n";
-    // Points, jittered vertically within the violin's extent.
-    svg += std::string("    <g fill=\"") + stroke + "\" fill-opacity=\"0.65\">\n";
-    int bands = 1;
-    for (int g : s.groups) bands = std::max(bands, g + 1);
-    for (size_t i = 0; i < s.values.size(); ++i) {
-      const double u = jitter.uniform() - 0.5;
-      if (s.groups.empty()) {
-        svg += "      <circle cx=\"" + fmt(X(s.values[i])) + "\" cy=\"" + fmt(yc + u * 0.5 * rh) + "\" r=\"2.3\"/>\n";
-        continue;
-      }
-      // each group in its own horizontal band of the row's middle 60 %, jittered within it
-      const int g = s.groups[i];
-      const double band = 0.6 * rh / bands;
-      svg += "      " + marker(g, X(s.values[i]), yc - 0.3 * rh + band * (g + 0.5) + u * 0.8 * band) + "\n";
-    }
-    svg += "    </g>\n  </g>\n";
+    // each group in its own horizontal band of the row's middle 60 %, jittered within it
+    const int g = s.groups[i];
+    const double band = 0.6 * rh / bands;
+    svg += "      " + marker(g, X(s.values[i]), yc - 0.3 * rh + band * (g + 0.5) + u * 0.8 * band) + "\n";
   }
+  svg += "    </g>\n  </g>\n";
+  return svg;
+}
+
+}  // namespace
+
+std::string force_plot_svg(const std::vector<ForceSeries>& series, const ForcePlotOptions& o) {
+  const Layout L = layout(series, o);
+  std::string svg = frame_svg(L, series.size(), o);
+  Generator jitter(0x1f0ce5);
+  for (size_t r = 0; r < series.size(); ++r) svg += row_svg(series[r], r, L, jitter);
   svg += "</svg>\n";
   return svg;
 }

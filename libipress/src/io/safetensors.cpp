@@ -256,11 +256,18 @@ void SafetensorsFile::add_i64(const std::string& name, const std::vector<int64_t
   add(std::move(e));
 }
 
-SafetensorsFile parse_safetensors(const uint8_t* data, size_t size, const std::string& source) {
-  check_little_endian();
-  auto fail = [&](const std::string& problem) -> Error {
+namespace {
+
+// The error of a malformed file: names the source and the problem.
+struct Malformed {
+  const std::string& source;
+  Error operator()(const std::string& problem) const {
     return Error(source + ": not a valid safetensors file: " + problem);
-  };
+  }
+};
+
+// The header's JSON object (the length field checked against the limit and the file first).
+json parse_header(const uint8_t* data, size_t size, const Malformed& fail) {
   if (size < 8) throw fail("file is " + std::to_string(size) + " bytes, shorter than the 8-byte header length");
   const uint64_t header_len = read_u64_le(data);
   if (header_len > kMaxHeaderBytes)
@@ -278,72 +285,69 @@ SafetensorsFile parse_safetensors(const uint8_t* data, size_t size, const std::s
     throw fail(std::string("header is not valid JSON (") + e.what() + ")");
   }
   if (!header.is_object()) throw fail("header is not a JSON object");
+  return header;
+}
 
-  const uint64_t data_size = size - 8 - header_len;
-  const uint8_t* section = data + 8 + header_len;
-  SafetensorsFile file;
-  file.source = source;
-
-  struct Span {
-    int64_t begin, end;
-    std::string name;
-  };
-  std::vector<Span> spans;
-  std::vector<SafetensorsEntry> entries;
-  for (auto it = header.begin(); it != header.end(); ++it) {
-    const std::string& key = it.key();
-    const json& value = it.value();
-    if (key == "__metadata__") {
-      if (!value.is_object()) throw fail("__metadata__ is not an object");
-      for (auto m = value.begin(); m != value.end(); ++m) {
-        if (!m.value().is_string()) throw fail("__metadata__ value '" + m.key() + "' is not a string");
-        file.metadata[m.key()] = m.value().get<std::string>();
-      }
-      continue;
-    }
-    const std::string where = "tensor '" + key + "': ";
-    if (key.empty()) throw fail("empty tensor name");
-    if (!value.is_object()) throw fail(where + "entry is not an object");
-    if (!value.contains("dtype") || !value["dtype"].is_string()) throw fail(where + "missing string 'dtype'");
-    if (!value.contains("shape") || !value["shape"].is_array()) throw fail(where + "missing array 'shape'");
-    if (!value.contains("data_offsets") || !value["data_offsets"].is_array() ||
-        value["data_offsets"].size() != 2)
-      throw fail(where + "missing 'data_offsets' [begin, end]");
-    SafetensorsEntry entry;
-    entry.name = key;
-    const std::string dtype = value["dtype"].get<std::string>();
-    bool known = false;
-    for (const auto& d : kDTypes)
-      if (dtype == d.name) {
-        entry.dtype = d.dtype;
-        known = true;
-      }
-    if (!known) throw fail(where + "unknown dtype '" + dtype + "'");
-    for (const json& d : value["shape"]) {
-      const int64_t v = json_index(d);
-      if (v < 0) throw fail(where + "shape entries must be non-negative integers");
-      entry.shape.push_back(v);
-    }
-    const int64_t begin = json_index(value["data_offsets"][0]);
-    const int64_t end = json_index(value["data_offsets"][1]);
-    if (begin < 0 || end < 0 || begin > end)
-      throw fail(where + "data_offsets must be non-negative integers with begin <= end");
-    if (uint64_t(end) > data_size)
-      throw fail(where + "data_offsets [" + std::to_string(begin) + ", " + std::to_string(end) +
-                 "] lie outside the " + std::to_string(data_size) + "-byte data section");
-    const size_t elem = dtype_size(entry.dtype);
-    const int64_t n = checked_numel(entry.shape, elem);
-    if (n < 0) throw fail(where + "shape " + shape_string(entry.shape) + " is too large");
-    if (n * int64_t(elem) != end - begin)
-      throw fail(where + "shape " + shape_string(entry.shape) + " x " + dtype + " needs " +
-                 std::to_string(n * int64_t(elem)) + " bytes but data_offsets span " +
-                 std::to_string(end - begin));
-    spans.push_back({begin, end, key});
-    entries.push_back(std::move(entry));
+void parse_metadata(const json& value, SafetensorsFile& file, const Malformed& fail) {
+  if (!value.is_object()) throw fail("__metadata__ is not an object");
+  for (auto m = value.begin(); m != value.end(); ++m) {
+    if (!m.value().is_string()) throw fail("__metadata__ value '" + m.key() + "' is not a string");
+    file.metadata[m.key()] = m.value().get<std::string>();
   }
+}
 
-  // The tensors must tile [0, data_size): sorted by (begin, end), each starts where the previous
-  // ended. Equal begins are fine only for empty tensors.
+// Where a tensor's bytes lie in the data section.
+struct Span {
+  int64_t begin, end;
+  std::string name;
+};
+
+// One tensor entry: dtype known, shape non-negative and not overflowing, offsets inside the data
+// section and exactly the shape's size.
+SafetensorsEntry parse_entry(const std::string& key, const json& value, uint64_t data_size, Span& span,
+                             const Malformed& fail) {
+  const std::string where = "tensor '" + key + "': ";
+  if (key.empty()) throw fail("empty tensor name");
+  if (!value.is_object()) throw fail(where + "entry is not an object");
+  if (!value.contains("dtype") || !value["dtype"].is_string()) throw fail(where + "missing string 'dtype'");
+  if (!value.contains("shape") || !value["shape"].is_array()) throw fail(where + "missing array 'shape'");
+  if (!value.contains("data_offsets") || !value["data_offsets"].is_array() || value["data_offsets"].size() != 2)
+    throw fail(where + "missing 'data_offsets' [begin, end]");
+  SafetensorsEntry entry;
+  entry.name = key;
+  const std::string dtype = value["dtype"].get<std::string>();
+  bool known = false;
+  for (const auto& d : kDTypes)
+    if (dtype == d.name) {
+      entry.dtype = d.dtype;
+      known = true;
+    }
+  if (!known) throw fail(where + "unknown dtype '" + dtype + "'");
+  for (const json& d : value["shape"]) {
+    const int64_t v = json_index(d);
+    if (v < 0) throw fail(where + "shape entries must be non-negative integers");
+    entry.shape.push_back(v);
+  }
+  const int64_t begin = json_index(value["data_offsets"][0]);
+  const int64_t end = json_index(value["data_offsets"][1]);
+  if (begin < 0 || end < 0 || begin > end)
+    throw fail(where + "data_offsets must be non-negative integers with begin <= end");
+  if (uint64_t(end) > data_size)
+    throw fail(where + "data_offsets [" + std::to_string(begin) + ", " + std::to_string(end) + "] lie outside the " +
+               std::to_string(data_size) + "-byte data section");
+  const size_t elem = dtype_size(entry.dtype);
+  const int64_t n = checked_numel(entry.shape, elem);
+  if (n < 0) throw fail(where + "shape " + shape_string(entry.shape) + " is too large");
+  if (n * int64_t(elem) != end - begin)
+    throw fail(where + "shape " + shape_string(entry.shape) + " x " + dtype + " needs " +
+               std::to_string(n * int64_t(elem)) + " bytes but data_offsets span " + std::to_string(end - begin));
+  span = {begin, end, key};
+  return entry;
+}
+
+// The tensors must tile [0, data_size): sorted by (begin, end), each starts where the previous
+// ended. Equal begins are fine only for empty tensors.
+void check_tiling(const std::vector<Span>& spans, uint64_t data_size, const Malformed& fail) {
   std::vector<size_t> order(spans.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
@@ -357,15 +361,38 @@ SafetensorsFile parse_safetensors(const uint8_t* data, size_t size, const std::s
       throw fail("tensor '" + s.name + "' [" + std::to_string(s.begin) + ", " + std::to_string(s.end) +
                  "] overlaps tensor '" + previous->name + "'");
     if (s.begin > cursor)
-      throw fail("hole in the data section: bytes [" + std::to_string(cursor) + ", " +
-                 std::to_string(s.begin) + ") belong to no tensor");
+      throw fail("hole in the data section: bytes [" + std::to_string(cursor) + ", " + std::to_string(s.begin) +
+                 ") belong to no tensor");
     cursor = s.end;
     previous = &s;
   }
   if (uint64_t(cursor) != data_size)
     throw fail("data section has " + std::to_string(data_size) + " bytes but the tensors cover " +
                std::to_string(cursor) + " (trailing bytes or truncated header entries)");
+}
 
+}  // namespace
+
+SafetensorsFile parse_safetensors(const uint8_t* data, size_t size, const std::string& source) {
+  check_little_endian();
+  const Malformed fail{source};
+  const json header = parse_header(data, size, fail);
+  const uint64_t header_len = read_u64_le(data);
+  const uint64_t data_size = size - 8 - header_len;
+  const uint8_t* section = data + 8 + header_len;
+  SafetensorsFile file;
+  file.source = source;
+  std::vector<Span> spans;
+  std::vector<SafetensorsEntry> entries;
+  for (auto it = header.begin(); it != header.end(); ++it) {
+    if (it.key() == "__metadata__") {
+      parse_metadata(it.value(), file, fail);
+      continue;
+    }
+    spans.emplace_back();
+    entries.push_back(parse_entry(it.key(), it.value(), data_size, spans.back(), fail));
+  }
+  check_tiling(spans, data_size, fail);
   for (size_t i = 0; i < entries.size(); ++i) {
     entries[i].bytes.assign(section + spans[i].begin, section + spans[i].end);
     file.add(std::move(entries[i]));
