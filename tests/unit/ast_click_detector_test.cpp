@@ -3,6 +3,8 @@
 // fine-tuning: report consistency and --resume giving the same weights as an uninterrupted run.
 #include "ipress/ast/click_detector.h"
 #include "ipress/ast/features.h"
+#include "ipress/ast/mixing.h"
+#include "ipress/ast/probe.h"
 
 #include <gtest/gtest.h>
 

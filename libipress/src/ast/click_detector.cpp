@@ -1,7 +1,6 @@
-// Click detector fine-tuning and the shared AST checkpoint conventions (ast/click_detector.h).
+// Click detector fine-tuning (ast/click_detector.h).
 #include "ipress/ast/click_detector.h"
 
-#include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -14,6 +13,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "ipress/ast/mixing.h"
+#include "ipress/ast/probe.h"
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/microphone.h"
 #include "ipress/audio/resample.h"
@@ -31,70 +32,6 @@
 namespace ipress::ast {
 
 using nlohmann::json;
-
-void check_frontend(const nn::AstConfig& cfg, const std::string& what) {
-  if (cfg.max_length != data::kWindowFrames || cfg.num_mel_bins != data::kWindowBins)
-    throw Error(what + ": AST input size " + std::to_string(cfg.max_length) + " frames x " +
-                std::to_string(cfg.num_mel_bins) + " mel bins does not match the audio frontend's " +
-                std::to_string(data::kWindowFrames) + " x " + std::to_string(data::kWindowBins) + " (3 s at 16 kHz)");
-}
-
-AstCheckpoint load_ast_checkpoint(const std::string& path) {
-  io::CheckpointMeta meta = io::read_checkpoint_meta(path);
-  if (meta.model_type != "ast")
-    throw Error(path + ": holds a '" + meta.model_type + "' model, expected an AST checkpoint (model_type 'ast')");
-  AstCheckpoint ck;
-  ck.model = io::build_checkpoint_model(path, [&] {
-    nn::AstConfig cfg = nn::AstConfig::from_json(meta.model_config);
-    cfg.validate();
-    check_frontend(cfg, path);
-    Generator gen(0);
-    return std::make_shared<nn::AST>(cfg, gen);
-  });
-  ck.meta = io::load_checkpoint(path, *ck.model, "ast", meta.model_config);
-  auto get = [&](const char* k) -> std::string {
-    auto it = ck.meta.extra.find(k);
-    return it == ck.meta.extra.end() ? std::string() : it->second;
-  };
-  auto number = [&](const char* k, float fallback) {
-    const std::string v = get(k);
-    if (v.empty()) return fallback;
-    char* end = nullptr;
-    const float x = std::strtof(v.c_str(), &end);
-    if (end == v.c_str() || *end != '\0' || !std::isfinite(x))
-      throw Error(path + ": metadata " + k + " is '" + v + "', not a finite number");
-    return x;
-  };
-  ck.norm.mean = number("audio.norm_mean", ck.norm.mean);
-  ck.norm.std = number("audio.norm_std", ck.norm.std);
-  if (!(ck.norm.std > 0)) throw Error(path + ": metadata audio.norm_std must be > 0");
-  ck.task = get("ast.task");
-  if (!get("ast.classes").empty()) {
-    const json names = json::parse(get("ast.classes"), nullptr, /*allow_exceptions=*/false);
-    if (!names.is_array() || !std::all_of(names.begin(), names.end(), [](const json& n) { return n.is_string(); }))
-      throw Error(path + ": metadata ast.classes is not a JSON list of names");
-    ck.classes = names.get<std::vector<std::string>>();
-  }
-  return ck;
-}
-
-void save_ast_checkpoint(const std::string& path, const nn::AST& model, const audio::NormStats& norm, const std::string& task,
-                         const std::vector<std::string>& classes, int64_t step, std::map<std::string, std::string> extra,
-                         const optim::Adam* optimizer) {
-  io::CheckpointMeta meta;
-  meta.model_type = "ast";
-  meta.model_config = model.config().to_json();
-  meta.step = step;
-  meta.extra = std::move(extra);
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.9g", norm.mean);
-  meta.extra["audio.norm_mean"] = buf;
-  std::snprintf(buf, sizeof buf, "%.9g", norm.std);
-  meta.extra["audio.norm_std"] = buf;
-  meta.extra["ast.task"] = task;
-  meta.extra["ast.classes"] = json(classes).dump();
-  io::save_checkpoint(path, model, meta, optimizer);
-}
 
 // ---- metrics -----------------------------------------------------------------------------------
 
@@ -160,196 +97,6 @@ ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<
   for (size_t i = 0; i < per_episode.size() && static_cast<int>(i) < max_episodes; ++i)
     r.fp_episodes.push_back({windows.episode(per_episode[i].second).name, per_episode[i].first});
   return r;
-}
-
-// ---- inference ----------------------------------------------------------------------------------
-
-data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const audio::NormStats& norm, int batch,
-                            const std::string& progress_label) {
-  std::vector<int64_t> all(static_cast<size_t>(windows.size()));
-  std::iota(all.begin(), all.end(), 0);
-  return infer_windows(model, windows, all, norm, batch, progress_label);
-}
-
-data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
-                            const audio::NormStats& norm, int batch, const std::string& progress_label) {
-  if (batch <= 0) throw Error("infer_windows: batch must be positive");
-  const bool was_training = model.is_training();
-  model.eval();
-  NoGradGuard no_grad;
-  data::WindowOutputs out;
-  out.n = static_cast<int64_t>(which.size());
-  out.dim = model.config().hidden_size;
-  out.classes = model.config().num_classes;
-  out.embedding.resize(static_cast<size_t>(out.n * out.dim));
-  out.patch_max.resize(static_cast<size_t>(out.n * out.dim));
-  out.logits.resize(static_cast<size_t>(out.n * out.classes));
-  const int64_t wsize = data::kWindowFrames * data::kWindowBins;
-  std::unique_ptr<ProgressBar> bar;
-  if (!progress_label.empty()) bar = std::make_unique<ProgressBar>(progress_label, out.n, "windows");
-  for (int64_t k0 = 0; k0 < out.n; k0 += batch) {
-    const int64_t b = std::min<int64_t>(batch, out.n - k0);
-    Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
-    for (int64_t i = 0; i < b; ++i) {
-      auto [e, t] = windows.locate(which[static_cast<size_t>(k0 + i)]);
-      windows.window(e, t, x.data() + i * wsize, norm);
-    }
-    nn::AstOutput o = model.forward(x);
-    std::copy(o.embedding.data(), o.embedding.data() + b * out.dim, out.embedding.begin() + k0 * out.dim);
-    const Tensor pm = nn::ast_pooled(o, nn::AstPooling::PatchMax);
-    std::copy(pm.data(), pm.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
-    std::copy(o.logits.data(), o.logits.data() + b * out.classes, out.logits.begin() + k0 * out.classes);
-    if (bar) bar->advance(b);
-  }
-  if (bar) bar->finish();
-  model.train(was_training);
-  return out;
-}
-
-LogisticProbe fit_logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train, int64_t dim,
-                                 double l2) {
-  const int64_t n = static_cast<int64_t>(y_train.size());
-  if (dim <= 0 || static_cast<int64_t>(x_train.size()) != n * dim)
-    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
-  if (n == 0) throw Error("logistic_probe: no training rows");
-  using Mat = Eigen::MatrixXd;
-  using Vec = Eigen::VectorXd;
-  Mat X(n, dim + 1);
-  Vec mu = Vec::Zero(dim), sd = Vec::Zero(dim);
-  for (int64_t i = 0; i < n; ++i)
-    for (int64_t j = 0; j < dim; ++j) mu[j] += x_train[i * dim + j];
-  mu /= static_cast<double>(n);
-  for (int64_t i = 0; i < n; ++i)
-    for (int64_t j = 0; j < dim; ++j) { const double d = x_train[i * dim + j] - mu[j]; sd[j] += d * d; }
-  for (int64_t j = 0; j < dim; ++j) sd[j] = std::sqrt(sd[j] / std::max<int64_t>(1, n - 1)) + 1e-8;
-  for (int64_t i = 0; i < n; ++i) {
-    for (int64_t j = 0; j < dim; ++j) X(i, j) = (x_train[i * dim + j] - mu[j]) / sd[j];
-    X(i, dim) = 1.0;
-  }
-  int64_t npos = 0;
-  for (uint8_t y : y_train) npos += y != 0;
-  const double wpos = npos > 0 ? 0.5 * n / npos : 1.0, wneg = npos < n ? 0.5 * n / (n - npos) : 1.0;
-  Vec w = Vec::Zero(dim + 1);
-  for (int it = 0; it < 30; ++it) {
-    Vec z = X * w;
-    Vec g = Vec::Zero(dim + 1);
-    Vec s(n);
-    for (int64_t i = 0; i < n; ++i) {
-      const double p = 1.0 / (1.0 + std::exp(-z[i]));
-      const double c = y_train[i] ? wpos : wneg;
-      g += c * (p - (y_train[i] ? 1.0 : 0.0)) * X.row(i).transpose();
-      s[i] = c * std::max(p * (1 - p), 1e-12);
-    }
-    g /= static_cast<double>(n);
-    Mat H = X.transpose() * s.asDiagonal() * X / static_cast<double>(n);
-    for (int64_t j = 0; j < dim; ++j) { H(j, j) += l2; g[j] += l2 * w[j]; }
-    H(dim, dim) += 1e-9;
-    Vec delta = H.ldlt().solve(g);
-    w -= delta;
-    if (delta.norm() < 1e-8 * (1 + w.norm())) break;
-  }
-  LogisticProbe probe;
-  probe.mean.assign(mu.data(), mu.data() + dim);
-  probe.scale.assign(sd.data(), sd.data() + dim);
-  probe.weight.assign(w.data(), w.data() + dim);
-  probe.bias = w[dim];
-  return probe;
-}
-
-std::vector<float> LogisticProbe::predict(const std::vector<float>& x) const {
-  const int64_t dim = static_cast<int64_t>(weight.size());
-  if (dim == 0 || x.size() % static_cast<size_t>(dim) != 0)
-    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
-  const int64_t m = static_cast<int64_t>(x.size()) / dim;
-  std::vector<float> p(static_cast<size_t>(m));
-  for (int64_t i = 0; i < m; ++i) {
-    double z = bias;
-    for (int64_t j = 0; j < dim; ++j) z += weight[j] * (x[i * dim + j] - mean[j]) / scale[j];
-    p[static_cast<size_t>(i)] = static_cast<float>(1.0 / (1.0 + std::exp(-z)));
-  }
-  return p;
-}
-
-std::vector<float> LogisticProbe::raw_weight() const {
-  std::vector<float> r(weight.size());
-  for (size_t j = 0; j < weight.size(); ++j) r[j] = static_cast<float>(weight[j] / scale[j]);
-  return r;
-}
-
-float LogisticProbe::raw_bias() const {
-  double b = bias;
-  for (size_t j = 0; j < weight.size(); ++j) b -= weight[j] * mean[j] / scale[j];
-  return static_cast<float>(b);
-}
-
-std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
-                                  const std::vector<float>& x_eval, int64_t dim, double l2) {
-  if (dim <= 0 || x_eval.size() % static_cast<size_t>(dim) != 0)
-    throw Error("logistic_probe: feature sizes do not match dim " + std::to_string(dim));
-  return fit_logistic_probe(x_train, y_train, dim, l2).predict(x_eval);
-}
-
-std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64_t seed) {
-  if (!(seconds >= 3.0) || !(rate_hz > 0)) throw Error("distractor track: needs >= 3 s and a rate > 0");
-  audio::MicrophoneConfig mc;
-  mc.room_noise_db_min = mc.room_noise_db_max = -140;  // below the 24-bit floor: distractors only
-  mc.motor_hum_gain = mc.motor_noise_gain = 0;
-  mc.rub_gain = 0;
-  mc.distractor_rate_hz = rate_hz;
-  audio::Microphone mic(mc, audio::ClickSound{}, seed);
-  std::vector<float> audio48;
-  mic.synthesize_idle(seconds, audio48);
-  return audio::fbank(audio::resample(audio48, mc.sample_rate_hz, 16000.0));
-}
-
-std::vector<float> motor_track_fbank(double seconds, double max_speed_mps, uint64_t seed) {
-  if (!(seconds >= 3.0) || !(max_speed_mps > 0)) throw Error("motor track: needs >= 3 s and a top speed > 0");
-  audio::MicrophoneConfig mc;
-  mc.room_noise_db_min = mc.room_noise_db_max = -140;  // below the 24-bit floor: the motor only
-  mc.rub_gain = 0;
-  mc.distractor_rate_hz = 0;
-  Generator g(seed);
-  const double tick_s = 0.1, physics_s = 0.001, ramp_s = 0.2, mic_s = 15.0;
-  std::vector<float> audio48;
-  double v = 0, from = 0, to = 0, seg_start = 0, seg_end = 0;
-  for (int64_t m = 0; m * mic_s < seconds; ++m) {
-    audio::Microphone mic(mc, audio::ClickSound{}, g.next_u64());
-    const double t0 = m * mic_s, length = std::min(mic_s, seconds - t0);
-    std::vector<audio::AcousticState> states;
-    for (int64_t tick = 0; (tick + 1) * tick_s <= length + 1e-9; ++tick) {
-      states.clear();
-      for (int64_t k = 0; k < 100; ++k) {
-        const double t = tick * tick_s + k * physics_s;  // this microphone's time
-        if (t0 + t >= seg_end) {                          // next segment
-          from = v;
-          to = g.uniform() < 1.0 / 3.0 ? 0.0 : g.uniform(0.05, 1.0) * max_speed_mps;
-          seg_start = t0 + t;
-          seg_end = seg_start + g.uniform(0.3, 3.0);
-        }
-        const double u = std::min(1.0, (t0 + t - seg_start) / ramp_s);
-        v = from + u * (to - from);
-        audio::AcousticState st;
-        st.time_s = t;
-        st.eef_velocity_mps = {0, 0, v};
-        states.push_back(st);
-      }
-      mic.synthesize(states, {}, (tick + 1) * tick_s, audio48);
-    }
-  }
-  return audio::fbank(audio::resample(audio48, mc.sample_rate_hz, 16000.0));
-}
-
-void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0) {
-  const int64_t bins = data::kWindowBins;
-  if (frame0 < 0 || (frame0 + frames) * bins > static_cast<int64_t>(track.size()))
-    throw Error("mix_log_mel: rows " + std::to_string(frame0) + ".." + std::to_string(frame0 + frames) +
-                " outside the track of " + std::to_string(track.size() / bins) + " frames");
-  const float* src = track.data() + frame0 * bins;
-  for (int64_t i = 0; i < frames * bins; ++i) {
-    const float a = window[i], b = src[i];
-    const float hi = std::max(a, b), lo = std::min(a, b);
-    window[i] = hi + std::log1p(std::exp(lo - hi));
-  }
 }
 
 // ---- report ----------------------------------------------------------------------------------------
@@ -864,6 +611,9 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
                rep.pos_weight);
   init.model.reset();
   const int start_epoch = o.resume && std::filesystem::exists(o.out) ? ft.resume(rep) : 0;
+  if (start_epoch >= s.epochs && !o.quiet)
+    std::fprintf(stderr, "finetune-ast: %s has all %d epochs already: only its final evaluation runs\n", o.out.c_str(),
+                 s.epochs);
 
   const auto t0 = std::chrono::steady_clock::now();
   std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation

@@ -1,11 +1,6 @@
 #pragma once
 // The click detector: an AST (nn/ast.h) fine-tuned on instrumented button-state labels
-// (`ipress finetune-ast`), and the AST checkpoint conventions every audio stage shares.
-//
-// AST checkpoints (io/checkpoint.h): model_type "ast", model_config = AstConfig::to_json(), extra
-//   "audio.norm_mean", "audio.norm_std"  normalisation of the fbank (x - mean) / (2 std)
-//   "ast.task"        "generic" (pretrain-ast) | "click" (finetune-ast)
-//   "ast.classes"     JSON list of class names ("click": ["pressed"])
+// (`ipress finetune-ast`); its checkpoints follow ast/checkpoint.h.
 // The click detector has a ONE-logit head: p(pressed) = sigmoid(logit); predicted state =
 // p >= threshold (0.5, stored as "click.threshold"). Loss: BCE-with-logits with
 // pos_weight = #negative / #positive training windows (the class imbalance, stated in the report).
@@ -27,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "ipress/ast/checkpoint.h"
 #include "ipress/audio/ast_input.h"
 #include "ipress/base/metrics.h"
 #include "ipress/data/audio_windows.h"
@@ -35,24 +31,6 @@
 #include "ipress/nn/ast.h"
 
 namespace ipress::ast {
-
-/// An AST loaded from an ipress checkpoint with its audio metadata.
-struct AstCheckpoint {
-  std::shared_ptr<nn::AST> model;
-  io::CheckpointMeta meta;
-  audio::NormStats norm;
-  std::string task;                  // "generic" | "click" | "" (unknown)
-  std::vector<std::string> classes;  // may be empty
-};
-
-/// Checks that cfg takes the frontend's 298 x 128 windows; throws naming `what` otherwise.
-void check_frontend(const nn::AstConfig& cfg, const std::string& what);
-/// Loads path (model_type must be "ast"; input size must match the frontend).
-AstCheckpoint load_ast_checkpoint(const std::string& path);
-/// Writes model + metadata (norm stats, task, classes, extra) atomically.
-void save_ast_checkpoint(const std::string& path, const nn::AST& model, const audio::NormStats& norm,
-                         const std::string& task, const std::vector<std::string>& classes, int64_t step,
-                         std::map<std::string, std::string> extra = {}, const optim::Adam* optimizer = nullptr);
 
 
 /// Steps from the press (first label 1) to the first positive prediction at or after it, over
@@ -76,28 +54,6 @@ struct ErrorProfile {
 };
 ErrorProfile error_profile(const data::AudioWindows& windows, const std::vector<float>& prob, double threshold,
                            int onset_steps, int contact_steps, int max_episodes = 3);
-
-data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const audio::NormStats& norm, int batch,
-                            const std::string& progress_label = "");
-/// The same for the flat window indices `which` (in that order).
-data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
-                            const audio::NormStats& norm, int batch, const std::string& progress_label = "");
-
-/// L2-regularised, class-balanced logistic regression on standardised features (Newton / IRLS).
-/// logit(x) = bias + sum_j weight_j (x_j - mean_j) / scale_j; raw_weight/raw_bias give the same
-/// logit as an affine map of x itself (what a Linear head is initialised with).
-struct LogisticProbe {
-  std::vector<double> mean, scale, weight;
-  double bias = 0;
-  std::vector<float> predict(const std::vector<float>& x) const;  // probabilities, rows of dim floats
-  std::vector<float> raw_weight() const;
-  float raw_bias() const;
-};
-LogisticProbe fit_logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train, int64_t dim,
-                                 double l2 = 1e-2);
-/// fit_logistic_probe on (x_train, y_train), then its probabilities for x_eval.
-std::vector<float> logistic_probe(const std::vector<float>& x_train, const std::vector<uint8_t>& y_train,
-                                  const std::vector<float>& x_eval, int64_t dim, double l2 = 1e-2);
 
 struct FinetuneOptions {
   std::string data;      // demos.h5
@@ -177,16 +133,6 @@ struct FinetuneOptions {
   bool quiet = false;    // no printed table
 };
 
-/// The distractor track of FinetuneOptions::distractor_mix: raw log-mel rows (frames x 128) of
-/// `seconds` of distractor-only microphone audio (48 kHz -> 16 kHz -> Kaldi fbank).
-std::vector<float> distractor_track_fbank(double seconds, double rate_hz, uint64_t seed);
-/// FinetuneOptions::motor_mix's track: raw log-mel rows of `seconds` of the cell microphone's motor
-/// sound alone (no room noise, distractors or contact), the fingertip moving in segments of 0.3-3 s
-/// at constant speeds (a third at rest, the others uniform in 5-100 % of max_speed_mps) with 0.2-s ramps
-/// between them; a new microphone (motor pitch) every 15 s.
-std::vector<float> motor_track_fbank(double seconds, double max_speed_mps, uint64_t seed);
-/// Adds (power addition per cell) rows [frame0, frame0 + frames) of track to window (frames x 128).
-void mix_log_mel(float* window, int64_t frames, const std::vector<float>& track, int64_t frame0);
 
 struct FinetuneReport {
   int64_t train_windows = 0, valid_windows = 0, train_positive = 0, valid_positive = 0;
