@@ -6,12 +6,15 @@
 
 #include "commands.h"
 #include "ipress/base/error.h"
+#include "ipress/base/interrupt.h"
 #include "ipress/base/version.h"
 #include "ipress/kernels/gemm.h"
 #include "runtime_env.h"
 
 int main(int argc, char** argv) {
   ipress::apps::ensure_passive_omp_wait(argv);
+  // Ctrl-C / SIGTERM: the running stage stops at its next safe point, saving what it can.
+  ipress::install_stop_handlers();
   CLI::App app{"ipress: instrumented learning of gentle button presses (simulated UR3e cell, "
                "fingertip audio, Diffusion Policy)"};
   app.set_version_flag("--version", "ipress " + ipress::version_string() + " (commit " + ipress::build_commit() + ")");
@@ -70,6 +73,9 @@ int main(int argc, char** argv) {
     // CLI11 prints the message (or the help / version, which exit 0); a malformed command line is
     // exit code 2, as for most Unix tools, not CLI11's own codes (105, 106, ...).
     return app.exit(e) == 0 ? 0 : 2;
+  } catch (const ipress::Interrupted& e) {
+    std::fprintf(stderr, "ipress: %s\n", e.what());
+    return 128 + (ipress::stop_signal() > 0 ? ipress::stop_signal() : 2);
   } catch (const ipress::Error& e) {
     std::fprintf(stderr, "ipress: error: %s\n", e.what());
     return 1;

@@ -140,4 +140,12 @@ TEST(EvaluateCli, KilledRunLeavesNoIncompleteFileAndResumesToTheSameRollouts) {
     EXPECT_EQ(a.meta(e).num_samples, b.meta(e).num_samples) << e;
   }
   EXPECT_EQ(a.file().open_group("data").attr_double("success_rate"), b.file().open_group("data").attr_double("success_rate"));
+  // resuming the finished evaluation says so and succeeds; with other settings it is refused
+  r = evaluate(args + out + " --resume");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("complete already"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SR"), std::string::npos) << "the summary of the finished file: " << r.output;
+  r = evaluate("--expert --rollouts 6 --threads 2 --seed 7 --video-first 2 --resume --out " + out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("other settings"), std::string::npos) << r.output;
 }

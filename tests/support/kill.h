@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <functional>
 #include <string>
 #include <thread>
@@ -52,6 +53,69 @@ inline KillResult run_and_kill_when(const std::vector<std::string>& args, const 
   }
   ::kill(pid, SIGKILL);
   ::waitpid(pid, &r.status, 0);
+  return r;
+}
+
+}  // namespace ipress::testing
+
+namespace ipress::testing {
+
+struct SignalResult {
+  bool signalled = false;  // the signal was sent before the process ended by itself
+  int exit_code = -1;      // WEXITSTATUS, or 128 + signal when it died of one
+  double seconds_to_exit = 0;  // from the signal to the exit
+  std::string output;      // stdout + stderr
+};
+
+/// Runs `ipress args...` (output captured in a file) and sends `sig` once ready() holds; waits for
+/// the process to end by itself (up to timeout_s after the signal, then SIGKILL).
+inline SignalResult run_and_signal_when(const std::vector<std::string>& args, const std::function<bool()>& ready, int sig,
+                                        double timeout_s = 60) {
+  const std::string bin = ipress_binary();
+  const std::string log = "/tmp/ipress_signal_" + std::to_string(::getpid()) + ".log";
+  std::vector<std::string> all = {bin};
+  all.insert(all.end(), args.begin(), args.end());
+  const pid_t pid = ::fork();
+  SignalResult r;
+  if (pid < 0) return r;
+  if (pid == 0) {
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (std::freopen(log.c_str(), "w", stdout) == nullptr || ::dup2(::fileno(stdout), 2) < 0) ::_exit(126);
+    ::execv(bin.c_str(), argv.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < 120) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) break;
+    if (ready()) {
+      ::kill(pid, sig);
+      r.signalled = true;
+      const auto ts = std::chrono::steady_clock::now();
+      while (::waitpid(pid, &status, WNOHANG) != pid) {
+        if (std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count() > timeout_s) {
+          ::kill(pid, SIGKILL);
+          ::waitpid(pid, &status, 0);
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      r.seconds_to_exit = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  std::FILE* f = std::fopen(log.c_str(), "r");
+  if (f) {
+    char buf[4096];
+    size_t n = 0;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) r.output.append(buf, n);
+    std::fclose(f);
+  }
+  std::remove(log.c_str());
   return r;
 }
 

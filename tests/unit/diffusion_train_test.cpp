@@ -20,12 +20,14 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 #include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
 #include "ipress/data/dataset.h"
 #include "ipress/diffusion/train.h"
+#include "ipress/io/checkpoint.h"
 #include "ipress/vision/crop.h"
 
 using namespace ipress;
@@ -202,18 +204,57 @@ TEST(DiffusionTrain, ResumeEqualsOneRun) {
   ob.stop_after = 20;
   std::filesystem::remove(b);
   EXPECT_EQ(train_policy(ob).steps_done, 20);
-  // Interrupted: the EMA weights so far are in the partial file, nothing at the policy's own path.
+  // Interrupted: the EMA weights so far are in a slot file, nothing at the policy's own path.
   EXPECT_FALSE(std::filesystem::exists(b));
-  EXPECT_TRUE(std::filesystem::exists(b + ".ema-partial.safetensors"));
+  EXPECT_TRUE(std::filesystem::exists(b + ".ema-a.safetensors") || std::filesystem::exists(b + ".ema-b.safetensors"));
   ob.stop_after = 0;
   ob.resume = true;
   EXPECT_EQ(train_policy(ob).steps_done, 30);
   EXPECT_TRUE(std::filesystem::exists(b));
-  EXPECT_FALSE(std::filesystem::exists(b + ".ema-partial.safetensors"));
+  EXPECT_FALSE(std::filesystem::exists(b + ".ema-a.safetensors"));
+  EXPECT_FALSE(std::filesystem::exists(b + ".ema-b.safetensors"));
   auto pa = load_policy(a), pb = load_policy(b);
   const auto sa = pa->state_dict(), sb = pb->state_dict();
   ASSERT_EQ(sa.size(), sb.size());
   for (size_t i = 0; i < sa.size(); ++i) EXPECT_EQ(sa[i].second.to_vector(), sb[i].second.to_vector()) << sa[i].first;
+}
+
+// A kill in the middle of a checkpoint: the next EMA slot and the log are already written for a
+// later step, the train state not yet. Resuming must take the train state's own slot and log rows,
+// not the newer ones, and end where an uninterrupted run ends.
+TEST(DiffusionTrain, AKillInsideACheckpointResumesFromTheTrainStatesOwnStep) {
+  const std::string data = make_demos("killed_checkpoint.h5");
+  const std::string a = tmp_dir() + "/policy_ka.safetensors";
+  const std::string b = tmp_dir() + "/policy_kb.safetensors";
+  TrainOptions oa = small_options(data, a);
+  oa.steps = 40;
+  oa.checkpoint_every = 10;
+  train_policy(oa);
+  TrainOptions ob = small_options(data, b);
+  ob.steps = 40;
+  ob.checkpoint_every = 10;
+  ob.stop_after = 20;  // train state at step 20, its EMA weights in one slot
+  train_policy(ob);
+  const io::CheckpointMeta state = io::read_checkpoint_meta(b + ".train.safetensors");
+  ASSERT_EQ(state.step, 20);
+  const std::string own = state.extra.at("ema_weights");
+  const std::string other = own == "ema-a" ? "ema-b" : "ema-a";
+  // the interrupted checkpoint of step 30: its EMA slot (weights of another run) and log written
+  std::filesystem::copy_file(a, b + "." + other + ".safetensors", std::filesystem::copy_options::overwrite_existing);
+  {
+    std::ofstream log(b + ".log.jsonl", std::ios::app);
+    log << "{\"loss\":9.0,\"lr\":0.001,\"step\":30}\n";
+  }
+  ob.stop_after = 0;
+  ob.resume = true;
+  EXPECT_EQ(train_policy(ob).steps_done, 40);
+  auto pa = load_policy(a), pb = load_policy(b);
+  const auto sa = pa->state_dict(), sb = pb->state_dict();
+  ASSERT_EQ(sa.size(), sb.size());
+  for (size_t i = 0; i < sa.size(); ++i) EXPECT_EQ(sa[i].second.to_vector(), sb[i].second.to_vector()) << sa[i].first;
+  std::ifstream la(a + ".log.jsonl"), lb(b + ".log.jsonl");
+  const std::string ta((std::istreambuf_iterator<char>(la)), {}), tb((std::istreambuf_iterator<char>(lb)), {});
+  EXPECT_EQ(ta, tb) << "the log of the resumed run holds the uninterrupted run's rows, not the killed checkpoint's";
 }
 
 TEST(DiffusionTrain, Errors) {
@@ -239,8 +280,12 @@ TEST(DiffusionTrain, Errors) {
     EXPECT_NE(std::string(e.what()).find("not oracle"), std::string::npos) << e.what();
   }
   o.ast_pooling = nn::AstPooling::Cls;
+  // --resume with nothing to resume (a run killed before its first checkpoint) starts over
   o.resume = true;
-  EXPECT_THROW(train_policy(o), Error);  // nothing to resume
+  o.steps = 2;
+  std::filesystem::remove(o.out_path + ".train.safetensors");
+  EXPECT_EQ(train_policy(o).steps_done, 2);
+  EXPECT_TRUE(std::filesystem::exists(o.out_path));
 }
 
 TEST(DiffusionTrain, CropFractionTemperatureAndLearningRateOptions) {

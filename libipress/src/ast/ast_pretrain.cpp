@@ -13,6 +13,7 @@
 #include "ipress/ast/corpus.h"
 #include "ipress/audio/ast_input.h"
 #include "ipress/audio/fbank.h"
+#include "ipress/base/interrupt.h"
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
 #include "ipress/base/metrics.h"
@@ -202,6 +203,8 @@ void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOption
   int64_t chunk_n = 0;
   model.train();
   for (int64_t s = 0; s < o.steps; ++s) {
+    throw_if_stop_requested("pretrain-ast", "at step " + std::to_string(s) + " of " + std::to_string(o.steps),
+                            "pretraining has no checkpoints: rerun to start again");
     Tensor x = empty(Shape{o.batch, 298, 128});
     std::vector<int64_t> y(static_cast<size_t>(o.batch));
     std::vector<size_t> picked(static_cast<size_t>(o.batch));

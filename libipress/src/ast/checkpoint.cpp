@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <numeric>
 
+#include "ipress/base/interrupt.h"
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
 #include "ipress/core/autograd.h"
@@ -103,6 +104,8 @@ data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& wind
   std::unique_ptr<ProgressBar> bar;
   if (!progress_label.empty()) bar = std::make_unique<ProgressBar>(progress_label, out.n, "windows");
   for (int64_t k0 = 0; k0 < out.n; k0 += batch) {
+    throw_if_stop_requested(progress_label.empty() ? "AST inference" : progress_label,
+                            "after " + std::to_string(k0) + " of " + std::to_string(out.n) + " windows", "rerun to start again");
     const int64_t b = std::min<int64_t>(batch, out.n - k0);
     Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
     for (int64_t i = 0; i < b; ++i) {

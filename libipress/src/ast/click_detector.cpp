@@ -18,6 +18,7 @@
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/microphone.h"
 #include "ipress/audio/resample.h"
+#include "ipress/base/interrupt.h"
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
@@ -520,6 +521,10 @@ struct Finetuner {
     const int64_t wsize = data::kWindowFrames * data::kWindowBins;
     std::vector<float> raw(static_cast<size_t>(wsize));
     for (int64_t k = 0; k < steps_per_epoch; ++k) {
+      throw_if_stop_requested("finetune-ast", "in epoch " + std::to_string(epoch + 1) + " of " + std::to_string(s.epochs),
+                              epoch > 0 ? "the checkpoint after epoch " + std::to_string(epoch) + " is kept in " + o.out +
+                                              ": rerun with --resume to continue"
+                                        : "no epoch was finished: rerun to start again");
       const int64_t k0 = k * o.batch;
       const int64_t b = std::min<int64_t>(o.batch, plan.windows - k0);
       Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});

@@ -6,6 +6,8 @@
 #include <mutex>
 #include <thread>
 
+#include "ipress/base/interrupt.h"
+
 namespace ipress {
 
 void for_each_item(const std::vector<int64_t>& items, int threads, const std::function<void(int64_t, int)>& work) {
@@ -14,7 +16,7 @@ void for_each_item(const std::vector<int64_t>& items, int threads, const std::fu
   std::exception_ptr error;
   std::mutex error_mu;
   auto worker = [&](int w) {
-    while (!failed.load()) {
+    while (!failed.load() && !stop_requested()) {
       const size_t k = next.fetch_add(1);
       if (k >= items.size()) return;
       try {

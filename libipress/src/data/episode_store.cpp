@@ -41,6 +41,18 @@ void check_output_location(const std::string& what, const fs::path& out) {
   if (::access(dir.c_str(), W_OK) != 0) throw Error(out.string() + ": output directory " + dir.string() + " is not writable");
 }
 
+// The run_identity attribute of a finished file ("" when unreadable or absent).
+std::string identity_of(const std::string& path) {
+  try {
+    h5::File f = h5::File::open(path);
+    if (!f.is_group("data")) return "";
+    const h5::Group d = f.open_group("data");
+    return d.has_attr("run_identity") ? d.attr_string("run_identity") : "";
+  } catch (const Error&) {
+    return "";
+  }
+}
+
 }  // namespace
 
 std::string EpisodeStore::parts_dir(const std::string& out) { return out + ".parts"; }
@@ -48,11 +60,6 @@ std::string EpisodeStore::parts_dir(const std::string& out) { return out + ".par
 EpisodeStore::EpisodeStore(const EpisodeStoreOptions& o) : options_(o), parts_(parts_dir(o.out)) {
   if (o.out.empty()) throw Error(o.what + ": --out is required");
   if (o.episodes < 1) throw Error(o.what + ": at least one episode is needed, got " + std::to_string(o.episodes));
-  std::error_code ec;
-  if (fs::exists(o.out, ec) && !o.overwrite) throw Error(o.out + ": already exists (pass --overwrite to replace it)");
-  check_output_location(o.what, o.out);
-  lock_ = std::make_unique<OutputLock>(o.out, o.what);
-
   // The run's identity, in a canonical form (resuming must not mix episodes of different settings).
   nlohmann::json run;
   try {
@@ -61,6 +68,21 @@ EpisodeStore::EpisodeStore(const EpisodeStoreOptions& o) : options_(o), parts_(p
     throw Error(o.what + ": the run's identity is not JSON: " + e.what());
   }
   const std::string run_text = run.dump(2);
+  identity_ = run_text;
+  std::error_code ec;
+  const bool exists = fs::exists(o.out, ec);
+  if (exists && o.resume && identity_of(o.out) == run_text) {
+    lock_ = std::make_unique<OutputLock>(o.out, o.what);
+    complete_ = true;
+    resumed_ = o.episodes;
+    return;
+  }
+  if (exists && !o.overwrite)
+    throw Error(o.out + (o.resume ? ": already exists, made with other settings (pass --overwrite to replace it)"
+                                  : ": already exists (pass --overwrite to replace it)"));
+  check_output_location(o.what, o.out);
+  lock_ = std::make_unique<OutputLock>(o.out, o.what);
+
   const fs::path run_file = fs::path(parts_) / "run.json";
   if (fs::exists(parts_, ec)) {
     if (o.resume) {
@@ -94,6 +116,12 @@ EpisodeStore::EpisodeStore(const EpisodeStoreOptions& o) : options_(o), parts_(p
 
 std::string EpisodeStore::part_path(int64_t i) const {
   return (fs::path(parts_) / (episode_name(options_.kind, i) + ".h5")).string();
+}
+
+void EpisodeStore::visit_existing(const std::function<void(int64_t, const h5::Group&)>& visit) const {
+  h5::File f = h5::File::open(options_.out);
+  const h5::Group group = f.open_group("data");
+  for (int64_t i = 0; i < options_.episodes; ++i) visit(i, group.open_group(episode_name(options_.kind, i)));
 }
 
 void EpisodeStore::write(int64_t index, const EpisodeRecord& record, const std::function<void(h5::Group&)>& annotate) const {
@@ -133,6 +161,7 @@ void EpisodeStore::assemble(DatasetInfo info, const std::function<void(int64_t, 
       names.push_back(name);
     }
     finish(f, info, names);
+    group.set_attr("run_identity", identity_);
     f.close();
   }
   out.commit();

@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/interrupt.h"
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
 #include "ipress/base/output_lock.h"
@@ -198,8 +199,11 @@ PolicyConfig policy_config(const TrainOptions& o, const DemoSet& train) {
 }
 
 // One training run: the policy, its EMA copy, the optimiser and the log, step by step.
-// Until the last step, the EMA weights go to ema_state, never to out_path: an interrupted run
-// leaves no file at out_path that looks like a finished policy.
+// Until the last step, the EMA weights go to one of two slots (<out>.ema-a / .ema-b.safetensors),
+// never to out_path: an interrupted run leaves no file at out_path that looks like a finished
+// policy. The train state (raw weights, AdamW, step) is written last and names the slot that holds
+// the EMA weights of its step; the next checkpoint writes the other slot. So a kill at any moment
+// leaves a train state whose EMA weights and log are of its own step.
 class Trainer {
  public:
   Trainer(const TrainOptions& o, const DemoSet& train, const DemoSet& valid, const PolicyConfig& cfg,
@@ -209,7 +213,7 @@ class Trainer {
         policy_(cfg, init_gen_), ema_policy_(cfg, init_gen_),
         opt_(policy_.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6}), ema_(ema_policy_),
         schedule_(o.lr, std::min(o.warmup_steps, o.steps), o.steps),
-        train_state_(o.out_path + ".train.safetensors"), ema_state_(o.out_path + ".ema-partial.safetensors") {
+        train_state_(o.out_path + ".train.safetensors") {
     if (sampler_.size() == 0)
       throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
     fit_normalizers();
@@ -220,11 +224,15 @@ class Trainer {
 
   /// Continues from train_state (weights, optimiser, step), the EMA weights and the log.
   void resume() {
-    if (!std::filesystem::exists(train_state_)) throw Error("--resume: no " + train_state_ + " to resume from");
-    step_ = io::load_checkpoint(train_state_, policy_, kPolicyModelType, cfg_.to_json(), &opt_).step;
-    // (runs written before ema_state existed kept the EMA weights at out_path)
-    io::load_checkpoint(std::filesystem::exists(ema_state_) ? ema_state_ : o_.out_path, ema_policy_, kPolicyModelType,
-                        cfg_.to_json());
+    const io::CheckpointMeta state = io::load_checkpoint(train_state_, policy_, kPolicyModelType, cfg_.to_json(), &opt_);
+    step_ = state.step;
+    io::load_checkpoint(ema_path_of(state), ema_policy_, kPolicyModelType, cfg_.to_json());
+    ema_slot_ = state.extra.count("ema_weights") && state.extra.at("ema_weights") == "ema-a" ? 1 : 0;
+    // the loss of the steps since the last log row (a state saved on a stop request between rows)
+    if (state.extra.count("log.acc_n")) {
+      acc_ = std::stod(state.extra.at("log.acc"));
+      acc_n_ = std::stoll(state.extra.at("log.acc_n"));
+    }
     ema_.set_optimization_step(step_);
     std::ifstream log(o_.out_path + ".log.jsonl");
     for (std::string line; std::getline(log, line);) {
@@ -235,33 +243,49 @@ class Trainer {
     }
   }
 
+  /// True once resume() found the training finished (every step done, the policy written).
+  bool finished() const { return step_ >= o_.steps && std::filesystem::exists(o_.out_path); }
+  /// The result of the finished training, from its log.
+  TrainResult logged_result() const {
+    TrainResult r;
+    r.steps_done = step_;
+    if (!rows_.empty()) r.first_loss = rows_.front().loss, r.last_loss = rows_.back().loss;
+    for (const auto& row : rows_)
+      if (row.val_loss >= 0) r.val_loss = row.val_loss;
+    return r;
+  }
+
   /// Trains until step `stop`, logging and checkpointing on the way.
   TrainResult train_until(int64_t stop) {
     TrainResult result;
     ProgressBar bar("train-policy", o_.steps, "steps", o_.progress);
     bar.advance(step_, false);
     policy_.train();
-    double acc = 0;
-    int64_t acc_n = 0;
     bool first_logged = false;
     while (step_ < stop) {
       const double loss = train_step();
-      acc += loss;
-      ++acc_n;
+      acc_ += loss;
+      ++acc_n_;
       bar.advance();
       const bool val_now = o_.val_every > 0 && step_ % o_.val_every == 0;
       if (step_ % std::max<int64_t>(1, o_.log_every) == 0 || step_ == stop || val_now) {
-        LogRow r{step_, acc / double(acc_n), schedule_.lr(step_ - 1), -1};
+        LogRow r{step_, acc_ / double(acc_n_), schedule_.lr(step_ - 1), -1};
         if (val_now || step_ == stop) r.val_loss = validation_loss(ema_policy_, valid_, val_sampler_, o_.batch_size, o_.seed);
         if (!first_logged) result.first_loss = r.loss;
         first_logged = true;
         result.last_loss = r.loss;
         if (r.val_loss >= 0) result.val_loss = r.val_loss;
         rows_.push_back(r);
-        acc = 0;
-        acc_n = 0;
+        acc_ = 0;
+        acc_n_ = 0;
       }
       if (o_.checkpoint_every > 0 && step_ % o_.checkpoint_every == 0 && step_ < o_.steps) save();
+      if (stop_requested() && step_ < o_.steps) {
+        save();
+        bar.finish("stopped");
+        throw_if_stop_requested("train-policy", "at step " + std::to_string(step_) + " of " + std::to_string(o_.steps),
+                                "its state is saved: rerun with --resume to continue");
+      }
     }
     save();
     char extra[128];
@@ -297,7 +321,22 @@ class Trainer {
     return double(loss.item());
   }
 
-  // The EMA weights (at out_path once finished), the raw weights with the optimiser, the log.
+  // Where the EMA weights of a train state's step are: the slot it names, or out_path once
+  // finished; states written before the slots existed used one partial file (or out_path).
+  std::string ema_path_of(const io::CheckpointMeta& state) const {
+    const auto it = state.extra.find("ema_weights");
+    if (it == state.extra.end()) {
+      const std::string legacy = o_.out_path + ".ema-partial.safetensors";
+      return std::filesystem::exists(legacy) ? legacy : o_.out_path;
+    }
+    if (it->second == "final") return o_.out_path;
+    if (it->second != "ema-a" && it->second != "ema-b")
+      throw Error(train_state_ + ": ema_weights '" + it->second + "' is none of ema-a, ema-b, final");
+    return o_.out_path + "." + it->second + ".safetensors";
+  }
+
+  // The EMA weights (at out_path once finished, else into the free slot), the log, then the raw
+  // weights with the optimiser and the name of the EMA file (the commit point).
   void save() {
     io::CheckpointMeta meta;
     meta.model_type = kPolicyModelType;
@@ -313,10 +352,9 @@ class Trainer {
       meta.extra[kAstTaskKey] = o_.ast_task;
     }
     const bool finished = step_ >= o_.steps;
-    io::save_checkpoint(finished ? o_.out_path : ema_state_, ema_policy_, meta);
-    meta.extra["weights"] = "raw";
-    io::save_checkpoint(train_state_, policy_, meta, &opt_);
-    if (finished) std::filesystem::remove(ema_state_);
+    const char* slot = ema_slot_ == 0 ? "ema-a" : "ema-b";
+    const std::string slot_path = o_.out_path + "." + slot + ".safetensors";
+    io::save_checkpoint(finished ? o_.out_path : slot_path, ema_policy_, meta);
     std::string text;
     for (const auto& r : rows_) {
       nlohmann::json j = {{"step", r.step}, {"loss", r.loss}, {"lr", r.lr}};
@@ -325,6 +363,21 @@ class Trainer {
     }
     write_text_atomic(o_.out_path + ".log.jsonl", text);
     write_text_atomic(o_.out_path + ".loss.svg", loss_svg(rows_));
+    meta.extra["weights"] = "raw";
+    meta.extra["ema_weights"] = finished ? "final" : slot;
+    if (acc_n_ > 0) {
+      char acc[40];
+      std::snprintf(acc, sizeof acc, "%.17g", acc_);
+      meta.extra["log.acc"] = acc;
+      meta.extra["log.acc_n"] = std::to_string(acc_n_);
+    }
+    io::save_checkpoint(train_state_, policy_, meta, &opt_);
+    ema_slot_ = 1 - ema_slot_;
+    if (finished) {
+      std::error_code ec;
+      for (const char* s : {"ema-a", "ema-b", "ema-partial"})
+        std::filesystem::remove(o_.out_path + "." + s + ".safetensors", ec);
+    }
   }
 
   const TrainOptions& o_;
@@ -337,7 +390,10 @@ class Trainer {
   optim::AdamW opt_;
   optim::EmaModel ema_;
   const optim::CosineWarmupSchedule schedule_;
-  const std::string train_state_, ema_state_;
+  const std::string train_state_;
+  int ema_slot_ = 0;  // 0: the next checkpoint writes ema-a, 1: ema-b
+  double acc_ = 0;    // loss summed over the steps since the last log row
+  int64_t acc_n_ = 0;
   int64_t step_ = 0;
   std::vector<LogRow> rows_;
 };
@@ -358,7 +414,18 @@ TrainResult train_policy(const TrainOptions& o) {
   const DemoSet train = load_demos(o.data_path, train_eps, o.strategy, o.features, o.feature_hint);
   const DemoSet valid = valid_eps.empty() ? DemoSet{} : load_demos(o.data_path, valid_eps, o.strategy, o.features, o.feature_hint);
   Trainer trainer(o, train, valid, policy_config(o, train), Generator::derive(o.seed, 0));
-  if (o.resume) trainer.resume();
+  // --resume of a run killed before its first checkpoint: nothing to resume, so it starts over.
+  if (o.resume && !std::filesystem::exists(o.out_path + ".train.safetensors"))
+    std::fprintf(stderr, "train-policy: no %s.train.safetensors to resume from: training from the start\n",
+                 o.out_path.c_str());
+  else if (o.resume) {
+    trainer.resume();
+    if (trainer.finished()) {
+      std::fprintf(stderr, "train-policy: %s is trained to %lld steps already: nothing to do\n", o.out_path.c_str(),
+                   static_cast<long long>(o.steps));
+      return trainer.logged_result();
+    }
+  }
   return trainer.train_until(o.stop_after > 0 ? std::min(o.steps, o.stop_after) : o.steps);
 }
 

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "ipress/base/interrupt.h"
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
 #include "ipress/base/rng.h"
@@ -118,6 +119,29 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   so.overwrite = opt.overwrite;
   so.what = "evaluate";
   data::EpisodeStore store(so);  // checks the output, takes its lock, reuses or clears the parts
+  EvaluationSummary summary;
+  summary.rollouts = opt.rollouts;
+  std::vector<double> peaks;
+  int64_t successes = 0;
+  auto count = [&](int64_t, const data::h5::Group& g) {
+    if (g.attr_bool("success")) {
+      ++successes;
+      peaks.push_back(g.attr_double("peak_fz"));
+    }
+    summary.protective_stops += g.attr_bool("protective_stop") ? 1 : 0;
+    summary.timeouts += g.attr_bool("timeout") ? 1 : 0;
+  };
+  auto conclude = [&] {
+    summary.success = success_rate(successes, opt.rollouts);
+    if (!peaks.empty()) summary.peak_fz = summarize(peaks);
+  };
+  if (store.complete()) {
+    store.visit_existing(count);
+    conclude();
+    std::fprintf(stderr, "evaluate: %s is complete already (made with these settings): nothing to do\n%s\n", opt.out.c_str(),
+                 format_summary(opt.policy_name, summary).c_str());
+    return summary;
+  }
 
   ProgressBar bar("evaluate", opt.rollouts, "rollouts", opt.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet);
   if (store.resumed() > 0) bar.advance(store.resumed(), false);
@@ -152,26 +176,16 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
                    std::to_string((100 * done_successes + done / 2) / done) + "%");
     bar.advance();
   });
+  throw_if_stop_requested("evaluate", "with " + std::to_string(store.resumed() + done) + " of " +
+                                          std::to_string(opt.rollouts) + " rollouts done",
+                          "they are kept in " + data::EpisodeStore::parts_dir(opt.out) + ": rerun with --resume to continue");
 
-  EvaluationSummary summary;
-  summary.rollouts = opt.rollouts;
-  std::vector<double> peaks;
-  int64_t successes = 0;
   data::DatasetInfo info;
   info.env_json = env;
   store.assemble(
-      info,
-      [&](int64_t, const data::h5::Group& g) {
-        if (g.attr_bool("success")) {
-          ++successes;
-          peaks.push_back(g.attr_double("peak_fz"));
-        }
-        summary.protective_stops += g.attr_bool("protective_stop") ? 1 : 0;
-        summary.timeouts += g.attr_bool("timeout") ? 1 : 0;
-      },
+      info, count,
       [&](data::h5::File& file, const data::DatasetInfo& full, const std::vector<std::string>& names) {
-        summary.success = success_rate(successes, opt.rollouts);
-        if (!peaks.empty()) summary.peak_fz = summarize(peaks);
+        conclude();
         data::finish_dataset(file, full, names, {});
         write_evaluation_attrs(file.open_group("data"), opt, successes, summary);
       });

@@ -423,7 +423,8 @@ class Experiment {
                                        : nn::AstPooling::Cls;
     if (pooling == nn::AstPooling::Cls) s.settings["train_policy"].erase("ast_pooling");
     const std::string train_state = policy.string() + ".train.safetensors";
-    s.partial = {train_state, policy.string() + ".ema-partial.safetensors", policy.string() + ".log.jsonl",
+    s.partial = {train_state, policy.string() + ".ema-a.safetensors", policy.string() + ".ema-b.safetensors",
+                 policy.string() + ".ema-partial.safetensors", policy.string() + ".log.jsonl",
                  policy.string() + ".loss.svg"};
     s.can_resume = [train_state] { return fs::exists(train_state); };
     const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;

@@ -14,12 +14,14 @@
 #include <thread>
 
 #include <fcntl.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
+#include "ipress/base/interrupt.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/kernels/gemm.h"
 
@@ -70,6 +72,16 @@ std::string arg_number(double v) {
 
 /// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
 /// (128 + signal when killed). Thread-safe (posix_spawn, no library state touched).
+namespace {
+std::mutex g_children_mu;
+std::set<pid_t> g_children;  // child processes running now
+}  // namespace
+
+void signal_children(int sig) {
+  std::lock_guard<std::mutex> lock(g_children_mu);
+  for (pid_t pid : g_children) ::kill(pid, sig);
+}
+
 int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log) {
   std::vector<std::string> all;
   all.push_back(executable);
@@ -85,9 +97,19 @@ int run_child(const std::string& executable, const std::vector<std::string>& arg
   const int rc = posix_spawn(&pid, executable.c_str(), &fa, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
   if (rc != 0) throw Error(executable + ": cannot start a child process (" + std::strerror(rc) + ")");
+  {
+    std::lock_guard<std::mutex> lock(g_children_mu);
+    g_children.insert(pid);
+  }
   int status = 0;
-  while (waitpid(pid, &status, 0) < 0)
-    if (errno != EINTR) throw Error(executable + ": waitpid failed (" + std::strerror(errno) + ")");
+  int waited = 0;
+  while ((waited = waitpid(pid, &status, 0)) < 0 && errno == EINTR) {
+  }
+  {
+    std::lock_guard<std::mutex> lock(g_children_mu);
+    g_children.erase(pid);
+  }
+  if (waited < 0) throw Error(executable + ": waitpid failed (" + std::strerror(errno) + ")");
   if (WIFEXITED(status)) return WEXITSTATUS(status);
   return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : 1;
 }
@@ -221,6 +243,15 @@ bool Runner::finish(Invocation& inv, Pending& pd, double seconds) {
   return true;
 }
 
+void Runner::stopped(Invocation& inv, Pending& pd, const std::string& why) {
+  pd.out.status = "stopped";
+  inv.summary.stages.push_back(pd.out);
+  inv.summary.seconds = inv.elapsed();
+  inv.on_progress(inv.summary);
+  throw Interrupted("pipeline stage '" + stages_[pd.index].name + "' " + why +
+                    "\n(run the same command again: the run resumes from this stage)");
+}
+
 void Runner::fail(const Pending& pd) const {
   throw Error("pipeline stage '" + stages_[pd.index].name + "' failed: " + pd.error +
               "\n(the run resumes from this stage: run the same command again)");
@@ -230,6 +261,8 @@ void Runner::run_here(Invocation& inv, Pending& pd) {
   const auto ts = std::chrono::steady_clock::now();
   try {
     stages_[pd.index].run(pd.resume);
+  } catch (const Interrupted& e) {
+    stopped(inv, pd, e.what());
   } catch (const std::exception& e) {
     pd.error = e.what();
   }
@@ -275,12 +308,19 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
     });
   };
   while (next < todo.size() && active < slots) start(next++);
+  bool forwarded = false;
   while (active > 0) {
     std::vector<size_t> done;
     {
       std::unique_lock<std::mutex> lock(mu);
-      cv.wait(lock, [&] { return !ended.empty(); });
+      cv.wait_for(lock, std::chrono::milliseconds(200), [&] { return !ended.empty(); });
       done.swap(ended);
+    }
+    // A SIGTERM to the pipeline alone is passed on (Ctrl-C reaches the children's process group
+    // itself); each child saves what it can and stops.
+    if (stop_requested() && !forwarded) {
+      if (stop_signal() == SIGTERM) signal_children(SIGTERM);
+      forwarded = true;
     }
     for (size_t w : done) {
       workers[w].join();
@@ -298,6 +338,9 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
   };
   std::stable_sort(inv.summary.stages.begin() + static_cast<std::ptrdiff_t>(first_outcome), inv.summary.stages.end(),
                    [&](const StageOutcome& a, const StageOutcome& b) { return order(a) < order(b); });
+  if (stop_requested())
+    throw Interrupted("pipeline: stopped by a signal while " + std::to_string(todo.size()) + " stages ran as children" +
+                      "\n(run the same command again: the run resumes the stages that did not finish)");
   if (failed) fail(*failed);
 }
 

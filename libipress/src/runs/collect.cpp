@@ -1,9 +1,11 @@
 #include "ipress/runs/collect.h"
 
+#include <atomic>
 #include <chrono>
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/interrupt.h"
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
 #include "ipress/base/rng.h"
@@ -50,27 +52,37 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
   data::EpisodeStore store(so);  // checks the output, takes its lock, reuses or clears the parts
   const std::vector<int64_t>& todo = store.todo();
   const int64_t resumed = store.resumed();
+  CollectSummary summary;
+  summary.episodes = opt.episodes;
+  summary.resumed = resumed;
+  auto count = [&](int64_t, const data::h5::Group& g) {
+    summary.successes += g.attr_bool("success") ? 1 : 0;
+    summary.steps += g.attr_int("num_samples");
+  };
+  if (store.complete()) {
+    store.visit_existing(count);
+    std::fprintf(stderr, "collect: %s is complete already (made with these settings): nothing to do\n", opt.out.c_str());
+    return summary;
+  }
 
   ProgressBar bar("collect", opt.episodes, "episodes", opt.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet);
   if (resumed > 0) bar.advance(resumed, false);
 
+  std::atomic<int64_t> written{0};
   for_each_item(todo, opt.threads, [&](int64_t i, int w) {
     store.write(i, source(episode_seed(opt.seed, i), i, w));
+    ++written;
     bar.advance();
   });
+  throw_if_stop_requested("collect", "with " + std::to_string(resumed + written.load()) + " of " +
+                                         std::to_string(opt.episodes) + " episodes done",
+                          "they are kept in " + data::EpisodeStore::parts_dir(opt.out) + ": rerun with --resume to continue");
 
   // Merge in episode order into <out> (through <out>.tmp).
-  CollectSummary summary;
-  summary.episodes = opt.episodes;
-  summary.resumed = resumed;
   data::DatasetInfo info;
   info.env_json = env_json;
   store.assemble(
-      info,
-      [&](int64_t, const data::h5::Group& g) {
-        summary.successes += g.attr_bool("success") ? 1 : 0;
-        summary.steps += g.attr_int("num_samples");
-      },
+      info, count,
       [&](data::h5::File& f, const data::DatasetInfo& full, const std::vector<std::string>& names) {
         std::vector<std::string> train, valid;
         data::split_train_valid(names, opt.valid_fraction, opt.seed, train, valid);

@@ -8,7 +8,9 @@
 // renames <out>.tmp onto <out> and removes the parts. A process killed at any moment therefore
 // leaves either no file at <out> or a complete one. <out>.parts/run.json holds the run's identity
 // (every setting that decides the episodes' content); a later run with resume reuses the parts
-// of an identical run and refuses those of another.
+// of an identical run and refuses those of another. The finished file keeps the identity as the
+// /data attribute run_identity, so that resuming a run that had finished finds it complete (a
+// kill between the rename and the caller's own bookkeeping loses nothing).
 //
 // One writer per output: the store holds the OutputLock of <out> for its lifetime.
 // Errors (ipress::Error naming the path, nothing written at <out>): missing or read-only output
@@ -49,6 +51,11 @@ class EpisodeStore {
   /// The indices still to be produced, ascending; and how many complete parts were reused.
   const std::vector<int64_t>& todo() const { return todo_; }
   int64_t resumed() const { return resumed_; }
+  /// True when resume found <out> finished by a run with the same identity: nothing to do
+  /// (visit_existing reads it; write and assemble must not be called).
+  bool complete() const { return complete_; }
+  /// visit(i, group) for every episode of the finished <out>, in index order.
+  void visit_existing(const std::function<void(int64_t, const h5::Group&)>& visit) const;
 
   /// Writes episode i to its part; annotate (may be empty) adds attributes to its group. Safe to
   /// call from several threads at once (for different i).
@@ -65,8 +72,10 @@ class EpisodeStore {
   EpisodeStoreOptions options_;
   std::unique_ptr<OutputLock> lock_;
   std::string parts_;
+  std::string identity_;  // canonical JSON text
   std::vector<int64_t> todo_;
   int64_t resumed_ = 0;
+  bool complete_ = false;
 };
 
 }  // namespace ipress::data

@@ -12,8 +12,11 @@
 //   validation loss (EMA model, eval mode, fixed seed) on /mask/valid windows every val_every steps.
 // Outputs: <out> (EMA policy checkpoint; metadata adds strategy, preset, horizons, crop, AST hash
 //   through the config; written only once the last step is done), <out>.train.safetensors (raw
-//   weights + AdamW state + EMA step, for --resume), <out>.ema-partial.safetensors (the EMA weights
-//   of an unfinished run, at each checkpoint_every and at stop_after; removed when <out> is written), <out>.log.jsonl (one {"step","loss","lr"[,"val_loss"]} object per logged step),
+//   weights + AdamW state + step, for --resume; written last at every checkpoint, it names the file
+//   with the EMA weights of its step), <out>.ema-a / .ema-b.safetensors (the EMA weights of an
+//   unfinished run, the two slots written in turn at each checkpoint_every and at stop_after, so a
+//   kill while one is written leaves the other, which the train state names; removed when <out>
+//   is written), <out>.log.jsonl (one {"step","loss","lr"[,"val_loss"]} object per logged step),
 //   <out>.loss.svg (training and validation loss curves). All written via temporary names.
 // Same seed and thread count -> same weights. Errors (missing file, strategy needing features
 // without a FeatureSource, too-short episodes) are ipress::Error with a clear message.

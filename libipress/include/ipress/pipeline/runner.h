@@ -76,6 +76,9 @@ class Runner {
   /// Validates a stage that ran and writes its completion record; false if it failed.
   bool finish(Invocation& inv, Pending& pending, double seconds);
   [[noreturn]] void fail(const Pending& pending) const;
+  /// A stage stopped on request: recorded as "stopped", then Interrupted (the record stays
+  /// "started", so the next run resumes the stage).
+  [[noreturn]] void stopped(Invocation& inv, Pending& pending, const std::string& why);
   void run_here(Invocation& inv, Pending& pending);
   /// A group's stages as child processes, `slots` at a time.
   void run_children(Invocation& inv, std::vector<Pending>& todo, int slots);
@@ -99,6 +102,8 @@ std::string arg_number(double v);
 /// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
 /// (128 + signal when killed). Thread-safe.
 int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log);
+/// Sends sig to every child process run_child is waiting for.
+void signal_children(int sig);
 /// The time now as "2026-12-24T03:07:20Z".
 std::string utc_now();
 
