@@ -78,7 +78,12 @@ int main(int argc, char** argv) {
     return 128 + (ipress::stop_signal() > 0 ? ipress::stop_signal() : 2);
   } catch (const ipress::Error& e) {
     std::fprintf(stderr, "ipress: error: %s\n", e.what());
-    return 1;
+    // Not through exit(): after a failed write (a full disk) libhdf5 1.10.8 keeps the dataset
+    // whose close failed and crashes closing it again in its atexit handler. Everything of ours
+    // is closed or removed by now; stdout and stderr are flushed.
+    std::fflush(stdout);
+    std::fflush(stderr);
+    std::_Exit(1);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "ipress: unexpected error: %s\n", e.what());
     return 1;

@@ -67,7 +67,15 @@ for i in $(seq 1 "$n"); do
   d="$work/k$i" && rm -rf "$d" && mkdir -p "$d"
   frac=$(( 2 + RANDOM % 97 ))  # 2..98 %
   delay=$(echo "scale=3; $t_ref * $frac / 100" | bc)
-  { (cd "$d" && exec timeout -s KILL "$delay" "$ipress" $(args $out) >/dev/null 2>&1); } 2>/dev/null && killed=no || killed=yes
+  # in its own process group (setsid), so that the kill takes its child stages too, like a crash
+  (cd "$d" && exec setsid "$ipress" $(args $out) >/dev/null 2>&1) &
+  pid=$!
+  end=$(echo "$(date +%s.%N) + $delay" | bc)
+  while kill -0 "$pid" 2>/dev/null && (( $(echo "$(date +%s.%N) < $end" | bc) )); do sleep 0.01; done
+  killed=no
+  if kill -0 "$pid" 2>/dev/null; then kill -KILL -- "-$pid" 2>/dev/null; killed=yes; fi
+  wait "$pid" 2>/dev/null || true
+  while kill -0 -- "-$pid" 2>/dev/null; do sleep 0.01; done  # every process of the group gone
   state="absent"
   if [[ -e $d/$out ]]; then
     state="present"

@@ -1,8 +1,9 @@
 #pragma once
-// Test helper: start the ipress binary in a child process and SIGKILL it once a condition holds
-// (e.g. "the first parts are written"), to test that a killed stage leaves no half-written output
-// and resumes.
+// Test helpers for the reliability tests: start the ipress binary in a child process and SIGKILL
+// it (or send it a signal) once a condition holds, e.g. "the first parts are written", or run it
+// with a file-size limit that makes its writes fail as on a full disk.
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -22,8 +23,9 @@ struct KillResult {
   int status = 0;       // waitpid status
 };
 
-/// Runs `ipress args...` (output discarded) and kills it with SIGKILL as soon as ready() is true,
-/// polling every 10 ms for at most timeout_s.
+/// Runs `ipress args...` (output discarded, in its own process group) and kills the group with
+/// SIGKILL as soon as ready() is true, polling every 10 ms for at most timeout_s; returns once
+/// every process of the group is gone.
 inline KillResult run_and_kill_when(const std::vector<std::string>& args, const std::function<bool()>& ready,
                                     double timeout_s = 120) {
   const std::string bin = ipress_binary();
@@ -32,6 +34,7 @@ inline KillResult run_and_kill_when(const std::vector<std::string>& args, const 
   const pid_t pid = ::fork();
   if (pid < 0) return {};
   if (pid == 0) {
+    ::setpgid(0, 0);  // its own process group: the kill takes the child stages it starts too
     std::vector<char*> argv;
     for (auto& a : all) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -44,9 +47,11 @@ inline KillResult run_and_kill_when(const std::vector<std::string>& args, const 
   while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < timeout_s) {
     if (::waitpid(pid, &r.status, WNOHANG) == pid) return r;
     if (ready()) {
-      ::kill(pid, SIGKILL);
+      ::kill(-pid, SIGKILL);
       ::waitpid(pid, &r.status, 0);
       r.killed = WIFSIGNALED(r.status);
+      // every process of the group gone (their locks released) before the caller reruns
+      while (::kill(-pid, 0) == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
       return r;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -107,6 +112,47 @@ inline SignalResult run_and_signal_when(const std::vector<std::string>& args, co
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  std::FILE* f = std::fopen(log.c_str(), "r");
+  if (f) {
+    char buf[4096];
+    size_t n = 0;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) r.output.append(buf, n);
+    std::fclose(f);
+  }
+  std::remove(log.c_str());
+  return r;
+}
+
+}  // namespace ipress::testing
+
+namespace ipress::testing {
+
+/// Runs `ipress args...` with its file sizes limited to max_file_bytes (RLIMIT_FSIZE, SIGXFSZ
+/// ignored, so a write past the limit fails with EFBIG as on a full disk); returns exit code and
+/// output.
+inline CommandResult run_with_file_limit(const std::vector<std::string>& args, long max_file_bytes) {
+  const std::string bin = ipress_binary();
+  const std::string log = "/tmp/ipress_limited_" + std::to_string(::getpid()) + ".log";
+  std::vector<std::string> all = {bin};
+  all.insert(all.end(), args.begin(), args.end());
+  CommandResult r;
+  const pid_t pid = ::fork();
+  if (pid < 0) return r;
+  if (pid == 0) {
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (std::freopen(log.c_str(), "w", stdout) == nullptr || ::dup2(::fileno(stdout), 2) < 0) ::_exit(126);
+    ::signal(SIGXFSZ, SIG_IGN);
+    struct rlimit lim {};
+    lim.rlim_cur = lim.rlim_max = static_cast<rlim_t>(max_file_bytes);
+    if (::setrlimit(RLIMIT_FSIZE, &lim) != 0) ::_exit(125);
+    ::execv(bin.c_str(), argv.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   std::FILE* f = std::fopen(log.c_str(), "r");
   if (f) {

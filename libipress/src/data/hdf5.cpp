@@ -1,5 +1,6 @@
 #include "ipress/data/hdf5.h"
 
+#include <cerrno>
 #include <hdf5.h>
 
 #include <cstring>
@@ -27,14 +28,25 @@ struct SilenceHdf5 {
     H5PLset_loading_state(0);
   }
 };
-void silence() { static SilenceHdf5 once; }
+// The thread-safe libhdf5 keeps an error stack (and its printing) per thread: every thread that
+// calls into HDF5 (collect's and evaluate's workers) silences its own.
+void silence() { thread_local SilenceHdf5 once; }
 
 Handle checked(hid_t id, int kind, const std::string& what) {
   if (id < 0) throw Error(what);
   return Handle(id, kind);
 }
+// What the operating system said about a failed write, when it was about the storage (HDF5's own
+// error stack is silenced and says nothing the user can act on).
+std::string storage_reason() {
+  const int err = errno;
+  if (err == ENOSPC || err == EFBIG || err == EDQUOT || err == EIO || err == EROFS)
+    return std::string(" (") + std::strerror(err) + ")";
+  return "";
+}
+
 void check(herr_t status, const std::string& what) {
-  if (status < 0) throw Error(what);
+  if (status < 0) throw Error(what + storage_reason());
 }
 
 template <typename T>
@@ -535,7 +547,7 @@ void File::close() {
   if (!handle_.valid()) return;
   // close explicitly so an error is reported rather than swallowed by the destructor
   const herr_t st = H5Fclose(handle_.release());
-  check(st, file_ + ": error while closing (disk full?)");
+  if (st < 0) throw Error(file_ + ": error while closing" + (storage_reason().empty() ? " (disk full?)" : storage_reason()));
 }
 
 // ---- explicit instantiations -------------------------------------------------------------------
