@@ -32,6 +32,19 @@ std::string bytes(const fs::path& p) {
   return std::string(std::istreambuf_iterator<char>(f), {});
 }
 
+// args with --out out appended.
+std::vector<std::string> with(std::vector<std::string> args, const std::string& out) {
+  args.insert(args.end(), {"--out", out});
+  return args;
+}
+
+// The shell command line of `ipress args...`.
+std::string line(const std::vector<std::string>& args) {
+  std::string s = ipress_binary();
+  for (const auto& x : args) s += " '" + x + "'";
+  return s;
+}
+
 // Two episode files with the same episodes, stream for stream (HDF5 files themselves may differ in
 // bytes: object headers record times).
 void expect_same_episodes(const fs::path& a, const fs::path& b) {
@@ -77,15 +90,6 @@ TempDir* KillResume::dir_ = nullptr;
 TEST_F(KillResume, FinetuneAstResumesAfterTheLastEpochToTheSameDetector) {
   const std::vector<std::string> args = {"finetune-ast", "--data", file("demos.h5"), "--init", file("gen.safetensors"),
                                          "--epochs", "6", "--max-steps-per-epoch", "3", "--batch", "2", "--threads", "2"};
-  auto with = [&](std::vector<std::string> a, const std::string& out) {
-    a.insert(a.end(), {"--out", out});
-    return a;
-  };
-  auto line = [](const std::vector<std::string>& a) {
-    std::string s = ipress_binary();
-    for (const auto& x : a) s += " '" + x + "'";
-    return s;
-  };
   const std::string ref = file("ft_ref/click.safetensors"), out = file("ft_kill/click.safetensors");
   fs::create_directories(fs::path(ref).parent_path());
   fs::create_directories(fs::path(out).parent_path());
@@ -106,15 +110,6 @@ TEST_F(KillResume, TrainPolicyRedoesAtMostOneCheckpointIntervalAndEndsEqual) {
   const std::vector<std::string> args = {"train-policy", "--data", file("demos.h5"), "--strategy", "oracle",
                                          "--encoder", "tiny", "--steps", "60", "--checkpoint-every", "10",
                                          "--batch", "4", "--threads", "2", "--seed", "3"};
-  auto with = [&](std::vector<std::string> a, const std::string& out) {
-    a.insert(a.end(), {"--out", out});
-    return a;
-  };
-  auto line = [](const std::vector<std::string>& a) {
-    std::string s = ipress_binary();
-    for (const auto& x : a) s += " '" + x + "'";
-    return s;
-  };
   const std::string ref = file("tp_ref/policy.safetensors"), out = file("tp_kill/policy.safetensors");
   fs::create_directories(fs::path(ref).parent_path());
   fs::create_directories(fs::path(out).parent_path());
@@ -169,15 +164,6 @@ TEST_F(KillResume, SigtermDuringTrainingSavesTheStateAndTheResumeEndsEqual) {
   const std::vector<std::string> args = {"train-policy", "--data", file("demos.h5"), "--strategy", "oracle",
                                          "--encoder", "tiny", "--steps", "150", "--checkpoint-every", "1000",
                                          "--batch", "4", "--threads", "2", "--seed", "4"};
-  auto with = [&](std::vector<std::string> a, const std::string& out) {
-    a.insert(a.end(), {"--out", out});
-    return a;
-  };
-  auto line = [](const std::vector<std::string>& a) {
-    std::string s = ipress_binary();
-    for (const auto& x : a) s += " '" + x + "'";
-    return s;
-  };
   const std::string ref = file("term_ref/policy.safetensors"), out = file("term/policy.safetensors");
   fs::create_directories(fs::path(ref).parent_path());
   fs::create_directories(fs::path(out).parent_path());
@@ -219,10 +205,7 @@ TEST_F(KillResume, SigintDuringCollectKeepsTheFinishedEpisodes) {
   EXPECT_NE(s.output.find("stopped by SIGINT (Ctrl-C) with"), std::string::npos) << s.output;
   EXPECT_NE(s.output.find("--resume"), std::string::npos) << s.output;
   EXPECT_FALSE(fs::exists(out));
-  std::vector<std::string> again = args;
-  std::string cmd = ipress_binary();
-  for (const auto& a : again) cmd += " '" + a + "'";
-  auto r = run_command(cmd + " --resume");
+  auto r = run_command(line(args) + " --resume");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(ipress::data::DatasetReader(out).episodes().size(), 8u);
 }

@@ -18,6 +18,29 @@
 
 namespace ipress::testing {
 
+/// The text of a log file, which is then removed.
+inline std::string read_and_remove(const std::string& log) {
+  std::string text;
+  if (std::FILE* f = std::fopen(log.c_str(), "r")) {
+    char buf[4096];
+    size_t n = 0;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, n);
+    std::fclose(f);
+  }
+  std::remove(log.c_str());
+  return text;
+}
+
+/// In a forked child: stdout and stderr to log, then exec the ipress binary with args.
+[[noreturn]] inline void exec_ipress(std::vector<std::string> all, const std::string& log) {
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  if (std::freopen(log.c_str(), "w", stdout) == nullptr || ::dup2(::fileno(stdout), 2) < 0) ::_exit(126);
+  ::execv(argv[0], argv.data());
+  ::_exit(127);
+}
+
 struct KillResult {
   bool killed = false;  // false: the process ended by itself before the condition held
   int status = 0;       // waitpid status
@@ -83,14 +106,7 @@ inline SignalResult run_and_signal_when(const std::vector<std::string>& args, co
   const pid_t pid = ::fork();
   SignalResult r;
   if (pid < 0) return r;
-  if (pid == 0) {
-    std::vector<char*> argv;
-    for (auto& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    if (std::freopen(log.c_str(), "w", stdout) == nullptr || ::dup2(::fileno(stdout), 2) < 0) ::_exit(126);
-    ::execv(bin.c_str(), argv.data());
-    ::_exit(127);
-  }
+  if (pid == 0) exec_ipress(all, log);
   int status = 0;
   auto t0 = std::chrono::steady_clock::now();
   while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < 120) {
@@ -113,14 +129,7 @@ inline SignalResult run_and_signal_when(const std::vector<std::string>& args, co
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  std::FILE* f = std::fopen(log.c_str(), "r");
-  if (f) {
-    char buf[4096];
-    size_t n = 0;
-    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) r.output.append(buf, n);
-    std::fclose(f);
-  }
-  std::remove(log.c_str());
+  r.output = read_and_remove(log);
   return r;
 }
 
@@ -140,28 +149,16 @@ inline CommandResult run_with_file_limit(const std::vector<std::string>& args, l
   const pid_t pid = ::fork();
   if (pid < 0) return r;
   if (pid == 0) {
-    std::vector<char*> argv;
-    for (auto& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    if (std::freopen(log.c_str(), "w", stdout) == nullptr || ::dup2(::fileno(stdout), 2) < 0) ::_exit(126);
     ::signal(SIGXFSZ, SIG_IGN);
     struct rlimit lim {};
     lim.rlim_cur = lim.rlim_max = static_cast<rlim_t>(max_file_bytes);
     if (::setrlimit(RLIMIT_FSIZE, &lim) != 0) ::_exit(125);
-    ::execv(bin.c_str(), argv.data());
-    ::_exit(127);
+    exec_ipress(all, log);
   }
   int status = 0;
   ::waitpid(pid, &status, 0);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  std::FILE* f = std::fopen(log.c_str(), "r");
-  if (f) {
-    char buf[4096];
-    size_t n = 0;
-    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) r.output.append(buf, n);
-    std::fclose(f);
-  }
-  std::remove(log.c_str());
+  r.output = read_and_remove(log);
   return r;
 }
 
