@@ -1,8 +1,10 @@
 // A full disk (RLIMIT_FSIZE with SIGXFSZ ignored: writes past the limit fail with EFBIG, as with
 // ENOSPC on a full filesystem): one clear error naming the file and the reason, exit status 1 and
 // no crash, nothing at the final path, an existing output untouched, and the run resumable once
-// there is room again.
+// there is room again. A read-only filesystem (a read-only tmpfs, where the test may mount one):
+// one clear error naming the path, exit status 1, nothing written.
 #include <gtest/gtest.h>
+#include <sys/mount.h>
 
 #include <filesystem>
 
@@ -66,4 +68,38 @@ TEST(DiskFull, TrainPolicyNamesTheCheckpointThatCouldNotBeWritten) {
   EXPECT_NE(r.output.find("File too large"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out));
   for (const auto& e : fs::directory_iterator(dir.path)) EXPECT_NE(e.path().extension(), ".tmp") << e.path();
+}
+
+TEST(ReadOnly, EveryStageNamesThePathItCannotWrite) {
+  TempDir dir;
+  const std::string ro = dir.file("ro");
+  fs::create_directories(ro);
+  // Permissions do not stop root (the tests' usual user here), a read-only mount does.
+  if (::mount("tmpfs", ro.c_str(), "tmpfs", MS_RDONLY, "size=1m") != 0)
+    GTEST_SKIP() << "cannot mount a read-only tmpfs here (not root?)";
+  struct Unmount {
+    std::string path;
+    ~Unmount() { ::umount2(path.c_str(), MNT_DETACH); }
+  } unmount{ro};  // also when an assertion ends the test early, so the temporary directory goes
+  auto r = run_command(ipress_binary() + " collect --image-size 24x32 --episodes 2 --threads 2 --seed 5 --out " +
+                       dir.file("demos.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  struct Case {
+    std::string args, names;
+  };
+  const std::vector<Case> cases = {
+      {"collect --image-size 24x32 --episodes 2 --out " + ro + "/d.h5", ro + "/d.h5"},
+      {"evaluate --expert --image-size 24x32 --rollouts 1 --out " + ro + "/e.h5", ro + "/e.h5"},
+      {"train-policy --data " + dir.file("demos.h5") + " --strategy oracle --encoder tiny --steps 2 --batch 2 --out " +
+           ro + "/p.safetensors",
+       ro + "/p.safetensors"},
+      {"pipeline --preset micro --out " + ro + "/run", ro + "/run"},
+  };
+  for (const Case& c : cases) {
+    r = run_command(ipress_binary() + " " + c.args);
+    EXPECT_EQ(r.exit_code, 1) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.names), std::string::npos) << "the message names the path: " << r.output;
+    EXPECT_NE(r.output.find("ipress: error:"), std::string::npos) << r.output;
+  }
+  EXPECT_TRUE(fs::is_empty(ro)) << "nothing written";
 }
