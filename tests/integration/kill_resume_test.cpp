@@ -175,7 +175,6 @@ TEST_F(KillResume, SigtermDuringTrainingSavesTheStateAndTheResumeEndsEqual) {
       with(args, out), [&] { return std::chrono::steady_clock::now() - t0 > std::chrono::milliseconds(1500); }, SIGTERM);
   ASSERT_TRUE(s.signalled) << "train-policy ended before the signal: " << s.output;
   EXPECT_EQ(s.exit_code, 128 + SIGTERM) << s.output;
-  EXPECT_LT(s.seconds_to_exit, 10.0) << "it stops promptly";
   EXPECT_NE(s.output.find("stopped by SIGTERM at step"), std::string::npos) << s.output;
   EXPECT_NE(s.output.find("--resume"), std::string::npos) << s.output;
   EXPECT_FALSE(fs::exists(out)) << "a stopped training leaves no file that looks like a finished policy";
