@@ -1,20 +1,19 @@
-// ipress features: cached AST embeddings, logits and predicted state per step (data/feature_cache.h).
+// ipress features: cached AST embeddings, logits and predicted state per step (ast/features.h,
+// data/feature_cache.h; its flags are ast::feature_cache_options()).
 #include "commands.h"
 #include "ipress/ast/features.h"
-#include "ipress/data/feature_cache.h"
+#include "option_cli.h"
 
 namespace ipress::apps {
 
 void add_features_command(CLI::App& app) {
   auto o = std::make_shared<ast::FeatureCacheOptions>();
   CLI::App* sub = app.add_subcommand("features", "cache AST embeddings, logits and predicted state per step");
-  sub->add_option("--data", o->data, "episode file (HDF5)")->required();
-  sub->add_option("--ast", o->ast, "AST checkpoint")->required();
-  sub->add_option("--out", o->out, "feature cache (HDF5)")->required();
-  sub->add_option("--batch", o->batch, "windows per forward pass")->capture_default_str();
-  sub->add_option("--threads", o->threads, "threads (0: all cores)")->capture_default_str();
-  sub->add_flag("--force", o->force, "rebuild even if the cache is up to date");
-  sub->callback([o]() { ast::ensure_feature_cache(*o); });
+  const auto print = add_table_options(sub, o, ast::feature_cache_options());
+  sub->callback([o, print]() {
+    if (*print) return print_options(*o, ast::feature_cache_options());
+    ast::ensure_feature_cache(*o);
+  });
 }
 
 }  // namespace ipress::apps

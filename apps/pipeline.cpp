@@ -12,7 +12,9 @@ namespace ipress::apps {
 
 void add_pipeline_command(CLI::App& app) {
   struct Args {
-    std::string preset = "quick", out, strategies;
+    std::string preset = "quick", out, strategies, config;
+    std::vector<std::string> sets;
+    bool dry_run = false;
     int64_t episodes = 0, rollouts = 0, policy_steps = 0, policy_batch = 0;
     int weak_epochs = 0;
     pipeline::PipelineOptions options;
@@ -22,7 +24,17 @@ void add_pipeline_command(CLI::App& app) {
       "pipeline", "the whole experiment, resumable: collect -> pretrain-ast -> finetune-ast -> train-policy -> "
                   "evaluate -> wasserstein-report");
   sub->add_option("--preset", a->preset, "micro (test size) | quick (~30 min on 2 cores) | paper")->capture_default_str();
+  sub->add_option("--config", a->config,
+                  "replay a recorded run: its run.json's preset (every stage's settings), seeds, strategies, sweep "
+                  "(instead of --preset; the other options still apply on top)");
   sub->add_option("--out", a->options.out, "run directory (runs/NAME); re-running resumes it")->required();
+  sub->add_option("--set", a->sets,
+                  "override any stage setting, STAGE.KEY=VALUE (stages: collect, pretrain_ast, finetune_ast, "
+                  "train_policy, evaluate, sweep; keys as in run.json's preset), e.g. --set train_policy.lr=3e-4; "
+                  "repeatable");
+  sub->add_flag("--dry-run", a->dry_run,
+                "print what would run and why, each stage with its ipress command, and exit (nothing is run, "
+                "written or removed)");
   sub->add_flag("--ablations", a->options.ablations, "also the vision-only and oracle policies");
   sub->add_option("--strategies", a->strategies, "comma-separated strategies instead of the paper's four (+ ablations)");
   sub->add_option("--threads", a->options.threads, "threads (0: all cores)")->capture_default_str();
@@ -49,20 +61,38 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
   sub->callback([a, sub]() {
+    auto given = [sub](const char* name) { return sub->get_option(name)->count() > 0; };
+    if (given("--config") && given("--preset")) throw CLI::ValidationError("--config", "give one of --config and --preset");
     pipeline::PipelineOptions o = a->options;
+    if (given("--config")) {
+      const pipeline::PipelineOptions recorded = pipeline::options_from_run_record(a->config);
+      o.preset = recorded.preset;
+      if (!given("--seed")) o.seed = recorded.seed;
+      if (!given("--seeds")) o.seeds = recorded.seeds;
+      if (!given("--sweep")) o.sweep = recorded.sweep;
+      if (!given("--ablations")) o.ablations = recorded.ablations;
+      if (!given("--import-hf")) o.import_hf = recorded.import_hf;
+      if (!given("--strategies")) o.strategies = recorded.strategies;
+    } else {
+      o.preset = pipeline::pipeline_preset(a->preset);
+    }
     o.executable = self_executable();
     o.command_line = command_line();
-    o.preset = pipeline::pipeline_preset(a->preset);
     // Given overrides replace the preset's values (run_pipeline rejects unusable ones).
-    auto given = [sub](const char* name) { return sub->get_option(name)->count() > 0; };
-    if (given("--episodes")) o.preset.episodes = a->episodes;
-    if (given("--rollouts")) o.preset.rollouts = a->rollouts;
-    if (given("--policy-steps")) o.preset.policy_steps = a->policy_steps;
-    if (given("--policy-batch")) o.preset.policy_batch = a->policy_batch;
-    if (given("--weak-detector-epochs")) o.preset.weak_finetune_epochs = a->weak_epochs;
+    if (given("--episodes")) o.preset.collect.episodes = a->episodes;
+    if (given("--rollouts")) o.preset.evaluate.rollouts = a->rollouts;
+    if (given("--policy-steps")) o.preset.train.steps = a->policy_steps;
+    if (given("--policy-batch")) o.preset.train.batch_size = a->policy_batch;
+    if (given("--weak-detector-epochs")) o.preset.sweep.weak_finetune_epochs = a->weak_epochs;
+    for (const std::string& assignment : a->sets) o.preset.set(assignment);
     std::stringstream ss(a->strategies);
     for (std::string s; std::getline(ss, s, ',');)
       if (!s.empty()) o.strategies.push_back(s);
+    if (a->dry_run) {
+      std::printf("pipeline: dry run, preset %s -> %s\n%s", o.preset.name.c_str(), o.out.c_str(),
+                  pipeline::format_plan(pipeline::plan_pipeline(o)).c_str());
+      return;
+    }
     const pipeline::PipelineSummary summary = pipeline::run_pipeline(o);
     std::printf("%s", pipeline::format_summary(summary).c_str());
   });

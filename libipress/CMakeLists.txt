@@ -81,6 +81,8 @@ foreach(row IN LISTS IPRESS_LAYER_TABLE)
 endforeach()
 
 add_dependencies(ipress_base ipress_commit)
+# base/option_table.h, a public header, is written with nlohmann::json (header-only).
+target_link_libraries(ipress_base PUBLIC nlohmann_json::nlohmann_json)
 target_compile_definitions(ipress_sim PRIVATE IPRESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 file(WRITE ${PROJECT_BINARY_DIR}/generated/layers.txt "${IPRESS_LAYER_GRAPH}")
 set(IPRESS_LAYER_GRAPH_FILE ${PROJECT_BINARY_DIR}/generated/layers.txt PARENT_SCOPE)

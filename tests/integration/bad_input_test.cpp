@@ -281,7 +281,6 @@ TEST(BadInput, EveryKindGetsOneClearMessageAnExitCodeAndNoOutput) {
       {"text as WAV", "spectrogram " + p("text.wav") + " --out " + p("s3.h5"), 1, p("text.wav"), p("s3.h5")},
       // options out of range (exit 1, the option named)
       {"negative episode count", "collect --episodes -1 --out " + p("c1.h5"), 1, "--episodes", p("c1.h5")},
-      {"image size not HxW", "collect --episodes 1 --image-size 12 --out " + p("c2.h5"), 1, "--image-size", p("c2.h5")},
       {"valid fraction above 1", "collect --episodes 2 --valid-fraction 2 --out " + p("c3.h5"), 1, "--valid-fraction",
        p("c3.h5")},
       {"zero rollouts", "evaluate --expert --rollouts 0 --out " + p("e10.h5"), 1, "--rollouts", p("e10.h5")},
@@ -305,6 +304,7 @@ TEST(BadInput, EveryKindGetsOneClearMessageAnExitCodeAndNoOutput) {
       // malformed command lines (exit 2, CLI11's message)
       {"unknown option", "collect --episodes 1 --frobnicate --out " + p("c4.h5"), 2, "--frobnicate", p("c4.h5")},
       {"number that is not a number", "collect --episodes abc --out " + p("c5.h5"), 2, "--episodes", p("c5.h5")},
+      {"image size not HxW", "collect --episodes 1 --image-size 12 --out " + p("c2.h5"), 2, "--image-size", p("c2.h5")},
       {"missing required option", "collect --out " + p("c6.h5"), 2, "--episodes", p("c6.h5")},
       {"value outside an option's set", "train-policy --data " + demos + " --strategy oracle --ast-pooling mean --out " +
                                             p("o7.safetensors"),

@@ -405,7 +405,7 @@ TEST(ClickFinetune, PressEmphasisCountsTheWindowsAroundEachPress) {
   std::ifstream rf(dir.file("e.json"));
   EXPECT_EQ(nlohmann::json::parse(rf)["press_emphasis"]["weight"].get<int>(), 4);
   EXPECT_EQ(d.epoch_windows, windows);
-  o.press_emphasis = 0;
+  o.press_emphasis = -1;
   try { finetune_ast(o); FAIL(); } catch (const Error& e) { EXPECT_NE(std::string(e.what()).find("press-emphasis"), std::string::npos) << e.what(); }
 }
 

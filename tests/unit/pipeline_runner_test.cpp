@@ -117,7 +117,7 @@ TEST(PipelineRunner, SkipsWhatIsUpToDateAndRerunsWhatIsStale) {
   f.c_settings = {{"size", 2}};  // settings changed
   const PipelineSummary s2 = f.run();
   EXPECT_EQ(f.statuses(s2), (V{"a:skipped", "b:skipped", "c:ran"}));
-  EXPECT_EQ(s2.stages[2].reason, "settings changed");
+  EXPECT_EQ(s2.stages[2].reason, "settings changed (size 1 -> 2)");
 
   fs::remove(f.dir / "a.out");  // a missing output: a reruns, so does b
   EXPECT_EQ(f.statuses(f.run()), (V{"a:ran", "b:ran", "c:skipped"}));
@@ -181,12 +181,13 @@ TEST(PipelineRunner, ChildSlotsRunAGroupAtOnceAndReportInStageOrder) {
       const fs::path out = s.outputs.front();
       s.run = [](bool) { FAIL() << "a grouped stage runs as a child"; };
       // k = 0 sleeps, so a later job ends first: outcomes must still come in stage order
-      s.child_args = [out, k, fail_at](bool, int threads) {
+      s.command = [out, k, fail_at](bool, int threads) {
         const std::string body = k == fail_at ? "echo broken >&2; exit 3"
                                               : (k == 0 ? "sleep 0.3; " : "") + std::string("echo threads=") +
                                                     std::to_string(threads) + " > '" + out.string() + "'";
         return std::vector<std::string>{"-c", body};
       };
+      s.options = [k](bool, int threads) { return json{{"k", k}, {"threads", threads}}; };
       s.validate = [out] {
         if (!fs::exists(out)) throw Error(out.string() + " missing");
       };

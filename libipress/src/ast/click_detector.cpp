@@ -280,9 +280,9 @@ FinetuneSettings resolve_settings(const FinetuneOptions& o) {
   if (o.motor_mix > 0 && !(o.motor_max_speed_mps > 0))
     throw Error("finetune-ast: motor_max_speed_mps must be > 0 when mixing motor sound");
   if (s.max_steps_per_epoch < 0) throw Error("finetune-ast: --max-steps-per-epoch must be >= 0");
-  s.emphasis = o.press_emphasis.value_or(1);
+  s.emphasis = o.press_emphasis == 0 ? 1 : o.press_emphasis;
   if (s.emphasis < 1 || o.onset_steps < 0 || o.contact_steps < 0)
-    throw Error("finetune-ast: --press-emphasis must be >= 1 (1: off) and the onset/contact step counts >= 0");
+    throw Error("finetune-ast: --press-emphasis must be >= 1 (1: off; 0: the preset's) and the onset/contact step counts >= 0");
   s.epochs = o.epochs > 0 ? o.epochs : (quick ? 16 : 10);
   s.lr = o.lr > 0 ? o.lr : (o.preset == "paper" ? 1e-5 : 2e-4);
   s.report_path = o.report;

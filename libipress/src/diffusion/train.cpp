@@ -217,7 +217,7 @@ class Trainer {
     if (sampler_.size() == 0)
       throw Error(o.data_path + ": episodes too short for horizon " + std::to_string(cfg.horizons.horizon));
     fit_normalizers();
-    policy_.set_color_jitter(o.color_jitter);
+    policy_.set_color_jitter(o.color_jitter ? vision::policy_color_jitter() : vision::ColorJitterOptions{});
     ema_policy_.load_state_dict(policy_.state_dict());
     ema_policy_.eval();
   }

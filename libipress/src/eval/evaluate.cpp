@@ -148,7 +148,7 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   }
   if (!ast_path.empty()) {
     LiveAudioConfig probe;
-    probe.latency_s = options.audio_latency_s;
+    probe.latency_s = options.audio_latency_ms / 1000.0;
     probe.mic_rate_hz = options.cell.mic.sample_rate_hz;
     const auto block = static_cast<int64_t>(std::llround(probe.mic_rate_hz / options.cell.control_rate_hz));
     const auto preroll = static_cast<int64_t>(std::llround(options.cell.mic_preroll_s * probe.mic_rate_hz));
@@ -156,7 +156,7 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   }
   // load once up front (bad files fail before any output), then one copy per further worker
   auto first = diffusion::load_policy(path);
-  const double latency = options.audio_latency_s;
+  const double latency = options.audio_latency_ms / 1000.0;
   if (options.inference_steps < 0) throw Error("evaluate: --inference-steps must be >= 0");
   if (options.ddpm && options.inference_steps > 0)
     throw Error("evaluate: --inference-steps is DDIM's; DDPM always runs all training steps");

@@ -59,7 +59,7 @@ std::string identity_json(const EvaluateOptions& o, const std::string& env) {
   run["strategy"] = o.strategy;
   run["condition"] = o.condition;
   run["training_seed"] = o.training_seed;
-  run["audio_latency_s"] = o.audio_latency_s;
+  run["audio_latency_s"] = o.audio_latency_ms / 1000.0;
   run["inference_steps"] = o.inference_steps;
   run["ddpm"] = o.ddpm;
   run["matmul_precision"] = std::string(kernels::to_string(kernels::matmul_precision()));
@@ -74,7 +74,7 @@ void write_evaluation_attrs(data::h5::Group d, const EvaluateOptions& opt, int64
   if (!opt.condition.empty()) d.set_attr("condition", opt.condition);
   if (!opt.training_seed.empty()) d.set_attr("training_seed", opt.training_seed);
   if (opt.audio_latency_effective_s >= 0) {
-    d.set_attr("audio_latency_ms", 1000.0 * opt.audio_latency_s);
+    d.set_attr("audio_latency_ms", opt.audio_latency_ms);
     d.set_attr("audio_latency_effective_ms", 1000.0 * opt.audio_latency_effective_s);
   }
   d.set_attr("rollouts", opt.rollouts);

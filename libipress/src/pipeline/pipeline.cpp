@@ -114,19 +114,19 @@ struct Policy {
 void check_options(const PipelineOptions& o) {
   if (o.out.empty()) throw Error("pipeline: --out DIR is required");
   const PipelinePreset& p = o.preset;
-  if (p.episodes < 2) throw Error("pipeline: --episodes must be >= 2 (train and valid split), got " + std::to_string(p.episodes));
-  if (p.rollouts < 1) throw Error("pipeline: --rollouts must be >= 1, got " + std::to_string(p.rollouts));
-  if (p.policy_steps < 1) throw Error("pipeline: --policy-steps must be >= 1, got " + std::to_string(p.policy_steps));
-  if (p.policy_batch < 1) throw Error("pipeline: --policy-batch must be >= 1, got " + std::to_string(p.policy_batch));
+  if (p.collect.episodes < 2) throw Error("pipeline: --episodes must be >= 2 (train and valid split), got " + std::to_string(p.collect.episodes));
+  if (p.evaluate.rollouts < 1) throw Error("pipeline: --rollouts must be >= 1, got " + std::to_string(p.evaluate.rollouts));
+  if (p.train.steps < 1) throw Error("pipeline: --policy-steps must be >= 1, got " + std::to_string(p.train.steps));
+  if (p.train.batch_size < 1) throw Error("pipeline: --policy-batch must be >= 1, got " + std::to_string(p.train.batch_size));
   if (o.parallel_training < 0)
     throw Error("pipeline: --parallel-training must be >= 0 (0: one per thread), got " + std::to_string(o.parallel_training));
   if (o.seeds < 1) throw Error("pipeline: --seeds must be >= 1, got " + std::to_string(o.seeds));
-  if (p.weak_finetune_epochs < 0)
+  if (p.sweep.weak_finetune_epochs < 0)
     throw Error("pipeline: --weak-detector-epochs must be >= 0 (0: no weaker detector), got " +
-                std::to_string(p.weak_finetune_epochs));
+                std::to_string(p.sweep.weak_finetune_epochs));
   pipeline_strategies(o);  // throws listing the names
   if (o.sweep)
-    for (const auto& sname : p.sweep_strategies) diffusion::parse_strategy(sname);  // throws listing the names
+    for (const auto& sname : p.sweep.strategies) diffusion::parse_strategy(sname);  // throws listing the names
   if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
     throw Error(o.import_hf + ": Hugging Face AST file not found");
 }
@@ -138,22 +138,19 @@ class Experiment {
   explicit Experiment(const PipelineOptions& o)
       : o(o), p(o.preset), seeds(o.seeds), strategies(pipeline_strategies(o)),
         threads(o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()))),
-        dir(o.out), runner(runner_options(o, threads)), preset_json(json::parse(p.to_json())) {
+        dir(o.out), runner(runner_options(o, threads)), preset_json(p.to_json()) {
     if (o.sweep)
       for (const auto& n : strategies)
-        if (std::count(p.sweep_strategies.begin(), p.sweep_strategies.end(), n)) sweep_strategies.push_back(n);
-    need_generic_feats = needs(diffusion::Strategy::GenericEmbedding);
-    need_click_feats = needs(diffusion::Strategy::DeepFusionEmbedding) || needs(diffusion::Strategy::DeepFusionLogits);
+        if (std::count(p.sweep.strategies.begin(), p.sweep.strategies.end(), n)) sweep_strategies.push_back(n);
+    need_generic_feats = needs_features(strategies, "generic");
+    need_click_feats = needs_features(strategies, "click");
     // finetune-ast's final evaluation runs the detector over every window already (unless balanced
     // sampling evaluates a sample), so it writes the click feature cache too: no features stage.
-    finetune_writes_click_feats = need_click_feats && p.negatives_per_positive == 0;
-    weak_detector = !sweep_strategies.empty() && p.weak_finetune_epochs > 0;
-    weak_needs_feats = false;
-    if (weak_detector)
-      for (const auto& n : sweep_strategies)
-        weak_needs_feats = weak_needs_feats || diffusion::strategy_uses_features(diffusion::parse_strategy(n));
-    weak_condition = "weaker click detector (" + std::to_string(p.weak_finetune_epochs) +
-                     (p.weak_finetune_epochs == 1 ? " fine-tuning epoch)" : " fine-tuning epochs)");
+    finetune_writes_click_feats = need_click_feats && p.finetune.negatives_per_positive == 0;
+    weak_detector = !sweep_strategies.empty() && p.sweep.weak_finetune_epochs > 0;
+    weak_needs_feats = weak_detector && needs_features(sweep_strategies, "click");
+    weak_condition = "weaker click detector (" + std::to_string(p.sweep.weak_finetune_epochs) +
+                     (p.sweep.weak_finetune_epochs == 1 ? " fine-tuning epoch)" : " fine-tuning epochs)");
   }
 
   void print_header() const {
@@ -171,13 +168,13 @@ class Experiment {
     add_pretrain();
     // The click detector; with the sweep also a weaker one (fewer epochs, same seed and data), which
     // writes its own feature cache when deep fusion needs it.
-    add_finetune("finetune-ast", click, feats_click, p.finetune_epochs, finetune_writes_click_feats);
+    add_finetune("finetune-ast", click, feats_click, p.finetune.epochs, finetune_writes_click_feats);
     if (weak_detector)
-      add_finetune("finetune-ast weak", click_weak, feats_click_weak, p.weak_finetune_epochs,
-                   weak_needs_feats && p.negatives_per_positive == 0);
+      add_finetune("finetune-ast weak", click_weak, feats_click_weak, p.sweep.weak_finetune_epochs,
+                   weak_needs_feats && p.finetune.negatives_per_positive == 0);
     if (need_generic_feats) add_features("generic", generic, feats_generic, "pretrain-ast");
     if (need_click_feats && !finetune_writes_click_feats) add_features("click", click, feats_click, "finetune-ast");
-    if (weak_needs_feats && p.negatives_per_positive != 0)
+    if (weak_needs_feats && p.finetune.negatives_per_positive != 0)
       add_features("click-weak", click_weak, feats_click_weak, "finetune-ast weak");
     // The policies: every strategy at every training seed, then (sweep) the weak detector's. Seed
     // index 0 keeps the names and seed of a single-seed run, so such a run is seed 1 of a study.
@@ -191,6 +188,8 @@ class Experiment {
     add_evaluations();
     add_report();
   }
+
+  std::vector<PlannedStage> plan() { return runner.plan(); }
 
   PipelineSummary run() {
     started = utc_now();
@@ -209,17 +208,11 @@ class Experiment {
     return ro;
   }
   uint64_t seed_of(int64_t stage) const { return runs::episode_seed(o.seed, stage); }
-  bool needs(diffusion::Strategy want) const {
-    for (const auto& s : strategies)
-      if (diffusion::parse_strategy(s) == want) return true;
-    return false;
-  }
   // A feature cache is a stage's valid output when it was made from this AST over these demos.
   void validate_cache(const fs::path& cache, const fs::path& ast) const {
-    const data::FeatureCache c(cache.string());
-    require(c.matches(ast.string()), cache.string() + ": made from another AST than " + ast.string());
-    require(c.episodes() == data::DatasetReader(demos.string()).episodes(),
-            cache.string() + ": its episodes differ from " + demos.string() + "'s");
+    require(data::feature_cache_valid(cache.string(), data::file_content_hash(ast.string()),
+                                      data::DatasetReader(demos.string())),
+            cache.string() + ": not a feature cache of " + ast.string() + " over " + demos.string() + "'s episodes");
   }
   // What the report says made it.
   std::vector<std::pair<std::string, std::string>> provenance() const {
@@ -231,30 +224,43 @@ class Experiment {
             {"made", utc_now()}};
   }
 
+  // A stage's command and options from the function that makes its options (resume, threads):
+  // the in-process call, a child process and a dry run all take them from there.
+  template <class Options>
+  static void give_command(Stage& s, const OptionTable<Options>& table,
+                           std::function<Options(bool resume, int threads)> make) {
+    s.command = [&table, make](bool resume, int t) {
+      std::vector<std::string> a = {table.command()};
+      const std::vector<std::string> rest = table.to_argv(make(resume, t));
+      a.insert(a.end(), rest.begin(), rest.end());
+      return a;
+    };
+    s.options = [&table, make](bool resume, int t) { return table.to_json(make(resume, t), OptionScope::Full); };
+  }
+
   void add_collect() {
     Stage s;
     s.name = s.key = "collect";
     s.outputs = {demos};
-    s.settings = {{"collect", preset_json["collect"]}, {"seed", seed_of(1)}};
     s.partial = {demos.string() + ".parts"};
-    s.can_resume = [this] { return fs::exists(demos.string() + ".parts"); };
-    s.run = [&](bool resume) {
-      runs::CollectOptions c;
-      c.episodes = p.episodes;
+    std::function<runs::CollectOptions(bool, int)> make = [this](bool resume, int t) {
+      runs::CollectOptions c = p.collect;
       c.out = demos.string();
       c.seed = seed_of(1);
-      c.button_type = p.button_type;
-      c.image_height = p.image_height;
-      c.image_width = p.image_width;
-      c.threads = threads;
-      c.valid_fraction = p.valid_fraction;
+      c.threads = t;
       c.resume = resume;
       c.overwrite = !resume;
       c.progress = o.progress;
-      const runs::CollectSummary r = runs::collect(c);
+      return c;
+    };
+    s.settings = {{"collect", runs::collect_options().to_json(make(false, threads))}, {"seed", seed_of(1)}};
+    s.can_resume = [this] { return fs::exists(demos.string() + ".parts"); };
+    s.run = [this, make](bool resume) {
+      const runs::CollectSummary r = runs::collect(make(resume, threads));
       std::printf("   %lld episodes (%lld resumed), %lld successful, %lld steps\n", static_cast<long long>(r.episodes),
                   static_cast<long long>(r.resumed), static_cast<long long>(r.successes), static_cast<long long>(r.steps));
     };
+    give_command(s, runs::collect_options(), make);
     s.validate = [this] { data::validate_dataset(demos.string()); };
     runner.add(std::move(s));
   }
@@ -263,32 +269,27 @@ class Experiment {
     Stage s;
     s.name = s.key = "pretrain-ast";
     s.outputs = {generic};
-    s.settings = {{"pretrain_ast", preset_json["pretrain_ast"]}, {"seed", seed_of(2)}};
-    if (!o.import_hf.empty()) {
-      s.settings = {{"import_hf", fs::path(o.import_hf).filename().string()}, {"preset", p.ast_preset}};
-      s.inputs = {fs::path(o.import_hf)};
-    }
-    s.run = [&](bool) {
-      ast::PretrainOptions a;
-      a.preset = p.ast_preset;
-      a.tstride = p.ast_tstride;
-      a.fstride = p.ast_fstride;
+    std::function<ast::PretrainOptions(bool, int)> make = [this](bool, int t) {
+      ast::PretrainOptions a = p.pretrain;
       a.out = generic.string();
       a.report = (dir / "ast_generic.json").string();
-      a.steps = p.pretrain_steps;
-      a.batch = p.pretrain_batch;
-      a.valid_per_class = p.pretrain_valid_per_class;
-      a.mix_probability = p.pretrain_mix;
-      a.freq_mask = p.pretrain_freq_mask;
-      a.time_mask = p.pretrain_time_mask;
-      a.threads = threads;
+      a.threads = t;
       a.seed = seed_of(2);
       a.quiet = !o.progress;
       a.import_hf = o.import_hf;
-      const ast::PretrainReport r = ast::pretrain_ast(a);
+      return a;
+    };
+    s.settings = {{"pretrain_ast", ast::pretrain_options().to_json(make(false, threads))}, {"seed", seed_of(2)}};
+    if (!o.import_hf.empty()) {
+      s.settings = {{"import_hf", fs::path(o.import_hf).filename().string()}, {"preset", p.pretrain.preset}};
+      s.inputs = {fs::path(o.import_hf)};
+    }
+    s.run = [this, make](bool) {
+      const ast::PretrainReport r = ast::pretrain_ast(make(false, threads));
       std::printf("   held-out accuracy %.3f on %zu classes%s\n", r.accuracy, r.classes.size(),
                   r.mixture_clips > 0 ? (", mixture mAP " + std::to_string(r.mixture_map).substr(0, 5)).c_str() : "");
     };
+    give_command(s, ast::pretrain_options(), make);
     s.validate = [this] {
       const ast::AstCheckpoint c = ast::load_ast_checkpoint(generic.string());
       require(c.task == "generic", generic.string() + ": task '" + c.task + "', expected 'generic'");
@@ -304,36 +305,31 @@ class Experiment {
     if (write_feats) s.outputs.push_back(feats);
     s.inputs = {demos, generic};
     s.after = {"collect", "pretrain-ast"};
-    json settings = preset_json["finetune_ast"];
-    settings["epochs"] = epochs;  // the preset's for the detector itself (the same record as before the sweep)
-    s.settings = {{"finetune_ast", settings}, {"seed", seed_of(3)}};
-    s.can_resume = [out] { return fs::exists(out); };
     const fs::path report = fs::path(out).replace_extension(".json");
-    s.run = [&, out, feats, epochs, write_feats, report](bool resume) {
-      ast::FinetuneOptions f;
+    std::function<ast::FinetuneOptions(bool, int)> make = [this, out, feats, epochs, write_feats, report](bool resume,
+                                                                                                       int t) {
+      ast::FinetuneOptions f = p.finetune;
       f.data = demos.string();
       f.init = generic.string();
       f.out = out.string();
       f.report = report.string();
-      f.preset = p.finetune_preset;
-      f.epochs = epochs;
-      f.batch = p.finetune_batch;
-      f.threads = threads;
+      f.epochs = epochs;  // the preset's for the detector itself, fewer for the sweep's weaker one
+      f.threads = t;
       f.resume = resume;
-      f.probe = p.finetune_probe;
-      f.max_steps_per_epoch = p.finetune_max_steps_per_epoch;
-      f.negatives_per_positive = p.negatives_per_positive;
-      f.distractor_mix = p.finetune_distractor_mix;
-      f.motor_mix = p.finetune_motor_mix;
-      if (p.finetune_press_emphasis > 0) f.press_emphasis = p.finetune_press_emphasis;
       if (write_feats) f.features_out = feats.string();
       f.seed = seed_of(3);
       f.quiet = !o.progress;
-      const ast::FinetuneReport r = ast::finetune_ast(f);
+      return f;
+    };
+    s.settings = {{"finetune_ast", ast::finetune_options().to_json(make(false, threads))}, {"seed", seed_of(3)}};
+    s.can_resume = [out] { return fs::exists(out); };
+    s.run = [this, make](bool resume) {
+      const ast::FinetuneReport r = ast::finetune_ast(make(resume, threads));
       std::printf("   click detector valid F1 %.3f, FN rate %.3f (%lld windows)\n", r.valid.f1, r.valid.fn_rate,
                   static_cast<long long>(r.valid.n));
     };
-    s.validate = [&, out, feats, write_feats] {
+    give_command(s, ast::finetune_options(), make);
+    s.validate = [this, out, feats, write_feats] {
       const ast::AstCheckpoint c = ast::load_ast_checkpoint(out.string());
       require(c.task == "click" && c.model->config().num_classes == 1,
               out.string() + ": not a one-logit click detector (task '" + c.task + "')");
@@ -349,42 +345,55 @@ class Experiment {
     s.outputs = {out};
     s.inputs = {demos, ast};
     s.after = {"collect", ast_stage};
-    s.settings = json::object();
-    s.run = [&, ast, out](bool) {
+    std::function<ast::FeatureCacheOptions(bool, int)> make = [this, ast, out](bool, int t) {
       ast::FeatureCacheOptions f;
       f.data = demos.string();
       f.ast = ast.string();
       f.out = out.string();
-      f.threads = threads;
+      f.threads = t;
       f.force = true;
       f.quiet = !o.progress;
-      ast::ensure_feature_cache(f);
+      return f;
     };
+    s.settings = ast::feature_cache_options().to_json(make(false, threads));
+    s.run = [this, make](bool) { ast::ensure_feature_cache(make(false, threads)); };
     // The same cache as `ipress features` (the two caches need each other's AST neither).
+    give_command(s, ast::feature_cache_options(), make);
     s.group = "features";
     s.child_log = out.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
-    s.child_args = [&, ast, out](bool, int child_threads) {
-      return std::vector<std::string>{"features", "--data", demos.string(), "--ast", ast.string(), "--out", out.string(),
-                                      "--threads", std::to_string(child_threads), "--force"};
-    };
-    s.validate = [&, ast, out] { validate_cache(out, ast); };
+    s.validate = [this, ast, out] { validate_cache(out, ast); };
     runner.add(std::move(s));
   }
 
+  // From the strategy's meaning (diffusion/ast_features.h: the AST task it needs, whether it reads
+  // cached features): the generic AST for task "generic", the click detector (the weak one for the
+  // sweep's weak policies) for "click"; finetune-ast writes the click caches itself unless
+  // balanced sampling leaves that to a features stage.
   Hearing hearing(diffusion::Strategy strat, bool weak) const {
     Hearing h;
-    if (strat == diffusion::Strategy::GenericEmbedding) {
-      h = {generic, feats_generic, "pretrain-ast", "features generic"};
-    } else if (weak && (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits)) {
-      h = {click_weak, feats_click_weak, "finetune-ast weak",
-           p.negatives_per_positive == 0 ? "finetune-ast weak" : "features click-weak"};
-    } else if (strat == diffusion::Strategy::DeepFusionEmbedding || strat == diffusion::Strategy::DeepFusionLogits) {
-      h = {click, feats_click, "finetune-ast", finetune_writes_click_feats ? "finetune-ast" : "features click"};
-    } else if (strat == diffusion::Strategy::SoftSensor) {
-      h.ast = weak ? click_weak : click, h.ast_stage = weak ? "finetune-ast weak" : "finetune-ast";
+    const std::string task = diffusion::required_ast_task(strat);
+    const bool feats = diffusion::strategy_uses_features(strat);
+    const bool finetune_writes = p.finetune.negatives_per_positive == 0;
+    if (task == "generic") {
+      h = {generic, feats ? feats_generic : fs::path(), "pretrain-ast", feats ? "features generic" : ""};
+    } else if (task == "click") {
+      h.ast = weak ? click_weak : click;
+      h.ast_stage = weak ? "finetune-ast weak" : "finetune-ast";
+      if (feats) {
+        h.cache = weak ? feats_click_weak : feats_click;
+        h.cache_stage = finetune_writes ? h.ast_stage : weak ? "features click-weak" : "features click";
+      }
     }
     return h;
+  }
+  // Whether a strategy of the run needs cached features of the AST of this task.
+  bool needs_features(const std::vector<std::string>& names, const std::string& task) const {
+    for (const auto& n : names) {
+      const diffusion::Strategy s = diffusion::parse_strategy(n);
+      if (diffusion::required_ast_task(s) == task && diffusion::strategy_uses_features(s)) return true;
+    }
+    return false;
   }
 
   void add_policy(const std::string& name, int k, bool weak) {
@@ -406,91 +415,52 @@ class Experiment {
     const diffusion::Strategy strat = q.strat;
     const fs::path policy = q.file;
     const fs::path ast = q.hear.ast, cache = q.hear.cache;
-    const std::string ast_stage = q.hear.ast_stage, cache_stage = q.hear.cache_stage, name = q.strategy;
-    const uint64_t seed = q.seed;
     Stage s;
     s.name = "train-policy " + q.label;
     s.key = stage_key(s.name);
     s.outputs = {policy};
     s.inputs = {demos};
     s.after = {"collect"};
-    if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
-    if (!cache_stage.empty() && cache_stage != ast_stage) s.after.push_back(cache_stage);
-    s.settings = {{"train_policy", preset_json["train_policy"]}, {"strategy", name}, {"seed", seed}};
-    // The pooling is an input of the embedding strategies only: the others' records stay as they were.
-    const nn::AstPooling pooling = diffusion::ast_feature_kind(strat) == diffusion::AstFeatureKind::Embedding
-                                       ? p.policy_ast_pooling
-                                       : nn::AstPooling::Cls;
-    if (pooling == nn::AstPooling::Cls) s.settings["train_policy"].erase("ast_pooling");
+    if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(q.hear.ast_stage);
+    if (!q.hear.cache_stage.empty() && q.hear.cache_stage != q.hear.ast_stage) s.after.push_back(q.hear.cache_stage);
     const std::string train_state = policy.string() + ".train.safetensors";
     s.partial = {train_state, policy.string() + ".ema-a.safetensors", policy.string() + ".ema-b.safetensors",
                  policy.string() + ".ema-partial.safetensors", policy.string() + ".log.jsonl",
                  policy.string() + ".loss.svg"};
     s.can_resume = [train_state] { return fs::exists(train_state); };
-    const int64_t checkpoint_every = p.policy_steps >= 200 ? std::max<int64_t>(100, p.policy_steps / 10) : 0;
-    s.run = [&, strat, policy, cache, seed, ast, checkpoint_every, pooling](bool resume) {
-      // The AST checked for the strategy's task, its feature cache (made by the features stage,
-      // reused here) and the source over it.
-      const diffusion::AstBinding bind = diffusion::bind_ast(strat, ast.string(), demos.string(), policy.string(),
-                                                             cache.string(), threads, !o.progress, pooling);
-      diffusion::TrainOptions t;
-      t.data_path = demos.string();
-      t.out_path = policy.string();
-      t.strategy = strat;
-      t.preset = p.policy_preset;
-      t.steps = p.policy_steps;
-      t.batch_size = p.policy_batch;
-      t.threads = threads;
-      t.resume = resume;
-      t.seed = seed;
-      t.warmup_steps = p.policy_warmup_steps;
-      t.checkpoint_every = checkpoint_every;
-      t.features = bind.features.get();
-      t.ast_path = bind.path;
-      t.ast_hash = bind.hash;
-      t.ast_task = bind.task;
-      t.encoder = p.policy_encoder;
-      t.down_dims = p.policy_down_dims;
-      t.crop_fraction = p.policy_crop_fraction;
-      t.keypoint_temperature = p.policy_keypoint_temperature;
-      t.pad_after = p.policy_pad_after;
-      t.low_dim_embed = p.policy_low_dim_embed;
-      t.ast_pooling = pooling;
-      if (p.policy_lr > 0) t.lr = p.policy_lr;
-      t.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
-      const diffusion::TrainResult r = diffusion::train_policy(t);
+    const int64_t steps = p.train.steps;
+    const int64_t checkpoint_every = steps >= 200 ? std::max<int64_t>(100, steps / 10) : 0;
+    const uint64_t seed = q.seed;
+    std::function<diffusion::TrainOptions(bool, int)> make = [this, strat, policy, ast, cache, seed,
+                                                              checkpoint_every](bool resume, int t) {
+      diffusion::TrainOptions x = p.train;
+      x.data_path = demos.string();
+      x.out_path = policy.string();
+      x.strategy = strat;
+      x.threads = t;
+      x.resume = resume;
+      x.seed = seed;
+      x.checkpoint_every = checkpoint_every;
+      x.ast_checkpoint = ast.string();
+      x.feature_cache = cache.string();
+      // The pooling is an input of the embedding strategies only: the others' records stay as they were.
+      if (diffusion::ast_feature_kind(strat) != diffusion::AstFeatureKind::Embedding) x.ast_pooling = nn::AstPooling::Cls;
+      x.progress = o.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet;
+      return x;
+    };
+    s.settings = {{"train_policy", diffusion::train_options().to_json(make(false, threads))},
+                  {"strategy", q.strategy},
+                  {"seed", seed}};
+    s.run = [this, make](bool resume) {
+      const diffusion::TrainResult r = diffusion::train_policy_with_ast(make(resume, threads));
       std::printf("   %lld steps, loss %.4g -> %.4g%s\n", static_cast<long long>(r.steps_done), r.first_loss,
                   r.last_loss, r.val_loss >= 0 ? (", valid " + std::to_string(r.val_loss)).c_str() : "");
     };
     // The same training as `ipress train-policy` (child process when trainings run at once).
+    give_command(s, diffusion::train_options(), make);
     s.child_log = policy.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
     s.group = "train-policy";
-    s.child_args = [&, name, policy, cache, seed, ast, checkpoint_every, pooling](bool resume, int child_threads) {
-      std::vector<std::string> a = {"train-policy", "--data", demos.string(), "--strategy", name,
-                                    "--out", policy.string(), "--preset", p.policy_preset,
-                                    "--steps", std::to_string(p.policy_steps), "--batch", std::to_string(p.policy_batch),
-                                    "--threads", std::to_string(child_threads), "--seed", std::to_string(seed),
-                                    "--warmup-steps", std::to_string(p.policy_warmup_steps), "--checkpoint-every",
-                                    std::to_string(checkpoint_every)};
-      if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
-      if (!cache.empty()) a.insert(a.end(), {"--features", cache.string()});
-      if (!p.policy_encoder.empty()) a.insert(a.end(), {"--encoder", p.policy_encoder});
-      if (!p.policy_down_dims.empty()) {
-        std::string d;
-        for (int64_t x : p.policy_down_dims) d += (d.empty() ? "" : ",") + std::to_string(x);
-        a.insert(a.end(), {"--down-dims", d});
-      }
-      if (p.policy_crop_fraction != 0) a.insert(a.end(), {"--crop-fraction", arg_number(p.policy_crop_fraction)});
-      if (p.policy_keypoint_temperature != 0)
-        a.insert(a.end(), {"--keypoint-temperature", arg_number(p.policy_keypoint_temperature)});
-      if (p.policy_pad_after >= 0) a.insert(a.end(), {"--pad-after", std::to_string(p.policy_pad_after)});
-      if (p.policy_low_dim_embed > 0) a.insert(a.end(), {"--low-dim-embed", std::to_string(p.policy_low_dim_embed)});
-      if (pooling != nn::AstPooling::Cls) a.insert(a.end(), {"--ast-pooling", nn::ast_pooling_name(pooling)});
-      if (p.policy_lr > 0) a.insert(a.end(), {"--lr", arg_number(p.policy_lr)});
-      if (resume) a.push_back("--resume");
-      return a;
-    };
     s.validate = [strat, policy, cache] {
       const auto pol = diffusion::load_policy(policy.string());
       require(pol->config().strategy == strat, policy.string() + ": strategy " +
@@ -507,63 +477,53 @@ class Experiment {
     const std::string name = q.strategy;
     const fs::path policy = q.file;
     std::string suffix = policy.stem().string().substr(std::string("policy_").size());
-    const bool other_latency = latency_ms != p.audio_latency_ms;
-    char lat[32];
-    std::snprintf(lat, sizeof lat, "%g", latency_ms);
-    if (other_latency) suffix += std::string("_lat") + lat;
+    const bool other_latency = latency_ms != p.evaluate.audio_latency_ms;
+    const std::string lat = option_detail::number_text(latency_ms);
+    if (other_latency) suffix += "_lat" + lat;
     const fs::path eval_file = dir / ("eval_" + suffix + ".h5");
     const fs::path ast = q.hear.ast;
-    const std::string ast_stage = q.hear.ast_stage;
     Stage s;
-    s.name = "evaluate " + q.label + (other_latency ? std::string(" at ") + lat + " ms" : "");
+    s.name = "evaluate " + q.label + (other_latency ? " at " + lat + " ms" : "");
     s.key = stage_key(s.name);
     s.outputs = {eval_file};
     s.inputs = {policy};
     s.after = {"train-policy " + q.label};
-    if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(ast_stage);
+    if (!ast.empty()) s.inputs.push_back(ast), s.after.push_back(q.hear.ast_stage);
     const uint64_t seed = seed_of(100);  // the same start poses for every policy
-    json evaluate = preset_json["evaluate"];
-    if (other_latency) evaluate["audio_latency_ms"] = latency_ms;
-    s.settings = {{"evaluate", evaluate}, {"button_type", p.button_type}, {"seed", seed}};
+    std::function<eval::EvaluateOptions(bool, int)> make = [this, name, policy, eval_file, ast, seed, latency_ms,
+                                                            condition](bool resume, int t) {
+      eval::EvaluateOptions e = p.evaluate;
+      e.policy_path = policy.string();
+      e.ast_path = ast.string();
+      e.out = eval_file.string();
+      e.seed = seed;
+      e.threads = t;
+      e.overwrite = true;
+      e.resume = resume;
+      e.progress = o.progress;
+      e.cell.button_type = p.collect.button_type;  // the demonstrations' cell
+      e.policy_name = name;
+      e.condition = condition;
+      e.audio_latency_ms = latency_ms;
+      return e;
+    };
+    s.settings = {{"evaluate", eval::evaluate_options().to_json(make(false, threads))},
+                  {"button_type", p.collect.button_type},
+                  {"seed", seed}};
     if (!condition.empty()) s.settings["condition"] = condition;
     // Finished rollouts of a killed attempt are kept (data/episode_store.h) and reused.
     s.partial = {data::EpisodeStore::parts_dir(eval_file.string())};
     s.can_resume = [eval_file] { return fs::exists(data::EpisodeStore::parts_dir(eval_file.string())); };
-    s.run = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool resume) {
-      eval::EvaluateOptions e;
-      e.rollouts = p.rollouts;
-      e.out = eval_file.string();
-      e.seed = seed;
-      e.threads = threads;
-      e.video_first = p.video_first;
-      e.overwrite = true;
-      e.resume = resume;
-      e.progress = o.progress;
-      e.cell.button_type = p.button_type;
-      if (p.rollout_time_limit_s > 0) e.expert.rollout.time_limit_s = p.rollout_time_limit_s;
-      e.policy_name = name;
-      e.condition = condition;
-      e.audio_latency_s = latency_ms / 1000.0;
-      const eval::EvaluationSummary r = eval::evaluate_checkpoint(e, policy.string(), ast.string());
+    s.run = [this, name, make](bool resume) {
+      const eval::EvaluationSummary r = eval::evaluate(make(resume, threads));
       std::printf("   %s\n", eval::format_summary(name, r).c_str());
     };
     // The same evaluation as `ipress evaluate` (its results do not depend on the thread count).
+    give_command(s, eval::evaluate_options(), make);
     s.child_log = eval_file.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
     s.group = "evaluate";
-    s.child_args = [&, name, policy, eval_file, ast, seed, latency_ms, condition](bool resume, int child_threads) {
-      std::vector<std::string> a = {"evaluate", "--policy", policy.string(), "--name", name,
-                                    "--rollouts", std::to_string(p.rollouts), "--out", eval_file.string(),
-                                    "--seed", std::to_string(seed), "--threads", std::to_string(child_threads),
-                                    "--video-first", std::to_string(p.video_first), "--overwrite",
-                                    "--button", p.button_type, "--audio-latency-ms", arg_number(latency_ms)};
-      if (p.rollout_time_limit_s > 0) a.insert(a.end(), {"--time-limit", arg_number(p.rollout_time_limit_s)});
-      if (!ast.empty()) a.insert(a.end(), {"--ast", ast.string()});
-      if (!condition.empty()) a.insert(a.end(), {"--condition", condition});
-      if (resume) a.push_back("--resume");
-      return a;
-    };
-    const int64_t rollouts = p.rollouts;
+    const int64_t rollouts = p.evaluate.rollouts;
     s.validate = [eval_file, name, rollouts] { validate_eval_file(eval_file, name, rollouts); };
     eval_stages.push_back(s.name);
     runner.add(std::move(s));
@@ -575,11 +535,11 @@ class Experiment {
   // detector's policies (condition "weaker click detector ...").
   void add_evaluations() {
     for (const Policy& q : policies)
-      if (!q.weak) add_evaluation(q, p.audio_latency_ms, "");
+      if (!q.weak) add_evaluation(q, p.evaluate.audio_latency_ms, "");
     for (const std::string& name : strategies) report_rows.insert(name);
     if (!o.sweep) return;
-    for (double lat : p.sweep_latencies_ms) {
-      if (lat == p.audio_latency_ms) continue;
+    for (double lat : p.sweep.latencies_ms) {
+      if (lat == p.evaluate.audio_latency_ms) continue;
       char c[64];
       std::snprintf(c, sizeof c, "audio latency %g ms", lat);
       for (const Policy& q : policies)
@@ -590,7 +550,7 @@ class Experiment {
     }
     for (const Policy& q : policies)
       if (q.weak) {
-        add_evaluation(q, p.audio_latency_ms, weak_condition);
+        add_evaluation(q, p.evaluate.audio_latency_ms, weak_condition);
         report_rows.insert(q.strategy + "|" + weak_condition);
       }
   }
@@ -619,7 +579,7 @@ class Experiment {
   void write_run_json(const PipelineSummary& sum) {
     json j;
     j["format"] = "ipress.pipeline_run";
-    j["version"] = 1;
+    j["version"] = 2;
     j["ipress_version"] = version_string();
     j["started_utc"] = started;
     j["updated_utc"] = utc_now();
@@ -630,6 +590,8 @@ class Experiment {
     j["commit"] = build_commit();
     j["command"] = o.command_line;
     j["threads"] = threads;
+    j["parallel_training"] = o.parallel_training;
+    j["import_hf"] = o.import_hf;
     j["matmul_precision"] = kernels::to_string(kernels::matmul_precision());
     j["ablations"] = o.ablations;
     j["strategies"] = strategies;
@@ -682,6 +644,65 @@ PipelineSummary run_pipeline(const PipelineOptions& o) {
   experiment.print_header();
   experiment.add_stages();
   return experiment.run();
+}
+
+std::vector<PlannedStage> plan_pipeline(const PipelineOptions& o) {
+  check_options(o);
+  Experiment experiment(o);
+  experiment.add_stages();
+  return experiment.plan();
+}
+
+std::string format_plan(const std::vector<PlannedStage>& plan) {
+  size_t w = 5;
+  for (const auto& st : plan) w = std::max(w, st.name.size());
+  std::string out;
+  int runs = 0;
+  for (const auto& st : plan) {
+    runs += st.action != "skip";
+    char buf[512];
+    std::snprintf(buf, sizeof buf, "  %-6s  %-*s  %s\n", st.action.c_str(), static_cast<int>(w), st.name.c_str(),
+                  st.reason.empty() ? "up to date" : st.reason.c_str());
+    out += buf;
+    if (!st.command.empty()) {
+      std::string line = "          ipress";
+      for (const auto& a : st.command)
+        line += " " + (a.empty() || a.find_first_of(" \t'\"") != std::string::npos ? "'" + a + "'" : a);
+      out += line + "\n";
+    }
+  }
+  return out + "  (" + std::to_string(runs) + " of " + std::to_string(plan.size()) + " stages would run; nothing was run)\n";
+}
+
+PipelineOptions options_from_run_record(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw Error(path + ": cannot open the run record");
+  std::ostringstream text;
+  text << f.rdbuf();
+  const json j = json::parse(text.str(), nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object() || j.value("format", "") != "ipress.pipeline_run")
+    throw Error(path + ": not a pipeline run record (run.json of `ipress pipeline`)");
+  const json preset = j.value("preset", json::object());
+  if (!preset.is_object() || !preset.contains("name") || !preset["name"].is_string())
+    throw Error(path + ": the run record has no preset name");
+  PipelineOptions o;
+  o.preset = pipeline_preset(preset["name"].get<std::string>());
+  o.preset.apply_json(preset, path);
+  auto get = [&](const char* key, auto& into) {
+    if (!j.contains(key)) return;
+    try {
+      into = j[key].get<std::decay_t<decltype(into)>>();
+    } catch (const json::exception&) {
+      throw Error(path + ": " + key + ": not a value of its kind (" + j[key].dump() + ")");
+    }
+  };
+  get("seed", o.seed);
+  get("seeds", o.seeds);
+  get("sweep", o.sweep);
+  get("ablations", o.ablations);
+  get("strategies", o.strategies);
+  get("import_hf", o.import_hf);
+  return o;
 }
 
 std::string format_summary(const PipelineSummary& s) {

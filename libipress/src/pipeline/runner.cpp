@@ -63,11 +63,25 @@ std::string utc_now() {
   return buf;
 }
 
-/// A number as a command-line argument that parses back to the same double.
-std::string arg_number(double v) {
-  char b[64];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
+std::string settings_change(const std::string& recorded, const json& current) {
+  const json old_json = json::parse(recorded, nullptr, /*allow_exceptions=*/false);
+  if (old_json.is_discarded() || !old_json.is_object()) return "unreadable recorded settings";
+  const json a = old_json.flatten(), b = current.flatten();
+  auto name = [](const std::string& pointer) {
+    std::string n = pointer.substr(1);
+    std::replace(n.begin(), n.end(), '/', '.');
+    return n;
+  };
+  std::vector<std::string> changes;
+  for (const auto& [k, v] : a.items())
+    if (!b.contains(k)) changes.push_back(name(k) + " " + v.dump() + " -> (none)");
+    else if (b[k] != v) changes.push_back(name(k) + " " + v.dump() + " -> " + b[k].dump());
+  for (const auto& [k, v] : b.items())
+    if (!a.contains(k)) changes.push_back(name(k) + " (none) -> " + v.dump());
+  std::string out;
+  for (size_t i = 0; i < changes.size() && i < 3; ++i) out += (i ? ", " : "") + changes[i];
+  if (changes.size() > 3) out += ", ...";
+  return out;
 }
 
 /// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
@@ -154,13 +168,13 @@ PipelineSummary Runner::run(const std::function<void(const PipelineSummary&)>& o
   inv.on_progress = on_progress;
   inv.summary.report_dir = (dir_ / "report").string();
   inv.summary.run_json = (dir_ / "run.json").string();
-  const int parallel = o_.executable.empty() ? 1 : o_.parallel > 0 ? o_.parallel : threads_;
+  const int parallel = slots(stages_.size());
   for (size_t i = 0; i < stages_.size();) {
     // A group: the consecutive stages of one kind (none needs another's output). Its stages
     // that must run go through `parallel` child-process slots, the next starting when one ends.
-    const bool grouped = parallel > 1 && stages_[i].child_args && !stages_[i].group.empty();
+    const bool grouped = parallel > 1 && stages_[i].command && !stages_[i].group.empty();
     size_t j = i + 1;
-    while (grouped && j < stages_.size() && stages_[j].child_args && stages_[j].group == stages_[i].group) ++j;
+    while (grouped && j < stages_.size() && stages_[j].command && stages_[j].group == stages_[i].group) ++j;
     std::vector<Pending> todo;
     for (size_t k = i; k < j; ++k) {
       Pending pd;
@@ -168,10 +182,51 @@ PipelineSummary Runner::run(const std::function<void(const PipelineSummary&)>& o
     }
     i = j;
     if (todo.size() == 1) run_here(inv, todo.front());  // alone: in this process with all threads
-    else if (!todo.empty()) run_children(inv, todo, std::min<int>(parallel, static_cast<int>(todo.size())));
+    else if (!todo.empty()) run_children(inv, todo, slots(todo.size()));
   }
   inv.summary.seconds = inv.elapsed();
   return inv.summary;
+}
+
+int Runner::slots(size_t todo) const {
+  const int parallel = o_.executable.empty() ? 1 : o_.parallel > 0 ? o_.parallel : threads_;
+  return std::max(1, std::min<int>(parallel, static_cast<int>(todo)));
+}
+
+std::vector<PlannedStage> Runner::plan() {
+  std::vector<PlannedStage> out;
+  std::set<std::string> would_run;
+  std::vector<std::string> group_of;
+  for (const Stage& s : stages_) {
+    PlannedStage p;
+    p.name = s.name;
+    const std::string fp = fingerprint(s);
+    const StageRecord rec = read_record(records_ / (s.key + ".json"));
+    p.reason = up_to_date(s, rec, fp, would_run);
+    p.action = p.reason.empty() ? "skip"
+               : rec.state == "started" && rec.fingerprint == fp && s.can_resume && s.can_resume() ? "resume"
+                                                                                                  : "run";
+    if (!p.reason.empty()) would_run.insert(s.name);
+    out.push_back(p);
+    group_of.push_back(s.command && !s.group.empty() && slots(stages_.size()) > 1 ? s.group : "");
+  }
+  // Each stage's command at the threads it would get: a group's stages to run share the threads
+  // between their child slots (run_children), a stage alone has them all.
+  for (size_t i = 0; i < stages_.size();) {
+    size_t j = i + 1;
+    while (!group_of[i].empty() && j < stages_.size() && group_of[j] == group_of[i]) ++j;
+    size_t todo = 0;
+    for (size_t k = i; k < j; ++k) todo += out[k].action != "skip";
+    const int each = todo > 1 ? std::max(1, threads_ / slots(todo)) : threads_;
+    for (size_t k = i; k < j; ++k)
+      if (stages_[k].command) {
+        const bool resume = out[k].action == "resume";
+        out[k].command = stages_[k].command(resume, each);
+        out[k].options = stages_[k].options(resume, each).dump();
+      }
+    i = j;
+  }
+  return out;
 }
 
 bool Runner::prepare(Invocation& inv, size_t i, Pending* pending) {
@@ -285,7 +340,7 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
   const Pending* failed = nullptr;
   auto start = [&](size_t w) {
     Stage& s = stages_[todo[w].index];
-    const std::vector<std::string> args = s.child_args(todo[w].resume, each);
+    const std::vector<std::string> args = s.command(todo[w].resume, each);
     std::printf("   started %s\n", s.name.c_str());
     std::fflush(stdout);
     ++active;
@@ -388,7 +443,8 @@ std::string Runner::up_to_date(const Stage& s, const StageRecord& rec, const std
     if (ran.count(a)) return "input stage '" + a + "' re-ran";
   if (rec.state != "done") return "no completion record (interrupted or made outside the pipeline)";
   if (rec.fingerprint != fp) {
-    if (!rec.settings.empty() && rec.settings != s.settings.dump()) return "settings changed";
+    if (!rec.settings.empty() && rec.settings != s.settings.dump())
+      return "settings changed (" + settings_change(rec.settings, s.settings) + ")";
     return "inputs changed";
   }
   try {

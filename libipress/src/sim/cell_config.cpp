@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <regex>
 
 #include "ipress/base/error.h"
 #include "ipress/sim/button.h"
@@ -138,6 +139,16 @@ std::string cell_config_json(const CellConfig& c) {
         {"bottom_out_gain", b.sound.bottom_out_gain},
         {"click_noise", b.sound.click_noise}}}};
   return j.dump();
+}
+
+std::string image_size_text(int height, int width) { return std::to_string(height) + "x" + std::to_string(width); }
+
+void parse_image_size(const std::string& text, int& height, int& width) {
+  std::smatch m;
+  if (!std::regex_match(text, m, std::regex(R"(([1-9]\d{0,4})x([1-9]\d{0,4}))")))
+    throw "must look like 240x320 (height x width, each 1..99999), got '" + text + "'";
+  height = std::stoi(m[1]);
+  width = std::stoi(m[2]);
 }
 
 }  // namespace ipress::sim

@@ -18,6 +18,8 @@
 #include <string>
 #include <vector>
 
+#include "ipress/base/option_table.h"
+
 namespace ipress::ast {
 
 struct PretrainOptions {
@@ -65,6 +67,10 @@ struct PretrainReport {
 };
 
 PretrainReport pretrain_ast(const PretrainOptions& options);
+
+/// The rows of PretrainOptions (base/option_table.h): `ipress pretrain-ast`'s flags and the
+/// pipeline's "pretrain_ast" settings.
+const OptionTable<PretrainOptions>& pretrain_options();
 
 
 }  // namespace ipress::ast

@@ -24,6 +24,7 @@
 
 #include "ipress/ast/checkpoint.h"
 #include "ipress/audio/ast_input.h"
+#include "ipress/base/option_table.h"
 #include "ipress/base/metrics.h"
 #include "ipress/data/audio_windows.h"
 #include "ipress/data/feature_cache.h"
@@ -104,7 +105,7 @@ struct FinetuneOptions {
   // These are where the errors are (bench/RESULTS.md, click detector). Measured at weight 4 on
   // the quick pipeline's data: no gain (valid F1 0.875 after 11 of 14 epochs against 0.875 at
   // epoch 12 without), so 1 (every window alike) is the default of both presets.
-  std::optional<int> press_emphasis;
+  int press_emphasis = 0;  // 0: the preset's (1 in both)
   int onset_steps = 2;
   int contact_steps = 7;
   // Foreign-sound mixing: with this probability a training window gets a random 3-s segment of a
@@ -162,5 +163,9 @@ struct FinetuneReport {
 
 /// Runs the fine-tuning (see the top of this file); writes out + report; returns the report.
 FinetuneReport finetune_ast(const FinetuneOptions& options);
+
+/// The rows of FinetuneOptions (base/option_table.h): `ipress finetune-ast`'s flags and the
+/// pipeline's "finetune_ast" settings.
+const OptionTable<FinetuneOptions>& finetune_options();
 
 }  // namespace ipress::ast

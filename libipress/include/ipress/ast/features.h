@@ -9,6 +9,8 @@
 // dataset without audio, an unwritable output.
 #include <string>
 
+#include "ipress/base/option_table.h"
+
 namespace ipress::ast {
 
 struct FeatureCacheOptions {
@@ -25,5 +27,9 @@ enum class CacheStatus { Reused, Built };
 
 /// Makes sure options.out is a valid cache for (data, ast); returns what it did.
 CacheStatus ensure_feature_cache(const FeatureCacheOptions& options);
+
+/// The rows of FeatureCacheOptions (base/option_table.h): `ipress features`'s flags. A cache
+/// depends only on its data and AST: no row is a Setting.
+const OptionTable<FeatureCacheOptions>& feature_cache_options();
 
 }  // namespace ipress::ast

@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "ipress/base/option_table.h"
 #include "ipress/base/progress.h"
 #include "ipress/diffusion/policy.h"
 
@@ -47,6 +48,9 @@ struct TrainOptions {
   int64_t stop_after = 0;  // > 0: save and return once this many steps are done (resume later)
   const FeatureSource* features = nullptr;  // needed by the AST strategies
   std::string feature_hint = "--ast CKPT";  // how the CLI names the missing feature source
+  /// The AST checkpoint and its feature cache as files (`train-policy --ast`, `--features`), for
+  /// train_policy_with_ast, which binds them into features and ast_* below ("" cache: the default).
+  std::string ast_checkpoint, feature_cache;
   /// The policy's AST (diffusion/ast_features.h AstBinding): its hash goes into the config's
   /// feature_hash (when `features` is null, e.g. soft-sensor's click detector), path and task into
   /// the checkpoint metadata (ast_path, ast_task, ast_hash).
@@ -70,8 +74,8 @@ struct TrainOptions {
   /// PolicyConfig::ast_pooling: which AST vector an embedding strategy reads (the features source
   /// must be of the same pooling: bind_ast). Cls for every other strategy.
   nn::AstPooling ast_pooling = nn::AstPooling::Cls;
-  /// Training augmentation after the random crop (vision/color.h); {} turns it off.
-  vision::ColorJitterOptions color_jitter = vision::policy_color_jitter();
+  /// Training augmentation after the random crop: vision::policy_color_jitter() per image, or none.
+  bool color_jitter = true;
   ProgressBar::Mode progress = ProgressBar::Mode::Auto;
 };
 
@@ -100,5 +104,14 @@ DemoSet load_demos(const std::string& path, const std::vector<std::string>& epis
 PolicyBatch make_batch(const DemoSet& demos, const SequenceSampler& sampler, const std::vector<size_t>& windows);
 
 TrainResult train_policy(const TrainOptions& options);
+
+/// What `ipress train-policy` and the pipeline run: options.ast_checkpoint bound for the strategy
+/// (bind_ast: its task checked, its feature cache at options.feature_cache built or reused), then
+/// train_policy. A strategy that hears no AST ignores a given one, saying so on stderr.
+TrainResult train_policy_with_ast(TrainOptions options);
+
+/// The rows of TrainOptions (base/option_table.h): `ipress train-policy`'s flags, the pipeline's
+/// settings ("train_policy" in run.json and stage records) and its child processes' arguments.
+const OptionTable<TrainOptions>& train_options();
 
 }  // namespace ipress::diffusion

@@ -31,6 +31,7 @@
 #include <string>
 
 #include "ipress/base/metrics.h"
+#include "ipress/base/option_table.h"
 #include "ipress/cell/rollout.h"
 #include "ipress/sim/cell_config.h"
 #include "ipress/sim/expert.h"
@@ -61,13 +62,17 @@ struct EvaluateOptions {
   /// What the policy is, for --resume: rollouts of another policy are never mixed in
   /// (evaluate_checkpoint: the content hashes of the checkpoint and its AST).
   std::string policy_identity;
-  double audio_latency_s = 0.05;  // what the policy hears ends this long before "now" (soft-sensor)
+  double audio_latency_ms = 50;  // what the policy hears ends this long before "now" (soft-sensor)
   /// Set by evaluate_checkpoint for policies that hear an AST (eval/live_audio.h probe); < 0: none.
   double audio_latency_effective_s = -1;
   // sampler of a Diffusion Policy: DDIM with the checkpoint's K steps unless overridden, or DDPM over
   // all 100 training steps (slower; Diffusion Policy's training-time sampler)
   int64_t inference_steps = 0;  // DDIM steps; 0 = the checkpoint's num_inference_steps
   bool ddpm = false;
+  /// What evaluate() runs: the scripted expert, or the policy checkpoint with its AST ("" = the
+  /// path the checkpoint records).
+  bool scripted_expert = false;
+  std::string policy_path, ast_path;
 };
 
 /// Creates the policy of one worker (called once per worker thread, on that thread). The policy
@@ -95,7 +100,7 @@ EvaluationSummary evaluate_expert(EvaluateOptions options);
 /// options.cell's image size is taken from the policy; policy_name defaults to the file's stem.
 /// Strategies: vision-only; oracle (the true button state); soft-sensor: the click detector
 /// ast_path (an AST checkpoint of task "click" with one logit, from finetune-ast) on the live mic
-/// stream (eval/live_audio.h, options.audio_latency_s, the checkpoint's norm stats) gives the
+/// stream (eval/live_audio.h, options.audio_latency_ms, the checkpoint's norm stats) gives the
 /// predicted state sigmoid(logit) >= click.threshold in place of the instrumented one; the
 /// AST-feature strategies (deep-fusion-*, generic-embedding) get the live AST's logits or embedding.
 /// What the policy received besides the image is stored per step as obs/policy_input.
@@ -104,6 +109,14 @@ EvaluationSummary evaluate_expert(EvaluateOptions options);
 /// size differs from the one the policy was trained with.
 EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string& policy_path,
                                       const std::string& ast_path = "");
+
+/// `ipress evaluate`: evaluate_expert or evaluate_checkpoint(options, policy_path, ast_path).
+EvaluationSummary evaluate(const EvaluateOptions& options);
+
+/// The rows of EvaluateOptions (base/option_table.h): `ipress evaluate`'s flags and the
+/// pipeline's "evaluate" settings. The cell's button is a Run row: an evaluation's cell must be
+/// its expert dataset's, and the pipeline records it beside.
+const OptionTable<EvaluateOptions>& evaluate_options();
 
 /// "expert: 40 rollouts, SR 100% [93,100], peak Fz median 3.41 N [q1 3.1, q3 3.8], 0 stops, 0 timeouts"
 std::string format_summary(const std::string& name, const EvaluationSummary& summary);

@@ -37,8 +37,10 @@
 // depend on the thread count).
 //
 // run.json (written atomically at the end and after every stage): format "ipress.pipeline_run",
-// version, ipress_version, preset (all fields), seed, threads, ablations, strategies, stages
-// [{name, status ran|skipped|failed, seconds, outputs}], total_seconds, report.
+// version (2: preset holds each stage's Setting rows, base/option_table.h), ipress_version,
+// preset, seed, seeds, sweep, threads, parallel_training, ablations, strategies, import_hf,
+// stages [{name, status ran|skipped|failed, seconds, outputs}], total_seconds, report.
+// `pipeline --config run.json` replays it (options_from_run_record).
 // Errors: ipress::Error from the failing stage, prefixed with the stage name; run.json then says
 // "failed" for it and earlier stages' outputs stay for the next attempt.
 #include <cstdint>
@@ -99,6 +101,26 @@ struct PipelineSummary {
 
 /// Runs (or resumes) the pipeline, printing a header per stage on stdout.
 PipelineSummary run_pipeline(const PipelineOptions& options);
+
+/// One stage of plan_pipeline: what a run would do with it and why, and the `ipress` command that
+/// does its work (the arguments after the executable; a pipeline runs it in-process or, in a
+/// group of parallel stages, as a child process) with the options that command receives.
+struct PlannedStage {
+  std::string name;
+  std::string action;                // "skip" | "run" | "resume"
+  std::string reason;                // why it runs ("" when skipped)
+  std::vector<std::string> command;  // empty for the report
+  std::string options;               // JSON: what `ipress <command> --print-options` prints
+};
+/// What run_pipeline would do, without running, writing or removing anything (`--dry-run`).
+std::vector<PlannedStage> plan_pipeline(const PipelineOptions& options);
+/// A dry run as text: one line per stage (action, name, reason), each command beneath.
+std::string format_plan(const std::vector<PlannedStage>& plan);
+
+/// The options of a recorded run (`pipeline --config run.json`): run.json's preset (every stage's
+/// settings), seed, seeds, sweep, ablations, strategies and import_hf. ipress::Error naming the
+/// file for anything that is not such a record.
+PipelineOptions options_from_run_record(const std::string& run_json);
 
 /// What the runner reads of a stage's record (<out>/.pipeline/<stage key>.json): its state
 /// ("started" while the stage runs, "done" once its outputs validated), the fingerprint of its

@@ -10,8 +10,9 @@
 // interrupted and can_resume() finds its partial work: then run(resume = true). Records are written
 // atomically before ("started") and after ("done", with the inputs' hashes) each stage.
 //
+// plan() says, stage by stage, what run() would do and why, with each stage's command.
 // Child slots: with an executable and parallel > 1, consecutive stages of one group that have
-// child_args run as child processes, `parallel` at a time, the threads split between them, each
+// a command run as child processes, `parallel` at a time, the threads split between them, each
 // one's output in its child_log; outcomes are reported in stage order. A group with one stage to
 // run runs it in this process with all threads.
 // Errors: the first failing stage's message, prefixed with its name; the stages not yet started
@@ -45,9 +46,12 @@ struct Stage {
   std::function<bool()> can_resume;  // partial work of an interrupted attempt exists
   std::vector<fs::path> partial;     // removed when starting over (not resuming)
   // Optional: the same work as an `ipress` command line (arguments after the executable) for
-  // `threads` threads. Consecutive stages of one group (none needing another's output) may run at
-  // once as child processes (RunnerOptions::parallel); their output goes to child_log.
-  std::function<std::vector<std::string>(bool resume, int threads)> child_args;
+  // `threads` threads, and the options it gives the subcommand (what its --print-options prints;
+  // run() passes the in-process call the same). Consecutive stages of one group (none needing
+  // another's output) may run at once as child processes (RunnerOptions::parallel); their output
+  // goes to child_log.
+  std::function<std::vector<std::string>(bool resume, int threads)> command;
+  std::function<json(bool resume, int threads)> options;
   std::string group;
   fs::path child_log;
 };
@@ -65,6 +69,8 @@ class Runner {
   void add(Stage stage);
   /// Runs or skips every stage in order; on_progress sees the summary after each stage.
   PipelineSummary run(const std::function<void(const PipelineSummary&)>& on_progress);
+  /// What run() would do, without running, writing or removing anything.
+  std::vector<PlannedStage> plan();
   /// p relative to the run directory (as records and run.json store paths).
   std::string rel(const fs::path& p) const;
 
@@ -80,6 +86,8 @@ class Runner {
   /// "started", so the next run resumes the stage).
   [[noreturn]] void stopped(Invocation& inv, Pending& pending, const std::string& why);
   void run_here(Invocation& inv, Pending& pending);
+  /// The child slots a group gets when `todo` of its stages run.
+  int slots(size_t todo) const;
   /// A group's stages as child processes, `slots` at a time.
   void run_children(Invocation& inv, std::vector<Pending>& todo, int slots);
   std::string content_hash(const fs::path& p);
@@ -97,8 +105,9 @@ class Runner {
 
 /// A stage's record file name: its name with spaces as underscores ("train-policy_oracle_s2").
 std::string stage_key(const std::string& name);
-/// A number as a command-line argument that parses back to the same double.
-std::string arg_number(double v);
+/// What changed between a record's settings (compact JSON) and the current ones, e.g.
+/// "train_policy.lr 0.001 -> 0.0003" (at most three differences, then "...").
+std::string settings_change(const std::string& recorded, const json& current);
 /// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
 /// (128 + signal when killed). Thread-safe.
 int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log);

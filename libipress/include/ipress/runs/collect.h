@@ -12,6 +12,7 @@
 #include <functional>
 #include <string>
 
+#include "ipress/base/option_table.h"
 #include "ipress/data/episode.h"
 #include "ipress/sim/cell_config.h"
 #include "ipress/sim/expert.h"
@@ -30,6 +31,10 @@ struct CollectOptions {
   bool overwrite = false;
   bool progress = true;                 // progress bar on a terminal, one summary line otherwise
 };
+
+/// The rows of CollectOptions (base/option_table.h): `ipress collect`'s flags and the pipeline's
+/// "collect" settings.
+const OptionTable<CollectOptions>& collect_options();
 
 struct CollectSummary {
   int64_t episodes = 0, resumed = 0, successes = 0, steps = 0;

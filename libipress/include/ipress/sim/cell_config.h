@@ -72,5 +72,9 @@ void validate_cell_config(const CellConfig& config);
 /// All parameters as a JSON object (for the dataset's /data attrs), keys = field names, plus
 /// "button": the button type's parameters as read from its file (ipress::Error if unknown).
 std::string cell_config_json(const CellConfig& config);
+/// The wrist camera's size as "240x320" (height x width), and back; parse_image_size throws a
+/// std::string saying what is wrong (base/option_table.h parse functions).
+std::string image_size_text(int height, int width);
+void parse_image_size(const std::string& text, int& height, int& width);
 
 }  // namespace ipress::sim

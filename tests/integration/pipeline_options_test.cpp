@@ -1,0 +1,169 @@
+// One source per option (issue #19): every stage a pipeline runs receives the same options in its
+// own process and as an `ipress` child process. For every preset, with every strategy, the sweep
+// and two training seeds, each planned stage's command is run with --print-options and what the
+// subcommand parsed must equal the options the in-process call gets (pipeline/pipeline.h
+// plan_pipeline; both come from the stage's one make-options function, the command through its
+// OptionTable's to_argv and the subcommand's table-made flags). A field the argv dropped or a flag
+// that parses to something else fails here by its name.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+
+#include "ipress/base/error.h"
+#include "ipress/pipeline/pipeline.h"
+#include "support/run_command.h"
+#include "support/temp_dir.h"
+
+namespace {
+
+using ipress::pipeline::PipelineOptions;
+using ipress::pipeline::PlannedStage;
+using ipress::testing::ipress_binary;
+using ipress::testing::run_command;
+using json = nlohmann::json;
+
+std::string quoted(const std::string& a) {
+  std::string q = "'";
+  for (char c : a) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// The differences between two option objects, key by key.
+std::string differences(const json& in_process, const json& child) {
+  std::string out;
+  for (const auto& [k, v] : in_process.items())
+    if (!child.contains(k)) out += "\n  " + k + ": " + v.dump() + " in process, missing in the child";
+    else if (child[k] != v) out += "\n  " + k + ": " + v.dump() + " in process, " + child[k].dump() + " in the child";
+  for (const auto& [k, v] : child.items())
+    if (!in_process.contains(k)) out += "\n  " + k + ": only in the child (" + v.dump() + ")";
+  return out;
+}
+
+// (Each child start loads the whole binary, ~0.2 s: the larger presets run one seed.)
+void expect_children_receive_the_in_process_options(PipelineOptions o, const std::string& what, int seeds) {
+  ipress::testing::TempDir tmp;
+  o.out = tmp.file("run");
+  o.threads = 2;
+  o.parallel_training = 2;
+  o.executable = ipress_binary();
+  o.ablations = true;
+  o.sweep = true;
+  o.seeds = seeds;
+  const std::vector<PlannedStage> plan = ipress::pipeline::plan_pipeline(o);
+  std::set<std::string> commands;
+  int checked = 0;
+  for (const PlannedStage& st : plan) {
+    if (st.command.empty()) continue;
+    std::string cmd = ipress_binary();
+    for (const auto& a : st.command) cmd += " " + quoted(a);
+    const auto r = run_command(cmd + " --print-options");
+    ASSERT_EQ(r.exit_code, 0) << what << ": " << st.name << ": " << cmd << "\n" << r.output;
+    const json child = json::parse(r.output, nullptr, false);
+    ASSERT_TRUE(child.is_object()) << what << ": " << st.name << ": not JSON:\n" << r.output;
+    const json in_process = json::parse(st.options);
+    EXPECT_EQ(in_process, child) << what << ": " << st.name << differences(in_process, child);
+    commands.insert(st.command.front());
+    ++checked;
+  }
+  // Every kind of stage that has a command was among them (the report has none).
+  for (const char* c : {"collect", "pretrain-ast", "finetune-ast", "train-policy", "evaluate"})
+    EXPECT_TRUE(commands.count(c)) << what << ": no " << c << " stage checked";
+  EXPECT_GE(checked, 20) << what;
+}
+
+TEST(PipelineOptions, EveryPresetsChildStagesReceiveTheInProcessOptions) {
+  for (const char* preset : {"micro", "quick", "paper"}) {
+    PipelineOptions o;
+    o.preset = ipress::pipeline::pipeline_preset(preset);
+    expect_children_receive_the_in_process_options(o, preset, std::string(preset) == "micro" ? 2 : 1);
+  }
+  // Balanced sampling moves the click features into their own stages (features click,
+  // features click-weak), and a few settings away from their defaults reach the children too.
+  PipelineOptions o;
+  o.preset = ipress::pipeline::pipeline_preset("micro");
+  for (const char* s : {"finetune_ast.negatives_per_positive=2", "finetune_ast.lr=3e-4", "finetune_ast.probe=false",
+                        "train_policy.pad_after=14", "train_policy.color_jitter=false", "train_policy.crop_fraction=0.8",
+                        "evaluate.inference_steps=4", "pretrain_ast.lr=1e-3", "collect.valid_fraction=0.5"})
+    o.preset.set(s);
+  expect_children_receive_the_in_process_options(o, "micro with settings", 1);
+}
+
+// The stage records' settings are what the child's options say of the Setting rows: a dry run of a
+// finished micro run skips every stage (the records written by the run match the plan's), and a
+// changed setting names itself.
+TEST(PipelineOptions, DryRunSkipsAFinishedRunAndNamesAChangedSetting) {
+  ipress::testing::TempDir tmp;
+  const std::string base = ipress_binary() + " pipeline --preset micro --strategies oracle,soft-sensor --threads 2 --out " +
+                           tmp.file("run");
+  auto r = run_command(base);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run_command(base + " --dry-run");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("(0 of 8 stages would run; nothing was run)"), std::string::npos) << r.output;
+  r = run_command(base + " --dry-run --set train_policy.lr=3e-4");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("run     train-policy oracle"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("settings changed (train_policy.lr 0.0001 -> 0.0003)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("input stage 'train-policy oracle' re-ran"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("skip    finetune-ast"), std::string::npos) << r.output;
+  // Nothing of the run was touched by the dry runs: it is still complete.
+  r = run_command(base + " --dry-run");
+  EXPECT_NE(r.output.find("(0 of 8 stages would run"), std::string::npos) << r.output;
+
+  // --config replays the run: the same preset and strategies into another directory, and on the
+  // same directory nothing to do.
+  r = run_command(ipress_binary() + " pipeline --config " + tmp.file("run/run.json") + " --threads 2 --out " +
+                  tmp.file("run") + " --dry-run");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("(0 of 8 stages would run"), std::string::npos) << r.output;
+  r = run_command(ipress_binary() + " pipeline --config " + tmp.file("run/run.json") + " --preset micro --out " +
+                  tmp.file("x") + " --dry-run");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("give one of --config and --preset"), std::string::npos) << r.output;
+}
+
+TEST(PipelineOptions, BadSettingsAndRecordsNameTheProblem) {
+  ipress::testing::TempDir tmp;
+  const std::string base = ipress_binary() + " pipeline --preset micro --dry-run --out " + tmp.file("run");
+  auto r = run_command(base + " --set train_policy.lr=fast");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("--set train_policy: lr: expected a finite number, got 'fast'"), std::string::npos) << r.output;
+  r = run_command(base + " --set train_policy.learning_rate=1");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("learning_rate: not a train-policy setting (known: preset, steps"), std::string::npos) << r.output;
+  r = run_command(base + " --set train_policy.seed=3");  // a Run row: the pipeline derives it
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("seed: not a train-policy setting"), std::string::npos) << r.output;
+  r = run_command(base + " --set policy.lr=1");
+  EXPECT_NE(r.output.find("unknown stage 'policy'"), std::string::npos) << r.output;
+  r = run_command(base + " --set lr");
+  EXPECT_NE(r.output.find("expected STAGE.KEY=VALUE"), std::string::npos) << r.output;
+
+  const std::string record = tmp.file("run.json");
+  auto write = [&](const std::string& text) { std::ofstream(record, std::ios::binary) << text; };
+  write("{\"format\": \"ipress.pipeline_run\", \"preset\": {\"name\": \"micro\", \"train_policy\": {\"steps\": \"many\"}}}");
+  r = run_command(ipress_binary() + " pipeline --dry-run --out " + tmp.file("r2") + " --config " + record);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(record + ": preset: train_policy: steps: expected an integer, got \"many\""), std::string::npos)
+      << r.output;
+  write("{\"format\": \"ipress.pipeline_run\", \"preset\": {\"name\": \"micro\", \"render\": {}}}");
+  r = run_command(ipress_binary() + " pipeline --dry-run --out " + tmp.file("r2") + " --config " + record);
+  EXPECT_NE(r.output.find("render: not a stage"), std::string::npos) << r.output;
+  write("[1, 2]");
+  r = run_command(ipress_binary() + " pipeline --dry-run --out " + tmp.file("r2") + " --config " + record);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(record + ": not a pipeline run record"), std::string::npos) << r.output;
+
+  // A malformed stage flag is a command-line error (exit 2) naming the flag.
+  r = run_command(ipress_binary() + " train-policy --data d.h5 --strategy oracle --out p.safetensors --steps 1e3");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--steps: expected an integer, got '1e3'"), std::string::npos) << r.output;
+  r = run_command(ipress_binary() + " collect --episodes 2 --out d.h5 --image-size 72by96");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--image-size: must look like 240x320"), std::string::npos) << r.output;
+}
+
+}  // namespace
