@@ -33,7 +33,7 @@ bool part_is_complete(const std::string& part, const std::string& name) {
   }
 }
 
-void check_output_location(const std::string& what, const fs::path& out) {
+void check_output_location(const fs::path& out) {
   fs::path dir = out.parent_path();
   if (dir.empty()) dir = ".";
   std::error_code ec;
@@ -80,7 +80,7 @@ EpisodeStore::EpisodeStore(const EpisodeStoreOptions& o) : options_(o), parts_(p
   if (exists && !o.overwrite)
     throw Error(o.out + (o.resume ? ": already exists, made with other settings (pass --overwrite to replace it)"
                                   : ": already exists (pass --overwrite to replace it)"));
-  check_output_location(o.what, o.out);
+  check_output_location(o.out);
   lock_ = std::make_unique<OutputLock>(o.out, o.what);
 
   const fs::path run_file = fs::path(parts_) / "run.json";
