@@ -21,6 +21,7 @@ option(IPRESS_BUILD_APPS "Build the ipress command-line tool" ON)
 option(IPRESS_NATIVE "Compile with -march=native" ON)
 option(IPRESS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(IPRESS_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; implies ASan + UBSan)" OFF)
+option(IPRESS_TSAN "Build with ThreadSanitizer (clang with libomp; OpenMP through Archer: tests/tsan/README.md)" OFF)
 option(BUILD_SHARED_LIBS "Build libipress as a shared library" ON)
 
 include(GNUInstallDirs)
@@ -52,6 +53,15 @@ if(IPRESS_FUZZ)
   target_compile_options(ipress_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
                                                 -fno-sanitize-recover=undefined -O1 -gline-tables-only)
   target_link_options(ipress_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+if(IPRESS_TSAN)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "IPRESS_TSAN needs clang with libomp (whose Archer tool shows OpenMP's synchronisation to "
+                        "TSan): configure with -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14")
+  endif()
+  target_compile_options(ipress_flags INTERFACE -fsanitize=thread -fno-omit-frame-pointer -O1 -gline-tables-only)
+  target_link_options(ipress_flags INTERFACE -fsanitize=thread)
 endif()
 
 configure_file(cmake/version.h.in ${PROJECT_BINARY_DIR}/generated/ipress/version.h @ONLY)

@@ -71,7 +71,7 @@ foreach(row IN LISTS IPRESS_LAYER_TABLE)
   target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:ipress_flags> ${libs})
   # A shared layer must resolve every symbol from the layers below it: a call that reaches up
   # fails to link (sanitizer builds leave their runtime's symbols to the executable).
-  if(BUILD_SHARED_LIBS AND NOT IPRESS_SANITIZE AND NOT IPRESS_FUZZ)
+  if(BUILD_SHARED_LIBS AND NOT IPRESS_SANITIZE AND NOT IPRESS_FUZZ AND NOT IPRESS_TSAN)
     target_link_options(${target} PRIVATE -Wl,--no-undefined)
   endif()
   list(APPEND IPRESS_LAYERS ${layer})
