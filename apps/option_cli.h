@@ -37,8 +37,8 @@ std::shared_ptr<bool> add_table_options(CLI::App* sub, const std::shared_ptr<T>&
         f.help);
     o->type_name(f.type);
     o->expected(1);
-    if (const auto text = f.format(*options); text && !text->empty()) o->default_str(*text);
     if (f.required) o->required();
+    else if (const auto text = f.format(*options); text && !text->empty()) o->default_str(*text);
   }
   auto print = std::make_shared<bool>(false);
   sub->add_flag("--print-options", *print,

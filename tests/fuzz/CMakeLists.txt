@@ -26,6 +26,11 @@ foreach(src ${fuzz_sources})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ipress_fuzz_support)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  if(target STREQUAL "dataset_schema")  # edits valid seed files through libhdf5
+    target_link_libraries(${name} PRIVATE HDF5::HDF5)
+    target_compile_definitions(${name} PRIVATE IPRESS_FUZZ_SEEDS_DIR="${seeds_dir}")
+    add_dependencies(${name} fuzz_seeds)
+  endif()
   # Corpora: the writable one in the build tree first, then the committed text seeds and the
   # generated binary ones (whichever exist).
   set(work ${CMAKE_CURRENT_BINARY_DIR}/corpus/${target})

@@ -12,6 +12,9 @@
 #include "ipress/base/error.h"
 #include "ipress/base/rng.h"
 #include "ipress/data/hdf5.h"
+
+#include <hdf5.h>
+#include <functional>
 #include "unit/click_test_data.h"
 
 using namespace ipress;
@@ -112,4 +115,59 @@ TEST(FeatureCache, ContentReuseAndRebuild) {
   // Not a cache.
   EXPECT_THROW(FeatureCache{data}, Error);
   EXPECT_FALSE(std::filesystem::exists(out + ".tmp"));
+}
+
+// Found by fuzz_dataset_schema: a cache whose arrays are not (T, D), (T, C), (T,) was read as it
+// was (a scalar embedding came back as one value), so train-policy would index past it.
+TEST(FeatureCache, ArraysOfTheWrongShapeAreRefusedNamingTheArray) {
+  ClickTempDir dir("features_shape");
+  const std::string data = dir.file("d.h5"), ck = dir.file("ck.safetensors"), out = dir.file("f.h5");
+  testing_support::write_click_dataset(data, 1);
+  write_click_ckpt(ck, 1);
+  FeatureCacheOptions o;
+  o.data = data;
+  o.ast = ck;
+  o.out = out;
+  o.threads = 1;
+  o.quiet = true;
+  ensure_feature_cache(o);
+  const std::string ep = FeatureCache(out).episodes().front();
+  const int64_t T = FeatureCache(out).num_steps(ep);
+  // Replaces /data/<ep>/<name> with a float array of the given shape (rank 0: a scalar).
+  auto replace = [&](const char* name, std::vector<hsize_t> dims) {
+    const hid_t f = H5Fopen(out.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    const std::string path = "/data/" + ep + "/" + name;
+    ASSERT_GE(H5Ldelete(f, path.c_str(), H5P_DEFAULT), 0);
+    const hid_t space = dims.empty() ? H5Screate(H5S_SCALAR) : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
+    const hid_t d = H5Dcreate2(f, path.c_str(), H5T_NATIVE_FLOAT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    ASSERT_GE(d, 0);
+    H5Dclose(d);
+    H5Sclose(space);
+    H5Fclose(f);
+  };
+  auto message = [&](const std::function<void()>& read) {
+    try {
+      read();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  replace("embedding", {});
+  EXPECT_NE(message([&] { FeatureCache(out).embedding(ep); })
+                .find(out + ": /data/" + ep + "/embedding: shape (), expected (" + std::to_string(T) + ", 192)"),
+            std::string::npos);
+  replace("logits", {static_cast<hsize_t>(T + 1), 1});
+  EXPECT_NE(message([&] { FeatureCache(out).logits(ep); })
+                .find("/logits: shape (" + std::to_string(T + 1) + ", 1), expected (" + std::to_string(T) + ", 1)"),
+            std::string::npos);
+  replace("embedding_patch_max", {static_cast<hsize_t>(T), 191});
+  EXPECT_NE(message([&] { FeatureCache(out).embedding(ep, nn::AstPooling::PatchMax); }).find("expected (" + std::to_string(T) + ", 192)"),
+            std::string::npos);
+  replace("predicted_state", {static_cast<hsize_t>(T), 2});
+  EXPECT_NE(message([&] { FeatureCache(out).num_steps(ep); }).find("/predicted_state: shape (" + std::to_string(T) + ", 2), expected (T,)"),
+            std::string::npos);
+  // Nor does a rebuild-on-demand caller trust it: the cache is not valid for its data any more.
+  EXPECT_FALSE(feature_cache_valid(out, file_content_hash(ck), DatasetReader(data)));
 }

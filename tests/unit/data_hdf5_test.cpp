@@ -180,3 +180,37 @@ TEST(DataHdf5, ErrorsNameFileAndObject) {
             std::string::npos);
   EXPECT_TRUE(File::is_hdf5(path));
 }
+
+// Found by fuzz_dataset (session 18): libhdf5 converts a stored number by the bit fields of its
+// datatype message without checking them against the size, and a corrupt precision made
+// H5T__bit_find read out of bounds inside H5Aread. The file here is valid but for one field: the
+// 64-bit integer type message's precision (bytes: version 1 / class 0, flags, size 8, offset 0,
+// precision 64) patched to 65535 bits. Reading it is now one error naming the object.
+TEST(DataHdf5, ACorruptNumberTypeIsAnErrorNotAnOutOfBoundsRead) {
+  TempDir dir;
+  const std::string path = dir.file("corrupt_type.h5");
+  {
+    File f = File::create(path);
+    f.set_attr("count", int64_t{7});
+    f.write_dataset<int64_t>("values", std::vector<int64_t>{1, 2, 3}.data(), {3});
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::string message("\x10\x08\x00\x00\x08\x00\x00\x00\x00\x00\x40\x00", 12);
+  size_t patched = 0;
+  for (size_t at = bytes.find(message); at != std::string::npos; at = bytes.find(message, at + 1)) {
+    bytes[at + 10] = '\xff';
+    bytes[at + 11] = '\xff';
+    ++patched;
+  }
+  ASSERT_GE(patched, 2u) << "the int64 type messages of the attribute and the dataset";
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+  File f = File::open(path);
+  EXPECT_NE(error_of([&] { (void)f.attr_int("count"); }).find(path + ": /: attribute 'count': corrupt number type (8 bytes, 65535 bits"),
+            std::string::npos)
+      << error_of([&] { (void)f.attr_int("count"); });
+  EXPECT_NE(error_of([&] { (void)f.open_dataset("values").read<int64_t>(); }).find("values: corrupt number type"),
+            std::string::npos)
+      << error_of([&] { (void)f.open_dataset("values").read<int64_t>(); });
+}

@@ -43,6 +43,19 @@ bool feature_cache_valid(const std::string& out, const std::string& hash, const 
     if (f.attr_strings("dataset_episodes") != reader.episodes()) return false;
     // Caches before format 2 have no embedding_patch_max.
     if (!f.has_attr("format_version") || f.attr_int("format_version") < kFeatureCacheFormat) return false;
+    // Every episode's arrays of the shapes the readers promise: (T,), (T, D), (T, C).
+    const uint64_t dim = static_cast<uint64_t>(f.attr_int("embedding_dim"));
+    const uint64_t classes = static_cast<uint64_t>(f.attr_int("num_classes"));
+    const h5::Group data = f.open_group("data");
+    for (const std::string& ep : reader.episodes()) {
+      const uint64_t T = static_cast<uint64_t>(reader.meta(ep).num_samples);
+      const h5::Group g = data.open_group(ep);
+      if (g.open_dataset("predicted_state").shape() != std::vector<uint64_t>{T} ||
+          g.open_dataset("embedding").shape() != std::vector<uint64_t>{T, dim} ||
+          g.open_dataset("embedding_patch_max").shape() != std::vector<uint64_t>{T, dim} ||
+          g.open_dataset("logits").shape() != std::vector<uint64_t>{T, classes})
+        return false;
+    }
     return true;
   } catch (const Error&) {
     return false;
@@ -107,32 +120,60 @@ FeatureCache::FeatureCache(const std::string& path) : path_(path) {
   classes_ = f.attr_int("num_classes");
   episodes_ = f.attr_strings("dataset_episodes");
   format_ = f.has_attr("format_version") ? f.attr_int("format_version") : 1;
+  // (AST widths are at most a few thousand; ast-base's is 768)
+  if (dim_ < 1 || dim_ > (1 << 16) || classes_ < 1 || classes_ > (1 << 16))
+    throw Error(path + ": embedding_dim " + std::to_string(dim_) + " and num_classes " + std::to_string(classes_) +
+                " must be in [1, 65536]");
 }
 
 bool FeatureCache::matches(const std::string& ast_path) const { return file_content_hash(ast_path) == ast_hash_; }
 
 namespace {
+
+std::string shape_text(const std::vector<uint64_t>& s) {
+  std::string t = "(";
+  for (size_t i = 0; i < s.size(); ++i) t += (i ? ", " : "") + std::to_string(s[i]);
+  return t + (s.size() == 1 ? ",)" : ")");
+}
+
+// An episode's array, checked before it is read to be (T,) (width 0) or (T, width), T being the
+// episode's step count (the length of its predicted_state).
 template <typename T>
-std::vector<T> read_ep(const std::string& path, const std::vector<std::string>& eps, const std::string& ep, const char* what) {
+std::vector<T> read_ep(const std::string& path, const std::vector<std::string>& eps, const std::string& ep, const char* what,
+                       int64_t width) {
   if (std::find(eps.begin(), eps.end(), ep) == eps.end()) throw Error(path + ": no episode '" + ep + "' in the feature cache");
   h5::File f = h5::File::open(path);
-  return f.open_group("data").open_group(ep).open_dataset(what).template read<T>();
+  const h5::Group g = f.open_group("data").open_group(ep);
+  const std::vector<uint64_t> steps = g.open_dataset("predicted_state").shape();
+  if (steps.size() != 1)
+    throw Error(path + ": /data/" + ep + "/predicted_state: shape " + shape_text(steps) + ", expected (T,)");
+  const h5::Dataset d = g.open_dataset(what);
+  const std::vector<uint64_t> s = d.shape();
+  const bool ok = width == 0 ? s.size() == 1 && s[0] == steps[0]
+                             : s.size() == 2 && s[0] == steps[0] && s[1] == static_cast<uint64_t>(width);
+  if (!ok)
+    throw Error(path + ": /data/" + ep + "/" + what + ": shape " + shape_text(s) + ", expected (" +
+                std::to_string(steps[0]) + (width == 0 ? ",)" : ", " + std::to_string(width) + ")"));
+  return d.template read<T>();
 }
+
 }  // namespace
 
 std::vector<float> FeatureCache::embedding(const std::string& ep, nn::AstPooling pooling) const {
-  if (pooling == nn::AstPooling::Cls) return read_ep<float>(path_, episodes_, ep, "embedding");
+  if (pooling == nn::AstPooling::Cls) return read_ep<float>(path_, episodes_, ep, "embedding", dim_);
   if (format_ < 2)
     throw Error(path_ + ": a feature cache of format " + std::to_string(format_) + ", without the " +
                 nn::ast_pooling_name(pooling) + " embedding; rebuild it with `ipress features --force`");
-  return read_ep<float>(path_, episodes_, ep, "embedding_patch_max");
+  return read_ep<float>(path_, episodes_, ep, "embedding_patch_max", dim_);
 }
-std::vector<float> FeatureCache::logits(const std::string& ep) const { return read_ep<float>(path_, episodes_, ep, "logits"); }
+std::vector<float> FeatureCache::logits(const std::string& ep) const {
+  return read_ep<float>(path_, episodes_, ep, "logits", classes_);
+}
 std::vector<uint8_t> FeatureCache::predicted_state(const std::string& ep) const {
-  return read_ep<uint8_t>(path_, episodes_, ep, "predicted_state");
+  return read_ep<uint8_t>(path_, episodes_, ep, "predicted_state", 0);
 }
 int64_t FeatureCache::num_steps(const std::string& ep) const {
-  return static_cast<int64_t>(read_ep<uint8_t>(path_, episodes_, ep, "predicted_state").size());
+  return static_cast<int64_t>(read_ep<uint8_t>(path_, episodes_, ep, "predicted_state", 0).size());
 }
 
 }  // namespace ipress::data

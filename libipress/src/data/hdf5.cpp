@@ -253,6 +253,27 @@ void Node::set_attr(const std::string& name, const std::vector<std::string>& val
 }
 
 namespace {
+// libhdf5 converts a stored number by the bit fields its datatype message declares, without
+// checking them against the type's size: a corrupt message (a precision or offset past the size)
+// makes H5T__bit_find read out of bounds inside H5Aread / H5Dread (fuzz_dataset, session 18).
+void check_number_type(hid_t t, const std::string& what) {
+  const H5T_class_t cls = H5Tget_class(t);
+  if (cls != H5T_INTEGER && cls != H5T_FLOAT) return;
+  const size_t size = H5Tget_size(t), precision = H5Tget_precision(t);
+  const int offset = H5Tget_offset(t);
+  const size_t bits = 8 * size;
+  bool ok = size >= 1 && size <= 16 && precision >= 1 && offset >= 0 && precision <= bits &&
+            static_cast<size_t>(offset) <= bits - precision;
+  if (ok && cls == H5T_FLOAT) {
+    size_t spos = 0, epos = 0, esize = 0, mpos = 0, msize = 0;
+    ok = H5Tget_fields(t, &spos, &epos, &esize, &mpos, &msize) >= 0 && spos < bits && esize >= 1 && esize <= 32 &&
+         epos < bits && esize <= bits - epos && msize >= 1 && mpos < bits && msize <= bits - mpos;
+  }
+  if (!ok)
+    throw Error(what + ": corrupt number type (" + std::to_string(size) + " bytes, " + std::to_string(precision) +
+                " bits at offset " + std::to_string(offset) + ")");
+}
+
 Handle open_attr(const Node& node, const std::string& where, const std::string& name) {
   silence();
   if (H5Aexists(node.id(), name.c_str()) <= 0) throw Error(where + ": attribute '" + name + "' not found");
@@ -264,6 +285,7 @@ T read_scalar_attr(const Node& node, const std::string& where, const std::string
   Handle t(H5Aget_type(a.id()), kType);
   const H5T_class_t cls = H5Tget_class(t.id());
   if (cls != H5T_INTEGER && cls != H5T_FLOAT) throw Error(where + ": attribute '" + name + "' is not a number");
+  check_number_type(t.id(), where + ": attribute '" + name + "'");
   Handle s(H5Aget_space(a.id()), kSpace);
   if (H5Sget_simple_extent_npoints(s.id()) != 1) throw Error(where + ": attribute '" + name + "' is not a scalar");
   T v{};
@@ -316,9 +338,15 @@ DType Dataset::dtype() const {
   return classify(t.id());
 }
 
+void Dataset::check_numbers() const {
+  Handle t(H5Dget_type(id()), kType);
+  check_number_type(t.id(), where());
+}
+
 template <typename T>
 std::vector<T> Dataset::read() const {
   if (dtype() == DType::String) throw Error(where() + ": is a string dataset, expected numbers");
+  check_numbers();
   check_fits_file(id(), num_elements(), sizeof(T), true, where());
   std::vector<T> out(num_elements());
   if (!out.empty())
@@ -328,6 +356,7 @@ std::vector<T> Dataset::read() const {
 
 template <typename T>
 std::vector<T> Dataset::read_rows(uint64_t row, uint64_t count) const {
+  check_numbers();
   const auto sh = shape();
   if (sh.empty()) throw Error(where() + ": read_rows on a scalar dataset");
   if (count > sh[0] || row > sh[0] - count)  // (row + count could wrap)

@@ -27,8 +27,9 @@ const OptionTable<TrainOptions>& train_options() {
     OptionTable<T> t("train-policy");
     t.add("data", "--data", &T::data_path, "demonstrations (HDF5 from collect)").run().required();
     t.add_enum("strategy", "--strategy", &T::strategy, strategy_name, parse_strategy,
-               "vision-only|oracle|soft-sensor|deep-fusion-logits|deep-fusion-embedding|generic-embedding",
-               "integration strategy")
+               "STRATEGY",
+               "integration strategy: vision-only | oracle | soft-sensor | deep-fusion-logits | deep-fusion-embedding | "
+               "generic-embedding")
         .run()
         .required();
     t.add("ast", "--ast", &T::ast_checkpoint,
