@@ -4,6 +4,7 @@
 #include "ipress/data/hdf5.h"
 
 #include <gtest/gtest.h>
+#include <hdf5.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -213,4 +214,77 @@ TEST(DataHdf5, ACorruptNumberTypeIsAnErrorNotAnOutOfBoundsRead) {
   EXPECT_NE(error_of([&] { (void)f.open_dataset("values").read<int64_t>(); }).find("values: corrupt number type"),
             std::string::npos)
       << error_of([&] { (void)f.open_dataset("values").read<int64_t>(); });
+}
+
+// Found by fuzz_dataset (session 18): a compact dataset's values live in its layout message, and
+// libhdf5 copied the dataspace's worth out of a message whose size field said less (a heap
+// overread inside H5Dread). Here the 32-byte compact data of 8 int32 have their size field
+// (layout message version 3, class 0 = compact) patched to 16.
+TEST(DataHdf5, ACompactDatasetShorterThanItsDataspaceIsAnError) {
+  TempDir dir;
+  const std::string path = dir.file("corrupt_compact.h5");
+  const std::vector<int32_t> values = {0x11111111, 0x22222222, 0x33333333, 0x44444444,
+                                       0x55555555, 0x66666666, 0x77777777, 0x08080808};
+  {
+    const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    const hsize_t n = values.size();
+    const hid_t space = H5Screate_simple(1, &n, nullptr);
+    const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_layout(dcpl, H5D_COMPACT);
+    const hid_t d = H5Dcreate2(f, "values", H5T_STD_I32LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    H5Dwrite(d, H5T_NATIVE_INT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
+    H5Dclose(d);
+    H5Pclose(dcpl);
+    H5Sclose(space);
+    H5Fclose(f);
+  }
+  {
+    File f = File::open(path);
+    EXPECT_EQ(f.open_dataset("values").read<int32_t>(), values);  // intact, it reads
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::string message = std::string("\x03\x00\x20\x00", 4) + std::string("\x11\x11\x11\x11", 4);
+  const size_t at = bytes.find(message);
+  ASSERT_NE(at, std::string::npos) << "the compact layout message";
+  bytes[at + 2] = '\x10';
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+  File f = File::open(path);
+  const std::string e = error_of([&] { (void)f.open_dataset("values").read<int32_t>(); });
+  EXPECT_NE(e.find(path + ": /values: compact data of 16 bytes for 8 values of 4 bytes (corrupt layout)"), std::string::npos)
+      << e;
+}
+
+// Found by fuzz_dataset (session 18): libhdf5 copies a chunk out at its full size however few
+// bytes the filters returned; a mutation had turned the mic track's gzip filter into shuffle,
+// which keeps the 67 420 stored bytes, and H5Dread copied 96 000 from them (a heap overread).
+// Here a shuffle-filtered chunk of 100 floats is written directly (H5Dwrite_chunk) with half its
+// bytes; reading it is one error naming the dataset.
+TEST(DataHdf5, AChunkShorterThanItsSizeAfterSizeKeepingFiltersIsAnError) {
+  TempDir dir;
+  const std::string path = dir.file("short_chunk.h5");
+  {
+    const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    const hsize_t n = 100;
+    const hid_t space = H5Screate_simple(1, &n, nullptr);
+    const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_chunk(dcpl, 1, &n);
+    H5Pset_shuffle(dcpl);
+    const hid_t d = H5Dcreate2(f, "mic", H5T_IEEE_F32LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    const std::vector<uint8_t> half(200, 0x3f);
+    const hsize_t offset = 0;
+    ASSERT_GE(H5Dwrite_chunk(d, H5P_DEFAULT, 0, &offset, half.size(), half.data()), 0);
+    H5Dclose(d);
+    H5Pclose(dcpl);
+    H5Sclose(space);
+    H5Fclose(f);
+  }
+  File f = File::open(path);
+  const std::string e = error_of([&] { (void)f.open_dataset("mic").read<float>(); });
+  EXPECT_NE(e.find(path + ": /mic: a chunk of 200 bytes in the file where its filters keep the 400-byte chunk size"),
+            std::string::npos)
+      << e;
+  EXPECT_NE(error_of([&] { (void)f.open_dataset("mic").read_rows<float>(0, 10); }).find("corrupt layout"),
+            std::string::npos);
 }

@@ -341,6 +341,53 @@ DType Dataset::dtype() const {
 void Dataset::check_numbers() const {
   Handle t(H5Dget_type(id()), kType);
   check_number_type(t.id(), where());
+  // A compact dataset's values live in its layout message, and libhdf5 copies the dataspace's
+  // worth out of it whatever size the message gives (a heap overread in H5D__select_read,
+  // fuzz_dataset, session 18).
+  Handle dcpl(H5Dget_create_plist(id()), kPlist);
+  const H5D_layout_t layout = H5Pget_layout(dcpl.id());
+  // Likewise a chunk is copied out at the chunk's full size, however few bytes its filters gave
+  // back (fuzz_dataset, session 18: a 96 000-byte chunk copied from the 67 420 bytes of a mic
+  // track whose gzip filter a mutation had turned into shuffle). Where every filter keeps the
+  // size (shuffle; fletcher32 adds its 4-byte checksum), each stored chunk must have exactly
+  // that size; after deflate only libhdf5 can tell.
+  bool size_kept = layout == H5D_CHUNKED;
+  size_t checksum_bytes = 0;
+  for (int i = 0; size_kept && i < H5Pget_nfilters(dcpl.id()); ++i) {
+    unsigned flags = 0;
+    size_t nelmts = 0;
+    unsigned config = 0;
+    const H5Z_filter_t filter = H5Pget_filter2(dcpl.id(), static_cast<unsigned>(i), &flags, &nelmts, nullptr, 0, nullptr,
+                                               &config);
+    if (filter == H5Z_FILTER_FLETCHER32) checksum_bytes += 4;
+    else if (filter != H5Z_FILTER_SHUFFLE) size_kept = false;
+  }
+  if (size_kept) {
+    const int rank = H5Pget_chunk(dcpl.id(), H5S_MAX_RANK, nullptr);
+    std::vector<hsize_t> chunk(static_cast<size_t>(std::max(rank, 0)));
+    if (rank > 0) H5Pget_chunk(dcpl.id(), rank, chunk.data());
+    long double chunk_bytes = static_cast<long double>(H5Tget_size(t.id()));
+    for (hsize_t c : chunk) chunk_bytes *= static_cast<long double>(c);
+    Handle space(H5Dget_space(id()), kSpace);
+    hsize_t n = 0;
+    if (H5Dget_num_chunks(id(), space.id(), &n) < 0) throw Error(where() + ": unreadable chunk index (corrupt layout)");
+    for (hsize_t i = 0; i < n; ++i) {
+      unsigned mask = 0;
+      haddr_t addr = 0;
+      hsize_t size = 0;
+      if (H5Dget_chunk_info(id(), space.id(), i, nullptr, &mask, &addr, &size) < 0 ||
+          (static_cast<long double>(size) != chunk_bytes + checksum_bytes && static_cast<long double>(size) != chunk_bytes))
+        throw Error(where() + ": a chunk of " + std::to_string(size) + " bytes in the file where its filters keep the " +
+                    std::to_string(static_cast<uint64_t>(chunk_bytes)) + "-byte chunk size (corrupt layout)");
+    }
+  }
+  if (layout == H5D_COMPACT) {
+    const long double need = static_cast<long double>(num_elements()) * static_cast<long double>(H5Tget_size(t.id()));
+    const hsize_t stored = H5Dget_storage_size(id());
+    if (static_cast<long double>(stored) < need)
+      throw Error(where() + ": compact data of " + std::to_string(stored) + " bytes for " + std::to_string(num_elements()) +
+                  " values of " + std::to_string(H5Tget_size(t.id())) + " bytes (corrupt layout)");
+  }
 }
 
 template <typename T>

@@ -109,7 +109,8 @@ class Dataset : public Node {
  private:
   friend class Group;
   using Node::Node;
-  /// ipress::Error when the stored number type's bit fields do not fit its size (a corrupt file).
+  /// ipress::Error when the stored number type's bit fields do not fit its size, or a compact
+  /// dataset holds fewer bytes than its dataspace needs (a corrupt file).
   void check_numbers() const;
 };
 
