@@ -20,9 +20,6 @@
 #include <vector>
 
 #include "fuzz_support.h"
-#include "ipress/data/dataset.h"
-#include "ipress/data/feature_cache.h"
-#include "ipress/eval/report.h"
 
 namespace {
 
@@ -302,39 +299,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   apply_edits(file, in);
   if (H5Fclose(file) < 0) return 0;
 
-  if (which == 2) {
-    fuzz::run_expecting_clean_errors(path, [&] {
-      data::FeatureCache c(path);
-      for (const std::string& ep : c.episodes()) {
-        const int64_t T = c.num_steps(ep);
-        const std::vector<float> e = c.embedding(ep), l = c.logits(ep);
-        const std::vector<uint8_t> s = c.predicted_state(ep);
-        if (static_cast<int64_t>(e.size()) != T * c.embedding_dim() ||
-            static_cast<int64_t>(l.size()) != T * c.num_classes() || static_cast<int64_t>(s.size()) != T) {
-          std::fprintf(stderr, "fuzz: %s: episode %s has T %lld, D %lld, C %lld but %zu embedding, %zu logit, %zu state values\n",
-                       path.c_str(), ep.c_str(), static_cast<long long>(T), static_cast<long long>(c.embedding_dim()),
-                       static_cast<long long>(c.num_classes()), e.size(), l.size(), s.size());
-          std::abort();  // the reader promised (T, D), (T, C), (T,)
-        }
-      }
-    });
-    return 0;
-  }
-  fuzz::run_expecting_clean_errors(path, [&] {
-    data::DatasetReader r(path);
-    for (const std::string& name : r.episodes()) (void)r.meta(name);
-  });
-  if (!fuzz::run_expecting_clean_errors(path, [&] { data::validate_dataset(path); })) return 0;
-  fuzz::run_expecting_clean_errors(path, [&] {
-    data::DatasetReader r(path);
-    for (const std::string& name : r.episodes()) {
-      const data::EpisodeRecord e = r.load(name);
-      (void)r.frames(name, 0, 1);
-      (void)e;
-    }
-    (void)r.mask("train");
-    (void)r.mask("valid");
-    (void)eval::read_policy_result(path, r.info().kind == data::EpisodeKind::Demos);
-  });
+  if (which == 2) fuzz::read_feature_cache(path);
+  else fuzz::read_episode_file(path);
   return 0;
 }

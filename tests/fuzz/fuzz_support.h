@@ -41,4 +41,12 @@ bool run_expecting_clean_errors(const std::string& source, F&& f) {
   }
 }
 
+/// What ipress reads of an episode file (demos or rollouts), as `inspect`, `train-policy`,
+/// `features` and `wasserstein-report` do: open, full validation, then every reader on a file
+/// that validated. Shared by fuzz_dataset and fuzz_dataset_schema.
+void read_episode_file(const std::string& path);
+/// What train-policy reads of a feature cache; aborts if a reader returns arrays that are not the
+/// (T, D), (T, C), (T,) it promises. Shared by fuzz_feature_cache and fuzz_dataset_schema.
+void read_feature_cache(const std::string& path);
+
 }  // namespace ipress::fuzz

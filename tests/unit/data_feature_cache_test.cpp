@@ -31,13 +31,8 @@ void write_click_ckpt(const std::string& path, uint64_t seed) {
   s.std = 3.0f;
   ast::save_ast_checkpoint(path, m, s, "click", {"pressed"}, 0, {{"click.threshold", "0.5"}});
 }
-}  // namespace
-
-TEST(FeatureCache, ContentReuseAndRebuild) {
-  ClickTempDir dir("features");
-  const std::string data = dir.file("d.h5"), ck = dir.file("ck.safetensors"), out = dir.file("f.h5");
-  testing_support::write_click_dataset(data, 2);
-  write_click_ckpt(ck, 1);
+// The cache of ck over data at out, one thread, quiet.
+FeatureCacheOptions cache_options(const std::string& data, const std::string& ck, const std::string& out) {
   FeatureCacheOptions o;
   o.data = data;
   o.ast = ck;
@@ -45,6 +40,16 @@ TEST(FeatureCache, ContentReuseAndRebuild) {
   o.batch = 4;
   o.threads = 1;
   o.quiet = true;
+  return o;
+}
+}  // namespace
+
+TEST(FeatureCache, ContentReuseAndRebuild) {
+  ClickTempDir dir("features");
+  const std::string data = dir.file("d.h5"), ck = dir.file("ck.safetensors"), out = dir.file("f.h5");
+  testing_support::write_click_dataset(data, 2);
+  write_click_ckpt(ck, 1);
+  FeatureCacheOptions o = cache_options(data, ck, out);
   EXPECT_EQ(ensure_feature_cache(o), CacheStatus::Built);
   {
     FeatureCache fc(out);
@@ -124,13 +129,7 @@ TEST(FeatureCache, ArraysOfTheWrongShapeAreRefusedNamingTheArray) {
   const std::string data = dir.file("d.h5"), ck = dir.file("ck.safetensors"), out = dir.file("f.h5");
   testing_support::write_click_dataset(data, 1);
   write_click_ckpt(ck, 1);
-  FeatureCacheOptions o;
-  o.data = data;
-  o.ast = ck;
-  o.out = out;
-  o.threads = 1;
-  o.quiet = true;
-  ensure_feature_cache(o);
+  ensure_feature_cache(cache_options(data, ck, out));
   const std::string ep = FeatureCache(out).episodes().front();
   const int64_t T = FeatureCache(out).num_steps(ep);
   // Replaces /data/<ep>/<name> with a float array of the given shape (rank 0: a scalar).
