@@ -1,10 +1,13 @@
 // ipress: one binary, one file per subcommand under apps/.
+#include <algorithm>
 #include <cstdio>
+#include <iterator>
 #include <cstdlib>
 #include <exception>
 #include <string>
 
 #include "commands.h"
+#include "ipress/base/dist.h"
 #include "ipress/base/error.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/version.h"
@@ -13,6 +16,8 @@
 
 int main(int argc, char** argv) {
   ipress::apps::ensure_passive_omp_wait(argv);
+  // Under mpirun (and built with MPI) this process is one rank of a job (base/dist.h); else one process.
+  ipress::dist::init(&argc, &argv);
   // Ctrl-C / SIGTERM: the running stage stops at its next safe point, saving what it can.
   ipress::install_stop_handlers();
   CLI::App app{"ipress: instrumented learning of gentle button presses (simulated UR3e cell, "
@@ -65,18 +70,40 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "ipress: unknown subcommand '%s' (known: %s; ipress --help)\n", a.c_str(), known.c_str());
       return 2;
     }
+    // Under mpirun only the stages that split their work over ranks run; the others would do the
+    // same work N times and race for one output.
+    static const char* const kSplit[] = {"collect", "evaluate", "features", "pretrain-ast", "finetune-ast", "train-policy"};
+    if (ipress::dist::active() && std::find(std::begin(kSplit), std::end(kSplit), a) == std::end(kSplit)) {
+      if (ipress::dist::is_root())
+        std::fprintf(stderr, "ipress: %s does not split its work over MPI ranks; run it as one process (the ones that "
+                             "do: collect, evaluate, features, pretrain-ast, finetune-ast, train-policy)\n", a.c_str());
+      ipress::dist::finalize();
+      return 2;
+    }
     break;
   }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
+    // every rank parses the same command line: each exits with the same code, no rank waits
+    if (ipress::dist::active()) {
+      if (ipress::dist::is_root()) app.exit(e);
+      ipress::dist::finalize();
+      return e.get_exit_code() == 0 ? 0 : 2;
+    }
     // CLI11 prints the message (or the help / version, which exit 0); a malformed command line is
     // exit code 2, as for most Unix tools, not CLI11's own codes (105, 106, ...).
     return app.exit(e) == 0 ? 0 : 2;
   } catch (const ipress::Interrupted& e) {
     std::fprintf(stderr, "ipress: %s\n", e.what());
+    // The other ranks may wait in a collective for this one: the whole job ends.
+    if (ipress::dist::active()) ipress::dist::abort_job(128 + (ipress::stop_signal() > 0 ? ipress::stop_signal() : 2));
     return 128 + (ipress::stop_signal() > 0 ? ipress::stop_signal() : 2);
   } catch (const ipress::Error& e) {
+    if (ipress::dist::active()) {
+      ipress::dist::error_message(e.what());
+      ipress::dist::abort_job(1);
+    }
     std::fprintf(stderr, "ipress: error: %s\n", e.what());
     // Not through exit(): after a failed write (a full disk) libhdf5 1.10.8 keeps the dataset
     // whose close failed and crashes closing it again in its atexit handler. Everything of ours
@@ -85,8 +112,13 @@ int main(int argc, char** argv) {
     std::fflush(stderr);
     std::_Exit(1);
   } catch (const std::exception& e) {
+    if (ipress::dist::active()) {
+      ipress::dist::error_message(std::string("unexpected: ") + e.what());
+      ipress::dist::abort_job(1);
+    }
     std::fprintf(stderr, "ipress: unexpected error: %s\n", e.what());
     return 1;
   }
+  ipress::dist::finalize();
   return 0;
 }

@@ -11,3 +11,17 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 pkg_check_modules(SOXR REQUIRED IMPORTED_TARGET soxr)
 pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
+
+# MPI (OpenMPI from Debian) for data-parallel training and split rollouts (base/dist.h). Without it
+# every command runs as one process, as it does when a build with MPI is not started by mpirun.
+find_package(MPI COMPONENTS C)
+if(MPI_C_FOUND)
+  set(IPRESS_MPI_DEFAULT ON)
+else()
+  set(IPRESS_MPI_DEFAULT OFF)
+endif()
+option(IPRESS_MPI "Build with MPI (mpirun -np N ipress ...): data-parallel training, rollouts split over ranks"
+       ${IPRESS_MPI_DEFAULT})
+if(IPRESS_MPI AND NOT MPI_C_FOUND)
+  message(FATAL_ERROR "IPRESS_MPI=ON but no MPI was found (scripts/install-deps.sh installs libopenmpi-dev)")
+endif()

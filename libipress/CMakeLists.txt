@@ -81,6 +81,11 @@ foreach(row IN LISTS IPRESS_LAYER_TABLE)
 endforeach()
 
 add_dependencies(ipress_base ipress_commit)
+# MPI, private to base/dist.cpp (the one file that includes <mpi.h>).
+if(IPRESS_MPI)
+  target_link_libraries(ipress_base PRIVATE MPI::MPI_C)
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/base/dist.cpp PROPERTIES COMPILE_DEFINITIONS IPRESS_HAVE_MPI=1)
+endif()
 # base/option_table.h, a public header, is written with nlohmann::json (header-only).
 target_link_libraries(ipress_base PUBLIC nlohmann_json::nlohmann_json)
 target_compile_definitions(ipress_sim PRIVATE IPRESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -13,6 +13,7 @@
 #include "ipress/ast/corpus.h"
 #include "ipress/audio/ast_input.h"
 #include "ipress/audio/fbank.h"
+#include "ipress/base/dist.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
@@ -26,6 +27,7 @@
 #include "ipress/io/checkpoint.h"
 #include "ipress/io/safetensors.h"
 #include "ipress/optim/adam.h"
+#include "ipress/optim/data_parallel.h"
 #include "ipress/optim/schedule.h"
 
 namespace ipress::ast {
@@ -92,6 +94,7 @@ PretrainReport import_hf_checkpoint(const PretrainOptions& o, PretrainReport rep
   rep.classes = names;
   for (int64_t c = static_cast<int64_t>(rep.classes.size()); c < cfg.num_classes; ++c)
     rep.classes.push_back("class_" + std::to_string(c));
+  if (!dist::is_root()) return rep;  // rank 0 alone writes
   save_ast_checkpoint(o.out, model, audio::NormStats{}, "generic", rep.classes, 0,
                       {{"pretrain.source", "hf-import"},
                        {"pretrain.position_embeddings_adapted", ir.position_embeddings_adapted ? "1" : "0"},
@@ -101,6 +104,9 @@ PretrainReport import_hf_checkpoint(const PretrainOptions& o, PretrainReport rep
 
 void check_training_options(const PretrainOptions& o) {
   if (o.steps <= 0 || o.batch <= 0) throw Error("pretrain-ast: --steps and --batch must be positive");
+  if (o.batch < dist::size())
+    throw Error("pretrain-ast: --batch " + std::to_string(o.batch) + " is smaller than the " + std::to_string(dist::size()) +
+                " ranks of the job (each rank takes at least one clip of every batch)");
   if (o.valid_per_class <= 0) throw Error("pretrain-ast: valid_per_class must be positive");
   if (o.freq_mask < -1 || o.freq_mask > 128 || o.time_mask < -1 || o.time_mask > 298)
     throw Error("pretrain-ast: --freq-mask must be in [0, 128] and --time-mask in [0, 298] (-1: the corpus's default), got " +
@@ -192,6 +198,8 @@ void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOption
   optim::AdamWOptions aopt;
   aopt.lr = o.lr;
   optim::AdamW opt(model.parameters(), aopt);
+  optim::GradientReducer reducer(model.parameters());
+  optim::check_same_start(model, "pretrain-ast");
   optim::CosineWarmupSchedule sched(o.lr, o.steps / 10, o.steps);
   Generator aug = Generator::derive(o.seed, 8);
   std::vector<size_t> order = c.train_idx;
@@ -205,7 +213,6 @@ void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOption
   for (int64_t s = 0; s < o.steps; ++s) {
     throw_if_stop_requested("pretrain-ast", "at step " + std::to_string(s) + " of " + std::to_string(o.steps),
                             "pretraining has no checkpoints: rerun to start again");
-    Tensor x = empty(Shape{o.batch, 298, 128});
     std::vector<int64_t> y(static_cast<size_t>(o.batch));
     std::vector<size_t> picked(static_cast<size_t>(o.batch));
     for (int i = 0; i < o.batch; ++i) {
@@ -222,35 +229,48 @@ void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOption
       }
     }
     // The clips' synthesis and fbank in parallel (clip k has its own generator, so the result does
-    // not depend on the thread count), then the augmentation in order from its one stream.
+    // not depend on the thread count), then the augmentation in order from its one stream. Under
+    // MPI a rank makes only its rows of the batch, draws the whole batch's augmentation in order,
+    // and weights its loss by its share; the gradients are summed over the ranks.
+    const dist::Slice mine = dist::block_of(o.batch);
+    const int64_t rows = mine.count();
+    Tensor x = empty(Shape{rows, 298, 128});
     std::vector<std::vector<float>> feats(static_cast<size_t>(o.batch));
-    Tensor multi_hot = c.mixtures ? zeros(Shape{o.batch, nc}) : Tensor();
+    Tensor multi_hot = c.mixtures ? zeros(Shape{rows, nc}) : Tensor();
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
-    for (int i = 0; i < o.batch; ++i) {
+    for (int i = int(mine.begin); i < int(mine.end); ++i) {
       const int64_t k = s * o.batch + i;
       if (c.folder) {
         feats[static_cast<size_t>(i)] = c.features(c.fc.clips[picked[static_cast<size_t>(i)]]);
       } else if (c.mixtures) {
         const MixedClip m = corpus_mixture(k, c.copt);
         feats[static_cast<size_t>(i)] = c.features(m.samples);
-        for (int l : m.labels) multi_hot.data()[i * nc + l] = 1.0f;
+        for (int l : m.labels) multi_hot.data()[(i - mine.begin) * nc + l] = 1.0f;
       } else {
         feats[static_cast<size_t>(i)] = c.features(corpus_clip(k, c.copt));
       }
     }
     for (int i = 0; i < o.batch; ++i) {
       std::vector<float>& f = feats[static_cast<size_t>(i)];
+      if (i < mine.begin || i >= mine.end) {  // another rank's clip: only its draws
+        f.assign(static_cast<size_t>(kWin), 0.0f);
+        if (c.freq_mask > 0 || c.time_mask > 0) audio::spec_augment(f, 128, c.freq_mask, c.time_mask, aug);
+        continue;
+      }
       if (c.freq_mask > 0 || c.time_mask > 0) audio::spec_augment(f, 128, c.freq_mask, c.time_mask, aug);
       audio::normalise(f, norm);
-      std::copy(f.begin(), f.end(), x.data() + static_cast<int64_t>(i) * kWin);
+      std::copy(f.begin(), f.end(), x.data() + static_cast<int64_t>(i - mine.begin) * kWin);
     }
     opt.set_lr(sched.lr(s));
     opt.zero_grad();
     Tensor logits = model.forward(x).logits;
-    Tensor loss = c.mixtures ? bce_with_logits(logits, multi_hot) : cross_entropy(logits, y);
+    const std::vector<int64_t> y_mine(y.begin() + mine.begin, y.begin() + mine.end);
+    Tensor loss = c.mixtures ? bce_with_logits(logits, multi_hot) : cross_entropy(logits, y_mine);
+    if (dist::active()) loss = mul(loss, float(double(rows) / double(o.batch)));
     loss.backward();
+    reducer.reduce();
     opt.step();
-    chunk_loss += loss.item();
+    chunk_loss += optim::sum_over_ranks(loss.item());
     ++chunk_n;
     if (chunk_n == chunk || s + 1 == o.steps) {
       rep.loss.push_back(chunk_loss / chunk_n);
@@ -354,7 +374,7 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   if (!o.import_hf.empty()) {
     rep = import_hf_checkpoint(o, rep);
     rep.seconds = seconds();
-    write_text_atomic(default_report(o.out, o.report), rep.json());
+    if (dist::is_root()) write_text_atomic(default_report(o.out, o.report), rep.json());
     return rep;
   }
   check_training_options(o);
@@ -376,6 +396,7 @@ PretrainReport pretrain_ast(const PretrainOptions& o) {
   held_out_accuracy(model, vfeat, vlab, corpus.classes, o.batch, norm, rep);
   if (corpus.mixtures) held_out_mixture_map(model, corpus, o, norm, rep);
   rep.seconds = seconds();
+  if (!dist::is_root()) return rep;  // rank 0 alone writes
   save_ast_checkpoint(o.out, model, norm, "generic", rep.classes, o.steps,
                       {{"pretrain.source", rep.source}, {"pretrain.preset", o.preset},
                        {"pretrain.spec_augment", std::to_string(corpus.freq_mask) + "," + std::to_string(corpus.time_mask)},

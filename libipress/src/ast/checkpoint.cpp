@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <numeric>
 
+#include "ipress/base/dist.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
@@ -102,8 +103,13 @@ data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& wind
   out.logits.resize(static_cast<size_t>(out.n * out.classes));
   const int64_t wsize = data::kWindowFrames * data::kWindowBins;
   std::unique_ptr<ProgressBar> bar;
-  if (!progress_label.empty()) bar = std::make_unique<ProgressBar>(progress_label, out.n, "windows");
-  for (int64_t k0 = 0; k0 < out.n; k0 += batch) {
+  // Under MPI each rank runs a contiguous block of the batches (the same batches as one process)
+  // and the ranks exchange their outputs.
+  const int64_t batches = (out.n + batch - 1) / batch;
+  const dist::Slice mine = dist::block_of(batches);
+  const int64_t first = std::min(out.n, mine.begin * batch), last = std::min(out.n, mine.end * batch);
+  if (!progress_label.empty()) bar = std::make_unique<ProgressBar>(progress_label, last - first, "windows");
+  for (int64_t k0 = first; k0 < last; k0 += batch) {
     throw_if_stop_requested(progress_label.empty() ? "AST inference" : progress_label,
                             "after " + std::to_string(k0) + " of " + std::to_string(out.n) + " windows", "rerun to start again");
     const int64_t b = std::min<int64_t>(batch, out.n - k0);
@@ -121,6 +127,15 @@ data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& wind
   }
   if (bar) bar->finish();
   model.train(was_training);
+  if (dist::active()) {
+    auto gather = [&](std::vector<float>& v, int64_t per_window) {
+      v = dist::allgatherv(std::vector<float>(v.begin() + first * per_window, v.begin() + last * per_window));
+      if (int64_t(v.size()) != out.n * per_window) throw Error("infer_windows: the ranks' outputs do not add up");
+    };
+    gather(out.embedding, out.dim);
+    gather(out.patch_max, out.dim);
+    gather(out.logits, out.classes);
+  }
   return out;
 }
 

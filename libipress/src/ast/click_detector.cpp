@@ -18,6 +18,7 @@
 #include "ipress/audio/fbank.h"
 #include "ipress/audio/microphone.h"
 #include "ipress/audio/resample.h"
+#include "ipress/base/dist.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
@@ -28,6 +29,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/data/feature_cache.h"
 #include "ipress/optim/adam.h"
+#include "ipress/optim/data_parallel.h"
 #include "ipress/optim/schedule.h"
 
 namespace ipress::ast {
@@ -476,6 +478,7 @@ struct Finetuner {
   optim::CosineWarmupSchedule sched;
   MixTracks tracks;
   Tensor pos_weight;
+  optim::GradientReducer reducer;
   int64_t step = 0, trained_windows = 0;
 
   Finetuner(const FinetuneOptions& o_, const FinetuneSettings& s_, const data::AudioWindows& train_w_, const EpochPlan& plan_,
@@ -484,7 +487,19 @@ struct Finetuner {
         opt(model->parameters(), adamw_options(s_.lr, o_.weight_decay)),
         steps_per_epoch(epoch_steps(plan_.windows, o_.batch, s_.max_steps_per_epoch)),
         sched(s_.lr, std::min<int64_t>(100, steps_per_epoch * s_.epochs / 10), steps_per_epoch * s_.epochs),
-        tracks(mix_tracks(o_, s_.mix)), pos_weight(from_vector({static_cast<float>(pos_weight_)}, Shape{1})) {}
+        tracks(mix_tracks(o_, s_.mix)), pos_weight(from_vector({static_cast<float>(pos_weight_)}, Shape{1})),
+        reducer(model->parameters()) {
+    optim::check_same_start(*model, "finetune-ast");
+  }
+
+  /// Under MPI: rank 0's resumed state (weights, optimiser, step) onto every rank.
+  void share_state() {
+    if (!dist::active()) return;
+    optim::broadcast_module(*model);
+    optim::broadcast_optimizer(opt);
+    dist::broadcast(&step, sizeof step);
+    optim::check_same_start(*model, "finetune-ast --resume");
+  }
 
   static optim::AdamWOptions adamw_options(double lr, double weight_decay) {
     optim::AdamWOptions a;
@@ -527,22 +542,31 @@ struct Finetuner {
                                         : "no epoch was finished: rerun to start again");
       const int64_t k0 = k * o.batch;
       const int64_t b = std::min<int64_t>(o.batch, plan.windows - k0);
-      Tensor x = empty(Shape{b, data::kWindowFrames, data::kWindowBins});
-      std::vector<float> yv(static_cast<size_t>(b));
+      // Under MPI this rank's rows of the batch (every rank draws the whole batch's augmentation,
+      // in order), its loss weighted by its share, the gradients summed over the ranks. A batch
+      // shorter than the job is computed whole on every rank, each with weight 1 / ranks.
+      const bool split = b >= dist::size();
+      const dist::Slice mine = split ? dist::block_of(b) : dist::Slice{0, b};
+      const double share = split ? double(mine.count()) / double(b) : 1.0 / double(dist::size());
+      Tensor x = empty(Shape{mine.count(), data::kWindowFrames, data::kWindowBins});
+      std::vector<float> yv(static_cast<size_t>(mine.count()));
       for (int64_t i = 0; i < b; ++i) {
         auto [e, t] = train_w.locate(order[static_cast<size_t>(k0 + i)]);
         training_window(train_w, e, t, tracks, s.mix, o, norm, gen, raw);
-        std::copy(raw.begin(), raw.end(), x.data() + i * wsize);
-        yv[static_cast<size_t>(i)] = train_w.label(e, t);
+        if (i < mine.begin || i >= mine.end) continue;
+        std::copy(raw.begin(), raw.end(), x.data() + (i - mine.begin) * wsize);
+        yv[static_cast<size_t>(i - mine.begin)] = train_w.label(e, t);
       }
       opt.set_lr(sched.lr(step));
       opt.zero_grad();
       nn::AstOutput out = model->forward(x);
-      Tensor loss = bce_with_logits(out.logits, from_vector(yv, Shape{b, 1}), pos_weight);
+      Tensor loss = bce_with_logits(out.logits, from_vector(yv, Shape{mine.count(), 1}), pos_weight);
+      if (dist::active()) loss = mul(loss, float(share));
       loss.backward();
+      reducer.reduce();
       opt.step();
       ++step;
-      loss_sum += loss.item();
+      loss_sum += optim::sum_over_ranks(loss.item());
       trained_windows += b;
       bar.advance(b);
     }
@@ -551,6 +575,7 @@ struct Finetuner {
   }
 
   void save(int epochs_done, const FinetuneReport& rep) {
+    if (!dist::is_root()) return;  // rank 0 alone writes
     char thr[32];
     std::snprintf(thr, sizeof thr, "%.6g", o.threshold);
     save_ast_checkpoint(o.out, *model, norm, "click", {"pressed"}, step,
@@ -615,14 +640,18 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   Finetuner ft(o, s, train_w, plan, norm, click_model(*init.model, o.seed, rep.head_from_probe ? &probe : nullptr),
                rep.pos_weight);
   init.model.reset();
-  const int start_epoch = o.resume && std::filesystem::exists(o.out) ? ft.resume(rep) : 0;
+  // Under MPI rank 0 reads the checkpoint and shares it (the other ranks need not see its files).
+  int64_t start_epoch = 0;
+  if (dist::is_root() && o.resume && std::filesystem::exists(o.out)) start_epoch = ft.resume(rep);
+  dist::broadcast(&start_epoch, sizeof start_epoch);
+  if (start_epoch > 0) ft.share_state();
   if (start_epoch >= s.epochs && !o.quiet)
     std::fprintf(stderr, "finetune-ast: %s has all %d epochs already: only its final evaluation runs\n", o.out.c_str(),
                  s.epochs);
 
   const auto t0 = std::chrono::steady_clock::now();
   std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
-  for (int epoch = start_epoch; epoch < s.epochs; ++epoch) {
+  for (int epoch = int(start_epoch); epoch < s.epochs; ++epoch) {
     rep.epoch_loss.push_back(ft.train_epoch(epoch));
     data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch);
     const BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
@@ -653,6 +682,7 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   rep.contact_steps = o.contact_steps;
   if (!plan.balanced) rep.train_errors = error_profile(train_w, ptr, o.threshold, o.onset_steps, o.contact_steps);
   rep.valid_errors = error_profile(valid_w, pva, o.threshold, o.onset_steps, o.contact_steps);
+  if (!dist::is_root()) return rep;  // rank 0 alone writes
   if (!o.features_out.empty()) write_features(o, reader, train_w, tro, valid_w, vao);
   write_text_atomic(s.report_path, rep.json());
   if (!o.quiet) std::fputs(rep.table().c_str(), stdout);

@@ -18,6 +18,14 @@ uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
 
 }  // namespace
 
+int64_t RowSlice::rows(int64_t n) const {
+  if (total < 0) return n;
+  if (first < 0 || first + n > total)
+    throw Error("RowSlice: rows [" + std::to_string(first) + ", " + std::to_string(first + n) + ") outside a batch of " +
+                std::to_string(total));
+  return total;
+}
+
 Generator::Generator(uint64_t seed) {
   uint64_t x = seed;
   for (uint64_t& s : s_) s = splitmix64(x);

@@ -3,13 +3,19 @@
 
 #include <unistd.h>
 
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "ipress/base/atomic_file.h"
+#include "ipress/base/dist.h"
 #include "ipress/base/error.h"
+#include "ipress/base/worker_pool.h"
 
 namespace fs = std::filesystem;
 
@@ -167,6 +173,127 @@ void EpisodeStore::assemble(DatasetInfo info, const std::function<void(int64_t, 
   out.commit();
   std::error_code ec;
   fs::remove_all(parts_, ec);
+}
+
+}  // namespace ipress::data
+
+namespace ipress::data {
+
+std::string EpisodeStore::encode_part(EpisodeKind kind, int64_t index, const EpisodeRecord& record,
+                                      const std::function<void(h5::Group&)>& annotate) {
+  const char* dir = std::getenv("TMPDIR");
+  std::string path = std::string(dir && *dir ? dir : "/tmp") + "/ipress-part-XXXXXX";
+  const int fd = ::mkstemp(path.data());
+  if (fd < 0) throw Error("encode_part: cannot make a temporary file in " + path.substr(0, path.rfind('/')));
+  ::close(fd);
+  std::string bytes;
+  try {
+    {
+      h5::File f = h5::File::create(path);
+      h5::Group g = write_episode(f, episode_name(kind, index), record);
+      if (annotate) annotate(g);
+      f.close();
+    }
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    if (!in.good() && !in.eof()) throw Error("encode_part: cannot read back " + path);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(path, ec);
+    throw;
+  }
+  std::error_code ec;
+  fs::remove(path, ec);
+  return bytes;
+}
+
+void EpisodeStore::write_part_bytes(int64_t index, const std::string& bytes) const {
+  if (index < 0 || index >= options_.episodes)
+    throw Error(options_.what + ": episode " + std::to_string(index) + " outside 0.." + std::to_string(options_.episodes - 1));
+  write_bytes_atomic(part_path(index), std::vector<uint8_t>(bytes.begin(), bytes.end()));
+  if (!part_is_complete(part_path(index), episode_name(options_.kind, index)))
+    throw Error(options_.what + ": " + part_path(index) + ": the part a rank sent is not a complete episode");
+}
+
+EpisodeRun share_episode_run(const EpisodeStore* store) {
+  EpisodeRun run;
+  int64_t head[2] = {0, 0};
+  if (store) {
+    run.complete = store->complete();
+    run.todo = store->todo();
+    run.resumed = store->resumed();
+    head[0] = run.complete ? 1 : 0;
+    head[1] = run.resumed;
+  }
+  dist::broadcast(head, sizeof head);
+  dist::broadcast(run.todo);
+  run.complete = head[0] != 0;
+  run.resumed = head[1];
+  return run;
+}
+
+void produce_episodes(const EpisodeStore* store, EpisodeKind kind, const EpisodeRun& run, int threads,
+                      const std::function<ProducedEpisode(int64_t index, int worker)>& produce,
+                      const std::function<void(int64_t index, bool success)>& written) {
+  if (!dist::active()) {
+    if (!store) throw Error("produce_episodes: no store");
+    std::mutex mu;
+    for_each_item(run.todo, threads, [&](int64_t i, int w) {
+      ProducedEpisode e = produce(i, w);
+      store->write(i, e.record, e.annotate);
+      std::lock_guard<std::mutex> lock(mu);
+      if (written) written(i, e.record.success);
+    });
+    return;
+  }
+  // Round-robin shares, run in rounds of `threads` episodes per rank; after each round rank 0
+  // stores the others' episodes of that round (messages: index, success, part bytes).
+  const int ranks = dist::size(), me = dist::rank();
+  std::vector<std::vector<int64_t>> share(static_cast<size_t>(ranks));
+  for (size_t k = 0; k < run.todo.size(); ++k) share[k % size_t(ranks)].push_back(run.todo[k]);
+  const int64_t per_round = std::max(1, threads);
+  const int64_t rounds = (int64_t(share[0].size()) + per_round - 1) / per_round;  // rank 0's share is the longest
+  constexpr int kTag = 7101;
+  std::mutex mu;
+  for (int64_t r = 0; r < rounds; ++r) {
+    auto round_of = [&](int rank) {
+      const auto& s = share[size_t(rank)];
+      const size_t a = std::min(s.size(), size_t(r * per_round)), b = std::min(s.size(), size_t((r + 1) * per_round));
+      return std::vector<int64_t>(s.begin() + long(a), s.begin() + long(b));
+    };
+    const std::vector<int64_t> mine = round_of(me);
+    std::vector<std::string> outgoing(mine.size());
+    std::vector<int64_t> slots(mine.size());
+    for (size_t k = 0; k < mine.size(); ++k) slots[k] = int64_t(k);
+    for_each_item(slots, threads, [&](int64_t k, int w) {
+      const int64_t i = mine[size_t(k)];
+      ProducedEpisode e = produce(i, w);
+      if (store) {
+        store->write(i, e.record, e.annotate);
+        std::lock_guard<std::mutex> lock(mu);
+        if (written) written(i, e.record.success);
+      } else {
+        std::string msg(9, '\0');
+        std::memcpy(msg.data(), &i, 8);
+        msg[8] = e.record.success ? 1 : 0;
+        outgoing[size_t(k)] = msg + EpisodeStore::encode_part(kind, i, e.record, e.annotate);
+      }
+    });
+    if (store) {
+      for (int src = 1; src < ranks; ++src)
+        for (size_t k = 0, n = round_of(src).size(); k < n; ++k) {
+          const std::string msg = dist::receive(src, kTag);
+          if (msg.size() < 9) throw Error("produce_episodes: a short message from rank " + std::to_string(src));
+          int64_t i = 0;
+          std::memcpy(&i, msg.data(), 8);
+          store->write_part_bytes(i, msg.substr(9));
+          if (written) written(i, msg[8] != 0);
+        }
+    } else {
+      for (const std::string& msg : outgoing) dist::send(msg, 0, kTag);
+    }
+    if (dist::agree_on_stop()) return;
+  }
 }
 
 }  // namespace ipress::data

@@ -486,7 +486,9 @@ Group Group::create_group(const std::string& name) {
   if (exists(name)) throw Error(file_ + ": " + child_path(name) + ": already exists");
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE), kPlist);
   H5Pset_create_intermediate_group(lcpl.id(), 1);
-  Handle g = checked(H5Gcreate2(id(), name.c_str(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT), kObject,
+  Handle gcpl(H5Pcreate(H5P_GROUP_CREATE), kPlist);
+  H5Pset_obj_track_times(gcpl.id(), 0);  // no timestamps: the same content gives the same bytes
+  Handle g = checked(H5Gcreate2(id(), name.c_str(), lcpl.id(), gcpl.id(), H5P_DEFAULT), kObject,
                      file_ + ": " + child_path(name) + ": cannot create group");
   return Group(std::move(g), file_, child_path(name));
 }
@@ -531,6 +533,7 @@ Dataset Group::write_dataset(const std::string& name, const T* data, const std::
   Handle space = checked(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), kSpace,
                          where + ": bad shape");
   Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), kPlist);
+  H5Pset_obj_track_times(dcpl.id(), 0);  // no timestamps: the same content gives the same bytes
   bool any_zero = false;
   for (hsize_t d : dims) any_zero |= d == 0;
   if (!options.chunk.empty() && !any_zero) {
@@ -570,7 +573,9 @@ Dataset Group::write_strings(const std::string& name, const std::vector<std::str
   Handle space(H5Screate_simple(1, &n, nullptr), kSpace);
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE), kPlist);
   H5Pset_create_intermediate_group(lcpl.id(), 1);
-  Handle d = checked(H5Dcreate2(id(), name.c_str(), t.id(), space.id(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT), kObject,
+  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), kPlist);
+  H5Pset_obj_track_times(dcpl.id(), 0);
+  Handle d = checked(H5Dcreate2(id(), name.c_str(), t.id(), space.id(), lcpl.id(), dcpl.id(), H5P_DEFAULT), kObject,
                      where + ": cannot create dataset");
   if (n > 0) check(H5Dwrite(d.id(), t.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()), where + ": cannot write");
   return Dataset(std::move(d), file_, child_path(name));

@@ -239,7 +239,7 @@ LinearNormalizer DiffusionPolicy::low_dim_normalizer() const {
   return LinearNormalizer(low_scale_.to_vector(), low_offset_.to_vector());
 }
 
-Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen) {
+Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen, const RowSlice& slice) {
   const auto& c = config_;
   const int64_t to = c.horizons.n_obs_steps;
   if (images.ndim() != 4 || images.dim(0) % to != 0 || images.dim(1) != 3 || images.dim(2) != c.image_height ||
@@ -249,10 +249,10 @@ Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, 
   const int64_t b = images.dim(0) / to;
   Tensor crops;
   if (is_training()) {
-    crops = vision::random_crop(images, c.crop_height, c.crop_width, gen);
+    crops = vision::random_crop(images, c.crop_height, c.crop_width, gen, slice.times(to));
     const auto& j = jitter_;
     if (j.brightness > 0 || j.contrast > 0 || j.saturation > 0 || j.hue > 0 || j.sharpness > 0)
-      crops = vision::color_jitter(crops, j, gen);
+      crops = vision::color_jitter(crops, j, gen, slice.times(to));
   } else {
     crops = vision::center_crop(images, c.crop_height, c.crop_width);
   }
@@ -269,26 +269,31 @@ Tensor DiffusionPolicy::encode_obs(const Tensor& images, const Tensor& low_dim, 
   return reshape(feats, {b, c.global_cond_dim()});
 }
 
-Tensor DiffusionPolicy::compute_loss(const PolicyBatch& batch, Generator& gen) {
+Tensor DiffusionPolicy::compute_loss(const PolicyBatch& batch, Generator& gen, const RowSlice& slice) {
   const auto& c = config_;
-  Tensor cond = encode_obs(batch.images, batch.low_dim, gen);
+  Tensor cond = encode_obs(batch.images, batch.low_dim, gen, slice);
   const int64_t b = cond.dim(0);
   if (!batch.actions.defined() || batch.actions.shape() != Shape({b, c.horizons.horizon, c.action_dim}))
     throw Error("DiffusionPolicy::compute_loss: expected actions (" + std::to_string(b) + "," +
                 std::to_string(c.horizons.horizon) + "," + std::to_string(c.action_dim) + "), got " +
                 shape_str(batch.actions));
   Tensor x0 = action_normalizer().normalize(batch.actions);
-  Tensor eps = randn(x0.shape(), gen);
+  const int64_t total = slice.rows(b), row = c.horizons.horizon * c.action_dim;
+  Tensor eps = randn({total, c.horizons.horizon, c.action_dim}, gen);
+  if (total != b) eps = from_vector(std::vector<float>(eps.data() + slice.first * row, eps.data() + (slice.first + b) * row), x0.shape());
   std::vector<int64_t> t(b);
   std::vector<float> tf(b);
   const int64_t n = ddpm_.schedule().num_train_timesteps();
-  for (int64_t i = 0; i < b; ++i) {
-    t[i] = int64_t(gen.uniform_int(uint64_t(n)));
-    tf[i] = float(t[i]);
+  for (int64_t i = 0; i < total; ++i) {
+    const int64_t ti = int64_t(gen.uniform_int(uint64_t(n)));
+    if (i < slice.first || i >= slice.first + b) continue;
+    t[i - slice.first] = ti;
+    tf[i - slice.first] = float(ti);
   }
   Tensor xt = ddpm_.add_noise(x0, eps, t);
   Tensor pred = unet_->forward(xt, from_vector(tf), cond);
-  return mse_loss(pred, eps);
+  Tensor loss = mse_loss(pred, eps);
+  return total == b ? loss : mul(loss, float(double(b) / double(total)));
 }
 
 Tensor DiffusionPolicy::sample(const Tensor& cond, Generator& gen, int64_t steps, bool ddpm) {

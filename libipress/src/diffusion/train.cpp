@@ -1,13 +1,16 @@
 #include "ipress/diffusion/train.h"
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/dist.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
@@ -19,6 +22,7 @@
 #include "ipress/diffusion/ast_features.h"
 #include "ipress/io/checkpoint.h"
 #include "ipress/optim/adam.h"
+#include "ipress/optim/data_parallel.h"
 #include "ipress/optim/ema.h"
 #include "ipress/optim/schedule.h"
 #include "ipress/vision/crop.h"
@@ -88,11 +92,20 @@ double validation_loss(DiffusionPolicy& policy, const DemoSet& demos, const Sequ
   for (size_t start = 0; start < sampler.size(); start += size_t(batch)) {
     std::vector<size_t> idx;
     for (size_t i = start; i < std::min(sampler.size(), start + size_t(batch)); ++i) idx.push_back(i);
-    total += double(policy.compute_loss(make_batch(demos, sampler, idx), gen).item()) * double(idx.size());
-    count += int64_t(idx.size());
+    const int64_t n = int64_t(idx.size());
+    // Under MPI each rank takes its rows of the batch; a batch shorter than the job (the last one)
+    // is computed whole on every rank, each counting its 1/size share.
+    if (n >= dist::size()) {
+      const dist::Slice mine = dist::block_of(n);
+      const std::vector<size_t> rows(idx.begin() + mine.begin, idx.begin() + mine.end);
+      total += double(policy.compute_loss(make_batch(demos, sampler, rows), gen, RowSlice{mine.begin, n}).item()) * double(n);
+    } else {
+      total += double(policy.compute_loss(make_batch(demos, sampler, idx), gen).item()) * double(n) / double(dist::size());
+    }
+    count += n;
   }
   policy.train(was);
-  return total / double(count);
+  return optim::sum_over_ranks(total) / double(count);
 }
 
 }  // namespace
@@ -211,7 +224,7 @@ class Trainer {
       : o_(o), train_(train), valid_(valid), cfg_(cfg), init_gen_(std::move(init_gen)),
         sampler_(train.lengths, cfg.horizons, o.pad_after), val_sampler_(valid.lengths, cfg.horizons, o.pad_after),
         policy_(cfg, init_gen_), ema_policy_(cfg, init_gen_),
-        opt_(policy_.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6}), ema_(ema_policy_),
+        opt_(policy_.parameters(), {o.lr, 0.95, 0.999, 1e-8, 1e-6}), reducer_(policy_.parameters()), ema_(ema_policy_),
         schedule_(o.lr, std::min(o.warmup_steps, o.steps), o.steps),
         train_state_(o.out_path + ".train.safetensors") {
     if (sampler_.size() == 0)
@@ -220,6 +233,21 @@ class Trainer {
     policy_.set_color_jitter(o.color_jitter ? vision::policy_color_jitter() : vision::ColorJitterOptions{});
     ema_policy_.load_state_dict(policy_.state_dict());
     ema_policy_.eval();
+    optim::check_same_start(policy_, "train-policy");
+  }
+
+  /// Under MPI: rank 0's state (after its resume()) onto every rank, which then trains on from it.
+  void share_state() {
+    if (!dist::active()) return;
+    optim::broadcast_module(policy_);
+    optim::broadcast_module(ema_policy_);
+    optim::broadcast_optimizer(opt_);
+    int64_t ints[3] = {step_, acc_n_, ema_slot_};
+    dist::broadcast(ints, sizeof ints);
+    step_ = ints[0], acc_n_ = ints[1], ema_slot_ = int(ints[2]);
+    dist::broadcast(&acc_, sizeof acc_);
+    ema_.set_optimization_step(step_);
+    optim::check_same_start(policy_, "train-policy --resume");
   }
 
   /// Continues from train_state (weights, optimiser, step), the EMA weights and the log.
@@ -244,7 +272,7 @@ class Trainer {
   }
 
   /// True once resume() found the training finished (every step done, the policy written).
-  bool finished() const { return step_ >= o_.steps && std::filesystem::exists(o_.out_path); }
+  bool finished() const { return step_ >= o_.steps && dist::is_root() && std::filesystem::exists(o_.out_path); }
   /// The result of the finished training, from its log.
   TrainResult logged_result() const {
     TrainResult r;
@@ -262,6 +290,9 @@ class Trainer {
     bar.advance(step_, false);
     policy_.train();
     bool first_logged = false;
+    const auto started = std::chrono::steady_clock::now();
+    const int64_t first_step = step_;
+    reduce_before_ = dist::comm_stats();
     while (step_ < stop) {
       const double loss = train_step();
       acc_ += loss;
@@ -280,7 +311,8 @@ class Trainer {
         acc_n_ = 0;
       }
       if (o_.checkpoint_every > 0 && step_ % o_.checkpoint_every == 0 && step_ < o_.steps) save();
-      if (stop_requested() && step_ < o_.steps) {
+      // every rank stops at the same step (a signal reaches the ranks at different times)
+      if (dist::agree_on_stop() && step_ < o_.steps) {
         save();
         bar.finish("stopped");
         throw_if_stop_requested("train-policy", "at step " + std::to_string(step_) + " of " + std::to_string(o_.steps),
@@ -288,9 +320,11 @@ class Trainer {
       }
     }
     save();
-    char extra[128];
+    char extra[160];
     std::snprintf(extra, sizeof extra, "loss %.4g", result.last_loss);
     bar.finish(extra);
+    if (dist::active() && dist::is_root())
+      report_reduction(std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(), step_ - first_step);
     result.steps_done = step_;
     return result;
   }
@@ -313,12 +347,29 @@ class Trainer {
     for (auto& i : idx) i = size_t(gen.uniform_int(sampler_.size()));
     opt_.set_lr(schedule_.lr(step_));
     opt_.zero_grad();
-    Tensor loss = policy_.compute_loss(make_batch(train_, sampler_, idx), gen);
+    // Under MPI this rank's rows of the batch, with the whole batch's draws (RowSlice), their
+    // gradients summed over the ranks before the step every rank takes.
+    const dist::Slice mine = dist::block_of(o_.batch_size);
+    const std::vector<size_t> rows(idx.begin() + mine.begin, idx.begin() + mine.end);
+    Tensor loss = policy_.compute_loss(make_batch(train_, sampler_, rows), gen, RowSlice{mine.begin, o_.batch_size});
     loss.backward();
+    reducer_.reduce();
     opt_.step();
     ema_.step(policy_);
     ++step_;
-    return double(loss.item());
+    return optim::sum_over_ranks(double(loss.item()));
+  }
+
+  // What summing the gradients cost (rank 0's view), for the user and bench/RESULTS.md.
+  void report_reduction(double seconds, int64_t steps) const {
+    if (steps <= 0) return;
+    const dist::CommStats now = dist::comm_stats();
+    const double reduce_s = now.allreduce_seconds - reduce_before_.allreduce_seconds;
+    std::fprintf(stderr,
+                 "train-policy: %d ranks, %.2f steps/s; gradients summed: %.1f MB per step, allreduce %.1f ms per step "
+                 "(%.1f %% of the step)\n",
+                 dist::size(), double(steps) / seconds, 4e-6 * double(reducer_.floats_per_reduce()),
+                 1e3 * reduce_s / double(steps), 100 * reduce_s / seconds);
   }
 
   // Where the EMA weights of a train state's step are: the slot it names, or out_path once
@@ -338,6 +389,10 @@ class Trainer {
   // The EMA weights (at out_path once finished, else into the free slot), the log, then the raw
   // weights with the optimiser and the name of the EMA file (the commit point).
   void save() {
+    if (!dist::is_root()) {  // rank 0 alone writes
+      ema_slot_ = 1 - ema_slot_;
+      return;
+    }
     io::CheckpointMeta meta;
     meta.model_type = kPolicyModelType;
     meta.model_config = cfg_.to_json();
@@ -347,6 +402,7 @@ class Trainer {
                   {"data", o_.data_path}, {"weights", "ema"}, {"seed", std::to_string(o_.seed)},
                   {"batch", std::to_string(o_.batch_size)}, {"threads", std::to_string(num_threads())},
                   {"pad_after", std::to_string(sampler_.pad_after())}};
+    if (dist::active()) meta.extra["ranks"] = std::to_string(dist::size());  // with threads, fixes the float sums
     if (!o_.ast_path.empty()) {
       meta.extra[kAstPathKey] = o_.ast_path;
       meta.extra[kAstTaskKey] = o_.ast_task;
@@ -388,6 +444,8 @@ class Trainer {
   SequenceSampler sampler_, val_sampler_;
   DiffusionPolicy policy_, ema_policy_;
   optim::AdamW opt_;
+  optim::GradientReducer reducer_;
+  dist::CommStats reduce_before_;
   optim::EmaModel ema_;
   const optim::CosineWarmupSchedule schedule_;
   const std::string train_state_;
@@ -402,7 +460,11 @@ class Trainer {
 
 TrainResult train_policy(const TrainOptions& o) {
   check_options(o);
-  const OutputLock lock(o.out_path, "train-policy");  // one writer per output
+  if (o.batch_size < dist::size())
+    throw Error("train-policy: --batch " + std::to_string(o.batch_size) + " is smaller than the " +
+                std::to_string(dist::size()) + " ranks of the job (each rank takes at least one sample of every batch)");
+  std::optional<OutputLock> lock;  // one writer per output: rank 0 of a job
+  if (dist::is_root()) lock.emplace(o.out_path, "train-policy");
   const ThreadCountScope thread_scope(o.threads);
   // The whole schema first (shapes against num_samples, no NaN or inf): a dataset from elsewhere
   // with an image stack shorter than its actions, or NaN actions, trained before.
@@ -415,12 +477,18 @@ TrainResult train_policy(const TrainOptions& o) {
   const DemoSet valid = valid_eps.empty() ? DemoSet{} : load_demos(o.data_path, valid_eps, o.strategy, o.features, o.feature_hint);
   Trainer trainer(o, train, valid, policy_config(o, train), Generator::derive(o.seed, 0));
   // --resume of a run killed before its first checkpoint: nothing to resume, so it starts over.
-  if (o.resume && !std::filesystem::exists(o.out_path + ".train.safetensors"))
+  // Under MPI rank 0 reads the state and shares it (the other ranks need not see its files).
+  int64_t resume = o.resume && std::filesystem::exists(o.out_path + ".train.safetensors") ? 1 : 0;
+  dist::broadcast(&resume, sizeof resume);
+  if (o.resume && !resume)
     std::fprintf(stderr, "train-policy: no %s.train.safetensors to resume from: training from the start\n",
                  o.out_path.c_str());
-  else if (o.resume) {
-    trainer.resume();
-    if (trainer.finished()) {
+  else if (resume) {
+    if (dist::is_root()) trainer.resume();
+    trainer.share_state();
+    int64_t finished = trainer.finished() ? 1 : 0;
+    dist::broadcast(&finished, sizeof finished);
+    if (finished) {
       std::fprintf(stderr, "train-policy: %s is trained to %lld steps already: nothing to do\n", o.out_path.c_str(),
                    static_cast<long long>(o.steps));
       return trainer.logged_result();

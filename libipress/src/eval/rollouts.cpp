@@ -15,6 +15,7 @@
 #include "ipress/base/rng.h"
 #include "ipress/base/worker_pool.h"
 #include "ipress/data/dataset.h"
+#include "ipress/base/dist.h"
 #include "ipress/data/episode_store.h"
 #include "ipress/data/hdf5.h"
 #include "ipress/kernels/gemm.h"
@@ -118,7 +119,10 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   so.resume = opt.resume;
   so.overwrite = opt.overwrite;
   so.what = "evaluate";
-  data::EpisodeStore store(so);  // checks the output, takes its lock, reuses or clears the parts
+  // checks the output, takes its lock, reuses or clears the parts (under MPI: rank 0's)
+  std::unique_ptr<data::EpisodeStore> store;
+  if (dist::is_root()) store = std::make_unique<data::EpisodeStore>(so);
+  const data::EpisodeRun run = data::share_episode_run(store.get());
   EvaluationSummary summary;
   summary.rollouts = opt.rollouts;
   std::vector<double> peaks;
@@ -135,8 +139,9 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
     summary.success = success_rate(successes, opt.rollouts);
     if (!peaks.empty()) summary.peak_fz = summarize(peaks);
   };
-  if (store.complete()) {
-    store.visit_existing(count);
+  if (run.complete) {
+    if (!store) return summary;
+    store->visit_existing(count);
     conclude();
     std::fprintf(stderr, "evaluate: %s is complete already (made with these settings): nothing to do\n%s\n", opt.out.c_str(),
                  format_summary(opt.policy_name, summary).c_str());
@@ -144,13 +149,12 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   }
 
   ProgressBar bar("evaluate", opt.rollouts, "rollouts", opt.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet);
-  if (store.resumed() > 0) bar.advance(store.resumed(), false);
-  const int workers = static_cast<int>(std::min<int64_t>(opt.threads, std::max<int64_t>(1, static_cast<int64_t>(store.todo().size()))));
+  if (run.resumed > 0) bar.advance(run.resumed, false);
+  const int workers = static_cast<int>(std::min<int64_t>(opt.threads, std::max<int64_t>(1, static_cast<int64_t>(run.todo.size()))));
   std::vector<std::unique_ptr<sim::SimCell>> cells(static_cast<size_t>(workers));
   std::vector<std::unique_ptr<cell::Policy>> policies(static_cast<size_t>(workers));
-  std::mutex mu;
   int64_t done = 0, done_successes = 0;  // this attempt's, for the bar
-  for_each_item(store.todo(), workers, [&](int64_t i, int w) {
+  auto produce = [&](int64_t i, int w) {
     std::unique_ptr<sim::SimCell>& cell = cells[static_cast<size_t>(w)];
     std::unique_ptr<cell::Policy>& policy = policies[static_cast<size_t>(w)];
     if (!cell) cell = std::make_unique<sim::SimCell>(opt.cell);
@@ -165,24 +169,27 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
     if (!std::isfinite(rec.peak_fz_n)) throw Error("evaluate: rollout " + std::to_string(i) + ": non-finite peak force");
     const bool full = opt.video_first < 0 || i < opt.video_first;
     if (!full) shrink_frames(rec);
-    store.write(i, rec, [&](data::h5::Group& group) {
-      group.set_attr("time_to_press_s", rec.press_step >= 0 ? rec.press_step / rec.control_rate_hz : -1.0);
-      group.set_attr("images", std::string(full ? "full" : "mean_1x1"));
-    });
-    std::lock_guard<std::mutex> lock(mu);
+    const double time_to_press_s = rec.press_step >= 0 ? rec.press_step / rec.control_rate_hz : -1.0;
+    return data::ProducedEpisode{std::move(rec), [time_to_press_s, full](data::h5::Group& group) {
+                                   group.set_attr("time_to_press_s", time_to_press_s);
+                                   group.set_attr("images", std::string(full ? "full" : "mean_1x1"));
+                                 }};
+  };
+  data::produce_episodes(store.get(), data::EpisodeKind::Rollouts, run, workers, produce, [&](int64_t, bool success) {
     ++done;
-    done_successes += rec.success ? 1 : 0;
+    done_successes += success ? 1 : 0;
     bar.set_status("SR " + std::to_string(done_successes) + "/" + std::to_string(done) + " " +
                    std::to_string((100 * done_successes + done / 2) / done) + "%");
     bar.advance();
   });
-  throw_if_stop_requested("evaluate", "with " + std::to_string(store.resumed() + done) + " of " +
+  throw_if_stop_requested("evaluate", "with " + std::to_string(run.resumed + done) + " of " +
                                           std::to_string(opt.rollouts) + " rollouts done",
                           "they are kept in " + data::EpisodeStore::parts_dir(opt.out) + ": rerun with --resume to continue");
 
+  if (!store) return summary;  // rank 0 alone writes the file
   data::DatasetInfo info;
   info.env_json = env;
-  store.assemble(
+  store->assemble(
       info, count,
       [&](data::h5::File& file, const data::DatasetInfo& full, const std::vector<std::string>& names) {
         conclude();

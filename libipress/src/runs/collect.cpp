@@ -5,6 +5,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "ipress/base/dist.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
@@ -31,27 +32,29 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
     throw Error("collect: --valid-fraction must be in [0, 1), got " + std::to_string(opt.valid_fraction));
   if (opt.out.empty()) throw Error("collect: --out is required");
   // The run's identity: resuming must not mix episodes of different settings.
-  nlohmann::json run;
+  nlohmann::json identity;
   try {
-    run["env"] = nlohmann::json::parse(env_json);
+    identity["env"] = nlohmann::json::parse(env_json);
   } catch (const nlohmann::json::exception& e) {
     throw Error(std::string("collect: env description is not JSON: ") + e.what());
   }
-  run["seed"] = opt.seed;
-  run["episodes"] = opt.episodes;
-  run["valid_fraction"] = opt.valid_fraction;
-  run["schema_version"] = data::kSchemaVersion;
+  identity["seed"] = opt.seed;
+  identity["episodes"] = opt.episodes;
+  identity["valid_fraction"] = opt.valid_fraction;
+  identity["schema_version"] = data::kSchemaVersion;
   data::EpisodeStoreOptions so;
   so.out = opt.out;
   so.kind = data::EpisodeKind::Demos;
   so.episodes = opt.episodes;
-  so.identity_json = run.dump();
+  so.identity_json = identity.dump();
   so.resume = opt.resume;
   so.overwrite = opt.overwrite;
   so.what = "collect";
-  data::EpisodeStore store(so);  // checks the output, takes its lock, reuses or clears the parts
-  const std::vector<int64_t>& todo = store.todo();
-  const int64_t resumed = store.resumed();
+  // checks the output, takes its lock, reuses or clears the parts (under MPI: rank 0's)
+  std::unique_ptr<data::EpisodeStore> store;
+  if (dist::is_root()) store = std::make_unique<data::EpisodeStore>(so);
+  const data::EpisodeRun run = data::share_episode_run(store.get());
+  const int64_t resumed = run.resumed;
   CollectSummary summary;
   summary.episodes = opt.episodes;
   summary.resumed = resumed;
@@ -59,8 +62,9 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
     summary.successes += g.attr_bool("success") ? 1 : 0;
     summary.steps += g.attr_int("num_samples");
   };
-  if (store.complete()) {
-    store.visit_existing(count);
+  if (run.complete) {
+    if (!store) return summary;
+    store->visit_existing(count);
     std::fprintf(stderr, "collect: %s is complete already (made with these settings): nothing to do\n", opt.out.c_str());
     return summary;
   }
@@ -69,19 +73,22 @@ CollectSummary collect_episodes(const CollectOptions& opt, const EpisodeSource& 
   if (resumed > 0) bar.advance(resumed, false);
 
   std::atomic<int64_t> written{0};
-  for_each_item(todo, opt.threads, [&](int64_t i, int w) {
-    store.write(i, source(episode_seed(opt.seed, i), i, w));
-    ++written;
-    bar.advance();
-  });
+  data::produce_episodes(
+      store.get(), data::EpisodeKind::Demos, run, opt.threads,
+      [&](int64_t i, int w) { return data::ProducedEpisode{source(episode_seed(opt.seed, i), i, w), {}}; },
+      [&](int64_t, bool) {
+        ++written;
+        bar.advance();
+      });
   throw_if_stop_requested("collect", "with " + std::to_string(resumed + written.load()) + " of " +
                                          std::to_string(opt.episodes) + " episodes done",
                           "they are kept in " + data::EpisodeStore::parts_dir(opt.out) + ": rerun with --resume to continue");
 
+  if (!store) return summary;  // rank 0 alone writes the file
   // Merge in episode order into <out> (through <out>.tmp).
   data::DatasetInfo info;
   info.env_json = env_json;
-  store.assemble(
+  store->assemble(
       info, count,
       [&](data::h5::File& f, const data::DatasetInfo& full, const std::vector<std::string>& names) {
         std::vector<std::string> train, valid;

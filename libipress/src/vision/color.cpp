@@ -137,7 +137,7 @@ Tensor adjust_sharpness(const Tensor& img, float f) {
   return per_image(img, "adjust_sharpness", [f, h, w](float* p, int64_t) { sharpness1(p, p, h, w, f); });
 }
 
-Tensor color_jitter(const Tensor& images, const ColorJitterOptions& o, Generator& gen) {
+Tensor color_jitter(const Tensor& images, const ColorJitterOptions& o, Generator& gen, const RowSlice& slice) {
   if (o.brightness < 0 || o.contrast < 0 || o.saturation < 0 || o.hue < 0 || o.hue > 0.5f || o.sharpness < 0)
     throw Error("color_jitter: strengths must be >= 0 and hue <= 0.5");
   const int64_t n = num_images(images, "color_jitter");
@@ -148,7 +148,7 @@ Tensor color_jitter(const Tensor& images, const ColorJitterOptions& o, Generator
     std::array<int, 4> order;
     float fb, fc, fs, fh, fsharp;
   };
-  std::vector<Draw> draws(static_cast<size_t>(n));
+  std::vector<Draw> draws(static_cast<size_t>(slice.rows(n)));
   auto factor = [&](float b) { return float(gen.uniform(std::max(0.0, 1.0 - b), 1.0 + b)); };
   for (auto& d : draws) {
     d.order = {0, 1, 2, 3};
@@ -164,7 +164,7 @@ Tensor color_jitter(const Tensor& images, const ColorJitterOptions& o, Generator
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
   for (int64_t i = 0; i < n; ++i) {
     float* p = base + i * 3 * hw;
-    const Draw& d = draws[static_cast<size_t>(i)];
+    const Draw& d = draws[static_cast<size_t>(draws.size() == size_t(n) ? i : slice.first + i)];
     for (int op : d.order) {
       if (op == 0 && o.brightness > 0) brightness1(p, p, hw, d.fb);
       if (op == 1 && o.contrast > 0) contrast1(p, p, hw, d.fc);

@@ -60,15 +60,17 @@ Tensor crop_at(const Tensor& images, const std::vector<int64_t>& top, const std:
   return out;
 }
 
-Tensor random_crop(const Tensor& images, int64_t ch, int64_t cw, Generator& gen) {
+Tensor random_crop(const Tensor& images, int64_t ch, int64_t cw, Generator& gen, const RowSlice& slice) {
   check_crop(images, ch, cw, "random_crop");
-  const int64_t n = images.dim(0), h = images.dim(2), w = images.dim(3);
-  std::vector<int64_t> top(n), left(n);
-  for (int64_t i = 0; i < n; ++i) {
+  const int64_t n = images.dim(0), h = images.dim(2), w = images.dim(3), total = slice.rows(n);
+  std::vector<int64_t> top(total), left(total);
+  for (int64_t i = 0; i < total; ++i) {
     top[i] = int64_t(std::floor(gen.uniform() * double(h - ch)));
     left[i] = int64_t(std::floor(gen.uniform() * double(w - cw)));
   }
-  return crop_at(images, top, left, ch, cw);
+  if (total == n) return crop_at(images, top, left, ch, cw);
+  return crop_at(images, std::vector<int64_t>(top.begin() + slice.first, top.begin() + slice.first + n),
+                 std::vector<int64_t>(left.begin() + slice.first, left.begin() + slice.first + n), ch, cw);
 }
 
 Tensor center_crop(const Tensor& images, int64_t ch, int64_t cw) {

@@ -7,6 +7,19 @@
 
 namespace ipress {
 
+/// Rows [first, first + n) of a batch of `total` rows, for calls that draw random values per row:
+/// they draw them for all total rows, in the order of the whole batch, and keep their n, so that a
+/// data-parallel rank's shard gets exactly what the one-process batch would (optim/data_parallel.h).
+/// The default (total < 0) means the call's own rows are the whole batch.
+struct RowSlice {
+  int64_t first = 0;
+  int64_t total = -1;
+  /// The rows of the whole batch, given the call's own n (checks that the slice fits).
+  int64_t rows(int64_t n) const;
+  /// The slice of frames_per_row consecutive rows per row (e.g. n_obs_steps images per sample).
+  RowSlice times(int64_t frames_per_row) const { return total < 0 ? *this : RowSlice{first * frames_per_row, total * frames_per_row}; }
+};
+
 class Generator {
  public:
   explicit Generator(uint64_t seed = 0);

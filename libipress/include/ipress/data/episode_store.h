@@ -60,6 +60,11 @@ class EpisodeStore {
   /// Writes episode i to its part; annotate (may be empty) adds attributes to its group. Safe to
   /// call from several threads at once (for different i).
   void write(int64_t index, const EpisodeRecord& record, const std::function<void(h5::Group&)>& annotate = {}) const;
+  /// The bytes write() would put in episode i's part (made in a temporary file under TMPDIR), for
+  /// a rank of an MPI job that sends its episodes to rank 0; write_part_bytes stores them there.
+  static std::string encode_part(EpisodeKind kind, int64_t index, const EpisodeRecord& record,
+                                 const std::function<void(h5::Group&)>& annotate = {});
+  void write_part_bytes(int64_t index, const std::string& bytes) const;
 
   /// Merges every episode into <out>: visit(i, group) sees each merged episode in index order
   /// (for summaries: every episode, reused or new); finish(file, info, names) then adds the masks
@@ -77,5 +82,29 @@ class EpisodeStore {
   int64_t resumed_ = 0;
   bool complete_ = false;
 };
+
+/// An episode run over the ranks of an MPI job (base/dist.h; one process: the plain loop). Rank 0
+/// holds the store (its lock and parts; `store` is null on the others) and shares what is left to
+/// do; the episodes still to do go round-robin to the ranks, each running its own on `threads`
+/// workers; the other ranks send every finished episode to rank 0, which writes it as a part. So the
+/// parts, and the assembled file, are those of one process, wherever the episodes ran.
+struct EpisodeRun {
+  bool complete = false;       // rank 0's store found <out> finished (nothing to do)
+  std::vector<int64_t> todo;   // every rank's copy of rank 0's todo()
+  int64_t resumed = 0;
+};
+EpisodeRun share_episode_run(const EpisodeStore* store);
+
+/// One finished episode: its record and the attributes to add to its group.
+struct ProducedEpisode {
+  EpisodeRecord record;
+  std::function<void(h5::Group&)> annotate;
+};
+/// Runs produce(i, worker) for this rank's share of run.todo and stores every episode through rank 0;
+/// on rank 0, written(i, success) follows each stored episode (its own and the others'). A stop
+/// request seen by any rank stops every rank after its current round of episodes.
+void produce_episodes(const EpisodeStore* store, EpisodeKind kind, const EpisodeRun& run, int threads,
+                      const std::function<ProducedEpisode(int64_t index, int worker)>& produce,
+                      const std::function<void(int64_t index, bool success)>& written);
 
 }  // namespace ipress::data

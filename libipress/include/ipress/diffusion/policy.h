@@ -130,9 +130,12 @@ class DiffusionPolicy : public nn::Module {
   /// Global condition (B, To*(F+D_low)) from raw images and low-dim inputs; training mode crops
   /// randomly and then colour-jitters every image independently (set_color_jitter; gen), eval
   /// mode centre-crops only.
-  Tensor encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen);
+  /// slice: the batch is rows of a larger one whose random draws gen makes (base/rng.h RowSlice).
+  Tensor encode_obs(const Tensor& images, const Tensor& low_dim, Generator& gen, const RowSlice& slice = {});
   /// Denoising loss: t ~ U{0..N-1}, eps ~ N(0,I) from gen, MSE(eps^, eps) on normalised actions.
-  Tensor compute_loss(const PolicyBatch& batch, Generator& gen);
+  /// With a slice, the draws are those of the whole batch and the loss is this shard's MSE times
+  /// its share of the batch (n / total), so the shards' losses and gradients sum to the whole's.
+  Tensor compute_loss(const PolicyBatch& batch, Generator& gen, const RowSlice& slice = {});
   /// DDIM sampling with K = config().num_inference_steps (or `steps` if > 0), or DDPM over all
   /// 100 train steps when ddpm is true (DP's DDPM config); returns the un-normalised trajectory
   /// (B, T, action_dim). Runs without the tape.

@@ -37,6 +37,7 @@ struct ColorJitterOptions {
 inline ColorJitterOptions policy_color_jitter() { return {0.3f, 0.4f, 0.5f, 0.08f, 0.5f}; }
 
 /// Independent jitter for each image of (N,3,H,W) (or one image (3,H,W)).
-Tensor color_jitter(const Tensor& images, const ColorJitterOptions& options, Generator& gen);
+/// slice: the images are rows of a larger batch whose draws this call makes (base/rng.h RowSlice).
+Tensor color_jitter(const Tensor& images, const ColorJitterOptions& options, Generator& gen, const RowSlice& slice = {});
 
 }  // namespace ipress::vision

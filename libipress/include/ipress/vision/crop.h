@@ -22,7 +22,8 @@ Tensor to_signed_unit(const Tensor& images);
 /// Crop (N,C,H,W) at per-image offsets (top[i], left[i]) to (N,C,ch,cw).
 Tensor crop_at(const Tensor& images, const std::vector<int64_t>& top, const std::vector<int64_t>& left, int64_t ch,
                int64_t cw);
-Tensor random_crop(const Tensor& images, int64_t ch, int64_t cw, Generator& gen);
+/// slice: the images are rows of a larger batch whose offsets this call draws (base/rng.h RowSlice).
+Tensor random_crop(const Tensor& images, int64_t ch, int64_t cw, Generator& gen, const RowSlice& slice = {});
 Tensor center_crop(const Tensor& images, int64_t ch, int64_t cw);
 
 }  // namespace ipress::vision
