@@ -58,6 +58,9 @@ void add_pipeline_command(CLI::App& app) {
                   "policies trained, then evaluated, at once as child processes, threads split between them "
                   "(0: one per thread; 1: one after another)")
       ->capture_default_str();
+  sub->add_option("--launcher", a->options.launcher,
+                  "run the stages that split over MPI ranks through this launcher, one at a time, e.g. "
+                  "\"mpirun -np 4 --hostfile hosts\" (--threads is then each rank's)");
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
   sub->callback([a, sub]() {

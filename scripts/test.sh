@@ -14,6 +14,10 @@ tsan=${IPRESS_TSAN:-OFF}
 IPRESS_WITH_FUZZ=$([ "$fuzz" = "ON" ] || [ "$tsan" = "ON" ] && echo 1 || echo 0) scripts/install-deps.sh
 # Spinning OpenMP waits stall 2-thread kernels on small VMs (bench/RESULTS.md); libgomp reads this at load.
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
+# The MPI tests (tests/integration/mpi_test.cpp) start mpirun, which OpenMPI refuses as root unless told.
+if [ "$(id -u)" -eq 0 ]; then
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+fi
 jobs=${IPRESS_JOBS:-$(nproc)}
 build=${IPRESS_BUILD_DIR:-build}
 sanitize=${IPRESS_SANITIZE:-OFF}

@@ -205,6 +205,9 @@ class Experiment {
     ro.threads = threads;
     ro.executable = o.executable;
     ro.parallel = o.parallel_training;
+    ro.launcher = split_command_words(o.launcher);
+    if (!ro.launcher.empty() && ro.executable.empty())
+      throw Error("pipeline: --launcher runs stages as child processes, which needs the ipress executable");
     return ro;
   }
   uint64_t seed_of(int64_t stage) const { return runs::episode_seed(o.seed, stage); }
@@ -236,6 +239,11 @@ class Experiment {
       return a;
     };
     s.options = [&table, make](bool resume, int t) { return table.to_json(make(resume, t), OptionScope::Full); };
+    // a child process's output (run in a group, or through --launcher) beside the stage's output
+    if (s.child_log.empty() && !s.outputs.empty()) {
+      s.child_log = s.outputs.front().string() + ".stdout.log";
+      s.partial.push_back(s.child_log);
+    }
   }
 
   void add_collect() {
@@ -591,6 +599,7 @@ class Experiment {
     j["command"] = o.command_line;
     j["threads"] = threads;
     j["parallel_training"] = o.parallel_training;
+    if (!o.launcher.empty()) j["launcher"] = o.launcher;
     j["import_hf"] = o.import_hf;
     j["matmul_precision"] = kernels::to_string(kernels::matmul_precision());
     j["ablations"] = o.ablations;
@@ -665,7 +674,10 @@ std::string format_plan(const std::vector<PlannedStage>& plan) {
                   st.reason.empty() ? "up to date" : st.reason.c_str());
     out += buf;
     if (!st.command.empty()) {
-      std::string line = "          ipress";
+      std::string line = "         ";
+      for (const auto& a : st.launcher)
+        line += " " + (a.empty() || a.find_first_of(" \t'\"") != std::string::npos ? "'" + a + "'" : a);
+      line += " ipress";
       for (const auto& a : st.command)
         line += " " + (a.empty() || a.find_first_of(" \t'\"") != std::string::npos ? "'" + a + "'" : a);
       out += line + "\n";

@@ -96,8 +96,40 @@ void signal_children(int sig) {
   for (pid_t pid : g_children) ::kill(pid, sig);
 }
 
-int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log) {
-  std::vector<std::string> all;
+std::vector<std::string> split_command_words(const std::string& text) {
+  std::vector<std::string> words;
+  std::string word;
+  bool in_word = false;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == ' ' || c == '\t' || c == '\n') {
+      if (in_word) words.push_back(word);
+      word.clear();
+      in_word = false;
+    } else if (c == '\'' || c == '"') {
+      size_t k = i + 1;
+      for (; k < text.size() && text[k] != c; ++k) {
+        if (c == '"' && text[k] == '\\' && k + 1 < text.size()) ++k;
+        word += text[k];
+      }
+      if (k >= text.size()) throw Error("launcher: unterminated " + std::string(1, c) + " in: " + text);
+      i = k;
+      in_word = true;
+    } else if (c == '\\' && i + 1 < text.size()) {
+      word += text[++i];
+      in_word = true;
+    } else {
+      word += c;
+      in_word = true;
+    }
+  }
+  if (in_word) words.push_back(word);
+  return words;
+}
+
+int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log,
+              const std::vector<std::string>& launcher) {
+  std::vector<std::string> all = launcher;
   all.push_back(executable);
   all.insert(all.end(), args.begin(), args.end());
   std::vector<char*> argv;
@@ -108,9 +140,11 @@ int run_child(const std::string& executable, const std::vector<std::string>& arg
   posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
   pid_t pid = 0;
-  const int rc = posix_spawn(&pid, executable.c_str(), &fa, nullptr, argv.data(), environ);
+  // a launcher is looked up in PATH (as a shell would), the executable is a path
+  const int rc = launcher.empty() ? posix_spawn(&pid, executable.c_str(), &fa, nullptr, argv.data(), environ)
+                                  : posix_spawnp(&pid, launcher.front().c_str(), &fa, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
-  if (rc != 0) throw Error(executable + ": cannot start a child process (" + std::strerror(rc) + ")");
+  if (rc != 0) throw Error(all.front() + ": cannot start a child process (" + std::strerror(rc) + ")");
   {
     std::lock_guard<std::mutex> lock(g_children_mu);
     g_children.insert(pid);
@@ -181,15 +215,26 @@ PipelineSummary Runner::run(const std::function<void(const PipelineSummary&)>& o
       if (prepare(inv, k, &pd)) todo.push_back(std::move(pd));
     }
     i = j;
-    if (todo.size() == 1) run_here(inv, todo.front());  // alone: in this process with all threads
-    else if (!todo.empty()) run_children(inv, todo, slots(todo.size()));
+    if (!o_.launcher.empty()) {
+      // through the launcher, one stage at a time; the report and the like in this process
+      for (Pending& pd : todo) {
+        std::vector<Pending> one;
+        one.push_back(std::move(pd));
+        if (stages_[one.front().index].command) run_children(inv, one, 1);
+        else run_here(inv, one.front());
+      }
+    } else if (todo.size() == 1) {
+      run_here(inv, todo.front());  // alone: in this process with all threads
+    } else if (!todo.empty()) {
+      run_children(inv, todo, slots(todo.size()));
+    }
   }
   inv.summary.seconds = inv.elapsed();
   return inv.summary;
 }
 
 int Runner::slots(size_t todo) const {
-  const int parallel = o_.executable.empty() ? 1 : o_.parallel > 0 ? o_.parallel : threads_;
+  const int parallel = o_.executable.empty() || !o_.launcher.empty() ? 1 : o_.parallel > 0 ? o_.parallel : threads_;
   return std::max(1, std::min<int>(parallel, static_cast<int>(todo)));
 }
 
@@ -222,6 +267,7 @@ std::vector<PlannedStage> Runner::plan() {
       if (stages_[k].command) {
         const bool resume = out[k].action == "resume";
         out[k].command = stages_[k].command(resume, each);
+        out[k].launcher = o_.launcher;
         out[k].options = stages_[k].options(resume, each).dump();
       }
     i = j;
@@ -349,7 +395,7 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
       const fs::path& log = stages_[todo[w].index].child_log;
       std::string error;
       try {
-        const int rc = run_child(o_.executable, args, log);
+        const int rc = run_child(o_.executable, args, log, o_.launcher);
         if (rc != 0)
           error = "child process exited with status " + std::to_string(rc) + " (log " + log.string() + "):" + log_tail(log);
       } catch (const std::exception& e) {

@@ -79,6 +79,10 @@ struct PipelineOptions {
   /// RESULTS.md, "Pipeline"), two trainings on one core each do. The results are those of
   /// train-policy with that thread count. 1, or no executable: one after another with all threads.
   int parallel_training = 0;
+  /// An MPI launcher (e.g. "mpirun -np 4 --hostfile hosts"): the stages that split their work over
+  /// ranks (collect, pretrain-ast, finetune-ast, features, train-policy, evaluate) run through it as
+  /// child processes, one at a time, each rank with `threads` threads. Empty: none.
+  std::string launcher;
 };
 
 /// The strategies run for these options, in order.
@@ -110,6 +114,7 @@ struct PlannedStage {
   std::string action;                // "skip" | "run" | "resume"
   std::string reason;                // why it runs ("" when skipped)
   std::vector<std::string> command;  // empty for the report
+  std::vector<std::string> launcher; // the words before `ipress` (PipelineOptions::launcher)
   std::string options;               // JSON: what `ipress <command> --print-options` prints
 };
 /// What run_pipeline would do, without running, writing or removing anything (`--dry-run`).

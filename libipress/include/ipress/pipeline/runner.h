@@ -61,7 +61,16 @@ struct RunnerOptions {
   int threads = 1;         // all the run may use
   std::string executable;  // for child processes; empty: every stage in this process
   int parallel = 0;        // child slots (0: one per thread)
+  /// A launcher's words (e.g. {"mpirun", "-np", "4", "--hostfile", "H"}): every stage with a
+  /// command then runs as `launcher... executable args...`, one launched stage at a time, each
+  /// rank with `threads` threads; empty: none.
+  std::vector<std::string> launcher;
 };
+
+/// A launcher command line split into words as a POSIX shell would without expansions: blanks
+/// separate words, '...' and "..." quote (\ escapes inside "..." and outside quotes). An
+/// unterminated quote is an ipress::Error.
+std::vector<std::string> split_command_words(const std::string& text);
 
 class Runner {
  public:
@@ -110,7 +119,8 @@ std::string stage_key(const std::string& name);
 std::string settings_change(const std::string& recorded, const json& current);
 /// Runs `executable args...` with stdout and stderr appended to log; returns its exit status
 /// (128 + signal when killed). Thread-safe.
-int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log);
+int run_child(const std::string& executable, const std::vector<std::string>& args, const fs::path& log,
+              const std::vector<std::string>& launcher = {});
 /// Sends sig to every child process run_child is waiting for.
 void signal_children(int sig);
 /// The time now as "2026-12-24T03:07:20Z".
