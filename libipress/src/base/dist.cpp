@@ -41,6 +41,12 @@ constexpr int64_t kPiece = int64_t(1) << 30;
 template <typename T>
 void allreduce_typed(T* data, int64_t n, MPI_Datatype type) {
   if (!g_mpi || g_size == 1 || n == 0) return;
+  static const bool profile = std::getenv("IPRESS_MPI_PROFILE") && std::string(std::getenv("IPRESS_MPI_PROFILE")) == "1";
+  if (profile) {
+    const auto w0 = std::chrono::steady_clock::now();
+    check(MPI_Barrier(MPI_COMM_WORLD), "Barrier");
+    g_stats.wait_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+  }
   const auto t0 = std::chrono::steady_clock::now();
   for (int64_t at = 0; at < n; at += kPiece)
     check(MPI_Allreduce(MPI_IN_PLACE, data + at, int(std::min(kPiece, n - at)), type, MPI_SUM, MPI_COMM_WORLD), "Allreduce");

@@ -365,11 +365,14 @@ class Trainer {
     if (steps <= 0) return;
     const dist::CommStats now = dist::comm_stats();
     const double reduce_s = now.allreduce_seconds - reduce_before_.allreduce_seconds;
+    const double wait_s = now.wait_seconds - reduce_before_.wait_seconds;
     std::fprintf(stderr,
                  "train-policy: %d ranks, %.2f steps/s; gradients summed: %.1f MB per step, allreduce %.1f ms per step "
-                 "(%.1f %% of the step)\n",
+                 "(%.1f %% of the step)%s\n",
                  dist::size(), double(steps) / seconds, 4e-6 * double(reducer_.floats_per_reduce()),
-                 1e3 * reduce_s / double(steps), 100 * reduce_s / seconds);
+                 1e3 * reduce_s / double(steps), 100 * reduce_s / seconds,
+                 wait_s > 0 ? (", waiting for the slowest rank " + std::to_string(int(std::lround(1e3 * wait_s / double(steps)))) +
+                               " ms per step").c_str() : "");
   }
 
   // Where the EMA weights of a train state's step are: the slot it names, or out_path once

@@ -74,9 +74,11 @@ struct Slice {
 };
 Slice block_of(int64_t n, int r = rank(), int ranks = size());
 
-/// Seconds and bytes spent in allreduce_sum so far on this rank (for reports).
+/// Seconds and bytes spent in allreduce_sum so far on this rank (for reports). With
+/// IPRESS_MPI_PROFILE=1 each allreduce is preceded by a timed barrier, so that wait_seconds is the
+/// time this rank waited for the slowest one and allreduce_seconds the reduction alone.
 struct CommStats {
-  double allreduce_seconds = 0;
+  double allreduce_seconds = 0, wait_seconds = 0;
   int64_t allreduce_bytes = 0, allreduce_calls = 0;
 };
 CommStats comm_stats();
