@@ -650,6 +650,15 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
                  s.epochs);
 
   const auto t0 = std::chrono::steady_clock::now();
+  const int64_t first_step = ft.step;
+  // what summing the gradients cost (rank 0's view), for the user and bench/RESULTS.md
+  auto report_reduction = [&] {
+    if (!dist::active() || !dist::is_root() || o.quiet || ft.step <= first_step) return;
+    const dist::CommStats c = dist::comm_stats();
+    std::fprintf(stderr, "finetune-ast: %d ranks; gradients summed: %.1f MB per step, allreduce %.1f ms per step\n",
+                 dist::size(), 4e-6 * double(ft.reducer.floats_per_reduce()),
+                 1e3 * c.allreduce_seconds / double(ft.step - first_step));
+  };
   std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
   for (int epoch = int(start_epoch); epoch < s.epochs; ++epoch) {
     rep.epoch_loss.push_back(ft.train_epoch(epoch));
@@ -663,11 +672,13 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     ft.save(epoch + 1, rep);
     if (o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < s.epochs) {
       rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      report_reduction();
       return rep;  // checkpoint written; --resume continues
     }
   }
   rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   rep.windows_per_second = rep.train_seconds > 0 ? ft.trained_windows / rep.train_seconds : 0;
+  report_reduction();
 
   // The final evaluation (the last epoch's validation pass is the validation one).
   data::WindowOutputs tro = infer_windows(*ft.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
