@@ -29,6 +29,10 @@ set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 include(CMakePackageConfigHelpers)
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 include(IpressDependencies)
+option(IPRESS_REAL_CELL "Build the real cell (UR arm over RTDE, camera, ALSA microphone, serial button)" ${ALSA_FOUND})
+if(IPRESS_REAL_CELL AND NOT ALSA_FOUND)
+  message(FATAL_ERROR "IPRESS_REAL_CELL needs ALSA (libasound2-dev; scripts/install-deps.sh installs it)")
+endif()
 
 # Flags every ipress target shares (library, tools, tests, benchmarks).
 add_library(ipress_flags INTERFACE)

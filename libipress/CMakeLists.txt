@@ -5,6 +5,10 @@
 # `layering` test (cmake/check_layers.cmake) fails on any #include "ipress/<folder>/..." that
 # reaches a layer not below the including file's.
 #
+# The real cell (real/: UR arm over RTDE, camera, ALSA microphone, serial button) is built when
+# IPRESS_REAL_CELL is ON (the default when ALSA is found); otherwise its row stays in the graph
+# for the layering check, but no target is made and nothing links it.
+#
 #   layer    | folders       | uses          | third-party, private
 set(IPRESS_LAYER_TABLE
   "base       | base          |               | OpenMP::OpenMP_CXX Boost::headers"
@@ -13,8 +17,9 @@ set(IPRESS_LAYER_TABLE
   "signal     | audio vision  | tensor        | OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json OpenCV PkgConfig::SOXR PkgConfig::SNDFILE"
   "data       | data cell     | nn signal     | HDF5::HDF5 nlohmann_json::nlohmann_json OpenCV"
   "sim        | sim           | data          | mujoco::mujoco PkgConfig::OSMESA nlohmann_json::nlohmann_json"
+  "real       | real          | data          | ALSA::ALSA OpenCV nlohmann_json::nlohmann_json Threads::Threads"
   "models     | ast diffusion | data          | OpenMP::OpenMP_CXX Eigen3::Eigen nlohmann_json::nlohmann_json"
-  "runs       | runs eval     | sim models    | nlohmann_json::nlohmann_json"
+  "runs       | runs eval     | sim real models | nlohmann_json::nlohmann_json"
   "pipeline   | pipeline      | runs          | nlohmann_json::nlohmann_json")
 
 # The commit the library is built from (version.h: build_commit()), refreshed at every build.
@@ -43,10 +48,20 @@ foreach(row IN LISTS IPRESS_LAYER_TABLE)
   string(REPLACE "," ";" libs "${libs}")
   list(TRANSFORM libs REPLACE "^OpenCV$" "${OpenCV_LIBS}")
   foreach(use IN LISTS uses)
-    if(NOT use IN_LIST IPRESS_LAYERS)
+    if(NOT use IN_LIST IPRESS_LAYERS AND NOT use IN_LIST IPRESS_SKIPPED_LAYERS)
       message(FATAL_ERROR "libipress layer ${layer} uses ${use}, which is not a layer below it")
     endif()
   endforeach()
+  list(JOIN folders "," folder_csv)
+  list(JOIN uses "," use_csv)
+  if(layer STREQUAL "real" AND NOT IPRESS_REAL_CELL)
+    list(APPEND IPRESS_SKIPPED_LAYERS ${layer})
+    string(APPEND IPRESS_LAYER_GRAPH "${layer}:${folder_csv}:${use_csv}\n")
+    continue()
+  endif()
+  if(IPRESS_SKIPPED_LAYERS)
+    list(REMOVE_ITEM uses ${IPRESS_SKIPPED_LAYERS})
+  endif()
 
   set(sources "")
   foreach(folder IN LISTS folders)
@@ -75,8 +90,6 @@ foreach(row IN LISTS IPRESS_LAYER_TABLE)
     target_link_options(${target} PRIVATE -Wl,--no-undefined)
   endif()
   list(APPEND IPRESS_LAYERS ${layer})
-  list(JOIN folders "," folder_csv)
-  list(JOIN uses "," use_csv)
   string(APPEND IPRESS_LAYER_GRAPH "${layer}:${folder_csv}:${use_csv}\n")
 endforeach()
 
@@ -84,6 +97,10 @@ add_dependencies(ipress_base ipress_commit)
 # base/option_table.h, a public header, is written with nlohmann::json (header-only).
 target_link_libraries(ipress_base PUBLIC nlohmann_json::nlohmann_json)
 target_compile_definitions(ipress_sim PRIVATE IPRESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Code above the real cell (runs, apps, tests) asks IPRESS_HAVE_REAL_CELL whether it was built.
+if(IPRESS_REAL_CELL)
+  target_compile_definitions(ipress_runs PUBLIC IPRESS_HAVE_REAL_CELL=1)
+endif()
 file(WRITE ${PROJECT_BINARY_DIR}/generated/layers.txt "${IPRESS_LAYER_GRAPH}")
 set(IPRESS_LAYER_GRAPH_FILE ${PROJECT_BINARY_DIR}/generated/layers.txt PARENT_SCOPE)
 

@@ -15,6 +15,9 @@ target_compile_definitions(ipress_test_support INTERFACE
 
 foreach(kind unit golden integration)
   file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${kind}/*_test.cpp)
+  if(NOT IPRESS_REAL_CELL)  # the real cell's tests (real_*_test.cpp) need its layer
+    list(FILTER test_sources EXCLUDE REGEX "/real_[a-z0-9_]*_test\\.cpp$")
+  endif()
   foreach(src ${test_sources})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
