@@ -224,8 +224,8 @@ TEST(RealUrArm, LatePackagesAreCounted) {
   so.late_ms = 30;
   RtdeTestServer server(so);
   UrArm arm(arm_config(server));
-  EXPECT_TRUE(eventually([&] { return arm.stats().late_packages >= 2; }));
-  EXPECT_GE(arm.stats().max_gap_s, 0.025);
+  // (a loaded machine adds late packages of its own; the deliberate 30-ms pauses must be among them)
+  EXPECT_TRUE(eventually([&] { return arm.stats().late_packages >= 2 && arm.stats().max_gap_s >= 0.025; }));
 }
 
 TEST(RealUrArm, ClientSideForceLimitStopsTheArm) {
