@@ -30,6 +30,11 @@ foreach(kind unit golden integration)
   endforeach()
 endforeach()
 
+# The camera test writes its video with OpenCV itself.
+if(TARGET real_camera_test)
+  target_link_libraries(real_camera_test PRIVATE ${OpenCV_LIBS})
+endif()
+
 # The package as another project sees it: install to a temporary prefix, build a consumer
 # against find_package(ipress), run it.
 add_test(NAME consumer_find_package
