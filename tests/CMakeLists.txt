@@ -30,10 +30,12 @@ foreach(kind unit golden integration)
   endforeach()
 endforeach()
 
-# The camera test writes its video with OpenCV itself.
-if(TARGET real_camera_test)
-  target_link_libraries(real_camera_test PRIVATE ${OpenCV_LIBS})
-endif()
+# The real cell's tests write their videos with OpenCV itself (support/fake_real_cell.h).
+foreach(t real_camera_test real_real_cell_test real_cell_cli_test)
+  if(TARGET ${t})
+    target_link_libraries(${t} PRIVATE ${OpenCV_LIBS})
+  endif()
+endforeach()
 
 # The package as another project sees it: install to a temporary prefix, build a consumer
 # against find_package(ipress), run it.

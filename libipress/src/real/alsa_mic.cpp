@@ -101,7 +101,12 @@ void AlsaMic::capture_loop() {
   const int ch = cfg_.channels;
   std::vector<int32_t> buf(static_cast<size_t>(cfg_.period_frames) * ch);
   const size_t cap = ring_.size();
+  const double started = now_s();
   while (!quit_) {
+    if (cfg_.realtime_pace) {
+      const double due = started + static_cast<double>(frames() + cfg_.period_frames) / cfg_.rate_hz;
+      std::this_thread::sleep_until(std::chrono::steady_clock::time_point(std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(due))));
+    }
     // wait at most 100 ms at a time so that quit_ is seen
     const int w = snd_pcm_wait(pcm, 100);
     if (w == 0) continue;

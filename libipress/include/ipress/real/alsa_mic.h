@@ -46,6 +46,9 @@ struct AlsaMicConfig {
   int period_frames = 480;    // 10 ms per read
   double ring_s = 10.0;       // kept for copy(): the pre-roll (3 s) and a few ticks of slack
   int64_t stop_after_frames = 0;  // > 0: capture this many frames, then stop (cell-check's level)
+  /// For PCMs that are not paced by a sound card (ALSA's file plugin replaying a recording): never
+  /// read ahead of the wall clock, as a card would deliver the frames.
+  bool realtime_pace = false;
 };
 
 class AlsaMic {
