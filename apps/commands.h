@@ -26,5 +26,7 @@ void add_features_command(CLI::App& app);
 void add_train_policy_command(CLI::App& app);
 /// apps/pipeline.cpp
 void add_pipeline_command(CLI::App& app);
+/// apps/cell_tools.cpp: cell-check, cell-teach
+void add_cell_commands(CLI::App& app);
 
 }  // namespace ipress::apps

@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   ipress::apps::add_features_command(app);
   ipress::apps::add_train_policy_command(app);
   ipress::apps::add_pipeline_command(app);
+  ipress::apps::add_cell_commands(app);
   // A first word that names no subcommand: say so (CLI11 would say only "A subcommand is required").
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];

@@ -144,7 +144,7 @@ TEST(EvalRollouts, BadInputFailsWithoutOutput) {
   struct NanPolicy : cell::Policy {
     std::array<double, 3> act(const cell::Observation&) override { return {std::nan(""), 0, 0}; }
   };
-  EXPECT_THROW(eval::evaluate_policy(bad, [](sim::SimCell&, int) { return std::make_unique<NanPolicy>(); }), Error);
+  EXPECT_THROW(eval::evaluate_policy(bad, [](cell::Cell&, int) { return std::make_unique<NanPolicy>(); }), Error);
   EXPECT_FALSE(fs::exists(bad.out));
   EXPECT_FALSE(fs::exists(bad.out + ".tmp"));
 

@@ -164,7 +164,7 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   const bool ddpm = options.ddpm;
   const nn::AstPooling pooling = first->config().ast_pooling;
   return evaluate_policy(options, [first, path, ast_path, latency, steps, ddpm, pooling](
-                                      sim::SimCell&, int worker) -> std::unique_ptr<cell::Policy> {
+                                      cell::Cell&, int worker) -> std::unique_ptr<cell::Policy> {
     std::unique_ptr<LiveAst> ast;
     if (!ast_path.empty()) ast = std::make_unique<LiveAst>(ast_path, latency, pooling);
     return std::make_unique<DiffusionAdapter>(worker == 0 ? first : diffusion::load_policy(path), std::move(ast), steps,

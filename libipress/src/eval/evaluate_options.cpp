@@ -1,13 +1,31 @@
 // EvaluateOptions' rows (eval/rollouts.h evaluate_options) and `ipress evaluate`'s dispatch. The
 // keys of the Setting rows are those of the pipeline's records since they began.
 #include "ipress/eval/rollouts.h"
+#include "ipress/runs/real_cell_runs.h"
 
 namespace ipress::eval {
 
-EvaluationSummary evaluate(const EvaluateOptions& o) {
+EvaluationSummary evaluate(const EvaluateOptions& options) {
+  EvaluateOptions o = options;
   if (o.scripted_expert == !o.policy_path.empty()) throw Error("evaluate: give exactly one of --policy FILE and --expert");
   if (o.ddpm && o.inference_steps > 0)
     throw Error("evaluate: --inference-steps is DDIM's; --ddpm always runs all training steps (give one of them)");
+  if (!o.cell_url.empty()) {
+    // the real cell: its config checked now (before a policy is loaded), connected per worker
+    const std::string url = o.cell_url, path = o.cell_config_path;
+    const runs::RealCellStage stage =
+        runs::prepare_real_cell(url, path, "evaluate", o.expert, o.cell.image_height, o.cell.image_width);
+    o.expert = stage.expert;  // the taught start box
+    o.threads = 1;            // one robot
+    o.backend.button_type = stage.button_type;
+    o.backend.env = [url, path](const EvaluateOptions& e) {
+      return runs::prepare_real_cell(url, path, "evaluate", e.expert, e.cell.image_height, e.cell.image_width).env_json;
+    };
+    o.backend.make = [url, path](const EvaluateOptions& e, int) {
+      return runs::prepare_real_cell(url, path, "evaluate", e.expert, e.cell.image_height, e.cell.image_width)
+          .connect(e.cell.image_height, e.cell.image_width);
+    };
+  }
   return o.scripted_expert ? evaluate_expert(o) : evaluate_checkpoint(o, o.policy_path, o.ast_path);
 }
 
@@ -51,6 +69,9 @@ const OptionTable<EvaluateOptions>& evaluate_options() {
         "--image-size", [](const T& o) { return sim::image_size_text(o.cell.image_height, o.cell.image_width); },
         [](T& o, const std::string& s) { sim::parse_image_size(s, o.cell.image_height, o.cell.image_width); }, "HxW",
         "wrist camera size HxW for --expert (as the expert dataset's; a policy brings its own)");
+    t.add("cell", "--cell", &T::cell_url, "evaluate on the real cell at ur://HOST[:PORT] instead of the simulator").run();
+    t.add("cell_config", "--cell-config", &T::cell_config_path, "the real cell's config (JSON from `ipress cell-teach`)")
+        .run();
     t.add_switch("overwrite", "--overwrite", &T::overwrite, true, "replace an existing output").run();
     t.add_switch("resume", "--resume", &T::resume, true,
                  "continue an interrupted run from <out>.parts (same policy and settings)")

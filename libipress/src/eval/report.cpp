@@ -80,6 +80,12 @@ FileContents read_file(const std::string& path, data::EpisodeKind expected) {
 // ("/cell/button/actuation_force_n"). The env holds the cell under "cell" and the expert's
 // parameters under "expert" (SCHEMA.md); only the cell must match, since rollouts come from a
 // policy, not the expert. An env without "cell" is compared whole.
+// Whether an env (the /data attr) describes the real cell (kind "real_cell", runs/real_cell_runs.h).
+bool env_is_real(const std::string& env) {
+  const json j = json::parse(env, nullptr, false);
+  return j.is_object() && j.contains("kind") && j["kind"] == "real_cell";
+}
+
 std::vector<std::string> env_differences(const std::string& a, const std::string& b) {
   json ja, jb;
   try {
@@ -89,11 +95,13 @@ std::vector<std::string> env_differences(const std::string& a, const std::string
     return a == b ? std::vector<std::string>{} : std::vector<std::string>{"(env is not JSON; texts differ)"};
   }
   std::string prefix;
-  if (ja.is_object() && jb.is_object() && ja.contains("cell") && jb.contains("cell")) {
-    ja = ja["cell"];
-    jb = jb["cell"];
-    prefix = "/cell";
-  }
+  // the real cell's env (runs/real_cell_runs.h) holds its configuration under "real_cell"
+  for (const char* member : {"cell", "real_cell"})
+    if (prefix.empty() && ja.is_object() && jb.is_object() && ja.contains(member) && jb.contains(member)) {
+      ja = json(ja[member]);
+      jb = json(jb[member]);
+      prefix = std::string("/") + member;
+    }
   std::vector<std::string> paths;
   for (const json& op : json::diff(ja, jb)) paths.push_back(prefix + op.at("path").get<std::string>());
   return paths;
@@ -443,6 +451,10 @@ Report build_report(const std::string& expert_path, const std::vector<std::strin
   std::vector<std::vector<PolicyResult>> groups;
   for (const std::string& path : eval_paths) {
     FileContents e = read_file(path, data::EpisodeKind::Rollouts);
+    if (env_is_real(expert.env) != env_is_real(e.env))
+      throw Error(path + ": made in the " + (env_is_real(e.env) ? "real" : "simulated") + " cell, but the expert dataset " +
+                  expert_path + " in the " + (env_is_real(expert.env) ? "real" : "simulated") +
+                  " one (/data env kind); compare a policy with demonstrations of the same cell");
     const auto diff = env_differences(expert.env, e.env);
     if (!diff.empty()) {
       std::string keys;

@@ -103,10 +103,14 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   if (opt.threads < 1) throw Error("evaluate: --threads must be >= 1, got " + std::to_string(opt.threads));
   if (opt.video_first < -1) throw Error("evaluate: --video-first must be >= 0 (or -1 = all), got " + std::to_string(opt.video_first));
   if (!factory) throw Error("evaluate: no policy given");
-  sim::load_button_type(opt.cell.button_type);
-  sim::validate_cell_config(opt.cell);
+  const bool real = static_cast<bool>(opt.backend.make);
+  if (!real) {
+    sim::load_button_type(opt.cell.button_type);
+    sim::validate_cell_config(opt.cell);
+  }
   sim::validate_expert_config(opt.expert);
-  const std::string env = runs::collection_env_json(opt.cell, opt.expert);
+  const std::string env = real ? opt.backend.env(opt) : runs::collection_env_json(opt.cell, opt.expert);
+  const std::string button_type = real ? opt.backend.button_type : opt.cell.button_type;
   cell::RolloutConfig rollout = opt.expert.rollout;
   rollout.end_when_retracted = true;
 
@@ -146,14 +150,14 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   ProgressBar bar("evaluate", opt.rollouts, "rollouts", opt.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet);
   if (store.resumed() > 0) bar.advance(store.resumed(), false);
   const int workers = static_cast<int>(std::min<int64_t>(opt.threads, std::max<int64_t>(1, static_cast<int64_t>(store.todo().size()))));
-  std::vector<std::unique_ptr<sim::SimCell>> cells(static_cast<size_t>(workers));
+  std::vector<std::unique_ptr<cell::Cell>> cells(static_cast<size_t>(workers));
   std::vector<std::unique_ptr<cell::Policy>> policies(static_cast<size_t>(workers));
   std::mutex mu;
   int64_t done = 0, done_successes = 0;  // this attempt's, for the bar
   for_each_item(store.todo(), workers, [&](int64_t i, int w) {
-    std::unique_ptr<sim::SimCell>& cell = cells[static_cast<size_t>(w)];
+    std::unique_ptr<cell::Cell>& cell = cells[static_cast<size_t>(w)];
     std::unique_ptr<cell::Policy>& policy = policies[static_cast<size_t>(w)];
-    if (!cell) cell = std::make_unique<sim::SimCell>(opt.cell);
+    if (!cell) cell = real ? opt.backend.make(opt, w) : std::make_unique<sim::SimCell>(opt.cell);
     if (!policy) {
       policy = factory(*cell, w);
       if (!policy) throw Error("evaluate: the policy factory returned no policy");
@@ -161,7 +165,7 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
     const uint64_t seed = runs::episode_seed(opt.seed, i);
     Generator g = Generator::derive(seed, 200);
     const auto start = sim::sample_start_pos(opt.expert, cell->button_top_pos(), g);
-    data::EpisodeRecord rec = cell::run_episode(*cell, *policy, start, seed, rollout, opt.cell.button_type);
+    data::EpisodeRecord rec = cell::run_episode(*cell, *policy, start, seed, rollout, button_type);
     if (!std::isfinite(rec.peak_fz_n)) throw Error("evaluate: rollout " + std::to_string(i) + ": non-finite peak force");
     const bool full = opt.video_first < 0 || i < opt.video_first;
     if (!full) shrink_frames(rec);
@@ -198,7 +202,7 @@ EvaluationSummary evaluate_expert(EvaluateOptions options) {
   options.policy_name = "expert";
   options.strategy = "expert";
   const sim::ExpertConfig expert = options.expert;
-  return evaluate_policy(options, [expert](sim::SimCell& cell, int) -> std::unique_ptr<cell::Policy> {
+  return evaluate_policy(options, [expert](cell::Cell& cell, int) -> std::unique_ptr<cell::Policy> {
     return std::make_unique<sim::ExpertPolicy>(expert, cell.button_top_pos(), cell.control_rate_hz());
   });
 }

@@ -21,6 +21,8 @@ const OptionTable<CollectOptions>& collect_options() {
         "wrist camera size HxW");
     t.add("threads", "--threads", &T::threads, "episodes simulated in parallel").run();
     t.add("valid_fraction", "--valid-fraction", &T::valid_fraction, "share of episodes in /mask/valid");
+    t.add("cell", "--cell", &T::cell, "collect on the real cell at ur://HOST[:PORT] instead of the simulator").run();
+    t.add("cell_config", "--cell-config", &T::cell_config, "the real cell's config (JSON from `ipress cell-teach`)").run();
     t.add_switch("resume", "--resume", &T::resume, true, "continue an interrupted run from <out>.parts").run();
     t.add_switch("overwrite", "--overwrite", &T::overwrite, true, "replace an existing output (and stale parts)").run();
     return t;

@@ -42,6 +42,17 @@ class SimCell;
 
 namespace ipress::eval {
 
+struct EvaluateOptions;
+
+/// Where the rollouts run when not in the simulated cell (both functions empty = the simulator):
+/// the real cell (runs/real_cell_runs.h; evaluate() fills it for --cell). env: the /data attr env;
+/// make: one cell per worker, given the final options (the policy's image size).
+struct CellBackend {
+  std::function<std::string(const EvaluateOptions&)> env;
+  std::function<std::unique_ptr<cell::Cell>(const EvaluateOptions&, int worker)> make;
+  std::string button_type;  // the episodes' button_type attribute
+};
+
 struct EvaluateOptions {
   int64_t rollouts = 40;
   std::string out;
@@ -73,11 +84,14 @@ struct EvaluateOptions {
   /// path the checkpoint records).
   bool scripted_expert = false;
   std::string policy_path, ast_path;
+  /// The real cell: ur://HOST[:PORT] and its config file (runs/real_cell_runs.h); "" = simulator.
+  std::string cell_url, cell_config_path;
+  CellBackend backend;  // set by evaluate() from cell_url
 };
 
 /// Creates the policy of one worker (called once per worker thread, on that thread). The policy
 /// is reset by run_episode at the start of every rollout.
-using PolicyFactory = std::function<std::unique_ptr<cell::Policy>(sim::SimCell& cell, int worker)>;
+using PolicyFactory = std::function<std::unique_ptr<cell::Policy>(cell::Cell& cell, int worker)>;
 
 struct EvaluationSummary {
   int64_t rollouts = 0, protective_stops = 0, timeouts = 0;

@@ -30,6 +30,8 @@ struct CollectOptions {
   bool resume = false;
   bool overwrite = false;
   bool progress = true;                 // progress bar on a terminal, one summary line otherwise
+  std::string cell;                     // "" = the simulated cell; "ur://HOST" = the real one (runs/real_cell_runs.h)
+  std::string cell_config;              // the real cell's JSON (with cell)
 };
 
 /// The rows of CollectOptions (base/option_table.h): `ipress collect`'s flags and the pipeline's
