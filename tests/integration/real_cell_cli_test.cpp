@@ -79,6 +79,30 @@ TEST(RealCellCli, CollectAndEvaluateOnTheRealCell) {
   EXPECT_NE(r.output.find("made in the simulated cell, but the expert dataset"), std::string::npos) << r.output;
 }
 
+TEST(RealCellCli, CellTeachRecordsTheButtonPoseWithoutMovingTheArm) {
+  TempDir dir;
+  FakeRealCell fake(dir.file("devices"));
+  ipress::real::RealCellConfig c = fake.config();
+  c.taught = false;
+  const std::string cfg = write_config(dir, c);
+  const std::string out = dir.file("taught.json");
+  auto r = run_command("echo | " + ipress_binary() + " cell-teach --cell-config " + cfg + " --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("rest the fingertip on the centre of the button's cap"), std::string::npos) << r.output;
+  const ipress::real::RealCellConfig t = ipress::real::load_real_cell_config(out);
+  EXPECT_TRUE(t.taught);
+  const std::array<double, 3> p = fake.server().position();  // where the operator left the TCP
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(t.button_top_m[i], p[i]);
+  EXPECT_NEAR(t.workspace_min_m[2], p[2] - 0.01, 1e-12);
+  EXPECT_NEAR(t.workspace_max_m[0], p[0] + c.start_half_xy_m + 0.03, 1e-12);
+  EXPECT_NO_THROW(ipress::real::validate_real_cell_config(t, out));
+  EXPECT_TRUE(fake.server().program().empty());
+  // an existing output is kept without --overwrite
+  r = run_command("echo | " + ipress_binary() + " cell-teach --cell-config " + cfg + " --out " + out);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("exists (pass --overwrite"), std::string::npos) << r.output;
+}
+
 TEST(RealCellCli, BadCellArgumentsAreClearErrors) {
   TempDir dir;
   auto r = run_command(ipress_binary() + " collect --episodes 1 --out " + dir.file("d.h5") + " --cell ur://localhost");
