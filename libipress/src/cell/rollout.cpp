@@ -27,6 +27,11 @@ data::EpisodeRecord run_episode(Cell& cell, Policy& policy, const std::array<dou
   policy.reset(seed, obs);
 
   const size_t frame = static_cast<size_t>(obs.image_height) * obs.image_width * 3;
+  // Room for the whole episode up front: growing the image stream by reallocation copies tens of
+  // MB at a doubling, which on a real cell stalls the 10-Hz loop past its tick (bench/RESULTS.md,
+  // "Real cell"); the reservation is only committed as frames are written.
+  rec.wrist_rgb.reserve(frame * static_cast<size_t>(max_steps));
+  rec.mic.reserve(rec.mic.size() + static_cast<size_t>(std::llround(config.time_limit_s * cell.mic_rate_hz())));
   rec.peak_fz_n = 0.0;
   int t = 0;
   for (; t < max_steps; ++t) {

@@ -130,6 +130,7 @@ cell::Observation RealCell::step(const std::array<double, 3>& action_m) {
   int missed = 0;
   while (prev_end + (missed + 1) * period - now < cfg_.min_command_s) ++missed;
   rec.missed_ticks = missed;
+  rec.called_s = now - prev_end;
   if (missed > 0) {
     stats_.overruns += missed;
     consecutive_missed_ += missed;
@@ -200,6 +201,7 @@ cell::Observation RealCell::step(const std::array<double, 3>& action_m) {
   CameraFrame f;
   if (camera_->latest(f)) rec.frame_age_s = tick - f.time_s;
   rec.button_age_s = tick - button_->last_line_s();
+  rec.observe_s = now_s() - tick;
   ticks_.push_back(rec);
   ++stats_.ticks;
   return obs;

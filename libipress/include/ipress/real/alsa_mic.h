@@ -43,7 +43,7 @@ struct AlsaMicConfig {
   int rate_hz = 48000;
   int channels = 1;           // channels to open the device with
   int channel = 0;            // the one kept
-  int period_frames = 480;    // 10 ms per read
+  int period_frames = 240;    // 5 ms per read: a tick's last samples arrive <= 5 ms after it
   double ring_s = 10.0;       // kept for copy(): the pre-roll (3 s) and a few ticks of slack
   int64_t stop_after_frames = 0;  // > 0: capture this many frames, then stop (cell-check's level)
   /// For PCMs that are not paced by a sound card (ALSA's file plugin replaying a recording): never

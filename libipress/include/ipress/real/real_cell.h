@@ -87,6 +87,8 @@ bool is_real_cell_env(const std::string& env_json);
 /// What a tick did, for the bench and the episode's log.
 struct TickRecord {
   double late_s = 0;            // wake-up time minus the tick's grid time
+  double observe_s = 0;         // step() returned this long after the tick (the observation's latency)
+  double called_s = 0;          // step() was called this long after the previous tick (observation + policy)
   double frame_age_s = 0;       // tick time minus the camera frame's receive time
   double mic_offset_frames = 0; // the frame clock's frame at the tick minus the block's end
   double button_age_s = 0;      // tick time minus the button's newest line
