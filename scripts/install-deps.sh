@@ -11,6 +11,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
   libmujoco-dev libqhull-dev libosmesa6-dev
   libboost-math-dev libsoxr-dev libsndfile1-dev
+  libasound2-dev
 )
 if [ "${IPRESS_WITH_FUZZ:-0}" = "1" ]; then
   # The libFuzzer targets (scripts/test.sh with IPRESS_FUZZ=ON): clang, its fuzzer runtime and
