@@ -9,7 +9,10 @@
 
 #include <thread>
 
+#include <signal.h>
+
 #include "ipress/base/error.h"
+#include "ipress/base/interrupt.h"
 #include "ipress/base/rng.h"
 #include "ipress/cell/rollout.h"
 #include "ipress/sim/expert.h"
@@ -145,6 +148,34 @@ TEST(RealCell, AProtectiveStopMidEpisodeEndsItAsAStop) {
   EXPECT_TRUE(rec.protective_stop);
   EXPECT_FALSE(rec.success);
   EXPECT_LT(rec.actions.size(), 200u);
+}
+
+// Ctrl-C mid-episode: the arm is stopped by the heartbeat thread, and the episode ends in
+// Interrupted instead of being recorded as a finished one.
+TEST(RealCell, CtrlCStopsTheArmAndDiscardsTheEpisode) {
+  TempDir dir;
+  FakeRealCell fake(dir.path.string());
+  RealCell cell(fake.config());
+  struct PressCtrlC : cell::Policy {
+    int calls = 0;
+    std::array<double, 3> act(const cell::Observation&) override {
+      if (++calls == 3) request_stop(SIGINT);
+      return {0, 0, -0.001};
+    }
+  } policy;
+  cell::RolloutConfig rc;
+  bool interrupted = false;
+  try {
+    cell::run_episode(cell, policy, {0.30, -0.20, FakeRealCell::kTopZ + 0.012}, 1, rc, "real");
+  } catch (const Interrupted& e) {
+    interrupted = std::string(e.what()).find("episode discarded") != std::string::npos;
+  }
+  clear_stop_request();
+  EXPECT_TRUE(interrupted);
+  EXPECT_TRUE(cell.arm().stopped());
+  EXPECT_EQ(policy.calls, 3);
+  for (int k = 0; k < 500 && fake.server().program_state() != 3; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  EXPECT_EQ(fake.server().program_state(), 3);
 }
 
 TEST(RealCell, ConfigsAreCheckedAndRoundTrip) {

@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "ipress/base/error.h"
+#include "ipress/base/interrupt.h"
 
 namespace ipress::real {
 namespace {
@@ -122,6 +123,13 @@ cell::Observation RealCell::reset(uint64_t, const std::array<double, 3>& start) 
 
 cell::Observation RealCell::step(const std::array<double, 3>& action_m) {
   if (step_ < 0) throw Error("real cell: step before reset");
+  if (stop_requested()) {
+    // the heartbeat thread has stopped the arm already; an interrupted episode is not recorded
+    arm_->stop("stop requested");
+    throw Interrupted("real cell: stopped by signal " + std::to_string(stop_signal()) +
+                      " during an episode; the arm was stopped and that episode discarded (finished ones are kept: "
+                      "rerun with --resume after restarting the robot program)");
+  }
   const double period = 1.0 / cfg_.control_rate_hz;
   TickRecord rec;
   // 1. overrun rule

@@ -21,8 +21,8 @@
 //      clock re-aligns and is counted), the button's reported state and contact at T_k, the RTDE
 //      samples of the tick as the wrench (force tare removed; Fz sign so that pressing down is
 //      positive, force_sign_z), the TCP position, protective_stop for any stop.
-// Ctrl-C: the arm's heartbeat thread stops the arm at once (real/ur_arm.h); step() then reports a
-// protective stop and the stage stops at its next safe point.
+// Ctrl-C: the arm's heartbeat thread stops the arm at once (real/ur_arm.h); the next step() throws
+// ipress::Interrupted, so the interrupted episode is not recorded as a finished one.
 #include <array>
 #include <cstdint>
 #include <memory>
