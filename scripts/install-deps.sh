@@ -12,6 +12,7 @@ packages=(
   libmujoco-dev libqhull-dev libosmesa6-dev
   libboost-math-dev libsoxr-dev libsndfile1-dev
   libasound2-dev
+  libopenmpi-dev openmpi-bin
 )
 if [ "${IPRESS_WITH_FUZZ:-0}" = "1" ]; then
   # The libFuzzer targets (scripts/test.sh with IPRESS_FUZZ=ON): clang, its fuzzer runtime and

@@ -8,6 +8,7 @@
 #include <iostream>
 
 #include "ipress/base/atomic_file.h"
+#include "ipress/base/dist.h"
 #ifdef IPRESS_HAVE_REAL_CELL
 #include "ipress/real/cell_tools.h"
 #include "ipress/real/real_cell.h"
@@ -21,6 +22,9 @@ bool real_cell_built() { return true; }
 
 RealCellStage prepare_real_cell(const std::string& url, const std::string& config_path, const std::string& stage,
                                 sim::ExpertConfig expert, int image_height, int image_width) {
+  if (dist::active())
+    throw Error(stage + ": --cell: the real cell is one robot; run this stage as one process, without an MPI launcher "
+                "(this job has " + std::to_string(dist::size()) + " ranks)");
   if (config_path.empty())
     throw Error(stage + ": --cell needs --cell-config FILE (the real cell's JSON; `ipress cell-teach` writes it)");
   real::RealCellConfig cfg = real::load_real_cell_config(config_path);
