@@ -221,7 +221,8 @@ class RtdeTestServer {
     if (ints_[25] != last_seq_) {
       last_seq_ = ints_[25];
       vel_ = {doubles_[24], doubles_[25], doubles_[26]};
-      until_ = now_s() + doubles_[27];
+      cmd_start_ = now_s();
+      until_ = cmd_start_ + doubles_[27];
       max_speed_ = std::max(max_speed_, std::sqrt(vel_[0] * vel_[0] + vel_[1] * vel_[1] + vel_[2] * vel_[2]));
     }
     if (ints_[26] != 1) until_ = 0;
@@ -232,12 +233,19 @@ class RtdeTestServer {
     const double dt = t - last_advance_;
     last_advance_ = t;
     if (program_state_ == 1 && t - beat_t_ > opt_.stale_s) {
+      // the program stops when the heartbeat has been stale for stale_s: motion up to then counts
+      const double stop_t = beat_t_ + opt_.stale_s;
+      const double a = std::max(t - dt, cmd_start_), b = std::min(stop_t, until_);
+      if (safety_ == 1 && b > a)
+        for (int i = 0; i < 3; ++i) pos_[i] += vel_[i] * (b - a);
       program_state_ = 2;
-      watchdog_t_ = t;
+      watchdog_t_ = stop_t;
+      return;
     }
-    const bool moving = program_state_ == 1 && t < until_ && safety_ == 1;
-    if (moving)
-      for (int i = 0; i < 3; ++i) pos_[i] += vel_[i] * dt;
+    // the part of (t - dt, t] inside the command's [start, until), so a late call integrates exactly
+    const double a = std::max(t - dt, cmd_start_), b = std::min(t, until_);
+    if (program_state_ == 1 && safety_ == 1 && b > a)
+      for (int i = 0; i < 3; ++i) pos_[i] += vel_[i] * (b - a);
   }
 
   std::vector<uint8_t> data_payload(double t) {
@@ -401,7 +409,7 @@ class RtdeTestServer {
   std::map<int, double> doubles_;
   int32_t last_beat_ = 0, last_seq_ = 0;
   int program_state_ = 0, safety_ = 1;
-  double last_advance_ = 0, beat_t_ = 0, until_ = 0, watchdog_t_ = -1, max_speed_ = 0;
+  double last_advance_ = 0, beat_t_ = 0, cmd_start_ = 0, until_ = 0, watchdog_t_ = -1, max_speed_ = 0;
   std::array<double, 3> pos_{}, vel_{};
 };
 
