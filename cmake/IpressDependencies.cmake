@@ -25,3 +25,7 @@ option(IPRESS_MPI "Build with MPI (mpirun -np N ipress ...): data-parallel train
 if(IPRESS_MPI AND NOT MPI_C_FOUND)
   message(FATAL_ERROR "IPRESS_MPI=ON but no MPI was found (scripts/install-deps.sh installs libopenmpi-dev)")
 endif()
+
+find_package(Threads REQUIRED)
+# The real cell's microphone (libasound2-dev): the real cell is built by default when it is found.
+find_package(ALSA)

@@ -15,6 +15,9 @@ target_compile_definitions(ipress_test_support INTERFACE
 
 foreach(kind unit golden integration)
   file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${kind}/*_test.cpp)
+  if(NOT IPRESS_REAL_CELL)  # the real cell's tests (real_*_test.cpp) need its layer
+    list(FILTER test_sources EXCLUDE REGEX "/real_[a-z0-9_]*_test\\.cpp$")
+  endif()
   foreach(src ${test_sources})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
@@ -25,6 +28,13 @@ foreach(kind unit golden integration)
     gtest_discover_tests(${name} PROPERTIES LABELS ${kind} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
                          DISCOVERY_TIMEOUT 60 WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   endforeach()
+endforeach()
+
+# The real cell's tests write their videos with OpenCV itself (support/fake_real_cell.h).
+foreach(t real_camera_test real_real_cell_test real_cell_cli_test)
+  if(TARGET ${t})
+    target_link_libraries(${t} PRIVATE ${OpenCV_LIBS})
+  endif()
 endforeach()
 
 # The package as another project sees it: install to a temporary prefix, build a consumer
