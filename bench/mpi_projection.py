@@ -9,8 +9,9 @@ A node is a machine like the one measured (2 cores, one rank with 2 threads). Th
   allreduce(N) = 2 (N - 1) / N * bytes / (link * efficiency) + 2 (N - 1) * latency
                (a ring allreduce: each node sends and receives 2 (N-1)/N of the gradient)
 
-strong scaling: global batch 64, b = 64 / N per node; speed-up = step(1, 64) / step(N, 64 / N)
-weak scaling:   64 per node (global 64 N);          efficiency = compute(64) / step(N, 64)
+strong scaling: global batch B (--batch, 64), b = B / N per node; speed-up = step(1, B) / step(N, B / N)
+                (N > B is not possible: every rank takes at least one sample of each batch)
+weak scaling:   B per node (global B N);             efficiency = compute(B) / step(N, B)
 
 Usage: bench/mpi_projection.py BYTES B1:S1 B2:S2 ... [--efficiency 0.8] [--latency-us 50]
   BYTES: gradient bytes per step (train-policy prints them under mpirun); Bk:Sk: seconds per step
@@ -26,6 +27,7 @@ def main():
     ap.add_argument("--efficiency", type=float, default=0.8)
     ap.add_argument("--latency-us", type=float, default=50.0)
     ap.add_argument("--name", default="train-policy, paper preset")
+    ap.add_argument("--batch", type=float, default=64)
     a = ap.parse_args()
     pts = sorted((float(b), float(s)) for b, s in (p.split(":") for p in a.points))
 
@@ -49,14 +51,17 @@ def main():
     print("| nodes | link | strong: batch/node | strong: s/step | strong: speed-up | strong: efficiency "
           "| weak: s/step | weak: efficiency | allreduce s (weak) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    base = compute(64)
+    base = compute(a.batch)
     for gbps in (10, 100):
         for n in (1, 4, 8, 16):
-            b = 64 / n
-            strong = compute(b) + allreduce(n, gbps)
+            b = a.batch / n
             weak = base + allreduce(n, gbps)
-            print(f"| {n} | {gbps} Gb/s | {b:g} | {strong:.2f} | {base / strong:.2f}x | {base / strong / n:.0%} "
-                  f"| {weak:.2f} | {base / weak:.0%} | {allreduce(n, gbps):.3f} |")
+            if b >= 1:
+                strong = compute(b) + allreduce(n, gbps)
+                cells = f"{b:g} | {strong:.2f} | {base / strong:.2f}x | {base / strong / n:.0%}"
+            else:
+                cells = "- | - | - | -"
+            print(f"| {n} | {gbps} Gb/s | {cells} | {weak:.2f} | {base / weak:.0%} | {allreduce(n, gbps):.3f} |")
 
 
 if __name__ == "__main__":

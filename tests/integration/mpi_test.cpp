@@ -220,6 +220,36 @@ TEST_F(Mpi, AKilledJobFailsCleanlyAndResumesToTheUninterruptedResult) {
   EXPECT_EQ(bytes_of(out + ".log.jsonl"), bytes_of(ref + ".log.jsonl"));
 }
 
+// `pipeline --launcher`: the micro experiment with every splitting stage launched through mpirun,
+// one at a time; the dry run shows the launcher before each command, the run completes, and its
+// demonstrations are the one-process `collect`'s bytes.
+TEST_F(Mpi, ThePipelineRunsItsStagesThroughTheLauncher) {
+  ipress::testing::TempDir tmp;
+  const std::string launcher = "mpirun -np 2 --oversubscribe --bind-to none";
+  const std::string run = " pipeline --preset micro --threads 1 --out " + tmp.file("run") + " --launcher '" + launcher + "'";
+  auto r = run_command(ipress_binary() + run + " --dry-run");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find(launcher + " ipress collect"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(launcher + " ipress train-policy"), std::string::npos) << r.output;
+  r = run_command(ipress_binary() + run);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("running 1 stages, 1 at a time"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(tmp.file("run/report/report.md")));
+  const auto record = nlohmann::json::parse(bytes_of(tmp.file("run/run.json")));
+  EXPECT_EQ(record.at("launcher").get<std::string>(), launcher);
+  // the collect stage's own command, run as one process, gives the launched stage's file
+  r = run_command(ipress_binary() + " pipeline --preset micro --threads 1 --out " + tmp.file("run") + " --dry-run");
+  const auto at = r.output.find("ipress collect");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  std::string cmd = r.output.substr(at + 7, r.output.find('\n', at) - at - 7);
+  const std::string out_flag = "--out " + tmp.file("run/demos.h5");
+  ASSERT_NE(cmd.find(out_flag), std::string::npos) << cmd;
+  cmd.replace(cmd.find(out_flag), out_flag.size(), "--out " + tmp.file("one.h5"));
+  r = run_command(ipress_binary() + " " + cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(bytes_of(tmp.file("one.h5")), bytes_of(tmp.file("run/demos.h5")));
+}
+
 // Started without a launcher, a build with MPI is one plain process (no MPI_Init).
 TEST_F(Mpi, WithoutALauncherTheToolIsOneProcess) {
   const auto r = run_command("env -u OMPI_COMM_WORLD_SIZE -u PMIX_RANK " + ipress_binary() + " --version");
