@@ -4,6 +4,7 @@
 // killed job resumes. Skipped when the build has no MPI or mpirun is missing (scripts/test.sh
 // installs OpenMPI and allows mpirun as root).
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -59,6 +60,11 @@ class Mpi : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!mpi_usable()) return;
+    // OpenMPI refuses to start as root unless told (scripts/test.sh says so too; ctest alone may not)
+    if (::geteuid() == 0) {
+      ::setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 0);
+      ::setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
+    }
     dir_ = new ipress::testing::TempDir;
     demos_ = dir_->file("demos.h5");
     const auto r = run_command(ipress_binary() + " collect --episodes 6 --seed 11 --image-size 24x32 --threads 2 "

@@ -154,13 +154,23 @@ void open_corpus(const PretrainOptions& o, TrainingCorpus& c, PretrainReport& re
   c.classes = static_cast<int64_t>(rep.classes.size());
 }
 
-// Held-out windows (raw log-mel) and labels.
+// The held-out clips [begin, end) of n this rank evaluates: a block of whole batches, the batches
+// of one process (base/dist.h; one process: all of them).
+dist::Slice held_out_block(int64_t n, int batch) {
+  const dist::Slice b = dist::block_of((n + batch - 1) / batch);
+  return {std::min(n, b.begin * batch), std::min(n, b.end * batch)};
+}
+
+// Held-out windows (raw log-mel) and labels; the windows only for the clips of held_out_block.
 void held_out_windows(const TrainingCorpus& c, const PretrainOptions& o, std::vector<std::vector<float>>& vfeat,
                       std::vector<int64_t>& vlab) {
   const int64_t nc = c.classes;
   if (c.folder) {
-    for (size_t i : c.valid_idx) {
-      vfeat.push_back(c.features(c.fc.clips[i]));
+    const dist::Slice mine = held_out_block(static_cast<int64_t>(c.valid_idx.size()), o.batch);
+    vfeat.resize(c.valid_idx.size());
+    for (size_t k = 0; k < c.valid_idx.size(); ++k) {
+      const size_t i = c.valid_idx[k];
+      if (int64_t(k) >= mine.begin && int64_t(k) < mine.end) vfeat[k] = c.features(c.fc.clips[i]);
       vlab.push_back(c.fc.labels[i]);
     }
     return;
@@ -170,8 +180,9 @@ void held_out_windows(const TrainingCorpus& c, const PretrainOptions& o, std::ve
   vfeat.resize(static_cast<size_t>(nc * o.valid_per_class));
   for (int64_t k = 0; k < nc; ++k)
     for (int j = 0; j < o.valid_per_class; ++j) vlab.push_back(k);
+  const dist::Slice mine = held_out_block(nc * o.valid_per_class, o.batch);
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
-  for (int64_t i = 0; i < nc * o.valid_per_class; ++i) {
+  for (int64_t i = mine.begin; i < mine.end; ++i) {
     const int64_t k = i / o.valid_per_class, j = i % o.valid_per_class;
     vfeat[static_cast<size_t>(i)] =
         c.features(synthesize(static_cast<int>(k), vopt.seed, static_cast<uint64_t>(k * 100000 + j), vopt));
@@ -287,11 +298,11 @@ void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOption
 void held_out_accuracy(nn::AST& model, const std::vector<std::vector<float>>& vfeat, const std::vector<int64_t>& vlab,
                        int64_t nc, int batch, const audio::NormStats& norm, PretrainReport& rep) {
   NoGradGuard ng;
-  rep.class_accuracy.assign(static_cast<size_t>(nc), 0.0);
-  rep.class_count.assign(static_cast<size_t>(nc), 0);
-  int64_t correct = 0;
-  for (size_t k0 = 0; k0 < vfeat.size(); k0 += static_cast<size_t>(batch)) {
-    const int64_t b = std::min<int64_t>(batch, static_cast<int64_t>(vfeat.size() - k0));
+  // per class: clips, then correct ones (summed over the ranks, each with its block of batches)
+  std::vector<int64_t> counts(static_cast<size_t>(2 * nc), 0);
+  const dist::Slice mine = held_out_block(static_cast<int64_t>(vfeat.size()), batch);
+  for (size_t k0 = size_t(mine.begin); k0 < size_t(mine.end); k0 += static_cast<size_t>(batch)) {
+    const int64_t b = std::min<int64_t>(batch, mine.end - static_cast<int64_t>(k0));
     Tensor x = empty(Shape{b, 298, 128});
     for (int64_t i = 0; i < b; ++i) {
       std::vector<float> f = vfeat[k0 + static_cast<size_t>(i)];
@@ -303,12 +314,18 @@ void held_out_accuracy(nn::AST& model, const std::vector<std::vector<float>>& vf
     for (int64_t i = 0; i < b; ++i) {
       const int64_t pred = std::max_element(l + i * nc, l + (i + 1) * nc) - (l + i * nc);
       const int64_t t = vlab[k0 + static_cast<size_t>(i)];
-      rep.class_count[static_cast<size_t>(t)] += 1;
-      if (pred == t) {
-        rep.class_accuracy[static_cast<size_t>(t)] += 1;
-        ++correct;
-      }
+      counts[static_cast<size_t>(t)] += 1;
+      if (pred == t) counts[static_cast<size_t>(nc + t)] += 1;
     }
+  }
+  dist::allreduce_sum(counts.data(), 2 * nc);
+  rep.class_accuracy.assign(static_cast<size_t>(nc), 0.0);
+  rep.class_count.assign(static_cast<size_t>(nc), 0);
+  int64_t correct = 0;
+  for (int64_t c = 0; c < nc; ++c) {
+    rep.class_count[static_cast<size_t>(c)] = counts[static_cast<size_t>(c)];
+    rep.class_accuracy[static_cast<size_t>(c)] = static_cast<double>(counts[static_cast<size_t>(nc + c)]);
+    correct += counts[static_cast<size_t>(nc + c)];
   }
   for (int64_t c = 0; c < nc; ++c)
     if (rep.class_count[static_cast<size_t>(c)] > 0) rep.class_accuracy[static_cast<size_t>(c)] /= rep.class_count[static_cast<size_t>(c)];
@@ -324,24 +341,30 @@ void held_out_mixture_map(nn::AST& model, const TrainingCorpus& c, const Pretrai
   CorpusOptions vopt = c.copt;
   vopt.seed = o.seed + 1;
   const int64_t n = nc * o.valid_per_class;
-  std::vector<std::vector<int>> mlabels(static_cast<size_t>(n));
+  // this rank's block of batches: clips, labels (multi-hot) and scores, then every rank's
+  const dist::Slice mine = held_out_block(n, o.batch);
   std::vector<std::vector<float>> mfeat(static_cast<size_t>(n));
+  std::vector<float> hot(static_cast<size_t>(mine.count() * nc), 0.0f), mine_scores(static_cast<size_t>(mine.count() * nc));
 #pragma omp parallel for schedule(dynamic) num_threads(num_threads())
-  for (int64_t i = 0; i < n; ++i) {
+  for (int64_t i = mine.begin; i < mine.end; ++i) {
     MixedClip m = corpus_mixture(1000000 + i, vopt);
     mfeat[static_cast<size_t>(i)] = c.features(m.samples);
     audio::normalise(mfeat[static_cast<size_t>(i)], norm);
-    mlabels[static_cast<size_t>(i)] = std::move(m.labels);
+    for (int l : m.labels) hot[static_cast<size_t>((i - mine.begin) * nc + l)] = 1.0f;
   }
-  std::vector<float> scores(static_cast<size_t>(n * nc));
-  for (int64_t k0 = 0; k0 < n; k0 += o.batch) {
-    const int64_t b = std::min<int64_t>(o.batch, n - k0);
+  for (int64_t k0 = mine.begin; k0 < mine.end; k0 += o.batch) {
+    const int64_t b = std::min<int64_t>(o.batch, mine.end - k0);
     Tensor x = empty(Shape{b, 298, 128});
     for (int64_t i = 0; i < b; ++i)
       std::copy(mfeat[static_cast<size_t>(k0 + i)].begin(), mfeat[static_cast<size_t>(k0 + i)].end(), x.data() + i * kWin);
     Tensor logits = model.forward(x).logits;
-    std::copy(logits.data(), logits.data() + b * nc, scores.begin() + k0 * nc);
+    std::copy(logits.data(), logits.data() + b * nc, mine_scores.begin() + (k0 - mine.begin) * nc);
   }
+  const std::vector<float> scores = dist::allgatherv(mine_scores), all_hot = dist::allgatherv(hot);
+  std::vector<std::vector<int>> mlabels(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t k = 0; k < nc; ++k)
+      if (all_hot[static_cast<size_t>(i * nc + k)] > 0) mlabels[static_cast<size_t>(i)].push_back(static_cast<int>(k));
   double ap_sum = 0;
   int64_t classes_with_positives = 0;
   for (int64_t k = 0; k < nc; ++k) {
