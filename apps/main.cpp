@@ -75,9 +75,11 @@ int main(int argc, char** argv) {
     // same work N times and race for one output.
     static const char* const kSplit[] = {"collect", "evaluate", "features", "pretrain-ast", "finetune-ast", "train-policy"};
     if (ipress::dist::active() && std::find(std::begin(kSplit), std::end(kSplit), a) == std::end(kSplit)) {
+      std::string split;
+      for (const char* name : kSplit) split += std::string(split.empty() ? "" : ", ") + name;
       if (ipress::dist::is_root())
         std::fprintf(stderr, "ipress: %s does not split its work over MPI ranks; run it as one process (the ones that "
-                             "do: collect, evaluate, features, pretrain-ast, finetune-ast, train-policy)\n", a.c_str());
+                             "do: %s)\n", a.c_str(), split.c_str());
       ipress::dist::finalize();
       return 2;
     }

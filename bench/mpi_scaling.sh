@@ -33,7 +33,7 @@ measure() {  # name config command...
   case $name in
     train-policy) rate=$(grep -o '[0-9.]*/min' "$log" | tail -1) ;;
     finetune-ast) rate=$(grep -o 'windows in [0-9.]* s, [0-9.]*/min' "$log" | head -1) ;;
-    pretrain-ast) rate="wall $(echo "$t1 - $t0" | bc) s" ;;
+    pretrain-ast) rate="-" ;;  # its rate is the wall time (below)
   esac
   reduce=$(grep -o 'gradients summed.*' "$log" || true)
   echo "$name | $config | round $r | $rate | wall $(echo "$t1 - $t0" | bc) s | $reduce"

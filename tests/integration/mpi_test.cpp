@@ -256,11 +256,10 @@ TEST_F(Mpi, ThePipelineRunsItsStagesThroughTheLauncher) {
   EXPECT_EQ(bytes_of(tmp.file("one.h5")), bytes_of(tmp.file("run/demos.h5")));
 }
 
-// Started without a launcher, a build with MPI is one plain process (no MPI_Init).
-TEST_F(Mpi, WithoutALauncherTheToolIsOneProcess) {
-  const auto r = run_command("env -u OMPI_COMM_WORLD_SIZE -u PMIX_RANK " + ipress_binary() + " --version");
-  EXPECT_EQ(r.exit_code, 0) << r.output;
-  // and a command that does not split over ranks refuses to run N times
+// A command that does not split its work over ranks refuses to run N times. (That a build with MPI
+// started without a launcher is one plain process, every other test here shows: their one-process
+// runs are the references.)
+TEST_F(Mpi, ACommandThatDoesNotSplitRefusesToRunUnderMpirun) {
   const auto p = run_command(mpirun(2) + " inspect " + demos_);
   EXPECT_EQ(p.exit_code, 2) << p.output;
   EXPECT_NE(p.output.find("does not split its work over MPI ranks"), std::string::npos) << p.output;

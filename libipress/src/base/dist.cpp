@@ -51,8 +51,6 @@ void allreduce_typed(T* data, int64_t n, MPI_Datatype type) {
   for (int64_t at = 0; at < n; at += kPiece)
     check(MPI_Allreduce(MPI_IN_PLACE, data + at, int(std::min(kPiece, n - at)), type, MPI_SUM, MPI_COMM_WORLD), "Allreduce");
   g_stats.allreduce_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  g_stats.allreduce_bytes += n * int64_t(sizeof(T));
-  ++g_stats.allreduce_calls;
 }
 #endif
 
@@ -172,14 +170,6 @@ void broadcast(void* data, int64_t bytes) {
 #endif
 }
 
-void broadcast(std::string& text) {
-  if (g_size == 1) return;
-  int64_t n = int64_t(text.size());
-  broadcast(&n, sizeof n);
-  text.resize(size_t(n));
-  broadcast(text.data(), n);
-}
-
 void broadcast(std::vector<int64_t>& values) {
   if (g_size == 1) return;
   int64_t n = int64_t(values.size());
@@ -246,12 +236,6 @@ std::string receive(int source, int tag) {
 #else
   (void)source, (void)tag;
   throw Error("dist::receive: built without MPI");
-#endif
-}
-
-void barrier() {
-#ifdef IPRESS_HAVE_MPI
-  if (g_mpi && g_size > 1) check(MPI_Barrier(MPI_COMM_WORLD), "Barrier");
 #endif
 }
 

@@ -130,16 +130,22 @@ void EpisodeStore::visit_existing(const std::function<void(int64_t, const h5::Gr
   for (int64_t i = 0; i < options_.episodes; ++i) visit(i, group.open_group(episode_name(options_.kind, i)));
 }
 
+namespace {
+// One episode as a part file at path (what write() commits and encode_part() sends).
+void write_part_file(const std::string& path, EpisodeKind kind, int64_t index, const EpisodeRecord& record,
+                     const std::function<void(h5::Group&)>& annotate) {
+  h5::File f = h5::File::create(path);
+  h5::Group g = write_episode(f, episode_name(kind, index), record);
+  if (annotate) annotate(g);
+  f.close();
+}
+}  // namespace
+
 void EpisodeStore::write(int64_t index, const EpisodeRecord& record, const std::function<void(h5::Group&)>& annotate) const {
   if (index < 0 || index >= options_.episodes)
     throw Error(options_.what + ": episode " + std::to_string(index) + " outside 0.." + std::to_string(options_.episodes - 1));
   AtomicOutput part(part_path(index), options_.what);
-  {
-    h5::File f = h5::File::create(part.tmp().string());
-    h5::Group g = write_episode(f, episode_name(options_.kind, index), record);
-    if (annotate) annotate(g);
-    f.close();
-  }
+  write_part_file(part.tmp().string(), options_.kind, index, record, annotate);
   part.commit();
 }
 
@@ -175,9 +181,6 @@ void EpisodeStore::assemble(DatasetInfo info, const std::function<void(int64_t, 
   fs::remove_all(parts_, ec);
 }
 
-}  // namespace ipress::data
-
-namespace ipress::data {
 
 std::string EpisodeStore::encode_part(EpisodeKind kind, int64_t index, const EpisodeRecord& record,
                                       const std::function<void(h5::Group&)>& annotate) {
@@ -188,12 +191,7 @@ std::string EpisodeStore::encode_part(EpisodeKind kind, int64_t index, const Epi
   ::close(fd);
   std::string bytes;
   try {
-    {
-      h5::File f = h5::File::create(path);
-      h5::Group g = write_episode(f, episode_name(kind, index), record);
-      if (annotate) annotate(g);
-      f.close();
-    }
+    write_part_file(path, kind, index, record, annotate);
     std::ifstream in(path, std::ios::binary);
     bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
     if (!in.good() && !in.eof()) throw Error("encode_part: cannot read back " + path);

@@ -46,8 +46,6 @@ int64_t allreduce_max(int64_t value);
 
 /// The root's bytes onto every rank (bytes must be the same count everywhere).
 void broadcast(void* data, int64_t bytes);
-/// The root's string onto every rank (any length).
-void broadcast(std::string& text);
 /// The root's vector onto every rank (any length).
 void broadcast(std::vector<int64_t>& values);
 
@@ -59,8 +57,6 @@ std::vector<float> allgatherv(const std::vector<float>& mine);
 /// Point to point (messages of any length, matched by source and tag).
 void send(const std::string& bytes, int dest, int tag);
 std::string receive(int source, int tag);
-
-void barrier();
 
 /// A stop request (base/interrupt.h) seen by any rank becomes every rank's (the signal reaches the
 /// ranks at different times); returns whether one was made. Every rank must call it at the same point.
@@ -74,12 +70,11 @@ struct Slice {
 };
 Slice block_of(int64_t n, int r = rank(), int ranks = size());
 
-/// Seconds and bytes spent in allreduce_sum so far on this rank (for reports). With
+/// Seconds spent in allreduce_sum so far on this rank (for reports). With
 /// IPRESS_MPI_PROFILE=1 each allreduce is preceded by a timed barrier, so that wait_seconds is the
 /// time this rank waited for the slowest one and allreduce_seconds the reduction alone.
 struct CommStats {
   double allreduce_seconds = 0, wait_seconds = 0;
-  int64_t allreduce_bytes = 0, allreduce_calls = 0;
 };
 CommStats comm_stats();
 
