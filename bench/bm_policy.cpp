@@ -6,7 +6,7 @@
 // Counters: latency_ms (mean wall time per act), encode_ms (of which the encoder), frames (encoded
 // per call). Args: K, threads.
 // BM_act_paper: the same for the paper preset (216x288 crops of 240x320, U-Net (256,512,1024),
-// cond 2 x (64 + 768)), cached. BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
+// cond 2 x (64 + 768)), cached; BM_act_paper_medium at MatmulPrecision::kMedium. BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
 #include <chrono>
 
 #include "bench_util.h"
@@ -15,6 +15,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/eval/live_audio_ast.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/vision/color.h"
 #include "ipress/vision/crop.h"
 
@@ -106,12 +107,18 @@ void BM_live_ast_tick(benchmark::State& state) {
 void BM_act_cached(benchmark::State& state) { run_act(state, true); }
 void BM_act_uncached(benchmark::State& state) { run_act(state, false); }
 void BM_act_paper(benchmark::State& state) { run_act(state, true, paper_policy()); }
+// The same at MatmulPrecision::kMedium (bfloat16 inputs of the packed products, float32 sums).
+void BM_act_paper_medium(benchmark::State& state) {
+  const kernels::MatmulPrecisionScope medium(kernels::MatmulPrecision::kMedium);
+  run_act(state, true, paper_policy());
+}
 
 }  // namespace
 
 BENCHMARK(BM_act_cached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_act_uncached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_act_paper)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(6);
+BENCHMARK(BM_act_paper_medium)->Args({8, 1})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(6);
 BENCHMARK(BM_live_ast_tick)->Args({16, 1})->Args({10, 1})->Args({10, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_train_augment_b64)->Args({0, 2})->Args({1, 1})->Args({1, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

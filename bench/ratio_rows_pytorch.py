@@ -16,8 +16,8 @@ Prints one line per row, `ROW <name> <median wall ms> <median process-CPU ms>`, 
                       ipress: BM_ast_base_train_step_b4/2 (the whole AST, AdamW).
   resnet18_train_b8   torchvision ResNet-18 (BatchNorm), 8 x 3 x 216 x 288, cross-entropy, Adam.
                       ipress: BM_resnet_train_step/216/288/2.
-  fbank_3s            torchaudio.compliance.kaldi.fbank, 3 s at 16 kHz -> 298 x 128, 1 thread.
-                      ipress: BM_fbank_3s.
+  fbank_3s            torchaudio.compliance.kaldi.fbank, 3 s at 16 kHz -> 298 x 128, the better
+                      of 1 and 2 threads. ipress: BM_fbank_3s (2 threads).
   dp_act_paper_k8_t1  one control step of the paper policy, 1 thread: the ResNet-18 GN + spatial
                       softmax encoder on one 216 x 288 frame (the other history frame is cached,
                       as ipress caches it) and 8 DDIM denoising passes of the U-Net (256, 512, 1024),
@@ -26,15 +26,23 @@ Prints one line per row, `ROW <name> <median wall ms> <median process-CPU ms>`, 
                       108 x 144, the encoder above, the U-Net (64, 128, 256) with global condition
                       2 x (64 + 192), noise-prediction MSE, AdamW over encoder and U-Net.
                       ipress: BM_policy_train_step_b64/2.
+  <row>_bf16          the row under torch.autocast("cpu", dtype=torch.bfloat16) (ast_base_fwd_b1:
+                      weights and input in bfloat16, as its fast path takes no autocast), for ipress's
+                      _medium rows (ast_base_fwd_b1, ast_base_train_b4, resnet18_train_b8;
+                      dp_act_paper_k8_t1_medium meets the float32 peer only).
 """
 import os
+import contextlib
 import pathlib
 import sys
 
-# The rows' thread counts (OpenBLAS keeps its own pool: torch.set_num_threads does not bound it).
-ONE_THREAD = ("fbank_3s", "dp_act_paper_k8_t1")
-if len(sys.argv) > 1 and all(a in ONE_THREAD for a in sys.argv[1:]):
-    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+# The rows' thread counts: RATIO_THREADS when set (bench/ratios.sh times fbank_3s at 1 and at 2
+# and keeps the better), else the row's own. OpenBLAS keeps its own pool, which
+# torch.set_num_threads does not bound: its size is set here, before torch is imported.
+ROW_THREADS = {"fbank_3s": 1, "dp_act_paper_k8_t1": 1}
+THREADS = int(os.environ.get("RATIO_THREADS", "0")) or max(
+    [ROW_THREADS.get(a, 2) for a in sys.argv[1:]] or [2])
+os.environ["OPENBLAS_NUM_THREADS"] = str(THREADS)
 
 import torch  # noqa: E402
 import torch.nn as nn  # noqa: E402
@@ -73,10 +81,20 @@ def ast_base_encoder():
     return nn.TransformerEncoder(layer, 12, enable_nested_tensor=False)
 
 
-def ast_base_fwd_b1():
-    torch.set_num_threads(2)
+def precision(bf16):
+    """torch.autocast to bfloat16 (the _bf16 rows: Linears, convolutions and matmuls in bfloat16
+    through oneDNN), or nothing."""
+    return torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
+
+
+def ast_base_fwd_b1(bf16=False):
+    """bf16: the encoder's weights and input in bfloat16 (the fused fast path does not take
+    autocast)."""
+    torch.set_num_threads(THREADS)
     enc = ast_base_encoder().eval()
     x = torch.randn(1, 350, 768)
+    if bf16:
+        enc, x = enc.to(torch.bfloat16), x.to(torch.bfloat16)
 
     def fwd():
         with torch.no_grad():
@@ -84,21 +102,23 @@ def ast_base_fwd_b1():
     return timed(fwd, 2, 7)
 
 
-def ast_base_train_b4():
-    torch.set_num_threads(2)
+def ast_base_train_b4(bf16=False):
+    torch.set_num_threads(THREADS)
     enc = ast_base_encoder().train()
     opt = torch.optim.AdamW(enc.parameters(), lr=1e-5)
     x = torch.randn(4, 350, 768)
 
     def step():
         opt.zero_grad()
-        F.mse_loss(enc(x), torch.zeros(4, 350, 768)).backward()
+        with precision(bf16):
+            loss = F.mse_loss(enc(x).float(), torch.zeros(4, 350, 768))
+        loss.backward()
         opt.step()
     return timed(step, 1, 3)
 
 
-def resnet18_train_b8():
-    torch.set_num_threads(2)
+def resnet18_train_b8(bf16=False):
+    torch.set_num_threads(THREADS)
     model = torchvision.models.resnet18().train()
     adam = torch.optim.Adam(model.parameters())
     x = torch.randn(8, 3, 216, 288)
@@ -106,13 +126,15 @@ def resnet18_train_b8():
 
     def step():
         adam.zero_grad()
-        F.cross_entropy(model(x), targets).backward()
+        with precision(bf16):
+            loss = F.cross_entropy(model(x).float(), targets)
+        loss.backward()
         adam.step()
     return timed(step, 2, 5)
 
 
 def fbank_3s():
-    torch.set_num_threads(1)
+    torch.set_num_threads(THREADS)
     wave = torch.randn(1, 48000) * 0.1
     return timed(lambda: torchaudio.compliance.kaldi.fbank(
         wave, num_mel_bins=128, sample_frequency=16000, frame_length=25, frame_shift=10, dither=0.0,
@@ -120,7 +142,7 @@ def fbank_3s():
 
 
 def dp_act_paper_k8_t1():
-    torch.set_num_threads(1)
+    torch.set_num_threads(THREADS)
     enc = KeypointEncoder().eval()
     unet = Unet1D(3, 2 * (64 + 768), 128, (256, 512, 1024), 5, 8).eval()
     frame = torch.rand(1, 3, 216, 288) * 2 - 1
@@ -137,7 +159,7 @@ def dp_act_paper_k8_t1():
 
 
 def dp_train_quick_b64():
-    torch.set_num_threads(2)
+    torch.set_num_threads(THREADS)
     torch.manual_seed(4)
     enc = KeypointEncoder().train()
     unet = Unet1D(3, 2 * (64 + 192), 128, (64, 128, 256), 5, 8).train()
@@ -166,6 +188,10 @@ def dp_train_quick_b64():
 
 ROWS = {f.__name__: f for f in (ast_base_fwd_b1, ast_base_train_b4, resnet18_train_b8, fbank_3s,
                                  dp_act_paper_k8_t1, dp_train_quick_b64)}
+# (no bfloat16 twin of dp_act_paper_k8_t1: torch 1.13's group_norm takes neither autocast nor,
+# inside this U-Net's step embedding, bfloat16 modules)
+for _name in ("ast_base_fwd_b1", "ast_base_train_b4", "resnet18_train_b8"):
+    ROWS[_name + "_bf16"] = (lambda f: lambda: f(bf16=True))(ROWS[_name])
 
 
 def main():
@@ -177,8 +203,8 @@ def main():
     with open("/proc/self/maps") as maps:
         if "openblas" not in maps.read():
             print("warning: torch does not run OpenBLAS (install libopenblas0-pthread)", file=sys.stderr)
-    if any(n in ONE_THREAD for n in names) and any(n not in ONE_THREAD for n in names):
-        print("warning: 1- and 2-thread rows in one process: OpenBLAS's pool is 2 threads for all",
+    if "RATIO_THREADS" not in os.environ and len({ROW_THREADS.get(n, 2) for n in names}) > 1:
+        print(f"warning: rows of different thread counts in one process: all run at {THREADS}",
               file=sys.stderr)
     for name in names:
         torch.manual_seed(0)

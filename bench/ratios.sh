@@ -7,12 +7,15 @@
 # (IPRESS_WITH_PYTHON=1 scripts/install-deps.sh installs python3-torch, libopenblas0-pthread).
 # Both sides run with the peer's best settings here: OMP_WAIT_POLICY=PASSIVE,
 # GLIBC_TUNABLES=glibc.malloc.hugetlb=1, and for PyTorch OPENBLAS_CORETYPE=SkylakeX.
+# Rows ending in _medium run ipress at --matmul-precision medium (bfloat16 inputs of the matrix
+# products, float32 sums) against the better of PyTorch's float32 and autocast-bfloat16 figures.
 # Prints one line per row and round, then a summary: the ratio's range over the rounds.
 set -euo pipefail
 rounds=${1:-2}
 here=$(cd "$(dirname "$0")" && pwd)
 build=${BUILD:-$here/../build}
-rows=${ROWS:-"ast_base_fwd_b1 ast_base_train_b4 resnet18_train_b8 fbank_3s dp_act_paper_k8_t1 dp_train_quick_b64"}
+rows=${ROWS:-"ast_base_fwd_b1 ast_base_train_b4 resnet18_train_b8 fbank_3s dp_act_paper_k8_t1 dp_train_quick_b64
+  ast_base_fwd_b1_medium ast_base_train_b4_medium resnet18_train_b8_medium dp_act_paper_k8_t1_medium"}
 export OMP_WAIT_POLICY=PASSIVE GLIBC_TUNABLES=glibc.malloc.hugetlb=1
 py=/usr/bin/python3
 "$py" -c 'import torch, torchaudio, torchvision' 2>/dev/null ||
@@ -31,7 +34,28 @@ ipress_bench() {
     fbank_3s) echo "bm_audio ^BM_fbank_3s$" ;;
     dp_act_paper_k8_t1) echo "bm_policy ^BM_act_paper/8/1/" ;;
     dp_train_quick_b64) echo "bm_diffusion ^BM_policy_train_step_b64/2/" ;;
+    ast_base_fwd_b1_medium) echo "bm_ast ^BM_ast_base_forward_b1_medium/2/" ;;
+    ast_base_train_b4_medium) echo "bm_ast ^BM_ast_base_train_step_b4_medium/2/" ;;
+    resnet18_train_b8_medium) echo "bm_resnet ^BM_resnet_train_step_medium/216/288/2" ;;
+    dp_act_paper_k8_t1_medium) echo "bm_policy ^BM_act_paper_medium/8/1/" ;;
     *) echo "ratios.sh: unknown row $1" >&2; exit 1 ;;
+  esac
+}
+
+peer_rows() {  # the peer's rows for an ipress row: a _medium row (bfloat16 products) meets the
+  # better of PyTorch in float32 and under torch.autocast(bfloat16)
+  case $1 in
+    dp_act_paper_k8_t1_medium) echo dp_act_paper_k8_t1 ;;  # torch 1.13 runs no bfloat16 twin of it
+    *_medium) echo "${1%_medium} ${1%_medium}_bf16" ;;
+    *) echo "$1" ;;
+  esac
+}
+
+peer_threads() {  # the thread counts the peer runs a row at (the better one counts)
+  case $1 in
+    fbank_3s) echo "1 2" ;;
+    dp_act_paper_k8_t1) echo 1 ;;
+    *) echo 2 ;;
   esac
 }
 
@@ -47,8 +71,14 @@ for r in $(seq 1 "$rounds"); do
   for row in $rows; do
     read -r bin filter <<< "$(ipress_bench "$row")"
     ms=$("$build/bench/$bin" --benchmark_filter="$filter" --benchmark_format=json 2> /dev/null | ms_of_json)
-    line=$(OPENBLAS_CORETYPE=SkylakeX "$py" "$here/ratio_rows_pytorch.py" "$row" | grep "^ROW $row ")
-    torch_ms=$(echo "$line" | awk '{print $3}')
+    torch_ms=
+    for peer in $(peer_rows "$row"); do
+      for t in $(peer_threads "$peer"); do
+        ms_t=$(RATIO_THREADS=$t OPENBLAS_CORETYPE=SkylakeX "$py" "$here/ratio_rows_pytorch.py" "$peer" |
+          awk -v row="$peer" '$1 == "ROW" && $2 == row { print $3 }')
+        torch_ms=$(awk -v a="$torch_ms" -v b="$ms_t" 'BEGIN { print (a == "" || b < a) ? b : a }')
+      done
+    done
     ratio=$(awk -v a="$ms" -v b="$torch_ms" 'BEGIN { printf "%.2f", a / b }')
     printf '%-20s round %d  ipress %10.3f ms  pytorch %10.3f ms  ratio %s\n' "$row" "$r" "$ms" "$torch_ms" "$ratio" | tee -a "$out"
   done

@@ -293,6 +293,31 @@ TEST(ClickFinetune, ReportCountsAndResumeEqualsUninterrupted) {
   EXPECT_EQ(c3.valid.tp, a.valid.tp);
   EXPECT_EQ(c3.valid.fp, a.valid.fp);
   EXPECT_DOUBLE_EQ(c3.valid.roc_auc, a.valid.roc_auc);
+  EXPECT_EQ(a.epoch_valid_epochs, (std::vector<int>{1, 2}));
+
+  // Validation every 2nd epoch: only epoch 2 (the last) is validated; the model, its losses and its
+  // final metrics are a's. A call stopped after epoch 1 validates its last epoch all the same.
+  FinetuneOptions v = o;
+  v.out = dir.file("v.safetensors");
+  v.valid_every = 2;
+  const FinetuneReport va = finetune_ast(v);
+  EXPECT_EQ(va.epoch_valid_epochs, (std::vector<int>{2}));
+  ASSERT_EQ(va.epoch_valid.size(), 1u);
+  EXPECT_EQ(va.epoch_loss, a.epoch_loss);
+  EXPECT_EQ(va.valid.tp, a.valid.tp);
+  EXPECT_EQ(va.valid.fp, a.valid.fp);
+  EXPECT_DOUBLE_EQ(va.valid.roc_auc, a.valid.roc_auc);
+  EXPECT_DOUBLE_EQ(va.train.roc_auc, a.train.roc_auc);
+  io::SafetensorsFile fv = io::read_safetensors(v.out);
+  for (const std::string& name : fa.names())
+    if (name.rfind("optimizer.step", 0) != 0) {
+      ASSERT_EQ(fa.get_f32(name).values, fv.get_f32(name).values) << name;
+    }
+  v.out = dir.file("v1.safetensors");
+  v.stop_after_epochs = 1;
+  EXPECT_EQ(finetune_ast(v).epoch_valid_epochs, (std::vector<int>{1}));
+  v.valid_every = 0;
+  EXPECT_THROW(finetune_ast(v), Error);
 }
 
 TEST(ClickFinetune, BadInputs) {

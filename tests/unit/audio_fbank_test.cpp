@@ -15,6 +15,7 @@
 
 #include "ipress/base/error.h"
 #include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 
 namespace ipress::audio {
 namespace {
@@ -90,6 +91,25 @@ TEST(AudioFbank, MatchesPlainReferenceAtAstSettings) {
   const std::vector<float> fast = fb.compute(x);
   ASSERT_EQ(fast.size(), 23u * 128u);
   EXPECT_LT(max_abs_diff(fast, fbank_naive(x, fb)), 1e-6);
+}
+
+// A long signal's frame groups are split over the threads: every value is the one-thread one,
+// bit for bit, and still the plain reference's. 3 s + a partial group: 299 frames, 38 groups.
+TEST(AudioFbank, ThreadsSplitTheFramesWithoutChangingAValue) {
+  const Fbank fb;
+  const std::vector<float> x = noise(400 + 298 * 160 + 11, 7);
+  std::vector<float> one, two;
+  {
+    const ThreadCountScope t(1);
+    one = fb.compute(x);
+  }
+  {
+    const ThreadCountScope t(2);
+    two = fb.compute(x);
+  }
+  ASSERT_EQ(one.size(), 299u * 128u);
+  EXPECT_EQ(one, two);
+  EXPECT_LT(max_abs_diff(two, fbank_naive(x, fb)), 1e-6);
 }
 
 TEST(AudioFbank, MatchesPlainReferenceAtOtherSettings) {

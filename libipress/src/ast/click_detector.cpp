@@ -178,7 +178,11 @@ std::string FinetuneReport::json() const {
   j["head_init"] = head_from_probe ? "linear probe (LP-FT)" : "random";
   j["epoch_loss"] = epoch_loss;
   nlohmann::json ev = nlohmann::json::array();
-  for (const auto& m : epoch_valid) ev.push_back(metrics_json(m));
+  for (size_t i = 0; i < epoch_valid.size(); ++i) {
+    nlohmann::json m = metrics_json(epoch_valid[i]);
+    if (i < epoch_valid_epochs.size()) m["epoch"] = epoch_valid_epochs[i];
+    ev.push_back(std::move(m));
+  }
   j["epoch_valid"] = ev;
   j["train"] = metrics_json(train);
   j["valid"] = metrics_json(valid);
@@ -269,6 +273,7 @@ FinetuneSettings resolve_settings(const FinetuneOptions& o) {
   if (o.data.empty() || o.init.empty() || o.out.empty()) throw Error("finetune-ast: --data, --init and --out are required");
   if (o.preset != "quick" && o.preset != "paper") throw Error("finetune-ast: unknown preset '" + o.preset + "' (quick, paper)");
   if (o.batch <= 0) throw Error("finetune-ast: --batch must be positive");
+  if (o.valid_every < 1) throw Error("finetune-ast: --valid-every must be >= 1, got " + std::to_string(o.valid_every));
   const bool quick = o.preset == "quick";
   FinetuneSettings s;
   s.mix = o.distractor_mix.value_or(quick ? 0.3 : 0.0);
@@ -662,15 +667,22 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
   for (int epoch = int(start_epoch); epoch < s.epochs; ++epoch) {
     rep.epoch_loss.push_back(ft.train_epoch(epoch));
-    data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch);
-    const BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
-    rep.epoch_valid.push_back(vm);
-    last_valid = std::move(vo);
-    if (!o.quiet)
-      std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, s.epochs,
-                   rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
+    const bool stop_here = o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < s.epochs;
+    if ((epoch + 1) % o.valid_every == 0 || epoch + 1 == s.epochs || stop_here) {
+      data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch);
+      const BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
+      rep.epoch_valid.push_back(vm);
+      rep.epoch_valid_epochs.push_back(epoch + 1);
+      last_valid = std::move(vo);
+      if (!o.quiet)
+        std::fprintf(stderr, "epoch %d/%d: loss %.4f, valid F1 %.4f, FN rate %.4f, FP rate %.4f\n", epoch + 1, s.epochs,
+                     rep.epoch_loss.back(), vm.f1, vm.fn_rate, vm.fp_rate);
+    } else {
+      last_valid.reset();  // the final evaluation must see the final model
+      if (!o.quiet) std::fprintf(stderr, "epoch %d/%d: loss %.4f\n", epoch + 1, s.epochs, rep.epoch_loss.back());
+    }
     ft.save(epoch + 1, rep);
-    if (o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < s.epochs) {
+    if (stop_here) {
       rep.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       report_reduction();
       return rep;  // checkpoint written; --resume continues

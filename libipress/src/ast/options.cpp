@@ -63,6 +63,10 @@ const OptionTable<FinetuneOptions>& finetune_options() {
     t.add("stop_after_epochs", "--stop-after-epochs", &T::stop_after_epochs,
           "return after this many epochs in this call (0: all; --resume continues)")
         .run();
+    t.add("valid_every", "--valid-every", &T::valid_every,
+          "run the validation pass after every N-th epoch and after the last (1: every epoch); only the report's "
+          "per-epoch curve changes")
+        .when_set();
     t.add("negatives_per_positive", "--negatives-per-positive", &T::negatives_per_positive,
           "balanced sampling: other negatives per positive each epoch (0: all windows)");
     t.add("hard_radius", "--hard-radius", &T::hard_radius,

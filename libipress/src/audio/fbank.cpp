@@ -8,6 +8,7 @@
 #include <string>
 
 #include "ipress/base/error.h"
+#include "ipress/base/threads.h"
 
 namespace ipress::audio {
 namespace {
@@ -193,7 +194,13 @@ void Fbank::compute_into(const float* samples, size_t n, float* out) const {
                   std::to_string(samples[i]) + ")");
     }
   }
-  for (int64_t f = 0; f < frames; f += kLanes) {
+  // Groups of kLanes frames are independent, so the threads' split does not change a value. A
+  // 3-s window is 38 groups (0.5 ms on one core); below 16 groups a thread's wake-up costs more
+  // than it saves.
+  const int64_t groups = (frames + kLanes - 1) / kLanes;
+#pragma omp parallel for schedule(static) num_threads(num_threads()) if (groups >= 16)
+  for (int64_t gi = 0; gi < groups; ++gi) {
+    const int64_t f = gi * kLanes;
     compute_group(samples, f, static_cast<int>(std::min<int64_t>(kLanes, frames - f)), out);
   }
 }

@@ -184,6 +184,9 @@ PipelinePreset pipeline_preset(const std::string& name) {
     p.finetune.max_steps_per_epoch = 150;
     p.finetune.batch = 8;
     p.finetune.distractor_mix = 0.3;
+    // The validation pass after epochs 4, 8, 12 and 16 instead of after each: 1004 valid windows
+    // are 5.8 s a pass, 70 s of the run. The detector and its report's final metrics are the same.
+    p.finetune.valid_every = 4;
     // 400 steps left every policy at 0 % success; at 1500 (lr 1e-4) the oracle reached 62-72 % with
     // two of six training seeds and 2-8 % with the others (3000 steps and a 4x larger U-Net added
     // nothing: bench/RESULTS.md, "Pipeline"). The four trainings run two at a time, one thread each.

@@ -85,6 +85,10 @@ struct FinetuneOptions {
   // > 0: at most this many optimiser steps (random batches) per epoch; 0: all windows; unset: preset's
   std::optional<int64_t> max_steps_per_epoch;
   int stop_after_epochs = 0;  // > 0: return after this many epochs in this call (time-boxed runs; --resume continues)
+  // The validation pass (every valid window through the model, the report's epoch_valid) after
+  // every valid_every-th epoch and after the last epoch of the run and of each call. It changes
+  // nothing but the report: the final model and its outputs are the same at every value.
+  int valid_every = 1;
   double weight_decay = 1e-2;
   // SpecAugment: frequency masks as AST; no time masks by default: a time mask over the few
   // frames of the snap erases the evidence of a positive window (label noise), unlike in clip
@@ -147,6 +151,7 @@ struct FinetuneReport {
   double lr = 0;
   std::vector<double> epoch_loss;      // mean training loss per epoch
   std::vector<BinaryMetrics> epoch_valid;
+  std::vector<int> epoch_valid_epochs;  // the epoch (1-based) of each epoch_valid entry
   BinaryMetrics train, valid;
   LatencyStats valid_latency, train_latency;
   ErrorProfile valid_errors, train_errors;  // train: only when the train metrics cover all windows
