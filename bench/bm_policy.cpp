@@ -6,7 +6,8 @@
 // Counters: latency_ms (mean wall time per act), encode_ms (of which the encoder), frames (encoded
 // per call). Args: K, threads.
 // BM_act_paper: the same for the paper preset (216x288 crops of 240x320, U-Net (256,512,1024),
-// cond 2 x (64 + 768)), cached; BM_act_paper_medium at MatmulPrecision::kMedium. BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
+// cond 2 x (64 + 768)), cached; BM_act_paper_medium at MatmulPrecision::kMedium, third argument 1: with the
+// U-Net's convolutions on bfloat16 copies of their weights (nn::prepare_bf16_inference, as evaluate runs it). BM_train_augment_b64: the training batch's crop (+ colour jitter) cost, beside the train step.
 #include <chrono>
 
 #include "bench_util.h"
@@ -16,6 +17,7 @@
 #include "ipress/diffusion/policy.h"
 #include "ipress/eval/live_audio_ast.h"
 #include "ipress/kernels/gemm.h"
+#include "ipress/nn/conv.h"
 #include "ipress/vision/color.h"
 #include "ipress/vision/crop.h"
 
@@ -34,11 +36,13 @@ diffusion::PolicyConfig paper_policy() {
   return diffusion::preset_config("paper", diffusion::Strategy::DeepFusionEmbedding, 240, 320, 768);
 }
 
-void run_act(benchmark::State& state, bool cached, const diffusion::PolicyConfig& config = quick_policy()) {
+void run_act(benchmark::State& state, bool cached, const diffusion::PolicyConfig& config = quick_policy(),
+             bool bf16_weights = false) {
   set_num_threads(int(state.range(1)));
   Generator gen(3);
   diffusion::DiffusionPolicy policy(config, gen);
   policy.set_obs_cache(cached);
+  if (bf16_weights) state.counters["bf16_convs"] = nn::prepare_bf16_inference(policy);
   std::vector<diffusion::ObsFrame> frames(8);
   for (auto& f : frames) {
     f.rgb.resize(size_t(config.image_height * config.image_width * 3));
@@ -110,7 +114,7 @@ void BM_act_paper(benchmark::State& state) { run_act(state, true, paper_policy()
 // The same at MatmulPrecision::kMedium (bfloat16 inputs of the packed products, float32 sums).
 void BM_act_paper_medium(benchmark::State& state) {
   const kernels::MatmulPrecisionScope medium(kernels::MatmulPrecision::kMedium);
-  run_act(state, true, paper_policy());
+  run_act(state, true, paper_policy(), /*bf16_weights=*/state.range(2) != 0);
 }
 
 }  // namespace
@@ -118,7 +122,7 @@ void BM_act_paper_medium(benchmark::State& state) {
 BENCHMARK(BM_act_cached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_act_uncached)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_act_paper)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(6);
-BENCHMARK(BM_act_paper_medium)->Args({8, 1})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(6);
+BENCHMARK(BM_act_paper_medium)->Args({8, 1, 0})->Args({8, 1, 1})->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(6);
 BENCHMARK(BM_live_ast_tick)->Args({16, 1})->Args({10, 1})->Args({10, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_train_augment_b64)->Args({0, 2})->Args({1, 1})->Args({1, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -37,7 +37,7 @@ ipress_bench() {
     ast_base_fwd_b1_medium) echo "bm_ast ^BM_ast_base_forward_b1_medium/2/" ;;
     ast_base_train_b4_medium) echo "bm_ast ^BM_ast_base_train_step_b4_medium/2/" ;;
     resnet18_train_b8_medium) echo "bm_resnet ^BM_resnet_train_step_medium/216/288/2" ;;
-    dp_act_paper_k8_t1_medium) echo "bm_policy ^BM_act_paper_medium/8/1/" ;;
+    dp_act_paper_k8_t1_medium) echo "bm_policy ^BM_act_paper_medium/8/1/1/" ;;
     *) echo "ratios.sh: unknown row $1" >&2; exit 1 ;;
   esac
 }
@@ -67,7 +67,20 @@ scale = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}[b["time_unit"]]
 print("%.3f" % (b["real_time"] * scale))'
 }
 
+gflops_of_json() {  # bm_peak's GFLOPS counter from Google Benchmark's JSON on stdin
+  "$py" -c '
+import json, sys
+b = json.load(sys.stdin)["benchmarks"][0]
+print("%.0f" % b["GFLOPS"])'
+}
+
 for r in $(seq 1 "$rounds"); do
+  # the bound of every compute-bound row: the 2 cores' FMA peak (float32) and VDPBF16PS peak
+  # (bfloat16 products, float32 sums), this round
+  fma=$("$build/bench/bm_peak" --benchmark_filter='^BM_fma_peak/2/' --benchmark_format=json 2> /dev/null | gflops_of_json)
+  bf16=$("$build/bench/bm_peak" --benchmark_filter='^BM_bf16_dot_peak/2/' --benchmark_format=json 2> /dev/null |
+    gflops_of_json || echo "-")
+  echo "peak                       round $r  FMA float32 $fma GFLOP/s, bfloat16 dot $bf16 GFLOP/s (2 threads)" | tee -a "$out"
   for row in $rows; do
     read -r bin filter <<< "$(ipress_bench "$row")"
     ms=$("$build/bench/$bin" --benchmark_filter="$filter" --benchmark_format=json 2> /dev/null | ms_of_json)
@@ -80,12 +93,12 @@ for r in $(seq 1 "$rounds"); do
       done
     done
     ratio=$(awk -v a="$ms" -v b="$torch_ms" 'BEGIN { printf "%.2f", a / b }')
-    printf '%-20s round %d  ipress %10.3f ms  pytorch %10.3f ms  ratio %s\n' "$row" "$r" "$ms" "$torch_ms" "$ratio" | tee -a "$out"
+    printf '%-26s round %d  ipress %10.3f ms  pytorch %10.3f ms  ratio %s\n' "$row" "$r" "$ms" "$torch_ms" "$ratio" | tee -a "$out"
   done
 done
 echo
-echo "row                  ratio over $rounds round(s) (ipress / PyTorch, wall)"
+echo "row                        ratio over $rounds round(s) (ipress / PyTorch, wall)"
 for row in $rows; do
   awk -v row="$row" '$1 == row { v = $NF; if (n == 0 || v < lo) lo = v; if (n == 0 || v > hi) hi = v; n++ }
-    END { printf "%-20s %.2f-%.2fx\n", row, lo, hi }' "$out"
+    END { printf "%-26s %.2f-%.2fx\n", row, lo, hi }' "$out"
 done

@@ -99,6 +99,25 @@ Tensor conv1d(const Tensor& x, const Tensor& weight, const Tensor& bias, int64_t
   return out;
 }
 
+Tensor conv1d_bf16_weights(const Tensor& x, const kernels::Bf16ConvWeights& weight, const Tensor& bias,
+                           int64_t stride, int64_t padding, int64_t dilation) {
+  check_input("conv1d", x);
+  if (x.ndim() != 3 || x.dim(1) != weight.c_in)
+    throw Error("conv1d (bfloat16 weights): input " + shape_str(x) + " does not fit the weight (" +
+                std::to_string(weight.c_out) + ", " + std::to_string(weight.c_in) + ", " + std::to_string(weight.k) + ")");
+  kernels::Conv1dShape s{x.dim(0), x.dim(1), x.dim(2), weight.c_out, weight.k};
+  s.stride = stride;
+  s.pad = padding;
+  s.dil = dilation;
+  kernels::check_shape(s, "conv1d");
+  if (!kernels::conv1d_bf16_covers(s)) return Tensor();
+  if (bias.defined() && (bias.ndim() != 1 || bias.dim(0) != weight.c_out))
+    throw Error("conv1d (bfloat16 weights): bias " + shape_str(bias) + " for " + std::to_string(weight.c_out) + " outputs");
+  Tensor out = empty(Shape{s.n, s.c_out, s.out_l()});
+  kernels::conv1d_forward_bf16(s, x.data(), weight, bias.defined() ? bias.data() : nullptr, out.data());
+  return out;
+}
+
 Tensor conv_transpose1d(const Tensor& x, const Tensor& weight, const Tensor& bias,
                         int64_t stride, int64_t padding, int64_t output_padding,
                         int64_t dilation) {

@@ -13,6 +13,8 @@
 #include "ipress/eval/live_audio_ast.h"
 #include "ipress/eval/rollouts.h"
 #include "ipress/io/checkpoint.h"
+#include "ipress/kernels/gemm.h"
+#include "ipress/nn/conv.h"
 #include "ipress/sim/sim_cell.h"
 
 namespace ipress::eval {
@@ -154,8 +156,15 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
     const auto preroll = static_cast<int64_t>(std::llround(options.cell.mic_preroll_s * probe.mic_rate_hz));
     options.audio_latency_effective_s = measure_effective_latency(probe, preroll, block).mean_s;
   }
-  // load once up front (bad files fail before any output), then one copy per further worker
-  auto first = diffusion::load_policy(path);
+  // load once up front (bad files fail before any output), then one copy per further worker; at
+  // --matmul-precision medium the U-Net's convolutions read bfloat16 copies of their weights
+  // (which no longer change), half the bytes of a batch-1 denoising step
+  auto load = [](const std::string& p) {
+    std::shared_ptr<diffusion::DiffusionPolicy> policy = diffusion::load_policy(p);
+    if (kernels::bf16_matmul_active()) nn::prepare_bf16_inference(*policy);
+    return policy;
+  };
+  auto first = load(path);
   const double latency = options.audio_latency_ms / 1000.0;
   if (options.inference_steps < 0) throw Error("evaluate: --inference-steps must be >= 0");
   if (options.ddpm && options.inference_steps > 0)
@@ -163,12 +172,11 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
   const int64_t steps = options.inference_steps;
   const bool ddpm = options.ddpm;
   const nn::AstPooling pooling = first->config().ast_pooling;
-  return evaluate_policy(options, [first, path, ast_path, latency, steps, ddpm, pooling](
+  return evaluate_policy(options, [first, load, path, ast_path, latency, steps, ddpm, pooling](
                                       cell::Cell&, int worker) -> std::unique_ptr<cell::Policy> {
     std::unique_ptr<LiveAst> ast;
     if (!ast_path.empty()) ast = std::make_unique<LiveAst>(ast_path, latency, pooling);
-    return std::make_unique<DiffusionAdapter>(worker == 0 ? first : diffusion::load_policy(path), std::move(ast), steps,
-                                              ddpm);
+    return std::make_unique<DiffusionAdapter>(worker == 0 ? first : load(path), std::move(ast), steps, ddpm);
   });
 }
 

@@ -3,7 +3,10 @@
 #include <cmath>
 
 #include "ipress/base/error.h"
+#include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
+#include "ipress/kernels/conv.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/init.h"
 
 namespace ipress::nn {
@@ -37,7 +40,26 @@ Conv1d::Conv1d(const Options& o, Generator& gen) : options_(o) {
 }
 
 Tensor Conv1d::forward(const Tensor& x) {
+  if (bf16_ && !grad_enabled() && kernels::bf16_matmul_active()) {
+    Tensor y = conv1d_bf16_weights(x, *bf16_, bias, options_.stride, options_.padding, options_.dilation);
+    if (y.defined()) return y;
+  }
   return conv1d(x, weight, bias, options_.stride, options_.padding, options_.dilation);
+}
+
+void Conv1d::prepare_bf16_inference() {
+  bf16_ = std::make_shared<const kernels::Bf16ConvWeights>(kernels::pack_conv1d_weights_bf16(
+      options_.out_channels, options_.in_channels, options_.kernel_size, weight.data()));
+}
+
+int prepare_bf16_inference(Module& m) {
+  int n = 0;
+  if (auto* c = dynamic_cast<Conv1d*>(&m)) {
+    c->prepare_bf16_inference();
+    ++n;
+  }
+  for (auto& [name, child] : m.named_children()) n += prepare_bf16_inference(*child);
+  return n;
 }
 
 Conv2d::Conv2d(const Options& o, Generator& gen) : options_(o) {

@@ -12,6 +12,10 @@
 
 #include "ipress/core/tensor.h"
 
+namespace ipress::kernels {
+struct Bf16ConvWeights;
+}
+
 namespace ipress {
 
 class Generator;
@@ -113,6 +117,11 @@ Tensor conv2d(const Tensor& x, const Tensor& weight, const Tensor& bias, int64_t
 /// x (N,Cin,L), weight (Cout,Cin,K), bias (Cout) or undefined -> (N,Cout,OL).
 Tensor conv1d(const Tensor& x, const Tensor& weight, const Tensor& bias, int64_t stride = 1,
               int64_t padding = 0, int64_t dilation = 1);
+/// conv1d with a weight packed in bfloat16 (kernels/conv.h, Bf16ConvWeights) for inference: no
+/// autograd record. Returns an undefined Tensor when the kernel does not take the shape (no
+/// AVX512_BF16, more than 16 output positions); the caller then runs conv1d.
+Tensor conv1d_bf16_weights(const Tensor& x, const kernels::Bf16ConvWeights& weight, const Tensor& bias,
+                           int64_t stride = 1, int64_t padding = 0, int64_t dilation = 1);
 /// x (N,Cin,L), weight (Cin,Cout,K) (PyTorch layout), bias (Cout) or undefined ->
 /// (N,Cout,(L-1)*stride - 2*padding + dilation*(K-1) + output_padding + 1).
 Tensor conv_transpose1d(const Tensor& x, const Tensor& weight, const Tensor& bias,

@@ -5,6 +5,7 @@
 // or an empty output throw ipress::Error. Fast versions use im2col + gemm with OpenMP;
 // the _naive twins (kernels/naive.h) are plain single-threaded loops (double accumulation).
 #include <cstdint>
+#include <vector>
 
 namespace ipress::kernels {
 
@@ -50,6 +51,27 @@ void conv_transpose1d_forward(const ConvTranspose1dShape& s, const float* x, con
 void conv_transpose1d_backward(const ConvTranspose1dShape& s, const float* x,
                                const float* weight, const float* dy, float* dx, float* dweight,
                                float* dbias);
+
+// Inference with bfloat16 weights (MatmulPrecision::kMedium for convolutions over few output
+// positions: the batch-1 1-D U-Net, whose float32 forward is bound by reading its weights). The
+// weight is rounded to bfloat16 once (pack_conv1d_weights_bf16), so every later forward reads
+// half the bytes; each forward rounds its im2col columns to bfloat16 and sums the products in
+// float32 (VDPBF16PS), as the packed kMedium products do. One output's sum runs in a fixed order,
+// so results do not depend on the thread count. The packed weights are a copy: they do not follow
+// later changes of the float32 weight.
+struct Bf16ConvWeights {
+  int64_t c_out = 0, c_in = 0, k = 0;
+  int64_t depth_padded = 0;       // c_in * k rounded up to 32, zero-filled
+  std::vector<uint16_t> values;   // (c_out, depth_padded) bfloat16, round to nearest even
+};
+/// True when the build has AVX512_BF16 and conv1d_forward_bf16 takes s (output length <= 16).
+bool conv1d_bf16_covers(const Conv1dShape& s);
+/// weight (Cout, Cin, K) rounded to bfloat16.
+Bf16ConvWeights pack_conv1d_weights_bf16(int64_t c_out, int64_t c_in, int64_t k, const float* weight);
+/// y (N,Cout,OL) of x (N,Cin,L) with the packed weight; s's channels and kernel must be w's.
+/// Precondition: conv1d_bf16_covers(s) (throws ipress::Error otherwise).
+void conv1d_forward_bf16(const Conv1dShape& s, const float* x, const Bf16ConvWeights& w,
+                         const float* bias, float* y);
 
 /// Throw ipress::Error (naming op) if the shape is invalid or gives an empty output.
 void check_shape(const Conv2dShape& s, const char* op);

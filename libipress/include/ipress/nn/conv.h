@@ -7,9 +7,14 @@
 //                    weight (Cin,Cout,K); PyTorch's fan_in for it is Cout*K.
 // Bad options (non-positive sizes/strides, negative padding) throw ipress::Error.
 #include <array>
+#include <memory>
 
 #include "ipress/base/rng.h"
 #include "ipress/nn/module.h"
+
+namespace ipress::kernels {
+struct Bf16ConvWeights;
+}
 
 namespace ipress::nn {
 
@@ -32,9 +37,22 @@ class Conv1d : public UnaryModule {
   const Options& options() const { return options_; }
   Tensor weight, bias;
 
+  /// Inference with bfloat16 weights: keeps a copy of weight rounded to bfloat16
+  /// (kernels::Bf16ConvWeights), which forward() then reads instead of weight when autograd is
+  /// off, the matmul precision is kMedium and the output has at most 16 positions (a batch-1
+  /// 1-D U-Net). The copy does not follow later changes of weight: prepare again or drop it.
+  void prepare_bf16_inference();
+  void drop_bf16_inference() { bf16_.reset(); }
+  bool bf16_inference_prepared() const { return bf16_ != nullptr; }
+
  private:
   Options options_;
+  std::shared_ptr<const kernels::Bf16ConvWeights> bf16_;
 };
+
+/// Conv1d::prepare_bf16_inference on every Conv1d in m's tree (e.g. a loaded policy whose weights
+/// no longer change); returns how many.
+int prepare_bf16_inference(Module& m);
 
 struct Conv2dOptions {
   int64_t in_channels = 0;
