@@ -212,7 +212,12 @@ TEST(KernelsConv1d, MatchesNaive) {
   };
   const C1 cases[] = {{1, 3, 17, 4, 5, 1, 2, 1}, {3, 4, 16, 5, 3, 2, 1, 1},
                       {3, 2, 19, 3, 3, 1, 2, 2}, {2, 6, 9, 4, 1, 1, 0, 1},
-                      {3, 8, 40, 16, 5, 1, 2, 1}};
+                      {3, 8, 40, 16, 5, 1, 2, 1},
+                      // same-length 1-D geometries: the U-Net's batch shapes, one position,
+                      // dilation over 33 positions, taps wider than the sequence
+                      {32, 64, 16, 128, 5, 1, 2, 1}, {4, 16, 4, 32, 5, 1, 2, 1},
+                      {2, 5, 1, 3, 3, 1, 1, 1},     {2, 3, 33, 4, 5, 1, 4, 2},
+                      {1, 2, 6, 3, 7, 1, 3, 1}};
   uint64_t seed = 300;
   for (const auto& c : cases) {
     Conv1dShape s{c.n, c.ci, c.l, c.co, c.k, c.stride, c.pad, c.dil};

@@ -40,9 +40,7 @@ uint16_t to_bf16(float f) {
 // out[r * N + n] = dot(A row m0 + r, bt row n) over kp bfloat16 values (kp a multiple of 32).
 template <int N, int R>
 void dot_rows(int64_t m0, int64_t kp, const uint16_t* A, const uint16_t* bt, float* out) {
-  __m512 acc[R][N];
-  for (int r = 0; r < R; ++r)
-    for (int n = 0; n < N; ++n) acc[r][n] = _mm512_setzero_ps();
+  __m512 acc[R][N] = {};  // zero
   for (int64_t k = 0; k < kp; k += 32) {
     __m512bh a[R];
     for (int r = 0; r < R; ++r)
