@@ -19,7 +19,7 @@ Prints one line per row, `ROW <name> <median wall ms> <median process-CPU ms>`, 
   fbank_3s            torchaudio.compliance.kaldi.fbank, 3 s at 16 kHz -> 298 x 128, the better
                       of 1 and 2 threads. ipress: BM_fbank_3s (2 threads).
   dp_act_paper_k8_t1  one control step of the paper policy, 1 thread: the ResNet-18 GN + spatial
-                      softmax encoder on one 216 x 288 frame (the other history frame is cached,
+                      softmax encoder (bm_policy_pytorch.py's) on one 216 x 288 frame (the other history frame is cached,
                       as ipress caches it) and 8 DDIM denoising passes of the U-Net (256, 512, 1024),
                       global condition 2 x (64 + 768). ipress: BM_act_paper/8/1.
   dp_train_quick_b64  one quick training step, 2 threads: 128 frames 120 x 160 cropped to
@@ -31,8 +31,8 @@ Prints one line per row, `ROW <name> <median wall ms> <median process-CPU ms>`, 
                       _medium rows (ast_base_fwd_b1, ast_base_train_b4, resnet18_train_b8;
                       dp_act_paper_k8_t1_medium meets the float32 peer only).
 """
-import os
 import contextlib
+import os
 import pathlib
 import sys
 
@@ -52,27 +52,9 @@ import torchvision  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "scripts"))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from bm_policy_pytorch import SpatialSoftmaxEncoder as KeypointEncoder  # noqa: E402
 from golden.diffusion import Unet1D  # noqa: E402
 from torch_timing import timed  # noqa: E402
-
-
-class KeypointEncoder(nn.Module):
-    """ResNet-18 GroupNorm backbone, 1x1 conv to 32 keypoints, spatial softmax, Linear(64, 64)."""
-
-    def __init__(self):
-        super().__init__()
-        r = torchvision.models.resnet18(norm_layer=lambda c: nn.GroupNorm(c // 16, c))
-        self.backbone = nn.Sequential(*list(r.children())[:-2])
-        self.kp = nn.Conv2d(512, 32, 1)
-        self.proj = nn.Linear(64, 64)
-
-    def forward(self, x):
-        h = self.kp(self.backbone(x))
-        b, k, hh, ww = h.shape
-        att = torch.softmax(h.reshape(b * k, hh * ww), dim=-1)
-        py, px = torch.meshgrid(torch.linspace(-1, 1, hh), torch.linspace(-1, 1, ww), indexing="ij")
-        xy = torch.stack([(att * px.reshape(1, -1)).sum(-1), (att * py.reshape(1, -1)).sum(-1)], -1)
-        return self.proj(xy.reshape(b, 2 * k))
 
 
 def ast_base_encoder():

@@ -74,6 +74,8 @@ b = json.load(sys.stdin)["benchmarks"][0]
 print("%.0f" % b["GFLOPS"])'
 }
 
+for row in $rows; do ipress_bench "$row" > /dev/null; done  # an unknown row stops here, before any run
+
 for r in $(seq 1 "$rounds"); do
   # the bound of every compute-bound row: the 2 cores' FMA peak (float32) and VDPBF16PS peak
   # (bfloat16 products, float32 sums), this round

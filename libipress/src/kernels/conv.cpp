@@ -28,7 +28,9 @@
 namespace ipress::kernels {
 namespace {
 
+using detail::as_2d;
 using detail::ColGeom;
+using detail::geom;
 using detail::Slot;
 using detail::workspace;
 
@@ -363,19 +365,6 @@ void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, co
   } else {
     for (int64_t gi = 0; gi < p.groups; ++gi) group(gi, dweight, gi == 0, p.nt);
   }
-}
-
-ColGeom geom(const Conv2dShape& s) {
-  return {s.c_in,   s.h,     s.w,     s.kh,    s.kw,      s.stride_h, s.stride_w,
-          s.pad_h,  s.pad_w, s.dil_h, s.dil_w, s.out_h(), s.out_w()};
-}
-
-Conv2dShape as_2d(const Conv1dShape& s) {
-  Conv2dShape t{s.n, s.c_in, 1, s.l, s.c_out, 1, s.k};
-  t.stride_w = s.stride;
-  t.pad_w = s.pad;
-  t.dil_w = s.dil;
-  return t;
 }
 
 // Column geometry of a transposed convolution seen from its output: im2col of y (Cout,1,OL)

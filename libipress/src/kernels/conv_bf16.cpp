@@ -16,6 +16,7 @@
 #include "ipress/base/error.h"
 #include "ipress/kernels/conv.h"
 #include "parallel.h"
+#include "workspace.h"
 
 #if defined(__AVX512F__) && defined(__AVX512BF16__)
 #include <immintrin.h>
@@ -123,16 +124,15 @@ void conv1d_forward_bf16(const Conv1dShape& s, const float* x, const Bf16ConvWei
                 std::to_string(s.out_l()) + ")");
 #if IPRESS_CONV_BF16
   const int64_t ol = s.out_l(), depth = s.c_in * s.k, kp = w.depth_padded;
-  const detail::ColGeom g{s.c_in, 1, s.l, 1, s.k, 1, s.stride, 0, s.pad, 1, s.dil, 1, ol};
-  thread_local std::vector<float> col;
-  thread_local std::vector<uint16_t> bt;
-  col.resize(static_cast<size_t>(depth * ol));
+  const detail::ColGeom g = detail::geom(detail::as_2d(s));
+  float* col = detail::workspace(detail::Slot::kCol, static_cast<size_t>(depth * ol));
+  thread_local std::vector<uint16_t> bt;  // (workspace buffers hold floats)
   bt.resize(static_cast<size_t>(ol * kp));
   static constexpr auto table = rows_table(std::make_index_sequence<kMaxPositions>{});
   const RowsFn rows = table[static_cast<size_t>(ol - 1)];
   const int nt = detail::threads_for(2.0 * double(s.c_out) * double(kp) * double(ol), 1.0e6);
   for (int64_t img = 0; img < s.n; ++img) {
-    detail::im2col(g, x + img * s.c_in * s.l, col.data(), ol, 0, s.c_in);
+    detail::im2col(g, x + img * s.c_in * s.l, col, ol, 0, s.c_in);
     for (int64_t n = 0; n < ol; ++n) {
       uint16_t* b = bt.data() + n * kp;
       for (int64_t d = 0; d < depth; ++d) b[d] = to_bf16(col[static_cast<size_t>(d * ol + n)]);

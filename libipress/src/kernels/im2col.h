@@ -4,6 +4,8 @@
 // ((c*KH + i)*KW + j) and OH*OW columns (oh*OW + ow), row r starting at col + r*ld.
 #include <cstdint>
 
+#include "ipress/kernels/conv.h"
+
 namespace ipress::kernels::detail {
 
 struct ColGeom {
@@ -14,6 +16,21 @@ struct ColGeom {
     return kh == 1 && kw == 1 && sh == 1 && sw == 1 && ph == 0 && pw == 0 && oh == h && ow == w;
   }
 };
+
+/// The column geometry of a 2-D convolution.
+inline ColGeom geom(const Conv2dShape& s) {
+  return {s.c_in,  s.h,     s.w,     s.kh,    s.kw,      s.stride_h, s.stride_w,
+          s.pad_h, s.pad_w, s.dil_h, s.dil_w, s.out_h(), s.out_w()};
+}
+
+/// A 1-D convolution as a 2-D one of height 1.
+inline Conv2dShape as_2d(const Conv1dShape& s) {
+  Conv2dShape t{s.n, s.c_in, 1, s.l, s.c_out, 1, s.k};
+  t.stride_w = s.stride;
+  t.pad_w = s.pad;
+  t.dil_w = s.dil;
+  return t;
+}
 
 /// Fills the column matrix for channels [c0, c1) of x (C,H,W) and output columns [p0, p1)
 /// (column p goes to col[row*ld + p - p0]).
