@@ -4,6 +4,9 @@
 // - one ResNet-18 layer1 block piece, conv3x3(64->64) + batch_norm + relu at batch 8, 54x72,
 //   forward + backward through the Tensor ops (allocation, tape, broadcasting) vs the same
 //   kernels called directly on preallocated buffers. Args: threads.
+// - AdamW's update of 4 Mi parameters (the quick policy has 5.2 M, its ast-tiny detector 5.7 M;
+//   28 bytes of traffic per element) through optim::adam_update vs the plain loop it replaced.
+//   Args: threads.
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -13,6 +16,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/norm.h"
+#include "ipress/optim/adam.h"
 
 namespace {
 using ipress::bench::random_vec;
@@ -126,6 +130,59 @@ void BM_activation_scalar_reference(benchmark::State& state) {
   state.SetLabel(state.range(0) == 0 ? "gelu" : "mish");
 }
 
+// AdamW (lr 1e-4, wd 1e-6 as train-policy) on kAdamN parameters with random gradients.
+constexpr int64_t kAdamN = int64_t(4) << 20;
+struct AdamBuffers {
+  std::vector<float> p = random_vec(kAdamN, 3), g = random_vec(kAdamN, 4), m = random_vec(kAdamN, 5),
+                     v = random_vec(kAdamN, 6);
+  AdamBuffers() {
+    for (float& x : v) x = x * x;  // second moments are not negative
+  }
+};
+constexpr ipress::optim::AdamOptions kAdamW{1e-4, 0.95, 0.999, 1e-8, 1e-6, true};
+
+void report_adam(benchmark::State& state) {
+  state.SetItemsProcessed(kAdamN * state.iterations());
+  state.counters["GB/s"] = benchmark::Counter(28.0 * double(kAdamN) * double(state.iterations()),
+                                              benchmark::Counter::kIsRate, benchmark::Counter::kIs1000);
+}
+
+void BM_adamw_update(benchmark::State& state) {
+  ipress::set_num_threads(int(state.range(0)));
+  AdamBuffers b;
+  int64_t step = 1;
+  for (auto _ : state) {
+    ipress::optim::adam_update(b.p.data(), b.g.data(), b.m.data(), b.v.data(), kAdamN, step++, kAdamW);
+    benchmark::ClobberMemory();
+  }
+  report_adam(state);
+  ipress::set_num_threads(0);
+}
+
+// The loop adam_update was before it was vectorised (GCC kept it scalar: sqrtf's errno path), 1 thread.
+void BM_adamw_scalar_reference(benchmark::State& state) {
+  AdamBuffers b;
+  const ipress::optim::AdamOptions& o = kAdamW;
+  int64_t step = 1;
+  for (auto _ : state) {
+    const double bc1 = 1.0 - std::pow(o.beta1, double(step)), bc2s = std::sqrt(1.0 - std::pow(o.beta2, double(step)));
+    ++step;
+    const float step_size = float(o.lr / bc1), b1 = float(o.beta1), b2 = float(o.beta2);
+    const float c1 = float(1.0 - o.beta1), c2 = float(1.0 - o.beta2), eps = float(o.eps), bc2 = float(bc2s);
+    const float decay = float(1.0 - o.lr * o.weight_decay);
+    float *p = b.p.data(), *m = b.m.data(), *v = b.v.data();
+    const float* g = b.g.data();
+    for (int64_t i = 0; i < kAdamN; ++i) {
+      p[i] *= decay;
+      m[i] = m[i] * b1 + c1 * g[i];
+      v[i] = v[i] * b2 + c2 * g[i] * g[i];
+      p[i] -= step_size * (m[i] / (std::sqrt(v[i]) / bc2 + eps));
+    }
+    benchmark::ClobberMemory();
+  }
+  report_adam(state);
+}
+
 }  // namespace
 
 BENCHMARK(BM_activation_ops)->Args({0, 1})->Args({0, 2})->Args({1, 1})->Args({1, 2})->Unit(benchmark::kMicrosecond)->UseRealTime();
@@ -133,5 +190,7 @@ BENCHMARK(BM_activation_scalar_reference)->Arg(0)->Arg(1)->Unit(benchmark::kMicr
 BENCHMARK(BM_alloc_cached)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_alloc_system)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_block_ops)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_adamw_update)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_adamw_scalar_reference)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_block_kernels)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();
