@@ -5,6 +5,7 @@
 #include "ipress/base/rng.h"
 #include "ipress/base/threads.h"
 #include "ipress/core/ops.h"
+#include "ipress/kernels/gemm.h"
 #include "support/gradcheck.h"
 
 using namespace ipress;
@@ -94,4 +95,34 @@ TEST(OpsLinalg, OneAndTwoThreadsAgree) {
   EXPECT_EQ(std::get<0>(one), std::get<0>(two));
   EXPECT_EQ(std::get<1>(one), std::get<1>(two));
   EXPECT_EQ(std::get<2>(one), std::get<2>(two));
+}
+
+// LinearPrecision::kFloat32 under --matmul-precision medium: the output and both gradients are
+// float32's bits (the same call at kHighest), while the default linear at medium differs from
+// them (its products round to bfloat16), so the option is what keeps them. Shapes of the policy's
+// low-dim encoder (64 rows of 192 AST-embedding values to 32).
+TEST(OpsLinalg, Float32LinearKeepsFloat32UnderMediumPrecision) {
+  if (!kernels::bf16_matmul_available()) GTEST_SKIP() << "this build has no AVX512_BF16";
+  const Tensor x0 = rnd({64, 192}, 11), w0 = rnd({32, 192}, 12), b0 = rnd({32}, 13), g0 = rnd({64, 32}, 14);
+  struct Result {
+    std::vector<float> y, gx, gw, gb;
+  };
+  const auto run = [&](kernels::MatmulPrecision p, LinearPrecision lp) {
+    const kernels::MatmulPrecisionScope scope(p);
+    Tensor x = x0.clone(), w = w0.clone(), b = b0.clone();
+    x.set_requires_grad(), w.set_requires_grad(), b.set_requires_grad();
+    Tensor y = linear(x, w, b, lp);
+    sum(mul(y, g0)).backward();
+    return Result{y.to_vector(), x.grad().to_vector(), w.grad().to_vector(), b.grad().to_vector()};
+  };
+  const Result ref = run(kernels::MatmulPrecision::kHighest, LinearPrecision::kMatmulPrecision);
+  const Result kept = run(kernels::MatmulPrecision::kMedium, LinearPrecision::kFloat32);
+  const Result medium = run(kernels::MatmulPrecision::kMedium, LinearPrecision::kMatmulPrecision);
+  EXPECT_EQ(kept.y, ref.y);
+  EXPECT_EQ(kept.gx, ref.gx);
+  EXPECT_EQ(kept.gw, ref.gw);
+  EXPECT_EQ(kept.gb, ref.gb);
+  EXPECT_NE(medium.y, ref.y);
+  EXPECT_NE(medium.gx, ref.gx);
+  EXPECT_NE(medium.gw, ref.gw);
 }

@@ -16,6 +16,7 @@
 #include "ipress/core/ops.h"
 #include "ipress/diffusion/policy.h"
 #include "ipress/io/checkpoint.h"
+#include "ipress/nn/linear.h"
 #include "ipress/vision/crop.h"
 
 using namespace ipress;
@@ -338,6 +339,13 @@ TEST(Policy, ActMatchesTheTensorPathWithALowDimProjection) {
   for (const auto& [name, t] : policy.named_parameters()) shapes[name] = t.shape();
   EXPECT_EQ(shapes.at("low_dim_encoder.weight"), Shape({4, 6}));
   EXPECT_EQ(shapes.at("low_dim_encoder.bias"), Shape({4}));
+  // the projection of the raw sensor vector computes in float32 under --matmul-precision medium
+  // (its products: OpsLinalg.Float32LinearKeepsFloat32UnderMediumPrecision)
+  std::shared_ptr<nn::Linear> projection;
+  for (const auto& [name, m] : policy.named_children())
+    if (name == "low_dim_encoder") projection = std::dynamic_pointer_cast<nn::Linear>(m);
+  ASSERT_NE(projection, nullptr);
+  EXPECT_TRUE(projection->options().float32);
   policy.set_normalizers(LinearNormalizer({1.f, 1.f, 1.f}, {0.f, 0.f, 0.f}),
                          LinearNormalizer({0.5f, 2.f, 1.f, 1.f, 0.25f, 1.f}, {0.f, -1.f, 0.5f, 0.f, 0.f, -0.5f}));
   Generator fg(12);

@@ -73,7 +73,7 @@ Tensor matmul(const Tensor& a, const Tensor& b) {
   return out;
 }
 
-Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias) {
+Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias, LinearPrecision precision) {
   check_input("linear", x);
   check_input("linear", weight, "weight");
   const Shape& sx = x.shape();
@@ -92,28 +92,29 @@ Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias) {
   so[so.size() - 1] = outf;
   Tensor out = empty(so);
   float* po = out.data();
+  const bool f32 = precision == LinearPrecision::kFloat32;
+  const auto product = f32 ? kernels::gemm_float32 : kernels::gemm;
+  const auto product_bias = f32 ? kernels::gemm_bias_float32 : kernels::gemm_bias;
   if (bias.defined())
-    kernels::gemm_bias(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in,
-                       bias.data(), po, outf);
+    product_bias(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in, bias.data(), po, outf);
   else
-    kernels::gemm(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in, 0.f, po,
-                  outf);
+    product(false, true, rows, outf, in, 1.f, x.data(), in, weight.data(), in, 0.f, po, outf);
   if (needs_grad({&x, &weight, &bias})) {
     const bool need_x = x.requires_grad(), need_w = weight.requires_grad();
     const bool need_b = bias.defined() && bias.requires_grad();
     Tensor xs = x.detach(), ws = weight.detach();
     record_op("linear", out, {x, weight, bias},
-              [xs, ws, need_x, need_w, need_b, rows, in, outf](const Tensor& g) {
+              [xs, ws, need_x, need_w, need_b, rows, in, outf, product](const Tensor& g) {
                 Tensor gx, gw, gb;
                 if (need_x) {  // dx = dy W
                   gx = empty(xs.shape());
-                  kernels::gemm(false, false, rows, in, outf, 1.f, g.data(), outf, ws.data(), in,
-                                0.f, gx.data(), in);
+                  product(false, false, rows, in, outf, 1.f, g.data(), outf, ws.data(), in, 0.f,
+                          gx.data(), in);
                 }
                 if (need_w) {  // dW = dy^T x
                   gw = empty(ws.shape());
-                  kernels::gemm(true, false, outf, in, rows, 1.f, g.data(), outf, xs.data(), in,
-                                0.f, gw.data(), in);
+                  product(true, false, outf, in, rows, 1.f, g.data(), outf, xs.data(), in, 0.f,
+                          gw.data(), in);
                 }
                 if (need_b) gb = detail::sum_to(reshape(g, Shape{rows, outf}), Shape{outf});
                 return std::vector<Tensor>{gx, gw, gb};

@@ -204,8 +204,12 @@ DiffusionPolicy::DiffusionPolicy(const PolicyConfig& c, Generator& gen) : config
   } else {
     throw Error("DiffusionPolicy: unknown encoder '" + c.encoder + "' (known: resnet18, small, tiny)");
   }
-  if (c.low_dim > 0 && c.low_dim_embed > 0)
-    low_encoder_ = register_module("low_dim_encoder", std::make_shared<nn::Linear>(c.low_dim, c.low_dim_embed, gen));
+  if (c.low_dim > 0 && c.low_dim_embed > 0) {
+    // Kept in float32 under --matmul-precision medium: bfloat16 would round the sensor vector
+    // itself (8 significant bits) before anything is learnt from it (bench/RESULTS.md, session 21).
+    low_encoder_ = register_module(
+        "low_dim_encoder", std::make_shared<nn::Linear>(nn::LinearOptions{c.low_dim, c.low_dim_embed, true, true}, gen));
+  }
   nn::Unet1dOptions uo;
   uo.input_dim = c.action_dim;
   uo.global_cond_dim = c.global_cond_dim();

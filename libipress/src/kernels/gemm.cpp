@@ -111,13 +111,14 @@ void gemm_threads(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int6
 // the shape is a real matrix product, else the Eigen path above (few columns, single rows or
 // columns, K == 0 or alpha == 0, non-AVX-512 builds).
 // bias (N values, beta 0) is added in the packed products' epilogue, else written to C first.
+// float32_only: bfloat16 is not used even under kMedium (gemm_float32, gemm_bias_float32).
 void gemm_run(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
               const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
-              int64_t ldc, const float* bias = nullptr) {
+              int64_t ldc, const float* bias = nullptr, bool float32_only = false) {
   const bool few_columns = !trans_b && N <= detail::kSmallN;
   if (detail::kHaveGemmAvx512 && K > 0 && alpha != 0.0f && !few_columns &&
       detail::gemm_avx512_covers(M, N)) {
-    if (bf16_matmul_active()) {
+    if (!float32_only && bf16_matmul_active()) {
       detail::gemm_bf16(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, bias, C, ldc);
       return;
     }
@@ -155,23 +156,50 @@ const char* to_string(MatmulPrecision precision) {
   return precision == MatmulPrecision::kMedium ? "medium" : "highest";
 }
 
+namespace {
+
+// The checked entry points: name for the messages; bias null for gemm / gemm_float32 (beta used),
+// else beta is 0 and the bias is added.
+void gemm_checked(const char* name, bool float32_only, bool trans_a, bool trans_b, int64_t M,
+                  int64_t N, int64_t K, float alpha, const float* A, int64_t lda, const float* B,
+                  int64_t ldb, float beta, const float* bias, bool with_bias, float* C,
+                  int64_t ldc) {
+  detail::check_gemm(name, trans_a, trans_b, M, N, K, lda, ldb, ldc);
+  if (with_bias) detail::require(bias != nullptr || M == 0 || N == 0, std::string(name) + ": bias is null");
+  if (M == 0 || N == 0) return;
+  const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
+  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, with_bias ? 0.0f : beta, C, ldc,
+           bias, float32_only);
+}
+
+}  // namespace
+
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
           const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
           int64_t ldc) {
-  detail::check_gemm("gemm", trans_a, trans_b, M, N, K, lda, ldb, ldc);
-  if (M == 0 || N == 0) return;
-  const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
-  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+  gemm_checked("gemm", false, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, nullptr,
+               false, C, ldc);
 }
 
 void gemm_bias(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
                float* C, int64_t ldc) {
-  detail::check_gemm("gemm_bias", trans_a, trans_b, M, N, K, lda, ldb, ldc);
-  detail::require(bias != nullptr || M == 0 || N == 0, "gemm_bias: bias is null");
-  if (M == 0 || N == 0) return;
-  const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
-  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, 0.0f, C, ldc, bias);
+  gemm_checked("gemm_bias", false, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, 0.0f, bias,
+               true, C, ldc);
+}
+
+void gemm_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                  const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                  int64_t ldc) {
+  gemm_checked("gemm_float32", true, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta,
+               nullptr, false, C, ldc);
+}
+
+void gemm_bias_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                       const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
+                       float* C, int64_t ldc) {
+  gemm_checked("gemm_bias_float32", true, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, 0.0f,
+               bias, true, C, ldc);
 }
 
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,

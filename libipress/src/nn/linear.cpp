@@ -23,6 +23,8 @@ Linear::Linear(const Options& options, Generator& gen) : options_(options) {
   }
 }
 
-Tensor Linear::forward(const Tensor& x) { return linear(x, weight, bias); }
+Tensor Linear::forward(const Tensor& x) {
+  return linear(x, weight, bias, options_.float32 ? LinearPrecision::kFloat32 : LinearPrecision::kMatmulPrecision);
+}
 
 }  // namespace ipress::nn

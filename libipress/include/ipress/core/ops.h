@@ -104,8 +104,12 @@ Tensor max(const Tensor& x, int64_t dim, bool keepdim = false);
 /// a (M,K) @ b (K,N) -> (M,N); a (...,M,K) @ b (...,K,N) with equal leading dims -> (...,M,N);
 /// a (...,M,K) @ b (K,N) -> (...,M,N).
 Tensor matmul(const Tensor& a, const Tensor& b);
+/// How linear's products compute: at kernels::matmul_precision(), or in float32 always (the
+/// forward and both gradient products; for layers kept in float32 under --matmul-precision medium).
+enum class LinearPrecision { kMatmulPrecision, kFloat32 };
 /// x (..., in) @ weight (out, in)^T + bias (out) -> (..., out). bias may be undefined.
-Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias);
+Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias,
+              LinearPrecision precision = LinearPrecision::kMatmulPrecision);
 
 // ---- convolution and pooling (src/core/ops_conv.cpp, ops_pool.cpp) ---------------------
 using Int2 = std::array<int64_t, 2>;  // (h, w)

@@ -68,7 +68,8 @@ struct PolicyConfig {
   /// low_dim_embed) (child "low_dim_encoder") before it joins the image features, so a wide AST
   /// embedding enters the global condition with about the weight of the image features instead of
   /// low_dim separately min-max-scaled values (bench/RESULTS.md, "Study"). 0: concatenated as is
-  /// (Diffusion Policy's low-dim keys; checkpoints without the key).
+  /// (Diffusion Policy's low-dim keys; checkpoints without the key). The Linear computes in
+  /// float32 even under --matmul-precision medium (nn::LinearOptions::float32).
   int64_t low_dim_embed = 0;
   /// Which AST vector the embedding strategies read per step (nn::AstPooling; "ast_pooling" in
   /// the JSON, absent = cls, as before the option). Other strategies keep Cls.

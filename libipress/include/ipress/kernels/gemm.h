@@ -55,6 +55,14 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
 void gemm_bias(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
                float* C, int64_t ldc);
+/// gemm and gemm_bias in float32 whatever matmul_precision() is: for the layers a model keeps in
+/// float32 under kMedium (nn::LinearOptions::float32). The same bits as gemm / gemm_bias at kHighest.
+void gemm_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                  const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                  int64_t ldc);
+void gemm_bias_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                       const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
+                       float* C, int64_t ldc);
 /// Plain triple loop with double accumulation, single thread: the reference for gemm.
 
 /// count independent gemms; matrix i uses A + i*stride_a, B + i*stride_b, C + i*stride_c.

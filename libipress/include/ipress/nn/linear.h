@@ -11,6 +11,8 @@ struct LinearOptions {
   int64_t in_features = 0;
   int64_t out_features = 0;
   bool bias = true;
+  /// Compute in float32 even under --matmul-precision medium (forward and backward).
+  bool float32 = false;
 };
 
 class Linear : public UnaryModule {
@@ -18,7 +20,7 @@ class Linear : public UnaryModule {
   using Options = LinearOptions;
   Linear(const Options& options, Generator& gen);
   Linear(int64_t in_features, int64_t out_features, Generator& gen)
-      : Linear(Options{in_features, out_features, true}, gen) {}
+      : Linear(Options{in_features, out_features, true, false}, gen) {}
 
   std::string type_name() const override { return "Linear"; }
   Tensor forward(const Tensor& x) override;
