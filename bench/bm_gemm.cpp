@@ -109,6 +109,10 @@ void model_shapes(benchmark::internal::Benchmark* b) {
     b->Args({2304, 504, 256, t, 2});   // layer3 backward dx
     b->Args({256, 2304, 504, t, 1});   // layer3 backward dW
     b->Args({512, 504, 4608, t, 0});   // layer4 3x3 forward, 8 images of 7x9
+    b->Args({3088, 576, 192, t, 1});   // ast-tiny (the quick click detector, 8 x 386 tokens) qkv forward
+    b->Args({3088, 768, 192, t, 1});   // ast-tiny MLP up forward
+    b->Args({3088, 192, 768, t, 0});   // ast-tiny MLP up backward dx
+    b->Args({768, 192, 3088, t, 2});   // ast-tiny MLP up backward dW
   }
 }
 
