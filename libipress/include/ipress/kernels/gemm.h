@@ -63,8 +63,6 @@ void gemm_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, f
 void gemm_bias_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                        const float* A, int64_t lda, const float* B, int64_t ldb, const float* bias,
                        float* C, int64_t ldc);
-/// Plain triple loop with double accumulation, single thread: the reference for gemm.
-
 /// count independent gemms; matrix i uses A + i*stride_a, B + i*stride_b, C + i*stride_c.
 void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t N, int64_t K,
                   float alpha, const float* A, int64_t lda, int64_t stride_a, const float* B,
