@@ -41,8 +41,13 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--seed", a->options.seed, "run seed (each stage derives its own)")->capture_default_str();
   sub->add_option("--seeds", a->options.seeds,
                   "training seeds per policy (the multi-seed study): every strategy trained and evaluated at N seeds on "
-                  "the same demonstrations, detector and start poses; seed 1 is the single-seed run's, so adding seeds "
+                  "the same demonstrations and start poses (and detector, unless --detector-draws); seed 1 is the single-seed run's, so adding seeds "
                   "to a run reuses it")
+      ->capture_default_str();
+  sub->add_option("--detector-draws", a->options.detector_draws,
+                  "click detectors fine-tuned, each with its own seed (1 to --seeds): training seed k of the "
+                  "strategies that hear the detector uses detector ((k - 1) mod N) + 1, so --detector-draws equal to "
+                  "--seeds reruns the detector with every seed; detector 1 is the single-seed run's")
       ->capture_default_str();
   sub->add_flag("--sweep", a->options.sweep,
                 "also evaluate the sweep strategies (soft-sensor, deep-fusion-embedding) at other audio latencies "
@@ -72,6 +77,7 @@ void add_pipeline_command(CLI::App& app) {
       o.preset = recorded.preset;
       if (!given("--seed")) o.seed = recorded.seed;
       if (!given("--seeds")) o.seeds = recorded.seeds;
+      if (!given("--detector-draws")) o.detector_draws = recorded.detector_draws;
       if (!given("--sweep")) o.sweep = recorded.sweep;
       if (!given("--ablations")) o.ablations = recorded.ablations;
       if (!given("--import-hf")) o.import_hf = recorded.import_hf;

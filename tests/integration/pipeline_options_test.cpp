@@ -43,7 +43,8 @@ std::string differences(const json& in_process, const json& child) {
 }
 
 // (Each child start loads the whole binary, ~0.2 s: the larger presets run one seed.)
-void expect_children_receive_the_in_process_options(PipelineOptions o, const std::string& what, int seeds) {
+void expect_children_receive_the_in_process_options(PipelineOptions o, const std::string& what, int seeds,
+                                                     int detector_draws = 1) {
   ipress::testing::TempDir tmp;
   o.out = tmp.file("run");
   o.threads = 2;
@@ -52,6 +53,7 @@ void expect_children_receive_the_in_process_options(PipelineOptions o, const std
   o.ablations = true;
   o.sweep = true;
   o.seeds = seeds;
+  o.detector_draws = detector_draws;
   const std::vector<PlannedStage> plan = ipress::pipeline::plan_pipeline(o);
   std::set<std::string> commands;
   int checked = 0;
@@ -78,7 +80,8 @@ TEST(PipelineOptions, EveryPresetsChildStagesReceiveTheInProcessOptions) {
   for (const char* preset : {"micro", "quick", "paper"}) {
     PipelineOptions o;
     o.preset = ipress::pipeline::pipeline_preset(preset);
-    expect_children_receive_the_in_process_options(o, preset, std::string(preset) == "micro" ? 2 : 1);
+    const int seeds = std::string(preset) == "micro" ? 2 : 1;
+    expect_children_receive_the_in_process_options(o, preset, seeds, seeds);
   }
   // Balanced sampling moves the click features into their own stages (features click,
   // features click-weak), and a few settings away from their defaults reach the children too.
@@ -89,6 +92,83 @@ TEST(PipelineOptions, EveryPresetsChildStagesReceiveTheInProcessOptions) {
                         "evaluate.inference_steps=4", "pretrain_ast.lr=1e-3", "collect.valid_fraction=0.5"})
     o.preset.set(s);
   expect_children_receive_the_in_process_options(o, "micro with settings", 1);
+}
+
+// The options of the planned stage with this name (its `--print-options` JSON).
+json planned(const std::vector<PlannedStage>& plan, const std::string& name) {
+  for (const PlannedStage& st : plan)
+    if (st.name == name) return json::parse(st.options);
+  ADD_FAILURE() << "no planned stage '" << name << "'";
+  return json::object();
+}
+bool has_stage(const std::vector<PlannedStage>& plan, const std::string& name) {
+  for (const PlannedStage& st : plan)
+    if (st.name == name) return true;
+  return false;
+}
+
+// --detector-draws: each draw is finetune-ast with its own seed and files on the same inputs;
+// training seed k of the strategies that hear the detector trains and is evaluated on draw
+// (k mod draws); generic-embedding's policies, and draw 1's, are those of the one-detector study.
+TEST(PipelineOptions, DetectorDrawsGiveEachSeedItsOwnDetector) {
+  ipress::testing::TempDir tmp;
+  PipelineOptions o;
+  o.preset = ipress::pipeline::pipeline_preset("micro");
+  o.out = tmp.file("run");
+  o.seeds = 3;
+  const std::vector<PlannedStage> one = ipress::pipeline::plan_pipeline(o);
+  o.detector_draws = 3;
+  const std::vector<PlannedStage> three = ipress::pipeline::plan_pipeline(o);
+  EXPECT_FALSE(has_stage(one, "finetune-ast draw 2"));
+  EXPECT_EQ(three.size(), one.size() + 2);
+  const json d1 = planned(three, "finetune-ast"), d2 = planned(three, "finetune-ast draw 2"),
+             d3 = planned(three, "finetune-ast draw 3");
+  EXPECT_EQ(d1, planned(one, "finetune-ast"));
+  EXPECT_NE(d2["seed"], d1["seed"]);
+  EXPECT_NE(d3["seed"], d2["seed"]);
+  EXPECT_NE(d3["seed"], d1["seed"]);
+  EXPECT_EQ(d2["data"], d1["data"]);
+  EXPECT_EQ(d2["init"], d1["init"]);
+  EXPECT_NE(d2["out"], d1["out"]);
+  json same = d2;
+  for (const char* k : {"seed", "out", "report", "features"}) same[k] = d1[k];
+  EXPECT_EQ(same, d1) << "a draw differs from the run's detector in more than its seed and files";
+  for (const char* strategy : {"deep-fusion-embedding", "deep-fusion-logits", "soft-sensor"}) {
+    const std::string s = strategy;
+    EXPECT_EQ(planned(three, "train-policy " + s), planned(one, "train-policy " + s)) << s;
+    for (int k = 2; k <= 3; ++k) {
+      const std::string label = s + " seed " + std::to_string(k);
+      const json t3 = planned(three, "train-policy " + label), t1 = planned(one, "train-policy " + label);
+      const json d = k == 2 ? d2 : d3;
+      EXPECT_EQ(t3["ast"], d["out"]) << label;
+      EXPECT_EQ(t3["seed"], t1["seed"]) << label << ": the training seed is the study's";
+      if (s != "soft-sensor") {
+        EXPECT_EQ(t3["features"], d["features"]) << label;
+      }
+      EXPECT_EQ(planned(three, "evaluate " + label)["ast"], d["out"]) << label;
+    }
+  }
+  for (const char* label : {"generic-embedding", "generic-embedding seed 2", "generic-embedding seed 3"})
+    EXPECT_EQ(planned(three, std::string("train-policy ") + label), planned(one, std::string("train-policy ") + label))
+        << label;
+
+  // A run record replays its draws (`pipeline --config run.json`).
+  const std::string record = tmp.file("run.json");
+  std::ofstream(record, std::ios::binary)
+      << "{\"format\": \"ipress.pipeline_run\", \"preset\": {\"name\": \"micro\"}, \"seeds\": 3, \"detector_draws\": 2}";
+  const PipelineOptions replayed = ipress::pipeline::options_from_run_record(record);
+  EXPECT_EQ(replayed.seeds, 3);
+  EXPECT_EQ(replayed.detector_draws, 2);
+
+  // More draws than seeds would leave a detector unused.
+  o.detector_draws = 4;
+  try {
+    ipress::pipeline::plan_pipeline(o);
+    ADD_FAILURE() << "4 draws for 3 seeds accepted";
+  } catch (const ipress::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--detector-draws must be from 1 to --seeds (3), got 4"), std::string::npos)
+        << e.what();
+  }
 }
 
 // The stage records' settings are what the child's options say of the Setting rows: a dry run of a

@@ -105,6 +105,7 @@ struct Policy {
   std::string strategy, label;  // label: stage-name suffix ("oracle", "oracle seed 2", "soft-sensor weak")
   diffusion::Strategy strat;
   int seed_index;
+  int draw;  // the click detector's draw (0: the run's detector)
   bool weak;
   uint64_t seed;
   fs::path file;
@@ -121,6 +122,9 @@ void check_options(const PipelineOptions& o) {
   if (o.parallel_training < 0)
     throw Error("pipeline: --parallel-training must be >= 0 (0: one per thread), got " + std::to_string(o.parallel_training));
   if (o.seeds < 1) throw Error("pipeline: --seeds must be >= 1, got " + std::to_string(o.seeds));
+  if (o.detector_draws < 1 || o.detector_draws > o.seeds)
+    throw Error("pipeline: --detector-draws must be from 1 to --seeds (" + std::to_string(o.seeds) + "), got " +
+                std::to_string(o.detector_draws));
   if (p.sweep.weak_finetune_epochs < 0)
     throw Error("pipeline: --weak-detector-epochs must be >= 0 (0: no weaker detector), got " +
                 std::to_string(p.sweep.weak_finetune_epochs));
@@ -168,12 +172,19 @@ class Experiment {
     add_pretrain();
     // The click detector; with the sweep also a weaker one (fewer epochs, same seed and data), which
     // writes its own feature cache when deep fusion needs it.
-    add_finetune("finetune-ast", click, feats_click, p.finetune.epochs, finetune_writes_click_feats);
+    add_finetune("finetune-ast", click, feats_click, p.finetune.epochs, finetune_writes_click_feats, seed_of(3));
+    for (int d = 1; d < draws; ++d)
+      add_finetune(draw_stage("finetune-ast", d), click_draw(d), feats_click_draw(d), p.finetune.epochs,
+                   finetune_writes_click_feats, detector_seed(d));
     if (weak_detector)
       add_finetune("finetune-ast weak", click_weak, feats_click_weak, p.sweep.weak_finetune_epochs,
-                   weak_needs_feats && p.finetune.negatives_per_positive == 0);
+                   weak_needs_feats && p.finetune.negatives_per_positive == 0, seed_of(3));
     if (need_generic_feats) add_features("generic", generic, feats_generic, "pretrain-ast");
-    if (need_click_feats && !finetune_writes_click_feats) add_features("click", click, feats_click, "finetune-ast");
+    if (need_click_feats && !finetune_writes_click_feats) {
+      add_features("click", click, feats_click, "finetune-ast");
+      for (int d = 1; d < draws; ++d)
+        add_features(draw_stage("click", d), click_draw(d), feats_click_draw(d), draw_stage("finetune-ast", d));
+    }
     if (weak_needs_feats && p.finetune.negatives_per_positive != 0)
       add_features("click-weak", click_weak, feats_click_weak, "finetune-ast weak");
     // The policies: every strategy at every training seed, then (sweep) the weak detector's. Seed
@@ -211,6 +222,15 @@ class Experiment {
     return ro;
   }
   uint64_t seed_of(int64_t stage) const { return runs::episode_seed(o.seed, stage); }
+  // Click detector draw d >= 1 (0 is the run's detector): its fine-tuning seed, files and stage names.
+  uint64_t detector_seed(int d) const { return d == 0 ? seed_of(3) : runs::episode_seed(seed_of(3), d); }
+  fs::path click_draw(int d) const { return d == 0 ? click : dir / ("ast_click_d" + std::to_string(d + 1) + ".safetensors"); }
+  fs::path feats_click_draw(int d) const {
+    return d == 0 ? feats_click : dir / ("features_click_d" + std::to_string(d + 1) + ".h5");
+  }
+  static std::string draw_stage(const std::string& base, int d) {
+    return d == 0 ? base : base + " draw " + std::to_string(d + 1);
+  }
   // A feature cache is a stage's valid output when it was made from this AST over these demos.
   void validate_cache(const fs::path& cache, const fs::path& ast) const {
     require(data::feature_cache_valid(cache.string(), data::file_content_hash(ast.string()),
@@ -223,7 +243,10 @@ class Experiment {
             {"command", o.command_line.empty() ? std::string("(library call)") : o.command_line},
             {"matmul precision", kernels::to_string(kernels::matmul_precision())},
             {"preset", p.name + ", run seed " + std::to_string(o.seed) + ", " + std::to_string(seeds) + " training seed" +
-                           (seeds == 1 ? "" : "s") + " per policy"},
+                           (seeds == 1 ? "" : "s") + " per policy" +
+                           (draws == 1 ? std::string()
+                                       : ", " + std::to_string(draws) + " click-detector draws (training seed k on draw " +
+                                             "(k - 1) mod " + std::to_string(draws) + " + 1)")},
             {"made", utc_now()}};
   }
 
@@ -305,7 +328,8 @@ class Experiment {
     runner.add(std::move(s));
   }
 
-  void add_finetune(const std::string& name, const fs::path& out, const fs::path& feats, int epochs, bool write_feats) {
+  void add_finetune(const std::string& name, const fs::path& out, const fs::path& feats, int epochs, bool write_feats,
+                    uint64_t seed) {
     Stage s;
     s.name = name;
     s.key = stage_key(name);
@@ -314,8 +338,8 @@ class Experiment {
     s.inputs = {demos, generic};
     s.after = {"collect", "pretrain-ast"};
     const fs::path report = fs::path(out).replace_extension(".json");
-    std::function<ast::FinetuneOptions(bool, int)> make = [this, out, feats, epochs, write_feats, report](bool resume,
-                                                                                                       int t) {
+    std::function<ast::FinetuneOptions(bool, int)> make = [this, out, feats, epochs, write_feats, report, seed](
+                                                              bool resume, int t) {
       ast::FinetuneOptions f = p.finetune;
       f.data = demos.string();
       f.init = generic.string();
@@ -325,11 +349,11 @@ class Experiment {
       f.threads = t;
       f.resume = resume;
       if (write_feats) f.features_out = feats.string();
-      f.seed = seed_of(3);
+      f.seed = seed;
       f.quiet = !o.progress;
       return f;
     };
-    s.settings = {{"finetune_ast", ast::finetune_options().to_json(make(false, threads))}, {"seed", seed_of(3)}};
+    s.settings = {{"finetune_ast", ast::finetune_options().to_json(make(false, threads))}, {"seed", seed}};
     s.can_resume = [out] { return fs::exists(out); };
     s.run = [this, make](bool resume) {
       const ast::FinetuneReport r = ast::finetune_ast(make(resume, threads));
@@ -349,7 +373,7 @@ class Experiment {
   void add_features(const std::string& which, const fs::path& ast, const fs::path& out, const std::string& ast_stage) {
     Stage s;
     s.name = "features " + which;
-    s.key = "features_" + which;
+    s.key = stage_key(s.name);  // features_generic, features_click, features_click_draw_2
     s.outputs = {out};
     s.inputs = {demos, ast};
     s.after = {"collect", ast_stage};
@@ -378,7 +402,7 @@ class Experiment {
   // cached features): the generic AST for task "generic", the click detector (the weak one for the
   // sweep's weak policies) for "click"; finetune-ast writes the click caches itself unless
   // balanced sampling leaves that to a features stage.
-  Hearing hearing(diffusion::Strategy strat, bool weak) const {
+  Hearing hearing(diffusion::Strategy strat, bool weak, int draw) const {
     Hearing h;
     const std::string task = diffusion::required_ast_task(strat);
     const bool feats = diffusion::strategy_uses_features(strat);
@@ -386,11 +410,11 @@ class Experiment {
     if (task == "generic") {
       h = {generic, feats ? feats_generic : fs::path(), "pretrain-ast", feats ? "features generic" : ""};
     } else if (task == "click") {
-      h.ast = weak ? click_weak : click;
-      h.ast_stage = weak ? "finetune-ast weak" : "finetune-ast";
+      h.ast = weak ? click_weak : click_draw(draw);
+      h.ast_stage = weak ? "finetune-ast weak" : draw_stage("finetune-ast", draw);
       if (feats) {
-        h.cache = weak ? feats_click_weak : feats_click;
-        h.cache_stage = finetune_writes ? h.ast_stage : weak ? "features click-weak" : "features click";
+        h.cache = weak ? feats_click_weak : feats_click_draw(draw);
+        h.cache_stage = finetune_writes ? h.ast_stage : weak ? "features click-weak" : draw_stage("features click", draw);
       }
     }
     return h;
@@ -409,13 +433,14 @@ class Experiment {
     q.strategy = name;
     q.strat = diffusion::parse_strategy(name);
     q.seed_index = k;
+    q.draw = weak ? 0 : k % draws;
     q.weak = weak;
     const uint64_t first = seed_of(10 + static_cast<int64_t>(q.strat));  // the same whatever else runs
     q.seed = k == 0 ? first : runs::episode_seed(first, k);
     const std::string suffix = std::string(weak ? "_weak" : "") + (k == 0 ? "" : "_s" + std::to_string(k + 1));
     q.file = dir / ("policy_" + name + suffix + ".safetensors");
     q.label = name + (weak ? " weak" : "") + (k == 0 ? "" : " seed " + std::to_string(k + 1));
-    q.hear = hearing(q.strat, weak);
+    q.hear = hearing(q.strat, weak, q.draw);
     policies.push_back(q);
   }
 
@@ -594,6 +619,7 @@ class Experiment {
     j["preset"] = preset_json;
     j["seed"] = o.seed;
     j["seeds"] = seeds;
+    j["detector_draws"] = draws;
     j["sweep"] = o.sweep;
     j["commit"] = build_commit();
     j["command"] = o.command_line;
@@ -620,6 +646,7 @@ class Experiment {
   const PipelineOptions& o;
   const PipelinePreset& p;
   const int seeds;
+  const int draws = o.detector_draws;
   const std::vector<std::string> strategies;
   const int threads;
   const fs::path dir;
@@ -710,6 +737,7 @@ PipelineOptions options_from_run_record(const std::string& path) {
   };
   get("seed", o.seed);
   get("seeds", o.seeds);
+  get("detector_draws", o.detector_draws);
   get("sweep", o.sweep);
   get("ablations", o.ablations);
   get("strategies", o.strategies);

@@ -10,7 +10,8 @@
 //   evaluate <S>             -> eval_<S>.h5                   (eval/rollouts.h), every strategy
 //   wasserstein-report       -> report/{report.md,report.json,forces.csv,forces.svg} (eval/report.h)
 // With seeds = N: train-policy and evaluate for every strategy at N training seeds
-// (policy_<S>_s<k>.safetensors, eval_<S>_s<k>.h5 for k >= 2). With the sweep: finetune-ast weak
+// (policy_<S>_s<k>.safetensors, eval_<S>_s<k>.h5 for k >= 2); with detector_draws = D also
+// finetune-ast draw <d> (ast_click_d<d>.safetensors, d = 2..D). With the sweep: finetune-ast weak
 // (ast_click_weak.safetensors), the sweep strategies' policies on it (policy_<S>_weak[_s<k>]) and
 // their evaluations, and evaluations of the main policies at the sweep latencies (eval_<S>[_s<k>]_lat<L>.h5).
 // Strategies: generic-embedding, deep-fusion-embedding, deep-fusion-logits, soft-sensor (+ vision-only,
@@ -38,7 +39,7 @@
 //
 // run.json (written atomically at the end and after every stage): format "ipress.pipeline_run",
 // version (2: preset holds each stage's Setting rows, base/option_table.h), ipress_version,
-// preset, seed, seeds, sweep, threads, parallel_training, ablations, strategies, import_hf,
+// preset, seed, seeds, detector_draws, sweep, threads, parallel_training, ablations, strategies, import_hf,
 // stages [{name, status ran|skipped|failed, seconds, outputs}], total_seconds, report.
 // `pipeline --config run.json` replays it (options_from_run_record).
 // Errors: ipress::Error from the failing stage, prefixed with the stage name; run.json then says
@@ -62,6 +63,14 @@ struct PipelineOptions {
   /// files and records), seed k > 1 is runs::episode_seed(seed 1, k - 1); every seed shares the
   /// demonstrations and ASTs and is evaluated on the same start poses.
   int seeds = 1;
+  /// Click detectors fine-tuned (the detector's own seed is a training seed too): draw 1 is the
+  /// single-run detector (ast_click.safetensors, the same files and records); draw d > 1 is
+  /// finetune-ast with runs::episode_seed(draw 1's seed, d - 1) on the same demonstrations and
+  /// generic AST (ast_click_d<d>.safetensors, features_click_d<d>.h5). Training seed k of every
+  /// strategy that hears the detector (soft-sensor, the deep fusions) uses draw ((k - 1) mod N) + 1,
+  /// so with detector_draws = seeds each seed reruns the whole learned stack below the policy
+  /// except the generic AST; the others' policies are unchanged.
+  int detector_draws = 1;
   /// The sweep of issue #18: the sweep strategies' policies also evaluated at the preset's
   /// sweep_latencies_ms, and trained and evaluated with a weaker click detector (weak_finetune_epochs),
   /// each a condition of the report.
