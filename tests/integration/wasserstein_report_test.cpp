@@ -59,7 +59,7 @@ ipress::data::EpisodeRecord tiny_record(const Episode& e, uint64_t seed) {
 
 void write_file(const fs::path& path, ipress::data::EpisodeKind kind, const std::string& env,
                 const std::vector<Episode>& episodes, const std::string& policy = "", const std::string& strategy = "",
-                const std::string& training_seed = "", uint64_t eval_seed = 0) {
+                const std::string& training_seed = "", uint64_t eval_seed = 0, const std::string& ast_hash = "") {
   h5::File f = h5::File::create(path.string());
   h5::Group data = f.require_group("data");
   std::vector<std::string> names;
@@ -75,6 +75,9 @@ void write_file(const fs::path& path, ipress::data::EpisodeKind kind, const std:
   if (!strategy.empty()) data.set_attr("strategy", strategy);
   if (!training_seed.empty()) data.set_attr("training_seed", training_seed);
   if (eval_seed != 0) data.set_attr("seed", eval_seed);
+  // what `evaluate` records of the policy and the AST it heard (rollouts.cpp identity_json)
+  if (!ast_hash.empty())
+    data.set_attr("run_identity", std::string("{\"policy\": \"fnv1a64:00000000000000aa ast ") + ast_hash + "\", \"seed\": 1}");
   f.close();
 }
 
@@ -281,13 +284,14 @@ TEST_F(WassersteinReport, SeedsOfAPolicyArePooled) {
   std::vector<std::string> files;
   for (size_t k = 0; k < fusion.size(); ++k) {
     files.push_back("eval_fusion_s" + std::to_string(k) + ".h5");
+    // a click detector per seed (pipeline --detector-draws)
     write_file(dir_ / files.back(), ipress::data::EpisodeKind::Rollouts, kEnv, fusion[k], "deep-fusion-embedding",
-               "deep-fusion-embedding", std::to_string(100 + k), 77);
+               "deep-fusion-embedding", std::to_string(100 + k), 77, "fnv1a64:d" + std::to_string(k));
   }
   for (size_t k = 0; k < soft.size(); ++k) {
     files.push_back("eval_soft_s" + std::to_string(k) + ".h5");
     write_file(dir_ / files.back(), ipress::data::EpisodeKind::Rollouts, kEnv, soft[k], "soft-sensor", "soft-sensor",
-               std::to_string(200 + k), 77);
+               std::to_string(200 + k), 77, "fnv1a64:shared");
   }
   auto r = run_command(command(files));
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -341,6 +345,20 @@ TEST_F(WassersteinReport, SeedsOfAPolicyArePooled) {
   const std::string md = read_text(dir_ / "report" / "report.md");
   EXPECT_NE(md.find("| 1 | deep-fusion-embedding | deep-fusion-embedding | 3 | 30 | 60% / 0% / 90% | 50% ["), std::string::npos)
       << md;
+  // Which ASTs the seeds heard: one per seed for fusion, one shared by soft-sensor's; the text
+  // says whose spread includes the detector's draw.
+  for (const json& p : j["policies"]) {
+    const bool fused = p["name"] == "deep-fusion-embedding";
+    EXPECT_EQ(p["asts"].get<int64_t>(), fused ? 3 : 1) << p["name"];
+    EXPECT_EQ(p["seeds"][1]["ast_hash"], fused ? "fnv1a64:d1" : "fnv1a64:shared") << p["name"];
+  }
+  EXPECT_NE(md.find("The seeds of deep-fusion-embedding heard their own click detector (3 ASTs"), std::string::npos)
+      << md;
+  EXPECT_EQ(md.find("the same AST, so the intervals are conditional"), std::string::npos) << md;
+  r = run_command(command({files[3], files[4]}, "report_shared"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(read_text(dir_ / "report_shared" / "report.md").find("the same AST, so the intervals are conditional"),
+            std::string::npos);
   EXPECT_NE(read_text(dir_ / "report" / "report.json").find("seeds x start poses"), std::string::npos);
   EXPECT_NE(md.find("resampling start poses jointly across policies (paired design)"), std::string::npos) << md;
   const std::string svg = read_text(dir_ / "report" / "forces.svg");

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 #include <system_error>
 
@@ -67,6 +68,15 @@ FileContents read_file(const std::string& path, data::EpisodeKind expected) {
   if (expected == data::EpisodeKind::Rollouts) {
     r.input = data::score_policy_input(reader);
     if (data.has_attr("training_seed")) r.training_seed = data.attr_string("training_seed");
+    // the AST's content hash, from the evaluation's identity ("policy": "<hash> ast <hash>")
+    if (data.has_attr("run_identity")) {
+      const json id = json::parse(data.attr_string("run_identity"), nullptr, /*allow_exceptions=*/false);
+      if (id.is_object() && id.contains("policy") && id["policy"].is_string()) {
+        const std::string pol = id["policy"].get<std::string>();
+        const size_t at = pol.find(" ast ");
+        if (at != std::string::npos) r.ast_hash = pol.substr(at + 5);
+      }
+    }
     if (data.has_attr("condition")) r.condition = data.attr_string("condition");
     if (data.has_attr("seed")) r.eval_seed = data.attr_uint("seed");
     if (data.has_attr("audio_latency_ms")) r.audio_latency_ms = data.attr_double("audio_latency_ms");
@@ -164,6 +174,7 @@ json row_json(const PolicyResult& r) {
   j["paper"] = paper_json(r.paper);
   if (r.strategy != "expert") {
     j["training_seed"] = r.training_seed.empty() ? json(nullptr) : json(r.training_seed);
+    j["ast_hash"] = r.ast_hash.empty() ? json(nullptr) : json(r.ast_hash);
     j["condition"] = r.condition;
     j["eval_seed"] = r.eval_seed ? json(*r.eval_seed) : json(nullptr);
     j["audio_latency_ms"] = opt_json(r.audio_latency_ms);
@@ -191,6 +202,7 @@ json strategy_json(const StrategyRow& r) {
   if (!r.w1_n) j["w1_note"] = kUndefinedW;
   j["w1_ci95"] = r.w1_ci95 ? json({r.w1_ci95->first, r.w1_ci95->second}) : json(nullptr);
   j["w1_undefined_replicates"] = r.w1_undefined_replicates;
+  j["asts"] = r.asts;
   j["seed_success_rate"] = spread_json(r.seed_success);
   j["seed_w1_n"] = spread_json(r.seed_w1);
   json seeds = json::array();
@@ -278,6 +290,10 @@ StrategyRow make_row(std::vector<PolicyResult> seeds, const PolicyResult& expert
   row.success = success_rate(successes, trials);
   row.seed_success = seed_spread(rates);
   row.seed_w1 = seed_spread(ws);
+  std::set<std::string> asts;
+  for (const PolicyResult& s : seeds)
+    if (!s.ast_hash.empty()) asts.insert(s.ast_hash);
+  row.asts = static_cast<int64_t>(asts.size());
   if (!row.peak_fz_n.empty()) {
     row.forces = summarize(row.peak_fz_n);
     row.w1_n = wasserstein_1d(row.peak_fz_n, expert.peak_fz_n);
@@ -501,9 +517,25 @@ std::string report_markdown(const Report& report) {
         "rollouts" << (multi ? " of all training seeds pooled" : "") << ") and the expert's (successful "
         "demonstrations); lower is closer to the expert's gentle press. The paper's numbers (Section V) are beside "
         "ours.";
-  if (multi)
-    md << " Every seed of a policy was trained on the same demonstrations and (for the audio strategies) the same "
-          "AST, so the intervals are conditional on that one draw of data and detector.";
+  if (multi) {
+    // Whether seeds heard their own detector (pipeline --detector-draws): the intervals then include its draw.
+    std::string own;
+    int64_t draws = 0;
+    for (const StrategyRow& r : report.policies)
+      if (r.asts > 1) {
+        own += (own.empty() ? "" : ", ") + r.name;
+        draws = std::max(draws, r.asts);
+      }
+    if (own.empty())
+      md << " Every seed of a policy was trained on the same demonstrations and (for the audio strategies) the same "
+            "AST, so the intervals are conditional on that one draw of data and detector.";
+    else
+      md << " Every seed of a policy was trained on the same demonstrations. The seeds of " << own
+         << " heard their own click detector (" << draws
+         << " ASTs, a fine-tuning draw per seed), so their per-seed spread includes the detector's draw; the pooled success "
+            "intervals count rollouts and do not widen with it (W's bootstrap resamples the seeds). The other policies' seeds share one AST, and their "
+            "intervals are conditional on it.";
+  }
   md << "\n\n";
   md << "| rank | policy | strategy | seeds | rollouts | SR per seed | SR pooled [95 % CI] | SR mean +- sd over seeds | "
         "pressed | stops | timeouts | median peak Fz [N] | W per seed [N] | W pooled [95 % CI] [N] | "
@@ -616,7 +648,11 @@ std::string report_json(const Report& report) {
       {"w1_ci95", "percentile bootstrap interval of w1_n (eval/study.h): resamples the expert's demonstrations, the "
                   "training seeds and the start poses (paired) or the rollouts within each seed (unpaired); biased "
                   "and not consistent near W = 0 (Sommerfeld & Munk 2016)"},
-      {"p_a_lower", "bootstrap probability that a's pooled W1 is lower than b's (ties 1/2; undefined W1 is larger)"}};
+      {"p_a_lower", "bootstrap probability that a's pooled W1 is lower than b's (ties 1/2; undefined W1 is larger)"},
+      {"ast_hash", "content hash of the AST the evaluated policy heard (from the evaluation's run_identity); null "
+                   "for a policy without one"},
+      {"asts", "distinct ASTs among a policy's seeds: 1 when they share a detector, > 1 when each seed heard its "
+               "own (pipeline --detector-draws)"}};
   json prov = json::object();
   for (const auto& [k, v] : report.provenance) prov[k] = v;
   j["provenance"] = prov;

@@ -13,6 +13,9 @@
 // training seed from `ipress pipeline --seeds N`) form one row: per-seed and pooled success, the
 // pooled W1 with a bootstrap interval and, between rows, the probability that one's W1 is lower
 // (eval/study.h). Rows with a condition (a latency sweep, a weaker detector) get their own table.
+// The AST each evaluation heard is read from its /data run_identity (the content hash `evaluate`
+// records beside the policy's): the report says which rows' seeds each heard their own click
+// detector (pipeline --detector-draws), whose per-seed spread then includes the detector's draw.
 //
 // Errors (ipress::Error, naming the file): the reader's (not HDF5, not ipress, schema version,
 // missing attributes), the wrong kind, no episodes, a non-finite peak force, an expert without any successful
@@ -56,6 +59,7 @@ struct PolicyResult {
   data::PolicyInputScore input;  // rollouts: what the policy received (the soft-sensor's detector)
   // rollouts only, from /data attributes written by `ipress evaluate` (empty / nullopt when absent)
   std::string training_seed;                  // the policy's training seed (its checkpoint's)
+  std::string ast_hash;                       // content hash of the AST it heard (from /data run_identity; "" without)
   std::string condition;                      // "" = the study's main condition; else e.g. "audio latency 150 ms"
   std::optional<uint64_t> eval_seed;          // /data seed: the start poses
   std::optional<double> audio_latency_ms, audio_latency_effective_ms;
@@ -78,6 +82,9 @@ struct StrategyRow {
   int64_t pressed = 0, protective_stops = 0, timeouts = 0;
   /// Summed over the seeds (latency: the median of the seeds' medians); the detector's score in the loop.
   data::PolicyInputScore input;
+  /// Distinct ASTs its seeds heard (ast_hash): 0 for a policy without one (or files without the
+  /// record), 1 when the seeds share a detector, > 1 with a detector per seed (pipeline --detector-draws).
+  int64_t asts = 0;
   std::optional<PaperNumbers> paper;
 };
 
