@@ -91,7 +91,7 @@ TEST(PipelineOptions, EveryPresetsChildStagesReceiveTheInProcessOptions) {
                         "train_policy.pad_after=14", "train_policy.color_jitter=false", "train_policy.crop_fraction=0.8",
                         "evaluate.inference_steps=4", "pretrain_ast.lr=1e-3", "collect.valid_fraction=0.5"})
     o.preset.set(s);
-  expect_children_receive_the_in_process_options(o, "micro with settings", 1);
+  expect_children_receive_the_in_process_options(o, "micro with settings", 2, 2);  // + features click draw 2
 }
 
 // The options of the planned stage with this name (its `--print-options` JSON).

@@ -69,7 +69,8 @@ struct PipelineOptions {
   /// generic AST (ast_click_d<d>.safetensors, features_click_d<d>.h5). Training seed k of every
   /// strategy that hears the detector (soft-sensor, the deep fusions) uses draw ((k - 1) mod N) + 1,
   /// so with detector_draws = seeds each seed reruns the whole learned stack below the policy
-  /// except the generic AST; the others' policies are unchanged.
+  /// except the generic AST; the others' policies are unchanged. (The sweep's weaker detector stays
+  /// one, fine-tuned with draw 1's seed.)
   int detector_draws = 1;
   /// The sweep of issue #18: the sweep strategies' policies also evaluated at the preset's
   /// sweep_latencies_ms, and trained and evaluated with a weaker click detector (weak_finetune_epochs),
