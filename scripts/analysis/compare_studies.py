@@ -40,6 +40,16 @@ def rows(path):
     return out
 
 
+def pct(rate):
+    """A seed's rate in whole percent, rounded as report.md rounds it (half away from zero)."""
+    return int(np.floor(100 * rate + 0.5))
+
+
+def pooled(rate):
+    """A pooled rate or bound in whole percent, as report.md prints it (printf's %.0f)."""
+    return f"{100.0 * rate:.0f}"
+
+
 def beta_less(sa, na, sb, nb, grid=20001):
     """P(pB < pA) for pA ~ Beta(1+sa, 1+na-sa), pB ~ Beta(1+sb, 1+nb-sb), on a grid."""
     x = np.linspace(0.0, 1.0, grid)
@@ -88,9 +98,9 @@ def main():
         less = beta_less(a["successes"], a["episodes"], b["successes"], b["episodes"])
         d = seed_bootstrap(b["seeds"], rng, args.reps) - seed_bootstrap(a["seeds"], rng, args.reps)
         lo, hi = np.percentile(d, [2.5, 97.5])
-        per = lambda r: " / ".join(f"{100 * s / m:.0f}" for s, m in r["seeds"]) + " %"
-        ci = lambda r: f"[{100 * r['ci'][0]:.0f}, {100 * r['ci'][1]:.0f}]"
-        print(f"| {n} | {per(a)} | {100 * pa:.0f} % {ci(a)} | {per(b)} | {100 * pb:.0f} % {ci(b)} | "
+        per = lambda r: " / ".join(f"{pct(s / m)}" for s, m in r["seeds"]) + " %"
+        ci = lambda r: f"[{pooled(r['ci'][0])}, {pooled(r['ci'][1])}]"
+        print(f"| {n} | {per(a)} | {pooled(pa)} % {ci(a)} | {per(b)} | {pooled(pb)} % {ci(b)} | "
               f"{'yes' if inside else 'no'} | {less:.2f} | {100 * (pb - pa):+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}] pts |")
 
 
