@@ -158,8 +158,8 @@ const char* to_string(MatmulPrecision precision) {
 
 namespace {
 
-// The checked entry points: name for the messages; bias null for gemm / gemm_float32 (beta used),
-// else beta is 0 and the bias is added.
+// The checked entry points: name for the messages; with_bias for gemm_bias / gemm_bias_float32
+// (their callers pass beta 0: the bias is added instead).
 void gemm_checked(const char* name, bool float32_only, bool trans_a, bool trans_b, int64_t M,
                   int64_t N, int64_t K, float alpha, const float* A, int64_t lda, const float* B,
                   int64_t ldb, float beta, const float* bias, bool with_bias, float* C,
@@ -168,8 +168,7 @@ void gemm_checked(const char* name, bool float32_only, bool trans_a, bool trans_
   if (with_bias) detail::require(bias != nullptr || M == 0 || N == 0, std::string(name) + ": bias is null");
   if (M == 0 || N == 0) return;
   const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
-  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, with_bias ? 0.0f : beta, C, ldc,
-           bias, float32_only);
+  gemm_run(nt, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, bias, float32_only);
 }
 
 }  // namespace

@@ -105,7 +105,6 @@ struct Policy {
   std::string strategy, label;  // label: stage-name suffix ("oracle", "oracle seed 2", "soft-sensor weak")
   diffusion::Strategy strat;
   int seed_index;
-  int draw;  // the click detector's draw (0: the run's detector)
   bool weak;
   uint64_t seed;
   fs::path file;
@@ -172,19 +171,16 @@ class Experiment {
     add_pretrain();
     // The click detector; with the sweep also a weaker one (fewer epochs, same seed and data), which
     // writes its own feature cache when deep fusion needs it.
-    add_finetune("finetune-ast", click, feats_click, p.finetune.epochs, finetune_writes_click_feats, seed_of(3));
-    for (int d = 1; d < draws; ++d)
+    for (int d = 0; d < draws; ++d)
       add_finetune(draw_stage("finetune-ast", d), click_draw(d), feats_click_draw(d), p.finetune.epochs,
                    finetune_writes_click_feats, detector_seed(d));
     if (weak_detector)
       add_finetune("finetune-ast weak", click_weak, feats_click_weak, p.sweep.weak_finetune_epochs,
-                   weak_needs_feats && p.finetune.negatives_per_positive == 0, seed_of(3));
+                   weak_needs_feats && p.finetune.negatives_per_positive == 0, detector_seed(0));
     if (need_generic_feats) add_features("generic", generic, feats_generic, "pretrain-ast");
-    if (need_click_feats && !finetune_writes_click_feats) {
-      add_features("click", click, feats_click, "finetune-ast");
-      for (int d = 1; d < draws; ++d)
+    if (need_click_feats && !finetune_writes_click_feats)
+      for (int d = 0; d < draws; ++d)
         add_features(draw_stage("click", d), click_draw(d), feats_click_draw(d), draw_stage("finetune-ast", d));
-    }
     if (weak_needs_feats && p.finetune.negatives_per_positive != 0)
       add_features("click-weak", click_weak, feats_click_weak, "finetune-ast weak");
     // The policies: every strategy at every training seed, then (sweep) the weak detector's. Seed
@@ -433,14 +429,13 @@ class Experiment {
     q.strategy = name;
     q.strat = diffusion::parse_strategy(name);
     q.seed_index = k;
-    q.draw = weak ? 0 : k % draws;
     q.weak = weak;
     const uint64_t first = seed_of(10 + static_cast<int64_t>(q.strat));  // the same whatever else runs
     q.seed = k == 0 ? first : runs::episode_seed(first, k);
     const std::string suffix = std::string(weak ? "_weak" : "") + (k == 0 ? "" : "_s" + std::to_string(k + 1));
     q.file = dir / ("policy_" + name + suffix + ".safetensors");
     q.label = name + (weak ? " weak" : "") + (k == 0 ? "" : " seed " + std::to_string(k + 1));
-    q.hear = hearing(q.strat, weak, q.draw);
+    q.hear = hearing(q.strat, weak, weak ? 0 : k % draws);  // the sweep's weak detector is one
     policies.push_back(q);
   }
 
