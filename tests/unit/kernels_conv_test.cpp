@@ -2,6 +2,7 @@
 // (stride, padding, dilation, non-square, batch 1 and 3, 1x1), with and without bias and with
 // gradients skipped; and 1 thread against 2 threads.
 #include "ipress/kernels/conv.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/kernels/naive.h"
 
 #include "ipress/base/error.h"
@@ -204,6 +205,129 @@ TEST(KernelsConv2d, OneThreadEqualsTwoThreads) {
     EXPECT_TRUE(test::bitwise_equal(two.dw, two_again.dw));
     EXPECT_TRUE(test::bitwise_equal(two.db, two_again.db));
   }
+}
+
+// Output channel co of a convolution is the same k-ordered sum over weight row co and the
+// column matrix however many channels there are; products with few rows (here 40 output
+// channels) read the column matrix (or the padded image's rows) in place, products with many
+// (120) pack it. So the first 40 channels of a 120-channel forward equal the 40-channel forward
+// bit for bit, on the padded-image path (stride 1, 40 wide), the im2col path (stride 2) and a
+// 1-D convolution, with and without bias, on 1 and 2 threads.
+TEST(KernelsConv2d, FewOutputChannelsGiveTheBitsOfMany) {
+  const Conv2dShape shapes[] = {shape2d(2, 6, 10, 40, 120, 3, 3, 1, 1, 1, 1, 1, 1),
+                                shape2d(3, 5, 17, 23, 120, 3, 3, 2, 2, 1, 1, 1, 1),
+                                shape2d(4, 48, 1, 16, 120, 1, 5, 1, 1, 0, 2, 1, 1)};
+  constexpr int64_t kFew = 40;
+  uint64_t seed = 300;
+  for (int nt : {1, 2})
+    for (const Conv2dShape& many : shapes)
+      for (bool with_bias : {false, true}) {
+        Conv2dShape few = many;
+        few.c_out = kFew;
+        const int64_t plane = many.out_h() * many.out_w(), taps = many.c_in * many.kh * many.kw;
+        const auto x = random_vec(many.n * many.c_in * many.h * many.w, seed++);
+        const auto w = random_vec(many.c_out * taps, seed++);  // few's weight: its first rows
+        const auto b = random_vec(many.c_out, seed++);
+        std::vector<float> y_many(many.n * many.c_out * plane), y_few(few.n * kFew * plane);
+        test::with_threads(nt, [&] {
+          conv2d_forward(many, x.data(), w.data(), with_bias ? b.data() : nullptr, y_many.data());
+          conv2d_forward(few, x.data(), w.data(), with_bias ? b.data() : nullptr, y_few.data());
+        });
+        for (int64_t n = 0; n < many.n; ++n) {
+          const std::vector<float> head(y_many.begin() + n * many.c_out * plane,
+                                        y_many.begin() + (n * many.c_out + kFew) * plane);
+          const std::vector<float> part(y_few.begin() + n * kFew * plane,
+                                        y_few.begin() + (n + 1) * kFew * plane);
+          EXPECT_TRUE(test::bitwise_equal(head, part))
+              << "image " << n << " of " << many.n << "x" << many.c_in << "x" << many.h << "x"
+              << many.w << " stride " << many.stride_w << ", bias " << with_bias << ", threads "
+              << nt;
+        }
+      }
+}
+
+// The forward is the product of the weight and the column matrix, whichever way it reads the
+// column matrix (im2col's copy, the padded image, its stride-s phase planes): built here by
+// its definition (row (c, ky, kx), column (oy, ox), zero outside the image) and multiplied with
+// kernels::gemm, it gives conv2d_forward's bits. Shapes: stride 1 narrow and wide, strides 2
+// and 3 with 3x3, 5x5 and 7x7 kernels, dilation, a shape too narrow for the padded image;
+// 40 and 120 output channels; both matmul precisions; 1 and 2 threads. With a bias the sums
+// either start from it (C filled, beta = 1) or get it added after; when K fits one block the
+// two agree, so a bias is checked for K <= 256, and for larger K the forward must equal one
+// of the two.
+TEST(KernelsConv2d, ForwardIsTheProductOfItsColumnMatrix) {
+  const Conv2dShape shapes[] = {
+      shape2d(2, 7, 18, 24, 40, 3, 3, 1, 1, 1, 1, 1, 1),   // stride 1, 24 wide (K 63)
+      shape2d(2, 32, 18, 24, 40, 3, 3, 1, 1, 1, 1, 1, 1),  // the same, K 288
+      shape2d(1, 4, 12, 70, 40, 3, 3, 1, 1, 1, 1, 1, 1),   // stride 1, 70 wide
+      shape2d(2, 6, 36, 48, 40, 3, 3, 2, 2, 1, 1, 1, 1),   // stride 2
+      shape2d(2, 3, 72, 96, 40, 5, 5, 2, 2, 2, 2, 1, 1),   // the small encoder's first layer
+      shape2d(1, 3, 41, 75, 40, 7, 7, 2, 2, 3, 3, 1, 1),   // a ResNet stem, odd sizes
+      shape2d(1, 5, 40, 92, 40, 3, 3, 3, 3, 1, 2, 1, 1),   // stride 3, asymmetric padding
+      shape2d(1, 4, 40, 66, 40, 3, 3, 2, 2, 2, 2, 2, 2),   // stride 2, dilation 2
+      shape2d(2, 16, 9, 9, 40, 3, 3, 1, 1, 1, 1, 1, 1),    // 9 wide: im2col
+  };
+  uint64_t seed = 700;
+  for (MatmulPrecision precision : {MatmulPrecision::kHighest, MatmulPrecision::kMedium})
+    for (int nt : {1, 2})
+      for (Conv2dShape s : shapes)
+        for (int64_t cout : {40, 120}) {
+          s.c_out = cout;
+          const MatmulPrecisionScope scope(precision);
+          const int64_t OH = s.out_h(), OW = s.out_w(), cols = OH * OW;
+          const int64_t rows = s.c_in * s.kh * s.kw;
+          const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed++);
+          const auto w = random_vec(cout * rows, seed++);
+          const auto b = random_vec(cout, seed++);
+          std::vector<float> y(s.n * cout * cols), yb(y.size());
+          test::with_threads(nt, [&] {
+            conv2d_forward(s, x.data(), w.data(), nullptr, y.data());
+            conv2d_forward(s, x.data(), w.data(), b.data(), yb.data());
+          });
+          std::vector<float> col(rows * cols), ref(cout * cols), ref_in(cout * cols);
+          for (int64_t n = 0; n < s.n; ++n) {
+            for (int64_t c = 0; c < s.c_in; ++c)
+              for (int64_t ky = 0; ky < s.kh; ++ky)
+                for (int64_t kx = 0; kx < s.kw; ++kx)
+                  for (int64_t oy = 0; oy < OH; ++oy)
+                    for (int64_t ox = 0; ox < OW; ++ox) {
+                      const int64_t iy = oy * s.stride_h - s.pad_h + ky * s.dil_h;
+                      const int64_t ix = ox * s.stride_w - s.pad_w + kx * s.dil_w;
+                      const bool in = iy >= 0 && iy < s.h && ix >= 0 && ix < s.w;
+                      col[((c * s.kh + ky) * s.kw + kx) * cols + oy * OW + ox] =
+                          in ? x[((n * s.c_in + c) * s.h + iy) * s.w + ix] : 0.0f;
+                    }
+            for (int64_t co = 0; co < cout; ++co)
+              std::fill(ref_in.begin() + co * cols, ref_in.begin() + (co + 1) * cols, b[co]);
+            test::with_threads(1, [&] {
+              gemm(false, false, cout, cols, rows, 1.0f, w.data(), rows, col.data(), cols, 0.0f,
+                   ref.data(), cols);
+              gemm(false, false, cout, cols, rows, 1.0f, w.data(), rows, col.data(), cols, 1.0f,
+                   ref_in.data(), cols);
+            });
+            const std::string what = std::to_string(s.c_in) + "x" + std::to_string(s.h) + "x" +
+                                     std::to_string(s.w) + " k" + std::to_string(s.kh) +
+                                     " stride " + std::to_string(s.stride_w) + " cout " +
+                                     std::to_string(cout) + " threads " + std::to_string(nt) +
+                                     " " + to_string(precision) + " image " + std::to_string(n);
+            const std::vector<float> got(y.begin() + n * cout * cols,
+                                         y.begin() + (n + 1) * cout * cols);
+            EXPECT_TRUE(test::bitwise_equal(got, ref)) << what;
+            std::vector<float> ref_after(ref);
+            for (int64_t co = 0; co < cout; ++co)
+              for (int64_t p = 0; p < cols; ++p) ref_after[co * cols + p] += b[co];
+            const std::vector<float> got_b(yb.begin() + n * cout * cols,
+                                           yb.begin() + (n + 1) * cout * cols);
+            if (rows <= 256) {
+              EXPECT_TRUE(test::bitwise_equal(ref_in, ref_after)) << what;
+              EXPECT_TRUE(test::bitwise_equal(got_b, ref_after)) << what << ", bias";
+            } else {
+              EXPECT_TRUE(test::bitwise_equal(got_b, ref_after) ||
+                          test::bitwise_equal(got_b, ref_in))
+                  << what << ", bias";
+            }
+          }
+        }
 }
 
 TEST(KernelsConv1d, MatchesNaive) {

@@ -8,6 +8,7 @@
 // element (float round-off of a K-term sum relative to the sum of its term magnitudes).
 // On a build without AVX-512 these run the Eigen path and must hold as well.
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "ipress/kernels/gemm.h"
@@ -156,6 +157,47 @@ TEST(KernelsGemmAvx512, ThreadCountsBitwiseEqual) {
     });
     EXPECT_TRUE(test::bitwise_equal(batched, single)) << "count " << count;
   }
+}
+
+// Products with few rows (M <= 96 on AVX-512 builds) read an untransposed op(B) in place
+// instead of packing it; the rest pack it. Both must give the same bits: C = op(A) op(B) is
+// checked against the transposed product C^T = op(B)^T op(A)^T, whose N (here > 96) rows take
+// the packed path (with op(A) transposed, the transposed product's op(B) is untransposed, so
+// its M must exceed 16 columns to stay off the few-column kernel: M = 2, 14, 15 only with
+// op(A) = A). Every element is the same k-ordered sum either way (a*b == b*a, the K
+// blocking depends on K alone, the same epilogue). Edge rows around the 14-row micro-tile, edge
+// columns around the 32-column panel and the 1024-column block, K over one and two blocks,
+// padded strides, alpha/beta, 1 and 2 threads.
+TEST(KernelsGemmAvx512, FewRowsReadBInPlaceWithThePackedBits) {
+  uint64_t seed = 2000;
+  const Shape shapes[] = {{2, 100, 29},  {14, 129, 300}, {15, 1100, 17}, {64, 3888 / 8, 576},
+                          {96, 200, 257}, {33, 161, 600}, {97, 130, 40}};
+  for (int nt : {1, 2})
+    for (const Shape& s : shapes)
+      for (bool ta : {false, true}) {
+        if (ta && s.M <= 16) continue;
+        const int64_t pad = s.M % 3, lda = (ta ? s.M : s.K) + pad, ldb = s.N + pad;
+        const auto A = random_vec((ta ? s.K : s.M) * lda, seed++);
+        const auto B = random_vec(s.K * ldb, seed++);
+        const auto C0 = random_vec(s.M * s.N, seed++);
+        std::vector<float> c = C0, ct(C0.size());
+        for (int64_t i = 0; i < s.M; ++i)
+          for (int64_t j = 0; j < s.N; ++j) ct[j * s.M + i] = C0[i * s.N + j];
+        test::with_threads(nt, [&] {
+          gemm(ta, false, s.M, s.N, s.K, -0.75f, A.data(), lda, B.data(), ldb, 0.5f, c.data(),
+               s.N);
+          gemm(true, !ta, s.N, s.M, s.K, -0.75f, B.data(), ldb, A.data(), lda, 0.5f, ct.data(),
+               s.M);
+        });
+        int64_t bad = 0;
+        for (int64_t i = 0; i < s.M; ++i)
+          for (int64_t j = 0; j < s.N; ++j)
+            if (std::memcmp(&c[i * s.N + j], &ct[j * s.M + i], sizeof(float)) != 0 && bad++ < 3)
+              ADD_FAILURE() << "M=" << s.M << " N=" << s.N << " K=" << s.K << " ta=" << ta
+                            << " threads " << nt << ": C[" << i << "," << j << "] = "
+                            << c[i * s.N + j] << ", transposed product " << ct[j * s.M + i];
+        check(ta, false, s, 1.0f, 0.0f, pad, seed++);  // and both right, against gemm_naive
+      }
 }
 
 }  // namespace

@@ -13,6 +13,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <vector>
 
@@ -90,6 +91,22 @@ bool uses_padded_rows(const ColGeom& g, int64_t cout) {
          cout >= 2;
 }
 
+// The forward reads the padded image for narrower outputs and for strided convolutions too.
+// With stride s the padded image is split into s x s phase planes (phase (py, px) holds the
+// padded pixels (i*s + py, j*s + px), PHs x PWs = ceil(PH / s) x ceil(PW / s)), in which row
+// (c, ky, kx) is again one contiguous run: phase ((ky*dh) % s, (kx*dw) % s) of channel c from
+// ((ky*dh) / s, (kx*dw) / s), output (oy, ox) at column oy * PWs + ox. The forward's sums run
+// over the column matrix's rows, whose values at the real columns are im2col's, so it gives
+// im2col's bits (tested); the weight gradient sums over the columns, junk ones included, so
+// it keeps the rule above and its bits. Used when the junk columns are at most 1/8 of them
+// and an image has at least 256 columns; not for 1x1 kernels (their im2col is a strided copy).
+bool uses_padded_rows_forward(const ColGeom& g, int64_t cout) {
+  if (uses_padded_rows(g, cout)) return true;
+  if (!detail::kHaveGemmAvx512 || g.sh != g.sw || g.kh * g.kw == 1 || cout < 2) return false;
+  const int64_t pws = (g.w + 2 * g.pw + g.sw - 1) / g.sw;
+  return (pws - g.ow) * 8 <= pws && g.oh * pws >= 256;
+}
+
 // The row-offset product at the current matmul precision.
 void rows_product(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, const float* A,
                   int64_t lda, const PaddedImage& xp, float beta, float* C, int64_t ldc) {
@@ -101,46 +118,87 @@ void rows_product(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, const f
                              beta, C, ldc);
 }
 
-// The padded copy of image xn (workspace kCol) and the column-matrix row offsets into it.
+// The padded copy of image xn (workspace kCol), in s x s phase planes for stride s = g.sw
+// (g.sh == g.sw; one plane, the padded image itself, at stride 1), and the column-matrix row
+// offsets into it.
 PaddedImage pad_image(const ColGeom& g, const float* xn, int inner) {
-  const int64_t PH = g.h + 2 * g.ph, PW = g.w + 2 * g.pw, plane = PH * PW;
-  // Rows of the last channel run up to (kw - 1) * dw floats past its plane: zero slack.
-  const int64_t slack = (g.kw - 1) * g.dw;
-  float* xp = workspace(Slot::kCol, static_cast<std::size_t>(g.c * plane + slack));
+  const int64_t s = g.sw;
+  const int64_t PH = g.h + 2 * g.ph, PW = g.w + 2 * g.pw;
+  const int64_t PHs = (PH + s - 1) / s, PWs = (PW + s - 1) / s, plane = PHs * PWs;
+  const int64_t chan = s * s * plane;
+  // The last rows run up to ((kw - 1) * dw) / s floats past the last plane: zero slack.
+  const int64_t slack = (g.kw - 1) * g.dw / s;
+  float* xp = workspace(Slot::kCol, static_cast<std::size_t>(g.c * chan + slack));
   detail::parallel_for(inner, g.c, [&](int64_t c) {
-    float* d = xp + c * plane;
-    std::fill(d, d + g.ph * PW, 0.0f);
-    for (int64_t iy = 0; iy < g.h; ++iy) {
-      float* row = d + (g.ph + iy) * PW;
-      std::fill(row, row + g.pw, 0.0f);
-      std::memcpy(row + g.pw, xn + (c * g.h + iy) * g.w, sizeof(float) * g.w);
-      std::fill(row + g.pw + g.w, row + PW, 0.0f);
+    const float* xc = xn + c * g.h * g.w;
+    if (s == 1) {
+      float* d = xp + c * plane;
+      std::fill(d, d + g.ph * PW, 0.0f);
+      for (int64_t iy = 0; iy < g.h; ++iy) {
+        float* row = d + (g.ph + iy) * PW;
+        std::fill(row, row + g.pw, 0.0f);
+        std::memcpy(row + g.pw, xc + iy * g.w, sizeof(float) * g.w);
+        std::fill(row + g.pw + g.w, row + PW, 0.0f);
+      }
+      std::fill(d + (g.ph + g.h) * PW, d + plane, 0.0f);
+      return;
     }
-    std::fill(d + (g.ph + g.h) * PW, d + plane, 0.0f);
+    for (int64_t py = 0; py < s; ++py)
+      for (int64_t px = 0; px < s; ++px) {
+        float* d = xp + c * chan + (py * s + px) * plane;
+        // phase column j holds padded column j*s + px, image column j*s + px - pw
+        const int64_t j0 = std::clamp<int64_t>((g.pw - px + s - 1) / s, 0, PWs);
+        const int64_t j1 = std::clamp<int64_t>((g.pw + g.w - px + s - 1) / s, j0, PWs);
+        for (int64_t i = 0; i < PHs; ++i) {
+          float* row = d + i * PWs;
+          const int64_t iy = i * s + py - g.ph;
+          if (iy < 0 || iy >= g.h) {
+            std::fill(row, row + PWs, 0.0f);
+            continue;
+          }
+          const float* src = xc + iy * g.w;  // image column j * s + px - pw
+          std::fill(row, row + j0, 0.0f);
+          for (int64_t j = j0; j < j1; ++j) row[j] = src[j * s + px - g.pw];
+          std::fill(row + j1, row + PWs, 0.0f);
+        }
+      }
   });
-  std::fill(xp + g.c * plane, xp + g.c * plane + slack, 0.0f);
+  std::fill(xp + g.c * chan, xp + g.c * chan + slack, 0.0f);
   thread_local std::vector<int64_t> offsets;
   const int64_t rows = g.rows(), taps = g.kh * g.kw;
   offsets.resize(static_cast<std::size_t>(rows));
   for (int64_t r = 0; r < rows; ++r) {
     const int64_t c = r / taps, t = r % taps;
-    offsets[static_cast<std::size_t>(r)] = c * plane + (t / g.kw) * g.dh * PW + (t % g.kw) * g.dw;
+    const int64_t oy = (t / g.kw) * g.dh, ox = (t % g.kw) * g.dw;
+    offsets[static_cast<std::size_t>(r)] =
+        c * chan + ((oy % s) * s + ox % s) * plane + (oy / s) * PWs + ox / s;
   }
-  return {xp, &offsets, PW, g.oh * PW};
+  return {xp, &offsets, PWs, g.oh * PWs};
 }
 
-// y (cout, oh, ow) of one image xn with uses_padded_rows's method, inner threads.
+// y (cout, oh, ow) of one image xn with uses_padded_rows_forward's method, inner threads.
+// bias_in_product: the bias starts the product's sums (C filled with it, beta = 1), as the
+// untiled im2col path adds it; otherwise it is added to the finished sums, as the grouped path
+// does. (The two differ in rounding when K spans several blocks; each caller keeps the order
+// its shape had before it read the padded image.)
 void conv_forward_padded(const ColGeom& g, int64_t cout, const float* xn, const float* weight,
-                         const float* bias, float* yn, int inner) {
+                         const float* bias, bool bias_in_product, float* yn, int inner) {
   const PaddedImage xp = pad_image(g, xn, inner);
   float* out = workspace(Slot::kTemp, static_cast<std::size_t>(cout * xp.n));
-  rows_product(inner, false, cout, xp.n, g.rows(), weight, g.rows(), xp, 0.0f, out, xp.n);
+  const bool in_product = bias && bias_in_product;
+  if (in_product)
+    detail::parallel_for(inner, cout, [&](int64_t co) {
+      std::fill(out + co * xp.n, out + (co + 1) * xp.n, bias[co]);
+    });
+  rows_product(inner, false, cout, xp.n, g.rows(), weight, g.rows(), xp, in_product ? 1.0f : 0.0f,
+               out, xp.n);
   detail::parallel_for(inner, cout, [&](int64_t co) {
-    const float bv = bias ? bias[co] : 0.0f;
+    const float bv = bias && !in_product ? bias[co] : 0.0f;
     for (int64_t oy = 0; oy < g.oh; ++oy) {
       const float* s = out + co * xp.n + oy * xp.pw;
       float* d = yn + (co * g.oh + oy) * g.ow;
-      for (int64_t ox = 0; ox < g.ow; ++ox) d[ox] = s[ox] + bv;
+      if (in_product) std::memcpy(d, s, sizeof(float) * g.ow);
+      else for (int64_t ox = 0; ox < g.ow; ++ox) d[ox] = s[ox] + bv;
     }
   });
 }
@@ -198,13 +256,29 @@ const float* column_tile(const ColGeom& g, const float* xn, int64_t p0, int64_t 
 void conv_forward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
                   const float* bias, float* y) {
   const int64_t cols = g.cols(), rows = g.rows(), in_size = g.c * g.h * g.w;
-  const Plan p = make_plan(N, cols, rows, 2.0 * cout * rows * cols);
+  Plan p = make_plan(N, cols, rows, 2.0 * cout * rows * cols);
+  const bool padded = uses_padded_rows_forward(g, cout);
+  // The bias order of the path an image took before the padded image covered its shape: the
+  // im2col path starts the sums with it for an image alone in its group (untiled or tiled),
+  // the grouped path adds it after.
+  const int64_t bg_im2col = p.bg;
+  const bool padded_before = uses_padded_rows(g, cout);
+  const auto bias_in_product = [&](int64_t b) {
+    return !padded_before && std::min(bg_im2col, N - b / bg_im2col * bg_im2col) == 1;
+  };
+  if (padded && p.bg > 1) {  // one image per product: the padded image is per image
+    p.bg = 1;
+    p.groups = N;
+    p.tile = cols;
+    p.parallel_groups = p.nt > 1 && (N % p.nt == 0 || N >= 4 * p.nt);
+  }
   auto group = [&](int64_t gi, int inner) {
     const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
     if (nb == 1) {
       float* yn = y + b0 * cout * cols;
-      if (uses_padded_rows(g, cout)) {
-        conv_forward_padded(g, cout, x + b0 * in_size, weight, bias, yn, inner);
+      if (padded) {
+        conv_forward_padded(g, cout, x + b0 * in_size, weight, bias, bias_in_product(b0), yn,
+                            inner);
         return;
       }
       if (bias)

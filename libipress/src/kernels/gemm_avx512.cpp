@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
 
 #include "gemm_blocking.h"
 
@@ -27,6 +28,7 @@ struct Fp32Panels {
   static constexpr int64_t kKStep = 1;
   static constexpr int64_t kMC = 336;   // max rows of an A block (24 micro-panels)
   static constexpr int64_t kNC = 1024;  // max columns of a B block (32 micro-panels)
+  static constexpr bool kDirectB = true;
   static int64_t depth(int64_t kc) { return kc; }
   static void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
                      float* dst);
@@ -36,6 +38,9 @@ struct Fp32Panels {
   static void pack_columns(int64_t kc, int64_t nc, const ColumnStart& column, float* dst);
   static void kernel(int mr, int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
                      int64_t nr, float alpha, float beta, const float* bias);
+  static void kernel_direct(int mr, int64_t kc, const float* a, const float* const* brow,
+                            int64_t col, float* c, int64_t ldc, int64_t nr, float alpha,
+                            float beta, const float* bias);
 };
 
 // op(B)(k, j), k < kc, j < nc in panels of kNR columns: panel p holds, for each k, the kNR
@@ -145,7 +150,58 @@ void Fp32Panels::kernel(int mr, int64_t kc, const float* a, const float* b, floa
   kKernels[mr](kc, a, b, c, ldc, nr, alpha, beta, bias);
 }
 
+// micro_kernel with B read in place: k's 32 floats start at brow[k] + col (masked past nr, so
+// the columns beyond are zero as in a packed edge panel). The same FMAs in the same order.
+template <int R, bool kFull>
+void micro_kernel_direct(int64_t kc, const float* __restrict a, const float* const* brow,
+                         int64_t col, float* c, int64_t ldc, int64_t nr, float alpha, float beta,
+                         const float* bias) {
+  __m512 acc0[R], acc1[R];
+  start_tile<R>(acc0, acc1, c, ldc);
+  const __mmask16 m0 = lanes(nr), m1 = lanes(nr - 16);
+  for (int64_t k = 0; k < kc; ++k, a += kMR) {
+    const float* b = brow[k] + col;
+    const __m512 b0 = kFull ? _mm512_loadu_ps(b) : _mm512_maskz_loadu_ps(m0, b);
+    const __m512 b1 = kFull ? _mm512_loadu_ps(b + 16) : _mm512_maskz_loadu_ps(m1, b + 16);
+#pragma GCC unroll 14
+    for (int i = 0; i < R; ++i) {
+      const __m512 ai = _mm512_set1_ps(a[i]);
+      acc0[i] = _mm512_fmadd_ps(ai, b0, acc0[i]);
+      acc1[i] = _mm512_fmadd_ps(ai, b1, acc1[i]);
+    }
+  }
+  store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta, bias);
+}
+
+using DirectKernel = void (*)(int64_t, const float*, const float* const*, int64_t, float*,
+                              int64_t, int64_t, float, float, const float*);
+template <bool kFull>
+struct DirectKernels {
+  static constexpr DirectKernel table[kMR + 1] = {
+      nullptr,
+      micro_kernel_direct<1, kFull>,  micro_kernel_direct<2, kFull>,  micro_kernel_direct<3, kFull>,
+      micro_kernel_direct<4, kFull>,  micro_kernel_direct<5, kFull>,  micro_kernel_direct<6, kFull>,
+      micro_kernel_direct<7, kFull>,  micro_kernel_direct<8, kFull>,  micro_kernel_direct<9, kFull>,
+      micro_kernel_direct<10, kFull>, micro_kernel_direct<11, kFull>, micro_kernel_direct<12, kFull>,
+      micro_kernel_direct<13, kFull>, micro_kernel_direct<14, kFull>};
+};
+
+void Fp32Panels::kernel_direct(int mr, int64_t kc, const float* a, const float* const* brow,
+                               int64_t col, float* c, int64_t ldc, int64_t nr, float alpha,
+                               float beta, const float* bias) {
+  if (nr == kNR) DirectKernels<true>::table[mr](kc, a, brow, col, c, ldc, nr, alpha, beta, bias);
+  else DirectKernels<false>::table[mr](kc, a, brow, col, c, ldc, nr, alpha, beta, bias);
+}
+
 }  // namespace
+
+int64_t gemm_direct_max_m() {
+  static const int64_t bound = [] {
+    const char* v = std::getenv("IPRESS_GEMM_DIRECT_MAX_M");
+    return v ? std::atoll(v) : int64_t(96);
+  }();
+  return bound;
+}
 
 bool gemm_avx512_covers(int64_t M, int64_t N) { return M >= 2 && N >= 2; }
 

@@ -188,18 +188,64 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
   }
 }
 
+/// The serial product on rows [m0, m1) x columns [n0, n1) of C with op(B) read in place: row k
+/// of op(B) starts at start(k) (N contiguous floats), so its (kc x nc) block is not packed; the
+/// micro-kernel loads each k's 32 floats from there (P::kernel_direct). Only op(A) is packed.
+/// The K and M blocking, the k order and the epilogue are gemm_block's, so C is the same bit
+/// for bit. Pays when M is small: a packed B block is reused by only M rows, so packing it costs
+/// a third of the product at M = 64 (conv forwards with few output channels).
+template <class P, class Start>
+void gemm_block_direct(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
+                       float alpha, const float* A, int64_t lda, const Start& start, float beta,
+                       const float* bias, float* C, int64_t ldc) {
+  const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
+  const int64_t rows = m1 - m0;
+  const int64_t mc_max = std::min(ceil_div(ceil_div(rows, ceil_div(rows, P::kMC)), P::kMR) * P::kMR,
+                                  ceil_div(rows, P::kMR) * P::kMR);
+  const int64_t cols = n1 - n0;
+  const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, P::kNC)), P::kNR) * P::kNR;
+  float* ap = scratch<float>(1, static_cast<std::size_t>(kc_max * mc_max));
+  thread_local std::vector<const float*> brow;
+  brow.resize(static_cast<std::size_t>(kc_max));
+  for (int64_t jc = n0; jc < n1; jc += nc_max) {
+    const int64_t nc = std::min(nc_max, n1 - jc);
+    for (int64_t pc = 0; pc < K; pc += kc_max) {
+      const int64_t kc = std::min(kc_max, K - pc);
+      const float beta_k = pc == 0 ? beta : 1.0f;
+      const float* bias_k = pc == 0 && bias ? bias + jc : nullptr;
+      for (int64_t k = 0; k < kc; ++k) brow[static_cast<std::size_t>(k)] = start(pc + k) + jc;
+      for (int64_t ic = m0; ic < m1; ic += mc_max) {
+        const int64_t mc = std::min(mc_max, m1 - ic);
+        P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
+        for (int64_t jr = 0; jr < nc; jr += P::kNR) {
+          const int64_t nr = std::min<int64_t>(P::kNR, nc - jr);
+          for (int64_t ir = 0; ir < mc; ir += P::kMR) {
+            const int mr = static_cast<int>(std::min<int64_t>(P::kMR, mc - ir));
+            P::kernel_direct(mr, kc, ap + ir * kc, brow.data(), jr, C + (ic + ir) * ldc + jc + jr,
+                             ldc, nr, alpha, beta_k, bias_k ? bias_k + jr : nullptr);
+          }
+        }
+      }
+    }
+  }
+}
+
+/// Whether gemm_threaded_starts reads an untransposed op(B) in place (gemm_block_direct)
+/// instead of packing it: when C has few rows. IPRESS_GEMM_DIRECT_MAX_M overrides the bound
+/// (benchmarks; 0 turns it off).
+int64_t gemm_direct_max_m();
+
 /// The product on nt threads: C's larger dimension split (edges on whole micro-tiles) into one
 /// contiguous block per thread, each packing its own panels (no barriers, no shared scratch).
-/// op(B) comes from pack_b (see gemm_block; called concurrently, so it must only read).
-template <class P, class PackB>
-void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K, float alpha,
-                          const float* A, int64_t lda, const PackB& pack_b, float beta,
-                          const float* bias, float* C, int64_t ldc) {
+/// block(m0, m1, n0, n1) runs the serial product on that part of C (gemm_block or
+/// gemm_block_direct; called concurrently, so its operands must only be read).
+template <class P, class Block>
+void gemm_threaded_split(int nt, int64_t M, int64_t N, const Block& block) {
   const bool split_n = N >= M;
   const int64_t extent = split_n ? N : M, unit = split_n ? P::kNR : P::kMR;
   nt = static_cast<int>(std::min<int64_t>(nt, ceil_div(extent, unit)));
   if (nt <= 1) {
-    gemm_block<P>(trans_a, 0, M, 0, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
+    block(0, M, 0, N);
     return;
   }
 #pragma omp parallel num_threads(nt)
@@ -210,11 +256,21 @@ void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K,
     const int64_t e1 = t == T - 1 ? extent : std::min(extent, units * (t + 1) / T * unit);
     if (e1 > e0) {
       if (split_n)
-        gemm_block<P>(trans_a, 0, M, e0, e1, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
+        block(0, M, e0, e1);
       else
-        gemm_block<P>(trans_a, e0, e1, 0, N, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
+        block(e0, e1, 0, N);
     }
   }
+}
+
+/// gemm_threaded_split with op(B) from pack_b (see gemm_block).
+template <class P, class PackB>
+void gemm_threaded_packed(int nt, bool trans_a, int64_t M, int64_t N, int64_t K, float alpha,
+                          const float* A, int64_t lda, const PackB& pack_b, float beta,
+                          const float* bias, float* C, int64_t ldc) {
+  gemm_threaded_split<P>(nt, M, N, [&](int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
+    gemm_block<P>(trans_a, m0, m1, n0, n1, K, alpha, A, lda, pack_b, beta, bias, C, ldc);
+  });
 }
 
 /// The same with op(B) given by where its rows (or, if trans_b, its columns) start: start(i)
@@ -223,6 +279,15 @@ template <class P, class Start>
 void gemm_threaded_starts(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
                           float alpha, const float* A, int64_t lda, const Start& start,
                           float beta, const float* bias, float* C, int64_t ldc) {
+  if constexpr (P::kDirectB) {
+    if (!trans_b && M <= gemm_direct_max_m()) {
+      gemm_threaded_split<P>(nt, M, N, [&](int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
+        gemm_block_direct<P>(trans_a, m0, m1, n0, n1, K, alpha, A, lda, start, beta, bias, C,
+                             ldc);
+      });
+      return;
+    }
+  }
   const auto pack_b = [&](int64_t kc, int64_t nc, int64_t pc, int64_t jc,
                           typename P::Packed* dst) {
     if (trans_b)
