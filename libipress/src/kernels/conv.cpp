@@ -98,11 +98,16 @@ bool uses_padded_rows(const ColGeom& g, int64_t cout) {
 // ((ky*dh) / s, (kx*dw) / s), output (oy, ox) at column oy * PWs + ox. The forward's sums run
 // over the column matrix's rows, whose values at the real columns are im2col's, so it gives
 // im2col's bits (tested); the weight gradient sums over the columns, junk ones included, so
-// it keeps the rule above and its bits. Used when the junk columns are at most 1/8 of them
-// and an image has at least 256 columns; not for 1x1 kernels (their im2col is a strided copy).
+// it keeps the rule above and its bits. Used when the product reads its B operand in place
+// (float32, cout <= gemm_direct_max_m(): no copy of the column matrix at all; with more output channels
+// the product packs B anyway, and im2col's grouped images, which have no junk columns, were
+// faster in bm_conv), the junk columns are at most 1/8 of them and an image has at least 256
+// columns; not for 1x1 kernels (their im2col is a strided copy).
 bool uses_padded_rows_forward(const ColGeom& g, int64_t cout) {
   if (uses_padded_rows(g, cout)) return true;
-  if (!detail::kHaveGemmAvx512 || g.sh != g.sw || g.kh * g.kw == 1 || cout < 2) return false;
+  if (!detail::kHaveGemmAvx512 || g.sh != g.sw || g.kh * g.kw == 1 || cout < 2 ||
+      cout > detail::gemm_direct_max_m() || bf16_matmul_active())  // bfloat16 B is packed
+    return false;
   const int64_t pws = (g.w + 2 * g.pw + g.sw - 1) / g.sw;
   return (pws - g.ow) * 8 <= pws && g.oh * pws >= 256;
 }
@@ -156,9 +161,8 @@ PaddedImage pad_image(const ColGeom& g, const float* xn, int inner) {
             std::fill(row, row + PWs, 0.0f);
             continue;
           }
-          const float* src = xc + iy * g.w;  // image column j * s + px - pw
-          std::fill(row, row + j0, 0.0f);
-          for (int64_t j = j0; j < j1; ++j) row[j] = src[j * s + px - g.pw];
+          std::fill(row, row + j0, 0.0f);  // phase column j: image column j * s + px - pw
+          detail::copy_strided(row + j0, xc + iy * g.w + j0 * s + px - g.pw, j1 - j0, s);
           std::fill(row + j1, row + PWs, 0.0f);
         }
       }

@@ -119,15 +119,22 @@ void Fp32Panels::pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, 
   }
 }
 
-// One micro-tile: acc (R x 32) = sum_k a[k*kMR + i] * b[k*kNR + j] in k order, then
+// One micro-tile: acc (R x 32) = sum_k a[k*kMR + i] * op(B)(k, j) in k order, then
 // C[i, j] = alpha * acc + beta * C[i, j] for i < R, j < nr (C not read when beta == 0).
-template <int R>
-void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
-                  int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) {
+// load_b(k) gives op(B)'s 32 values of k (zero past nr).
+struct BRow {
+  __m512 lo, hi;
+};
+template <int R, class LoadB>
+inline __attribute__((always_inline)) void tile_product(int64_t kc, const float* __restrict a,
+                                                        const LoadB& load_b, float* c,
+                                                        int64_t ldc, int64_t nr, float alpha,
+                                                        float beta, const float* bias) {
   __m512 acc0[R], acc1[R];
   start_tile<R>(acc0, acc1, c, ldc);
-  for (int64_t k = 0; k < kc; ++k, a += kMR, b += kNR) {
-    const __m512 b0 = _mm512_load_ps(b), b1 = _mm512_load_ps(b + 16);
+  for (int64_t k = 0; k < kc; ++k, a += kMR) {
+    const BRow b = load_b(k);
+    const __m512 b0 = b.lo, b1 = b.hi;
 #pragma GCC unroll 14
     for (int i = 0; i < R; ++i) {
       const __m512 ai = _mm512_set1_ps(a[i]);
@@ -136,6 +143,18 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
     }
   }
   store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta, bias);
+}
+
+// The packed panel: k's 32 values at b + k * kNR.
+template <int R>
+void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
+                  int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) {
+  tile_product<R>(
+      kc, a,
+      [b](int64_t k) {
+        return BRow{_mm512_load_ps(b + k * kNR), _mm512_load_ps(b + k * kNR + 16)};
+      },
+      c, ldc, nr, alpha, beta, bias);
 }
 
 using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, int64_t, float,
@@ -150,27 +169,21 @@ void Fp32Panels::kernel(int mr, int64_t kc, const float* a, const float* b, floa
   kKernels[mr](kc, a, b, c, ldc, nr, alpha, beta, bias);
 }
 
-// micro_kernel with B read in place: k's 32 floats start at brow[k] + col (masked past nr, so
-// the columns beyond are zero as in a packed edge panel). The same FMAs in the same order.
+// B read in place: k's 32 values start at brow[k] + col (masked past nr, so the columns beyond
+// are zero as in a packed edge panel). The same FMAs in the same order as micro_kernel.
 template <int R, bool kFull>
 void micro_kernel_direct(int64_t kc, const float* __restrict a, const float* const* brow,
                          int64_t col, float* c, int64_t ldc, int64_t nr, float alpha, float beta,
                          const float* bias) {
-  __m512 acc0[R], acc1[R];
-  start_tile<R>(acc0, acc1, c, ldc);
   const __mmask16 m0 = lanes(nr), m1 = lanes(nr - 16);
-  for (int64_t k = 0; k < kc; ++k, a += kMR) {
-    const float* b = brow[k] + col;
-    const __m512 b0 = kFull ? _mm512_loadu_ps(b) : _mm512_maskz_loadu_ps(m0, b);
-    const __m512 b1 = kFull ? _mm512_loadu_ps(b + 16) : _mm512_maskz_loadu_ps(m1, b + 16);
-#pragma GCC unroll 14
-    for (int i = 0; i < R; ++i) {
-      const __m512 ai = _mm512_set1_ps(a[i]);
-      acc0[i] = _mm512_fmadd_ps(ai, b0, acc0[i]);
-      acc1[i] = _mm512_fmadd_ps(ai, b1, acc1[i]);
-    }
-  }
-  store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta, bias);
+  tile_product<R>(
+      kc, a,
+      [=](int64_t k) {
+        const float* b = brow[k] + col;
+        return kFull ? BRow{_mm512_loadu_ps(b), _mm512_loadu_ps(b + 16)}
+                     : BRow{_mm512_maskz_loadu_ps(m0, b), _mm512_maskz_loadu_ps(m1, b + 16)};
+      },
+      c, ldc, nr, alpha, beta, bias);
 }
 
 using DirectKernel = void (*)(int64_t, const float*, const float* const*, int64_t, float*,
@@ -179,10 +192,12 @@ template <bool kFull>
 struct DirectKernels {
   static constexpr DirectKernel table[kMR + 1] = {
       nullptr,
-      micro_kernel_direct<1, kFull>,  micro_kernel_direct<2, kFull>,  micro_kernel_direct<3, kFull>,
-      micro_kernel_direct<4, kFull>,  micro_kernel_direct<5, kFull>,  micro_kernel_direct<6, kFull>,
-      micro_kernel_direct<7, kFull>,  micro_kernel_direct<8, kFull>,  micro_kernel_direct<9, kFull>,
-      micro_kernel_direct<10, kFull>, micro_kernel_direct<11, kFull>, micro_kernel_direct<12, kFull>,
+      micro_kernel_direct<1, kFull>,  micro_kernel_direct<2, kFull>,
+      micro_kernel_direct<3, kFull>,  micro_kernel_direct<4, kFull>,
+      micro_kernel_direct<5, kFull>,  micro_kernel_direct<6, kFull>,
+      micro_kernel_direct<7, kFull>,  micro_kernel_direct<8, kFull>,
+      micro_kernel_direct<9, kFull>,  micro_kernel_direct<10, kFull>,
+      micro_kernel_direct<11, kFull>, micro_kernel_direct<12, kFull>,
       micro_kernel_direct<13, kFull>, micro_kernel_direct<14, kFull>};
 };
 
@@ -219,6 +234,8 @@ void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, flo
 }
 
 #else  // no AVX-512: never called (kHaveGemmAvx512 is false)
+
+int64_t gemm_direct_max_m() { return 0; }
 
 bool gemm_avx512_covers(int64_t, int64_t) { return false; }
 

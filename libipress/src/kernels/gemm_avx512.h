@@ -9,8 +9,11 @@
 // two B vectors per k) updates C tile by tile. Edge tiles use the same k order (fewer rows,
 // masked columns), and the K blocking depends on K alone, so every C element is the same
 // float sum in the same order whatever the thread count or tile position: results are identical
-// for any thread count. Threads (nt >= 1, OpenMP) split C's larger dimension into contiguous
-// blocks, each thread packing its own panels (no barriers, no shared scratch).
+// for any thread count. Products with few rows (M <= 96; IPRESS_GEMM_DIRECT_MAX_M sets the
+// bound, 0 turns it off, for benchmarks) read an untransposed op(B) in place instead of packing
+// it (a packed B block would be reused by only M rows): the same sums, the same bits.
+// Threads (nt >= 1, OpenMP) split C's larger dimension into contiguous blocks, each thread
+// packing its own panels (no barriers, no shared scratch).
 #include <cstdint>
 
 namespace ipress::kernels::detail {
@@ -20,6 +23,11 @@ constexpr bool kHaveGemmAvx512 = true;
 #else
 constexpr bool kHaveGemmAvx512 = false;
 #endif
+
+/// The most rows (M) for which the products read an untransposed op(B) in place instead of
+/// packing it (InPlaceB in gemm_blocking.h): 96, or IPRESS_GEMM_DIRECT_MAX_M (benchmarks; 0
+/// turns it off). 0 on builds without AVX-512.
+int64_t gemm_direct_max_m();
 
 /// True when gemm_avx512 handles this shape (AVX-512 build, M >= 2 and N >= 2: single rows or
 /// columns are matrix-vector products, left to Eigen's GEMV).

@@ -24,6 +24,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "gemm_avx512.h"
+
 #if defined(__AVX512F__)
 #include <immintrin.h>
 // GCC 12's unpack/shuffle intrinsics start from _mm512_undefined_ps(), which -Wmaybe-uninitialized
@@ -149,12 +151,13 @@ inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], cons
   }
 }
 
-/// The serial product on rows [m0, m1) x columns [n0, n1) of C. pack_b(kc, nc, pc, jc, dst)
-/// packs op(B) rows [pc, pc + kc) x columns [jc, jc + nc) into P's kNR-column panels.
-template <class P, class PackB>
-void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
-                float alpha, const float* A, int64_t lda, const PackB& pack_b, float beta,
-                const float* bias, float* C, int64_t ldc) {
+/// The serial product on rows [m0, m1) x columns [n0, n1) of C, with op(B)'s (kc x nc) blocks
+/// from b: b.reserve(kc_max, nc_max) once, then per block b.load(kc, nc, pc, jc) and, per
+/// micro-tile, b.kernel(mr, kd, a, jr, c, ldc, nr, alpha, beta, bias) (P::kernel on its panel).
+template <class P, class BSource>
+void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
+                     float alpha, const float* A, int64_t lda, BSource& b, float beta,
+                     const float* bias, float* C, int64_t ldc) {
   // K blocks depend on K only (balanced depth <= kKC): the per-element sum order is fixed.
   const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
   const int64_t rows = m1 - m0;
@@ -163,7 +166,7 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
   const int64_t cols = n1 - n0;
   const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, P::kNC)), P::kNR) * P::kNR;
   using T = typename P::Packed;
-  T* bp = scratch<T>(0, static_cast<std::size_t>(P::depth(kc_max) * nc_max));
+  b.reserve(kc_max, nc_max);
   T* ap = scratch<T>(1, static_cast<std::size_t>(P::depth(kc_max) * mc_max));
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
@@ -171,7 +174,7 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
       const int64_t kc = std::min(kc_max, K - pc), kd = P::depth(kc);
       const float beta_k = pc == 0 ? beta : 1.0f;
       const float* bias_k = pc == 0 && bias ? bias + jc : nullptr;
-      pack_b(kc, nc, pc, jc, bp);
+      b.load(kc, nc, pc, jc);
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
         P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
@@ -179,8 +182,8 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
           const int64_t nr = std::min<int64_t>(P::kNR, nc - jr);
           for (int64_t ir = 0; ir < mc; ir += P::kMR) {
             const int mr = static_cast<int>(std::min<int64_t>(P::kMR, mc - ir));
-            P::kernel(mr, kd, ap + ir * kd, bp + jr * kd, C + (ic + ir) * ldc + jc + jr, ldc, nr,
-                      alpha, beta_k, bias_k ? bias_k + jr : nullptr);
+            b.kernel(mr, kd, ap + ir * kd, jr, C + (ic + ir) * ldc + jc + jr, ldc, nr, alpha,
+                     beta_k, bias_k ? bias_k + jr : nullptr);
           }
         }
       }
@@ -188,57 +191,58 @@ void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, in
   }
 }
 
-/// The serial product on rows [m0, m1) x columns [n0, n1) of C with op(B) read in place: row k
-/// of op(B) starts at start(k) (N contiguous floats), so its (kc x nc) block is not packed; the
-/// micro-kernel loads each k's 32 floats from there (P::kernel_direct). Only op(A) is packed.
-/// The K and M blocking, the k order and the epilogue are gemm_block's, so C is the same bit
-/// for bit. Pays when M is small: a packed B block is reused by only M rows, so packing it costs
-/// a third of the product at M = 64 (conv forwards with few output channels).
+/// op(B) packed: pack_b(kc, nc, pc, jc, dst) packs op(B) rows [pc, pc + kc) x columns
+/// [jc, jc + nc) into P's kNR-column panels.
+template <class P, class PackB>
+struct PackedB {
+  const PackB& pack_b;
+  typename P::Packed* bp = nullptr;
+  void reserve(int64_t kc_max, int64_t nc_max) {
+    bp = scratch<typename P::Packed>(0, static_cast<std::size_t>(P::depth(kc_max) * nc_max));
+  }
+  void load(int64_t kc, int64_t nc, int64_t pc, int64_t jc) { pack_b(kc, nc, pc, jc, bp); }
+  void kernel(int mr, int64_t kd, const typename P::Packed* a, int64_t jr, float* c, int64_t ldc,
+              int64_t nr, float alpha, float beta, const float* bias) const {
+    P::kernel(mr, kd, a, bp + jr * kd, c, ldc, nr, alpha, beta, bias);
+  }
+};
+
+/// op(B) read in place: row k of op(B) starts at start(k) (N contiguous floats), so a block is
+/// not packed; P::kernel_direct loads each k's 32 floats from there. The blocking, the k order
+/// and the epilogue are the packed product's, so C is the same bit for bit. Pays when M is
+/// small: a packed B block is reused by only M rows, so packing it costs a third of the product
+/// at M = 64 (conv forwards with few output channels).
 template <class P, class Start>
-void gemm_block_direct(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
-                       float alpha, const float* A, int64_t lda, const Start& start, float beta,
-                       const float* bias, float* C, int64_t ldc) {
-  const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
-  const int64_t rows = m1 - m0;
-  const int64_t mc_max = std::min(ceil_div(ceil_div(rows, ceil_div(rows, P::kMC)), P::kMR) * P::kMR,
-                                  ceil_div(rows, P::kMR) * P::kMR);
-  const int64_t cols = n1 - n0;
-  const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, P::kNC)), P::kNR) * P::kNR;
-  float* ap = scratch<float>(1, static_cast<std::size_t>(kc_max * mc_max));
-  thread_local std::vector<const float*> brow;
-  brow.resize(static_cast<std::size_t>(kc_max));
-  for (int64_t jc = n0; jc < n1; jc += nc_max) {
-    const int64_t nc = std::min(nc_max, n1 - jc);
-    for (int64_t pc = 0; pc < K; pc += kc_max) {
-      const int64_t kc = std::min(kc_max, K - pc);
-      const float beta_k = pc == 0 ? beta : 1.0f;
-      const float* bias_k = pc == 0 && bias ? bias + jc : nullptr;
-      for (int64_t k = 0; k < kc; ++k) brow[static_cast<std::size_t>(k)] = start(pc + k) + jc;
-      for (int64_t ic = m0; ic < m1; ic += mc_max) {
-        const int64_t mc = std::min(mc_max, m1 - ic);
-        P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
-        for (int64_t jr = 0; jr < nc; jr += P::kNR) {
-          const int64_t nr = std::min<int64_t>(P::kNR, nc - jr);
-          for (int64_t ir = 0; ir < mc; ir += P::kMR) {
-            const int mr = static_cast<int>(std::min<int64_t>(P::kMR, mc - ir));
-            P::kernel_direct(mr, kc, ap + ir * kc, brow.data(), jr, C + (ic + ir) * ldc + jc + jr,
-                             ldc, nr, alpha, beta_k, bias_k ? bias_k + jr : nullptr);
-          }
-        }
-      }
-    }
+struct InPlaceB {
+  const Start& start;
+  std::vector<const float*>* rows = nullptr;
+  void reserve(int64_t kc_max, int64_t) {
+    thread_local std::vector<const float*> starts;
+    starts.resize(static_cast<std::size_t>(kc_max));
+    rows = &starts;
   }
-}
+  void load(int64_t kc, int64_t, int64_t pc, int64_t jc) {
+    for (int64_t k = 0; k < kc; ++k) (*rows)[static_cast<std::size_t>(k)] = start(pc + k) + jc;
+  }
+  void kernel(int mr, int64_t kc, const float* a, int64_t jr, float* c, int64_t ldc, int64_t nr,
+              float alpha, float beta, const float* bias) const {
+    P::kernel_direct(mr, kc, a, rows->data(), jr, c, ldc, nr, alpha, beta, bias);
+  }
+};
 
-/// Whether gemm_threaded_starts reads an untransposed op(B) in place (gemm_block_direct)
-/// instead of packing it: when C has few rows. IPRESS_GEMM_DIRECT_MAX_M overrides the bound
-/// (benchmarks; 0 turns it off).
-int64_t gemm_direct_max_m();
+/// The serial product with op(B) from pack_b (PackedB).
+template <class P, class PackB>
+void gemm_block(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t K,
+                float alpha, const float* A, int64_t lda, const PackB& pack_b, float beta,
+                const float* bias, float* C, int64_t ldc) {
+  PackedB<P, PackB> b{pack_b};
+  gemm_block_with<P>(trans_a, m0, m1, n0, n1, K, alpha, A, lda, b, beta, bias, C, ldc);
+}
 
 /// The product on nt threads: C's larger dimension split (edges on whole micro-tiles) into one
 /// contiguous block per thread, each packing its own panels (no barriers, no shared scratch).
 /// block(m0, m1, n0, n1) runs the serial product on that part of C (gemm_block or
-/// gemm_block_direct; called concurrently, so its operands must only be read).
+/// gemm_block_with an in-place B; called concurrently, so its operands must only be read).
 template <class P, class Block>
 void gemm_threaded_split(int nt, int64_t M, int64_t N, const Block& block) {
   const bool split_n = N >= M;
@@ -282,8 +286,8 @@ void gemm_threaded_starts(int nt, bool trans_a, bool trans_b, int64_t M, int64_t
   if constexpr (P::kDirectB) {
     if (!trans_b && M <= gemm_direct_max_m()) {
       gemm_threaded_split<P>(nt, M, N, [&](int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
-        gemm_block_direct<P>(trans_a, m0, m1, n0, n1, K, alpha, A, lda, start, beta, bias, C,
-                             ldc);
+        InPlaceB<P, Start> b{start};
+        gemm_block_with<P>(trans_a, m0, m1, n0, n1, K, alpha, A, lda, b, beta, bias, C, ldc);
       });
       return;
     }

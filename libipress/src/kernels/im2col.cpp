@@ -117,6 +117,13 @@ void im2col_same_width(const ColGeom& g, const float* x, float* col, int64_t ld,
 
 }  // namespace
 
+void copy_strided(float* d, const float* s, int64_t n, int64_t stride) {
+  if (n <= 0) return;
+  if (stride == 1) std::memcpy(d, s, sizeof(float) * n);
+  else if (stride == 2) copy_stride2(d, s, n);
+  else for (int64_t o = 0; o < n; ++o) d[o] = s[o * stride];
+}
+
 void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1,
             int64_t p0, int64_t p1) {
   if (p1 <= p0) return;

@@ -32,6 +32,9 @@ inline Conv2dShape as_2d(const Conv1dShape& s) {
   return t;
 }
 
+/// d[o] = s[o * stride] for o < n (AVX-512 permutes for stride 2); reads s[0 .. (n-1)*stride].
+void copy_strided(float* d, const float* s, int64_t n, int64_t stride);
+
 /// Fills the column matrix for channels [c0, c1) of x (C,H,W) and output columns [p0, p1)
 /// (column p goes to col[row*ld + p - p0]).
 void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1,
