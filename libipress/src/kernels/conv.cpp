@@ -1,6 +1,7 @@
 // Fast convolutions: im2col + gemm; stride-1 convolutions with wide outputs pack the GEMM's
 // panels from a zero-padded copy of the image instead (forward and weight gradient,
-// uses_padded_rows).
+// uses_padded_rows), and forwards with few output channels read that copy (in stride x stride
+// phase planes for strided kernels) in place at narrower widths too (uses_padded_rows_forward).
 // Batching: images are processed in groups of bg so that each gemm has about kTargetCols output
 // columns (deep ResNet stages have only 63-252 output pixels per image, too few for an
 // efficient gemm on their own). Threading: when the groups split evenly over the threads, the
@@ -13,7 +14,6 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <cstdlib>
 #include <cstring>
 #include <vector>
 
@@ -99,10 +99,10 @@ bool uses_padded_rows(const ColGeom& g, int64_t cout) {
 // over the column matrix's rows, whose values at the real columns are im2col's, so it gives
 // im2col's bits (tested); the weight gradient sums over the columns, junk ones included, so
 // it keeps the rule above and its bits. Used when the product reads its B operand in place
-// (float32, cout <= gemm_direct_max_m(): no copy of the column matrix at all; with more output channels
-// the product packs B anyway, and im2col's grouped images, which have no junk columns, were
-// faster in bm_conv), the junk columns are at most 1/8 of them and an image has at least 256
-// columns; not for 1x1 kernels (their im2col is a strided copy).
+// (float32, cout <= gemm_direct_max_m(): no copy of the column matrix at all; with more output
+// channels the product packs B anyway, and im2col's grouped images, which have no junk
+// columns, were faster in bm_conv), the junk columns are at most 1/8 of them and an image has
+// at least 256 columns; not for 1x1 kernels (their im2col is a strided copy).
 bool uses_padded_rows_forward(const ColGeom& g, int64_t cout) {
   if (uses_padded_rows(g, cout)) return true;
   if (!detail::kHaveGemmAvx512 || g.sh != g.sw || g.kh * g.kw == 1 || cout < 2 ||

@@ -12,7 +12,10 @@
 //   static void pack_columns(kc, nc, column, Packed* dst)   the same panels of op(B) columns
 //     j < nc starting at column(j) (kc floats each);
 //   static void kernel(mr, kc, const Packed* a, const Packed* b, float* c, ldc, nr, alpha, beta,
-//                      bias)   store_tile's epilogue.
+//                      bias)   store_tile's epilogue;
+//   kDirectB: whether op(B) can be read in place (InPlaceB), and then
+//   static void kernel_direct(mr, kc, const Packed* a, const float* const* brow, col, c, ldc,
+//                             nr, alpha, beta, bias)   k's values at brow[k] + col.
 // bias (optional, N values, with beta == 0): C = alpha * op(A) op(B) + bias[j] on column j, added
 // in the first K block's epilogue, the value of filling C with the bias and running beta = 1.
 // Determinism: the K blocks depend on K alone and every C element is summed in the same k order
