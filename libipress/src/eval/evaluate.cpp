@@ -138,7 +138,8 @@ EvaluationSummary evaluate_checkpoint(EvaluateOptions options, const std::string
                 "; policies are written by `ipress train-policy`)");
   const diffusion::PolicyConfig config = diffusion::PolicyConfig::from_json(meta.model_config);
   const std::string ast_path = resolve_ast(path, meta, config, ast_given);
-  options.policy_identity = data::file_content_hash(path) + (ast_path.empty() ? "" : " ast " + data::file_content_hash(ast_path));
+  options.policy_identity =
+      policy_identity(data::file_content_hash(path), ast_path.empty() ? "" : data::file_content_hash(ast_path));
   if (config.action_dim != 3) throw Error(path + ": action_dim " + std::to_string(config.action_dim) + ", expected 3");
   options.cell.image_height = static_cast<int>(config.image_height);
   options.cell.image_width = static_cast<int>(config.image_width);

@@ -15,6 +15,7 @@
 #include "ipress/data/dataset.h"
 #include "ipress/data/hdf5.h"
 #include "ipress/eval/force_plot.h"
+#include "ipress/eval/rollouts.h"
 #include "ipress/eval/sweep_plot.h"
 
 namespace ipress::eval {
@@ -68,14 +69,11 @@ FileContents read_file(const std::string& path, data::EpisodeKind expected) {
   if (expected == data::EpisodeKind::Rollouts) {
     r.input = data::score_policy_input(reader);
     if (data.has_attr("training_seed")) r.training_seed = data.attr_string("training_seed");
-    // the AST's content hash, from the evaluation's identity ("policy": "<hash> ast <hash>")
+    // the AST's content hash, from the evaluation's identity (its "policy", eval/rollouts.h)
     if (data.has_attr("run_identity")) {
       const json id = json::parse(data.attr_string("run_identity"), nullptr, /*allow_exceptions=*/false);
-      if (id.is_object() && id.contains("policy") && id["policy"].is_string()) {
-        const std::string pol = id["policy"].get<std::string>();
-        const size_t at = pol.find(" ast ");
-        if (at != std::string::npos) r.ast_hash = pol.substr(at + 5);
-      }
+      if (id.is_object() && id.contains("policy") && id["policy"].is_string())
+        r.ast_hash = identity_ast_hash(id["policy"].get<std::string>());
     }
     if (data.has_attr("condition")) r.condition = data.attr_string("condition");
     if (data.has_attr("seed")) r.eval_seed = data.attr_uint("seed");

@@ -96,7 +96,19 @@ void write_evaluation_attrs(data::h5::Group d, const EvaluateOptions& opt, int64
   }
 }
 
+constexpr const char* kAstSeparator = " ast ";
+
 }  // namespace
+
+std::string policy_identity(const std::string& policy_hash, const std::string& ast_hash) {
+  return ast_hash.empty() ? policy_hash : policy_hash + kAstSeparator + ast_hash;
+}
+
+std::string identity_ast_hash(const std::string& identity) {
+  const std::string sep = kAstSeparator;
+  const size_t at = identity.find(sep);
+  return at == std::string::npos ? std::string() : identity.substr(at + sep.size());
+}
 
 EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactory& factory) {
   const auto t0 = std::chrono::steady_clock::now();

@@ -100,6 +100,13 @@ struct EvaluationSummary {
   double seconds = 0;                    // wall time (printed only)
 };
 
+/// The policy identity evaluate_checkpoint records (EvaluateOptions::policy_identity, /data
+/// run_identity's "policy"): the checkpoint's content hash, then " ast " and the AST's when the
+/// policy hears one.
+std::string policy_identity(const std::string& policy_hash, const std::string& ast_hash);
+/// The AST's content hash in such an identity ("" when it names none).
+std::string identity_ast_hash(const std::string& identity);
+
 /// Runs the rollouts and writes options.out: crash-safe and resumable (data/episode_store.h; each
 /// rollout a part as soon as it ends, the file assembled when all have).
 EvaluationSummary evaluate_policy(const EvaluateOptions& options, const PolicyFactory& factory);
