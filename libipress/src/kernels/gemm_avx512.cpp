@@ -10,8 +10,10 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <string>
 
 #include "gemm_blocking.h"
+#include "ipress/base/error.h"
 
 namespace ipress::kernels::detail {
 
@@ -213,7 +215,13 @@ void Fp32Panels::kernel_direct(int mr, int64_t kc, const float* a, const float* 
 int64_t gemm_direct_max_m() {
   static const int64_t bound = [] {
     const char* v = std::getenv("IPRESS_GEMM_DIRECT_MAX_M");
-    return v ? std::atoll(v) : int64_t(96);
+    if (v == nullptr) return int64_t(96);
+    char* end = nullptr;
+    const long long m = std::strtoll(v, &end, 10);
+    if (end == v || *end != '\0' || m < 0)
+      throw Error(std::string("IPRESS_GEMM_DIRECT_MAX_M: expected a row count >= 0 ") +
+                  "(0: always pack B), got '" + v + "'");
+    return static_cast<int64_t>(m);
   }();
   return bound;
 }

@@ -26,7 +26,8 @@ constexpr bool kHaveGemmAvx512 = false;
 
 /// The most rows (M) for which the products read an untransposed op(B) in place instead of
 /// packing it (InPlaceB in gemm_blocking.h): 96, or IPRESS_GEMM_DIRECT_MAX_M (benchmarks; 0
-/// turns it off). 0 on builds without AVX-512.
+/// turns it off; anything but an integer >= 0 throws ipress::Error naming the variable). 0 on
+/// builds without AVX-512.
 int64_t gemm_direct_max_m();
 
 /// True when gemm_avx512 handles this shape (AVX-512 build, M >= 2 and N >= 2: single rows or
