@@ -126,20 +126,20 @@ void conv1d_forward_bf16(const Conv1dShape& s, const float* x, const Bf16ConvWei
   const int64_t ol = s.out_l(), depth = s.c_in * s.k, kp = w.depth_padded;
   const detail::ColGeom g = detail::geom(detail::as_2d(s));
   float* col = detail::workspace(detail::Slot::kCol, static_cast<size_t>(depth * ol));
-  thread_local std::vector<uint16_t> bt;  // (workspace buffers hold floats)
-  bt.resize(static_cast<size_t>(ol * kp));
+  thread_local std::vector<uint16_t> bt_buffer;  // (workspace buffers hold floats)
+  uint16_t* const bt = detail::line_aligned(bt_buffer, static_cast<size_t>(ol * kp));
   static constexpr auto table = rows_table(std::make_index_sequence<kMaxPositions>{});
   const RowsFn rows = table[static_cast<size_t>(ol - 1)];
   const int nt = detail::threads_for(2.0 * double(s.c_out) * double(kp) * double(ol), 1.0e6);
   for (int64_t img = 0; img < s.n; ++img) {
     detail::im2col(g, x + img * s.c_in * s.l, col, ol, 0, s.c_in);
     for (int64_t n = 0; n < ol; ++n) {
-      uint16_t* b = bt.data() + n * kp;
+      uint16_t* b = bt + n * kp;
       for (int64_t d = 0; d < depth; ++d) b[d] = to_bf16(col[static_cast<size_t>(d * ol + n)]);
       std::fill(b + depth, b + kp, uint16_t(0));
     }
     float* yi = y + img * s.c_out * ol;
-    const uint16_t* btp = bt.data();
+    const uint16_t* btp = bt;
     if (nt <= 1) {
       rows(0, s.c_out, w, btp, bias, yi);
       continue;

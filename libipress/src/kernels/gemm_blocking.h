@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "gemm_avx512.h"
+#include "workspace.h"
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -52,10 +53,7 @@ template <class T>
 T* scratch(int slot, std::size_t n) {
   static_assert(sizeof(T) == 4, "scratch holds 32-bit elements");
   thread_local std::vector<T> buffers[2];
-  std::vector<T>& b = buffers[slot];
-  if (b.size() < n + 16) b.resize(n + 16);
-  const auto p = reinterpret_cast<std::uintptr_t>(b.data());
-  return reinterpret_cast<T*>((p + 63) & ~static_cast<std::uintptr_t>(63));
+  return line_aligned(buffers[slot], n);
 }
 
 /// r[c] lane i becomes r[i] lane c: a 16x16 block of 32-bit elements transposed in registers

@@ -5,6 +5,8 @@
 #include <utility>
 #include <vector>
 
+#include "workspace.h"
+
 #if defined(__AVX512F__)
 #include <immintrin.h>
 #endif
@@ -97,9 +99,10 @@ void small_n(bool trans_a, int64_t M, int64_t K, float alpha, const float* A, in
     return;
   }
   const int64_t kp = (K + 15) / 16 * 16;
+  // On a cache line, so that no bt load splits two lines (they took this kernel from 23 to
+  // 13 GB/s of A, the batch-1 U-Net's weights; bench/RESULTS.md, session 24).
   thread_local std::vector<float> bt_buffer;
-  if (bt_buffer.size() < static_cast<size_t>(N * kp)) bt_buffer.resize(static_cast<size_t>(N * kp));
-  float* bt = bt_buffer.data();
+  float* bt = line_aligned(bt_buffer, static_cast<size_t>(N * kp));
   for (int n = 0; n < N; ++n) {
     for (int64_t k = 0; k < K; ++k) bt[n * kp + k] = B[k * ldb + n];
     std::fill(bt + n * kp + K, bt + (n + 1) * kp, 0.0f);
