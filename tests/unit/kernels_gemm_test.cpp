@@ -51,6 +51,29 @@ TEST(KernelsGemm, FewColumnsMatchNaive) {
   run_case(true, false, {1024, 4, 256}, 0.5f, 0.25f, 1, seed++);   // an up-sampling conv-transpose
 }
 
+// The few-columns kernel sums each element in its own accumulator, in k order: the bits of an
+// element do not depend on its row block, its column group or the block height, so every element
+// of an (M, N) product equals the (1, 1) product of its row and column, bit for bit. M covers
+// each block remainder (blocks of 6-8 rows), N both column groups (N > 4 runs columns 0-3 and
+// then 4..N-1), K with and without a 16-tail, alpha and beta != 0.
+TEST(KernelsGemm, FewColumnsSumEachElementAlone) {
+  uint64_t seed = 300;
+  for (int64_t N = 1; N <= 8; ++N)
+    for (int64_t M : {1, 5, 7, 8, 13, 50})
+      for (int64_t K : {5, 37, 64}) {
+        const auto A = random_vec(M * K, seed++), B = random_vec(K * N, seed++);
+        const auto C0 = random_vec(M * N, seed++);
+        std::vector<float> C = C0;
+        gemm(false, false, M, N, K, -0.5f, A.data(), K, B.data(), N, 0.25f, C.data(), N);
+        std::vector<float> alone = C0;
+        for (int64_t i = 0; i < M; ++i)
+          for (int64_t j = 0; j < N; ++j)
+            gemm(false, false, 1, 1, K, -0.5f, A.data() + i * K, K, B.data() + j, N, 0.25f,
+                 &alone[static_cast<size_t>(i * N + j)], 1);
+        ASSERT_TRUE(test::bitwise_equal(C, alone)) << "M " << M << " N " << N << " K " << K;
+      }
+}
+
 // The few-columns path with beta == 0 must not read C either (NaN in C stays out of the result).
 TEST(KernelsGemm, FewColumnsBetaZeroIgnoresGarbage) {
   const int64_t M = 21, N = 7, K = 9;

@@ -18,7 +18,9 @@ namespace {
 
 // Not transposed, A (M, K): C[m, n] = dot(A[m, :], B[:, n]). B is first copied transposed into
 // bt (N, kp), kp = K rounded up to 16 with zero padding, so both operands stream along k: R rows
-// of A share each bt load, N * R accumulators (<= 16 registers), one horizontal sum per element.
+// of A share each bt load, N * R accumulators, one horizontal sum per element. Each element's
+// sum is its own accumulator's, in k order, whatever R and the element's row block or column
+// group: blocking changes the speed, never the bits.
 template <int N, int R>
 void dot_rows(int64_t m0, int64_t K, int64_t kp, float alpha, const float* A, int64_t lda,
               const float* bt, float beta, float* C, int64_t ldc) {
@@ -107,10 +109,23 @@ void small_n(bool trans_a, int64_t M, int64_t K, float alpha, const float* A, in
     for (int64_t k = 0; k < K; ++k) bt[n * kp + k] = B[k * ldb + n];
     std::fill(bt + n * kp + K, bt + (n + 1) * kp, 0.0f);
   }
-  constexpr int R = N <= 4 ? 4 : N <= 8 ? 2 : 1;
+  // A streams from memory (a batch-1 U-Net's weights), so the blocks are as tall as the 32
+  // registers allow: R x W accumulators, R rows of A and one bt vector. Past 4 columns a block of
+  // rows makes two passes, columns 0-3 and then 4..N-1, the second reading its rows of A from L2:
+  // one pass of 8 columns holds only 2-3 rows and reloads all of bt from L2 for every 2 rows of A.
+  // Measured on this machine (M 1024, K 5120, 64-byte aligned): 4 columns 19-20 GB/s of A with 4
+  // rows, 24 with 6; 8 columns 10-11 GB/s in one pass of 2-3 rows, 18 in two passes of 6.
+  constexpr int W0 = N <= 4 ? N : 4, W1 = N - W0;
+  constexpr int R = N == 1 || N == 2 ? 8 : N == 3 ? 7 : 6;
   int64_t m = 0;
-  for (; m + R <= M; m += R) dot_rows<N, R>(m, K, kp, alpha, A, lda, bt, beta, C, ldc);
-  for (; m < M; ++m) dot_rows<N, 1>(m, K, kp, alpha, A, lda, bt, beta, C, ldc);
+  for (; m + R <= M; m += R) {
+    dot_rows<W0, R>(m, K, kp, alpha, A, lda, bt, beta, C, ldc);
+    if constexpr (W1 > 0) dot_rows<W1, R>(m, K, kp, alpha, A, lda, bt + W0 * kp, beta, C + W0, ldc);
+  }
+  for (; m < M; ++m) {
+    dot_rows<W0, 1>(m, K, kp, alpha, A, lda, bt, beta, C, ldc);
+    if constexpr (W1 > 0) dot_rows<W1, 1>(m, K, kp, alpha, A, lda, bt + W0 * kp, beta, C + W0, ldc);
+  }
 }
 
 using Fn = void (*)(bool, int64_t, int64_t, float, const float*, int64_t, const float*, int64_t,
