@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <map>
 #include <set>
 
 #include "ipress/base/error.h"
@@ -159,6 +161,46 @@ TEST(Unet1d, FilmSplitEqualsUnsplitForward) {
       EXPECT_LE(max_diff, 1e-5 * max_ref) << "scale " << scale << " t " << t;
     }
   }
+}
+
+// precompute_global (no autograd) reads each FiLM weight's global half in place instead of
+// copying it out with narrow: its global terms are linear() on narrow's copy bit for bit, at
+// batch 1 (a single-row product) and 3, with FiLM scale and without. The cache's blocks are in
+// down, mid, up order, each level's two residual blocks in turn.
+TEST(Unet1d, FilmSplitInPlaceEqualsNarrowedLinear) {
+  for (bool scale : {true, false})
+    for (int64_t batch : {1, 3}) {
+      Generator gen(7);
+      auto o = small_options();
+      o.cond_predict_scale = scale;
+      nn::ConditionalUnet1D unet(o, gen);
+      const Tensor g = randn({batch, 6}, gen);
+      const auto cache = unet.precompute_global(g);
+      std::map<std::string, Tensor> params;
+      for (const auto& [name, p] : unet.named_parameters()) params[name] = p;
+      std::vector<std::string> blocks;
+      for (const char* part : {"down_modules", "up_modules"}) {
+        const size_t levels = std::string(part) == "down_modules" ? o.down_dims.size() : o.down_dims.size() - 1;
+        for (size_t l = 0; l < levels; ++l)
+          for (int r = 0; r < 2; ++r) blocks.push_back(std::string(part) + "." + std::to_string(l) + "." + std::to_string(r));
+        if (std::string(part) == "down_modules")
+          for (int m = 0; m < 2; ++m) blocks.push_back("mid_modules." + std::to_string(m));
+      }
+      ASSERT_EQ(cache.blocks.size(), blocks.size());
+      NoGradGuard no_grad;
+      const Tensor mg = mish(g);
+      const int64_t step = o.diffusion_step_embed_dim;
+      for (size_t i = 0; i < blocks.size(); ++i) {
+        const Tensor& w = params.at(blocks[i] + ".cond_encoder.1.weight");
+        const Tensor& b = params.at(blocks[i] + ".cond_encoder.1.bias");
+        const std::vector<float> ref = linear(mg, narrow(w, 1, step, w.dim(1) - step), b).to_vector();
+        const std::vector<float> got = cache.blocks[i].global_term.to_vector();
+        ASSERT_EQ(ref.size(), got.size()) << blocks[i];
+        EXPECT_EQ(std::memcmp(ref.data(), got.data(), ref.size() * sizeof(float)), 0)
+            << blocks[i] << " batch " << batch << " scale " << scale;
+        EXPECT_GT(*std::max_element(ref.begin(), ref.end()), 0.0f);
+      }
+    }
 }
 
 TEST(Unet1d, FilmSplitErrors) {

@@ -8,6 +8,7 @@
 #include "ipress/base/error.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/activation.h"
 
 namespace ipress::nn {
@@ -86,7 +87,18 @@ ConditionalResidualBlock1D::FilmSplit ConditionalResidualBlock1D::split_film(con
                 std::to_string(step_dim) + " for global condition " + shape_str(mish_global));
   FilmSplit split;
   split.step_weight = narrow(w, 1, 0, step_dim);
-  split.global_term = linear(mish_global, narrow(w, 1, step_dim, global_dim), cond_linear_->bias);
+  const Tensor& bias = cond_linear_->bias;
+  if (grad_enabled() || !bias.defined()) {
+    split.global_term = linear(mish_global, narrow(w, 1, step_dim, global_dim), bias);
+    return split;
+  }
+  // Without autograd the global half is read in place (row stride step_dim + global_dim): the
+  // product linear() runs on narrow's copy, without copying the bulk of the weight (95 MB per
+  // act for the paper U-Net).
+  const int64_t rows = mish_global.dim(0), outf = w.dim(0);
+  split.global_term = empty({rows, outf});
+  kernels::gemm_bias(false, true, rows, outf, global_dim, 1.f, mish_global.data(), global_dim,
+                     w.data() + step_dim, w.dim(1), bias.data(), split.global_term.data(), outf);
   return split;
 }
 
