@@ -13,6 +13,7 @@
 #include "ipress/base/error.h"
 #include "ipress/base/progress.h"
 #include "ipress/base/rng.h"
+#include "ipress/base/threads.h"
 #include "ipress/base/worker_pool.h"
 #include "ipress/data/dataset.h"
 #include "ipress/base/dist.h"
@@ -167,6 +168,10 @@ EvaluationSummary evaluate_policy(const EvaluateOptions& opt, const PolicyFactor
   ProgressBar bar("evaluate", opt.rollouts, "rollouts", opt.progress ? ProgressBar::Mode::Auto : ProgressBar::Mode::Quiet);
   if (run.resumed > 0) bar.advance(run.resumed, false);
   const int workers = static_cast<int>(std::min<int64_t>(opt.threads, std::max<int64_t>(1, static_cast<int64_t>(run.todo.size()))));
+  // The rollouts in parallel share --threads: each one's kernels get threads / workers (the
+  // kernels' default is every core, so two workers, or the pipeline's two evaluations at once,
+  // each ran two-thread kernels on two cores). Forward kernels give the same bits on any count.
+  const ThreadCountScope kernel_threads(std::max(1, opt.threads / workers));
   std::vector<std::unique_ptr<cell::Cell>> cells(static_cast<size_t>(workers));
   std::vector<std::unique_ptr<cell::Policy>> policies(static_cast<size_t>(workers));
   int64_t done = 0, done_successes = 0;  // this attempt's, for the bar
