@@ -59,10 +59,16 @@ void dot_rows(int64_t m0, int64_t K, int64_t kp, float alpha, const float* A, in
 template <int N, int R>
 void axpy_rows(int64_t m0, int64_t mcount, int64_t K, float alpha, const float* A, int64_t lda,
                const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  // Every index of acc is a constant (the loops unrolled), so it lives in registers only: with
+  // the epilogue's loop over r left rolled, GCC kept acc in memory and stored all R x N
+  // accumulators on every k, which held this kernel to 5 GB/s of A (16 GB/s now, 2048 x 4 x 512).
   __m512 acc[R][N];
+#pragma GCC unroll 16
   for (int r = 0; r < R; ++r)
+#pragma GCC unroll 16
     for (int n = 0; n < N; ++n) acc[r][n] = _mm512_setzero_ps();
   __mmask16 mask[R];
+#pragma GCC unroll 16
   for (int r = 0; r < R; ++r) {
     const int64_t left = std::clamp<int64_t>(mcount - 16 * r, 0, 16);
     mask[r] = static_cast<__mmask16>((1u << left) - 1u);
@@ -70,21 +76,27 @@ void axpy_rows(int64_t m0, int64_t mcount, int64_t K, float alpha, const float* 
   for (int64_t k = 0; k < K; ++k) {
     const float* ak = A + k * lda + m0;
     __m512 a[R];
+#pragma GCC unroll 16
     for (int r = 0; r < R; ++r) a[r] = _mm512_maskz_loadu_ps(mask[r], ak + 16 * r);
     const float* bk = B + k * ldb;
+#pragma GCC unroll 16
     for (int n = 0; n < N; ++n) {
       const __m512 b = _mm512_set1_ps(bk[n]);
+#pragma GCC unroll 16
       for (int r = 0; r < R; ++r) acc[r][n] = _mm512_fmadd_ps(a[r], b, acc[r][n]);
     }
   }
-  alignas(64) float out[N][16];
+  alignas(64) float out[R][N][16];
+#pragma GCC unroll 16
+  for (int r = 0; r < R; ++r)
+#pragma GCC unroll 16
+    for (int n = 0; n < N; ++n) _mm512_store_ps(out[r][n], acc[r][n]);
   for (int r = 0; r < R; ++r) {
-    for (int n = 0; n < N; ++n) _mm512_store_ps(out[n], acc[r][n]);
     const int64_t rows = std::clamp<int64_t>(mcount - 16 * r, 0, 16);
     for (int64_t i = 0; i < rows; ++i) {
       float* c = C + (m0 + 16 * r + i) * ldc;
       for (int n = 0; n < N; ++n) {
-        const float v = alpha * out[n][i];
+        const float v = alpha * out[r][n][i];
         c[n] = beta == 0.0f ? v : v + beta * c[n];
       }
     }
