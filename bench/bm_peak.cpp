@@ -2,12 +2,17 @@
 // chains to hide the FMA latency on two ports. The ceiling every other bench is compared with.
 // BM_bf16_dot_peak: the same with VDPBF16PS (AVX512_BF16: two bfloat16 products per float32 lane
 // and instruction), the ceiling of MatmulPrecision::kMedium's GEMM.
+// BM_stream_read: one thread reading a 256 MiB buffer (far past the caches) in R interleaved row
+// streams of 64-byte vectors, as the few-column kernel reads a batch-1 U-Net's weights: the
+// memory ceiling of the batch-1 rows (dp_act_paper_k8_t1 reads ~2 GB of weights per act).
 // gcc 12 warns falsely inside its own _mm512_reduce_add_ps.
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <benchmark/benchmark.h>
 #include <immintrin.h>
 #include <omp.h>
+
+#include <cstdlib>
 
 namespace {
 
@@ -82,6 +87,29 @@ void BM_bf16_dot_peak(benchmark::State& state) {
   run_peak(state, bf16_dot_loop, 2.0 * 32);  // 16 lanes x 2 products, each with its addition
 }
 BENCHMARK(BM_bf16_dot_peak)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+#endif
+
+#if defined(__AVX512F__)
+// Arg: streams. The buffer is split into that many rows, read 64 bytes of each row in turn.
+void BM_stream_read(benchmark::State& state) {
+  const int streams = static_cast<int>(state.range(0));
+  const size_t bytes = size_t(256) << 20, floats = bytes / sizeof(float);
+  float* a = static_cast<float*>(std::aligned_alloc(64, bytes));
+  for (size_t i = 0; i < floats; ++i) a[i] = 1.0f;  // touched: mapped before the timing
+  const size_t row = floats / static_cast<size_t>(streams);
+  for (auto _ : state) {
+    __m512 acc[8];
+    for (int s = 0; s < 8; ++s) acc[s] = _mm512_setzero_ps();
+    for (size_t k = 0; k + 16 <= row; k += 16)
+      for (int s = 0; s < streams; ++s) acc[s] = _mm512_add_ps(acc[s], _mm512_load_ps(a + s * row + k));
+    __m512 t = acc[0];
+    for (int s = 1; s < streams; ++s) t = _mm512_add_ps(t, acc[s]);
+    benchmark::DoNotOptimize(_mm512_reduce_add_ps(t));
+  }
+  std::free(a);
+  state.counters["GBps"] = benchmark::Counter(double(bytes) * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_stream_read)->Arg(1)->Arg(4)->Arg(6)->Arg(8)->UseRealTime()->Unit(benchmark::kMillisecond);
 #endif
 
 }  // namespace

@@ -67,12 +67,14 @@ scale = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}[b["time_unit"]]
 print("%.3f" % (b["real_time"] * scale))'
 }
 
-gflops_of_json() {  # bm_peak's GFLOPS counter from Google Benchmark's JSON on stdin
+counter_of_json() {  # counter $1 of the first benchmark in Google Benchmark's JSON on stdin
   "$py" -c '
 import json, sys
 b = json.load(sys.stdin)["benchmarks"][0]
-print("%.0f" % b["GFLOPS"])'
+print("%.0f" % b[sys.argv[1]])' "$1"
 }
+
+gflops_of_json() { counter_of_json GFLOPS; }  # bm_peak's GFLOPS counter
 
 for row in $rows; do ipress_bench "$row" > /dev/null; done  # an unknown row stops here, before any run
 
@@ -82,7 +84,10 @@ for r in $(seq 1 "$rounds"); do
   fma=$("$build/bench/bm_peak" --benchmark_filter='^BM_fma_peak/2/' --benchmark_format=json 2> /dev/null | gflops_of_json)
   bf16=$("$build/bench/bm_peak" --benchmark_filter='^BM_bf16_dot_peak/2/' --benchmark_format=json 2> /dev/null |
     gflops_of_json || echo "-")
-  echo "peak                       round $r  FMA float32 $fma GFLOP/s, bfloat16 dot $bf16 GFLOP/s (2 threads)" | tee -a "$out"
+  # and the batch-1 rows' memory ceiling: one thread reading far past the caches in 6 streams
+  stream=$("$build/bench/bm_peak" --benchmark_filter='^BM_stream_read/6/' --benchmark_format=json 2> /dev/null |
+    counter_of_json GBps || echo "-")
+  echo "peak                       round $r  FMA float32 $fma GFLOP/s, bfloat16 dot $bf16 GFLOP/s (2 threads), memory read $stream GB/s (1 thread)" | tee -a "$out"
   for row in $rows; do
     read -r bin filter <<< "$(ipress_bench "$row")"
     ms=$("$build/bench/$bin" --benchmark_filter="$filter" --benchmark_format=json 2> /dev/null | ms_of_json)
