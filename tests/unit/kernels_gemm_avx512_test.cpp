@@ -200,5 +200,47 @@ TEST(KernelsGemmAvx512, FewRowsReadBInPlaceWithThePackedBits) {
       }
 }
 
+// An untransposed A is read in place by the micro-kernel (row i's k values from A + i * lda)
+// unless its row stride is a multiple of 1024 floats, where the rows would share L1 sets and A is
+// packed instead. Both must give the same bits: the same A stored with lda = K + pad (in place)
+// and with lda a multiple of 1024 (packed) give equal C, with op(B) packed from either
+// orientation, edge rows around the 14-row tile and the 336-row block, edge columns, K over one
+// and two blocks, alpha/beta, a bias, 1 and 2 threads (and the in-place one is right: check()).
+TEST(KernelsGemmAvx512, RowsOfAReadInPlaceWithThePackedBits) {
+  uint64_t seed = 3000;
+  const Shape shapes[] = {{97, 100, 29}, {350, 129, 300}, {3088 / 8, 192, 576}, {337, 33, 257},
+                          {141, 1100, 17}, {200, 40, 768}};
+  for (int nt : {1, 2})
+    for (const Shape& s : shapes)
+      for (bool tb : {false, true})
+        for (bool with_bias : {false, true}) {
+          const int64_t lda_in_place = s.K + 3, lda_packed = (s.K / 1024 + 1) * 1024;
+          const int64_t ldb = tb ? s.K : s.N;
+          const auto A = random_vec(s.M * s.K, seed++);
+          std::vector<float> a1(static_cast<size_t>(s.M * lda_in_place)), a2(static_cast<size_t>(s.M * lda_packed));
+          for (int64_t i = 0; i < s.M; ++i)
+            for (int64_t k = 0; k < s.K; ++k) {
+              a1[static_cast<size_t>(i * lda_in_place + k)] = A[static_cast<size_t>(i * s.K + k)];
+              a2[static_cast<size_t>(i * lda_packed + k)] = A[static_cast<size_t>(i * s.K + k)];
+            }
+          const auto B = random_vec((tb ? s.N : s.K) * ldb, seed++);
+          const auto bias = random_vec(s.N, seed++);
+          const auto C0 = random_vec(s.M * s.N, seed++);
+          std::vector<float> c1 = C0, c2 = C0;
+          test::with_threads(nt, [&] {
+            if (with_bias) {
+              gemm_bias(false, tb, s.M, s.N, s.K, 0.5f, a1.data(), lda_in_place, B.data(), ldb, bias.data(), c1.data(), s.N);
+              gemm_bias(false, tb, s.M, s.N, s.K, 0.5f, a2.data(), lda_packed, B.data(), ldb, bias.data(), c2.data(), s.N);
+            } else {
+              gemm(false, tb, s.M, s.N, s.K, -0.75f, a1.data(), lda_in_place, B.data(), ldb, 0.5f, c1.data(), s.N);
+              gemm(false, tb, s.M, s.N, s.K, -0.75f, a2.data(), lda_packed, B.data(), ldb, 0.5f, c2.data(), s.N);
+            }
+          });
+          EXPECT_TRUE(test::bitwise_equal(c1, c2)) << "M=" << s.M << " N=" << s.N << " K=" << s.K
+                                                    << " tb=" << tb << " bias " << with_bias << " threads " << nt;
+          check(false, tb, s, 1.0f, 0.0f, 3, seed++);
+        }
+}
+
 }  // namespace
 }  // namespace ipress::kernels

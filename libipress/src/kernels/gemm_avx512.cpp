@@ -31,6 +31,7 @@ struct Fp32Panels {
   static constexpr int64_t kMC = 336;   // max rows of an A block (24 micro-panels)
   static constexpr int64_t kNC = 1024;  // max columns of a B block (32 micro-panels)
   static constexpr bool kDirectB = true;
+  static constexpr bool kInPlaceA = true;
   static int64_t depth(int64_t kc) { return kc; }
   static void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
                      float* dst);
@@ -43,6 +44,9 @@ struct Fp32Panels {
   static void kernel_direct(int mr, int64_t kc, const float* a, const float* const* brow,
                             int64_t col, float* c, int64_t ldc, int64_t nr, float alpha,
                             float beta, const float* bias);
+  static void kernel_rows_a(int mr, int64_t kc, const float* a, int64_t lda, const float* b,
+                            float* c, int64_t ldc, int64_t nr, float alpha, float beta,
+                            const float* bias);
 };
 
 // op(B)(k, j), k < kc, j < nc in panels of kNR columns: panel p holds, for each k, the kNR
@@ -121,25 +125,30 @@ void Fp32Panels::pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, 
   }
 }
 
-// One micro-tile: acc (R x 32) = sum_k a[k*kMR + i] * op(B)(k, j) in k order, then
+// One micro-tile: acc (R x 32) = sum_k op(A)(i, k) * op(B)(k, j) in k order, then
 // C[i, j] = alpha * acc + beta * C[i, j] for i < R, j < nr (C not read when beta == 0).
-// load_b(k) gives op(B)'s 32 values of k (zero past nr).
+// load_b(k) gives op(B)'s 32 values of k (zero past nr); A is a packed panel (k's kMR values at
+// a + k * kMR, a_rows == false) or the rows of an untransposed A read in place (row i's k values
+// at a + i * lda, a_rows == true; two bases, rows 0-6 and 7-13, keep the addressing in registers).
 struct BRow {
   __m512 lo, hi;
 };
-template <int R, class LoadB>
+template <int R, bool a_rows, class LoadB>
 inline __attribute__((always_inline)) void tile_product(int64_t kc, const float* __restrict a,
-                                                        const LoadB& load_b, float* c,
-                                                        int64_t ldc, int64_t nr, float alpha,
-                                                        float beta, const float* bias) {
+                                                        int64_t lda, const LoadB& load_b,
+                                                        float* c, int64_t ldc, int64_t nr,
+                                                        float alpha, float beta,
+                                                        const float* bias) {
   __m512 acc0[R], acc1[R];
   start_tile<R>(acc0, acc1, c, ldc);
-  for (int64_t k = 0; k < kc; ++k, a += kMR) {
+  const float* const a_hi = a_rows ? a + 7 * lda : a;
+  for (int64_t k = 0; k < kc; ++k) {
     const BRow b = load_b(k);
     const __m512 b0 = b.lo, b1 = b.hi;
 #pragma GCC unroll 14
     for (int i = 0; i < R; ++i) {
-      const __m512 ai = _mm512_set1_ps(a[i]);
+      const float v = !a_rows ? a[k * kMR + i] : i < 7 ? a[i * lda + k] : a_hi[(i - 7) * lda + k];
+      const __m512 ai = _mm512_set1_ps(v);
       acc0[i] = _mm512_fmadd_ps(ai, b0, acc0[i]);
       acc1[i] = _mm512_fmadd_ps(ai, b1, acc1[i]);
     }
@@ -147,28 +156,40 @@ inline __attribute__((always_inline)) void tile_product(int64_t kc, const float*
   store_tile<R>(acc0, acc1, c, ldc, nr, alpha, beta, bias);
 }
 
-// The packed panel: k's 32 values at b + k * kNR.
-template <int R>
-void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
-                  int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) {
-  tile_product<R>(
-      kc, a,
+// The packed B panel: k's 32 values at b + k * kNR; A packed or (a_rows) its rows in place.
+template <int R, bool a_rows>
+void micro_kernel(int64_t kc, const float* __restrict a, int64_t lda, const float* __restrict b,
+                  float* c, int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) {
+  tile_product<R, a_rows>(
+      kc, a, lda,
       [b](int64_t k) {
         return BRow{_mm512_load_ps(b + k * kNR), _mm512_load_ps(b + k * kNR + 16)};
       },
       c, ldc, nr, alpha, beta, bias);
 }
 
-using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, int64_t, float,
-                        float, const float*);
-constexpr Kernel kKernels[kMR + 1] = {
-    nullptr,          micro_kernel<1>,  micro_kernel<2>,  micro_kernel<3>,  micro_kernel<4>,
-    micro_kernel<5>,  micro_kernel<6>,  micro_kernel<7>,  micro_kernel<8>,  micro_kernel<9>,
-    micro_kernel<10>, micro_kernel<11>, micro_kernel<12>, micro_kernel<13>, micro_kernel<14>};
+using Kernel = void (*)(int64_t, const float*, int64_t, const float*, float*, int64_t, int64_t,
+                        float, float, const float*);
+template <bool a_rows>
+struct Kernels {
+  static constexpr Kernel table[kMR + 1] = {
+      nullptr,
+      micro_kernel<1, a_rows>,  micro_kernel<2, a_rows>,  micro_kernel<3, a_rows>,
+      micro_kernel<4, a_rows>,  micro_kernel<5, a_rows>,  micro_kernel<6, a_rows>,
+      micro_kernel<7, a_rows>,  micro_kernel<8, a_rows>,  micro_kernel<9, a_rows>,
+      micro_kernel<10, a_rows>, micro_kernel<11, a_rows>, micro_kernel<12, a_rows>,
+      micro_kernel<13, a_rows>, micro_kernel<14, a_rows>};
+};
 
 void Fp32Panels::kernel(int mr, int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
                         int64_t nr, float alpha, float beta, const float* bias) {
-  kKernels[mr](kc, a, b, c, ldc, nr, alpha, beta, bias);
+  Kernels<false>::table[mr](kc, a, kMR, b, c, ldc, nr, alpha, beta, bias);
+}
+
+void Fp32Panels::kernel_rows_a(int mr, int64_t kc, const float* a, int64_t lda, const float* b,
+                               float* c, int64_t ldc, int64_t nr, float alpha, float beta,
+                               const float* bias) {
+  Kernels<true>::table[mr](kc, a, lda, b, c, ldc, nr, alpha, beta, bias);
 }
 
 // B read in place: k's 32 values start at brow[k] + col (masked past nr, so the columns beyond
@@ -178,8 +199,8 @@ void micro_kernel_direct(int64_t kc, const float* __restrict a, const float* con
                          int64_t col, float* c, int64_t ldc, int64_t nr, float alpha, float beta,
                          const float* bias) {
   const __mmask16 m0 = lanes(nr), m1 = lanes(nr - 16);
-  tile_product<R>(
-      kc, a,
+  tile_product<R, false>(
+      kc, a, kMR,
       [=](int64_t k) {
         const float* b = brow[k] + col;
         return kFull ? BRow{_mm512_loadu_ps(b), _mm512_loadu_ps(b + 16)}

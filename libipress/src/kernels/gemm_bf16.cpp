@@ -26,6 +26,7 @@ struct Bf16Panels {
   static constexpr int64_t kMC = 336;
   static constexpr int64_t kNC = 1024;
   static constexpr bool kDirectB = false;  // B must be rounded and paired: always packed
+  static constexpr bool kInPlaceA = false;  // and A too
   static int64_t depth(int64_t kc) { return (kc + 1) / 2; }
   static void pack_a(bool trans_a, int64_t mc, int64_t kc, const float* src, int64_t lda,
                      uint32_t* dst);

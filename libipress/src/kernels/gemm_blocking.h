@@ -15,7 +15,10 @@
 //                      bias)   store_tile's epilogue;
 //   kDirectB: whether op(B) can be read in place (InPlaceB), and then
 //   static void kernel_direct(mr, kc, const Packed* a, const float* const* brow, col, c, ldc,
-//                             nr, alpha, beta, bias)   k's values at brow[k] + col.
+//                             nr, alpha, beta, bias)   k's values at brow[k] + col;
+//   kInPlaceA: whether an untransposed A can be read in place (with a packed B), and then
+//   static void kernel_rows_a(mr, kc, const float* a, lda, const Packed* b, c, ldc, nr, alpha,
+//                             beta, bias)   row i's k values from a + i * lda.
 // bias (optional, N values, with beta == 0): C = alpha * op(A) op(B) + bias[j] on column j, added
 // in the first K block's epilogue, the value of filling C with the bias and running beta = 1.
 // Determinism: the K blocks depend on K alone and every C element is summed in the same k order
@@ -152,6 +155,15 @@ inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], cons
   }
 }
 
+/// Whether the micro-kernel reads an untransposed A's rows in place instead of a packed A panel.
+/// The broadcasts take each row's k values from its own cache lines, which is as fast as the
+/// packed panel (1344 x 192 x 256 in 336-row blocks, 1 thread: 229-236 GFLOP/s either way) and
+/// saves the packing (6.5 % of a fine-tuning step's samples). But when the row stride is a
+/// multiple of 4 KiB the 14 rows fall into the same L1 sets and evict each other (lda 1024-4096
+/// floats: 7-13 % slower), so those keep the packed panel. A transposed A packs cheaply (each k's
+/// 14 values are contiguous) and is always packed.
+inline bool a_in_place_pays(bool trans_a, int64_t lda) { return !trans_a && lda % 1024 != 0; }
+
 /// The serial product on rows [m0, m1) x columns [n0, n1) of C, with op(B)'s (kc x nc) blocks
 /// from b: b.reserve(kc_max, nc_max) once, then per block b.load(kc, nc, pc, jc) and, per
 /// micro-tile, b.kernel(mr, kd, a, jr, c, ldc, nr, alpha, beta, bias) (P::kernel on its panel).
@@ -168,7 +180,8 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
   const int64_t nc_max = ceil_div(ceil_div(cols, ceil_div(cols, P::kNC)), P::kNR) * P::kNR;
   using T = typename P::Packed;
   b.reserve(kc_max, nc_max);
-  T* ap = scratch<T>(1, static_cast<std::size_t>(P::depth(kc_max) * mc_max));
+  const bool a_in_place = BSource::kReadsAInPlace && a_in_place_pays(trans_a, lda);
+  T* ap = a_in_place ? nullptr : scratch<T>(1, static_cast<std::size_t>(P::depth(kc_max) * mc_max));
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < K; pc += kc_max) {
@@ -178,13 +191,21 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
       b.load(kc, nc, pc, jc);
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
-        P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
+        if (!a_in_place)
+          P::pack_a(trans_a, mc, kc, trans_a ? A + pc * lda + ic : A + ic * lda + pc, lda, ap);
         for (int64_t jr = 0; jr < nc; jr += P::kNR) {
           const int64_t nr = std::min<int64_t>(P::kNR, nc - jr);
           for (int64_t ir = 0; ir < mc; ir += P::kMR) {
             const int mr = static_cast<int>(std::min<int64_t>(P::kMR, mc - ir));
-            b.kernel(mr, kd, ap + ir * kd, jr, C + (ic + ir) * ldc + jc + jr, ldc, nr, alpha,
-                     beta_k, bias_k ? bias_k + jr : nullptr);
+            float* c = C + (ic + ir) * ldc + jc + jr;
+            const float* bias_r = bias_k ? bias_k + jr : nullptr;
+            if constexpr (BSource::kReadsAInPlace) {
+              if (a_in_place) {
+                b.kernel_rows_a(mr, kd, A + (ic + ir) * lda + pc, lda, jr, c, ldc, nr, alpha, beta_k, bias_r);
+                continue;
+              }
+            }
+            b.kernel(mr, kd, ap + ir * kd, jr, c, ldc, nr, alpha, beta_k, bias_r);
           }
         }
       }
@@ -196,6 +217,7 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
 /// [jc, jc + nc) into P's kNR-column panels.
 template <class P, class PackB>
 struct PackedB {
+  static constexpr bool kReadsAInPlace = P::kInPlaceA;
   const PackB& pack_b;
   typename P::Packed* bp = nullptr;
   void reserve(int64_t kc_max, int64_t nc_max) {
@@ -206,6 +228,11 @@ struct PackedB {
               int64_t nr, float alpha, float beta, const float* bias) const {
     P::kernel(mr, kd, a, bp + jr * kd, c, ldc, nr, alpha, beta, bias);
   }
+  void kernel_rows_a(int mr, int64_t kd, const float* a, int64_t lda, int64_t jr, float* c,
+                     int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) const {
+    if constexpr (P::kInPlaceA)
+      P::kernel_rows_a(mr, kd, a, lda, bp + jr * kd, c, ldc, nr, alpha, beta, bias);
+  }
 };
 
 /// op(B) read in place: row k of op(B) starts at start(k) (N contiguous floats), so a block is
@@ -215,6 +242,7 @@ struct PackedB {
 /// at M = 64 (conv forwards with few output channels).
 template <class P, class Start>
 struct InPlaceB {
+  static constexpr bool kReadsAInPlace = false;  // (few rows: packing A is cheap there)
   const Start& start;
   std::vector<const float*>* rows = nullptr;
   void reserve(int64_t kc_max, int64_t) {
