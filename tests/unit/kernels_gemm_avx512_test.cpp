@@ -7,6 +7,7 @@
 // Tolerance: |C - C_ref| <= 1e-5 * (|alpha| sum_k |a_ik||b_kj| + |beta||c_ij|) + 1e-30 per
 // element (float round-off of a K-term sum relative to the sum of its term magnitudes).
 // On a build without AVX-512 these run the Eigen path and must hold as well.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -217,27 +218,32 @@ TEST(KernelsGemmAvx512, RowsOfAReadInPlaceWithThePackedBits) {
           const int64_t lda_in_place = s.K + 3, lda_packed = (s.K / 1024 + 1) * 1024;
           const int64_t ldb = tb ? s.K : s.N;
           const auto A = random_vec(s.M * s.K, seed++);
-          std::vector<float> a1(static_cast<size_t>(s.M * lda_in_place)), a2(static_cast<size_t>(s.M * lda_packed));
-          for (int64_t i = 0; i < s.M; ++i)
-            for (int64_t k = 0; k < s.K; ++k) {
-              a1[static_cast<size_t>(i * lda_in_place + k)] = A[static_cast<size_t>(i * s.K + k)];
-              a2[static_cast<size_t>(i * lda_packed + k)] = A[static_cast<size_t>(i * s.K + k)];
-            }
+          // The same A at both strides.
+          auto stored = [&](int64_t lda) {
+            std::vector<float> a(static_cast<size_t>(s.M * lda));
+            for (int64_t i = 0; i < s.M; ++i)
+              std::copy_n(A.begin() + i * s.K, s.K, a.begin() + i * lda);
+            return a;
+          };
+          const auto a1 = stored(lda_in_place), a2 = stored(lda_packed);
           const auto B = random_vec((tb ? s.N : s.K) * ldb, seed++);
           const auto bias = random_vec(s.N, seed++);
           const auto C0 = random_vec(s.M * s.N, seed++);
-          std::vector<float> c1 = C0, c2 = C0;
-          test::with_threads(nt, [&] {
-            if (with_bias) {
-              gemm_bias(false, tb, s.M, s.N, s.K, 0.5f, a1.data(), lda_in_place, B.data(), ldb, bias.data(), c1.data(), s.N);
-              gemm_bias(false, tb, s.M, s.N, s.K, 0.5f, a2.data(), lda_packed, B.data(), ldb, bias.data(), c2.data(), s.N);
-            } else {
-              gemm(false, tb, s.M, s.N, s.K, -0.75f, a1.data(), lda_in_place, B.data(), ldb, 0.5f, c1.data(), s.N);
-              gemm(false, tb, s.M, s.N, s.K, -0.75f, a2.data(), lda_packed, B.data(), ldb, 0.5f, c2.data(), s.N);
-            }
-          });
-          EXPECT_TRUE(test::bitwise_equal(c1, c2)) << "M=" << s.M << " N=" << s.N << " K=" << s.K
-                                                    << " tb=" << tb << " bias " << with_bias << " threads " << nt;
+          auto product = [&](const std::vector<float>& a, int64_t lda) {
+            std::vector<float> c = C0;
+            test::with_threads(nt, [&] {
+              if (with_bias)
+                gemm_bias(false, tb, s.M, s.N, s.K, 0.5f, a.data(), lda, B.data(), ldb,
+                          bias.data(), c.data(), s.N);
+              else
+                gemm(false, tb, s.M, s.N, s.K, -0.75f, a.data(), lda, B.data(), ldb, 0.5f,
+                     c.data(), s.N);
+            });
+            return c;
+          };
+          EXPECT_TRUE(test::bitwise_equal(product(a1, lda_in_place), product(a2, lda_packed)))
+              << "M=" << s.M << " N=" << s.N << " K=" << s.K << " tb=" << tb << " bias "
+              << with_bias << " threads " << nt;
           check(false, tb, s, 1.0f, 0.0f, 3, seed++);
         }
 }

@@ -181,7 +181,8 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
   using T = typename P::Packed;
   b.reserve(kc_max, nc_max);
   const bool a_in_place = BSource::kReadsAInPlace && a_in_place_pays(trans_a, lda);
-  T* ap = a_in_place ? nullptr : scratch<T>(1, static_cast<std::size_t>(P::depth(kc_max) * mc_max));
+  T* ap = a_in_place ? nullptr
+                     : scratch<T>(1, static_cast<std::size_t>(P::depth(kc_max) * mc_max));
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < K; pc += kc_max) {
@@ -201,7 +202,8 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
             const float* bias_r = bias_k ? bias_k + jr : nullptr;
             if constexpr (BSource::kReadsAInPlace) {
               if (a_in_place) {
-                b.kernel_rows_a(mr, kd, A + (ic + ir) * lda + pc, lda, jr, c, ldc, nr, alpha, beta_k, bias_r);
+                b.kernel_rows_a(mr, kd, A + (ic + ir) * lda + pc, lda, jr, c, ldc, nr, alpha,
+                                beta_k, bias_r);
                 continue;
               }
             }

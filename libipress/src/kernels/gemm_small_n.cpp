@@ -61,7 +61,7 @@ void axpy_rows(int64_t m0, int64_t mcount, int64_t K, float alpha, const float* 
                const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
   // Every index of acc is a constant (the loops unrolled), so it lives in registers only: with
   // the epilogue's loop over r left rolled, GCC kept acc in memory and stored all R x N
-  // accumulators on every k, which held this kernel to 5 GB/s of A (16 GB/s now, 2048 x 4 x 512).
+  // accumulators on every k, which held this kernel to 5 GB/s of A (12 GB/s now, 2048 x 4 x 512).
   __m512 acc[R][N];
 #pragma GCC unroll 16
   for (int r = 0; r < R; ++r)
@@ -113,8 +113,9 @@ void small_n(bool trans_a, int64_t M, int64_t K, float alpha, const float* A, in
     return;
   }
   const int64_t kp = (K + 15) / 16 * 16;
-  // On a cache line, so that no bt load splits two lines (they took this kernel from 23 to
-  // 13 GB/s of A, the batch-1 U-Net's weights; bench/RESULTS.md, session 24).
+  // On a cache line, so that no bt load splits two lines (with the vector's own start, 16 bytes
+  // past a line, this kernel read the batch-1 U-Net's weights at 13 GB/s instead of 19;
+  // bench/RESULTS.md, session 24).
   thread_local std::vector<float> bt_buffer;
   float* bt = line_aligned(bt_buffer, static_cast<size_t>(N * kp));
   for (int n = 0; n < N; ++n) {

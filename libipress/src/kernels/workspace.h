@@ -5,7 +5,8 @@
 // Every buffer starts on a 64-byte cache line: the products read them with 64-byte vector loads
 // (im2col columns as op(B) rows read in place, the few-column kernel's transposed B), and a
 // std::vector's own start (16 bytes past a line for the large ones) split every such load in two
-// lines, which took the batch-1 U-Net's weight stream from 23 to 13 GB/s (bench/RESULTS.md).
+// lines, which held the batch-1 U-Net's weight stream to 13 GB/s instead of 19 (bench/RESULTS.md,
+// session 24).
 #include <cstddef>
 #include <cstdint>
 #include <vector>
