@@ -9,6 +9,12 @@
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
+// GCC 12's _mm512_reduce_add_ps starts from an undefined vector, which -W(maybe-)uninitialized
+// reports wherever it is inlined (a known false positive of the headers).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #endif
 
 namespace ipress::kernels::detail {
