@@ -59,7 +59,7 @@ const OptionTable<EvaluateOptions>& evaluate_options() {
         .when_set();
     t.add("out", "--out", &T::out, "output rollouts file (HDF5, layout in datasets/SCHEMA.md)").run().required();
     t.add("seed", "--seed", &T::seed, "run seed (rollout i uses a seed derived from it and i)").run();
-    t.add("threads", "--threads", &T::threads, "threads: as many rollouts at once (at most those left to run), the threads split evenly between their kernels").run();
+    t.add("threads", "--threads", &T::threads, "threads: up to this many rollouts at once, the threads split evenly between their kernels").run();
     t.add_nested("button_type", "--button", [](T& o) -> std::string& { return o.cell.button_type; },
                  "button type (datasets/buttons/<TYPE>.json)")
         .run();

@@ -216,7 +216,8 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
 }
 
 /// op(B) packed: pack_b(kc, nc, pc, jc, dst) packs op(B) rows [pc, pc + kc) x columns
-/// [jc, jc + nc) into P's kNR-column panels.
+/// [jc, jc + nc) into P's kNR-column panels. kernel_rows_a is instantiated only when
+/// P::kInPlaceA (gemm_block_with calls it under that constant).
 template <class P, class PackB>
 struct PackedB {
   static constexpr bool kReadsAInPlace = P::kInPlaceA;
@@ -232,8 +233,7 @@ struct PackedB {
   }
   void kernel_rows_a(int mr, int64_t kd, const float* a, int64_t lda, int64_t jr, float* c,
                      int64_t ldc, int64_t nr, float alpha, float beta, const float* bias) const {
-    if constexpr (P::kInPlaceA)
-      P::kernel_rows_a(mr, kd, a, lda, bp + jr * kd, c, ldc, nr, alpha, beta, bias);
+    P::kernel_rows_a(mr, kd, a, lda, bp + jr * kd, c, ldc, nr, alpha, beta, bias);
   }
 };
 

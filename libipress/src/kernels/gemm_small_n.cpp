@@ -9,12 +9,6 @@
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
-// GCC 12's _mm512_reduce_add_ps starts from an undefined vector, which -W(maybe-)uninitialized
-// reports wherever it is inlined (a known false positive of the headers).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
 #endif
 
 namespace ipress::kernels::detail {
@@ -22,6 +16,13 @@ namespace ipress::kernels::detail {
 #if defined(__AVX512F__)
 namespace {
 
+// GCC 12's _mm512_reduce_add_ps starts from an undefined vector, which -W(maybe-)uninitialized
+// reports wherever dot_rows inlines it (a known false positive of the headers): off for dot_rows.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 // Not transposed, A (M, K): C[m, n] = dot(A[m, :], B[:, n]). B is first copied transposed into
 // bt (N, kp), kp = K rounded up to 16 with zero padding, so both operands stream along k: R rows
 // of A share each bt load, N * R accumulators, one horizontal sum per element. Each element's
@@ -59,6 +60,10 @@ void dot_rows(int64_t m0, int64_t K, int64_t kp, float alpha, const float* A, in
     }
   }
 }
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
 
 // Transposed, A (K, M): 16 consecutive m of one A row form a vector, so R blocks of 16 rows of C
 // accumulate acc[r][n] += A[k, m0 + 16 r ..] * B[k, n] (B entries broadcast), then transpose out.
