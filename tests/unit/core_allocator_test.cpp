@@ -8,6 +8,7 @@
 
 #include "ipress/base/error.h"
 #include "ipress/core/allocator.h"
+#include "ipress/core/ops.h"
 #include "ipress/core/tensor.h"
 
 using namespace ipress;
@@ -66,6 +67,28 @@ TEST(Allocator, LargeBlocksAreCachedAcrossSteps) {
   const AllocatorStats after = allocator_stats();
   EXPECT_EQ(after.system_allocations, before.system_allocations);
   EXPECT_EQ(after.cache_hits - before.cache_hits, 12);
+}
+
+// max_pool2d keeps its argmax for the backward: 64-bit indices, twice its output's bytes. They come
+// from this allocator too, so a training step takes them from the free lists like its activations
+// (from the system, a 64 MB argmax was unmapped at every free and its pages mapped and cleared again
+// at the next step). A (4, 64, 54, 72) input pools to (4, 64, 27, 36): 8 MB of indices.
+TEST(Allocator, MaxPoolIndicesAreCachedAcrossSteps) {
+  Tensor x = full({4, 64, 54, 72}, 0.5f);
+  x.set_requires_grad(true);
+  auto step = [&] {
+    const int64_t in_use = allocator_stats().bytes_in_use;
+    Tensor y = max_pool2d(x, 3, 2, 1);
+    const int64_t out_bytes = int64_t(allocator_round_size(size_t(y.numel()) * sizeof(float)));
+    const int64_t idx_bytes = int64_t(allocator_round_size(size_t(y.numel()) * sizeof(int64_t)));
+    EXPECT_EQ(allocator_stats().bytes_in_use - in_use, out_bytes + idx_bytes);
+    sum(y).backward();
+  };
+  step();
+  const AllocatorStats before = allocator_stats();
+  for (int i = 0; i < 3; ++i) step();
+  EXPECT_EQ(allocator_stats().system_allocations, before.system_allocations);
+  x.zero_grad();
 }
 
 TEST(Allocator, CacheLimitBoundsFreeLists) {
