@@ -364,6 +364,62 @@ TEST(KernelsConv1d, MatchesNaive) {
   }
 }
 
+// Stride-1 1-D convolutions (the U-Net's) build their column matrix for a whole group of images
+// with masked 16-float copies. The same convolution as a 2-D one along the height, input
+// (N, C, L, 1) with a (k, 1) kernel, has the same column matrix (row c*k + i, column = position)
+// through the per-image im2col, and the same grouping of images, so it must give the same bits:
+// forward, both gradients (dx as a convolution of dy), the bias gradient; the weight gradient at
+// 1 thread only (on 2 threads conv2d sums a small batch's weight gradient in one product, its
+// `whole_batch` rule, where conv1d splits it by groups of images). Lengths 1-33 (under,
+// at and over one 16-float vector, several of them), taps wider than the sequence, valid and
+// over-padded outputs, dilation, 1-32 images, 1 and 2 threads.
+TEST(KernelsConv1d, MaskedColumnsGiveTheBitsOfTheTwoDimensionalPath) {
+  struct C1 {
+    int64_t n, ci, l, co, k, pad, dil;
+  };
+  const C1 cases[] = {{32, 64, 16, 64, 5, 2, 1},  {32, 128, 8, 128, 5, 2, 1},
+                      {32, 256, 4, 256, 5, 2, 1}, {3, 5, 1, 4, 3, 1, 1},
+                      {2, 3, 15, 4, 5, 2, 1},     {5, 4, 17, 6, 3, 1, 1},
+                      {2, 3, 33, 4, 5, 4, 2},     {1, 2, 6, 3, 7, 3, 1},
+                      {4, 3, 20, 5, 5, 0, 1},     {3, 2, 9, 3, 3, 4, 1},
+                      {2, 4, 40, 3, 3, 1, 3}};
+  uint64_t seed = 900;
+  for (int nt : {1, 2})
+    for (const auto& c : cases) {
+      const Conv1dShape s{c.n, c.ci, c.l, c.co, c.k, 1, c.pad, c.dil};
+      const Conv2dShape t = shape2d(c.n, c.ci, c.l, 1, c.co, c.k, 1, 1, 1, c.pad, 0, c.dil, 1);
+      ASSERT_EQ(t.out_h(), s.out_l());
+      const int64_t OL = s.out_l();
+      const auto x = random_vec(s.n * s.c_in * s.l, seed++);
+      const auto w = random_vec(s.c_out * s.c_in * s.k, seed++);
+      const auto b = random_vec(s.c_out, seed++);
+      const auto dy = random_vec(s.n * s.c_out * OL, seed++);
+      Conv2dResult one, two;
+      for (Conv2dResult* r : {&one, &two}) {
+        r->y.assign(s.n * s.c_out * OL, 9.0f);
+        r->dx.assign(x.size(), 9.0f);
+        r->dw.assign(w.size(), 9.0f);
+        r->db.assign(b.size(), 9.0f);
+      }
+      test::with_threads(nt, [&] {
+        conv1d_forward(s, x.data(), w.data(), b.data(), one.y.data());
+        conv1d_backward(s, x.data(), w.data(), dy.data(), one.dx.data(), one.dw.data(),
+                        one.db.data());
+        conv2d_forward(t, x.data(), w.data(), b.data(), two.y.data());
+        conv2d_backward(t, x.data(), w.data(), dy.data(), two.dx.data(), two.dw.data(),
+                        two.db.data());
+      });
+      const std::string what = "n " + std::to_string(c.n) + " c " + std::to_string(c.ci) +
+                               " l " + std::to_string(c.l) + " k " + std::to_string(c.k) +
+                               " pad " + std::to_string(c.pad) + " dil " + std::to_string(c.dil) +
+                               " threads " + std::to_string(nt);
+      EXPECT_TRUE(test::bitwise_equal(one.y, two.y)) << what << ": y";
+      EXPECT_TRUE(test::bitwise_equal(one.dx, two.dx)) << what << ": dx";
+      if (nt == 1) EXPECT_TRUE(test::bitwise_equal(one.dw, two.dw)) << what << ": dw";
+      EXPECT_TRUE(test::bitwise_equal(one.db, two.db)) << what << ": db";
+    }
+}
+
 TEST(KernelsConvTranspose1d, MatchesNaive) {
   struct CT {
     int64_t n, ci, l, co, k, stride, pad, output_pad, dil;

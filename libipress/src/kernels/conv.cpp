@@ -232,6 +232,12 @@ void gemm_nt(int nt, bool ta, bool tb, int64_t M, int64_t N, int64_t K, const fl
 float* columns(const ColGeom& g, const float* x, int64_t b0, int64_t nb, int inner) {
   const int64_t cols = g.cols(), in_size = g.c * g.h * g.w;
   float* col = workspace(Slot::kCol, static_cast<std::size_t>(g.rows() * nb * cols));
+  if (detail::im2col_1d_applies(g)) {
+    detail::parallel_for(inner, g.c, [&](int64_t c) {
+      detail::im2col_1d(g, x + b0 * in_size, in_size, nb, col, nb * cols, c, c + 1);
+    });
+    return col;
+  }
   for (int64_t b = 0; b < nb; ++b) {
     const float* xb = x + (b0 + b) * in_size;
     detail::parallel_for(inner, g.c, [&](int64_t c) {

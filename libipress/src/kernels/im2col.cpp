@@ -163,6 +163,41 @@ void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0
       }
 }
 
+void im2col_1d(const ColGeom& g, const float* x, int64_t in_size, int64_t nb, float* col,
+               int64_t ld, int64_t c0, int64_t c1) {
+  const int64_t ow = g.ow, w = g.w;
+  for (int64_t c = c0; c < c1; ++c)
+    for (int64_t j = 0; j < g.kw; ++j) {
+      // column p of image b reads x_b[c, p + off] where 0 <= p + off < w, else 0
+      const int64_t off = j * g.dw - g.pw;
+      float* dst = col + (c * g.kw + j) * ld;
+      const float* src = x + c * w + off;
+#if defined(__AVX512F__)
+      for (int64_t p0 = 0; p0 < ow; p0 += 16) {
+        const int64_t n = std::min<int64_t>(16, ow - p0);
+        // lanes t < n whose source p0 + t + off lies in [0, w); masked-off lanes are not read
+        const int64_t lo = std::clamp<int64_t>(-off - p0, 0, n);
+        const int64_t hi = std::clamp<int64_t>(w - off - p0, lo, n);
+        const __mmask16 load = static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
+        const __mmask16 store = static_cast<__mmask16>((1u << n) - 1u);
+        for (int64_t b = 0; b < nb; ++b)
+          _mm512_mask_storeu_ps(dst + b * ow + p0, store,
+                                _mm512_maskz_loadu_ps(load, src + b * in_size + p0));
+      }
+#else
+      int64_t lo, hi;
+      valid_range(off, 1, w, ow, lo, hi);
+      for (int64_t b = 0; b < nb; ++b) {
+        float* d = dst + b * ow;
+        const float* s = src + b * in_size;
+        for (int64_t p = 0; p < lo; ++p) d[p] = 0.0f;
+        for (int64_t p = lo; p < hi; ++p) d[p] = s[p];
+        for (int64_t p = hi; p < ow; ++p) d[p] = 0.0f;
+      }
+#endif
+    }
+}
+
 void col2im_add(const ColGeom& g, const float* col, int64_t ld, float* x, int64_t c0, int64_t c1,
                 int64_t p0, int64_t p1) {
   if (p1 <= p0) return;

@@ -35,6 +35,17 @@ inline Conv2dShape as_2d(const Conv1dShape& s) {
 /// d[o] = s[o * stride] for o < n (AVX-512 permutes for stride 2); reads s[0 .. (n-1)*stride].
 void copy_strided(float* d, const float* s, int64_t n, int64_t stride);
 
+/// True for the geometries im2col_1d fills: 1-D (height 1), stride 1, any padding and dilation.
+inline bool im2col_1d_applies(const ColGeom& g) {
+  return g.h == 1 && g.kh == 1 && g.oh == 1 && g.sw == 1;
+}
+/// The column matrix of nb images for channels [c0, c1): image b is x + b * in_size, and its
+/// columns start at col + b * ow in each row (row stride ld >= nb * ow). The same values as
+/// im2col image by image; for 1-D geometries (im2col_1d_applies), whose rows are a few floats
+/// per image (the U-Net's 4-16 positions), as masked 16-float loads and stores.
+void im2col_1d(const ColGeom& g, const float* x, int64_t in_size, int64_t nb, float* col,
+               int64_t ld, int64_t c0, int64_t c1);
+
 /// Fills the column matrix for channels [c0, c1) of x (C,H,W) and output columns [p0, p1)
 /// (column p goes to col[row*ld + p - p0]).
 void im2col(const ColGeom& g, const float* x, float* col, int64_t ld, int64_t c0, int64_t c1,
