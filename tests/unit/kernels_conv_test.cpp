@@ -420,6 +420,36 @@ TEST(KernelsConv1d, MaskedColumnsGiveTheBitsOfTheTwoDimensionalPath) {
     }
 }
 
+// The bias gradient's order (conv.cpp's bias_grad): per image, the float sum of dy over the
+// positions in order; over images, a double sum in image order. Computed here in that order, it
+// must equal the kernel's bit for bit, for channel counts around its 8-channel interleave
+// (1-19), 1 and 2 threads.
+TEST(KernelsConv2d, BiasGradientIsTheOrderedSum) {
+  uint64_t seed = 1200;
+  for (int nt : {1, 2})
+    for (int64_t cout : {1, 3, 7, 8, 9, 16, 19}) {
+      const Conv2dShape s = shape2d(3, 2, 9, 13, cout, 3, 3, 2, 2, 1, 1, 1, 1);
+      const int64_t cols = s.out_h() * s.out_w();
+      const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed++);
+      const auto w = random_vec(cout * s.c_in * 9, seed++);
+      const auto dy = random_vec(s.n * cout * cols, seed++);
+      std::vector<float> db(cout, 9.0f), ref(cout);
+      for (int64_t co = 0; co < cout; ++co) {
+        double acc = 0.0;
+        for (int64_t n = 0; n < s.n; ++n) {
+          float sum = 0.0f;
+          for (int64_t i = 0; i < cols; ++i) sum += dy[(n * cout + co) * cols + i];
+          acc += sum;
+        }
+        ref[co] = static_cast<float>(acc);
+      }
+      test::with_threads(nt, [&] {
+        conv2d_backward(s, x.data(), w.data(), dy.data(), nullptr, nullptr, db.data());
+      });
+      EXPECT_TRUE(test::bitwise_equal(db, ref)) << "cout " << cout << " threads " << nt;
+    }
+}
+
 TEST(KernelsConvTranspose1d, MatchesNaive) {
   struct CT {
     int64_t n, ci, l, co, k, stride, pad, output_pad, dil;

@@ -336,6 +336,48 @@ constexpr int64_t kWholeBatchCols = 1024;
 // weights: U-Net conv1d) falls back to per-thread parts.
 constexpr int64_t kGroupPartialFloats = int64_t(4) << 20;
 
+// dbias[co] = the sum over images n (in double, in n order) of the float sum of dy[n, co, :]
+// (in position order). Each float sum is a chain of dependent adds, 4 cycles apiece; kLanes
+// channels' chains are interleaved so that they overlap, each keeping its own order.
+void bias_grad(int64_t N, int64_t cout, int64_t cols, const float* dy, float* dbias, int nt) {
+  constexpr int64_t kLanes = 8;
+  detail::parallel_for(nt, (cout + kLanes - 1) / kLanes, [&](int64_t blk) {
+    const int64_t co0 = blk * kLanes, lanes = std::min(kLanes, cout - co0);
+    double acc[kLanes] = {};
+    for (int64_t n = 0; n < N; ++n) {
+      const float* d = dy + (n * cout + co0) * cols;
+      if (lanes < kLanes) {
+        for (int64_t l = 0; l < lanes; ++l) {
+          float s = 0.0f;
+          for (int64_t i = 0; i < cols; ++i) s += d[l * cols + i];
+          acc[l] += s;
+        }
+        continue;
+      }
+      float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f, s4 = 0.0f, s5 = 0.0f, s6 = 0.0f, s7 = 0.0f;
+      for (int64_t i = 0; i < cols; ++i) {
+        s0 += d[i];
+        s1 += d[cols + i];
+        s2 += d[2 * cols + i];
+        s3 += d[3 * cols + i];
+        s4 += d[4 * cols + i];
+        s5 += d[5 * cols + i];
+        s6 += d[6 * cols + i];
+        s7 += d[7 * cols + i];
+      }
+      acc[0] += s0;
+      acc[1] += s1;
+      acc[2] += s2;
+      acc[3] += s3;
+      acc[4] += s4;
+      acc[5] += s5;
+      acc[6] += s6;
+      acc[7] += s7;
+    }
+    for (int64_t l = 0; l < lanes; ++l) dbias[co0 + l] = static_cast<float>(acc[l]);
+  });
+}
+
 void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, const float* weight,
                    const float* dy, float* dx, float* dweight, float* dbias,
                    bool whole_batch = false) {
@@ -347,18 +389,7 @@ void conv_backward(const ColGeom& g, int64_t N, int64_t cout, const float* x, co
     p.tile = cols;
     p.parallel_groups = false;
   }
-  if (dbias) {
-    detail::parallel_for(p.nt, cout, [&](int64_t co) {
-      double acc = 0.0;
-      for (int64_t n = 0; n < N; ++n) {
-        const float* d = dy + (n * cout + co) * cols;
-        float s = 0.0f;
-        for (int64_t i = 0; i < cols; ++i) s += d[i];
-        acc += s;
-      }
-      dbias[co] = static_cast<float>(acc);
-    });
-  }
+  if (dbias) bias_grad(N, cout, cols, dy, dbias, p.nt);
   if (!dx && !dweight) return;
   auto group = [&](int64_t gi, float* dw_part, bool first, int inner) {
     const int64_t b0 = gi * p.bg, nb = std::min(p.bg, N - b0), ld = nb * cols;
