@@ -2,13 +2,15 @@
 // U-Net quick (64,128,256) (kernel 5, step embedding 128, T 16, Da 3, global cond 2 x (64 + 192))
 // forward at batch 1, 8 denoising forwards with and without the FiLM split and a U-Net-only train step (forward + backward) at batch 64; a policy control
 // step (act: ResNet-18 GN + SpatialSoftmax on To = 2 frames of 108x144 + DDIM K steps) for K = 8, 16;
-// and an end-to-end train step at batch 64 (encoder on 128 frames + U-Net + AdamW). Args: threads.
+// and an end-to-end train step at batch 64 (encoder on 128 frames + U-Net + AdamW), also at
+// MatmulPrecision::kMedium. Args: threads.
 #include <sys/resource.h>
 
 #include "bench_util.h"
 #include "ipress/core/autograd.h"
 #include "ipress/core/ops.h"
 #include "ipress/diffusion/policy.h"
+#include "ipress/kernels/gemm.h"
 #include "ipress/nn/unet1d.h"
 #include "ipress/optim/adam.h"
 
@@ -107,8 +109,9 @@ void BM_policy_act(benchmark::State& state) {  // Args: K, threads
   state.counters["latency_ms"] = latency / double(state.iterations());
 }
 
-void BM_policy_train_step_b64(benchmark::State& state) {
+void policy_train_step_b64(benchmark::State& state, kernels::MatmulPrecision precision) {
   set_num_threads(int(state.range(0)));
+  const kernels::MatmulPrecisionScope scope(precision);
   Generator gen(4);
   diffusion::DiffusionPolicy policy(quick_policy(), gen);
   optim::AdamW opt(policy.parameters(), {1e-4, 0.95, 0.999, 1e-8, 1e-6});
@@ -129,6 +132,15 @@ void BM_policy_train_step_b64(benchmark::State& state) {
   state.counters["page_faults_per_step"] = double(minor_faults() - faults0) / double(state.iterations());
 }
 
+void BM_policy_train_step_b64(benchmark::State& state) {
+  policy_train_step_b64(state, kernels::MatmulPrecision::kHighest);
+}
+// The same step at --matmul-precision medium: bfloat16 inputs, float32 sums in every product
+// except the low-dim projection's, which DiffusionPolicy keeps in float32.
+void BM_policy_train_step_b64_medium(benchmark::State& state) {
+  policy_train_step_b64(state, kernels::MatmulPrecision::kMedium);
+}
+
 }  // namespace
 
 BENCHMARK(BM_unet_forward_b1)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
@@ -136,4 +148,5 @@ BENCHMARK(BM_unet_denoise8_b1)->Args({0, 1, 0})->Args({1, 1, 0})->Args({0, 2, 0}
 BENCHMARK(BM_unet_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(2.0);
 BENCHMARK(BM_policy_act)->Args({8, 1})->Args({16, 1})->Args({8, 2})->Args({16, 2})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_policy_train_step_b64)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(2);
+BENCHMARK(BM_policy_train_step_b64_medium)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(2);
 BENCHMARK_MAIN();

@@ -29,7 +29,9 @@ Prints one line per row, `ROW <name> <median wall ms> <median process-CPU ms>`, 
   <row>_bf16          the row under torch.autocast("cpu", dtype=torch.bfloat16) (ast_base_fwd_b1:
                       weights and input in bfloat16, as its fast path takes no autocast), for ipress's
                       _medium rows (ast_base_fwd_b1, ast_base_train_b4, resnet18_train_b8;
-                      dp_act_paper_k8_t1_medium meets the float32 peer only).
+                      dp_act_paper_k8_t1_medium and dp_train_quick_b64_medium meet the float32
+                      peer only: torch 1.13's group_norm under autocast fails on the bfloat16
+                      output of the convolution before it).
 """
 import contextlib
 import os

@@ -15,7 +15,8 @@ rounds=${1:-2}
 here=$(cd "$(dirname "$0")" && pwd)
 build=${BUILD:-$here/../build}
 rows=${ROWS:-"ast_base_fwd_b1 ast_base_train_b4 resnet18_train_b8 fbank_3s dp_act_paper_k8_t1 dp_train_quick_b64
-  ast_base_fwd_b1_medium ast_base_train_b4_medium resnet18_train_b8_medium dp_act_paper_k8_t1_medium"}
+  ast_base_fwd_b1_medium ast_base_train_b4_medium resnet18_train_b8_medium dp_act_paper_k8_t1_medium
+  dp_train_quick_b64_medium"}
 export OMP_WAIT_POLICY=PASSIVE GLIBC_TUNABLES=glibc.malloc.hugetlb=1
 py=/usr/bin/python3
 "$py" -c 'import torch, torchaudio, torchvision' 2>/dev/null ||
@@ -38,6 +39,7 @@ ipress_bench() {
     ast_base_train_b4_medium) echo "bm_ast ^BM_ast_base_train_step_b4_medium/2/" ;;
     resnet18_train_b8_medium) echo "bm_resnet ^BM_resnet_train_step_medium/216/288/2" ;;
     dp_act_paper_k8_t1_medium) echo "bm_policy ^BM_act_paper_medium/8/1/1/" ;;
+    dp_train_quick_b64_medium) echo "bm_diffusion ^BM_policy_train_step_b64_medium/2/" ;;
     *) echo "ratios.sh: unknown row $1" >&2; exit 1 ;;
   esac
 }
@@ -46,6 +48,7 @@ peer_rows() {  # the peer's rows for an ipress row: a _medium row (bfloat16 prod
   # better of PyTorch in float32 and under torch.autocast(bfloat16)
   case $1 in
     dp_act_paper_k8_t1_medium) echo dp_act_paper_k8_t1 ;;  # torch 1.13 runs no bfloat16 twin of it
+    dp_train_quick_b64_medium) echo dp_train_quick_b64 ;;  # (its group_norm fails under autocast)
     *_medium) echo "${1%_medium} ${1%_medium}_bf16" ;;
     *) echo "$1" ;;
   esac
