@@ -509,15 +509,18 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
                               float* dx) {
   const int64_t K = s.kh * s.kw;
   float* wt = workspace(Slot::kWeight, static_cast<std::size_t>(s.c_in * s.c_out * K));
-  // Blocks of 16 input channels: each co reads one contiguous 16*K run of the weight and
-  // writes 16 short runs, so both sides stay in cache for the 512x512x3x3 weights.
-  constexpr int64_t kBlock = 16;
-  const int64_t blocks = (s.c_in + kBlock - 1) / kBlock;
+  // In the weight's own order (co, then ci): the reads are one sequential stream, and the writes
+  // of one co go to c_in short runs (one cache line each for K <= 16), which the next co
+  // continues, so they stay in L1 (c_in = 512: 32 KiB). (Blocks of 16 input channels across all
+  // co read the weight 16 * K floats at a time, c_in * K apart, and waited on memory: 3 % of a
+  // quick training step.)
+  constexpr int64_t kBlock = 16;  // output channels per task
+  const int64_t blocks = (s.c_out + kBlock - 1) / kBlock;
   const int nt = detail::threads_for(double(s.c_in) * s.c_out * K, 1.0e5);
   detail::parallel_for(nt, blocks, [&](int64_t bi) {
-    const int64_t ci0 = bi * kBlock, ci1 = std::min(s.c_in, ci0 + kBlock);
-    for (int64_t co = 0; co < s.c_out; ++co)
-      for (int64_t ci = ci0; ci < ci1; ++ci) {
+    const int64_t co0 = bi * kBlock, co1 = std::min(s.c_out, co0 + kBlock);
+    for (int64_t co = co0; co < co1; ++co)
+      for (int64_t ci = 0; ci < s.c_in; ++ci) {
         const float* src = weight + (co * s.c_in + ci) * K;
         float* dst = wt + (ci * s.c_out + co) * K;
         for (int64_t t = 0; t < K; ++t) dst[t] = src[K - 1 - t];
