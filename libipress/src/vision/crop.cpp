@@ -35,7 +35,8 @@ Tensor to_signed_unit(const Tensor& images) {
   Tensor out = empty(images.shape());
   const float* a = images.data();
   float* o = out.data();
-  for (int64_t i = 0; i < images.numel(); ++i) o[i] = 2.f * a[i] - 1.f;
+  const int64_t n = images.numel();  // (a call per element in the condition kept the loop scalar)
+  for (int64_t i = 0; i < n; ++i) o[i] = 2.f * a[i] - 1.f;
   return out;
 }
 
