@@ -5,7 +5,11 @@
 // different factors), deterministic per seed, stays in [0,1]; bad arguments throw.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
+#include <vector>
 
 #include "ipress/base/error.h"
 #include "ipress/base/threads.h"
@@ -22,7 +26,70 @@ float max_abs_diff(const Tensor& a, const Tensor& b) {
   return m;
 }
 
+// adjust_hue's per-pixel form (torchvision's _rgb2hsv / _hsv2rgb with branches, fmod and the
+// sector table), built with the library's flags: the library's 16-pixel form must give its bits.
+void hue_reference(const float* p, float* o, int64_t hw, float hue) {
+  auto clamp01 = [](float v) { return std::min(1.f, std::max(0.f, v)); };
+  for (int64_t i = 0; i < hw; ++i) {
+    const float r = p[i], g = p[hw + i], b = p[2 * hw + i];
+    const float maxc = std::max(r, std::max(g, b)), minc = std::min(r, std::min(g, b));
+    const bool eqc = maxc == minc;
+    const float cr = maxc - minc;
+    const float s = cr / (eqc ? 1.f : maxc);
+    const float div = eqc ? 1.f : cr;
+    const float rc = (maxc - r) / div, gc = (maxc - g) / div, bc = (maxc - b) / div;
+    float h;
+    if (maxc == r) h = bc - gc;
+    else if (maxc == g) h = 2.f + rc - bc;
+    else h = 4.f + gc - rc;
+    h = std::fmod(h / 6.f + 1.f, 1.f);
+    h = h + hue;
+    h = h - std::floor(h);
+    if (h >= 1.f) h = 0.f;
+    const float v = maxc;
+    const float fi = std::floor(h * 6.f);
+    const float fr = h * 6.f - fi;
+    int k = int(fi) % 6;
+    if (k < 0) k += 6;
+    const float pp = clamp01(v * (1.f - s)), q = clamp01(v * (1.f - s * fr)), t = clamp01(v * (1.f - s * (1.f - fr)));
+    const std::array<std::array<float, 3>, 6> table = {{{v, t, pp}, {q, v, pp}, {pp, v, t}, {pp, q, v}, {t, pp, v}, {v, pp, q}}};
+    o[i] = table[k][0];
+    o[hw + i] = table[k][1];
+    o[2 * hw + i] = table[k][2];
+  }
+}
+
 }  // namespace
+
+// Random pixels, every way two or three channels can tie for the maximum, grey, black, white and
+// tiny values, in an image whose size is not a multiple of 16; hues from -0.5 to 0.5 (and the
+// smallest steps around 0): adjust_hue equals hue_reference bit for bit.
+TEST(VisionColor, HueGivesTheBitsOfThePerPixelForm) {
+  Generator gen(11);
+  std::vector<std::array<float, 3>> pixels;
+  for (int i = 0; i < 4001; ++i)
+    pixels.push_back({float(gen.uniform(0.0, 1.0)), float(gen.uniform(0.0, 1.0)), float(gen.uniform(0.0, 1.0))});
+  for (float a : {0.f, 1e-30f, 0.25f, 0.5f, 1.f})
+    for (float c : {0.f, 0.1f, 0.75f, 1.f}) {
+      pixels.push_back({a, a, c});
+      pixels.push_back({a, c, a});
+      pixels.push_back({c, a, a});
+      pixels.push_back({a, a, a});
+      pixels.push_back({a, c, 1.f - a});
+    }
+  const int64_t hw = int64_t(pixels.size());
+  Tensor img = zeros({3, 1, hw});
+  for (int64_t i = 0; i < hw; ++i)
+    for (int c = 0; c < 3; ++c) img.data()[c * hw + i] = pixels[size_t(i)][size_t(c)];
+  for (float hue : {-0.5f, -0.3f, -1e-7f, 0.f, 1e-7f, 0.08f, 0.25f, 0.5f}) {
+    const Tensor got = vision::adjust_hue(img, hue);
+    std::vector<float> ref(size_t(3 * hw));
+    hue_reference(img.data(), ref.data(), hw, hue);
+    int64_t differ = 0;
+    for (int64_t i = 0; i < 3 * hw; ++i) differ += std::memcmp(&got.data()[i], &ref[size_t(i)], sizeof(float)) != 0;
+    EXPECT_EQ(differ, 0) << "hue " << hue;
+  }
+}
 
 TEST(VisionColor, IdentitiesAndClosedForms) {
   Generator gen(2);

@@ -6,6 +6,10 @@
 #include <string>
 #include <vector>
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "ipress/base/error.h"
 #include "ipress/base/threads.h"
 
@@ -41,10 +45,68 @@ void saturation1(const float* p, float* o, int64_t hw, float f) {
   }
 }
 
+// hue1 is torchvision's _rgb2hsv / _hsv2rgb pixel by pixel, 16 pixels at a time, with the float
+// operations of the per-pixel form this replaced, in its order: std::max / std::min as their
+// selects, 1 - s * fr fused as GCC fused it there, and s * (1 - fr) and h * 6 rounded on their own
+// as there (the _round_ multiplies keep GCC from contracting them into the next subtraction). The
+// unit test keeps the per-pixel form and compares bit for bit. The hue's modulo 1 of h / 6 + 1,
+// which lies in [5/6, 11/6] for any finite pixel (h in [-1, 5]), is exactly fmod's: x - 1 for
+// x >= 1 (exact there), else x. torchvision's sector table, indexed by k = floor(6 h) mod 6, is a
+// chain of selects. Without AVX-512 the per-pixel form itself runs.
 void hue1(const float* p, float* o, int64_t hw, float hue) {
-  for (int64_t i = 0; i < hw; ++i) {
+  int64_t i = 0;
+#if defined(__AVX512F__)
+  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.f), two = _mm512_set1_ps(2.f),
+               four = _mm512_set1_ps(4.f), six = _mm512_set1_ps(6.f), vhue = _mm512_set1_ps(hue);
+  // std::max(a, b) = a < b ? b : a; std::min(a, b) = b < a ? b : a
+  const auto vmax = [](__m512 a, __m512 b) { return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(a, b, _CMP_LT_OQ), a, b); };
+  const auto vmin = [](__m512 a, __m512 b) { return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(b, a, _CMP_LT_OQ), a, b); };
+  const auto clamp = [&](__m512 v) { return vmin(one, vmax(zero, v)); };
+  const auto floor = [](__m512 v) { return _mm512_roundscale_ps(v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); };
+  const auto eq = [](__m512 a, __m512 b) { return _mm512_cmp_ps_mask(a, b, _CMP_EQ_OQ); };
+  for (; i < hw; i += 16) {
+    const __mmask16 m = static_cast<__mmask16>(hw - i >= 16 ? 0xFFFFu : (1u << (hw - i)) - 1u);
+    const __m512 r = _mm512_maskz_loadu_ps(m, p + i), g = _mm512_maskz_loadu_ps(m, p + hw + i),
+                 b = _mm512_maskz_loadu_ps(m, p + 2 * hw + i);
+    const __m512 maxc = vmax(r, vmax(g, b)), minc = vmin(r, vmin(g, b));
+    const __mmask16 eqc = eq(maxc, minc);
+    const __m512 cr = _mm512_sub_ps(maxc, minc);
+    const __m512 s = _mm512_div_ps(cr, _mm512_mask_blend_ps(eqc, maxc, one));
+    const __m512 div = _mm512_mask_blend_ps(eqc, cr, one);
+    const __m512 rc = _mm512_div_ps(_mm512_sub_ps(maxc, r), div), gc = _mm512_div_ps(_mm512_sub_ps(maxc, g), div),
+                 bc = _mm512_div_ps(_mm512_sub_ps(maxc, b), div);
+    const __m512 hr = _mm512_sub_ps(bc, gc), hg = _mm512_sub_ps(_mm512_add_ps(two, rc), bc),
+                 hb = _mm512_sub_ps(_mm512_add_ps(four, gc), rc);
+    __m512 h = _mm512_mask_blend_ps(eq(maxc, r), _mm512_mask_blend_ps(eq(maxc, g), hb, hg), hr);
+    h = _mm512_add_ps(_mm512_div_ps(h, six), one);
+    h = _mm512_mask_sub_ps(h, _mm512_cmp_ps_mask(h, one, _CMP_GE_OQ), h, one);
+    h = _mm512_add_ps(h, vhue);
+    h = _mm512_sub_ps(h, floor(h));
+    h = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(h, one, _CMP_GE_OQ), h, zero);
+    const __m512 v = maxc;
+    const __m512 h6 = _mm512_mul_round_ps(h, six, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC), fi = floor(h6), fr = _mm512_sub_ps(h6, fi);
+    const __m512 pp = clamp(_mm512_mul_ps(v, _mm512_sub_ps(one, s)));
+    const __m512 q = clamp(_mm512_mul_ps(v, _mm512_fnmadd_ps(s, fr, one)));
+    const __m512 t = clamp(_mm512_mul_ps(v, _mm512_sub_ps(one, _mm512_mul_round_ps(s, _mm512_sub_ps(one, fr), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC))));
+    const __mmask16 k1 = eq(fi, one), k2 = eq(fi, two), k3 = eq(fi, _mm512_set1_ps(3.f)), k4 = eq(fi, four),
+                    k5 = eq(fi, _mm512_set1_ps(5.f));
+    // sectors (v,t,p) (q,v,p) (p,v,t) (p,q,v) (t,p,v) (v,p,q); fi = 6 (h * 6 rounded up) is sector 0
+    __m512 orr = _mm512_mask_blend_ps(k4, v, t);
+    orr = _mm512_mask_blend_ps(k2 | k3, orr, pp);
+    orr = _mm512_mask_blend_ps(k1, orr, q);
+    __m512 og = _mm512_mask_blend_ps(k4 | k5, t, pp);
+    og = _mm512_mask_blend_ps(k3, og, q);
+    og = _mm512_mask_blend_ps(k1 | k2, og, v);
+    __m512 ob = _mm512_mask_blend_ps(k5, pp, q);
+    ob = _mm512_mask_blend_ps(k3 | k4, ob, v);
+    ob = _mm512_mask_blend_ps(k2, ob, t);
+    _mm512_mask_storeu_ps(o + i, m, orr);
+    _mm512_mask_storeu_ps(o + hw + i, m, og);
+    _mm512_mask_storeu_ps(o + 2 * hw + i, m, ob);
+  }
+#endif
+  for (; i < hw; ++i) {  // the per-pixel form (builds without AVX-512)
     const float r = p[i], g = p[hw + i], b = p[2 * hw + i];
-    // torchvision _rgb2hsv
     const float maxc = std::max(r, std::max(g, b)), minc = std::min(r, std::min(g, b));
     const bool eqc = maxc == minc;
     const float cr = maxc - minc;
@@ -61,7 +123,6 @@ void hue1(const float* p, float* o, int64_t hw, float hue) {
     h = h - std::floor(h);
     if (h >= 1.f) h = 0.f;
     const float v = maxc;
-    // torchvision _hsv2rgb
     const float fi = std::floor(h * 6.f);
     const float fr = h * 6.f - fi;
     int k = int(fi) % 6;
