@@ -61,8 +61,12 @@ void hue1(const float* p, float* o, int64_t hw, float hue) {
   // std::max(a, b) = a < b ? b : a; std::min(a, b) = b < a ? b : a
   const auto vmax = [](__m512 a, __m512 b) { return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(a, b, _CMP_LT_OQ), a, b); };
   const auto vmin = [](__m512 a, __m512 b) { return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(b, a, _CMP_LT_OQ), a, b); };
-  const auto clamp = [&](__m512 v) { return vmin(one, vmax(zero, v)); };
-  const auto floor = [](__m512 v) { return _mm512_roundscale_ps(v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); };
+  const auto vclamp01 = [&](__m512 v) { return vmin(one, vmax(zero, v)); };
+  const auto vfloor = [](__m512 v) { return _mm512_roundscale_ps(v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); };
+  // a product rounded on its own (GCC contracts a plain _mm512_mul_ps into a following subtraction)
+  const auto mul_alone = [](__m512 a, __m512 b) {
+    return _mm512_mul_round_ps(a, b, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  };
   const auto eq = [](__m512 a, __m512 b) { return _mm512_cmp_ps_mask(a, b, _CMP_EQ_OQ); };
   for (; i < hw; i += 16) {
     const __mmask16 m = static_cast<__mmask16>(hw - i >= 16 ? 0xFFFFu : (1u << (hw - i)) - 1u);
@@ -81,13 +85,13 @@ void hue1(const float* p, float* o, int64_t hw, float hue) {
     h = _mm512_add_ps(_mm512_div_ps(h, six), one);
     h = _mm512_mask_sub_ps(h, _mm512_cmp_ps_mask(h, one, _CMP_GE_OQ), h, one);
     h = _mm512_add_ps(h, vhue);
-    h = _mm512_sub_ps(h, floor(h));
+    h = _mm512_sub_ps(h, vfloor(h));
     h = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(h, one, _CMP_GE_OQ), h, zero);
     const __m512 v = maxc;
-    const __m512 h6 = _mm512_mul_round_ps(h, six, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC), fi = floor(h6), fr = _mm512_sub_ps(h6, fi);
-    const __m512 pp = clamp(_mm512_mul_ps(v, _mm512_sub_ps(one, s)));
-    const __m512 q = clamp(_mm512_mul_ps(v, _mm512_fnmadd_ps(s, fr, one)));
-    const __m512 t = clamp(_mm512_mul_ps(v, _mm512_sub_ps(one, _mm512_mul_round_ps(s, _mm512_sub_ps(one, fr), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC))));
+    const __m512 h6 = mul_alone(h, six), fi = vfloor(h6), fr = _mm512_sub_ps(h6, fi);
+    const __m512 pp = vclamp01(_mm512_mul_ps(v, _mm512_sub_ps(one, s)));
+    const __m512 q = vclamp01(_mm512_mul_ps(v, _mm512_fnmadd_ps(s, fr, one)));
+    const __m512 t = vclamp01(_mm512_mul_ps(v, _mm512_sub_ps(one, mul_alone(s, _mm512_sub_ps(one, fr)))));
     const __mmask16 k1 = eq(fi, one), k2 = eq(fi, two), k3 = eq(fi, _mm512_set1_ps(3.f)), k4 = eq(fi, four),
                     k5 = eq(fi, _mm512_set1_ps(5.f));
     // sectors (v,t,p) (q,v,p) (p,v,t) (p,q,v) (t,p,v) (v,p,q); fi = 6 (h * 6 rounded up) is sector 0
