@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <memory>
 
-#include "ipress/core/allocator.h"
 #include "ipress/core/ops.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/pool.h"
@@ -20,16 +19,6 @@ void check_bias(const char* op, const Tensor& bias, int64_t c_out, const Shape& 
     throw Error(std::string(op) + ": bias " + bias.shape().str() + " for weight " + ws.str() +
                 " (need (" + std::to_string(c_out) + "))");
   }
-}
-
-// n indices from the tensors' caching allocator, uninitialised (the pooling kernel writes every
-// one). A training step frees and takes them again like its activations: from the system, each
-// step would map and clear them afresh (max_pool2d's argmax of ResNet-18's stem on 128 frames at
-// 108 x 144 is 64 MB, past glibc's mmap threshold, so every free unmapped it).
-std::shared_ptr<int64_t[]> cached_indices(int64_t n) {
-  const size_t bytes = static_cast<size_t>(n) * sizeof(int64_t);
-  return std::shared_ptr<int64_t[]>(static_cast<int64_t*>(cached_allocate(bytes)),
-                                    [bytes](int64_t* p) { cached_free(p, bytes); });
 }
 
 std::string conv_shapes(const Tensor& x, const Tensor& w) {
@@ -174,7 +163,7 @@ Tensor max_pool2d(const Tensor& x, int64_t kernel, int64_t stride, int64_t paddi
   Tensor out = empty(Shape{s.n, s.c, s.out_h(), s.out_w()});
   const bool grad = needs_grad({&x});
   std::shared_ptr<int64_t[]> argmax;
-  if (grad) argmax = cached_indices(out.numel());
+  if (grad) argmax = detail::cached_indices(out.numel());
   kernels::max_pool2d_forward(s, x.data(), out.data(), argmax.get());
   if (grad) {
     const Shape xs = x.shape();

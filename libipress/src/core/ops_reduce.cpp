@@ -98,7 +98,9 @@ Tensor max(const Tensor& x, int64_t dim, bool keepdim) {
   Shape keep = s;
   keep[d] = 1;
   Tensor out = empty(keep);
-  auto arg = std::make_shared<std::vector<int64_t>>(static_cast<size_t>(outer * inner));
+  const bool grad = needs_grad({&x});
+  // the argmax only for the backward (every element written below)
+  const std::shared_ptr<int64_t[]> arg = grad ? detail::cached_indices(outer * inner) : nullptr;
   const float* px = x.data();
   float* po = out.data();
   for (int64_t o = 0; o < outer; ++o) {
@@ -114,21 +116,21 @@ Tensor max(const Tensor& x, int64_t dim, bool keepdim) {
         }
       }
       po[o * inner + i] = v;
-      (*arg)[o * inner + i] = best;
+      if (arg) arg[o * inner + i] = best;
     }
   }
   if (!keepdim) {
     NoGradGuard no_grad;
     out = reshape(out, drop_ones(s, keep, {d}));
   }
-  if (needs_grad({&x})) {
+  if (grad) {
     record_op("max", out, {x}, [s, arg, outer, inner, n](const Tensor& g) {
       Tensor dx = zeros(s);
       const float* pg = g.data();
       float* pd = dx.data();
       for (int64_t o = 0; o < outer; ++o)
         for (int64_t i = 0; i < inner; ++i)
-          pd[(o * n + (*arg)[o * inner + i]) * inner + i] = pg[o * inner + i];
+          pd[(o * n + arg[o * inner + i]) * inner + i] = pg[o * inner + i];
       return std::vector<Tensor>{dx};
     });
   }

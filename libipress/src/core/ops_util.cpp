@@ -1,5 +1,7 @@
 #include "ops_util.h"
 
+#include "ipress/core/allocator.h"
+
 #include <algorithm>
 
 namespace ipress {
@@ -82,6 +84,12 @@ void for_each_row(const Shape& out, const int64_t* in_strides, int64_t row_begin
 }
 
 }  // namespace
+
+std::shared_ptr<int64_t[]> cached_indices(int64_t n) {
+  const size_t bytes = static_cast<size_t>(n) * sizeof(int64_t);
+  return std::shared_ptr<int64_t[]>(static_cast<int64_t*>(cached_allocate(bytes)),
+                                    [bytes](int64_t* p) { cached_free(p, bytes); });
+}
 
 Tensor broadcast_copy(const Tensor& x, const Shape& shape) {
   int64_t strides[kMaxDims];

@@ -1,6 +1,7 @@
 #pragma once
 // Private helpers shared by the op sources: argument checks with op-named messages,
 // broadcasting geometry, reduce-to-shape, and a deterministic parallel-for over index ranges.
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,11 @@ void broadcast_strides(const Shape& in, const Shape& out, int64_t* strides);
 Tensor sum_to(const Tensor& g, const Shape& shape);
 /// Materialise x broadcast to `shape`.
 Tensor broadcast_copy(const Tensor& x, const Shape& shape);
+/// n uninitialised indices for a tape node (max_pool2d's and max's argmax), from the tensors'
+/// caching allocator: a training step frees and takes them again like its activations, where
+/// from the system a large one (max_pool2d's 64 MB for ResNet-18's stem on 128 frames, past
+/// glibc's mmap threshold) was unmapped at every free and its pages faulted in at every step.
+std::shared_ptr<int64_t[]> cached_indices(int64_t n);
 
 /// Run f(begin, end) over [0, n) split into at most num_threads() contiguous chunks when
 /// n >= grain (static partition: results do not depend on scheduling).
