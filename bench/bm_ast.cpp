@@ -1,6 +1,7 @@
 // Audio Spectrogram Transformer: ast-base encoder forward at batch 1 on 350 tokens (298 x 128
 // input, stride 10/10), and a train step (forward + backward + AdamW) at batch 4; ast-tiny (146
-// tokens) too. Args: threads. The train step's loss is mse(embedding, 0) + mse(logits, 0) (the
+// tokens) too, and the click detector's train step and validation forward at batch 8 (ast-tiny at
+// time stride 6, 386 tokens) with every token or the summary tokens alone in the last layer. Args: threads. The train step's loss is mse(embedding, 0) + mse(logits, 0) (the
 // PyTorch twin, bench/bm_ast_pytorch.py, does the same). The PyTorch figure goes beside these in
 // bench/RESULTS.md, measured in the same session. The `_medium` twins run at
 // MatmulPrecision::kMedium (bfloat16 matrix products, float32 sums), beside
@@ -72,6 +73,48 @@ void train_step(benchmark::State& state, const std::string& preset,
   for (auto _ : state) step();
 }
 
+// finetune-ast's step on the quick preset's detector: ast-tiny at time stride 6 (386 tokens),
+// batch 8, one logit, BCE with logits, AdamW. Args: threads, and 0 for AstTokens::All or 1 for
+// AstTokens::Summary (the last layer for the cls and distillation rows alone, what finetune-ast
+// runs; the same bits, nn_ast_test).
+void BM_click_detector_train_step_b8(benchmark::State& state) {
+  set_num_threads(int(state.range(0)));
+  const nn::AstTokens tokens = state.range(1) ? nn::AstTokens::Summary : nn::AstTokens::All;
+  Generator gen(3);
+  nn::AstConfig c = nn::ast_preset("ast-tiny", 298, 128, 1);
+  c.tstride = 6;
+  nn::AST m(c, gen);
+  m.train();
+  const Tensor x = randn({8, 298, 128}, gen);
+  const Tensor y = from_vector({1, 0, 0, 1, 0, 1, 0, 0}, Shape{8, 1});
+  const Tensor pos_weight = from_vector({2.f}, Shape{1});
+  optim::AdamW opt(m.parameters(), optim::AdamWOptions{2e-4});
+  auto step = [&] {
+    opt.zero_grad();
+    Tensor loss = bce_with_logits(m.forward(x, tokens).logits, y, pos_weight);
+    loss.backward();
+    opt.step();
+    benchmark::DoNotOptimize(loss.item());
+  };
+  step();  // faults the activations and AdamW's moments in, untimed
+  for (auto _ : state) step();
+  state.counters["tokens"] = double(c.num_tokens());
+}
+
+// finetune-ast's validation pass on the same model: forward at batch 8, no gradient. Args as above.
+void BM_click_detector_forward_b8(benchmark::State& state) {
+  set_num_threads(int(state.range(0)));
+  const nn::AstTokens tokens = state.range(1) ? nn::AstTokens::Summary : nn::AstTokens::All;
+  Generator gen(3);
+  nn::AstConfig c = nn::ast_preset("ast-tiny", 298, 128, 1);
+  c.tstride = 6;
+  nn::AST m(c, gen);
+  m.eval();
+  const Tensor x = randn({8, 298, 128}, gen);
+  NoGradGuard ng;
+  for (auto _ : state) benchmark::DoNotOptimize(m.forward(x, tokens).logits.data());
+}
+
 void BM_ast_base_forward_b1(benchmark::State& s) { forward(s, "ast-base"); }
 void BM_ast_base_train_step_b4(benchmark::State& s) { train_step(s, "ast-base"); }
 void BM_ast_base_forward_b1_medium(benchmark::State& s) {
@@ -91,4 +134,6 @@ BENCHMARK(BM_ast_base_forward_b1_medium)->Arg(1)->Arg(2)->MeasureProcessCPUTime(
 BENCHMARK(BM_ast_base_train_step_b4_medium)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_tiny_forward_b1)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_tiny_train_step_b4)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_click_detector_train_step_b8)->Args({2, 0})->Args({2, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_click_detector_forward_b8)->Args({2, 0})->Args({2, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

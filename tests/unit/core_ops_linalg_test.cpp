@@ -65,6 +65,37 @@ TEST(OpsLinalg, LinearValuesAndGradients) {
   EXPECT_TRUE(gradcheck([](const V& v) { return linear(v[0], v[1], Tensor()); }, {x, w}));
 }
 
+// linear_leading_rows on the first r of L rows per item gives linear's output rows and, for an
+// output gradient that is 0 on the other rows, linear's input, weight and bias gradients bit for
+// bit. The sizes put the 3 x 300 rows across several of the product's K blocks, where summing
+// the r rows alone would group the terms differently (nn_ast_test runs the same check on ast-tiny).
+TEST(OpsLinalg, LeadingRowsLinearGivesTheFullLinearsBits) {
+  const int64_t B = 3, L = 300, r = 2, in = 40, out = 24;
+  Tensor x = rnd({B, L, in}, 21), w = rnd({out, in}, 22), b = rnd({out}, 23);
+  for (Tensor* t : {&x, &w, &b}) t->set_requires_grad(true);
+  Tensor gy = rnd({B, r, out}, 24);
+  Tensor gy_full = zeros({B, L, out});
+  for (int64_t i = 0; i < B; ++i)
+    std::copy(gy.data() + i * r * out, gy.data() + (i + 1) * r * out, gy_full.data() + i * L * out);
+  Tensor y_full = linear(x, w, b);
+  y_full.backward(gy_full);
+  const std::vector<float> gx_full = x.grad().to_vector(), gw_full = w.grad().to_vector(), gb_full = b.grad().to_vector();
+  x.zero_grad(), w.zero_grad(), b.zero_grad();
+
+  Tensor y = linear_leading_rows(narrow(x, 1, 0, r), L, w, b);
+  ASSERT_EQ(y.shape(), (Shape{B, r, out}));
+  EXPECT_EQ(y.to_vector(), narrow(y_full.detach(), 1, 0, r).to_vector());
+  y.backward(gy);
+  EXPECT_EQ(w.grad().to_vector(), gw_full);
+  EXPECT_EQ(b.grad().to_vector(), gb_full);
+  EXPECT_EQ(x.grad().to_vector(), gx_full);  // 0 on the other rows, as linear's
+  EXPECT_TRUE(gradcheck([](const V& v) { return linear_leading_rows(v[0], 5, v[1], v[2]); },
+                        {rnd({2, 3, 5}, 25), rnd({4, 5}, 26), rnd({4}, 27)}));
+  EXPECT_THROW(linear_leading_rows(zeros({2, 3, 5}), 2, zeros({4, 5}), Tensor()), Error);  // 3 rows of 2
+  EXPECT_THROW(linear_leading_rows(zeros({6, 5}), 3, zeros({4, 5}), Tensor()), Error);     // not (B, r, in)
+  EXPECT_THROW(linear_leading_rows(zeros({2, 3, 5}), 0, zeros({4, 5}), Tensor()), Error);
+}
+
 TEST(OpsLinalg, Errors) {
   try {
     matmul(zeros({2, 3}), zeros({4, 5}));

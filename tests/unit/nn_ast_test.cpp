@@ -185,6 +185,47 @@ TEST(Ast, SameSeedSameModelAndOutput) {
   EXPECT_EQ(a.position_embeddings.to_vector(), b.position_embeddings.to_vector());
 }
 
+// AstTokens::Summary (the last layer's queries, MLP and residuals for the cls and distillation
+// rows alone) gives the embedding, the logits and every parameter gradient of the full forward
+// bit for bit: on ast-tiny at the click detector's window and the quick preset's time stride 6
+// (8 x 48 patches, 386 tokens) and a batch of 8, so that the products' row blocks, the attention's query blocks and the weight
+// gradients' sums over 3088 rows are the ones finetune-ast runs.
+TEST(Ast, SummaryTokensGiveTheBitsOfTheFullForward) {
+  Generator gen(21);
+  nn::AstConfig config = nn::ast_preset("ast-tiny", 298, 128, 1);
+  config.tstride = 6;
+  nn::AST model(config, gen);
+  const Tensor x = randn({8, 298, 128}, gen);
+  const Tensor y = randn({8, 1}, gen);
+  auto run = [&](nn::AstTokens tokens) {
+    model.zero_grad();
+    nn::AstOutput out = model.forward(x, tokens);
+    sum(mul(out.logits, y)).backward();
+    std::vector<std::vector<float>> r = {out.embedding.to_vector(), out.logits.to_vector()};
+    for (const auto& kv : model.named_parameters()) r.push_back(kv.second.grad().to_vector());
+    return std::make_pair(r, out.hidden.shape());
+  };
+  const auto [all, all_shape] = run(nn::AstTokens::All);
+  const auto [summary, summary_shape] = run(nn::AstTokens::Summary);
+  EXPECT_EQ(all_shape, (Shape{8, 386, 192}));
+  EXPECT_EQ(summary_shape, (Shape{8, 2, 192}));
+  const auto names = model.named_parameters();
+  ASSERT_EQ(all.size(), names.size() + 2);
+  EXPECT_EQ(summary[0], all[0]) << "embedding";
+  EXPECT_EQ(summary[1], all[1]) << "logits";
+  for (size_t i = 0; i < names.size(); ++i) EXPECT_EQ(summary[i + 2], all[i + 2]) << names[i].first;
+  // the gradients are not trivially equal: the last layer's MLP sees only the summary rows
+  auto& last = *model.layers.back();
+  double g = 0;
+  for (float v : last.intermediate->weight.grad().to_vector()) g = std::max(g, double(std::fabs(v)));
+  EXPECT_GT(g, 0.0);
+
+  nn::AstOutput out = model.forward(x, nn::AstTokens::Summary);
+  EXPECT_NE(error_of([&] { nn::ast_pooled(out, nn::AstPooling::PatchMax); }).find("patch tokens"), std::string::npos);
+  EXPECT_EQ(nn::ast_pooled(out, nn::AstPooling::Cls).to_vector(), out.embedding.to_vector());
+  EXPECT_NE(error_of([&] { last.forward_first(randn({2, 10, 192}, gen), 11); }).find("11 rows"), std::string::npos);
+}
+
 double relative_l2(const std::vector<float>& a, const std::vector<float>& b) {
   double d = 0, n = 0;
   for (size_t i = 0; i < a.size(); ++i) d += (double(a[i]) - b[i]) * (double(a[i]) - b[i]), n += double(b[i]) * b[i];

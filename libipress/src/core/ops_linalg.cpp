@@ -73,19 +73,27 @@ Tensor matmul(const Tensor& a, const Tensor& b) {
   return out;
 }
 
-Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias, LinearPrecision precision) {
-  check_input("linear", x);
-  check_input("linear", weight, "weight");
+namespace {
+
+// linear, and linear_leading_rows when full_rows > 0 (x (B, r, in) holding the first r of each
+// item's full_rows rows).
+Tensor linear_node(const char* op, const Tensor& x, const Tensor& weight, const Tensor& bias, LinearPrecision precision,
+                   int64_t full_rows) {
+  check_input(op, x);
+  check_input(op, weight, "weight");
   const Shape& sx = x.shape();
   const Shape& sw = weight.shape();
   if (sw.size() != 2 || sx.size() < 1 || sx.back() != sw[1]) {
-    throw Error("linear: input " + sx.str() + " and weight " + sw.str() +
+    throw Error(std::string(op) + ": input " + sx.str() + " and weight " + sw.str() +
                 " do not fit (need input (..., in) and weight (out, in))");
   }
   const int64_t in = sw[1], outf = sw[0];
   if (bias.defined() && (bias.ndim() != 1 || bias.numel() != outf)) {
-    throw Error("linear: bias " + bias.shape().str() + " for weight " + sw.str() +
+    throw Error(std::string(op) + ": bias " + bias.shape().str() + " for weight " + sw.str() +
                 " (need (" + std::to_string(outf) + "))");
+  }
+  if (full_rows > 0 && (sx.size() != 3 || sx[1] > full_rows)) {
+    throw Error(std::string(op) + ": input " + sx.str() + " is not (B, r, in) with r <= " + std::to_string(full_rows));
   }
   const int64_t rows = x.numel() / in;
   Shape so = sx;
@@ -103,24 +111,49 @@ Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias, LinearP
     const bool need_x = x.requires_grad(), need_w = weight.requires_grad();
     const bool need_b = bias.defined() && bias.requires_grad();
     Tensor xs = x.detach(), ws = weight.detach();
-    record_op("linear", out, {x, weight, bias},
-              [xs, ws, need_x, need_w, need_b, rows, in, outf, product](const Tensor& g) {
+    record_op(op, out, {x, weight, bias},
+              [xs, ws, need_x, need_w, need_b, rows, in, outf, product, full_rows](const Tensor& g) {
                 Tensor gx, gw, gb;
                 if (need_x) {  // dx = dy W
                   gx = empty(xs.shape());
                   product(false, false, rows, in, outf, 1.f, g.data(), outf, ws.data(), in, 0.f,
                           gx.data(), in);
                 }
-                if (need_w) {  // dW = dy^T x
+                // dW = dy^T x and db = sum of dy, over the rows as given or laid out among zero rows
+                Tensor gl = g, xl = xs;
+                int64_t n = rows;
+                if (full_rows > 0 && (need_w || need_b)) {
+                  const int64_t items = xs.dim(0), r = xs.dim(1);
+                  n = items * full_rows;
+                  gl = zeros(Shape{items, full_rows, outf});
+                  xl = zeros(Shape{items, full_rows, in});
+                  for (int64_t b = 0; b < items; ++b) {
+                    std::copy(g.data() + b * r * outf, g.data() + (b + 1) * r * outf, gl.data() + b * full_rows * outf);
+                    std::copy(xs.data() + b * r * in, xs.data() + (b + 1) * r * in, xl.data() + b * full_rows * in);
+                  }
+                }
+                if (need_w) {
                   gw = empty(ws.shape());
-                  product(true, false, outf, in, rows, 1.f, g.data(), outf, xs.data(), in, 0.f,
+                  product(true, false, outf, in, n, 1.f, gl.data(), outf, xl.data(), in, 0.f,
                           gw.data(), in);
                 }
-                if (need_b) gb = detail::sum_to(reshape(g, Shape{rows, outf}), Shape{outf});
+                if (need_b) gb = detail::sum_to(reshape(gl, Shape{n, outf}), Shape{outf});
                 return std::vector<Tensor>{gx, gw, gb};
               });
   }
   return out;
+}
+
+}  // namespace
+
+Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias, LinearPrecision precision) {
+  return linear_node("linear", x, weight, bias, precision, 0);
+}
+
+Tensor linear_leading_rows(const Tensor& x, int64_t full_rows, const Tensor& weight, const Tensor& bias,
+                           LinearPrecision precision) {
+  if (full_rows < 1) throw Error("linear_leading_rows: full_rows " + std::to_string(full_rows) + " < 1");
+  return linear_node("linear_leading_rows", x, weight, bias, precision, full_rows);
 }
 
 }  // namespace ipress

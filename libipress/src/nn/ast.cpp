@@ -173,6 +173,16 @@ Tensor AstAttention::forward(const Tensor& x) {
   return output->forward(attn);
 }
 
+Tensor AstAttention::forward_leading_rows(const Tensor& q_in, const Tensor& kv_in) {
+  const int64_t Dh = q_in.dim(2) / heads_, L = kv_in.dim(1);
+  // The same expression as forward(x)'s, so the three projections are made (and their gradients
+  // summed) in the same order.
+  Tensor attn = scaled_dot_product_attention_heads(query->forward_leading_rows(q_in, L), key->forward(kv_in),
+                                                   value->forward(kv_in), heads_,
+                                                   float(1.0 / std::sqrt(double(Dh))));
+  return output->forward_leading_rows(attn, L);
+}
+
 // ---- layer --------------------------------------------------------------------------------
 
 AstLayer::AstLayer(const AstConfig& c, Generator& gen) {
@@ -188,6 +198,33 @@ AstLayer::AstLayer(const AstConfig& c, Generator& gen) {
 Tensor AstLayer::forward(const Tensor& x) {
   Tensor h = add(x, attention->forward(layernorm_before->forward(x)));
   Tensor m = output->forward(gelu(intermediate->forward(layernorm_after->forward(h))));
+  return add(h, m);
+}
+
+namespace {
+
+// (B, r, D) -> (B, L, D): the rows followed by zero rows.
+Tensor pad_rows(const Tensor& x, int64_t L) {
+  if (x.dim(1) == L) return x;
+  return concat({x, zeros(Shape{x.dim(0), L - x.dim(1), x.dim(2)})}, 1);
+}
+
+}  // namespace
+
+Tensor AstLayer::forward_first(const Tensor& x, int64_t rows) {
+  if (x.ndim() != 3 || rows < 1 || rows > x.dim(1))
+    throw Error("ASTLayer::forward_first: " + std::to_string(rows) + " rows of " + shape_str(x));
+  if (rows == x.dim(1)) return forward(x);
+  const int64_t L = x.dim(1);
+  // What forward(x) computes for the first rows, with every sum over rows (the weight and bias
+  // gradients of the products and of layernorm_after) still formed over all L rows per item, the
+  // others zero: in forward(x) those rows' output gradients are 0, so the sums are the same terms
+  // in the same blocks and order. The layer norm runs on the padded rows (it is cheap); the
+  // products only on the first rows.
+  const Tensor n = layernorm_before->forward(x);
+  Tensor h = add(narrow(x, 1, 0, rows), attention->forward_leading_rows(narrow(n, 1, 0, rows), n));
+  Tensor u = narrow(layernorm_after->forward(pad_rows(h, L)), 1, 0, rows);
+  Tensor m = output->forward_leading_rows(gelu(intermediate->forward_leading_rows(u, L)), L);
   return add(h, m);
 }
 
@@ -234,7 +271,7 @@ void AST::reset_head(Generator& gen) {
   head_dense->bias.fill_(0.f);
 }
 
-Tensor AST::encode(const Tensor& fbank) {
+Tensor AST::encode(const Tensor& fbank, AstTokens which) {
   const AstConfig& c = config_;
   if (!fbank.defined() || fbank.ndim() != 3 || fbank.dim(1) != c.max_length || fbank.dim(2) != c.num_mel_bins)
     throw Error("AST: expected fbank (B, " + std::to_string(c.max_length) + ", " + std::to_string(c.num_mel_bins) +
@@ -247,8 +284,14 @@ Tensor AST::encode(const Tensor& fbank) {
   Tensor cls = broadcast_to(cls_token, {B, 1, D});
   Tensor dist = broadcast_to(distillation_token, {B, 1, D});
   Tensor h = add(concat({cls, dist, tokens}, 1), position_embeddings);
-  for (auto& layer : layers) h = layer->forward(h);
-  return final_layernorm->forward(h);
+  if (which == AstTokens::All) {
+    for (auto& layer : layers) h = layer->forward(h);
+    return final_layernorm->forward(h);
+  }
+  const int64_t L = h.dim(1);
+  for (size_t i = 0; i + 1 < layers.size(); ++i) h = layers[i]->forward(h);
+  h = layers.back()->forward_first(h, 2);
+  return narrow(final_layernorm->forward(pad_rows(h, L)), 1, 0, 2);  // its weight sums as AstTokens::All's
 }
 
 Tensor AST::classify(const Tensor& embedding) {
@@ -258,9 +301,9 @@ Tensor AST::classify(const Tensor& embedding) {
   return head_dense->forward(head_layernorm->forward(embedding));
 }
 
-AstOutput AST::forward(const Tensor& fbank) {
+AstOutput AST::forward(const Tensor& fbank, AstTokens tokens) {
   AstOutput out;
-  out.hidden = encode(fbank);
+  out.hidden = encode(fbank, tokens);
   Tensor cls = squeeze(narrow(out.hidden, 1, 0, 1), 1);
   Tensor dist = squeeze(narrow(out.hidden, 1, 1, 1), 1);
   out.embedding = mul(add(cls, dist), 0.5f);
@@ -270,6 +313,8 @@ AstOutput AST::forward(const Tensor& fbank) {
 
 Tensor ast_pooled(const AstOutput& out, AstPooling pooling) {
   if (pooling == AstPooling::Cls) return out.embedding;
+  if (out.hidden.dim(1) <= 2)
+    throw Error("ast_pooled: patch-max needs the patch tokens, and this output has none (computed with AstTokens::Summary)");
   return max(narrow(out.hidden, 1, 2, out.hidden.dim(1) - 2), 1);
 }
 

@@ -27,4 +27,9 @@ Tensor Linear::forward(const Tensor& x) {
   return linear(x, weight, bias, options_.float32 ? LinearPrecision::kFloat32 : LinearPrecision::kMatmulPrecision);
 }
 
+Tensor Linear::forward_leading_rows(const Tensor& x, int64_t full_rows) {
+  return linear_leading_rows(x, full_rows, weight, bias,
+                             options_.float32 ? LinearPrecision::kFloat32 : LinearPrecision::kMatmulPrecision);
+}
+
 }  // namespace ipress::nn

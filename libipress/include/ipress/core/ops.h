@@ -110,6 +110,14 @@ enum class LinearPrecision { kMatmulPrecision, kFloat32 };
 /// x (..., in) @ weight (out, in)^T + bias (out) -> (..., out). bias may be undefined.
 Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias,
               LinearPrecision precision = LinearPrecision::kMatmulPrecision);
+/// linear for x (B, r, in) that holds the first r of each item's full_rows rows, the others
+/// being rows whose output gradient is 0 (tokens nothing downstream reads). The forward and the
+/// input's gradient run on the r rows alone; the weight's and the bias's gradients are summed over
+/// the (B, full_rows) layout with the other rows zero. That is the sum linear over the whole input
+/// forms (the same terms, blocked and ordered as for B * full_rows rows), so the gradients are its
+/// bits, not merely its values.
+Tensor linear_leading_rows(const Tensor& x, int64_t full_rows, const Tensor& weight, const Tensor& bias,
+                           LinearPrecision precision = LinearPrecision::kMatmulPrecision);
 
 // ---- convolution and pooling (src/core/ops_conv.cpp, ops_pool.cpp) ---------------------
 using Int2 = std::array<int64_t, 2>;  // (h, w)

@@ -71,6 +71,9 @@ class AstAttention : public Module {
   std::string type_name() const override { return "ASTAttention"; }
   /// x (B, L, D) -> (B, L, D).
   Tensor forward(const Tensor& x);
+  /// Queries from q_in (B, r, D), the first r rows of kv_in (B, L, D), keys and values from
+  /// kv_in -> (B, r, D); the query and output projections through Linear::forward_leading_rows.
+  Tensor forward_leading_rows(const Tensor& q_in, const Tensor& kv_in);
   std::shared_ptr<Linear> query, key, value, output;
   int64_t heads() const { return heads_; }
 
@@ -84,6 +87,10 @@ class AstLayer : public Module {
   AstLayer(const AstConfig& config, Generator& gen);
   std::string type_name() const override { return "ASTLayer"; }
   Tensor forward(const Tensor& x);
+  /// The output's first `rows` tokens (B, rows, D) only, for a caller that reads no other: every
+  /// token is still attended to, but the queries, the MLP and the residuals run for those rows
+  /// alone. The rows and every parameter gradient are forward(x)'s bits (nn_ast_test).
+  Tensor forward_first(const Tensor& x, int64_t rows);
   std::shared_ptr<AstAttention> attention;
   std::shared_ptr<Linear> intermediate, output;
   std::shared_ptr<LayerNorm> layernorm_before, layernorm_after;
@@ -101,15 +108,25 @@ const char* ast_pooling_name(AstPooling pooling);
 /// Inverse of ast_pooling_name; throws ipress::Error listing the names otherwise.
 AstPooling parse_ast_pooling(const std::string& name);
 
+/// Which tokens of the last layer AST::forward computes:
+///   All      every token (hidden is (B, L, D)); what ast_pooled's PatchMax reads.
+///   Summary  the cls and distillation tokens alone (hidden is (B, 2, D)): all the embedding and
+///            the logits read. The last layer's queries, MLP and residuals then run for 2 rows
+///            instead of L (its keys and values still for all L), which for ast-tiny's 4 layers
+///            is about a fifth of the encoder's work; the embedding, the logits and every
+///            gradient are the same bits as All's (nn_ast_test).
+enum class AstTokens { All, Summary };
+
 /// What AST::forward returns.
 struct AstOutput {
-  Tensor hidden;     // (B, L, D) after the final LayerNorm
+  Tensor hidden;     // (B, L, D) after the final LayerNorm ((B, 2, D) for AstTokens::Summary)
   Tensor embedding;  // (B, D) = (hidden[:,0] + hidden[:,1]) / 2
   Tensor logits;     // (B, num_classes)
 };
 
 /// The vector a policy reads: embedding (Cls), or max over l >= 2 of hidden[:, l] (PatchMax,
-/// computed here, so that forward, which training runs, does no work for it).
+/// computed here, so that forward, which training runs, does no work for it). PatchMax throws
+/// ipress::Error on an output computed with AstTokens::Summary (it has no patch tokens).
 Tensor ast_pooled(const AstOutput& out, AstPooling pooling);
 
 class AST : public Module {
@@ -118,9 +135,9 @@ class AST : public Module {
   std::string type_name() const override { return "ASTForAudioClassification"; }
 
   /// fbank (B, max_length, num_mel_bins) -> hidden, embedding, logits.
-  AstOutput forward(const Tensor& fbank);
-  /// Encoder only (no head): hidden (B, L, D) after the final LayerNorm.
-  Tensor encode(const Tensor& fbank);
+  AstOutput forward(const Tensor& fbank, AstTokens tokens = AstTokens::All);
+  /// Encoder only (no head): hidden (B, L, D) after the final LayerNorm ((B, 2, D) for Summary).
+  Tensor encode(const Tensor& fbank, AstTokens tokens = AstTokens::All);
   /// Head on a pooled embedding (B, D) -> logits (B, num_classes).
   Tensor classify(const Tensor& embedding);
   /// Re-initialises the head (classifier.layernorm 1/0, classifier.dense as at construction).

@@ -24,6 +24,9 @@ class Linear : public UnaryModule {
 
   std::string type_name() const override { return "Linear"; }
   Tensor forward(const Tensor& x) override;
+  /// ipress::linear_leading_rows with this layer's parameters: x (B, r, in) the first r of each
+  /// item's full_rows rows.
+  Tensor forward_leading_rows(const Tensor& x, int64_t full_rows);
 
   const Options& options() const { return options_; }
   Tensor weight;  // (out, in)
