@@ -161,6 +161,10 @@ TEST(LiveAst, LiveFeaturesOfARecordedDemoEqualTheCachedOnes) {
     const eval::LiveAstOutput out = live_max.compute();
     for (size_t k = 0; k < 192; ++k)
       max_pm = std::max(max_pm, std::abs(double(out.embedding[k]) - pm[static_cast<size_t>(t - 1) * 192 + k]));
+    // the logits alone (the last layer for the summary tokens) are the same bits as with every token
+    const eval::LiveAstOutput logits_only = live_max.compute(false);
+    EXPECT_TRUE(logits_only.embedding.empty());
+    EXPECT_EQ(logits_only.logits, out.logits);
   }
   EXPECT_LE(max_pm, 1e-4);
 }

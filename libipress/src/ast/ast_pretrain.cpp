@@ -274,7 +274,8 @@ void train_encoder(nn::AST& model, const TrainingCorpus& c, const PretrainOption
     }
     opt.set_lr(sched.lr(s));
     opt.zero_grad();
-    Tensor logits = model.forward(x).logits;
+    // the loss reads the logits alone: the last layer for the summary tokens (the same bits)
+    Tensor logits = model.forward(x, nn::AstTokens::Summary).logits;
     const std::vector<int64_t> y_mine(y.begin() + mine.begin, y.begin() + mine.end);
     Tensor loss = c.mixtures ? bce_with_logits(logits, multi_hot) : cross_entropy(logits, y_mine);
     if (dist::active()) loss = mul(loss, float(double(rows) / double(o.batch)));
@@ -309,7 +310,7 @@ void held_out_accuracy(nn::AST& model, const std::vector<std::vector<float>>& vf
       audio::normalise(f, norm);
       std::copy(f.begin(), f.end(), x.data() + i * kWin);
     }
-    Tensor logits = model.forward(x).logits;
+    Tensor logits = model.forward(x, nn::AstTokens::Summary).logits;
     const float* l = logits.data();
     for (int64_t i = 0; i < b; ++i) {
       const int64_t pred = std::max_element(l + i * nc, l + (i + 1) * nc) - (l + i * nc);
@@ -357,7 +358,7 @@ void held_out_mixture_map(nn::AST& model, const TrainingCorpus& c, const Pretrai
     Tensor x = empty(Shape{b, 298, 128});
     for (int64_t i = 0; i < b; ++i)
       std::copy(mfeat[static_cast<size_t>(k0 + i)].begin(), mfeat[static_cast<size_t>(k0 + i)].end(), x.data() + i * kWin);
-    Tensor logits = model.forward(x).logits;
+    Tensor logits = model.forward(x, nn::AstTokens::Summary).logits;
     std::copy(logits.data(), logits.data() + b * nc, mine_scores.begin() + (k0 - mine.begin) * nc);
   }
   const std::vector<float> scores = dist::allgatherv(mine_scores), all_hot = dist::allgatherv(hot);

@@ -82,14 +82,15 @@ void save_ast_checkpoint(const std::string& path, const nn::AST& model, const au
 }
 
 data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const audio::NormStats& norm, int batch,
-                            const std::string& progress_label) {
+                            const std::string& progress_label, nn::AstTokens tokens) {
   std::vector<int64_t> all(static_cast<size_t>(windows.size()));
   std::iota(all.begin(), all.end(), 0);
-  return infer_windows(model, windows, all, norm, batch, progress_label);
+  return infer_windows(model, windows, all, norm, batch, progress_label, tokens);
 }
 
 data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
-                            const audio::NormStats& norm, int batch, const std::string& progress_label) {
+                            const audio::NormStats& norm, int batch, const std::string& progress_label,
+                            nn::AstTokens tokens) {
   if (batch <= 0) throw Error("infer_windows: batch must be positive");
   const bool was_training = model.is_training();
   model.eval();
@@ -99,7 +100,8 @@ data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& wind
   out.dim = model.config().hidden_size;
   out.classes = model.config().num_classes;
   out.embedding.resize(static_cast<size_t>(out.n * out.dim));
-  out.patch_max.resize(static_cast<size_t>(out.n * out.dim));
+  const bool patches = tokens == nn::AstTokens::All;
+  if (patches) out.patch_max.resize(static_cast<size_t>(out.n * out.dim));
   out.logits.resize(static_cast<size_t>(out.n * out.classes));
   const int64_t wsize = data::kWindowFrames * data::kWindowBins;
   std::unique_ptr<ProgressBar> bar;
@@ -118,10 +120,12 @@ data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& wind
       auto [e, t] = windows.locate(which[static_cast<size_t>(k0 + i)]);
       windows.window(e, t, x.data() + i * wsize, norm);
     }
-    nn::AstOutput o = model.forward(x);
+    nn::AstOutput o = model.forward(x, tokens);
     std::copy(o.embedding.data(), o.embedding.data() + b * out.dim, out.embedding.begin() + k0 * out.dim);
-    const Tensor pm = nn::ast_pooled(o, nn::AstPooling::PatchMax);
-    std::copy(pm.data(), pm.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
+    if (patches) {
+      const Tensor pm = nn::ast_pooled(o, nn::AstPooling::PatchMax);
+      std::copy(pm.data(), pm.data() + b * out.dim, out.patch_max.begin() + k0 * out.dim);
+    }
     std::copy(o.logits.data(), o.logits.data() + b * out.classes, out.logits.begin() + k0 * out.classes);
     if (bar) bar->advance(b);
   }
@@ -133,7 +137,7 @@ data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& wind
       if (int64_t(v.size()) != out.n * per_window) throw Error("infer_windows: the ranks' outputs do not add up");
     };
     gather(out.embedding, out.dim);
-    gather(out.patch_max, out.dim);
+    if (patches) gather(out.patch_max, out.dim);
     gather(out.logits, out.classes);
   }
   return out;

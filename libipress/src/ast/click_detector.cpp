@@ -402,8 +402,10 @@ LogisticProbe probe_encoder(nn::AST& encoder, const data::AudioWindows& train_w,
                             const std::vector<uint8_t>& ytr_eval, const data::AudioWindows& valid_w,
                             const std::vector<uint8_t>& yva, const audio::NormStats& norm, const FinetuneOptions& o,
                             FinetuneReport& rep) {
-  data::WindowOutputs etr = infer_windows(encoder, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)");
-  data::WindowOutputs eva = infer_windows(encoder, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)");
+  data::WindowOutputs etr = infer_windows(encoder, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)",
+                                          nn::AstTokens::Summary);
+  data::WindowOutputs eva =
+      infer_windows(encoder, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)", nn::AstTokens::Summary);
   auto head_features = [&](const data::WindowOutputs& w) {
     NoGradGuard ng;
     return encoder.head_layernorm->forward(from_vector(w.embedding, Shape{w.n, w.dim})).to_vector();
@@ -564,7 +566,8 @@ struct Finetuner {
       }
       opt.set_lr(sched.lr(step));
       opt.zero_grad();
-      nn::AstOutput out = model->forward(x);
+      // The loss reads the logits alone: the last layer runs for the summary tokens (the same bits).
+      nn::AstOutput out = model->forward(x, nn::AstTokens::Summary);
       Tensor loss = bce_with_logits(out.logits, from_vector(yv, Shape{mine.count(), 1}), pos_weight);
       if (dist::active()) loss = mul(loss, float(share));
       loss.backward();
@@ -669,7 +672,10 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
     rep.epoch_loss.push_back(ft.train_epoch(epoch));
     const bool stop_here = o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < s.epochs;
     if ((epoch + 1) % o.valid_every == 0 || epoch + 1 == s.epochs || stop_here) {
-      data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch);
+      // the final epoch's pass is the final valid evaluation, whose patch tokens --features writes
+      const bool final_pass = epoch + 1 == s.epochs && !o.features_out.empty();
+      data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch, "",
+                                             final_pass ? nn::AstTokens::All : nn::AstTokens::Summary);
       const BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
       rep.epoch_valid.push_back(vm);
       rep.epoch_valid_epochs.push_back(epoch + 1);
@@ -693,9 +699,12 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   report_reduction();
 
   // The final evaluation (the last epoch's validation pass is the validation one).
-  data::WindowOutputs tro = infer_windows(*ft.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train");
-  const data::WindowOutputs vao = last_valid ? std::move(*last_valid)
-                                             : infer_windows(*ft.model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid");
+  const nn::AstTokens final_tokens = o.features_out.empty() ? nn::AstTokens::Summary : nn::AstTokens::All;
+  data::WindowOutputs tro =
+      infer_windows(*ft.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train", final_tokens);
+  const data::WindowOutputs vao =
+      last_valid ? std::move(*last_valid)
+                 : infer_windows(*ft.model, valid_w, norm, o.batch, o.quiet ? "" : "evaluate valid", final_tokens);
   const std::vector<float> ptr = sigmoid_of(tro.logits), pva = sigmoid_of(vao.logits);
   rep.train = binary_metrics(ptr, ytr_eval, o.threshold);
   rep.valid = binary_metrics(pva, yva, o.threshold);

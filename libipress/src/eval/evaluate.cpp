@@ -53,7 +53,7 @@ class DiffusionAdapter : public cell::Policy {
     if (c.strategy == diffusion::Strategy::Oracle) f.low_dim = {static_cast<float>(obs.button_state)};
     if (ast_) {
       if (obs.step > 0) ast_->push(obs.mic);  // step 0's mic is the pre-roll, fed at reset
-      LiveAstOutput out = ast_->compute();
+      LiveAstOutput out = ast_->compute(kind_ == diffusion::AstFeatureKind::Embedding);
       if (kind_ == diffusion::AstFeatureKind::Embedding) f.low_dim = std::move(out.embedding);
       else if (kind_ == diffusion::AstFeatureKind::Logits) f.low_dim = std::move(out.logits);
       else f.low_dim = {ast_->predicted_state(out)};

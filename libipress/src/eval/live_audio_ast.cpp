@@ -18,11 +18,12 @@ LiveAst::LiveAst(const std::string& ast_path, double latency_s, nn::AstPooling p
   ck_.model->eval();
 }
 
-LiveAstOutput LiveAst::compute() {
+LiveAstOutput LiveAst::compute(bool embedding) {
   NoGradGuard no_grad;
   const Tensor x = from_vector(live_->features(), {1, live_->num_frames(), live_->num_bins()});
-  const nn::AstOutput out = ck_.model->forward(x);
-  return {nn::ast_pooled(out, pooling_).to_vector(), out.logits.to_vector()};
+  const bool patches = embedding && pooling_ == nn::AstPooling::PatchMax;
+  const nn::AstOutput out = ck_.model->forward(x, patches ? nn::AstTokens::All : nn::AstTokens::Summary);
+  return {embedding ? nn::ast_pooled(out, pooling_).to_vector() : std::vector<float>{}, out.logits.to_vector()};
 }
 
 float LiveAst::predicted_state(const LiveAstOutput& out) const {

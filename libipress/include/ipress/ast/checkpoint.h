@@ -42,11 +42,14 @@ void save_ast_checkpoint(const std::string& path, const nn::AST& model, const au
                          const std::string& task, const std::vector<std::string>& classes, int64_t step,
                          std::map<std::string, std::string> extra = {}, const optim::Adam* optimizer = nullptr);
 
-/// The AST's outputs for every window of `windows` (flat order), eval mode, no tape.
+/// The AST's outputs for every window of `windows` (flat order), eval mode, no tape. With
+/// nn::AstTokens::Summary (for callers that read only the embedding and the logits) the last layer
+/// runs for the summary tokens alone and patch_max is left empty.
 data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const audio::NormStats& norm, int batch,
-                            const std::string& progress_label = "");
+                            const std::string& progress_label = "", nn::AstTokens tokens = nn::AstTokens::All);
 /// The same for the flat window indices `which` (in that order).
 data::WindowOutputs infer_windows(nn::AST& model, const data::AudioWindows& windows, const std::vector<int64_t>& which,
-                            const audio::NormStats& norm, int batch, const std::string& progress_label = "");
+                            const audio::NormStats& norm, int batch, const std::string& progress_label = "",
+                            nn::AstTokens tokens = nn::AstTokens::All);
 
 }  // namespace ipress::ast

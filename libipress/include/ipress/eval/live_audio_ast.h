@@ -28,8 +28,10 @@ class LiveAst {
   LiveAst(const std::string& ast_path, double latency_s, nn::AstPooling pooling = nn::AstPooling::Cls);
   void reset(const std::vector<float>& preroll) { live_->reset(preroll); }
   void push(const std::vector<float>& block) { live_->push(block); }
-  /// AST outputs of the current window.
-  LiveAstOutput compute();
+  /// AST outputs of the current window. With embedding false the embedding is left empty (for a
+  /// caller that reads the logits alone). The last layer runs for the summary tokens alone unless
+  /// the embedding is the patch tokens' maximum (the same bits either way).
+  LiveAstOutput compute(bool embedding = true);
   /// 1 if sigmoid(out.logits[0]) >= threshold(), else 0.
   float predicted_state(const LiveAstOutput& out) const;
   double threshold() const { return threshold_; }
