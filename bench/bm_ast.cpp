@@ -73,46 +73,52 @@ void train_step(benchmark::State& state, const std::string& preset,
   for (auto _ : state) step();
 }
 
-// finetune-ast's step on the quick preset's detector: ast-tiny at time stride 6 (386 tokens),
-// batch 8, one logit, BCE with logits, AdamW. Args: threads, and 0 for AstTokens::All or 1 for
+// The quick preset's click detector: ast-tiny at time stride 6 (386 tokens), one logit, and a
+// batch of 8 windows. Args of its benchmarks: threads, and 0 for AstTokens::All or 1 for
 // AstTokens::Summary (the last layer for the cls and distillation rows alone, what finetune-ast
 // runs; the same bits, nn_ast_test).
+struct ClickDetector {
+  explicit ClickDetector(benchmark::State& state)
+      : tokens(state.range(1) ? nn::AstTokens::Summary : nn::AstTokens::All), gen(3), model(config(), gen),
+        x(randn({8, 298, 128}, gen)) {
+    set_num_threads(int(state.range(0)));
+  }
+  static nn::AstConfig config() {
+    nn::AstConfig c = nn::ast_preset("ast-tiny", 298, 128, 1);
+    c.tstride = 6;
+    return c;
+  }
+  nn::AstTokens tokens;
+  Generator gen;
+  nn::AST model;
+  Tensor x;
+};
+
+// finetune-ast's step: BCE with logits (pos_weight 2), AdamW.
 void BM_click_detector_train_step_b8(benchmark::State& state) {
-  set_num_threads(int(state.range(0)));
-  const nn::AstTokens tokens = state.range(1) ? nn::AstTokens::Summary : nn::AstTokens::All;
-  Generator gen(3);
-  nn::AstConfig c = nn::ast_preset("ast-tiny", 298, 128, 1);
-  c.tstride = 6;
-  nn::AST m(c, gen);
-  m.train();
-  const Tensor x = randn({8, 298, 128}, gen);
+  ClickDetector d(state);
+  d.model.train();
   const Tensor y = from_vector({1, 0, 0, 1, 0, 1, 0, 0}, Shape{8, 1});
   const Tensor pos_weight = from_vector({2.f}, Shape{1});
-  optim::AdamW opt(m.parameters(), optim::AdamWOptions{2e-4});
+  optim::AdamW opt(d.model.parameters(), optim::AdamWOptions{2e-4});
   auto step = [&] {
     opt.zero_grad();
-    Tensor loss = bce_with_logits(m.forward(x, tokens).logits, y, pos_weight);
+    Tensor loss = bce_with_logits(d.model.forward(d.x, d.tokens).logits, y, pos_weight);
     loss.backward();
     opt.step();
     benchmark::DoNotOptimize(loss.item());
   };
   step();  // faults the activations and AdamW's moments in, untimed
   for (auto _ : state) step();
-  state.counters["tokens"] = double(c.num_tokens());
+  state.counters["tokens"] = double(d.model.config().num_tokens());
 }
 
-// finetune-ast's validation pass on the same model: forward at batch 8, no gradient. Args as above.
+// finetune-ast's validation pass: forward, no gradient.
 void BM_click_detector_forward_b8(benchmark::State& state) {
-  set_num_threads(int(state.range(0)));
-  const nn::AstTokens tokens = state.range(1) ? nn::AstTokens::Summary : nn::AstTokens::All;
-  Generator gen(3);
-  nn::AstConfig c = nn::ast_preset("ast-tiny", 298, 128, 1);
-  c.tstride = 6;
-  nn::AST m(c, gen);
-  m.eval();
-  const Tensor x = randn({8, 298, 128}, gen);
+  ClickDetector d(state);
+  d.model.eval();
   NoGradGuard ng;
-  for (auto _ : state) benchmark::DoNotOptimize(m.forward(x, tokens).logits.data());
+  for (auto _ : state) benchmark::DoNotOptimize(d.model.forward(d.x, d.tokens).logits.data());
 }
 
 void BM_ast_base_forward_b1(benchmark::State& s) { forward(s, "ast-base"); }
