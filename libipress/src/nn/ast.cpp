@@ -175,8 +175,8 @@ Tensor AstAttention::forward(const Tensor& x) {
 
 Tensor AstAttention::forward_leading_rows(const Tensor& q_in, const Tensor& kv_in) {
   const int64_t Dh = q_in.dim(2) / heads_, L = kv_in.dim(1);
-  // The same expression as forward(x)'s, so the three projections are made (and their gradients
-  // summed) in the same order.
+  // The projections' gradients reach the layer norm's output in the order the autograd walks the
+  // attention's inputs (q, k, v), as in forward(x), so they are summed in the same order.
   Tensor attn = scaled_dot_product_attention_heads(query->forward_leading_rows(q_in, L), key->forward(kv_in),
                                                    value->forward(kv_in), heads_,
                                                    float(1.0 / std::sqrt(double(Dh))));
