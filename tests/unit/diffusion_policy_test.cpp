@@ -422,7 +422,9 @@ TEST(Policy, ActEqualsTheTensorPathTickByTick) {
       EXPECT_LT(worst, 1e-5) << strategy_name(strategy) << " tick " << tick;
       for (int64_t d = 0; d < 3; ++d)  // the executed action is the trajectory's step To-1
         EXPECT_NEAR(a.action[size_t(d)], vb[size_t((to - 1) * 3 + d)], 1e-5) << strategy_name(strategy) << " tick " << tick;
-      if (tick > 0 && to > 1) EXPECT_EQ(a.frames_encoded, 1) << "the cache encodes only the new frame";
+      if (tick > 0 && to > 1) {
+        EXPECT_EQ(a.frames_encoded, 1) << "the cache encodes only the new frame";
+      }
     }
   }
 }
