@@ -668,14 +668,15 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
                  1e3 * c.allreduce_seconds / double(ft.step - first_step));
   };
   std::optional<data::WindowOutputs> last_valid;  // the final epoch's validation pass is the final valid evaluation
+  // The final evaluation's passes need the patch tokens only for the feature cache; every other
+  // pass reads the logits alone.
+  const nn::AstTokens final_tokens = o.features_out.empty() ? nn::AstTokens::Summary : nn::AstTokens::All;
   for (int epoch = int(start_epoch); epoch < s.epochs; ++epoch) {
     rep.epoch_loss.push_back(ft.train_epoch(epoch));
     const bool stop_here = o.stop_after_epochs > 0 && epoch + 1 - start_epoch >= o.stop_after_epochs && epoch + 1 < s.epochs;
     if ((epoch + 1) % o.valid_every == 0 || epoch + 1 == s.epochs || stop_here) {
-      // the final epoch's pass is the final valid evaluation, whose patch tokens --features writes
-      const bool final_pass = epoch + 1 == s.epochs && !o.features_out.empty();
       data::WindowOutputs vo = infer_windows(*ft.model, valid_w, norm, o.batch, "",
-                                             final_pass ? nn::AstTokens::All : nn::AstTokens::Summary);
+                                             epoch + 1 == s.epochs ? final_tokens : nn::AstTokens::Summary);
       const BinaryMetrics vm = binary_metrics(sigmoid_of(vo.logits), yva, o.threshold);
       rep.epoch_valid.push_back(vm);
       rep.epoch_valid_epochs.push_back(epoch + 1);
@@ -699,7 +700,6 @@ FinetuneReport finetune_ast(const FinetuneOptions& o) {
   report_reduction();
 
   // The final evaluation (the last epoch's validation pass is the validation one).
-  const nn::AstTokens final_tokens = o.features_out.empty() ? nn::AstTokens::Summary : nn::AstTokens::All;
   data::WindowOutputs tro =
       infer_windows(*ft.model, train_w, eval_train, norm, o.batch, o.quiet ? "" : "evaluate train", final_tokens);
   const data::WindowOutputs vao =

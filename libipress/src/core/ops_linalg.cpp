@@ -122,7 +122,7 @@ Tensor linear_node(const char* op, const Tensor& x, const Tensor& weight, const 
                 // dW = dy^T x and db = sum of dy, over the rows as given or laid out among zero rows
                 Tensor gl = g, xl = xs;
                 int64_t n = rows;
-                if (full_rows > 0 && (need_w || need_b)) {
+                if (full_rows > xs.dim(1) && (need_w || need_b)) {  // there are other rows
                   const int64_t items = xs.dim(0), r = xs.dim(1);
                   n = items * full_rows;
                   gl = zeros(Shape{items, full_rows, outf});

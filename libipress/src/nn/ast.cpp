@@ -163,20 +163,13 @@ AstAttention::AstAttention(int64_t hidden, int64_t heads, Generator& gen) : head
   output = out->register_module("dense", hf_linear(hidden, hidden, gen));
 }
 
-Tensor AstAttention::forward(const Tensor& x) {
-  const int64_t Dh = x.dim(2) / heads_;
-  // q, k, v as HF computes them, (B, L, D) each with the heads side by side; the attention reads
-  // them in place and writes its (B, L, D) output the same way (no head permutes).
-  Tensor attn = scaled_dot_product_attention_heads(query->forward(x), key->forward(x),
-                                                   value->forward(x), heads_,
-                                                   float(1.0 / std::sqrt(double(Dh))));
-  return output->forward(attn);
-}
+Tensor AstAttention::forward(const Tensor& x) { return forward_leading_rows(x, x); }
 
 Tensor AstAttention::forward_leading_rows(const Tensor& q_in, const Tensor& kv_in) {
   const int64_t Dh = q_in.dim(2) / heads_, L = kv_in.dim(1);
-  // The projections' gradients reach the layer norm's output in the order the autograd walks the
-  // attention's inputs (q, k, v), as in forward(x), so they are summed in the same order.
+  // q, k, v as HF computes them, (B, L, D) each with the heads side by side; the attention reads
+  // them in place and writes its (B, r, D) output the same way (no head permutes). With r = L
+  // (forward) the two leading-row products are plain linears.
   Tensor attn = scaled_dot_product_attention_heads(query->forward_leading_rows(q_in, L), key->forward(kv_in),
                                                    value->forward(kv_in), heads_,
                                                    float(1.0 / std::sqrt(double(Dh))));

@@ -115,7 +115,7 @@ Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias,
 /// input's gradient run on the r rows alone; the weight's and the bias's gradients are summed over
 /// the (B, full_rows) layout with the other rows zero. That is the sum linear over the whole input
 /// forms (the same terms, blocked and ordered as for B * full_rows rows), so the gradients are its
-/// bits, not merely its values.
+/// bits, not merely its values. With r = full_rows it is linear.
 Tensor linear_leading_rows(const Tensor& x, int64_t full_rows, const Tensor& weight, const Tensor& bias,
                            LinearPrecision precision = LinearPrecision::kMatmulPrecision);
 

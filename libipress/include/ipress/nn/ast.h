@@ -73,6 +73,7 @@ class AstAttention : public Module {
   Tensor forward(const Tensor& x);
   /// Queries from q_in (B, r, D), the first r rows of kv_in (B, L, D), keys and values from
   /// kv_in -> (B, r, D); the query and output projections through Linear::forward_leading_rows.
+  /// forward(x) is forward_leading_rows(x, x).
   Tensor forward_leading_rows(const Tensor& q_in, const Tensor& kv_in);
   std::shared_ptr<Linear> query, key, value, output;
   int64_t heads() const { return heads_; }
