@@ -156,6 +156,51 @@ TEST(KernelsGemm, BiasEqualsFilledCWithBetaOne) {
                Error);
 }
 
+// A^T B over groups of `full` rows of which only the first r are stored: the bits of gemm on the
+// zero-padded matrices. Layouts put the stored rows in one K block, in many (K up to 3088, the
+// AST's batch of 8 x 386 tokens: 13 blocks), straddling a block edge (r = 5 with full = 129 puts
+// rows across 256-row edges) and with no padding (r = full); padded leading dimensions, alpha,
+// beta, 1 and 2 threads, both precisions (bfloat16: the padded copies' product).
+TEST(KernelsGemm, LeadingRowsAmongZerosGiveThePaddedProductsBits) {
+  struct Layout {
+    int64_t M, N, items, r, full;
+  };
+  const Layout layouts[] = {{192, 192, 8, 2, 386}, {40, 768, 8, 2, 386}, {37, 45, 3, 2, 7},
+                            {64, 33, 6, 5, 129},   {30, 70, 4, 9, 9},    {17, 20, 1, 1, 300}};
+  uint64_t seed = 700;
+  for (const MatmulPrecision precision : {MatmulPrecision::kHighest, MatmulPrecision::kMedium})
+    for (const bool float32_only : {false, true})
+      for (const Layout& l : layouts)
+        for (const float beta : {0.0f, 0.5f})
+          for (const int threads : {1, 2}) {
+            const MatmulPrecisionScope scope(precision);
+            const int64_t lda = l.M + 3, ldb = l.N + 1, ldc = l.N + 2, stored = l.items * l.r;
+            const int64_t K = l.items * l.full;
+            const auto A = random_vec(stored * lda, seed), B = random_vec(stored * ldb, seed + 1);
+            std::vector<float> ap(K * lda, 0.0f), bp(K * ldb, 0.0f);
+            for (int64_t g = 0; g < l.items; ++g)
+              for (int64_t i = 0; i < l.r; ++i) {
+                std::copy_n(A.begin() + (g * l.r + i) * lda, lda, ap.begin() + (g * l.full + i) * lda);
+                std::copy_n(B.begin() + (g * l.r + i) * ldb, ldb, bp.begin() + (g * l.full + i) * ldb);
+              }
+            const auto c0 = random_vec(l.M * ldc, seed + 2);
+            std::vector<float> C = c0, ref = c0;
+            test::with_threads(threads, [&] {
+              gemm_tn_leading_rows(l.M, l.N, l.items, l.r, l.full, 0.7f, A.data(), lda, B.data(), ldb, beta,
+                                   C.data(), ldc, float32_only);
+              (float32_only ? gemm_float32 : gemm)(true, false, l.M, l.N, K, 0.7f, ap.data(), lda, bp.data(),
+                                                   ldb, beta, ref.data(), ldc);
+            });
+            EXPECT_TRUE(test::bitwise_equal(C, ref))
+                << to_string(precision) << " float32_only=" << float32_only << " M=" << l.M << " N=" << l.N
+                << " " << l.items << " x " << l.r << " of " << l.full << " beta=" << beta << " threads=" << threads;
+            seed += 3;
+          }
+  std::vector<float> a(8), b(8), c(4);
+  EXPECT_THROW(gemm_tn_leading_rows(2, 2, 2, 3, 2, 1.f, a.data(), 2, b.data(), 2, 0.f, c.data(), 2), Error);
+  EXPECT_THROW(gemm_tn_leading_rows(2, 2, 2, 1, 2, 1.f, a.data(), 1, b.data(), 2, 0.f, c.data(), 2), Error);
+}
+
 // Large enough (2*M*N*K >> 4e6 FLOP) that gemm really uses 2 threads. With the Eigen path the
 // blocking depends on the thread count, so 1 vs 2 threads agree to rounding (bitwise on AVX-512
 // builds, see kernels_gemm_avx512_test); a repeated run at the same thread count is bitwise

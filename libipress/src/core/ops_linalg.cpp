@@ -112,32 +112,27 @@ Tensor linear_node(const char* op, const Tensor& x, const Tensor& weight, const 
     const bool need_b = bias.defined() && bias.requires_grad();
     Tensor xs = x.detach(), ws = weight.detach();
     record_op(op, out, {x, weight, bias},
-              [xs, ws, need_x, need_w, need_b, rows, in, outf, product, full_rows](const Tensor& g) {
+              [xs, ws, need_x, need_w, need_b, rows, in, outf, product, full_rows, f32](const Tensor& g) {
                 Tensor gx, gw, gb;
                 if (need_x) {  // dx = dy W
                   gx = empty(xs.shape());
                   product(false, false, rows, in, outf, 1.f, g.data(), outf, ws.data(), in, 0.f,
                           gx.data(), in);
                 }
-                // dW = dy^T x and db = sum of dy, over the rows as given or laid out among zero rows
-                Tensor gl = g, xl = xs;
-                int64_t n = rows;
-                if (full_rows > xs.dim(1) && (need_w || need_b)) {  // there are other rows
-                  const int64_t items = xs.dim(0), r = xs.dim(1);
-                  n = items * full_rows;
-                  gl = zeros(Shape{items, full_rows, outf});
-                  xl = zeros(Shape{items, full_rows, in});
-                  for (int64_t b = 0; b < items; ++b) {
-                    std::copy(g.data() + b * r * outf, g.data() + (b + 1) * r * outf, gl.data() + b * full_rows * outf);
-                    std::copy(xs.data() + b * r * in, xs.data() + (b + 1) * r * in, xl.data() + b * full_rows * in);
-                  }
-                }
+                // dW = dy^T x and db = sum of dy, over the rows as given or laid out among zero rows:
+                // the bits of the full layer's sums, whose other rows' gradients are zero
+                const bool padded = full_rows > 0 && full_rows > xs.dim(1);
                 if (need_w) {
                   gw = empty(ws.shape());
-                  product(true, false, outf, in, n, 1.f, gl.data(), outf, xl.data(), in, 0.f,
-                          gw.data(), in);
+                  if (padded)
+                    kernels::gemm_tn_leading_rows(outf, in, xs.dim(0), xs.dim(1), full_rows, 1.f, g.data(), outf,
+                                                  xs.data(), in, 0.f, gw.data(), in, f32);
+                  else
+                    product(true, false, outf, in, rows, 1.f, g.data(), outf, xs.data(), in, 0.f, gw.data(), in);
                 }
-                if (need_b) gb = detail::sum_to(reshape(gl, Shape{n, outf}), Shape{outf});
+                // (sum_to adds the rows in order into zero-started doubles, to which zero rows add
+                // exact zeros, so the stored rows alone give the same sums)
+                if (need_b) gb = detail::sum_to(reshape(g, Shape{rows, outf}), Shape{outf});
                 return std::vector<Tensor>{gx, gw, gb};
               });
   }

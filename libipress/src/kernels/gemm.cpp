@@ -19,6 +19,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <vector>
 
 #include "check.h"
 #include "gemm_avx512.h"
@@ -199,6 +200,50 @@ void gemm_bias_float32(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t
                        float* C, int64_t ldc) {
   gemm_checked("gemm_bias_float32", true, trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, 0.0f,
                bias, true, C, ldc);
+}
+
+void gemm_tn_leading_rows(int64_t M, int64_t N, int64_t items, int64_t r, int64_t full,
+                          float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                          float beta, float* C, int64_t ldc, bool float32_only) {
+  const char* name = "gemm_tn_leading_rows";
+  detail::require(items >= 0 && r >= 0 && r <= full,
+                  std::string(name) + ": " + std::to_string(items) + " groups of " + std::to_string(r) +
+                      " stored rows among " + std::to_string(full));
+  const int64_t K = items * full;
+  detail::check_gemm(name, true, false, M, N, K, lda, ldb, ldc);
+  detail::check_gemm(name, true, false, M, N, items * r, lda, ldb, ldc);
+  if (M == 0 || N == 0) return;
+  // the padded product's path (gemm_run): blocks only on the packed float32 one
+  const bool packed_float32 = detail::kHaveGemmAvx512 && K > 0 && r > 0 && alpha != 0.0f &&
+                              N > detail::kSmallN && detail::gemm_avx512_covers(M, N) &&
+                              (float32_only || !bf16_matmul_active());
+  if (!packed_float32) {
+    std::vector<float> a(static_cast<size_t>(K * M), 0.0f), b(static_cast<size_t>(K * N), 0.0f);
+    for (int64_t g = 0; g < items; ++g)
+      for (int64_t i = 0; i < r; ++i) {
+        std::copy(A + (g * r + i) * lda, A + (g * r + i) * lda + M, a.data() + (g * full + i) * M);
+        std::copy(B + (g * r + i) * ldb, B + (g * r + i) * ldb + N, b.data() + (g * full + i) * N);
+      }
+    const int nt = detail::threads_for(2.0 * M * N * K, 4.0e6);
+    gemm_run(nt, true, false, M, N, K, alpha, a.data(), M, b.data(), N, beta, C, ldc, nullptr, float32_only);
+    return;
+  }
+  // Block [k0, k0 + kc) of the padded K holds the stored rows whose padded index g * full + i
+  // falls in it: a contiguous run of the stored rows, since the padded order is theirs.
+  const int64_t kc = detail::gemm_avx512_k_block(K);
+  auto padded = [&](int64_t s) { return s / r * full + s % r; };
+  int64_t s = 0;
+  bool first = true;
+  while (s < items * r) {
+    const int64_t block_end = (padded(s) / kc + 1) * kc;
+    int64_t e = s + 1;
+    while (e < items * r && padded(e) < block_end) ++e;
+    const int nt = detail::threads_for(2.0 * M * N * (e - s), 4.0e6);
+    detail::gemm_avx512(nt, true, false, M, N, e - s, alpha, A + s * lda, lda, B + s * ldb, ldb,
+                        first ? beta : 1.0f, nullptr, C, ldc);
+    first = false;
+    s = e;
+  }
 }
 
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,

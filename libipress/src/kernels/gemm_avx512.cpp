@@ -249,6 +249,8 @@ int64_t gemm_direct_max_m() {
 
 bool gemm_avx512_covers(int64_t M, int64_t N) { return M >= 2 && N >= 2; }
 
+int64_t gemm_avx512_k_block(int64_t K) { return k_block_depth<Fp32Panels>(K); }
+
 void gemm_avx512(int nt, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
                  float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
                  float beta, const float* bias, float* C, int64_t ldc) {
@@ -267,6 +269,8 @@ void gemm_avx512_rows(int nt, bool trans_b, int64_t M, int64_t N, int64_t K, flo
 int64_t gemm_direct_max_m() { return 0; }
 
 bool gemm_avx512_covers(int64_t, int64_t) { return false; }
+
+int64_t gemm_avx512_k_block(int64_t) { return 0; }
 
 void gemm_avx512(int, bool, bool, int64_t, int64_t, int64_t, float, const float*, int64_t,
                  const float*, int64_t, float, const float*, float*, int64_t) {}

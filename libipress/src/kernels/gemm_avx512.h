@@ -34,6 +34,11 @@ int64_t gemm_direct_max_m();
 /// columns are matrix-vector products, left to Eigen's GEMV).
 bool gemm_avx512_covers(int64_t M, int64_t N);
 
+/// The depth of the K blocks gemm_avx512 (and gemm_avx512_rows) sums a K-deep product in: C is
+/// the sum, in order, of the blocks' sums, each summed from zero in k order. 0 on builds without
+/// AVX-512.
+int64_t gemm_avx512_k_block(int64_t K);
+
 /// The product on nt threads (nt == 1: the calling thread only, safe inside a parallel region).
 /// Precondition: gemm_avx512_covers(M, N) and K >= 1.
 /// bias: nullptr, or N values added to C's columns (beta must be 0).

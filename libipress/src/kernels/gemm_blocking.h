@@ -164,6 +164,13 @@ inline __attribute__((always_inline)) void store_tile(const __m512 acc0[R], cons
 /// 14 values are contiguous) and is always packed.
 inline bool a_in_place_pays(bool trans_a, int64_t lda) { return !trans_a && lda % 1024 != 0; }
 
+/// The depth of the K blocks a K-deep product is summed in (balanced, at most P::kKC, a multiple
+/// of P::kKStep but the last): each block's sum starts from zero and is then added to C.
+template <class P>
+int64_t k_block_depth(int64_t K) {
+  return ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
+}
+
 /// The serial product on rows [m0, m1) x columns [n0, n1) of C, with op(B)'s (kc x nc) blocks
 /// from b: b.reserve(kc_max, nc_max) once, then per block b.load(kc, nc, pc, jc) and, per
 /// micro-tile, b.kernel(mr, kd, a, jr, c, ldc, nr, alpha, beta, bias) (P::kernel on its panel).
@@ -172,7 +179,7 @@ void gemm_block_with(bool trans_a, int64_t m0, int64_t m1, int64_t n0, int64_t n
                      float alpha, const float* A, int64_t lda, BSource& b, float beta,
                      const float* bias, float* C, int64_t ldc) {
   // K blocks depend on K only (balanced depth <= kKC): the per-element sum order is fixed.
-  const int64_t kc_max = ceil_div(ceil_div(K, ceil_div(K, P::kKC)), P::kKStep) * P::kKStep;
+  const int64_t kc_max = k_block_depth<P>(K);
   const int64_t rows = m1 - m0;
   const int64_t mc_max = std::min(ceil_div(ceil_div(rows, ceil_div(rows, P::kMC)), P::kMR) * P::kMR,
                                   ceil_div(rows, P::kMR) * P::kMR);

@@ -111,11 +111,12 @@ enum class LinearPrecision { kMatmulPrecision, kFloat32 };
 Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias,
               LinearPrecision precision = LinearPrecision::kMatmulPrecision);
 /// linear for x (B, r, in) that holds the first r of each item's full_rows rows, the others
-/// being rows whose output gradient is 0 (tokens nothing downstream reads). The forward and the
-/// input's gradient run on the r rows alone; the weight's and the bias's gradients are summed over
-/// the (B, full_rows) layout with the other rows zero. That is the sum linear over the whole input
-/// forms (the same terms, blocked and ordered as for B * full_rows rows), so the gradients are its
-/// bits, not merely its values. With r = full_rows it is linear.
+/// being rows whose output gradient is 0 (tokens nothing downstream reads). Everything runs on the
+/// r rows alone, and the weight's and the bias's gradients are the bits of linear's over the whole
+/// input, not merely its values: the weight's product is summed in the K blocks of B * full_rows
+/// rows, each over the stored rows it holds (kernels::gemm_tn_leading_rows), and the bias's sum,
+/// rows in order into zero-started doubles, gets exact zeros from the other rows. With
+/// r = full_rows it is linear.
 Tensor linear_leading_rows(const Tensor& x, int64_t full_rows, const Tensor& weight, const Tensor& bias,
                            LinearPrecision precision = LinearPrecision::kMatmulPrecision);
 

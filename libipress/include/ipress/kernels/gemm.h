@@ -69,6 +69,19 @@ void gemm_batched(bool trans_a, bool trans_b, int64_t count, int64_t M, int64_t 
                   int64_t ldb, int64_t stride_b, float beta, float* C, int64_t ldc,
                   int64_t stride_c);
 
+/// C (M,N) = alpha * A^T B + beta * C, summed over a K of `items` groups of `full` rows of which
+/// only each group's first r are stored: A holds items * r rows of M floats (row stride lda), B
+/// items * r rows of N (ldb), and the other rows are zero. The bits of gemm(true, false, M, N,
+/// items * full, ...) (gemm_float32 if float32_only) on the zero-padded matrices, without their
+/// zero rows where the product sums K in fixed blocks (the packed float32 products: each block is
+/// summed from zero in k order and added to C, and a zero row adds an exact zero, so each block is
+/// summed over its stored rows alone, one beta = 1 product per block); elsewhere (bfloat16, Eigen)
+/// on padded copies. For the weight gradient of a layer that runs on a few rows of each item
+/// (linear_leading_rows).
+void gemm_tn_leading_rows(int64_t M, int64_t N, int64_t items, int64_t r, int64_t full,
+                          float alpha, const float* A, int64_t lda, const float* B, int64_t ldb,
+                          float beta, float* C, int64_t ldc, bool float32_only = false);
+
 /// Single-threaded gemm for use inside a caller's own parallel region (no nested threading).
 void gemm_serial(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                  const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
