@@ -76,7 +76,8 @@ TEST(Allocator, LargeBlocksAreCachedAcrossSteps) {
 TEST(Allocator, MaxPoolIndicesAreCachedAcrossSteps) {
   Tensor x = full({4, 64, 54, 72}, 0.5f);
   x.set_requires_grad(true);
-  auto step = [&] {
+  auto step = [&] {  // a training step: its gradient starts afresh
+    x.zero_grad();
     const int64_t in_use = allocator_stats().bytes_in_use;
     Tensor y = max_pool2d(x, 3, 2, 1);
     const int64_t out_bytes = int64_t(allocator_round_size(size_t(y.numel()) * sizeof(float)));

@@ -68,6 +68,33 @@ TEST(Autograd, GradientBuffersDoNotAlias) {
   EXPECT_EQ(b.grad().to_vector(), (std::vector<float>{1, 1}));
 }
 
+TEST(Autograd, OnlyGradientsNoOneElseHoldsAreAdoptedOrSummedInPlace) {
+  // backward keeps a fresh gradient as the leaf's buffer and sums into a buffer only it holds;
+  // a gradient the caller, a view or another input still holds is copied first
+  const Tensor g = from_vector({1, 2, 3, 4});
+  Tensor x = from_vector({0, 0, 0, 0}).set_requires_grad();
+  x.backward(g);  // a leaf given the caller's gradient
+  EXPECT_FALSE(x.grad().shares_storage(g));
+  Tensor v = from_vector({0, 0, 0, 0}).set_requires_grad();
+  reshape(v, {2, 2}).backward(reshape(g, {2, 2}));  // passed through as a view of the caller's
+  EXPECT_FALSE(v.grad().shares_storage(g));
+  Tensor w = from_vector({0, 0, 0, 0}).set_requires_grad();
+  Tensor z = mul(w, 1.f);
+  add(z, z).backward(g);  // z's gradient: the caller's, twice
+  EXPECT_EQ(g.to_vector(), (std::vector<float>{1, 2, 3, 4}));
+  EXPECT_EQ(w.grad().to_vector(), (std::vector<float>{2, 4, 6, 8}));
+  Tensor u = from_vector({0, 0, 0, 0}).set_requires_grad();
+  add(mul(u, 2.f), mul(u, 3.f)).backward(g);  // two fresh gradients: the first kept, the second added
+  EXPECT_EQ(u.grad().to_vector(), (std::vector<float>{5, 10, 15, 20}));
+  for (Tensor* t : {&x, &v, &w, &u}) {
+    EXPECT_FALSE(t->grad().shares_storage(g));
+    EXPECT_FALSE(t->grad().shares_storage(*t));
+  }
+  EXPECT_EQ(g.to_vector(), (std::vector<float>{1, 2, 3, 4}));
+  EXPECT_EQ(x.grad().to_vector(), g.to_vector());
+  EXPECT_EQ(v.grad().to_vector(), g.to_vector());
+}
+
 TEST(Autograd, DetachAndNoGradGuardStopGradients) {
   Tensor x = from_vector({1, 2}).set_requires_grad();
   Tensor d = x.detach();

@@ -5,6 +5,7 @@
 #include <unordered_set>
 
 #include "ipress/base/error.h"
+#include "ops_util.h"
 #include "tensor_impl.h"
 
 namespace ipress {
@@ -16,8 +17,9 @@ thread_local bool g_grad_enabled = true;
 void add_into(Tensor& dst, const Tensor& src) {
   float* d = dst.data();
   const float* s = src.data();
-  const int64_t n = dst.numel();
-  for (int64_t i = 0; i < n; ++i) d[i] += s[i];
+  detail::parallel_for(dst.numel(), detail::kElementwiseGrain, [d, s](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) d[i] += s[i];
+  });
 }
 
 // Sum of two gradients without touching either (they may share storage with other gradients).
@@ -27,9 +29,19 @@ Tensor sum_of(const Tensor& a, const Tensor& b) {
   return out;
 }
 
-void accumulate_leaf(detail::TensorImpl& leaf, const Tensor& g) {
+// Whether no other handle, view or tape node shares g's buffer, so that it can be summed into in
+// place or become a gradient without a copy (a backward function's fresh result, as opposed to
+// one passed through from its own gradient or its saved tensors).
+bool sole_owner(const Tensor& g) {
+  const auto& impl = g.impl();
+  return impl.use_count() == 1 && impl->storage.use_count() == 1 && !impl->grad_fn && !impl->requires_grad;
+}
+
+// leaf.grad += g; the first gradient is g itself when nothing else holds it, else a copy (so
+// later in-place accumulation aliases nothing).
+void accumulate_leaf(detail::TensorImpl& leaf, Tensor& g) {
   if (!leaf.grad.defined()) {
-    leaf.grad = g.clone();  // own the buffer so later in-place accumulation aliases nothing
+    leaf.grad = sole_owner(g) ? std::move(g) : g.clone();
   } else {
     add_into(leaf.grad, g);
   }
@@ -115,7 +127,8 @@ void Tensor::backward(const Tensor& grad_output) const {
   }
   NoGradGuard no_grad;  // backward functions compute plain tensors
   if (!t.grad_fn) {
-    accumulate_leaf(*impl_, grad_output);
+    Tensor g = grad_output;  // (shared with the caller: copied)
+    accumulate_leaf(*impl_, g);
     return;
   }
 
@@ -155,7 +168,7 @@ void Tensor::backward(const Tensor& grad_output) const {
     }
     for (size_t i = 0; i < in_grads.size(); ++i) {
       const Tensor& in = node->inputs[i];
-      const Tensor& gi = in_grads[i];
+      Tensor& gi = in_grads[i];
       if (!in.defined() || !gi.defined()) continue;
       if (gi.shape() != in.shape()) {
         throw Error(std::string("backward: op '") + node->name + "' gave a gradient of shape " +
@@ -166,7 +179,9 @@ void Tensor::backward(const Tensor& grad_output) const {
       if (in_impl.grad_fn) {
         auto slot = grads.find(in_impl.grad_fn.get());
         if (slot == grads.end()) {
-          grads.emplace(in_impl.grad_fn.get(), gi);
+          grads.emplace(in_impl.grad_fn.get(), std::move(gi));
+        } else if (sole_owner(slot->second)) {
+          add_into(slot->second, gi);
         } else {
           slot->second = sum_of(slot->second, gi);
         }
