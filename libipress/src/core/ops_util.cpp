@@ -123,19 +123,31 @@ Tensor sum_to(const Tensor& g, const Shape& shape) {
   broadcast_strides(shape, gs, strides);
   std::vector<double> acc(static_cast<size_t>(shape.numel()), 0.0);
   const float* src = g.data();
-  for_each_row(gs, strides, 0, gs.size() ? gs.numel() / gs.back() : 1,
-               [&](int64_t out_off, int64_t in_off, int64_t n, int64_t s) {
-                 // here "in" is g (contiguous rows) and "out" the target (strided)
-                 const float* p = src + in_off;
-                 double* q = acc.data() + out_off;
-                 if (s == 0) {
-                   double t = 0;
-                   for (int64_t i = 0; i < n; ++i) t += p[i];
-                   *q += t;
-                 } else {
-                   for (int64_t i = 0; i < n; ++i) q[i] += p[i];
-                 }
-               });
+  const int64_t len = gs.size() ? gs.back() : 1, rows = gs.size() ? gs.numel() / len : 1;
+  if (shape.numel() == len && len > 1 && strides[gs.size() - 1] == 1) {
+    // the rows summed into one (a bias gradient): each thread its columns, over the rows in order
+    // (the order of the general loop below, so the same sums whatever the thread count)
+    parallel_for(len, std::max<int64_t>(16, kElementwiseGrain / rows), [&](int64_t b, int64_t e) {
+      double* q = acc.data();
+      for (int64_t r = 0; r < rows; ++r) {
+        const float* p = src + r * len;
+        for (int64_t j = b; j < e; ++j) q[j] += p[j];
+      }
+    });
+  } else {
+    for_each_row(gs, strides, 0, rows, [&](int64_t out_off, int64_t in_off, int64_t n, int64_t s) {
+      // here "in" is g (contiguous rows) and "out" the target (strided)
+      const float* p = src + in_off;
+      double* q = acc.data() + out_off;
+      if (s == 0) {
+        double t = 0;
+        for (int64_t i = 0; i < n; ++i) t += p[i];
+        *q += t;
+      } else {
+        for (int64_t i = 0; i < n; ++i) q[i] += p[i];
+      }
+    });
+  }
   Tensor out = empty(shape);
   float* o = out.data();
   for (size_t i = 0; i < acc.size(); ++i) o[i] = static_cast<float>(acc[i]);

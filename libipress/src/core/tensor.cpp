@@ -7,6 +7,7 @@
 #include "ipress/base/error.h"
 #include "ipress/base/rng.h"
 #include "ipress/core/allocator.h"
+#include "ops_util.h"
 #include "tensor_impl.h"
 
 namespace ipress {
@@ -165,7 +166,8 @@ Tensor& Tensor::copy_(const Tensor& src) {
 
 Tensor& Tensor::fill_(float value) {
   auto& t = checked("fill_");
-  std::fill(t.data(), t.data() + t.numel, value);
+  float* d = t.data();
+  detail::parallel_for(t.numel, detail::kElementwiseGrain, [d, value](int64_t b, int64_t e) { std::fill(d + b, d + e, value); });
   return *this;
 }
 
