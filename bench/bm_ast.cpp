@@ -140,6 +140,6 @@ BENCHMARK(BM_ast_base_forward_b1_medium)->Arg(1)->Arg(2)->MeasureProcessCPUTime(
 BENCHMARK(BM_ast_base_train_step_b4_medium)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_tiny_forward_b1)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ast_tiny_train_step_b4)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_click_detector_train_step_b8)->Args({2, 0})->Args({2, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_click_detector_forward_b8)->Args({2, 0})->Args({2, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_click_detector_train_step_b8)->Args({2, 0})->Args({2, 1})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_click_detector_forward_b8)->Args({2, 0})->Args({2, 1})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

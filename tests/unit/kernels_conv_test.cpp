@@ -415,7 +415,9 @@ TEST(KernelsConv1d, MaskedColumnsGiveTheBitsOfTheTwoDimensionalPath) {
                                " threads " + std::to_string(nt);
       EXPECT_TRUE(test::bitwise_equal(one.y, two.y)) << what << ": y";
       EXPECT_TRUE(test::bitwise_equal(one.dx, two.dx)) << what << ": dx";
-      if (nt == 1) EXPECT_TRUE(test::bitwise_equal(one.dw, two.dw)) << what << ": dw";
+      if (nt == 1) {
+        EXPECT_TRUE(test::bitwise_equal(one.dw, two.dw)) << what << ": dw";
+      }
       EXPECT_TRUE(test::bitwise_equal(one.db, two.db)) << what << ": db";
     }
 }
