@@ -4,6 +4,7 @@
 #include "ipress/io/safetensors.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -412,7 +413,10 @@ SafetensorsFile read_safetensors(const std::string& path) {
   return parse_safetensors(bytes.data(), bytes.size(), path);
 }
 
-std::vector<uint8_t> serialize_safetensors(const SafetensorsFile& file) {
+namespace {
+
+// The 8-byte length and the header: compact JSON (keys sorted), space-padded to a multiple of 8.
+std::string header_bytes(const SafetensorsFile& file, const std::vector<std::string>& names) {
   check_little_endian();
   json header = json::object();
   if (!file.metadata.empty()) {
@@ -421,7 +425,6 @@ std::vector<uint8_t> serialize_safetensors(const SafetensorsFile& file) {
     header["__metadata__"] = meta;
   }
   uint64_t offset = 0;
-  const std::vector<std::string> names = file.names();
   for (const std::string& name : names) {
     const SafetensorsEntry& e = file.at(name);
     header[name] = {{"dtype", dtype_name(e.dtype)},
@@ -431,11 +434,22 @@ std::vector<uint8_t> serialize_safetensors(const SafetensorsFile& file) {
   }
   std::string text = header.dump();
   text.append((8 - text.size() % 8) % 8, ' ');
-  std::vector<uint8_t> out;
-  out.reserve(8 + text.size() + offset);
+  std::string out(8, '\0');
   const uint64_t n = text.size();
-  for (int i = 0; i < 8; ++i) out.push_back(uint8_t(n >> (8 * i)));
-  out.insert(out.end(), text.begin(), text.end());
+  for (int i = 0; i < 8; ++i) out[size_t(i)] = char(uint8_t(n >> (8 * i)));
+  return out + text;
+}
+
+}  // namespace
+
+std::vector<uint8_t> serialize_safetensors(const SafetensorsFile& file) {
+  const std::vector<std::string> names = file.names();
+  const std::string head = header_bytes(file, names);
+  size_t total = head.size();
+  for (const std::string& name : names) total += file.at(name).bytes.size();
+  std::vector<uint8_t> out;
+  out.reserve(total);
+  out.insert(out.end(), head.begin(), head.end());
   for (const std::string& name : names) {
     const auto& b = file.at(name).bytes;
     out.insert(out.end(), b.begin(), b.end());
@@ -444,7 +458,24 @@ std::vector<uint8_t> serialize_safetensors(const SafetensorsFile& file) {
 }
 
 void write_safetensors(const std::string& path, const SafetensorsFile& file) {
-  write_bytes_atomic(path, serialize_safetensors(file));
+  // serialize_safetensors' bytes, written piece by piece (a checkpoint is not copied whole first)
+  const std::vector<std::string> names = file.names();
+  const std::string head = header_bytes(file, names);
+  AtomicOutput out(path, path);
+  {
+    std::ofstream f(out.tmp(), std::ios::binary | std::ios::trunc);
+    if (f) f.write(head.data(), static_cast<std::streamsize>(head.size()));
+    for (const std::string& name : names) {
+      const auto& b = file.at(name).bytes;
+      if (f && !b.empty()) f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+    }
+    if (f) f.flush();
+    if (!f) {
+      const int err = errno;
+      throw Error(path + ": cannot write " + out.tmp().string() + (err ? std::string(": ") + std::strerror(err) : ""));
+    }
+  }
+  out.commit();
 }
 
 }  // namespace ipress::io
