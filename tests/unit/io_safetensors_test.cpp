@@ -73,6 +73,7 @@ TEST(Safetensors, RoundTripThroughFile) {
   write_safetensors(path, f);
   EXPECT_FALSE(fs::exists(path + ".tmp"));
   const std::vector<uint8_t> bytes = read_bytes(path);
+  EXPECT_EQ(bytes, serialize_safetensors(f));  // the file is written piece by piece: the same bytes
   uint64_t n = 0;
   for (int i = 7; i >= 0; --i) n = (n << 8) | bytes[i];
   EXPECT_EQ(n % 8, 0u) << "header must be padded to a multiple of 8";
