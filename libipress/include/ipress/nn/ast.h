@@ -114,7 +114,7 @@ AstPooling parse_ast_pooling(const std::string& name);
 ///   Summary  the cls and distillation tokens alone (hidden is (B, 2, D)): all the embedding and
 ///            the logits read. The last layer's queries, MLP and residuals then run for 2 rows
 ///            instead of L (its keys and values still for all L): for the quick detector (ast-tiny,
-///            386 tokens) a train step takes 11 % less time and a forward 17 % less (bm_ast). The
+///            386 tokens) a train step takes 19 % less time and a forward 17 % less (bm_ast). The
 ///            embedding, the logits and every gradient are All's bits (nn_ast_test).
 enum class AstTokens { All, Summary };
 
