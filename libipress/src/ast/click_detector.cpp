@@ -402,8 +402,8 @@ LogisticProbe probe_encoder(nn::AST& encoder, const data::AudioWindows& train_w,
                             const std::vector<uint8_t>& ytr_eval, const data::AudioWindows& valid_w,
                             const std::vector<uint8_t>& yva, const audio::NormStats& norm, const FinetuneOptions& o,
                             FinetuneReport& rep) {
-  data::WindowOutputs etr = infer_windows(encoder, train_w, eval_train, norm, o.batch, o.quiet ? "" : "probe (train embeddings)",
-                                          nn::AstTokens::Summary);
+  data::WindowOutputs etr = infer_windows(encoder, train_w, eval_train, norm, o.batch,
+                                          o.quiet ? "" : "probe (train embeddings)", nn::AstTokens::Summary);
   data::WindowOutputs eva =
       infer_windows(encoder, valid_w, norm, o.batch, o.quiet ? "" : "probe (valid embeddings)", nn::AstTokens::Summary);
   auto head_features = [&](const data::WindowOutputs& w) {

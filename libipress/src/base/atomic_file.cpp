@@ -11,9 +11,10 @@
 namespace ipress {
 namespace {
 
-void write_tmp(const AtomicOutput& out, const char* data, size_t size) {
+void write_tmp(const AtomicOutput& out, const std::vector<std::string_view>& pieces) {
   std::ofstream f(out.tmp(), std::ios::binary | std::ios::trunc);
-  if (f) f.write(data, static_cast<std::streamsize>(size));
+  for (const std::string_view piece : pieces)
+    if (f && !piece.empty()) f.write(piece.data(), static_cast<std::streamsize>(piece.size()));
   if (f) f.flush();
   if (!f) {
     const int err = errno;
@@ -21,27 +22,29 @@ void write_tmp(const AtomicOutput& out, const char* data, size_t size) {
   }
 }
 
-void write_atomic(const std::filesystem::path& path, const char* data, size_t size) {
+void write_atomic(const std::filesystem::path& path, const std::vector<std::string_view>& pieces) {
   AtomicOutput out(path, path.string());
-  write_tmp(out, data, size);
+  write_tmp(out, pieces);
   out.commit();
 }
 
 }  // namespace
 
-void write_text_atomic(const std::filesystem::path& path, const std::string& text) {
-  write_atomic(path, text.data(), text.size());
-}
+void write_text_atomic(const std::filesystem::path& path, const std::string& text) { write_atomic(path, {text}); }
 
 void write_bytes_atomic(const std::filesystem::path& path, const std::vector<uint8_t>& bytes) {
-  write_atomic(path, reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  write_atomic(path, {std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size())});
+}
+
+void write_pieces_atomic(const std::filesystem::path& path, const std::vector<std::string_view>& pieces) {
+  write_atomic(path, pieces);
 }
 
 void write_texts_atomic(const std::vector<std::pair<std::filesystem::path, std::string>>& files) {
   std::vector<std::unique_ptr<AtomicOutput>> outs;
   for (const auto& [path, text] : files) {
     outs.push_back(std::make_unique<AtomicOutput>(path, path.string()));
-    write_tmp(*outs.back(), text.data(), text.size());
+    write_tmp(*outs.back(), {text});
   }
   for (auto& out : outs) out->commit();
 }

@@ -167,7 +167,8 @@ Tensor& Tensor::copy_(const Tensor& src) {
 Tensor& Tensor::fill_(float value) {
   auto& t = checked("fill_");
   float* d = t.data();
-  detail::parallel_for(t.numel, detail::kElementwiseGrain, [d, value](int64_t b, int64_t e) { std::fill(d + b, d + e, value); });
+  detail::parallel_for(t.numel, detail::kElementwiseGrain,
+                       [d, value](int64_t b, int64_t e) { std::fill(d + b, d + e, value); });
   return *this;
 }
 

@@ -4,13 +4,13 @@
 #include "ipress/io/safetensors.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <string_view>
 
 #include "ipress/base/atomic_file.h"
 #include "ipress/base/error.h"
@@ -461,21 +461,12 @@ void write_safetensors(const std::string& path, const SafetensorsFile& file) {
   // serialize_safetensors' bytes, written piece by piece (a checkpoint is not copied whole first)
   const std::vector<std::string> names = file.names();
   const std::string head = header_bytes(file, names);
-  AtomicOutput out(path, path);
-  {
-    std::ofstream f(out.tmp(), std::ios::binary | std::ios::trunc);
-    if (f) f.write(head.data(), static_cast<std::streamsize>(head.size()));
-    for (const std::string& name : names) {
-      const auto& b = file.at(name).bytes;
-      if (f && !b.empty()) f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
-    }
-    if (f) f.flush();
-    if (!f) {
-      const int err = errno;
-      throw Error(path + ": cannot write " + out.tmp().string() + (err ? std::string(": ") + std::strerror(err) : ""));
-    }
+  std::vector<std::string_view> pieces{head};
+  for (const std::string& name : names) {
+    const auto& b = file.at(name).bytes;
+    pieces.emplace_back(reinterpret_cast<const char*>(b.data()), b.size());
   }
-  out.commit();
+  write_pieces_atomic(path, pieces);
 }
 
 }  // namespace ipress::io

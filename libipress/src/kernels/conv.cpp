@@ -258,7 +258,8 @@ const float* column_tile(const ColGeom& g, const float* xn, int64_t p0, int64_t 
   ld = p1 - p0;
   float* col = workspace(Slot::kCol, static_cast<std::size_t>(g.rows() * ld));
   if (p0 == 0 && p1 == g.cols() && detail::im2col_1d_applies(g)) {  // a whole 1-D image (batch-1 U-Net)
-    detail::parallel_for(inner, g.c, [&](int64_t c) { detail::im2col_1d(g, xn, g.c * g.h * g.w, 1, col, ld, c, c + 1); });
+    const int64_t in_size = g.c * g.h * g.w;
+    detail::parallel_for(inner, g.c, [&](int64_t c) { detail::im2col_1d(g, xn, in_size, 1, col, ld, c, c + 1); });
     return col;
   }
   detail::parallel_for(inner, g.c,

@@ -210,10 +210,10 @@ Tensor AstLayer::forward_first(const Tensor& x, int64_t rows) {
   if (rows == x.dim(1)) return forward(x);
   const int64_t L = x.dim(1);
   // What forward(x) computes for the first rows, with every sum over rows (the weight and bias
-  // gradients of the products and of layernorm_after) still formed over all L rows per item, the
-  // others zero: in forward(x) those rows' output gradients are 0, so the sums are the same terms
-  // in the same blocks and order. The layer norm runs on the padded rows (it is cheap); the
-  // products only on the first rows.
+  // gradients of the products and of layernorm_after) formed as over all L rows per item: in
+  // forward(x) the other rows' output gradients are 0, so the sums have the same terms in the same
+  // blocks and order. The products run on the first rows alone (linear_leading_rows keeps the
+  // blocks); the layer norm runs on the rows padded with zeros (it is cheap).
   const Tensor n = layernorm_before->forward(x);
   Tensor h = add(narrow(x, 1, 0, rows), attention->forward_leading_rows(narrow(n, 1, 0, rows), n));
   Tensor u = narrow(layernorm_after->forward(pad_rows(h, L)), 1, 0, rows);
@@ -307,7 +307,8 @@ AstOutput AST::forward(const Tensor& fbank, AstTokens tokens) {
 Tensor ast_pooled(const AstOutput& out, AstPooling pooling) {
   if (pooling == AstPooling::Cls) return out.embedding;
   if (out.hidden.dim(1) <= 2)
-    throw Error("ast_pooled: patch-max needs the patch tokens, and this output has none (computed with AstTokens::Summary)");
+    throw Error("ast_pooled: patch-max needs the patch tokens, and this output has none "
+                "(computed with AstTokens::Summary)");
   return max(narrow(out.hidden, 1, 2, out.hidden.dim(1) - 2), 1);
 }
 

@@ -23,13 +23,18 @@ Linear::Linear(const Options& options, Generator& gen) : options_(options) {
   }
 }
 
-Tensor Linear::forward(const Tensor& x) {
-  return linear(x, weight, bias, options_.float32 ? LinearPrecision::kFloat32 : LinearPrecision::kMatmulPrecision);
+namespace {
+
+LinearPrecision precision_of(const LinearOptions& o) {
+  return o.float32 ? LinearPrecision::kFloat32 : LinearPrecision::kMatmulPrecision;
 }
 
+}  // namespace
+
+Tensor Linear::forward(const Tensor& x) { return linear(x, weight, bias, precision_of(options_)); }
+
 Tensor Linear::forward_leading_rows(const Tensor& x, int64_t full_rows) {
-  return linear_leading_rows(x, full_rows, weight, bias,
-                             options_.float32 ? LinearPrecision::kFloat32 : LinearPrecision::kMatmulPrecision);
+  return linear_leading_rows(x, full_rows, weight, bias, precision_of(options_));
 }
 
 }  // namespace ipress::nn

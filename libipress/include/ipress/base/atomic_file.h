@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -16,6 +17,9 @@ namespace ipress {
 void write_text_atomic(const std::filesystem::path& path, const std::string& text);
 /// The same for bytes.
 void write_bytes_atomic(const std::filesystem::path& path, const std::vector<uint8_t>& bytes);
+/// The same for a file made of several byte ranges in order (a safetensors header and its
+/// tensors), written one after another instead of joined into one buffer first.
+void write_pieces_atomic(const std::filesystem::path& path, const std::vector<std::string_view>& pieces);
 /// Several files, all or none: every temporary is written before the first rename, and a failure
 /// removes all the temporaries (a rename failing midway can leave the earlier files renamed).
 void write_texts_atomic(const std::vector<std::pair<std::filesystem::path, std::string>>& files);
