@@ -9,12 +9,21 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <cstdlib>
 #include <vector>
 
 #include "ipress/base/rng.h"
 #include "ipress/base/threads.h"
+#include "ipress/kernels/conv.h"
 
 namespace ipress::bench {
+
+// The CLI's --conv-algorithm for the bench binaries: IPRESS_CONV_ALGORITHM=gemm runs the direct
+// products instead of Winograd (the reference for it, with the same build).
+inline const bool kConvAlgorithmFromEnv = [] {
+  if (const char* v = std::getenv("IPRESS_CONV_ALGORITHM")) kernels::set_conv_algorithm(kernels::parse_conv_algorithm(v));
+  return true;
+}();
 
 inline std::vector<float> random_vec(int64_t n, uint64_t seed) {
   Generator g(seed);

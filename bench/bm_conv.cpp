@@ -1,7 +1,9 @@
 // conv2d forward and backward on every ResNet-18 stage shape (batch 8, 3x216x288 input), next to
 // Eigen's own GEMM rate (2048^3, same run) and the naive twin on a small shape.
 // FLOP: forward 2*N*Cout*OH*OW*Cin*KH*KW; backward twice that (dx and dweight), once for the stem
-// (whose input needs no gradient, as in training). Args: stage index, threads.
+// (whose input needs no gradient, as in training). Args: stage index, threads, algorithm (0: the
+// default, Winograd F(2x2, 3x3) on the stride-1 3x3 shapes; 1: the GEMM products, the reference in
+// the same run). The FLOP are the direct convolution's for both, so GFLOP/s compare times.
 #include "bench_util.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/naive.h"
@@ -36,6 +38,10 @@ const Stage kStages[] = {
     {"layer4_3x3s2_256-512_14x18", make(256, 14, 18, 512, 3, 2, 1)},
     {"layer4_3x3_512-512_7x9", make(512, 7, 9, 512, 3, 1, 1)},
     {"layer4_1x1s2_256-512_14x18", make(256, 14, 18, 512, 1, 2, 0)},
+    // the quick preset's small keypoint encoder, its stride-1 conv3: a training batch (32 samples
+    // x 2 frames) and one frame in evaluate's act
+    {"small_conv3_3x3_64-64_16x22_b64", make(64, 16, 22, 64, 3, 1, 1, 64)},
+    {"small_conv3_3x3_64-64_16x22_b1", make(64, 16, 22, 64, 3, 1, 1, 1)},
 };
 constexpr int kNumStages = sizeof(kStages) / sizeof(kStages[0]);
 
@@ -55,21 +61,26 @@ struct Buffers {
         db(b.size()) {}
 };
 
+using ipress::kernels::ConvAlgorithm;
+ConvAlgorithm algorithm_arg(int64_t a) { return a == 0 ? ConvAlgorithm::kWinograd : ConvAlgorithm::kGemm; }
+
 void BM_conv2d_fwd(benchmark::State& state) {
   const auto& st = kStages[state.range(0)];
   ipress::set_num_threads(static_cast<int>(state.range(1)));
+  const ipress::kernels::ConvAlgorithmScope algorithm(algorithm_arg(state.range(2)));
   Buffers B(st.s);
   for (auto _ : state) {
     ipress::kernels::conv2d_forward(st.s, B.x.data(), B.w.data(), B.b.data(), B.y.data());
     benchmark::ClobberMemory();
   }
   report_gflops(state, fwd_flops(st.s));
-  state.SetLabel(st.name);
+  state.SetLabel(std::string(st.name) + (ipress::kernels::conv2d_uses_winograd(st.s) ? " winograd" : " gemm"));
 }
 
 void BM_conv2d_bwd(benchmark::State& state) {
   const auto& st = kStages[state.range(0)];
   ipress::set_num_threads(static_cast<int>(state.range(1)));
+  const ipress::kernels::ConvAlgorithmScope algorithm(algorithm_arg(state.range(2)));
   Buffers B(st.s);
   const bool stem = state.range(0) == 0;
   for (auto _ : state) {
@@ -78,14 +89,19 @@ void BM_conv2d_bwd(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, (stem ? 1.0 : 2.0) * fwd_flops(st.s));
-  state.SetLabel(st.name);
+  state.SetLabel(std::string(st.name) + (ipress::kernels::conv2d_weight_grad_uses_winograd(st.s) ? " dw winograd" : "") +
+                (ipress::kernels::conv2d_data_grad_uses_winograd(st.s) ? " dx winograd" : "") +
+                (ipress::kernels::conv2d_uses_winograd(st.s) || ipress::kernels::conv2d_data_grad_uses_winograd(st.s)
+                     ? ""
+                     : " gemm"));
 }
 
 // Whole ResNet-18 conv work of one training step (forward + backward of every conv, with each
 // stage shape counted as many times as it occurs: layer1 4 convs, layer2-4 3 + downsample).
 void BM_resnet18_convs_fwd_bwd(benchmark::State& state) {
   ipress::set_num_threads(static_cast<int>(state.range(0)));
-  const int count[kNumStages] = {1, 4, 1, 3, 1, 1, 3, 1, 1, 3, 1};
+  const ipress::kernels::ConvAlgorithmScope algorithm(algorithm_arg(state.range(1)));
+  const int count[kNumStages] = {1, 4, 1, 3, 1, 1, 3, 1, 1, 3, 1, 0, 0};
   std::vector<Buffers> bufs;
   for (const auto& st : kStages) bufs.emplace_back(st.s);
   double flops = 0;
@@ -103,6 +119,7 @@ void BM_resnet18_convs_fwd_bwd(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, flops);
+  state.SetLabel(state.range(1) == 0 ? "winograd" : "gemm");
 }
 
 void BM_conv2d_small(benchmark::State& state) {
@@ -121,14 +138,16 @@ void BM_conv2d_small(benchmark::State& state) {
 
 void stages(benchmark::internal::Benchmark* b) {
   for (int t : {2, 1})
-    for (int i = 0; i < kNumStages; ++i) b->Args({i, t});
+    for (int i = 0; i < kNumStages; ++i)
+      for (int a : {0, 1})
+        if (a == 0 || ipress::kernels::conv2d_uses_winograd(kStages[i].s)) b->Args({i, t, a});
 }
 
 BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->Args({2048, 2048, 2048, 1})
     ->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_conv2d_fwd)->Apply(stages)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_conv2d_bwd)->Apply(stages)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_resnet18_convs_fwd_bwd)->Arg(2)->Arg(1)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_resnet18_convs_fwd_bwd)->Args({2, 0})->Args({2, 1})->Args({1, 0})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_conv2d_small)->Arg(1)->Arg(0)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <vector>
 
+#include "bench_util.h"
 #include "ipress/base/rng.h"
 #include "ipress/base/threads.h"
 #include "ipress/core/autograd.h"

@@ -255,7 +255,10 @@ TEST(KernelsConv2d, FewOutputChannelsGiveTheBitsOfMany) {
 // either start from it (C filled, beta = 1) or get it added after; when K fits one block the
 // two agree, so a bias is checked for K <= 256, and for larger K the forward must equal one
 // of the two.
+// (The GEMM path's property: ConvAlgorithm::kGemm; Winograd, which the two 32- and 16-channel
+// stride-1 shapes would take, has its own tests in kernels_winograd_test.cpp.)
 TEST(KernelsConv2d, ForwardIsTheProductOfItsColumnMatrix) {
+  const ConvAlgorithmScope gemm_path(ConvAlgorithm::kGemm);
   const Conv2dShape shapes[] = {
       shape2d(2, 7, 18, 24, 40, 3, 3, 1, 1, 1, 1, 1, 1),   // stride 1, 24 wide (K 63)
       shape2d(2, 32, 18, 24, 40, 3, 3, 1, 1, 1, 1, 1, 1),  // the same, K 288

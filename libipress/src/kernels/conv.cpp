@@ -14,16 +14,20 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstring>
+#include <string>
 #include <vector>
 
 #include "gemm_avx512.h"
 #include "gemm_bf16.h"
 #include "im2col.h"
+#include "ipress/base/error.h"
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 #include "parallel.h"
 #include "parallel_sum.h"
+#include "winograd.h"
 #include "workspace.h"
 
 namespace ipress::kernels {
@@ -493,14 +497,6 @@ ColGeom transpose_geom(const ConvTranspose1dShape& s) {
   return {s.c_out, 1, s.out_l(), 1, s.k, 1, s.stride, 0, s.pad, 1, s.dil, 1, s.l};
 }
 
-}  // namespace
-
-void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, const float* bias,
-                    float* y) {
-  check_shape(s, "conv2d_forward");
-  conv_forward(geom(s), s.n, s.c_out, x, weight, bias, y);
-}
-
 // For stride 1 the data gradient is itself a convolution: dx = conv(dy, w') with w' the
 // weight with in/out channels swapped and taps flipped, padding dil*(k-1) - pad. Running it
 // through the forward path (cache tiles, batched gemm with K = Cout*KH*KW) avoids the col2im
@@ -509,6 +505,62 @@ bool dx_as_conv(const Conv2dShape& s) {
   return s.stride_h == 1 && s.stride_w == 1 && s.pad_h <= s.dil_h * (s.kh - 1) &&
          s.pad_w <= s.dil_w * (s.kw - 1);
 }
+
+std::atomic<ConvAlgorithm> g_conv_algorithm{ConvAlgorithm::kWinograd};
+
+bool winograd_now() {
+  return conv_algorithm() == ConvAlgorithm::kWinograd && matmul_precision() == MatmulPrecision::kHighest;
+}
+
+bool plain_3x3(const Conv2dShape& s) {
+  return s.kh == 3 && s.kw == 3 && s.stride_h == 1 && s.stride_w == 1 && s.dil_h == 1 && s.dil_w == 1;
+}
+
+detail::WinogradShape forward_winograd_shape(const Conv2dShape& s) {
+  return {s.n, s.c_in, s.h, s.w, s.c_out, s.pad_h, s.pad_w};
+}
+
+// The data gradient as a convolution of dy (dx_as_conv): padding 2 - pad, channels swapped.
+detail::WinogradShape data_grad_winograd_shape(const Conv2dShape& s) {
+  return {s.n, s.c_out, s.out_h(), s.out_w(), s.c_in, 2 - s.pad_h, 2 - s.pad_w};
+}
+
+}  // namespace
+
+void set_conv_algorithm(ConvAlgorithm algorithm) { g_conv_algorithm.store(algorithm, std::memory_order_relaxed); }
+
+ConvAlgorithm conv_algorithm() { return g_conv_algorithm.load(std::memory_order_relaxed); }
+
+ConvAlgorithm parse_conv_algorithm(const std::string& text) {
+  if (text == "winograd") return ConvAlgorithm::kWinograd;
+  if (text == "gemm") return ConvAlgorithm::kGemm;
+  throw Error("unknown convolution algorithm '" + text + "' (expected winograd or gemm)");
+}
+
+const char* to_string(ConvAlgorithm algorithm) { return algorithm == ConvAlgorithm::kGemm ? "gemm" : "winograd"; }
+
+bool conv2d_uses_winograd(const Conv2dShape& s) {
+  return winograd_now() && plain_3x3(s) && detail::winograd_fits(forward_winograd_shape(s));
+}
+
+bool conv2d_weight_grad_uses_winograd(const Conv2dShape& s) {
+  return conv2d_uses_winograd(s) && detail::winograd_weight_grad_pays(forward_winograd_shape(s));
+}
+
+bool conv2d_data_grad_uses_winograd(const Conv2dShape& s) {
+  return winograd_now() && plain_3x3(s) && dx_as_conv(s) && detail::winograd_fits(data_grad_winograd_shape(s));
+}
+
+void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, const float* bias,
+                    float* y) {
+  check_shape(s, "conv2d_forward");
+  if (conv2d_uses_winograd(s)) {
+    detail::conv3x3_winograd(forward_winograd_shape(s), x, weight, bias, y);
+    return;
+  }
+  conv_forward(geom(s), s.n, s.c_out, x, weight, bias, y);
+}
+
 
 void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const float* dy,
                               float* dx) {
@@ -531,6 +583,10 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
         for (int64_t t = 0; t < K; ++t) dst[t] = src[K - 1 - t];
       }
   });
+  if (conv2d_data_grad_uses_winograd(s)) {
+    detail::conv3x3_winograd(data_grad_winograd_shape(s), dy, wt, nullptr, dx);
+    return;
+  }
   const ColGeom g{s.c_out,   s.out_h(), s.out_w(), s.kh,     s.kw,
                   1,         1,         s.dil_h * (s.kh - 1) - s.pad_h,
                   s.dil_w * (s.kw - 1) - s.pad_w,
@@ -541,6 +597,14 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
 void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias) {
   check_shape(s, "conv2d_backward");
+  if (dweight && conv2d_weight_grad_uses_winograd(s)) {
+    const detail::WinogradShape ws = forward_winograd_shape(s);
+    detail::conv3x3_winograd_weight_grad(ws, x, dy, dweight);
+    const int64_t cols = s.out_h() * s.out_w();
+    if (dbias) bias_grad(s.n, s.c_out, cols, dy, dbias, detail::threads_for(double(s.n) * s.c_out * cols, 1.0e6));
+    if (dx) conv2d_data_grad_as_conv(s, weight, dy, dx);  // 3x3, stride 1, pad <= 2: dx_as_conv
+    return;
+  }
   if (dx && dx_as_conv(s) && !(s.kh == 1 && s.kw == 1)) {
     conv_backward(geom(s), s.n, s.c_out, x, weight, dy, nullptr, dweight, dbias, true);
     conv2d_data_grad_as_conv(s, weight, dy, dx);

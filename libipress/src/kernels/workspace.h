@@ -13,7 +13,7 @@
 
 namespace ipress::kernels::detail {
 
-enum class Slot { kCol = 0, kTemp = 1, kGrad = 2, kPartial = 3, kWeight = 4, kCount = 5 };
+enum class Slot { kCol = 0, kTemp = 1, kGrad = 2, kPartial = 3, kWeight = 4, kTransform = 5, kCount = 6 };
 
 /// n elements of b from its first 64-byte line on (b grows to hold them past that line's start).
 template <class T>

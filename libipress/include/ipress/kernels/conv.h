@@ -5,9 +5,38 @@
 // or an empty output throw ipress::Error. Fast versions use im2col + gemm with OpenMP;
 // the _naive twins (kernels/naive.h) are plain single-threaded loops (double accumulation).
 #include <cstdint>
+#include <string>
 #include <vector>
 
 namespace ipress::kernels {
+
+/// How stride-1 3x3 convolutions compute (process-wide, like cuDNN's algorithm choice in PyTorch).
+/// kWinograd (the default): Winograd F(2x2, 3x3), 16 multiplications per 2x2 output tile and
+/// channel pair instead of 36, where the shape suits it (conv2d_uses_winograd); float32 sums in
+/// another order than the direct products, so results differ from kGemm's by float rounding
+/// (relative error about 1e-6, tested against the double-precision naive convolution). kGemm: the
+/// im2col / GEMM products every other convolution uses (the bits of builds before Winograd).
+/// Winograd runs only at MatmulPrecision::kHighest; under kMedium every convolution is kGemm's.
+enum class ConvAlgorithm { kWinograd, kGemm };
+void set_conv_algorithm(ConvAlgorithm algorithm);
+ConvAlgorithm conv_algorithm();
+/// "winograd" or "gemm"; anything else throws ipress::Error naming the text.
+ConvAlgorithm parse_conv_algorithm(const std::string& text);
+const char* to_string(ConvAlgorithm algorithm);
+
+/// Sets the algorithm for its lifetime and restores the previous one (tests, benchmarks).
+class ConvAlgorithmScope {
+ public:
+  explicit ConvAlgorithmScope(ConvAlgorithm algorithm) : previous_(conv_algorithm()) {
+    set_conv_algorithm(algorithm);
+  }
+  ~ConvAlgorithmScope() { set_conv_algorithm(previous_); }
+  ConvAlgorithmScope(const ConvAlgorithmScope&) = delete;
+  ConvAlgorithmScope& operator=(const ConvAlgorithmScope&) = delete;
+
+ private:
+  ConvAlgorithm previous_;
+};
 
 struct Conv2dShape {
   int64_t n, c_in, h, w, c_out, kh, kw;
@@ -20,8 +49,21 @@ struct Conv2dShape {
 void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, const float* bias,
                     float* y);
 // dy (N,Cout,OH,OW) -> dx (N,Cin,H,W), dweight (Cout,Cin,KH,KW), dbias (Cout)
+// (dweight comes from Winograd where conv2d_weight_grad_uses_winograd(s); dx of a stride-1 3x3
+// convolution is itself one, and takes it where conv2d_data_grad_uses_winograd(s).)
 void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias);
+
+/// True when conv2d_forward of s runs Winograd now
+/// (conv_algorithm(), the precision, the shape: 3x3, stride 1, no dilation, padding <= 2, >= 16
+/// channels in and out, an output wide enough that its 2 x 2 tiles take at most 0.6 of the
+/// direct products' multiplications).
+bool conv2d_uses_winograd(const Conv2dShape& s);
+/// The same for conv2d_backward's weight gradient of s (the forward's condition, and a batch of at
+/// least 512 tile columns: with fewer, its transforms cost more than its products save).
+bool conv2d_weight_grad_uses_winograd(const Conv2dShape& s);
+/// The same for conv2d_backward's data gradient of s.
+bool conv2d_data_grad_uses_winograd(const Conv2dShape& s);
 
 struct Conv1dShape {
   int64_t n, c_in, l, c_out, k;

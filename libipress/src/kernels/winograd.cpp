@@ -1,0 +1,341 @@
+// Winograd F(2x2, 3x3) (winograd.h). The transforms, for a 4x4 input tile d, a 3x3 filter g and
+// the 4x4 product m of their transforms:
+//   B^T = [1 0 -1 0; 0 1 1 0; 0 -1 1 0; 0 1 0 -1]     V = B^T d B
+//   G   = [1 0 0; 1/2 1/2 1/2; 1/2 -1/2 1/2; 0 0 1]    U = G g G^T
+//   A^T = [1 1 1 0; 0 1 -1 -1]                         Y = A^T m A (the 2x2 output tile)
+// (Lavin & Gray 2016, "Fast Algorithms for Convolutional Neural Networks".) Every coefficient is
+// exact in float32.
+//
+// Layout: the output tiles are taken by tile rows ((image, tile row) pairs, each tw = ceil(ow / 2)
+// tiles wide), a block of whole tile rows at a time, sized so that its transformed inputs and
+// products (16 x (c + k) floats per tile) stay in L2. Per block: V[xi][c][tile] for the 16 tile
+// positions xi, the 16 products M[xi] (k, tiles) = U[xi] (k, c) x V[xi] (c, tiles), then Y. The
+// input rows are split into even and odd columns first, so that tile tx reads contiguous values
+// (even[tx], odd[tx], even[tx + 1], odd[tx + 1]) and the loops over tiles vectorise.
+#include "winograd.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cstring>
+
+#include "ipress/kernels/gemm.h"
+#include "parallel.h"
+#include "parallel_sum.h"
+#include "workspace.h"
+
+namespace ipress::kernels::detail {
+namespace {
+
+constexpr int64_t kBlockFloats = 256 * 1024;  // V and M of one block (1 MiB): L2
+// The weight gradient adds each block's 16 products into the 16 (k, c) sums: larger blocks (in L3)
+// read and write those sums fewer times.
+constexpr int64_t kWeightGradBlockFloats = 1024 * 1024;
+// Below this many tile columns in all the weight gradient's transforms cost more than its products
+// save (bm_conv: the quick encoder's conv3 at batch 1, 96 columns, 0.50 ms against 0.31).
+constexpr int64_t kMinWeightGradColumns = 512;
+constexpr int64_t kMinBlockTiles = 64;        // narrower products lose more to packing
+constexpr double kMaxMultiplicationRatio = 0.6;  // winograd_fits
+
+struct Blocks {
+  int64_t th, tw;      // tile rows per image, tiles per tile row
+  int64_t rows;        // tile rows in all: n * th
+  int64_t per_block;   // tile rows per block
+  int64_t count;       // blocks
+};
+
+Blocks plan_blocks(const WinogradShape& s, int64_t budget_floats) {
+  Blocks b;
+  b.th = (s.out_h() + 1) / 2;
+  b.tw = (s.out_w() + 1) / 2;
+  b.rows = s.n * b.th;
+  const int64_t tiles = std::max(kMinBlockTiles, budget_floats / (16 * (s.c + s.k)));
+  b.per_block = std::max<int64_t>(1, std::min(b.rows, tiles / (b.tw + 1)));
+  b.count = (b.rows + b.per_block - 1) / b.per_block;
+  return b;
+}
+
+// U[xi][ko][ci] = (G g G^T)[xi] for the filter g of (ko, ci), 16 input channels at a time (their
+// taps transposed first, so that each step is one vector operation and each plane gets one store).
+void transform_weights(const WinogradShape& s, const float* weight, float* u, int nt) {
+  constexpr int64_t L = 16;
+  const int64_t kc = s.k * s.c, c = s.c;
+  parallel_for(nt, s.k, [&](int64_t ko) {
+    for (int64_t c0 = 0; c0 < c; c0 += L) {
+      const int64_t nl = std::min(L, c - c0);
+      float g[9][L] = {};
+      for (int64_t l = 0; l < nl; ++l)
+        for (int tap = 0; tap < 9; ++tap) g[tap][l] = weight[(ko * c + c0 + l) * 9 + tap];
+      float t[4][3][L];
+      for (int j = 0; j < 3; ++j)
+        for (int64_t l = 0; l < L; ++l) {
+          const float g0 = g[j][l], g1 = g[3 + j][l], g2 = g[6 + j][l];
+          t[0][j][l] = g0;
+          t[1][j][l] = 0.5f * (g0 + g1 + g2);
+          t[2][j][l] = 0.5f * (g0 - g1 + g2);
+          t[3][j][l] = g2;
+        }
+      for (int r = 0; r < 4; ++r) {
+        float q[4][L];
+        for (int64_t l = 0; l < L; ++l) {
+          const float t0 = t[r][0][l], t1 = t[r][1][l], t2 = t[r][2][l];
+          q[0][l] = t0;
+          q[1][l] = 0.5f * (t0 + t1 + t2);
+          q[2][l] = 0.5f * (t0 - t1 + t2);
+          q[3][l] = t2;
+        }
+        for (int col = 0; col < 4; ++col)
+          std::memcpy(u + (r * 4 + col) * kc + ko * c + c0, q[col], sizeof(float) * nl);
+      }
+    }
+  });
+}
+
+// Row `row` of a channel (w values) with its zero padding, split into its even and odd columns:
+// ev[q] = padded[2q], od[q] = padded[2q + 1] for q < span, where padded[j] = row[j - pad_w].
+void split_row(const float* row, int64_t w, int64_t pad_w, int64_t span, float* ev, float* od) {
+  auto at = [&](int64_t ix) { return ix >= 0 && ix < w ? row[ix] : 0.0f; };
+  const int64_t q0 = std::min(span, (pad_w + 1) / 2);                           // 2q - pad_w >= 0
+  const int64_t q1 = std::max(q0, std::min(span, (w + pad_w) / 2));             // 2q + 1 - pad_w < w
+  for (int64_t q = 0; q < q0; ++q) {
+    ev[q] = at(2 * q - pad_w);
+    od[q] = at(2 * q + 1 - pad_w);
+  }
+  const float* base = row - pad_w;
+#pragma omp simd
+  for (int64_t q = q0; q < q1; ++q) {
+    ev[q] = base[2 * q];
+    od[q] = base[2 * q + 1];
+  }
+  for (int64_t q = q1; q < span; ++q) {
+    ev[q] = at(2 * q - pad_w);
+    od[q] = at(2 * q + 1 - pad_w);
+  }
+}
+
+// V = B^T d B for `cols` tiles of one channel into v (xi stride xs): tile j's input rows i are
+// (even[i][j], odd[i][j], even[i][j + 1], odd[i][j + 1]).
+void transform_tiles(float* const even[4], float* const odd[4], int64_t cols, float* v, int64_t xs) {
+  const float *e0 = even[0], *e1 = even[1], *e2 = even[2], *e3 = even[3];
+  const float *o0 = odd[0], *o1 = odd[1], *o2 = odd[2], *o3 = odd[3];
+#pragma omp simd
+  for (int64_t j = 0; j < cols; ++j) {
+    // d[i][.]: input row i of the tile; t = B^T d (down the rows), then V = t B (along them)
+    float t[4][4];
+    const float d0[4] = {e0[j], o0[j], e0[j + 1], o0[j + 1]};
+    const float d1[4] = {e1[j], o1[j], e1[j + 1], o1[j + 1]};
+    const float d2[4] = {e2[j], o2[j], e2[j + 1], o2[j + 1]};
+    const float d3[4] = {e3[j], o3[j], e3[j + 1], o3[j + 1]};
+    for (int q = 0; q < 4; ++q) {
+      t[0][q] = d0[q] - d2[q];
+      t[1][q] = d1[q] + d2[q];
+      t[2][q] = d2[q] - d1[q];
+      t[3][q] = d1[q] - d3[q];
+    }
+    for (int r = 0; r < 4; ++r) {
+      v[(r * 4 + 0) * xs + j] = t[r][0] - t[r][2];
+      v[(r * 4 + 1) * xs + j] = t[r][1] + t[r][2];
+      v[(r * 4 + 2) * xs + j] = t[r][2] - t[r][1];
+      v[(r * 4 + 3) * xs + j] = t[r][1] - t[r][3];
+    }
+  }
+}
+
+// V of channel ci for the block's tile rows [r0, r1) into v (xi stride xs). Column (r - r0) *
+// span + tx holds tile tx of tile row r; the last column of each tile row (tx = tw) is junk that
+// the products carry along and the output transform skips, so that one loop runs over the whole
+// block. eo: scratch of 8 * (cols + 1) floats.
+void transform_input_block(const WinogradShape& s, const Blocks& b, const float* x, int64_t ci, int64_t r0,
+                           int64_t r1, float* eo, float* v, int64_t xs) {
+  const int64_t span = b.tw + 1, cols = (r1 - r0) * span;
+  float* even[4];
+  float* odd[4];
+  for (int i = 0; i < 4; ++i) {
+    even[i] = eo + (2 * i) * (cols + 1);
+    odd[i] = eo + (2 * i + 1) * (cols + 1);
+    even[i][cols] = odd[i][cols] = 0.0f;
+  }
+  for (int64_t r = r0; r < r1; ++r) {
+    const int64_t n = r / b.th, ty = r % b.th, at = (r - r0) * span;
+    for (int i = 0; i < 4; ++i) {
+      const int64_t iy = 2 * ty - s.pad_h + i;
+      if (iy < 0 || iy >= s.h) {
+        std::fill(even[i] + at, even[i] + at + span, 0.0f);
+        std::fill(odd[i] + at, odd[i] + at + span, 0.0f);
+      } else {
+        split_row(x + ((n * s.c + ci) * s.h + iy) * s.w, s.w, s.pad_w, span, even[i] + at, odd[i] + at);
+      }
+    }
+  }
+  transform_tiles(even, odd, cols, v, xs);
+}
+
+// Y = A^T m A (+ bias) of one tile row of output channel ko from m (xi stride xs), written to y.
+// rows: scratch of 4 * tw floats.
+void transform_output_row(const WinogradShape& s, const float* m, int64_t xs, float bias, int64_t n,
+                          int64_t ko, int64_t ty, int64_t tw, float* rows, float* y) {
+  float* r0 = rows;
+  float* r1 = rows + 2 * tw;
+#pragma omp simd
+  for (int64_t tx = 0; tx < tw; ++tx) {
+    float a[4][4];
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) a[i][j] = m[(i * 4 + j) * xs + tx];
+    float q[2][4];
+    for (int j = 0; j < 4; ++j) {
+      q[0][j] = a[0][j] + a[1][j] + a[2][j];
+      q[1][j] = a[1][j] - a[2][j] - a[3][j];
+    }
+    r0[2 * tx] = q[0][0] + q[0][1] + q[0][2] + bias;
+    r0[2 * tx + 1] = q[0][1] - q[0][2] - q[0][3] + bias;
+    r1[2 * tx] = q[1][0] + q[1][1] + q[1][2] + bias;
+    r1[2 * tx + 1] = q[1][1] - q[1][2] - q[1][3] + bias;
+  }
+  const int64_t oh = s.out_h(), ow = s.out_w();
+  float* plane = y + (n * s.k + ko) * oh * ow;
+  std::memcpy(plane + 2 * ty * ow, r0, sizeof(float) * ow);
+  if (2 * ty + 1 < oh) std::memcpy(plane + (2 * ty + 1) * ow, r1, sizeof(float) * ow);
+}
+
+// One block of tile rows [r0, r1): inner threads for its transforms and products (1 when the
+// blocks themselves run in parallel).
+void run_block(const WinogradShape& s, const Blocks& b, const float* x, const float* u, const float* bias,
+               int64_t r0, int64_t r1, float* y, int inner) {
+  const int64_t span = b.tw + 1, cols = (r1 - r0) * span;
+  float* v = workspace(Slot::kCol, static_cast<std::size_t>(16 * s.c * cols));
+  float* m = workspace(Slot::kTemp, static_cast<std::size_t>(16 * s.k * cols));
+  const int64_t xs_v = s.c * cols, xs_m = s.k * cols;
+  parallel_for(inner, s.c, [&](int64_t ci) {
+    float* eo = workspace(Slot::kGrad, static_cast<std::size_t>(8 * (cols + 1)));
+    transform_input_block(s, b, x, ci, r0, r1, eo, v + ci * cols, xs_v);
+  });
+  const int64_t kc = s.k * s.c;
+  if (inner > 1) {
+#pragma omp parallel for num_threads(inner) schedule(static)
+    for (int xi = 0; xi < 16; ++xi)
+      gemm_serial(false, false, s.k, cols, s.c, 1.0f, u + xi * kc, s.c, v + xi * xs_v, cols, 0.0f,
+                  m + xi * xs_m, cols);
+  } else {
+    for (int xi = 0; xi < 16; ++xi)
+      gemm_serial(false, false, s.k, cols, s.c, 1.0f, u + xi * kc, s.c, v + xi * xs_v, cols, 0.0f,
+                  m + xi * xs_m, cols);
+  }
+  parallel_for(inner, s.k, [&](int64_t ko) {
+    float* rows = workspace(Slot::kGrad, static_cast<std::size_t>(4 * b.tw));
+    const float bv = bias ? bias[ko] : 0.0f;
+    for (int64_t r = r0; r < r1; ++r)
+      transform_output_row(s, m + ko * cols + (r - r0) * span, xs_m, bv, r / b.th, ko, r % b.th, b.tw, rows, y);
+  });
+}
+
+// dM = A dY A^T of the block's tile rows [r0, r1) of output channel ko into dm (xi stride xs),
+// in V's columns: outputs past the edges and the junk columns are zero, so they add nothing.
+void transform_output_grad_block(const WinogradShape& s, const Blocks& b, const float* dy, int64_t ko, int64_t r0,
+                                 int64_t r1, float* dm, int64_t xs) {
+  const int64_t oh = s.out_h(), ow = s.out_w(), span = b.tw + 1;
+  for (int64_t r = r0; r < r1; ++r) {
+    const int64_t n = r / b.th, ty = r % b.th, at = (r - r0) * span;
+    const float* plane = dy + (n * s.k + ko) * oh * ow;
+    const float* row0 = plane + 2 * ty * ow;
+    const float* row1 = 2 * ty + 1 < oh ? row0 + ow : nullptr;
+    for (int64_t tx = 0; tx < span; ++tx) {
+      const int64_t ox = 2 * tx;
+      const bool in0 = ox < ow, in1 = ox + 1 < ow;
+      const float a = in0 ? row0[ox] : 0.0f, bb = in1 ? row0[ox + 1] : 0.0f;
+      const float c = row1 && in0 ? row1[ox] : 0.0f, d = row1 && in1 ? row1[ox + 1] : 0.0f;
+      // rows of A dY: (a, bb), (a + c, bb + d), (a - c, bb - d), (-c, -d); each (p, q) times
+      // A^T gives (p, p + q, p - q, -q)
+      const float p[4] = {a, a + c, a - c, -c}, q[4] = {bb, bb + d, bb - d, -d};
+      for (int i = 0; i < 4; ++i) {
+        dm[(i * 4 + 0) * xs + at + tx] = p[i];
+        dm[(i * 4 + 1) * xs + at + tx] = p[i] + q[i];
+        dm[(i * 4 + 2) * xs + at + tx] = p[i] - q[i];
+        dm[(i * 4 + 3) * xs + at + tx] = -q[i];
+      }
+    }
+  }
+}
+
+// dweight[ko][ci] = G^T dU G for the 16 sums dU[xi][ko][ci].
+void weight_grad_from_sums(const WinogradShape& s, const float* du, float* dweight, int nt) {
+  const int64_t kc = s.k * s.c;
+  parallel_for(nt, s.k, [&](int64_t ko) {
+    for (int64_t ci = 0; ci < s.c; ++ci) {
+      float u[4][4];
+      for (int xi = 0; xi < 16; ++xi) u[xi / 4][xi % 4] = du[xi * kc + ko * s.c + ci];
+      float t[3][4];
+      for (int j = 0; j < 4; ++j) {
+        t[0][j] = u[0][j] + 0.5f * (u[1][j] + u[2][j]);
+        t[1][j] = 0.5f * (u[1][j] - u[2][j]);
+        t[2][j] = 0.5f * (u[1][j] + u[2][j]) + u[3][j];
+      }
+      float* g = dweight + (ko * s.c + ci) * 9;
+      for (int i = 0; i < 3; ++i) {
+        g[i * 3 + 0] = t[i][0] + 0.5f * (t[i][1] + t[i][2]);
+        g[i * 3 + 1] = 0.5f * (t[i][1] - t[i][2]);
+        g[i * 3 + 2] = 0.5f * (t[i][1] + t[i][2]) + t[i][3];
+      }
+    }
+  });
+}
+
+}  // namespace
+
+bool winograd_fits(const WinogradShape& s) {
+  if (!(s.pad_h >= 0 && s.pad_h <= 2 && s.pad_w >= 0 && s.pad_w <= 2 && s.out_h() >= 2 && s.out_w() >= 2 &&
+        s.c >= 16 && s.k >= 16))
+    return false;
+  // Its multiplications against the direct products' (9 per output): 16 per tile column, the
+  // junk column of each tile row and the tiles hanging over odd edges included. Narrow images lose
+  // the gain to them (ResNet-18's layer4, 7 x 9: 0.68, and slower than the products in bm_conv).
+  const int64_t th = (s.out_h() + 1) / 2, tw = (s.out_w() + 1) / 2;
+  return 16.0 * double(th * (tw + 1)) <= kMaxMultiplicationRatio * 9.0 * double(s.out_h() * s.out_w());
+}
+
+void conv3x3_winograd(const WinogradShape& s, const float* x, const float* weight, const float* bias,
+                      float* y) {
+  const Blocks b = plan_blocks(s, kBlockFloats);
+  const double flops = 2.0 * 16 * s.k * s.c * double(b.rows * b.tw);
+  const int nt = threads_for(flops, 4.0e6);
+  float* u = workspace(Slot::kTransform, static_cast<std::size_t>(16 * s.k * s.c));
+  transform_weights(s, weight, u, nt);
+  if (nt > 1 && b.count >= 2 * nt) {
+    // Blocks write disjoint tile rows, each computed the same way on any thread (dynamic
+    // scheduling: a thread that keeps its core takes over blocks from one that lost it).
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1)
+    for (int64_t bi = 0; bi < b.count; ++bi)
+      run_block(s, b, x, u, bias, bi * b.per_block, std::min(b.rows, (bi + 1) * b.per_block), y, 1);
+    return;
+  }
+  for (int64_t bi = 0; bi < b.count; ++bi)
+    run_block(s, b, x, u, bias, bi * b.per_block, std::min(b.rows, (bi + 1) * b.per_block), y, nt);
+}
+
+bool winograd_weight_grad_pays(const WinogradShape& s) {
+  const int64_t th = (s.out_h() + 1) / 2, tw = (s.out_w() + 1) / 2;
+  return s.n * th * (tw + 1) >= kMinWeightGradColumns;
+}
+
+void conv3x3_winograd_weight_grad(const WinogradShape& s, const float* x, const float* dy, float* dweight) {
+  const Blocks b = plan_blocks(s, kWeightGradBlockFloats);
+  const double flops = 2.0 * 16 * s.k * s.c * double(b.rows * (b.tw + 1));
+  const int nt = threads_for(flops, 4.0e6);
+  const int64_t kc = s.k * s.c, span = b.tw + 1;
+  float* du = workspace(Slot::kTransform, static_cast<std::size_t>(16 * kc));
+  // Each thread sums its contiguous run of blocks in block order, the threads' sums are added in
+  // thread order (parallel_sum): fixed for a thread count.
+  parallel_sum(nt, b.count, du, 16 * kc, [&](int64_t bi, float* part, bool first) {
+    const int64_t r0 = bi * b.per_block, r1 = std::min(b.rows, r0 + b.per_block), cols = (r1 - r0) * span;
+    float* v = workspace(Slot::kCol, static_cast<std::size_t>(16 * s.c * cols));
+    float* dm = workspace(Slot::kTemp, static_cast<std::size_t>(16 * s.k * cols));
+    float* eo = workspace(Slot::kGrad, static_cast<std::size_t>(8 * (cols + 1)));
+    for (int64_t ci = 0; ci < s.c; ++ci) transform_input_block(s, b, x, ci, r0, r1, eo, v + ci * cols, s.c * cols);
+    for (int64_t ko = 0; ko < s.k; ++ko) transform_output_grad_block(s, b, dy, ko, r0, r1, dm + ko * cols, s.k * cols);
+    for (int xi = 0; xi < 16; ++xi)
+      gemm_serial(false, true, s.k, s.c, cols, 1.0f, dm + xi * s.k * cols, cols, v + xi * s.c * cols, cols,
+                  first ? 0.0f : 1.0f, part + xi * kc, s.c);
+  });
+  weight_grad_from_sums(s, du, dweight, nt);
+}
+
+}  // namespace ipress::kernels::detail

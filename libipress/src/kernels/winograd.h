@@ -1,0 +1,38 @@
+#pragma once
+// Winograd F(2x2, 3x3) for stride-1 3x3 convolutions (private to libipress/src/kernels; the
+// public switch is kernels::conv_algorithm() in ipress/kernels/conv.h). Each 2x2 output tile
+// comes from a 4x4 input tile: V = B^T d B per input channel, U = G g G^T per filter, M = sum over
+// channels of U .* V (16 products, one per tile position xi, as matrix products (K, C) x (C, tiles)),
+// Y = A^T M A. That is 16 multiplications per tile and channel pair instead of 36. The weight
+// gradient runs the same way backwards (dU = sum of (A dY A^T) .* V, dweight = G^T dU G); the
+// data gradient is the forward of the flipped filters (kernels/conv.cpp).
+#include <cstdint>
+
+namespace ipress::kernels::detail {
+
+// x (n, c, h, w) -> y (n, k, oh, ow) with oh = h + 2 pad_h - 2, ow = w + 2 pad_w - 2.
+struct WinogradShape {
+  int64_t n, c, h, w, k, pad_h, pad_w;
+  int64_t out_h() const { return h + 2 * pad_h - 2; }
+  int64_t out_w() const { return w + 2 * pad_w - 2; }
+};
+
+/// True when the shape is one Winograd takes (pads 0..2, an output of at least 2 x 2, and
+/// channel counts where its products are worth the transforms).
+bool winograd_fits(const WinogradShape& s);
+
+/// y = conv(x, weight) + bias; weight (k, c, 3, 3), bias (k) or nullptr. Precondition:
+/// winograd_fits(s). The tiles are split into blocks that depend on the shape alone, and each
+/// output is computed the same way on any thread: the result does not depend on the thread count.
+void conv3x3_winograd(const WinogradShape& s, const float* x, const float* weight, const float* bias,
+                      float* y);
+
+/// dweight (k, c, 3, 3) of the same convolution for the output gradient dy (n, k, oh, ow): per
+/// tile position xi, dU[xi] (k, c) = sum over tiles of (A dY A^T)[xi] x V[xi], then G^T dU G.
+/// Blocks are summed in a fixed order for a given thread count (equal to other thread counts up
+/// to float rounding, as the GEMM weight gradients). Precondition: winograd_fits(s).
+void conv3x3_winograd_weight_grad(const WinogradShape& s, const float* x, const float* dy, float* dweight);
+/// True when the weight gradient has tiles enough for Winograd to pay (a batch, not one image).
+bool winograd_weight_grad_pays(const WinogradShape& s);
+
+}  // namespace ipress::kernels::detail
