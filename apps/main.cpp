@@ -11,6 +11,7 @@
 #include "ipress/base/error.h"
 #include "ipress/base/interrupt.h"
 #include "ipress/base/version.h"
+#include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 #include "runtime_env.h"
 
@@ -37,6 +38,18 @@ int main(int argc, char** argv) {
       ->envname("IPRESS_MATMUL_PRECISION")
       ->check(CLI::IsMember({"highest", "medium"}))
       ->default_str("highest");
+  app.add_option_function<std::string>(
+         "--conv-algorithm",
+         [](const std::string& v) {
+           ipress::kernels::set_conv_algorithm(ipress::kernels::parse_conv_algorithm(v));
+           setenv("IPRESS_CONV_ALGORITHM", v.c_str(), 1);
+         },
+         "stride-1 3x3 convolutions: winograd (Winograd F(2x2, 3x3) where the shape suits it: 2.25x "
+         "fewer multiplications, float32 sums in another order) or gemm (the direct products, the "
+         "numerics of ipress before Winograd)")
+      ->envname("IPRESS_CONV_ALGORITHM")
+      ->check(CLI::IsMember({"winograd", "gemm"}))
+      ->default_str("winograd");
   ipress::apps::add_not_built_commands(app);
   ipress::apps::add_collect_command(app);
   ipress::apps::add_inspect_command(app);
@@ -53,7 +66,7 @@ int main(int argc, char** argv) {
   // A first word that names no subcommand: say so (CLI11 would say only "A subcommand is required").
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--matmul-precision") {
+    if (a == "--matmul-precision" || a == "--conv-algorithm") {
       ++i;
       continue;
     }

@@ -310,6 +310,7 @@ TEST(BadInput, EveryKindGetsOneClearMessageAnExitCodeAndNoOutput) {
                                             p("o7.safetensors"),
        2, "--ast-pooling", p("o7.safetensors")},
       {"unknown matmul precision", "--matmul-precision bf16 inspect " + demos, 2, "--matmul-precision", ""},
+      {"unknown convolution algorithm", "--conv-algorithm fft inspect " + demos, 2, "--conv-algorithm", ""},
       {"unknown subcommand", "frobnicate", 2, "frobnicate", ""},
   };
   ASSERT_GE(cases.size(), 40u);

@@ -1,5 +1,5 @@
 // The ipress tool's top level: version, help, honest refusal of commands not built yet, and the
-// process-wide --matmul-precision option.
+// process-wide --matmul-precision and --conv-algorithm options.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -58,6 +58,31 @@ TEST(Cli, MatmulPrecisionIsRecordedAndValidated) {
     r = run_command(c.prefix + ipress_binary() + c.suffix + common + out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_EQ(ipress::io::read_safetensors(out).metadata.at("ipress.matmul_precision"), c.expected)
+        << c.prefix << c.suffix;
+  }
+}
+
+// --conv-algorithm (or IPRESS_CONV_ALGORITHM) likewise: kernels::ConvAlgorithm for the process,
+// recorded in checkpoints, a bad value refused before any work.
+TEST(Cli, ConvAlgorithmIsRecordedAndValidated) {
+  ipress::testing::TempDir dir;
+  const std::string common = " pretrain-ast --preset ast-tiny --steps 1 --batch 2 --valid-per-class 1 --threads 2 --out ";
+  auto r = run_command(ipress_binary() + " --conv-algorithm fft" + common + dir.file("bad.safetensors"));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("--conv-algorithm"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("bad.safetensors")));
+  struct Case {
+    std::string prefix, suffix, expected;
+  };
+  const Case cases[] = {{"", "", "winograd"},
+                        {"", " --conv-algorithm gemm", "gemm"},
+                        {"IPRESS_CONV_ALGORITHM=gemm ", "", "gemm"}};
+  int i = 0;
+  for (const Case& c : cases) {
+    const std::string out = dir.file("conv" + std::to_string(i++) + ".safetensors");
+    r = run_command(c.prefix + ipress_binary() + c.suffix + common + out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(ipress::io::read_safetensors(out).metadata.at("ipress.conv_algorithm"), c.expected)
         << c.prefix << c.suffix;
   }
 }

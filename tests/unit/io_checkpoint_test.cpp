@@ -13,6 +13,7 @@
 #include "ipress/base/rng.h"
 #include "ipress/base/version.h"
 #include "ipress/core/ops.h"
+#include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 #include "ipress/nn/activation.h"
 #include "ipress/nn/linear.h"
@@ -134,6 +135,46 @@ TEST(Checkpoint, ResumingAtAnotherMatmulPrecisionIsRejected) {
     EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig));
   }
   EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt));
+}
+
+// Likewise the convolution algorithm: a run started with the direct products (gemm) does not
+// resume under Winograd; the file records which one made it; files from before it was recorded
+// resume under either.
+TEST(Checkpoint, ResumingAtAnotherConvAlgorithmIsRejected) {
+  TempDir dir;
+  auto m = make_mlp(1);
+  optim::AdamW opt(m->parameters(), {1e-2});
+  train_steps(*m, opt, 2, 100);
+  const std::string path = dir.file("g.safetensors");
+  {
+    const kernels::ConvAlgorithmScope gemm(kernels::ConvAlgorithm::kGemm);
+    io::save_checkpoint(path, *m, {"mlp", kConfig, 2, {}}, &opt);
+  }
+  EXPECT_EQ(io::read_safetensors(path).metadata.at("ipress.conv_algorithm"), "gemm");
+  auto fresh = make_mlp(2);
+  optim::AdamW fresh_opt(fresh->parameters(), {1e-2});
+  const std::vector<float> before = fresh->state_dict()[0].second.to_vector();
+  try {
+    io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt);
+    ADD_FAILURE() << "resumed with another convolution algorithm";
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    EXPECT_NE(msg.find("started at --conv-algorithm gemm, resuming at winograd"), std::string::npos) << msg;
+  }
+  EXPECT_EQ(fresh->state_dict()[0].second.to_vector(), before);
+  EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig));  // inference: either
+  {
+    const kernels::ConvAlgorithmScope gemm(kernels::ConvAlgorithm::kGemm);
+    EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt));
+  }
+  // a file without the key (written before it existed) resumes
+  io::SafetensorsFile f = io::read_safetensors(path);
+  f.metadata.erase("ipress.conv_algorithm");
+  io::write_safetensors(path, f);
+  auto third = make_mlp(3);
+  optim::AdamW third_opt(third->parameters(), {1e-2});
+  EXPECT_NO_THROW(io::load_checkpoint(path, *third, "mlp", kConfig, &third_opt));
 }
 
 TEST(Checkpoint, AnotherModelOrConfigIsRejectedClearly) {

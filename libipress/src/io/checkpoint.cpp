@@ -6,6 +6,7 @@
 
 #include "ipress/base/error.h"
 #include "ipress/base/version.h"
+#include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 
 namespace ipress::io {
@@ -110,6 +111,8 @@ void save_checkpoint(const std::string& path, const nn::Module& model, const Che
   f.metadata["ipress.version"] = version_string();
   // The precision the weights were trained (or exported) at: kernels::MatmulPrecision.
   f.metadata["ipress.matmul_precision"] = kernels::to_string(kernels::matmul_precision());
+  // and its convolutions' algorithm: kernels::ConvAlgorithm
+  f.metadata["ipress.conv_algorithm"] = kernels::to_string(kernels::conv_algorithm());
   f.metadata["ipress.model_type"] = meta.model_type;
   f.metadata["ipress.model_config"] = meta.model_config;
   f.metadata["ipress.step"] = std::to_string(meta.step);
@@ -155,6 +158,12 @@ CheckpointMeta load_checkpoint(const std::string& path, nn::Module& model, const
     if (trained != now)
       throw Error(path + ": training was started at --matmul-precision " + trained + ", resuming at " + now +
                   "; resume with --matmul-precision " + trained + " (or start a new run)");
+    // Likewise the convolution algorithm (checkpoints from before it was recorded: not checked).
+    const auto ca = f.metadata.find("ipress.conv_algorithm");
+    const std::string conv_now = kernels::to_string(kernels::conv_algorithm());
+    if (ca != f.metadata.end() && ca->second != conv_now)
+      throw Error(path + ": training was started at --conv-algorithm " + ca->second + ", resuming at " + conv_now +
+                  "; resume with --conv-algorithm " + ca->second + " (or start a new run)");
     for (size_t i = 0; i < optimizer->params().size(); ++i)
       opt_names.push_back(param_name_of(params, optimizer->params()[i], i));
   }

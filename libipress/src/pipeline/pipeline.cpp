@@ -39,6 +39,7 @@
 #include "ipress/diffusion/train.h"
 #include "ipress/eval/report.h"
 #include "ipress/eval/rollouts.h"
+#include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 #include "ipress/pipeline/runner.h"
 #include "ipress/runs/collect.h"
@@ -238,6 +239,7 @@ class Experiment {
     return {{"ipress", version_string() + ", commit " + build_commit()},
             {"command", o.command_line.empty() ? std::string("(library call)") : o.command_line},
             {"matmul precision", kernels::to_string(kernels::matmul_precision())},
+            {"conv algorithm", kernels::to_string(kernels::conv_algorithm())},
             {"preset", p.name + ", run seed " + std::to_string(o.seed) + ", " + std::to_string(seeds) + " training seed" +
                            (seeds == 1 ? "" : "s") + " per policy" +
                            (draws == 1 ? std::string()
@@ -623,6 +625,7 @@ class Experiment {
     if (!o.launcher.empty()) j["launcher"] = o.launcher;
     j["import_hf"] = o.import_hf;
     j["matmul_precision"] = kernels::to_string(kernels::matmul_precision());
+    j["conv_algorithm"] = kernels::to_string(kernels::conv_algorithm());
     j["ablations"] = o.ablations;
     j["strategies"] = strategies;
     json stages = json::array();
