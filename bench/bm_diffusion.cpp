@@ -124,8 +124,14 @@ void policy_train_step_b64(benchmark::State& state, kernels::MatmulPrecision pre
     policy.compute_loss(b, gen).backward();
     opt.step();
   };
-  // One untimed warm-up step: the first step maps every activation page and AdamW's moments
-  // (~2.4 GB, page faults ~ the whole profile); later steps reuse the caching allocator's blocks.
+  // Two untimed warm-up steps: the first maps every activation page and AdamW's moments (~2.4 GB,
+  // page faults ~ the whole profile). The first step's parameter gradients become the leaves'
+  // buffers (the autograd adopts a gradient nothing else holds); from the second step on they are
+  // summed into those, and the backward's own gradient buffers come from the system once more
+  // (4.6 k faults, 2 GB of huge pages cleared under glibc.malloc.hugetlb=1). After it, every step
+  // reuses the caching allocator's blocks (0 faults). PyTorch's peer warms up once: its
+  // allocator's pattern repeats from the first step (zero_grad frees its gradients).
+  step();
   step();
   const long faults0 = minor_faults();
   for (auto _ : state) step();
