@@ -29,31 +29,8 @@ Conv2dShape shape2d(int64_t n, int64_t ci, int64_t h, int64_t w, int64_t co, int
   return s;
 }
 
-struct Conv2dResult {
-  std::vector<float> y, dx, dw, db;
-};
-
-Conv2dResult run2d(const Conv2dShape& s, bool naive, bool with_bias, uint64_t seed) {
-  const int64_t OH = s.out_h(), OW = s.out_w();
-  const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed);
-  const auto w = random_vec(s.c_out * s.c_in * s.kh * s.kw, seed + 1);
-  const auto b = random_vec(s.c_out, seed + 2);
-  const auto dy = random_vec(s.n * s.c_out * OH * OW, seed + 3);
-  Conv2dResult r;
-  r.y.assign(s.n * s.c_out * OH * OW, -7.0f);
-  r.dx.assign(x.size(), -7.0f);  // garbage: backward must overwrite, not accumulate
-  r.dw.assign(w.size(), -7.0f);
-  r.db.assign(b.size(), -7.0f);
-  const float* bp = with_bias ? b.data() : nullptr;
-  if (naive) {
-    conv2d_forward_naive(s, x.data(), w.data(), bp, r.y.data());
-    conv2d_backward_naive(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
-  } else {
-    conv2d_forward(s, x.data(), w.data(), bp, r.y.data());
-    conv2d_backward(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
-  }
-  return r;
-}
+using test::Conv2dResult;
+using test::run2d;
 
 void expect_close(const Conv2dResult& a, const Conv2dResult& b, const std::string& what) {
   EXPECT_TRUE(all_close(a.y, b.y, kRtol, kAtolRel)) << what << " y";

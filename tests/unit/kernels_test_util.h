@@ -12,6 +12,7 @@
 
 #include "ipress/base/rng.h"
 #include "ipress/base/threads.h"
+#include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 #include "ipress/kernels/naive.h"
 
@@ -99,6 +100,36 @@ void expect_gemm_matches_naive(bool ta, bool tb, int64_t M, int64_t N, int64_t K
   EXPECT_TRUE(all_close(C, C_ref, 1e-4, 1e-4))
       << "ta=" << ta << " tb=" << tb << " M=" << M << " N=" << N << " K=" << K
       << " alpha=" << alpha << " beta=" << beta << " pad=" << pad;
+}
+
+/// conv2d's forward and backward outputs of run2d.
+struct Conv2dResult {
+  std::vector<float> y, dx, dw, db;
+};
+
+/// conv2d_forward and conv2d_backward (naive: their double-precision twins) on seeded random x,
+/// weight, bias (unless !with_bias) and dy; the outputs start as garbage, so a kernel that adds
+/// to them instead of writing them fails.
+inline Conv2dResult run2d(const Conv2dShape& s, bool naive, bool with_bias, uint64_t seed) {
+  const int64_t OH = s.out_h(), OW = s.out_w();
+  const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed);
+  const auto w = random_vec(s.c_out * s.c_in * s.kh * s.kw, seed + 1);
+  const auto b = random_vec(s.c_out, seed + 2);
+  const auto dy = random_vec(s.n * s.c_out * OH * OW, seed + 3);
+  Conv2dResult r;
+  r.y.assign(s.n * s.c_out * OH * OW, -7.0f);
+  r.dx.assign(x.size(), -7.0f);  // garbage: backward must overwrite, not accumulate
+  r.dw.assign(w.size(), -7.0f);
+  r.db.assign(b.size(), -7.0f);
+  const float* bp = with_bias ? b.data() : nullptr;
+  if (naive) {
+    conv2d_forward_naive(s, x.data(), w.data(), bp, r.y.data());
+    conv2d_backward_naive(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
+  } else {
+    conv2d_forward(s, x.data(), w.data(), bp, r.y.data());
+    conv2d_backward(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
+  }
+  return r;
 }
 
 }  // namespace ipress::kernels::test

@@ -27,29 +27,9 @@ std::string name(const Conv2dShape& s) {
          " -> " + std::to_string(s.c_out) + " pad " + std::to_string(s.pad_h) + "," + std::to_string(s.pad_w);
 }
 
-struct Outputs {
-  std::vector<float> y, dx, dw, db;
-};
-
+using Outputs = test::Conv2dResult;
 Outputs run(const Conv2dShape& s, bool naive, bool with_bias, uint64_t seed) {
-  const auto x = random_vec(s.n * s.c_in * s.h * s.w, seed);
-  const auto w = random_vec(s.c_out * s.c_in * 9, seed + 1);
-  const auto b = random_vec(s.c_out, seed + 2);
-  const auto dy = random_vec(s.n * s.c_out * s.out_h() * s.out_w(), seed + 3);
-  Outputs r;
-  r.y.assign(dy.size(), -7.0f);  // garbage: the kernels must overwrite
-  r.dx.assign(x.size(), -7.0f);
-  r.dw.assign(w.size(), -7.0f);
-  r.db.assign(b.size(), -7.0f);
-  const float* bp = with_bias ? b.data() : nullptr;
-  if (naive) {
-    conv2d_forward_naive(s, x.data(), w.data(), bp, r.y.data());
-    conv2d_backward_naive(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
-  } else {
-    conv2d_forward(s, x.data(), w.data(), bp, r.y.data());
-    conv2d_backward(s, x.data(), w.data(), dy.data(), r.dx.data(), r.dw.data(), r.db.data());
-  }
-  return r;
+  return test::run2d(s, naive, with_bias, seed);
 }
 
 // max |a - ref| over max |ref|
