@@ -7,17 +7,24 @@
 // exact in float32.
 //
 // Layout: the output tiles are taken by tile rows ((image, tile row) pairs, each tw = ceil(ow / 2)
-// tiles wide), a block of whole tile rows at a time, sized so that its transformed inputs and
-// products (16 x (c + k) floats per tile) stay in L2. Per block: V[xi][c][tile] for the 16 tile
-// positions xi, the 16 products M[xi] (k, tiles) = U[xi] (k, c) x V[xi] (c, tiles), then Y. The
-// input rows are split into even and odd columns first, so that tile tx reads contiguous values
-// (even[tx], odd[tx], even[tx + 1], odd[tx + 1]) and the loops over tiles vectorise.
+// tiles wide, plus one junk column so that one loop runs over a whole block), a block of whole
+// tile rows at a time, sized so that its transformed inputs and products (16 x (c + k) floats per
+// column) stay in L2. Per block: V[xi][c][column] for the 16 tile positions xi, the 16 products
+// M[xi] (k, columns) = U[xi] (k, c) x V[xi] (c, columns), then Y. The input rows are split into
+// even and odd columns first, so that tile tx reads contiguous values (even[tx], odd[tx],
+// even[tx + 1], odd[tx + 1]) and the loops over tiles vectorise. A product's column depends on
+// its own column of V alone, so the forward's bits do not depend on the blocks; the weight
+// gradient's sums over the blocks do (fixed by the shape and the thread count).
 #include "winograd.h"
 
 #include <omp.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include "ipress/kernels/gemm.h"
 #include "parallel.h"
@@ -92,25 +99,38 @@ void transform_weights(const WinogradShape& s, const float* weight, float* u, in
 }
 
 // Row `row` of a channel (w values) with its zero padding, split into its even and odd columns:
-// ev[q] = padded[2q], od[q] = padded[2q + 1] for q < span, where padded[j] = row[j - pad_w].
+// ev[q] = padded[2q], od[q] = padded[2q + 1] for q < span, where padded[j] = row[j - pad_w]
+// (zero outside the row). Exact copies: the AVX-512 form (masked loads, which read nothing
+// outside the row, and two permutes per 32 values) gives the scalar form's values.
 void split_row(const float* row, int64_t w, int64_t pad_w, int64_t span, float* ev, float* od) {
+#if defined(__AVX512F__)
+  const __m512i even_idx = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd_idx = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+  // padded[j0 + l] for l < 16 as a masked load of row[j0 - pad_w + l]: the lanes inside [0, w)
+  auto load16 = [&](int64_t j0) {
+    const int64_t first = j0 - pad_w;  // row index of lane 0
+    const int64_t lo = std::max<int64_t>(0, -first), hi = std::min<int64_t>(16, w - first);
+    if (hi <= lo) return _mm512_setzero_ps();
+    const __mmask16 m = static_cast<__mmask16>(((1u << (hi - lo)) - 1u) << lo);
+    // the address of lane 0 may lie before the row: only the unmasked lanes are read
+    const float* base = reinterpret_cast<const float*>(reinterpret_cast<std::uintptr_t>(row) +
+                                                       static_cast<std::uintptr_t>(first * 4));
+    return _mm512_maskz_loadu_ps(m, base);
+  };
+  for (int64_t q0 = 0; q0 < span; q0 += 16) {
+    const __m512 a = load16(2 * q0), b = load16(2 * q0 + 16);
+    const int64_t n = std::min<int64_t>(16, span - q0);
+    const __mmask16 m = static_cast<__mmask16>(n == 16 ? 0xFFFFu : (1u << n) - 1u);
+    _mm512_mask_storeu_ps(ev + q0, m, _mm512_permutex2var_ps(a, even_idx, b));
+    _mm512_mask_storeu_ps(od + q0, m, _mm512_permutex2var_ps(a, odd_idx, b));
+  }
+#else
   auto at = [&](int64_t ix) { return ix >= 0 && ix < w ? row[ix] : 0.0f; };
-  const int64_t q0 = std::min(span, (pad_w + 1) / 2);                           // 2q - pad_w >= 0
-  const int64_t q1 = std::max(q0, std::min(span, (w + pad_w) / 2));             // 2q + 1 - pad_w < w
-  for (int64_t q = 0; q < q0; ++q) {
+  for (int64_t q = 0; q < span; ++q) {
     ev[q] = at(2 * q - pad_w);
     od[q] = at(2 * q + 1 - pad_w);
   }
-  const float* base = row - pad_w;
-#pragma omp simd
-  for (int64_t q = q0; q < q1; ++q) {
-    ev[q] = base[2 * q];
-    od[q] = base[2 * q + 1];
-  }
-  for (int64_t q = q1; q < span; ++q) {
-    ev[q] = at(2 * q - pad_w);
-    od[q] = at(2 * q + 1 - pad_w);
-  }
+#endif
 }
 
 // V = B^T d B for `cols` tiles of one channel into v (xi stride xs): tile j's input rows i are
@@ -229,52 +249,68 @@ void run_block(const WinogradShape& s, const Blocks& b, const float* x, const fl
 }
 
 // dM = A dY A^T of the block's tile rows [r0, r1) of output channel ko into dm (xi stride xs),
-// in V's columns: outputs past the edges and the junk columns are zero, so they add nothing.
+// in V's columns: outputs past the edges and the junk columns are zero, so they add nothing. The
+// two output rows of a tile row are split into even and odd columns (split_row, zero past ow),
+// so tile tx's dY is (e0[tx], o0[tx]; e1[tx], o1[tx]). eo: scratch of 4 * (tw + 1) floats.
 void transform_output_grad_block(const WinogradShape& s, const Blocks& b, const float* dy, int64_t ko, int64_t r0,
-                                 int64_t r1, float* dm, int64_t xs) {
+                                 int64_t r1, float* eo, float* dm, int64_t xs) {
   const int64_t oh = s.out_h(), ow = s.out_w(), span = b.tw + 1;
+  float *e0 = eo, *o0 = eo + span, *e1 = eo + 2 * span, *o1 = eo + 3 * span;
   for (int64_t r = r0; r < r1; ++r) {
     const int64_t n = r / b.th, ty = r % b.th, at = (r - r0) * span;
     const float* plane = dy + (n * s.k + ko) * oh * ow;
-    const float* row0 = plane + 2 * ty * ow;
-    const float* row1 = 2 * ty + 1 < oh ? row0 + ow : nullptr;
+    split_row(plane + 2 * ty * ow, ow, 0, span, e0, o0);
+    if (2 * ty + 1 < oh) {
+      split_row(plane + (2 * ty + 1) * ow, ow, 0, span, e1, o1);
+    } else {
+      std::fill(e1, e1 + span, 0.0f);
+      std::fill(o1, o1 + span, 0.0f);
+    }
+    float* out = dm + at;
+#pragma omp simd
     for (int64_t tx = 0; tx < span; ++tx) {
-      const int64_t ox = 2 * tx;
-      const bool in0 = ox < ow, in1 = ox + 1 < ow;
-      const float a = in0 ? row0[ox] : 0.0f, bb = in1 ? row0[ox + 1] : 0.0f;
-      const float c = row1 && in0 ? row1[ox] : 0.0f, d = row1 && in1 ? row1[ox + 1] : 0.0f;
+      const float a = e0[tx], bb = o0[tx], c = e1[tx], d = o1[tx];
       // rows of A dY: (a, bb), (a + c, bb + d), (a - c, bb - d), (-c, -d); each (p, q) times
       // A^T gives (p, p + q, p - q, -q)
       const float p[4] = {a, a + c, a - c, -c}, q[4] = {bb, bb + d, bb - d, -d};
       for (int i = 0; i < 4; ++i) {
-        dm[(i * 4 + 0) * xs + at + tx] = p[i];
-        dm[(i * 4 + 1) * xs + at + tx] = p[i] + q[i];
-        dm[(i * 4 + 2) * xs + at + tx] = p[i] - q[i];
-        dm[(i * 4 + 3) * xs + at + tx] = -q[i];
+        out[(i * 4 + 0) * xs + tx] = p[i];
+        out[(i * 4 + 1) * xs + tx] = p[i] + q[i];
+        out[(i * 4 + 2) * xs + tx] = p[i] - q[i];
+        out[(i * 4 + 3) * xs + tx] = -q[i];
       }
     }
   }
 }
 
-// dweight[ko][ci] = G^T dU G for the 16 sums dU[xi][ko][ci].
+// dweight[ko][ci] = G^T dU G for the 16 sums dU[xi][ko][ci], 16 input channels at a time (each
+// plane's values for them are contiguous), then written out filter by filter.
 void weight_grad_from_sums(const WinogradShape& s, const float* du, float* dweight, int nt) {
+  constexpr int64_t L = 16;
   const int64_t kc = s.k * s.c;
   parallel_for(nt, s.k, [&](int64_t ko) {
-    for (int64_t ci = 0; ci < s.c; ++ci) {
-      float u[4][4];
-      for (int xi = 0; xi < 16; ++xi) u[xi / 4][xi % 4] = du[xi * kc + ko * s.c + ci];
-      float t[3][4];
-      for (int j = 0; j < 4; ++j) {
-        t[0][j] = u[0][j] + 0.5f * (u[1][j] + u[2][j]);
-        t[1][j] = 0.5f * (u[1][j] - u[2][j]);
-        t[2][j] = 0.5f * (u[1][j] + u[2][j]) + u[3][j];
-      }
-      float* g = dweight + (ko * s.c + ci) * 9;
-      for (int i = 0; i < 3; ++i) {
-        g[i * 3 + 0] = t[i][0] + 0.5f * (t[i][1] + t[i][2]);
-        g[i * 3 + 1] = 0.5f * (t[i][1] - t[i][2]);
-        g[i * 3 + 2] = 0.5f * (t[i][1] + t[i][2]) + t[i][3];
-      }
+    for (int64_t c0 = 0; c0 < s.c; c0 += L) {
+      const int64_t nl = std::min(L, s.c - c0);
+      float u[16][L] = {};
+      for (int xi = 0; xi < 16; ++xi) std::memcpy(u[xi], du + xi * kc + ko * s.c + c0, sizeof(float) * nl);
+      float t[3][4][L];
+      for (int j = 0; j < 4; ++j)
+        for (int64_t l = 0; l < L; ++l) {
+          const float u0 = u[j][l], u1 = u[4 + j][l], u2 = u[8 + j][l], u3 = u[12 + j][l];
+          t[0][j][l] = u0 + 0.5f * (u1 + u2);
+          t[1][j][l] = 0.5f * (u1 - u2);
+          t[2][j][l] = 0.5f * (u1 + u2) + u3;
+        }
+      float g[9][L];
+      for (int i = 0; i < 3; ++i)
+        for (int64_t l = 0; l < L; ++l) {
+          const float t0 = t[i][0][l], t1 = t[i][1][l], t2 = t[i][2][l], t3 = t[i][3][l];
+          g[i * 3 + 0][l] = t0 + 0.5f * (t1 + t2);
+          g[i * 3 + 1][l] = 0.5f * (t1 - t2);
+          g[i * 3 + 2][l] = 0.5f * (t1 + t2) + t3;
+        }
+      for (int64_t l = 0; l < nl; ++l)
+        for (int tap = 0; tap < 9; ++tap) dweight[(ko * s.c + c0 + l) * 9 + tap] = g[tap][l];
     }
   });
 }
@@ -330,7 +366,8 @@ void conv3x3_winograd_weight_grad(const WinogradShape& s, const float* x, const 
     float* dm = workspace(Slot::kTemp, static_cast<std::size_t>(16 * s.k * cols));
     float* eo = workspace(Slot::kGrad, static_cast<std::size_t>(8 * (cols + 1)));
     for (int64_t ci = 0; ci < s.c; ++ci) transform_input_block(s, b, x, ci, r0, r1, eo, v + ci * cols, s.c * cols);
-    for (int64_t ko = 0; ko < s.k; ++ko) transform_output_grad_block(s, b, dy, ko, r0, r1, dm + ko * cols, s.k * cols);
+    for (int64_t ko = 0; ko < s.k; ++ko)
+      transform_output_grad_block(s, b, dy, ko, r0, r1, eo, dm + ko * cols, s.k * cols);
     for (int xi = 0; xi < 16; ++xi)
       gemm_serial(false, true, s.k, s.c, cols, 1.0f, dm + xi * s.k * cols, cols, v + xi * s.c * cols, cols,
                   first ? 0.0f : 1.0f, part + xi * kc, s.c);
