@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <exception>
 #include <string>
+#include <vector>
 
 #include "commands.h"
 #include "ipress/base/dist.h"
@@ -14,6 +15,33 @@
 #include "ipress/kernels/conv.h"
 #include "ipress/kernels/gemm.h"
 #include "runtime_env.h"
+
+namespace {
+
+// The options before the subcommand: each sets a process-wide kernel setting and exports it to the
+// environment (pipeline's child processes read it). values: the accepted ones, the default first.
+struct ProcessOption {
+  const char* flag;
+  const char* env;
+  std::vector<std::string> values;
+  void (*apply)(const std::string& value);
+  const char* help;
+};
+
+const ProcessOption kProcessOptions[] = {
+    {"--matmul-precision", "IPRESS_MATMUL_PRECISION", {"highest", "medium"},
+     [](const std::string& v) { ipress::kernels::set_matmul_precision(ipress::kernels::parse_matmul_precision(v)); },
+     "matrix products: highest (float32) or medium (bfloat16 inputs, float32 sums; ~2x the "
+     "multiply rate on AVX512_BF16 CPUs, ~3 significant digits per product), as "
+     "torch.set_float32_matmul_precision"},
+    {"--conv-algorithm", "IPRESS_CONV_ALGORITHM", {"winograd", "gemm"},
+     [](const std::string& v) { ipress::kernels::set_conv_algorithm(ipress::kernels::parse_conv_algorithm(v)); },
+     "stride-1 3x3 convolutions: winograd (Winograd F(2x2, 3x3) where the shape suits it: 2.25x "
+     "fewer multiplications, float32 sums in another order) or gemm (the direct products, the "
+     "numerics of ipress before Winograd)"},
+};
+
+}  // namespace
 
 int main(int argc, char** argv) {
   ipress::apps::ensure_passive_omp_wait(argv);
@@ -26,30 +54,17 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "ipress " + ipress::version_string() + " (commit " + ipress::build_commit() + ")");
   app.require_subcommand(1);
   // Process-wide, set before the subcommand runs; exported for pipeline's child processes.
-  app.add_option_function<std::string>(
-         "--matmul-precision",
-         [](const std::string& v) {
-           ipress::kernels::set_matmul_precision(ipress::kernels::parse_matmul_precision(v));
-           setenv("IPRESS_MATMUL_PRECISION", v.c_str(), 1);
-         },
-         "matrix products: highest (float32) or medium (bfloat16 inputs, float32 sums; ~2x the "
-         "multiply rate on AVX512_BF16 CPUs, ~3 significant digits per product), as "
-         "torch.set_float32_matmul_precision")
-      ->envname("IPRESS_MATMUL_PRECISION")
-      ->check(CLI::IsMember({"highest", "medium"}))
-      ->default_str("highest");
-  app.add_option_function<std::string>(
-         "--conv-algorithm",
-         [](const std::string& v) {
-           ipress::kernels::set_conv_algorithm(ipress::kernels::parse_conv_algorithm(v));
-           setenv("IPRESS_CONV_ALGORITHM", v.c_str(), 1);
-         },
-         "stride-1 3x3 convolutions: winograd (Winograd F(2x2, 3x3) where the shape suits it: 2.25x "
-         "fewer multiplications, float32 sums in another order) or gemm (the direct products, the "
-         "numerics of ipress before Winograd)")
-      ->envname("IPRESS_CONV_ALGORITHM")
-      ->check(CLI::IsMember({"winograd", "gemm"}))
-      ->default_str("winograd");
+  for (const ProcessOption& po : kProcessOptions)
+    app.add_option_function<std::string>(
+           po.flag,
+           [&po](const std::string& v) {
+             po.apply(v);
+             setenv(po.env, v.c_str(), 1);
+           },
+           po.help)
+        ->envname(po.env)
+        ->check(CLI::IsMember(po.values))
+        ->default_str(po.values.front());
   ipress::apps::add_not_built_commands(app);
   ipress::apps::add_collect_command(app);
   ipress::apps::add_inspect_command(app);
@@ -66,7 +81,8 @@ int main(int argc, char** argv) {
   // A first word that names no subcommand: say so (CLI11 would say only "A subcommand is required").
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--matmul-precision" || a == "--conv-algorithm") {
+    if (std::any_of(std::begin(kProcessOptions), std::end(kProcessOptions),
+                    [&](const ProcessOption& po) { return a == po.flag; })) {
       ++i;
       continue;
     }

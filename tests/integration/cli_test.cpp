@@ -37,52 +37,40 @@ TEST(Cli, UnknownSubcommandIsAnError) {
   EXPECT_NE(r.exit_code, 0);
 }
 
-// --matmul-precision (or IPRESS_MATMUL_PRECISION) sets kernels::MatmulPrecision for the whole
-// process; checkpoints record it; a bad value is refused before any work.
-TEST(Cli, MatmulPrecisionIsRecordedAndValidated) {
+// A process-wide option before the subcommand (flag, or its environment variable) sets its kernel
+// setting for the whole process, which checkpoints record under `key`; a bad value is refused with
+// exit 2 before any work. default_value: the setting without the option; other: another accepted
+// value.
+namespace {
+void expect_process_option(const std::string& flag, const std::string& env, const std::string& key,
+                           const std::string& bad, const std::string& default_value, const std::string& other) {
   ipress::testing::TempDir dir;
   const std::string common = " pretrain-ast --preset ast-tiny --steps 1 --batch 2 --valid-per-class 1 --threads 2 --out ";
-  auto r = run_command(ipress_binary() + " --matmul-precision bf16" + common + dir.file("bad.safetensors"));
-  EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.output.find("--matmul-precision"), std::string::npos) << r.output;
+  auto r = run_command(ipress_binary() + " " + flag + " " + bad + common + dir.file("bad.safetensors"));
+  EXPECT_EQ(r.exit_code, 2) << flag;
+  EXPECT_NE(r.output.find(flag), std::string::npos) << r.output;
   EXPECT_FALSE(std::filesystem::exists(dir.file("bad.safetensors")));
   struct Case {
     std::string prefix, suffix, expected;
   };
-  const Case cases[] = {{"", "", "highest"},
-                        {"", " --matmul-precision medium", "medium"},
-                        {"IPRESS_MATMUL_PRECISION=medium ", "", "medium"}};
+  const Case cases[] = {{"", "", default_value}, {"", " " + flag + " " + other, other}, {env + "=" + other + " ", "", other}};
   int i = 0;
   for (const Case& c : cases) {
     const std::string out = dir.file("ast" + std::to_string(i++) + ".safetensors");
     r = run_command(c.prefix + ipress_binary() + c.suffix + common + out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
-    EXPECT_EQ(ipress::io::read_safetensors(out).metadata.at("ipress.matmul_precision"), c.expected)
-        << c.prefix << c.suffix;
+    EXPECT_EQ(ipress::io::read_safetensors(out).metadata.at(key), c.expected) << c.prefix << c.suffix;
   }
 }
+}  // namespace
 
-// --conv-algorithm (or IPRESS_CONV_ALGORITHM) likewise: kernels::ConvAlgorithm for the process,
-// recorded in checkpoints, a bad value refused before any work.
+// --matmul-precision (or IPRESS_MATMUL_PRECISION): kernels::MatmulPrecision.
+TEST(Cli, MatmulPrecisionIsRecordedAndValidated) {
+  expect_process_option("--matmul-precision", "IPRESS_MATMUL_PRECISION", "ipress.matmul_precision", "bf16", "highest",
+                        "medium");
+}
+
+// --conv-algorithm (or IPRESS_CONV_ALGORITHM): kernels::ConvAlgorithm.
 TEST(Cli, ConvAlgorithmIsRecordedAndValidated) {
-  ipress::testing::TempDir dir;
-  const std::string common = " pretrain-ast --preset ast-tiny --steps 1 --batch 2 --valid-per-class 1 --threads 2 --out ";
-  auto r = run_command(ipress_binary() + " --conv-algorithm fft" + common + dir.file("bad.safetensors"));
-  EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.output.find("--conv-algorithm"), std::string::npos) << r.output;
-  EXPECT_FALSE(std::filesystem::exists(dir.file("bad.safetensors")));
-  struct Case {
-    std::string prefix, suffix, expected;
-  };
-  const Case cases[] = {{"", "", "winograd"},
-                        {"", " --conv-algorithm gemm", "gemm"},
-                        {"IPRESS_CONV_ALGORITHM=gemm ", "", "gemm"}};
-  int i = 0;
-  for (const Case& c : cases) {
-    const std::string out = dir.file("conv" + std::to_string(i++) + ".safetensors");
-    r = run_command(c.prefix + ipress_binary() + c.suffix + common + out);
-    ASSERT_EQ(r.exit_code, 0) << r.output;
-    EXPECT_EQ(ipress::io::read_safetensors(out).metadata.at("ipress.conv_algorithm"), c.expected)
-        << c.prefix << c.suffix;
-  }
+  expect_process_option("--conv-algorithm", "IPRESS_CONV_ALGORITHM", "ipress.conv_algorithm", "fft", "winograd", "gemm");
 }

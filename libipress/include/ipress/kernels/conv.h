@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "ipress/kernels/setting_scope.h"
+
 namespace ipress::kernels {
 
 /// How stride-1 3x3 convolutions compute (process-wide, like cuDNN's algorithm choice in PyTorch).
@@ -25,18 +27,7 @@ ConvAlgorithm parse_conv_algorithm(const std::string& text);
 const char* to_string(ConvAlgorithm algorithm);
 
 /// Sets the algorithm for its lifetime and restores the previous one (tests, benchmarks).
-class ConvAlgorithmScope {
- public:
-  explicit ConvAlgorithmScope(ConvAlgorithm algorithm) : previous_(conv_algorithm()) {
-    set_conv_algorithm(algorithm);
-  }
-  ~ConvAlgorithmScope() { set_conv_algorithm(previous_); }
-  ConvAlgorithmScope(const ConvAlgorithmScope&) = delete;
-  ConvAlgorithmScope& operator=(const ConvAlgorithmScope&) = delete;
-
- private:
-  ConvAlgorithm previous_;
-};
+using ConvAlgorithmScope = SettingScope<ConvAlgorithm, conv_algorithm, set_conv_algorithm>;
 
 struct Conv2dShape {
   int64_t n, c_in, h, w, c_out, kh, kw;

@@ -17,6 +17,8 @@
 #include <cstdint>
 #include <string>
 
+#include "ipress/kernels/setting_scope.h"
+
 namespace ipress::kernels {
 
 enum class MatmulPrecision { kHighest, kMedium };
@@ -32,19 +34,7 @@ MatmulPrecision parse_matmul_precision(const std::string& text);
 const char* to_string(MatmulPrecision precision);
 
 /// Sets the precision for its lifetime and restores the previous one (tests, benchmarks).
-class MatmulPrecisionScope {
- public:
-  explicit MatmulPrecisionScope(MatmulPrecision precision)
-      : previous_(matmul_precision()) {
-    set_matmul_precision(precision);
-  }
-  ~MatmulPrecisionScope() { set_matmul_precision(previous_); }
-  MatmulPrecisionScope(const MatmulPrecisionScope&) = delete;
-  MatmulPrecisionScope& operator=(const MatmulPrecisionScope&) = delete;
-
- private:
-  MatmulPrecision previous_;
-};
+using MatmulPrecisionScope = SettingScope<MatmulPrecision, matmul_precision, set_matmul_precision>;
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
           const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
