@@ -9,7 +9,9 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <vector>
 
 #include "ipress/base/rng.h"
@@ -20,8 +22,16 @@ namespace ipress::bench {
 
 // The CLI's --conv-algorithm for the bench binaries: IPRESS_CONV_ALGORITHM=gemm runs the direct
 // products instead of Winograd (the reference for it, with the same build).
+// A bad value stops the binary with the message, before any benchmark runs.
 inline const bool kConvAlgorithmFromEnv = [] {
-  if (const char* v = std::getenv("IPRESS_CONV_ALGORITHM")) kernels::set_conv_algorithm(kernels::parse_conv_algorithm(v));
+  if (const char* v = std::getenv("IPRESS_CONV_ALGORITHM")) {
+    try {
+      kernels::set_conv_algorithm(kernels::parse_conv_algorithm(v));
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "IPRESS_CONV_ALGORITHM: %s\n", e.what());
+      std::exit(2);
+    }
+  }
   return true;
 }();
 

@@ -28,9 +28,7 @@ std::string name(const Conv2dShape& s) {
 }
 
 using Outputs = test::Conv2dResult;
-Outputs run(const Conv2dShape& s, bool naive, bool with_bias, uint64_t seed) {
-  return test::run2d(s, naive, with_bias, seed);
-}
+using test::run2d;
 
 // max |a - ref| over max |ref|
 double relative_error(const std::vector<float>& a, const std::vector<float>& ref) {
@@ -65,8 +63,8 @@ TEST(KernelsWinograd, TheseShapesTakeIt) {
 TEST(KernelsWinograd, MatchesNaiveForwardAndGradients) {
   for (const Conv2dShape& s : kShapes)
     for (bool bias : {true, false}) {
-      const Outputs ref = run(s, true, bias, 11);
-      const Outputs got = run(s, false, bias, 11);
+      const Outputs ref = run2d(s, true, bias, 11);
+      const Outputs got = run2d(s, false, bias, 11);
       EXPECT_TRUE(test::all_close(got.y, ref.y, 1e-4, 1e-5)) << name(s) << " y, bias " << bias;
       EXPECT_TRUE(test::all_close(got.dx, ref.dx, 1e-4, 1e-5)) << name(s) << " dx";
       EXPECT_TRUE(test::all_close(got.dw, ref.dw, 1e-4, 1e-5)) << name(s) << " dweight";
@@ -78,13 +76,13 @@ TEST(KernelsWinograd, MatchesNaiveForwardAndGradients) {
 // products' (both against the double-precision sums), never orders of magnitude more.
 TEST(KernelsWinograd, ErrorStaysNearTheDirectProducts) {
   for (const Conv2dShape& s : {kShapes[0], kShapes[5], kShapes[6], kShapes[7]}) {
-    const Outputs ref = run(s, true, true, 5);
-    const Outputs wino = run(s, false, true, 5);
+    const Outputs ref = run2d(s, true, true, 5);
+    const Outputs wino = run2d(s, false, true, 5);
     Outputs direct;
     {
       const ConvAlgorithmScope gemm(ConvAlgorithm::kGemm);
       EXPECT_FALSE(conv2d_uses_winograd(s));
-      direct = run(s, false, true, 5);
+      direct = run2d(s, false, true, 5);
     }
     const double ew = relative_error(wino.y, ref.y), ed = relative_error(direct.y, ref.y);
     const double ewx = relative_error(wino.dx, ref.dx), edx = relative_error(direct.dx, ref.dx);
@@ -104,10 +102,10 @@ TEST(KernelsWinograd, ErrorStaysNearTheDirectProducts) {
 TEST(KernelsWinograd, OneThreadGivesTheBitsOfTwo) {
   for (const Conv2dShape& s : {kShapes[5], kShapes[6], kShapes[2], kShapes[8]}) {
     Outputs one, two, again;
-    test::with_threads(1, [&] { one = run(s, false, true, 3); });
+    test::with_threads(1, [&] { one = run2d(s, false, true, 3); });
     test::with_threads(2, [&] {
-      two = run(s, false, true, 3);
-      again = run(s, false, true, 3);
+      two = run2d(s, false, true, 3);
+      again = run2d(s, false, true, 3);
     });
     EXPECT_TRUE(test::bitwise_equal(one.y, two.y)) << name(s);
     EXPECT_TRUE(test::bitwise_equal(one.dx, two.dx)) << name(s);

@@ -561,7 +561,6 @@ void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, c
   conv_forward(geom(s), s.n, s.c_out, x, weight, bias, y);
 }
 
-
 void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const float* dy,
                               float* dx) {
   const int64_t K = s.kh * s.kw;

@@ -17,8 +17,6 @@
 // gradient's sums over the blocks do (fixed by the shape and the thread count).
 #include "winograd.h"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
