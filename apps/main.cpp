@@ -34,11 +34,12 @@ const ProcessOption kProcessOptions[] = {
      "matrix products: highest (float32) or medium (bfloat16 inputs, float32 sums; ~2x the "
      "multiply rate on AVX512_BF16 CPUs, ~3 significant digits per product), as "
      "torch.set_float32_matmul_precision"},
-    {"--conv-algorithm", "IPRESS_CONV_ALGORITHM", {"winograd", "gemm"},
+    {"--conv-algorithm", "IPRESS_CONV_ALGORITHM", {"winograd-4x4", "winograd-2x2", "winograd", "gemm"},
      [](const std::string& v) { ipress::kernels::set_conv_algorithm(ipress::kernels::parse_conv_algorithm(v)); },
-     "stride-1 3x3 convolutions: winograd (Winograd F(2x2, 3x3) where the shape suits it: 2.25x "
-     "fewer multiplications, float32 sums in another order) or gemm (the direct products, the "
-     "numerics of ipress before Winograd)"},
+     "stride-1 3x3 convolutions: winograd-4x4 (Winograd F(4x4, 3x3) where the shape and batch suit "
+     "it, 4x fewer multiplications, F(2x2, 3x3) where they suit only that), winograd-2x2 (F(2x2, "
+     "3x3) alone, 2.25x fewer; 'winograd' is its older name) or gemm (the direct products, the "
+     "numerics of ipress before Winograd); the Winograd forms sum in float32 in another order"},
 };
 
 }  // namespace

@@ -42,6 +42,12 @@ const Stage kStages[] = {
     // x 2 frames) and one frame in evaluate's act
     {"small_conv3_3x3_64-64_16x22_b64", make(64, 16, 22, 64, 3, 1, 1, 64)},
     {"small_conv3_3x3_64-64_16x22_b1", make(64, 16, 22, 64, 3, 1, 1, 1)},
+    // the Diffusion Policy train step's ResNet-18 (bm_diffusion, quick: 128 frames of 108 x 144),
+    // its stride-1 3x3 stages
+    {"dp_layer1_3x3_64-64_27x36_b128", make(64, 27, 36, 64, 3, 1, 1, 128)},
+    {"dp_layer2_3x3_128-128_14x18_b128", make(128, 14, 18, 128, 3, 1, 1, 128)},
+    {"dp_layer3_3x3_256-256_7x9_b128", make(256, 7, 9, 256, 3, 1, 1, 128)},
+    {"dp_layer4_3x3_512-512_4x5_b128", make(512, 4, 5, 512, 3, 1, 1, 128)},
 };
 constexpr int kNumStages = sizeof(kStages) / sizeof(kStages[0]);
 
@@ -62,7 +68,12 @@ struct Buffers {
 };
 
 using ipress::kernels::ConvAlgorithm;
-ConvAlgorithm algorithm_arg(int64_t a) { return a == 0 ? ConvAlgorithm::kWinograd : ConvAlgorithm::kGemm; }
+// 0: the default (F(4x4) Winograd, F(2x2) where 4 x 4 tiles do not fit), 1: the GEMM products, 2: F(2x2)
+ConvAlgorithm algorithm_arg(int64_t a) {
+  return a == 0 ? ConvAlgorithm::kWinograd4x4 : a == 1 ? ConvAlgorithm::kGemm : ConvAlgorithm::kWinograd2x2;
+}
+
+std::string tile_label(int tile) { return tile == 0 ? "gemm" : tile == 4 ? "winograd 4x4" : "winograd 2x2"; }
 
 void BM_conv2d_fwd(benchmark::State& state) {
   const auto& st = kStages[state.range(0)];
@@ -74,7 +85,7 @@ void BM_conv2d_fwd(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, fwd_flops(st.s));
-  state.SetLabel(std::string(st.name) + (ipress::kernels::conv2d_uses_winograd(st.s) ? " winograd" : " gemm"));
+  state.SetLabel(std::string(st.name) + " " + tile_label(ipress::kernels::conv2d_winograd_tile(st.s)));
 }
 
 void BM_conv2d_bwd(benchmark::State& state) {
@@ -89,11 +100,8 @@ void BM_conv2d_bwd(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, (stem ? 1.0 : 2.0) * fwd_flops(st.s));
-  state.SetLabel(std::string(st.name) + (ipress::kernels::conv2d_weight_grad_uses_winograd(st.s) ? " dw winograd" : "") +
-                (ipress::kernels::conv2d_data_grad_uses_winograd(st.s) ? " dx winograd" : "") +
-                (ipress::kernels::conv2d_uses_winograd(st.s) || ipress::kernels::conv2d_data_grad_uses_winograd(st.s)
-                     ? ""
-                     : " gemm"));
+  state.SetLabel(std::string(st.name) + " dw " + tile_label(ipress::kernels::conv2d_weight_grad_winograd_tile(st.s)) +
+                 ", dx " + tile_label(ipress::kernels::conv2d_data_grad_winograd_tile(st.s)));
 }
 
 // Whole ResNet-18 conv work of one training step (forward + backward of every conv, with each
@@ -101,7 +109,7 @@ void BM_conv2d_bwd(benchmark::State& state) {
 void BM_resnet18_convs_fwd_bwd(benchmark::State& state) {
   ipress::set_num_threads(static_cast<int>(state.range(0)));
   const ipress::kernels::ConvAlgorithmScope algorithm(algorithm_arg(state.range(1)));
-  const int count[kNumStages] = {1, 4, 1, 3, 1, 1, 3, 1, 1, 3, 1, 0, 0};
+  const int count[kNumStages] = {1, 4, 1, 3, 1, 1, 3, 1, 1, 3, 1, 0, 0, 0, 0, 0, 0};
   std::vector<Buffers> bufs;
   for (const auto& st : kStages) bufs.emplace_back(st.s);
   double flops = 0;
@@ -119,7 +127,7 @@ void BM_resnet18_convs_fwd_bwd(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
   report_gflops(state, flops);
-  state.SetLabel(state.range(1) == 0 ? "winograd" : "gemm");
+  state.SetLabel(ipress::kernels::to_string(algorithm_arg(state.range(1))));
 }
 
 void BM_conv2d_small(benchmark::State& state) {
@@ -139,15 +147,19 @@ void BM_conv2d_small(benchmark::State& state) {
 void stages(benchmark::internal::Benchmark* b) {
   for (int t : {2, 1})
     for (int i = 0; i < kNumStages; ++i)
-      for (int a : {0, 1})
-        if (a == 0 || ipress::kernels::conv2d_uses_winograd(kStages[i].s)) b->Args({i, t, a});
+      for (int a : {0, 1, 2}) {  // the products and F(2x2) beside the shapes that take Winograd
+        const bool winograd = ipress::kernels::conv2d_uses_winograd(kStages[i].s);
+        const ipress::kernels::ConvAlgorithmScope algorithm(algorithm_arg(a));
+        if (a == 0 || (winograd && (a == 1 || ipress::kernels::conv2d_uses_winograd(kStages[i].s))))
+          b->Args({i, t, a});
+      }
 }
 
 BENCHMARK(ipress::bench::BM_eigen_gemm)->Args({2048, 2048, 2048, 2})->Args({2048, 2048, 2048, 1})
     ->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_conv2d_fwd)->Apply(stages)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_conv2d_bwd)->Apply(stages)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_resnet18_convs_fwd_bwd)->Args({2, 0})->Args({2, 1})->Args({1, 0})->Args({1, 1})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_resnet18_convs_fwd_bwd)->Args({2, 0})->Args({2, 1})->Args({2, 2})->Args({1, 0})->Args({1, 1})->Args({1, 2})->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_conv2d_small)->Arg(1)->Arg(0)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -72,5 +72,6 @@ TEST(Cli, MatmulPrecisionIsRecordedAndValidated) {
 
 // --conv-algorithm (or IPRESS_CONV_ALGORITHM): kernels::ConvAlgorithm.
 TEST(Cli, ConvAlgorithmIsRecordedAndValidated) {
-  expect_process_option("--conv-algorithm", "IPRESS_CONV_ALGORITHM", "ipress.conv_algorithm", "fft", "winograd", "gemm");
+  expect_process_option("--conv-algorithm", "IPRESS_CONV_ALGORITHM", "ipress.conv_algorithm", "fft", "winograd-4x4",
+                        "gemm");
 }

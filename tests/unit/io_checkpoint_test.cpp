@@ -138,8 +138,8 @@ TEST(Checkpoint, ResumingAtAnotherMatmulPrecisionIsRejected) {
 }
 
 // Likewise the convolution algorithm: a run started with the direct products (gemm) does not
-// resume under Winograd; the file records which one made it; files from before it was recorded
-// resume under either.
+// resume under Winograd; the file records which one made it; "winograd" (session 28's files, F(2x2)
+// alone) resumes under winograd-2x2 only; files from before it was recorded resume under any.
 TEST(Checkpoint, ResumingAtAnotherConvAlgorithmIsRejected) {
   TempDir dir;
   auto m = make_mlp(1);
@@ -160,7 +160,7 @@ TEST(Checkpoint, ResumingAtAnotherConvAlgorithmIsRejected) {
   } catch (const Error& e) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find(path), std::string::npos) << msg;
-    EXPECT_NE(msg.find("started at --conv-algorithm gemm, resuming at winograd"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("started at --conv-algorithm gemm, resuming at winograd-4x4"), std::string::npos) << msg;
   }
   EXPECT_EQ(fresh->state_dict()[0].second.to_vector(), before);
   EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig));  // inference: either
@@ -168,8 +168,15 @@ TEST(Checkpoint, ResumingAtAnotherConvAlgorithmIsRejected) {
     const kernels::ConvAlgorithmScope gemm(kernels::ConvAlgorithm::kGemm);
     EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt));
   }
-  // a file without the key (written before it existed) resumes
   io::SafetensorsFile f = io::read_safetensors(path);
+  f.metadata["ipress.conv_algorithm"] = "winograd";
+  io::write_safetensors(path, f);
+  EXPECT_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt), Error);
+  {
+    const kernels::ConvAlgorithmScope two(kernels::ConvAlgorithm::kWinograd2x2);
+    EXPECT_NO_THROW(io::load_checkpoint(path, *fresh, "mlp", kConfig, &fresh_opt));
+  }
+  // a file without the key (written before it existed) resumes
   f.metadata.erase("ipress.conv_algorithm");
   io::write_safetensors(path, f);
   auto third = make_mlp(3);

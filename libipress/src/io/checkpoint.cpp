@@ -159,11 +159,19 @@ CheckpointMeta load_checkpoint(const std::string& path, nn::Module& model, const
       throw Error(path + ": training was started at --matmul-precision " + trained + ", resuming at " + now +
                   "; resume with --matmul-precision " + trained + " (or start a new run)");
     // Likewise the convolution algorithm (checkpoints from before it was recorded: not checked).
+    // ("winograd", which session 28's builds wrote, is winograd-2x2; an unknown name never matches.)
     const auto ca = f.metadata.find("ipress.conv_algorithm");
-    const std::string conv_now = kernels::to_string(kernels::conv_algorithm());
-    if (ca != f.metadata.end() && ca->second != conv_now)
-      throw Error(path + ": training was started at --conv-algorithm " + ca->second + ", resuming at " + conv_now +
-                  "; resume with --conv-algorithm " + ca->second + " (or start a new run)");
+    const kernels::ConvAlgorithm conv_now = kernels::conv_algorithm();
+    const auto same_algorithm = [&](const std::string& name) {
+      try {
+        return kernels::parse_conv_algorithm(name) == conv_now;
+      } catch (const Error&) {
+        return false;
+      }
+    };
+    if (ca != f.metadata.end() && !same_algorithm(ca->second))
+      throw Error(path + ": training was started at --conv-algorithm " + ca->second + ", resuming at " +
+                  kernels::to_string(conv_now) + "; resume with --conv-algorithm " + ca->second + " (or start a new run)");
     for (size_t i = 0; i < optimizer->params().size(); ++i)
       opt_names.push_back(param_name_of(params, optimizer->params()[i], i));
   }

@@ -506,10 +506,23 @@ bool dx_as_conv(const Conv2dShape& s) {
          s.pad_w <= s.dil_w * (s.kw - 1);
 }
 
-std::atomic<ConvAlgorithm> g_conv_algorithm{ConvAlgorithm::kWinograd};
+std::atomic<ConvAlgorithm> g_conv_algorithm{ConvAlgorithm::kWinograd4x4};
 
-bool winograd_now() {
-  return conv_algorithm() == ConvAlgorithm::kWinograd && matmul_precision() == MatmulPrecision::kHighest;
+// The Winograd tile a stride-1 3x3 convolution of shape ws takes now: 4 (F(4x4, 3x3)), 2
+// (F(2x2, 3x3)) or 0 (the GEMM products). kWinograd4x4 takes F(2x2) where the 4 x 4 tiles do
+// not fit but the 2 x 2 ones do.
+int winograd_tile(const detail::WinogradShape& ws) {
+  if (matmul_precision() != MatmulPrecision::kHighest) return 0;
+  switch (conv_algorithm()) {
+    case ConvAlgorithm::kWinograd4x4:
+      if (detail::winograd_4x4_fits(ws)) return 4;
+      return detail::winograd_fits(ws) ? 2 : 0;
+    case ConvAlgorithm::kWinograd2x2:
+      return detail::winograd_fits(ws) ? 2 : 0;
+    case ConvAlgorithm::kGemm:
+      break;
+  }
+  return 0;
 }
 
 bool plain_3x3(const Conv2dShape& s) {
@@ -532,30 +545,62 @@ void set_conv_algorithm(ConvAlgorithm algorithm) { g_conv_algorithm.store(algori
 ConvAlgorithm conv_algorithm() { return g_conv_algorithm.load(std::memory_order_relaxed); }
 
 ConvAlgorithm parse_conv_algorithm(const std::string& text) {
-  if (text == "winograd") return ConvAlgorithm::kWinograd;
+  if (text == "winograd-4x4") return ConvAlgorithm::kWinograd4x4;
+  // "winograd": the name session 28's builds (F(2x2) alone) wrote into checkpoints and run.json
+  if (text == "winograd-2x2" || text == "winograd") return ConvAlgorithm::kWinograd2x2;
   if (text == "gemm") return ConvAlgorithm::kGemm;
-  throw Error("unknown convolution algorithm '" + text + "' (expected winograd or gemm)");
+  throw Error("unknown convolution algorithm '" + text + "' (expected winograd-4x4, winograd-2x2 or gemm)");
 }
 
-const char* to_string(ConvAlgorithm algorithm) { return algorithm == ConvAlgorithm::kGemm ? "gemm" : "winograd"; }
-
-bool conv2d_uses_winograd(const Conv2dShape& s) {
-  return winograd_now() && plain_3x3(s) && detail::winograd_fits(forward_winograd_shape(s));
+const char* to_string(ConvAlgorithm algorithm) {
+  switch (algorithm) {
+    case ConvAlgorithm::kWinograd4x4:
+      return "winograd-4x4";
+    case ConvAlgorithm::kWinograd2x2:
+      return "winograd-2x2";
+    case ConvAlgorithm::kGemm:
+      break;
+  }
+  return "gemm";
 }
 
-bool conv2d_weight_grad_uses_winograd(const Conv2dShape& s) {
-  return conv2d_uses_winograd(s) && detail::winograd_weight_grad_pays(forward_winograd_shape(s));
+int conv2d_winograd_tile(const Conv2dShape& s) { return plain_3x3(s) ? winograd_tile(forward_winograd_shape(s)) : 0; }
+
+bool conv2d_uses_winograd(const Conv2dShape& s) { return conv2d_winograd_tile(s) != 0; }
+
+int conv2d_weight_grad_winograd_tile(const Conv2dShape& s) {
+  const int tile = conv2d_winograd_tile(s);
+  const detail::WinogradShape ws = forward_winograd_shape(s);
+  if (tile == 4) return 4;  // winograd_4x4_fits asks for the columns the weight gradient needs
+  if (tile == 2) return detail::winograd_weight_grad_pays(ws) ? 2 : 0;
+  return 0;
 }
 
-bool conv2d_data_grad_uses_winograd(const Conv2dShape& s) {
-  return winograd_now() && plain_3x3(s) && dx_as_conv(s) && detail::winograd_fits(data_grad_winograd_shape(s));
+bool conv2d_weight_grad_uses_winograd(const Conv2dShape& s) { return conv2d_weight_grad_winograd_tile(s) != 0; }
+
+int conv2d_data_grad_winograd_tile(const Conv2dShape& s) {
+  return plain_3x3(s) && dx_as_conv(s) ? winograd_tile(data_grad_winograd_shape(s)) : 0;
 }
+
+bool conv2d_data_grad_uses_winograd(const Conv2dShape& s) { return conv2d_data_grad_winograd_tile(s) != 0; }
+
+namespace {
+
+void winograd_forward(int tile, const detail::WinogradShape& ws, const float* x, const float* weight,
+                      const float* bias, float* y) {
+  if (tile == 4)
+    detail::conv3x3_winograd_4x4(ws, x, weight, bias, y);
+  else
+    detail::conv3x3_winograd(ws, x, weight, bias, y);
+}
+
+}  // namespace
 
 void conv2d_forward(const Conv2dShape& s, const float* x, const float* weight, const float* bias,
                     float* y) {
   check_shape(s, "conv2d_forward");
-  if (conv2d_uses_winograd(s)) {
-    detail::conv3x3_winograd(forward_winograd_shape(s), x, weight, bias, y);
+  if (const int tile = conv2d_winograd_tile(s)) {
+    winograd_forward(tile, forward_winograd_shape(s), x, weight, bias, y);
     return;
   }
   conv_forward(geom(s), s.n, s.c_out, x, weight, bias, y);
@@ -582,8 +627,8 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
         for (int64_t t = 0; t < K; ++t) dst[t] = src[K - 1 - t];
       }
   });
-  if (conv2d_data_grad_uses_winograd(s)) {
-    detail::conv3x3_winograd(data_grad_winograd_shape(s), dy, wt, nullptr, dx);
+  if (const int tile = conv2d_data_grad_winograd_tile(s)) {
+    winograd_forward(tile, data_grad_winograd_shape(s), dy, wt, nullptr, dx);
     return;
   }
   const ColGeom g{s.c_out,   s.out_h(), s.out_w(), s.kh,     s.kw,
@@ -596,9 +641,13 @@ void conv2d_data_grad_as_conv(const Conv2dShape& s, const float* weight, const f
 void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, const float* dy,
                      float* dx, float* dweight, float* dbias) {
   check_shape(s, "conv2d_backward");
-  if (dweight && conv2d_weight_grad_uses_winograd(s)) {
+  const int dw_tile = dweight ? conv2d_weight_grad_winograd_tile(s) : 0;
+  if (dw_tile != 0) {
     const detail::WinogradShape ws = forward_winograd_shape(s);
-    detail::conv3x3_winograd_weight_grad(ws, x, dy, dweight);
+    if (dw_tile == 4)
+      detail::conv3x3_winograd_4x4_weight_grad(ws, x, dy, dweight);
+    else
+      detail::conv3x3_winograd_weight_grad(ws, x, dy, dweight);
     const int64_t cols = s.out_h() * s.out_w();
     if (dbias) bias_grad(s.n, s.c_out, cols, dy, dbias, detail::threads_for(double(s.n) * s.c_out * cols, 1.0e6));
     if (dx) conv2d_data_grad_as_conv(s, weight, dy, dx);  // 3x3, stride 1, pad <= 2: dx_as_conv

@@ -42,22 +42,10 @@ constexpr int64_t kMinWeightGradColumns = 512;
 constexpr int64_t kMinBlockTiles = 64;        // narrower products lose more to packing
 constexpr double kMaxMultiplicationRatio = 0.6;  // winograd_fits
 
-struct Blocks {
-  int64_t th, tw;      // tile rows per image, tiles per tile row
-  int64_t rows;        // tile rows in all: n * th
-  int64_t per_block;   // tile rows per block
-  int64_t count;       // blocks
-};
+using Blocks = WinogradBlocks;
 
 Blocks plan_blocks(const WinogradShape& s, int64_t budget_floats) {
-  Blocks b;
-  b.th = (s.out_h() + 1) / 2;
-  b.tw = (s.out_w() + 1) / 2;
-  b.rows = s.n * b.th;
-  const int64_t tiles = std::max(kMinBlockTiles, budget_floats / (16 * (s.c + s.k)));
-  b.per_block = std::max<int64_t>(1, std::min(b.rows, tiles / (b.tw + 1)));
-  b.count = (b.rows + b.per_block - 1) / b.per_block;
-  return b;
+  return plan_winograd_blocks(s, 2, budget_floats, kMinBlockTiles);
 }
 
 // U[xi][ko][ci] = (G g G^T)[xi] for the filter g of (ko, ci), 16 input channels at a time (their

@@ -13,16 +13,20 @@
 namespace ipress::kernels {
 
 /// How stride-1 3x3 convolutions compute (process-wide, like cuDNN's algorithm choice in PyTorch).
-/// kWinograd (the default): Winograd F(2x2, 3x3), 16 multiplications per 2x2 output tile and
-/// channel pair instead of 36, where the shape suits it (conv2d_uses_winograd); float32 sums in
-/// another order than the direct products, so results differ from kGemm's by float rounding
-/// (relative error about 1e-6, tested against the double-precision naive convolution). kGemm: the
-/// im2col / GEMM products every other convolution uses (the bits of builds before Winograd).
-/// Winograd runs only at MatmulPrecision::kHighest; under kMedium every convolution is kGemm's.
-enum class ConvAlgorithm { kWinograd, kGemm };
+/// kWinograd4x4 (the default): Winograd F(4x4, 3x3), 36 multiplications per 4x4 output tile and
+/// channel pair instead of 144, where the shape and the batch suit it (at least 512 tile columns;
+/// AVX-512 builds), else F(2x2, 3x3) where that suits, else the products. kWinograd2x2: F(2x2, 3x3)
+/// alone, 16 multiplications per 2x2 tile instead of 36 (the bits of session 28's builds). Both sum
+/// in float32 in another order than the direct products: relative errors about 1e-6 (F(2x2)) and
+/// 5e-6 (F(4x4)), against 4e-7 for the products, tested against the double-precision naive
+/// convolution. kGemm: the im2col / GEMM products every other convolution uses (the bits of builds
+/// before Winograd). Winograd runs only at MatmulPrecision::kHighest; under kMedium every
+/// convolution is kGemm's.
+enum class ConvAlgorithm { kWinograd4x4, kWinograd2x2, kGemm };
 void set_conv_algorithm(ConvAlgorithm algorithm);
 ConvAlgorithm conv_algorithm();
-/// "winograd" or "gemm"; anything else throws ipress::Error naming the text.
+/// "winograd-4x4", "winograd-2x2" (or "winograd", its name in session 28's files) or "gemm";
+/// anything else throws ipress::Error naming the text.
 ConvAlgorithm parse_conv_algorithm(const std::string& text);
 const char* to_string(ConvAlgorithm algorithm);
 
@@ -47,14 +51,18 @@ void conv2d_backward(const Conv2dShape& s, const float* x, const float* weight, 
 
 /// True when conv2d_forward of s runs Winograd now
 /// (conv_algorithm(), the precision, the shape: 3x3, stride 1, no dilation, padding <= 2, >= 16
-/// channels in and out, an output wide enough that its 2 x 2 tiles take at most 0.6 of the
-/// direct products' multiplications).
+/// channels in and out, an output wide enough that its tiles take at most 0.6 of the direct
+/// products' multiplications, and for F(4x4) a batch of at least 512 tile columns).
 bool conv2d_uses_winograd(const Conv2dShape& s);
-/// The same for conv2d_backward's weight gradient of s (the forward's condition, and a batch of at
-/// least 512 tile columns: with fewer, its transforms cost more than its products save).
+/// The same for conv2d_backward's weight gradient of s (the forward's condition, and for F(2x2) a
+/// batch of at least 512 tile columns: with fewer, its transforms cost more than its products save).
 bool conv2d_weight_grad_uses_winograd(const Conv2dShape& s);
 /// The same for conv2d_backward's data gradient of s.
 bool conv2d_data_grad_uses_winograd(const Conv2dShape& s);
+/// The Winograd output tile each of them takes now: 4, 2, or 0 for the GEMM products.
+int conv2d_winograd_tile(const Conv2dShape& s);
+int conv2d_weight_grad_winograd_tile(const Conv2dShape& s);
+int conv2d_data_grad_winograd_tile(const Conv2dShape& s);
 
 struct Conv1dShape {
   int64_t n, c_in, l, c_out, k;
