@@ -24,29 +24,19 @@
 #include <immintrin.h>
 #endif
 
-#include "ipress/kernels/gemm.h"
 #include "parallel.h"
-#include "parallel_sum.h"
+#include "winograd_driver.h"
 #include "workspace.h"
 
 namespace ipress::kernels::detail {
 namespace {
 
-constexpr int64_t kBlockFloats = 256 * 1024;  // V and M of one block (1 MiB): L2
-// The weight gradient adds each block's 16 products into the 16 (k, c) sums: larger blocks (in L3)
-// read and write those sums fewer times.
-constexpr int64_t kWeightGradBlockFloats = 1024 * 1024;
 // Below this many tile columns in all the weight gradient's transforms cost more than its products
 // save (bm_conv: the quick encoder's conv3 at batch 1, 96 columns, 0.50 ms against 0.31).
 constexpr int64_t kMinWeightGradColumns = 512;
-constexpr int64_t kMinBlockTiles = 64;        // narrower products lose more to packing
 constexpr double kMaxMultiplicationRatio = 0.6;  // winograd_fits
 
 using Blocks = WinogradBlocks;
-
-Blocks plan_blocks(const WinogradShape& s, int64_t budget_floats) {
-  return plan_winograd_blocks(s, 2, budget_floats, kMinBlockTiles);
-}
 
 // U[xi][ko][ci] = (G g G^T)[xi] for the filter g of (ko, ci), 16 input channels at a time (their
 // taps transposed first, so that each step is one vector operation and each plane gets one store).
@@ -203,37 +193,6 @@ void transform_output_row(const WinogradShape& s, const float* m, int64_t xs, fl
   if (2 * ty + 1 < oh) std::memcpy(plane + (2 * ty + 1) * ow, r1, sizeof(float) * ow);
 }
 
-// One block of tile rows [r0, r1): inner threads for its transforms and products (1 when the
-// blocks themselves run in parallel).
-void run_block(const WinogradShape& s, const Blocks& b, const float* x, const float* u, const float* bias,
-               int64_t r0, int64_t r1, float* y, int inner) {
-  const int64_t span = b.tw + 1, cols = (r1 - r0) * span;
-  float* v = workspace(Slot::kCol, static_cast<std::size_t>(16 * s.c * cols));
-  float* m = workspace(Slot::kTemp, static_cast<std::size_t>(16 * s.k * cols));
-  const int64_t xs_v = s.c * cols, xs_m = s.k * cols;
-  parallel_for(inner, s.c, [&](int64_t ci) {
-    float* eo = workspace(Slot::kGrad, static_cast<std::size_t>(8 * (cols + 1)));
-    transform_input_block(s, b, x, ci, r0, r1, eo, v + ci * cols, xs_v);
-  });
-  const int64_t kc = s.k * s.c;
-  if (inner > 1) {
-#pragma omp parallel for num_threads(inner) schedule(static)
-    for (int xi = 0; xi < 16; ++xi)
-      gemm_serial(false, false, s.k, cols, s.c, 1.0f, u + xi * kc, s.c, v + xi * xs_v, cols, 0.0f,
-                  m + xi * xs_m, cols);
-  } else {
-    for (int xi = 0; xi < 16; ++xi)
-      gemm_serial(false, false, s.k, cols, s.c, 1.0f, u + xi * kc, s.c, v + xi * xs_v, cols, 0.0f,
-                  m + xi * xs_m, cols);
-  }
-  parallel_for(inner, s.k, [&](int64_t ko) {
-    float* rows = workspace(Slot::kGrad, static_cast<std::size_t>(4 * b.tw));
-    const float bv = bias ? bias[ko] : 0.0f;
-    for (int64_t r = r0; r < r1; ++r)
-      transform_output_row(s, m + ko * cols + (r - r0) * span, xs_m, bv, r / b.th, ko, r % b.th, b.tw, rows, y);
-  });
-}
-
 // dM = A dY A^T of the block's tile rows [r0, r1) of output channel ko into dm (xi stride xs),
 // in V's columns: outputs past the edges and the junk columns are zero, so they add nothing. The
 // two output rows of a tile row are split into even and odd columns (split_row, zero past ow),
@@ -301,6 +260,19 @@ void weight_grad_from_sums(const WinogradShape& s, const float* du, float* dweig
   });
 }
 
+// The form for winograd_driver.h.
+struct F2x2 {
+  static constexpr int64_t kTile = 2;
+  static constexpr int kPositions = 16;
+  static int64_t input_scratch(int64_t cols) { return 8 * (cols + 1); }
+  static int64_t output_scratch(int64_t tw) { return 4 * tw; }
+  static constexpr auto transform_weights = &detail::transform_weights;
+  static constexpr auto transform_input_block = &detail::transform_input_block;
+  static constexpr auto transform_output_row = &detail::transform_output_row;
+  static constexpr auto transform_output_grad_block = &detail::transform_output_grad_block;
+  static constexpr auto weight_grad_from_sums = &detail::weight_grad_from_sums;
+};
+
 }  // namespace
 
 bool winograd_fits(const WinogradShape& s) {
@@ -316,21 +288,7 @@ bool winograd_fits(const WinogradShape& s) {
 
 void conv3x3_winograd(const WinogradShape& s, const float* x, const float* weight, const float* bias,
                       float* y) {
-  const Blocks b = plan_blocks(s, kBlockFloats);
-  const double flops = 2.0 * 16 * s.k * s.c * double(b.rows * b.tw);
-  const int nt = threads_for(flops, 4.0e6);
-  float* u = workspace(Slot::kTransform, static_cast<std::size_t>(16 * s.k * s.c));
-  transform_weights(s, weight, u, nt);
-  if (nt > 1 && b.count >= 2 * nt) {
-    // Blocks write disjoint tile rows, each computed the same way on any thread (dynamic
-    // scheduling: a thread that keeps its core takes over blocks from one that lost it).
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1)
-    for (int64_t bi = 0; bi < b.count; ++bi)
-      run_block(s, b, x, u, bias, bi * b.per_block, std::min(b.rows, (bi + 1) * b.per_block), y, 1);
-    return;
-  }
-  for (int64_t bi = 0; bi < b.count; ++bi)
-    run_block(s, b, x, u, bias, bi * b.per_block, std::min(b.rows, (bi + 1) * b.per_block), y, nt);
+  winograd::forward<F2x2>(s, x, weight, bias, y);
 }
 
 bool winograd_weight_grad_pays(const WinogradShape& s) {
@@ -339,26 +297,7 @@ bool winograd_weight_grad_pays(const WinogradShape& s) {
 }
 
 void conv3x3_winograd_weight_grad(const WinogradShape& s, const float* x, const float* dy, float* dweight) {
-  const Blocks b = plan_blocks(s, kWeightGradBlockFloats);
-  const double flops = 2.0 * 16 * s.k * s.c * double(b.rows * (b.tw + 1));
-  const int nt = threads_for(flops, 4.0e6);
-  const int64_t kc = s.k * s.c, span = b.tw + 1;
-  float* du = workspace(Slot::kTransform, static_cast<std::size_t>(16 * kc));
-  // Each thread sums its contiguous run of blocks in block order, the threads' sums are added in
-  // thread order (parallel_sum): fixed for a thread count.
-  parallel_sum(nt, b.count, du, 16 * kc, [&](int64_t bi, float* part, bool first) {
-    const int64_t r0 = bi * b.per_block, r1 = std::min(b.rows, r0 + b.per_block), cols = (r1 - r0) * span;
-    float* v = workspace(Slot::kCol, static_cast<std::size_t>(16 * s.c * cols));
-    float* dm = workspace(Slot::kTemp, static_cast<std::size_t>(16 * s.k * cols));
-    float* eo = workspace(Slot::kGrad, static_cast<std::size_t>(8 * (cols + 1)));
-    for (int64_t ci = 0; ci < s.c; ++ci) transform_input_block(s, b, x, ci, r0, r1, eo, v + ci * cols, s.c * cols);
-    for (int64_t ko = 0; ko < s.k; ++ko)
-      transform_output_grad_block(s, b, dy, ko, r0, r1, eo, dm + ko * cols, s.k * cols);
-    for (int xi = 0; xi < 16; ++xi)
-      gemm_serial(false, true, s.k, s.c, cols, 1.0f, dm + xi * s.k * cols, cols, v + xi * s.c * cols, cols,
-                  first ? 0.0f : 1.0f, part + xi * kc, s.c);
-  });
-  weight_grad_from_sums(s, du, dweight, nt);
+  winograd::weight_grad<F2x2>(s, x, dy, dweight);
 }
 
 }  // namespace ipress::kernels::detail

@@ -31,9 +31,8 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 
-#include "ipress/kernels/gemm.h"
 #include "parallel.h"
-#include "parallel_sum.h"
+#include "winograd_driver.h"
 #include "workspace.h"
 
 namespace ipress::kernels::detail {
@@ -41,21 +40,14 @@ namespace {
 
 constexpr int64_t kTile = 4;                      // output tile
 constexpr int kPositions = 36;                    // (kTile + 2)^2 tile positions xi
-constexpr int64_t kBlockFloats = 256 * 1024;      // V and M of one block (1 MiB): L2
-constexpr int64_t kWeightGradBlockFloats = 1024 * 1024;
 // Below this many tile columns in all, F(2x2) (or the products) run: with few tiles the 36 products
 // per block are narrow and the filters' transforms (36 k c floats) are amortised over few columns
 // (bm_conv: ResNet-18's layer3 at batch 8, 192 columns, 9.7 ms against F(2x2)'s 8.4 ms; the quick
 // encoder's conv3 at batch 1, 28 columns, 0.18 against 0.13 ms). It also covers the weight gradient.
 constexpr int64_t kMinColumns = 512;
-constexpr int64_t kMinBlockTiles = 64;
 constexpr double kMaxMultiplicationRatio = 0.6;
 
 using Blocks = WinogradBlocks;
-
-Blocks plan_blocks(const WinogradShape& s, int64_t budget_floats) {
-  return plan_winograd_blocks(s, kTile, budget_floats, kMinBlockTiles);
-}
 
 // The 1-D transforms (B^T, A^T, A and G^T applied to one line of values). T is float, a vector of
 // floats (__m512) or of doubles (__m512d): each lane is transformed the same way.
@@ -262,41 +254,6 @@ void transform_output_row(const WinogradShape& s, const float* m, int64_t xs, fl
     std::memcpy(plane + (kTile * ty + i) * ow, rows + i * rs, sizeof(float) * ow);
 }
 
-void products(const WinogradShape& s, const float* u, const float* v, int64_t cols, float* m, int inner) {
-  const int64_t kc = s.k * s.c, xs_v = s.c * cols, xs_m = s.k * cols;
-  if (inner > 1) {
-#pragma omp parallel for num_threads(inner) schedule(static)
-    for (int xi = 0; xi < kPositions; ++xi)
-      gemm_serial(false, false, s.k, cols, s.c, 1.0f, u + xi * kc, s.c, v + xi * xs_v, cols, 0.0f,
-                  m + xi * xs_m, cols);
-  } else {
-    for (int xi = 0; xi < kPositions; ++xi)
-      gemm_serial(false, false, s.k, cols, s.c, 1.0f, u + xi * kc, s.c, v + xi * xs_v, cols, 0.0f,
-                  m + xi * xs_m, cols);
-  }
-}
-
-// One block of tile rows [r0, r1): inner threads for its transforms and products (1 when the
-// blocks themselves run in parallel).
-void run_block(const WinogradShape& s, const Blocks& b, const float* x, const float* u, const float* bias,
-               int64_t r0, int64_t r1, float* y, int inner) {
-  const int64_t span = b.tw + 1, cols = (r1 - r0) * span;
-  float* v = workspace(Slot::kCol, static_cast<std::size_t>(kPositions * s.c * cols));
-  float* m = workspace(Slot::kTemp, static_cast<std::size_t>(kPositions * s.k * cols));
-  parallel_for(inner, s.c, [&](int64_t ci) {
-    float* ph = workspace(Slot::kGrad, static_cast<std::size_t>(24 * (cols + 1)));
-    transform_input_block(s, b, x, ci, r0, r1, ph, v + ci * cols, s.c * cols);
-  });
-  products(s, u, v, cols, m, inner);
-  const int64_t xs_m = s.k * cols;
-  parallel_for(inner, s.k, [&](int64_t ko) {
-    float* rows = workspace(Slot::kGrad, static_cast<std::size_t>(kTile * output_row_stride(b.tw)));
-    const float bv = bias ? bias[ko] : 0.0f;
-    for (int64_t r = r0; r < r1; ++r)
-      transform_output_row(s, m + ko * cols + (r - r0) * span, xs_m, bv, r / b.th, ko, r % b.th, b.tw, rows, y);
-  });
-}
-
 // dM = A dY A^T of the block's tile rows [r0, r1) of output channel ko into dm (xi stride xs),
 // in V's columns: outputs past the edges and the junk columns are zero, so they add nothing. The
 // four output rows of a tile row are split into their column phases (split_row4, zero past ow),
@@ -366,6 +323,19 @@ void weight_grad_from_sums(const WinogradShape& s, const float* du, float* dweig
   });
 }
 
+// The form for winograd_driver.h.
+struct F4x4 {
+  static constexpr int64_t kTile = detail::kTile;
+  static constexpr int kPositions = detail::kPositions;
+  static int64_t input_scratch(int64_t cols) { return 24 * (cols + 1); }
+  static int64_t output_scratch(int64_t tw) { return kTile * output_row_stride(tw); }
+  static constexpr auto transform_weights = &detail::transform_weights;
+  static constexpr auto transform_input_block = &detail::transform_input_block;
+  static constexpr auto transform_output_row = &detail::transform_output_row;
+  static constexpr auto transform_output_grad_block = &detail::transform_output_grad_block;
+  static constexpr auto weight_grad_from_sums = &detail::weight_grad_from_sums;
+};
+
 }  // namespace
 
 bool winograd_4x4_fits(const WinogradShape& s) {
@@ -381,40 +351,11 @@ bool winograd_4x4_fits(const WinogradShape& s) {
 
 void conv3x3_winograd_4x4(const WinogradShape& s, const float* x, const float* weight, const float* bias,
                           float* y) {
-  const Blocks b = plan_blocks(s, kBlockFloats);
-  const double flops = 2.0 * kPositions * s.k * s.c * double(b.rows * b.tw);
-  const int nt = threads_for(flops, 4.0e6);
-  float* u = workspace(Slot::kTransform, static_cast<std::size_t>(kPositions * s.k * s.c));
-  transform_weights(s, weight, u, nt);
-  if (nt > 1 && b.count >= 2 * nt) {
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1)
-    for (int64_t bi = 0; bi < b.count; ++bi)
-      run_block(s, b, x, u, bias, bi * b.per_block, std::min(b.rows, (bi + 1) * b.per_block), y, 1);
-    return;
-  }
-  for (int64_t bi = 0; bi < b.count; ++bi)
-    run_block(s, b, x, u, bias, bi * b.per_block, std::min(b.rows, (bi + 1) * b.per_block), y, nt);
+  winograd::forward<F4x4>(s, x, weight, bias, y);
 }
 
 void conv3x3_winograd_4x4_weight_grad(const WinogradShape& s, const float* x, const float* dy, float* dweight) {
-  const Blocks b = plan_blocks(s, kWeightGradBlockFloats);
-  const double flops = 2.0 * kPositions * s.k * s.c * double(b.rows * (b.tw + 1));
-  const int nt = threads_for(flops, 4.0e6);
-  const int64_t kc = s.k * s.c, span = b.tw + 1;
-  float* du = workspace(Slot::kTransform, static_cast<std::size_t>(kPositions * kc));
-  parallel_sum(nt, b.count, du, kPositions * kc, [&](int64_t bi, float* part, bool first) {
-    const int64_t r0 = bi * b.per_block, r1 = std::min(b.rows, r0 + b.per_block), cols = (r1 - r0) * span;
-    float* v = workspace(Slot::kCol, static_cast<std::size_t>(kPositions * s.c * cols));
-    float* dm = workspace(Slot::kTemp, static_cast<std::size_t>(kPositions * s.k * cols));
-    float* ph = workspace(Slot::kGrad, static_cast<std::size_t>(24 * (cols + 1)));
-    for (int64_t ci = 0; ci < s.c; ++ci) transform_input_block(s, b, x, ci, r0, r1, ph, v + ci * cols, s.c * cols);
-    for (int64_t ko = 0; ko < s.k; ++ko)
-      transform_output_grad_block(s, b, dy, ko, r0, r1, ph, dm + ko * cols, s.k * cols);
-    for (int xi = 0; xi < kPositions; ++xi)
-      gemm_serial(false, true, s.k, s.c, cols, 1.0f, dm + xi * s.k * cols, cols, v + xi * s.c * cols, cols,
-                  first ? 0.0f : 1.0f, part + xi * kc, s.c);
-  });
-  weight_grad_from_sums(s, du, dweight, nt);
+  winograd::weight_grad<F4x4>(s, x, dy, dweight);
 }
 
 }  // namespace ipress::kernels::detail
