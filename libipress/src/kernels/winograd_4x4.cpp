@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <vector>
 
 #include "winograd.h"
 
@@ -132,33 +133,63 @@ void transform_weights(const WinogradShape& s, const float* weight, float* u, in
   });
 }
 
-// Row `row` of a channel (w values) with its zero padding, split into its four column phases:
-// p[r][q] = padded[4 q + r] for q < span, where padded[j] = row[j - pad_w] (zero outside the row).
-// Exact copies, from masked loads (which read nothing outside the row) and permutes.
-void split_row4(const float* row, int64_t w, int64_t pad_w, int64_t span, float* const p[4]) {
-  auto load16 = [&](int64_t j0) {
-    const int64_t first = j0 - pad_w;  // row index of lane 0
-    const int64_t lo = std::max<int64_t>(0, -first), hi = std::min<int64_t>(16, w - first);
-    if (hi <= lo) return _mm512_setzero_ps();
-    const __mmask16 m = static_cast<__mmask16>(((1u << (hi - lo)) - 1u) << lo);
-    // the address of lane 0 may lie before the row: only the unmasked lanes are read
-    const float* base = reinterpret_cast<const float*>(reinterpret_cast<std::uintptr_t>(row) +
-                                                       static_cast<std::uintptr_t>(first * 4));
-    return _mm512_maskz_loadu_ps(m, base);
-  };
-  __m512i idx[4];
-  for (int r = 0; r < 4; ++r)  // lanes 0-7: values r, r + 4, ..., r + 28 of a 32-value pair
-    idx[r] = _mm512_setr_epi32(r, r + 4, r + 8, r + 12, r + 16, r + 20, r + 24, r + 28, r, r + 4, r + 8,
-                               r + 12, r + 16, r + 20, r + 24, r + 28);
-  for (int64_t q0 = 0; q0 < span; q0 += 16) {
-    const __m512 a = load16(4 * q0), b = load16(4 * q0 + 16), c = load16(4 * q0 + 32), d = load16(4 * q0 + 48);
-    const __mmask16 m = lanes16(span - q0);
-    for (int r = 0; r < 4; ++r) {
-      const __m512 lo = _mm512_permutex2var_ps(a, idx[r], b), hi = _mm512_permutex2var_ps(c, idx[r], d);
-      _mm512_mask_storeu_ps(p[r] + q0, m, _mm512_shuffle_f32x4(lo, hi, 0x44));
+// Rows of w values with pad_w zeros before them (and zeros after), split into their four column
+// phases: p[r][q] = padded[4 q + r] for q < span, where padded[j] = row[j - pad_w]. Exact copies,
+// from masked loads (which read nothing outside the row) and permutes. The loads' masks and
+// offsets depend on the row's shape alone, so they are worked out once for all the rows of a
+// convolution (the quick encoder's rows are 22 wide: one step of 16 phase values per row).
+class RowSplitter {
+ public:
+  RowSplitter(int64_t w, int64_t pad_w, int64_t span) : span_(span) {
+    for (int r = 0; r < 4; ++r)  // lanes 0-7: values r, r + 4, ..., r + 28 of a 32-value pair
+      idx_[r] = _mm512_setr_epi32(r, r + 4, r + 8, r + 12, r + 16, r + 20, r + 24, r + 28, r, r + 4, r + 8, r + 12,
+                                  r + 16, r + 20, r + 24, r + 28);
+    for (int64_t q0 = 0; q0 < span; q0 += 16) {
+      Step st;
+      for (int k = 0; k < 4; ++k) {
+        // padded[4 q0 + 16 k + l] for l < 16 is row[first + l] where that lies inside [0, w)
+        const int64_t first = 4 * q0 + 16 * k - pad_w;
+        const int64_t lo = std::max<int64_t>(0, -first), hi = std::min<int64_t>(16, w - first);
+        st.load[k] = hi <= lo ? 0 : static_cast<__mmask16>(((1u << (hi - lo)) - 1u) << lo);
+        st.first[k] = first;
+      }
+      st.store = lanes16(span - q0);
+      steps_.push_back(st);
     }
   }
-}
+
+  void split(const float* row, float* const p[4]) const {
+    int64_t q0 = 0;
+    for (const Step& st : steps_) {
+      __m512 v[4];
+      for (int k = 0; k < 4; ++k) {
+        // the address of lane 0 may lie before the row: only the unmasked lanes are read
+        const float* base = reinterpret_cast<const float*>(reinterpret_cast<std::uintptr_t>(row) +
+                                                           static_cast<std::uintptr_t>(st.first[k] * 4));
+        v[k] = st.load[k] ? _mm512_maskz_loadu_ps(st.load[k], base) : _mm512_setzero_ps();
+      }
+      for (int r = 0; r < 4; ++r) {
+        const __m512 lo = _mm512_permutex2var_ps(v[0], idx_[r], v[1]), hi = _mm512_permutex2var_ps(v[2], idx_[r], v[3]);
+        _mm512_mask_storeu_ps(p[r] + q0, st.store, _mm512_shuffle_f32x4(lo, hi, 0x44));
+      }
+      q0 += 16;
+    }
+  }
+
+  void zero(float* const p[4]) const {
+    for (int r = 0; r < 4; ++r) std::fill(p[r], p[r] + span_, 0.0f);
+  }
+
+ private:
+  struct Step {
+    __mmask16 load[4];
+    int64_t first[4];
+    __mmask16 store;
+  };
+  int64_t span_;
+  __m512i idx_[4];
+  std::vector<Step> steps_;
+};
 
 // V of channel ci for the block's tile rows [r0, r1) into v (xi stride xs). Column (r - r0) *
 // span + tx holds tile tx of tile row r; the last column of each tile row (tx = tw) is junk that
@@ -174,16 +205,16 @@ void transform_input_block(const WinogradShape& s, const Blocks& b, const float*
       p[i][r] = ph + (i * 4 + r) * (cols + 1);
       p[i][r][cols] = 0.0f;
     }
+  const RowSplitter splitter(s.w, s.pad_w, span);
   for (int64_t row = r0; row < r1; ++row) {
     const int64_t n = row / b.th, ty = row % b.th, at = (row - r0) * span;
     for (int i = 0; i < 6; ++i) {
       float* const dst[4] = {p[i][0] + at, p[i][1] + at, p[i][2] + at, p[i][3] + at};
       const int64_t iy = kTile * ty - s.pad_h + i;
-      if (iy < 0 || iy >= s.h) {
-        for (int r = 0; r < 4; ++r) std::fill(dst[r], dst[r] + span, 0.0f);
-      } else {
-        split_row4(x + ((n * s.c + ci) * s.h + iy) * s.w, s.w, s.pad_w, span, dst);
-      }
+      if (iy < 0 || iy >= s.h)
+        splitter.zero(dst);
+      else
+        splitter.split(x + ((n * s.c + ci) * s.h + iy) * s.w, dst);
     }
   }
   for (int64_t j0 = 0; j0 < cols; j0 += 16) {
@@ -256,7 +287,7 @@ void transform_output_row(const WinogradShape& s, const float* m, int64_t xs, fl
 
 // dM = A dY A^T of the block's tile rows [r0, r1) of output channel ko into dm (xi stride xs),
 // in V's columns: outputs past the edges and the junk columns are zero, so they add nothing. The
-// four output rows of a tile row are split into their column phases (split_row4, zero past ow),
+// four output rows of a tile row are split into their column phases (RowSplitter, zero past ow),
 // so tile tx's dY row i is (e[i][0..3][tx]). ph: scratch of 16 * (tw + 1) floats.
 void transform_output_grad_block(const WinogradShape& s, const Blocks& b, const float* dy, int64_t ko, int64_t r0,
                                  int64_t r1, float* ph, float* dm, int64_t xs) {
@@ -264,15 +295,15 @@ void transform_output_grad_block(const WinogradShape& s, const Blocks& b, const 
   float* e[4][4];
   for (int i = 0; i < 4; ++i)
     for (int r = 0; r < 4; ++r) e[i][r] = ph + (i * 4 + r) * span;
+  const RowSplitter splitter(ow, 0, span);
   for (int64_t row = r0; row < r1; ++row) {
     const int64_t n = row / b.th, ty = row % b.th, at = (row - r0) * span;
     const float* plane = dy + (n * s.k + ko) * oh * ow;
     for (int i = 0; i < 4; ++i) {
-      if (kTile * ty + i < oh) {
-        split_row4(plane + (kTile * ty + i) * ow, ow, 0, span, e[i]);
-      } else {
-        for (int r = 0; r < 4; ++r) std::fill(e[i][r], e[i][r] + span, 0.0f);
-      }
+      if (kTile * ty + i < oh)
+        splitter.split(plane + (kTile * ty + i) * ow, e[i]);
+      else
+        splitter.zero(e[i]);
     }
     float* out = dm + at;
     for (int64_t tx0 = 0; tx0 < span; tx0 += 16) {
