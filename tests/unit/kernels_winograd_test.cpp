@@ -81,7 +81,9 @@ struct Form {
 
 const Form kForms[] = {
     {"F(2x2)", ConvAlgorithm::kWinograd2x2, 2, &kShapes2, 2e-6, 8},
+#if defined(__AVX512F__)  // (F(4x4) is built for AVX-512 only; elsewhere the default takes F(2x2))
     {"F(4x4)", ConvAlgorithm::kWinograd4x4, 4, &kShapes4, 1.5e-5, 40},
+#endif
 };
 
 TEST(KernelsWinograd, TheseShapesTakeIt) {
@@ -98,7 +100,9 @@ TEST(KernelsWinograd, TheseShapesTakeIt) {
   // F(2x2) leaves to the products when the batch is large: the Diffusion Policy step's layer3 (128
   // frames of 7 x 9: 0.51 of the direct multiplications) but not its layer4 (4 x 5: 0.6, 384 columns)
   for (const Conv2dShape& s : kShapes2) EXPECT_EQ(conv2d_winograd_tile(s), 2) << name(s);
+#if defined(__AVX512F__)
   EXPECT_EQ(conv2d_winograd_tile(shape3x3(128, 256, 7, 9, 256, 1, 1)), 4);
+#endif
   EXPECT_EQ(conv2d_winograd_tile(shape3x3(128, 512, 4, 5, 512, 1, 1)), 0);
 }
 

@@ -569,11 +569,9 @@ int conv2d_winograd_tile(const Conv2dShape& s) { return plain_3x3(s) ? winograd_
 bool conv2d_uses_winograd(const Conv2dShape& s) { return conv2d_winograd_tile(s) != 0; }
 
 int conv2d_weight_grad_winograd_tile(const Conv2dShape& s) {
+  // (winograd_4x4_fits already asks for the columns F(4x4)'s weight gradient needs)
   const int tile = conv2d_winograd_tile(s);
-  const detail::WinogradShape ws = forward_winograd_shape(s);
-  if (tile == 4) return 4;  // winograd_4x4_fits asks for the columns the weight gradient needs
-  if (tile == 2) return detail::winograd_weight_grad_pays(ws) ? 2 : 0;
-  return 0;
+  return tile == 2 && !detail::winograd_weight_grad_pays(forward_winograd_shape(s)) ? 0 : tile;
 }
 
 bool conv2d_weight_grad_uses_winograd(const Conv2dShape& s) { return conv2d_weight_grad_winograd_tile(s) != 0; }

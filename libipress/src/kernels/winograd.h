@@ -1,6 +1,7 @@
 #pragma once
-// Winograd F(2x2, 3x3) for stride-1 3x3 convolutions (private to libipress/src/kernels; the
-// public switch is kernels::conv_algorithm() in ipress/kernels/conv.h). Each 2x2 output tile
+// Winograd F(2x2, 3x3) (winograd.cpp) and F(4x4, 3x3) (winograd_4x4.cpp, at the end) for stride-1
+// 3x3 convolutions (private to libipress/src/kernels; the public switch is kernels::conv_algorithm()
+// in ipress/kernels/conv.h; both run through winograd_driver.h). F(2x2): each 2x2 output tile
 // comes from a 4x4 input tile: V = B^T d B per input channel, U = G g G^T per filter, M = sum over
 // channels of U .* V (16 products, one per tile position xi, as matrix products (K, C) x (C, tiles)),
 // Y = A^T M A. That is 16 multiplications per tile and channel pair instead of 36. The weight

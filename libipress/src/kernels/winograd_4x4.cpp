@@ -21,6 +21,7 @@
 #include <cstring>
 #include <vector>
 
+#include "ipress/base/error.h"
 #include "winograd.h"
 
 #if defined(__AVX512F__)
@@ -396,8 +397,12 @@ void conv3x3_winograd_4x4_weight_grad(const WinogradShape& s, const float* x, co
 namespace ipress::kernels::detail {
 
 bool winograd_4x4_fits(const WinogradShape&) { return false; }
-void conv3x3_winograd_4x4(const WinogradShape&, const float*, const float*, const float*, float*) {}
-void conv3x3_winograd_4x4_weight_grad(const WinogradShape&, const float*, const float*, float*) {}
+void conv3x3_winograd_4x4(const WinogradShape&, const float*, const float*, const float*, float*) {
+  throw Error("Winograd F(4x4, 3x3) needs an AVX-512 build (winograd_4x4_fits is false here)");
+}
+void conv3x3_winograd_4x4_weight_grad(const WinogradShape&, const float*, const float*, float*) {
+  throw Error("Winograd F(4x4, 3x3) needs an AVX-512 build (winograd_4x4_fits is false here)");
+}
 
 }  // namespace ipress::kernels::detail
 
