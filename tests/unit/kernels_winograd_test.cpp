@@ -64,6 +64,7 @@ const std::vector<Conv2dShape> kShapes4 = {
     shape3x3(28, 24, 14, 18, 16, 1, 0),  // pads differ per axis: 14 x 16
     shape3x3(8, 16, 40, 60, 24, 1, 1),   // many blocks
     shape3x3(8, 32, 28, 36, 32, 1, 1),   // a ResNet-18 layer1 shape, half the width
+    shape3x3(2, 16, 8, 600, 16, 1, 1),   // rows over 512 wide: the phase split's steps off the stack
 };
 
 // One Winograd form: the algorithm that selects it, its tile, its shapes, and the largest error

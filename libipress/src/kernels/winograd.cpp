@@ -83,15 +83,9 @@ void split_row(const float* row, int64_t w, int64_t pad_w, int64_t span, float* 
   const __m512i even_idx = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   const __m512i odd_idx = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
   // padded[j0 + l] for l < 16 as a masked load of row[j0 - pad_w + l]: the lanes inside [0, w)
+  // padded[j0 + l] for l < 16: row[j0 - pad_w + l] where that lies inside the row
   auto load16 = [&](int64_t j0) {
-    const int64_t first = j0 - pad_w;  // row index of lane 0
-    const int64_t lo = std::max<int64_t>(0, -first), hi = std::min<int64_t>(16, w - first);
-    if (hi <= lo) return _mm512_setzero_ps();
-    const __mmask16 m = static_cast<__mmask16>(((1u << (hi - lo)) - 1u) << lo);
-    // the address of lane 0 may lie before the row: only the unmasked lanes are read
-    const float* base = reinterpret_cast<const float*>(reinterpret_cast<std::uintptr_t>(row) +
-                                                       static_cast<std::uintptr_t>(first * 4));
-    return _mm512_maskz_loadu_ps(m, base);
+    return winograd::load_row_window(row, j0 - pad_w, winograd::row_window_mask(j0 - pad_w, w));
   };
   for (int64_t q0 = 0; q0 < span; q0 += 16) {
     const __m512 a = load16(2 * q0), b = load16(2 * q0 + 16);
@@ -276,14 +270,9 @@ struct F2x2 {
 }  // namespace
 
 bool winograd_fits(const WinogradShape& s) {
-  if (!(s.pad_h >= 0 && s.pad_h <= 2 && s.pad_w >= 0 && s.pad_w <= 2 && s.out_h() >= 2 && s.out_w() >= 2 &&
-        s.c >= 16 && s.k >= 16))
-    return false;
-  // Its multiplications against the direct products' (9 per output): 16 per tile column, the
-  // junk column of each tile row and the tiles hanging over odd edges included. Narrow images lose
-  // the gain to them (ResNet-18's layer4, 7 x 9: 0.68, and slower than the products in bm_conv).
-  const int64_t th = (s.out_h() + 1) / 2, tw = (s.out_w() + 1) / 2;
-  return 16.0 * double(th * (tw + 1)) <= kMaxMultiplicationRatio * 9.0 * double(s.out_h() * s.out_w());
+  // Narrow images lose the gain to the junk columns and the edge tiles (ResNet-18's layer4, 7 x 9:
+  // 0.68 of the direct multiplications, and slower than the products in bm_conv).
+  return winograd_tiles_pay(s, 2, kMaxMultiplicationRatio);
 }
 
 void conv3x3_winograd(const WinogradShape& s, const float* x, const float* weight, const float* bias,

@@ -43,6 +43,18 @@ inline WinogradBlocks plan_winograd_blocks(const WinogradShape& s, int64_t tile,
   return b;
 }
 
+/// The condition both forms share: pads 0..2, an output of at least 2 x 2, >= 16 channels in and
+/// out, and `tile` x `tile` tiles needing at most max_ratio of the direct products' 9
+/// multiplications per output ((tile + 2)^2 per tile column, the junk column of each tile row
+/// and the tiles hanging over odd edges included).
+inline bool winograd_tiles_pay(const WinogradShape& s, int64_t tile, double max_ratio) {
+  if (!(s.pad_h >= 0 && s.pad_h <= 2 && s.pad_w >= 0 && s.pad_w <= 2 && s.out_h() >= 2 && s.out_w() >= 2 &&
+        s.c >= 16 && s.k >= 16))
+    return false;
+  const int64_t th = (s.out_h() + tile - 1) / tile, tw = (s.out_w() + tile - 1) / tile;
+  return double((tile + 2) * (tile + 2)) * double(th * (tw + 1)) <= max_ratio * 9.0 * double(s.out_h() * s.out_w());
+}
+
 /// True when the shape is one Winograd takes (pads 0..2, an output of at least 2 x 2, and
 /// channel counts where its products are worth the transforms).
 bool winograd_fits(const WinogradShape& s);

@@ -33,6 +33,7 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 
+#include "gemm_blocking.h"
 #include "parallel.h"
 #include "winograd_driver.h"
 #include "workspace.h"
@@ -103,7 +104,6 @@ inline void filter_grad_1d(const T u[6], T g[3]) {  // g = G^T u
   g[2] = kSixth * ((u[3] + u[4]) - (u[1] + u[2])) + u[5];
 }
 
-inline __mmask16 lanes16(int64_t n) { return static_cast<__mmask16>(n >= 16 ? 0xFFFFu : (1u << n) - 1u); }
 inline __mmask8 lanes8(int64_t n) { return static_cast<__mmask8>(n >= 8 ? 0xFFu : (1u << n) - 1u); }
 
 // U[xi][ko][ci] = (G g G^T)[xi] for the filter g of (ko, ci), in double, rounded once; 8 input
@@ -141,39 +141,36 @@ void transform_weights(const WinogradShape& s, const float* weight, float* u, in
 // convolution (the quick encoder's rows are 22 wide: one step of 16 phase values per row).
 class RowSplitter {
  public:
-  RowSplitter(int64_t w, int64_t pad_w, int64_t span) : span_(span) {
+  RowSplitter(int64_t w, int64_t pad_w, int64_t span)
+      : span_(span), heap_((span + 15) / 16 > kInline ? static_cast<std::size_t>((span + 15) / 16) : 0) {
+    steps_ = heap_.empty() ? inline_ : heap_.data();  // (which is why it is not copyable)
     for (int r = 0; r < 4; ++r)  // lanes 0-7: values r, r + 4, ..., r + 28 of a 32-value pair
       idx_[r] = _mm512_setr_epi32(r, r + 4, r + 8, r + 12, r + 16, r + 20, r + 24, r + 28, r, r + 4, r + 8, r + 12,
                                   r + 16, r + 20, r + 24, r + 28);
     for (int64_t q0 = 0; q0 < span; q0 += 16) {
-      Step st;
+      Step& st = steps_[count_++];
       for (int k = 0; k < 4; ++k) {
-        // padded[4 q0 + 16 k + l] for l < 16 is row[first + l] where that lies inside [0, w)
-        const int64_t first = 4 * q0 + 16 * k - pad_w;
-        const int64_t lo = std::max<int64_t>(0, -first), hi = std::min<int64_t>(16, w - first);
-        st.load[k] = hi <= lo ? 0 : static_cast<__mmask16>(((1u << (hi - lo)) - 1u) << lo);
-        st.first[k] = first;
+        // padded[4 q0 + 16 k + l] for l < 16 is row[first + l] where that lies inside the row
+        st.first[k] = 4 * q0 + 16 * k - pad_w;
+        st.load[k] = winograd::row_window_mask(st.first[k], w);
       }
-      st.store = lanes16(span - q0);
-      steps_.push_back(st);
+      st.store = lanes(span - q0);
     }
   }
 
+  RowSplitter(const RowSplitter&) = delete;
+  RowSplitter& operator=(const RowSplitter&) = delete;
+
   void split(const float* row, float* const p[4]) const {
-    int64_t q0 = 0;
-    for (const Step& st : steps_) {
+    for (int64_t si = 0; si < count_; ++si) {
+      const Step& st = steps_[si];
+      const int64_t q0 = 16 * si;
       __m512 v[4];
-      for (int k = 0; k < 4; ++k) {
-        // the address of lane 0 may lie before the row: only the unmasked lanes are read
-        const float* base = reinterpret_cast<const float*>(reinterpret_cast<std::uintptr_t>(row) +
-                                                           static_cast<std::uintptr_t>(st.first[k] * 4));
-        v[k] = st.load[k] ? _mm512_maskz_loadu_ps(st.load[k], base) : _mm512_setzero_ps();
-      }
+      for (int k = 0; k < 4; ++k) v[k] = winograd::load_row_window(row, st.first[k], st.load[k]);
       for (int r = 0; r < 4; ++r) {
         const __m512 lo = _mm512_permutex2var_ps(v[0], idx_[r], v[1]), hi = _mm512_permutex2var_ps(v[2], idx_[r], v[3]);
         _mm512_mask_storeu_ps(p[r] + q0, st.store, _mm512_shuffle_f32x4(lo, hi, 0x44));
       }
-      q0 += 16;
     }
   }
 
@@ -187,9 +184,15 @@ class RowSplitter {
     int64_t first[4];
     __mmask16 store;
   };
+  // The steps of rows up to 8 x 16 phase values (512 wide) are kept in place: a splitter is made
+  // for every channel of every block, and most rows are far narrower.
+  static constexpr int64_t kInline = 8;
   int64_t span_;
   __m512i idx_[4];
-  std::vector<Step> steps_;
+  Step inline_[kInline];
+  std::vector<Step> heap_;  // all the steps of wider rows
+  Step* steps_ = nullptr;
+  int64_t count_ = 0;
 };
 
 // V of channel ci for the block's tile rows [r0, r1) into v (xi stride xs). Column (r - r0) *
@@ -219,7 +222,7 @@ void transform_input_block(const WinogradShape& s, const Blocks& b, const float*
     }
   }
   for (int64_t j0 = 0; j0 < cols; j0 += 16) {
-    const __mmask16 m = lanes16(cols - j0);
+    const __mmask16 m = lanes(cols - j0);
     __m512 t[6][6];  // t = B^T d: column q of the tiles through B^T
     for (int q = 0; q < 6; ++q) {
       const int r = q & 3;
@@ -264,7 +267,7 @@ void transform_output_row(const WinogradShape& s, const float* m, int64_t xs, fl
   const int64_t rs = output_row_stride(tw);
   const __m512 vb = _mm512_set1_ps(bias);
   for (int64_t tx0 = 0; tx0 < tw; tx0 += 16) {
-    const __mmask16 mk = lanes16(tw - tx0);
+    const __mmask16 mk = lanes(tw - tx0);
     __m512 q[4][6];  // q = A^T m: column c of the tiles' m through A^T
     for (int c = 0; c < 6; ++c) {
       __m512 col[6];
@@ -308,7 +311,7 @@ void transform_output_grad_block(const WinogradShape& s, const Blocks& b, const 
     }
     float* out = dm + at;
     for (int64_t tx0 = 0; tx0 < span; tx0 += 16) {
-      const __mmask16 mk = lanes16(span - tx0);
+      const __mmask16 mk = lanes(span - tx0);
       __m512 t[6][4];  // t = A dY: column c of the tiles' dY through A
       for (int c = 0; c < 4; ++c) {
         __m512 col[4];
@@ -371,14 +374,8 @@ struct F4x4 {
 }  // namespace
 
 bool winograd_4x4_fits(const WinogradShape& s) {
-  if (!(s.pad_h >= 0 && s.pad_h <= 2 && s.pad_w >= 0 && s.pad_w <= 2 && s.out_h() >= 2 && s.out_w() >= 2 &&
-        s.c >= 16 && s.k >= 16))
-    return false;
-  // 36 multiplications per tile column (the junk columns and the tiles over the edges included)
-  // against the direct products' 9 per output.
   const int64_t th = (s.out_h() + kTile - 1) / kTile, tw = (s.out_w() + kTile - 1) / kTile;
-  return s.n * th * (tw + 1) >= kMinColumns &&
-         36.0 * double(th * (tw + 1)) <= kMaxMultiplicationRatio * 9.0 * double(s.out_h() * s.out_w());
+  return s.n * th * (tw + 1) >= kMinColumns && winograd_tiles_pay(s, kTile, kMaxMultiplicationRatio);
 }
 
 void conv3x3_winograd_4x4(const WinogradShape& s, const float* x, const float* weight, const float* bias,

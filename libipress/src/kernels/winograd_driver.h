@@ -28,7 +28,28 @@
 #include "winograd.h"
 #include "workspace.h"
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 namespace ipress::kernels::detail::winograd {
+
+#if defined(__AVX512F__)
+/// The lanes l < 16 for which first + l lies inside a row of w values (0 if none does).
+inline __mmask16 row_window_mask(int64_t first, int64_t w) {
+  const int64_t lo = std::max<int64_t>(0, -first), hi = std::min<int64_t>(16, w - first);
+  return hi <= lo ? static_cast<__mmask16>(0) : static_cast<__mmask16>(((1u << (hi - lo)) - 1u) << lo);
+}
+
+/// row[first + l] on the lanes of mask (row_window_mask(first, w)), zero elsewhere. The address of
+/// lane 0 may lie before the row: only the unmasked lanes are read.
+inline __m512 load_row_window(const float* row, int64_t first, __mmask16 mask) {
+  if (!mask) return _mm512_setzero_ps();
+  const float* base = reinterpret_cast<const float*>(reinterpret_cast<std::uintptr_t>(row) +
+                                                     static_cast<std::uintptr_t>(first * 4));
+  return _mm512_maskz_loadu_ps(mask, base);
+}
+#endif
 
 constexpr int64_t kBlockFloats = 256 * 1024;  // V and M of one block (1 MiB): L2
 // The weight gradient adds each block's products into the (k, c) sums: larger blocks (in L3) read
