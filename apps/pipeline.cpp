@@ -66,6 +66,10 @@ void add_pipeline_command(CLI::App& app) {
   sub->add_option("--launcher", a->options.launcher,
                   "run the stages that split over MPI ranks through this launcher, one at a time, e.g. "
                   "\"mpirun -np 4 --hostfile hosts\" (--threads is then each rank's)");
+  sub->add_option("--policy-precision", a->options.policy_precision,
+                  "matrix products of the policies' training and evaluation: highest (float32) or medium "
+                  "(bfloat16 inputs, float32 sums); the ASTs stay at the run's --matmul-precision (default: the run's)")
+      ->check(CLI::IsMember({"highest", "medium"}));
   sub->add_option("--import-hf", a->options.import_hf,
                   "start from a Hugging Face AST safetensors file (converted by pretrain-ast) instead of pretraining");
   sub->callback([a, sub]() {
@@ -82,6 +86,7 @@ void add_pipeline_command(CLI::App& app) {
       if (!given("--ablations")) o.ablations = recorded.ablations;
       if (!given("--import-hf")) o.import_hf = recorded.import_hf;
       if (!given("--strategies")) o.strategies = recorded.strategies;
+      if (!given("--policy-precision")) o.policy_precision = recorded.policy_precision;
     } else {
       o.preset = pipeline::pipeline_preset(a->preset);
     }

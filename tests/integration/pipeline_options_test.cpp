@@ -60,6 +60,7 @@ void expect_children_receive_the_in_process_options(PipelineOptions o, const std
   for (const PlannedStage& st : plan) {
     if (st.command.empty()) continue;
     std::string cmd = ipress_binary();
+    for (const auto& a : st.process_options) cmd += " " + quoted(a);
     for (const auto& a : st.command) cmd += " " + quoted(a);
     const auto r = run_command(cmd + " --print-options");
     ASSERT_EQ(r.exit_code, 0) << what << ": " << st.name << ": " << cmd << "\n" << r.output;
@@ -203,6 +204,47 @@ TEST(PipelineOptions, DryRunSkipsAFinishedRunAndNamesAChangedSetting) {
                   tmp.file("x") + " --dry-run");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("give one of --config and --preset"), std::string::npos) << r.output;
+}
+
+// --policy-precision: the policies' stages (train-policy, evaluate) get `--matmul-precision P`
+// before their subcommand, which the subcommand accepts; the ASTs' stages get nothing and stay
+// at the run's precision. --config replays it; a bad value is refused naming the option.
+TEST(PipelineOptions, PolicyPrecisionReachesThePoliciesStagesAlone) {
+  ipress::testing::TempDir tmp;
+  PipelineOptions o;
+  o.preset = ipress::pipeline::pipeline_preset("micro");
+  o.out = tmp.file("run");
+  o.threads = 2;
+  o.executable = ipress_binary();
+  o.policy_precision = "medium";
+  int policy_stages = 0;
+  for (const PlannedStage& st : ipress::pipeline::plan_pipeline(o)) {
+    if (st.command.empty()) continue;
+    const bool policy = st.command.front() == "train-policy" || st.command.front() == "evaluate";
+    const std::vector<std::string> expected =
+        policy ? std::vector<std::string>{"--matmul-precision", "medium"} : std::vector<std::string>{};
+    EXPECT_EQ(st.process_options, expected) << st.name;
+    policy_stages += policy;
+  }
+  EXPECT_EQ(policy_stages, 8);  // the four paper strategies, trained and evaluated
+
+  const std::string base = ipress_binary() + " pipeline --preset micro --strategies oracle --threads 2";
+  auto r = run_command(base + " --policy-precision medium --dry-run --out " + tmp.file("run"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("ipress --matmul-precision medium train-policy"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ipress finetune-ast"), std::string::npos) << r.output;
+  r = run_command(base + " --policy-precision low --dry-run --out " + tmp.file("run"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--policy-precision"), std::string::npos) << r.output;
+  const std::string record = tmp.file("run.json");
+  std::ofstream(record) << R"({"format": "ipress.pipeline_run", "preset": {"name": "micro"}, "strategies": ["oracle"],
+                               "policy_precision": "medium"})";
+  r = run_command(ipress_binary() + " pipeline --config " + record + " --threads 2 --dry-run --out " + tmp.file("r2"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("ipress --matmul-precision medium evaluate"), std::string::npos) << r.output;
+  // The children, so started, parse the options the in-process stages get (last: the helper's
+  // temporary directory is this test's).
+  expect_children_receive_the_in_process_options(o, "micro, the policies at medium", 1);
 }
 
 TEST(PipelineOptions, BadSettingsAndRecordsNameTheProblem) {

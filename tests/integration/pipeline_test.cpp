@@ -236,6 +236,31 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   EXPECT_TRUE(bytes(b) == b0);
   EXPECT_EQ(peaks(dir / "eval_generic-embedding.h5"), ea);
 
+  // The policies alone at medium (--policy-precision): their trainings and evaluations re-run, as
+  // children given --matmul-precision medium, and say why; the ASTs and their caches stay float32's.
+  r = run_command(cmd + " --policy-precision medium");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& [name, status] : statuses(dir)) {
+    const bool policy_stage = name.rfind("train-policy ", 0) == 0 || name.rfind("evaluate ", 0) == 0;
+    EXPECT_EQ(status, policy_stage || name == "wasserstein-report" ? "ran" : "skipped") << name;
+  }
+  EXPECT_NE(r.output.find("matmul precision highest -> medium"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("the policies' training and evaluation: medium"), std::string::npos) << r.output;
+  EXPECT_EQ(read_json(dir / "run.json")["policy_precision"], "medium");
+  EXPECT_EQ(read_json(dir / "run.json")["matmul_precision"], "highest");
+  EXPECT_NE(bytes(a).find(R"("ipress.matmul_precision":"medium")"), std::string::npos);
+  EXPECT_NE(bytes(dir / "ast_click.safetensors").find(R"("ipress.matmul_precision":"highest")"), std::string::npos);
+  {
+    auto f = ipress::data::h5::File::open((dir / "eval_oracle.h5").string(), ipress::data::h5::File::Mode::ReadOnly);
+    EXPECT_EQ(f.open_group("data").attr_string("matmul_precision"), "medium");
+  }
+  const std::string report = bytes(dir / "report" / "report.md");
+  EXPECT_NE(report.find("highest (the policies' training and evaluation: medium)"), std::string::npos) << report;
+  // and again: up to date at that precision
+  r = run_command(cmd + " --policy-precision medium");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& [name, status] : statuses(dir)) EXPECT_EQ(status, "skipped") << name;
+
   // Continued at another matmul precision: its outputs would differ, so every stage is redone.
   r = run_command(ipress_binary() + " --matmul-precision medium" + cmd.substr(ipress_binary().size()));
   ASSERT_EQ(r.exit_code, 0) << r.output;

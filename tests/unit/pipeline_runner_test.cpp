@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "ipress/base/error.h"
+#include "ipress/kernels/gemm.h"
 #include "support/error_of.h"
 #include "support/temp_dir.h"
 
@@ -40,6 +41,7 @@ struct Fake {
   std::map<std::string, int> fail;  // stage -> number of failures left
   std::map<std::string, bool> resumed;
   json c_settings = {{"size", 1}};
+  std::string c_precision;  // stage c's own matmul precision ("": the process's)
   bool b_valid = true;
 
   Runner runner() {
@@ -67,6 +69,7 @@ struct Fake {
         make();
         fs::remove(dir / (name + ".partial"));
       };
+      if (name == "c") s.matmul_precision = c_precision;
       s.validate = [this, name] {
         if (!fs::exists(dir / (name + ".out"))) throw Error(name + ".out missing");
         if (name == "b" && !b_valid) throw Error("b.out is not valid");
@@ -75,7 +78,9 @@ struct Fake {
     };
     stage("a", {dir / "input.txt"}, {}, json{{"k", "a"}}, [this] { write(dir / "a.out", "A(" + read(dir / "input.txt") + ")"); });
     stage("b", {dir / "a.out"}, {"a"}, json{{"k", "b"}}, [this] { write(dir / "b.out", "B(" + read(dir / "a.out") + ")"); });
-    stage("c", {}, {}, c_settings, [this] { write(dir / "c.out", "C" + c_settings.dump()); });
+    stage("c", {}, {}, c_settings, [this] {
+      write(dir / "c.out", "C" + c_settings.dump() + " at " + kernels::to_string(kernels::matmul_precision()));
+    });
     return r;
   }
 
@@ -118,6 +123,19 @@ TEST(PipelineRunner, SkipsWhatIsUpToDateAndRerunsWhatIsStale) {
   const PipelineSummary s2 = f.run();
   EXPECT_EQ(f.statuses(s2), (V{"a:skipped", "b:skipped", "c:ran"}));
   EXPECT_EQ(s2.stages[2].reason, "settings changed (size 1 -> 2)");
+  EXPECT_EQ(read(f.dir / "c.out"), R"(C{"size":2} at highest)");
+
+  // A stage's own precision: it runs under it (the process's is restored after), is re-run when
+  // it changes, saying so, and is up to date at it afterwards.
+  f.c_precision = "medium";
+  const PipelineSummary s3 = f.run();
+  EXPECT_EQ(f.statuses(s3), (V{"a:skipped", "b:skipped", "c:ran"}));
+  EXPECT_EQ(s3.stages[2].reason, "matmul precision highest -> medium");
+  EXPECT_EQ(read(f.dir / "c.out"), R"(C{"size":2} at medium)");
+  EXPECT_EQ(kernels::matmul_precision(), kernels::MatmulPrecision::kHighest);
+  EXPECT_EQ(f.statuses(f.run()), (V{"a:skipped", "b:skipped", "c:skipped"}));
+  f.c_precision = "";
+  EXPECT_EQ(f.run().stages[2].reason, "matmul precision medium -> highest");
 
   fs::remove(f.dir / "a.out");  // a missing output: a reruns, so does b
   EXPECT_EQ(f.statuses(f.run()), (V{"a:ran", "b:ran", "c:skipped"}));

@@ -131,6 +131,13 @@ void check_options(const PipelineOptions& o) {
   pipeline_strategies(o);  // throws listing the names
   if (o.sweep)
     for (const auto& sname : p.sweep.strategies) diffusion::parse_strategy(sname);  // throws listing the names
+  if (!o.policy_precision.empty()) {
+    try {
+      kernels::parse_matmul_precision(o.policy_precision);
+    } catch (const Error&) {
+      throw Error("pipeline: --policy-precision must be highest or medium, got '" + o.policy_precision + "'");
+    }
+  }
   if (!o.import_hf.empty() && !fs::is_regular_file(o.import_hf))
     throw Error(o.import_hf + ": Hugging Face AST file not found");
 }
@@ -163,6 +170,7 @@ class Experiment {
     std::printf("pipeline: preset %s -> %s (seed %llu, %d threads)\n%s  policies      %s\n", p.name.c_str(),
                 o.out.c_str(), static_cast<unsigned long long>(o.seed), threads, p.describe().c_str(), list.c_str());
     if (!o.import_hf.empty()) std::printf("  (pretrain-ast imports %s instead of training)\n", o.import_hf.c_str());
+    std::printf("  precision     %s\n", precision_text().c_str());
     std::fflush(stdout);
   }
 
@@ -234,11 +242,17 @@ class Experiment {
                                       data::DatasetReader(demos.string())),
             cache.string() + ": not a feature cache of " + ast.string() + " over " + demos.string() + "'s episodes");
   }
+  // The run's matrix-product precision, and the policies' where they have their own.
+  std::string precision_text() const {
+    const std::string run = kernels::to_string(kernels::matmul_precision());
+    if (o.policy_precision.empty() || o.policy_precision == run) return run;
+    return run + " (the policies' training and evaluation: " + o.policy_precision + ")";
+  }
   // What the report says made it.
   std::vector<std::pair<std::string, std::string>> provenance() const {
     return {{"ipress", version_string() + ", commit " + build_commit()},
             {"command", o.command_line.empty() ? std::string("(library call)") : o.command_line},
-            {"matmul precision", kernels::to_string(kernels::matmul_precision())},
+            {"matmul precision", precision_text()},
             {"conv algorithm", kernels::to_string(kernels::conv_algorithm())},
             {"preset", p.name + ", run seed " + std::to_string(o.seed) + ", " + std::to_string(seeds) + " training seed" +
                            (seeds == 1 ? "" : "s") + " per policy" +
@@ -491,6 +505,7 @@ class Experiment {
     s.child_log = policy.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
     s.group = "train-policy";
+    s.matmul_precision = o.policy_precision;
     s.validate = [strat, policy, cache] {
       const auto pol = diffusion::load_policy(policy.string());
       require(pol->config().strategy == strat, policy.string() + ": strategy " +
@@ -553,6 +568,7 @@ class Experiment {
     s.child_log = eval_file.string() + ".stdout.log";
     s.partial.push_back(s.child_log);
     s.group = "evaluate";
+    s.matmul_precision = o.policy_precision;
     const int64_t rollouts = p.evaluate.rollouts;
     s.validate = [eval_file, name, rollouts] { validate_eval_file(eval_file, name, rollouts); };
     eval_stages.push_back(s.name);
@@ -625,6 +641,7 @@ class Experiment {
     if (!o.launcher.empty()) j["launcher"] = o.launcher;
     j["import_hf"] = o.import_hf;
     j["matmul_precision"] = kernels::to_string(kernels::matmul_precision());
+    if (!o.policy_precision.empty()) j["policy_precision"] = o.policy_precision;  // else the run's
     j["conv_algorithm"] = kernels::to_string(kernels::conv_algorithm());
     j["ablations"] = o.ablations;
     j["strategies"] = strategies;
@@ -703,6 +720,7 @@ std::string format_plan(const std::vector<PlannedStage>& plan) {
       for (const auto& a : st.launcher)
         line += " " + (a.empty() || a.find_first_of(" \t'\"") != std::string::npos ? "'" + a + "'" : a);
       line += " ipress";
+      for (const auto& a : st.process_options) line += " " + a;
       for (const auto& a : st.command)
         line += " " + (a.empty() || a.find_first_of(" \t'\"") != std::string::npos ? "'" + a + "'" : a);
       out += line + "\n";
@@ -740,6 +758,7 @@ PipelineOptions options_from_run_record(const std::string& path) {
   get("ablations", o.ablations);
   get("strategies", o.strategies);
   get("import_hf", o.import_hf);
+  get("policy_precision", o.policy_precision);
   return o;
 }
 

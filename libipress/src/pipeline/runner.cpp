@@ -52,6 +52,11 @@ std::string log_tail(const fs::path& log, size_t lines = 6) {
   return out;
 }
 
+/// The precision a stage runs at: its own, else the process's.
+kernels::MatmulPrecision stage_precision(const Stage& s) {
+  return s.matmul_precision.empty() ? kernels::matmul_precision() : kernels::parse_matmul_precision(s.matmul_precision);
+}
+
 }  // namespace
 
 std::string utc_now() {
@@ -268,6 +273,7 @@ std::vector<PlannedStage> Runner::plan() {
         const bool resume = out[k].action == "resume";
         out[k].command = stages_[k].command(resume, each);
         out[k].launcher = o_.launcher;
+        out[k].process_options = process_words(stages_[k]);
         out[k].options = stages_[k].options(resume, each).dump();
       }
     i = j;
@@ -304,8 +310,8 @@ bool Runner::prepare(Invocation& inv, size_t i, Pending* pending) {
     for (const auto& p : s.partial) fs::remove_all(p, ec);
   }
   fs::create_directories(records_, ec);
-  write_text_atomic(record, json{{"stage", s.name}, {"state", "started"}, {"fingerprint", fp},
-                                 {"settings", s.settings}}.dump(2));
+  write_text_atomic(record, json{{"stage", s.name}, {"state", "started"}, {"fingerprint", fp}, {"settings", s.settings},
+                                 {"matmul_precision", kernels::to_string(stage_precision(s))}}.dump(2));
   *pending = Pending{i, out, fp, record, resume, ""};
   return true;
 }
@@ -330,8 +336,9 @@ bool Runner::finish(Invocation& inv, Pending& pd, double seconds) {
   pd.out.status = "ran";
   inv.ran.insert(s.name);
   for (const auto& p : s.outputs) hashes_.erase(p.string());
-  json done = {{"stage", s.name},    {"state", "done"},           {"fingerprint", pd.fp},
-               {"settings", s.settings}, {"seconds", seconds}, {"finished_utc", utc_now()}};
+  json done = {{"stage", s.name},       {"state", "done"},           {"fingerprint", pd.fp},
+               {"settings", s.settings}, {"seconds", seconds},         {"finished_utc", utc_now()},
+               {"matmul_precision", kernels::to_string(stage_precision(s))}};
   json inputs = json::object();
   for (const auto& p : s.inputs) inputs[rel(p)] = content_hash(p);
   done["inputs"] = inputs;
@@ -361,6 +368,7 @@ void Runner::fail(const Pending& pd) const {
 void Runner::run_here(Invocation& inv, Pending& pd) {
   const auto ts = std::chrono::steady_clock::now();
   try {
+    const kernels::MatmulPrecisionScope precision(stage_precision(stages_[pd.index]));
     stages_[pd.index].run(pd.resume);
   } catch (const Interrupted& e) {
     stopped(inv, pd, e.what());
@@ -386,7 +394,9 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
   const Pending* failed = nullptr;
   auto start = [&](size_t w) {
     Stage& s = stages_[todo[w].index];
-    const std::vector<std::string> args = s.command(todo[w].resume, each);
+    std::vector<std::string> args = process_words(s);
+    const std::vector<std::string> command = s.command(todo[w].resume, each);
+    args.insert(args.end(), command.begin(), command.end());
     std::printf("   started %s\n", s.name.c_str());
     std::fflush(stdout);
     ++active;
@@ -445,6 +455,11 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
   if (failed) fail(*failed);
 }
 
+std::vector<std::string> Runner::process_words(const Stage& s) {
+  if (s.matmul_precision.empty()) return {};
+  return {"--matmul-precision", kernels::to_string(stage_precision(s))};
+}
+
 std::string Runner::rel(const fs::path& p) const {
   std::error_code ec;
   const fs::path r = fs::relative(p, dir_, ec);
@@ -465,8 +480,9 @@ std::string Runner::fingerprint(const Stage& s) {
   // Outputs made with bfloat16 products differ from float32 ones: a run continued at another
   // precision redoes its stages. (Only kMedium adds to the text, so float32 records made
   // before the switch existed stay valid.)
-  if (kernels::matmul_precision() != kernels::MatmulPrecision::kHighest)
-    text += std::string("\nmatmul_precision ") + kernels::to_string(kernels::matmul_precision());
+  const kernels::MatmulPrecision precision = stage_precision(s);
+  if (precision != kernels::MatmulPrecision::kHighest)
+    text += std::string("\nmatmul_precision ") + kernels::to_string(precision);
   for (const auto& p : s.inputs) text += "\n" + rel(p) + " " + content_hash(p);
   return fnv1a64_text(text);
 }
@@ -491,6 +507,8 @@ std::string Runner::up_to_date(const Stage& s, const StageRecord& rec, const std
   if (rec.fingerprint != fp) {
     if (!rec.settings.empty() && rec.settings != s.settings.dump())
       return "settings changed (" + settings_change(rec.settings, s.settings) + ")";
+    if (const std::string now = kernels::to_string(stage_precision(s)); rec.matmul_precision != now)
+      return "matmul precision " + rec.matmul_precision + " -> " + now;
     return "inputs changed";
   }
   try {
@@ -511,6 +529,7 @@ StageRecord parse_stage_record(const std::string& text) {
   StageRecord r;
   r.state = text_of("state");
   r.fingerprint = text_of("fingerprint");
+  if (const std::string precision = text_of("matmul_precision"); !precision.empty()) r.matmul_precision = precision;
   // (parse rejects invalid UTF-8, so dump() cannot throw; replace keeps it so if that changes)
   if (const auto it = j.find("settings"); it != j.end()) r.settings = it->dump(-1, ' ', false, json::error_handler_t::replace);
   return r;

@@ -93,6 +93,11 @@ struct PipelineOptions {
   /// ranks (collect, pretrain-ast, finetune-ast, features, train-policy, evaluate) run through it as
   /// child processes, one at a time, each rank with `threads` threads. Empty: none.
   std::string launcher;
+  /// The matrix-product precision of the policies' stages (train-policy, evaluate): "highest" or
+  /// "medium"; empty: the run's (kernels::matmul_precision()). The ASTs (pretrain-ast,
+  /// finetune-ast) and their feature caches stay at the run's precision; evaluate's live AST runs
+  /// at the policy's, in its process. Recorded in run.json and the report's provenance.
+  std::string policy_precision;
 };
 
 /// The strategies run for these options, in order.
@@ -125,6 +130,7 @@ struct PlannedStage {
   std::string reason;                // why it runs ("" when skipped)
   std::vector<std::string> command;  // empty for the report
   std::vector<std::string> launcher; // the words before `ipress` (PipelineOptions::launcher)
+  std::vector<std::string> process_options;  // between `ipress` and the command (--matmul-precision P)
   std::string options;               // JSON: what `ipress <command> --print-options` prints
 };
 /// What run_pipeline would do, without running, writing or removing anything (`--dry-run`).
@@ -143,6 +149,7 @@ PipelineOptions options_from_run_record(const std::string& run_json);
 /// is not JSON, not an object, or holds fields of other types reads as empty (the stage reruns).
 struct StageRecord {
   std::string state, fingerprint, settings;
+  std::string matmul_precision = "highest";  // what the stage ran at (records before it: highest)
 };
 StageRecord parse_stage_record(const std::string& text);
 

@@ -54,6 +54,10 @@ struct Stage {
   std::function<json(bool resume, int threads)> options;
   std::string group;
   fs::path child_log;
+  /// The matrix-product precision this stage runs at ("highest" | "medium"); empty: the process's
+  /// (kernels::matmul_precision()). In this process the stage runs under a MatmulPrecisionScope;
+  /// as a child, `--matmul-precision P` goes before its subcommand. Part of the fingerprint.
+  std::string matmul_precision;
 };
 
 struct RunnerOptions {
@@ -101,6 +105,8 @@ class Runner {
   void run_children(Invocation& inv, std::vector<Pending>& todo, int slots);
   std::string content_hash(const fs::path& p);
   std::string fingerprint(const Stage& s);
+  /// The words between the executable and the stage's command (`--matmul-precision P`).
+  static std::vector<std::string> process_words(const Stage& s);
   static StageRecord read_record(const fs::path& p);
   /// "" when the stage can be skipped, else why it must run.
   std::string up_to_date(const Stage& s, const StageRecord& rec, const std::string& fp, const std::set<std::string>& ran);
