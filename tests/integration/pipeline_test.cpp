@@ -169,6 +169,9 @@ TEST(Pipeline, MicroRunResumesAndRebuildsWhatIsStale) {
   // With 2 threads the six trainings ran two at a time, as `ipress train-policy` children of 1
   // thread each, with their output in a log beside each policy.
   EXPECT_NE(r.output.find("running 6 stages, 2 at a time, 1 thread each"), std::string::npos) << r.output;
+  // pretrain-ast (no demonstrations read) ran beside collect as a child with both threads
+  EXPECT_NE(r.output.find("running pretrain-ast beside collect, with 2 threads"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::file_size(dir / "ast_generic.safetensors.stdout.log") > 0);
   for (const char* s : {"generic-embedding", "oracle"}) {
     EXPECT_TRUE(fs::file_size(dir / ("policy_" + std::string(s) + ".safetensors.stdout.log")) > 0) << s;
     EXPECT_TRUE(fs::file_size(dir / ("eval_" + std::string(s) + ".h5.stdout.log")) > 0) << s;

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <thread>
 
 #include "ipress/base/error.h"
 #include "ipress/kernels/gemm.h"
@@ -231,4 +232,88 @@ TEST(PipelineRunner, ChildSlotsRunAGroupAtOnceAndReportInStageOrder) {
   EXPECT_NE(msg.find("pipeline stage 'job 1' failed: child process exited with status 3"), std::string::npos) << msg;
   EXPECT_NE(msg.find("broken"), std::string::npos) << msg;
   EXPECT_NE(msg.find("job1.log"), std::string::npos) << msg;
+}
+
+// Stage::beside_previous: a stage that does not need the one before it runs as a child process
+// beside it, with all threads; both finish in stage order; a failing child names its log and
+// the next run redoes it alone; one that depends on the stage before it waits for it.
+TEST(PipelineRunner, AStageBesideThePreviousOneRunsAtTheSameTime) {
+  TempDir tmp;
+  const fs::path dir = tmp.file("run");
+  fs::create_directories(dir);
+  auto make = [&](bool child_fails, bool child_depends) {
+    RunnerOptions o;
+    o.out = dir.string();
+    o.threads = 2;
+    o.executable = "/bin/sh";
+    o.parallel = 2;
+    Runner r(o);
+    Stage a;
+    a.name = a.key = "here";
+    a.outputs = {dir / "here.out"};
+    a.settings = json{{"k", "here"}};
+    // in this process: waits (up to 3 s) for the child's marker, which it sees only if they overlap
+    a.run = [dir](bool) {
+      bool seen = false;
+      for (int t = 0; t < 300 && !seen; ++t) {
+        seen = fs::exists(dir / "child.started");
+        if (!seen) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      write(dir / "here.out", seen ? "overlapped" : "alone");
+    };
+    a.validate = [dir] {
+      if (!fs::exists(dir / "here.out")) throw Error("here.out missing");
+    };
+    r.add(std::move(a));
+    Stage b;
+    b.name = b.key = "beside";
+    b.outputs = {dir / "beside.out"};
+    b.settings = json{{"k", "beside"}};
+    b.beside_previous = true;
+    if (child_depends) b.after = {"here"};
+    b.child_log = dir / "beside.log";
+    const fs::path out = b.outputs.front(), marker = dir / "child.started";
+    b.run = [out](bool) { write(out, "in process"); };
+    b.command = [out, marker, child_fails](bool, int threads) {
+      const std::string body = "touch '" + marker.string() + "'; sleep 0.2; " +
+                               (child_fails ? std::string("echo kaputt >&2; exit 4")
+                                            : "echo threads=" + std::to_string(threads) + " > '" + out.string() + "'");
+      return std::vector<std::string>{"-c", body};
+    };
+    b.options = [](bool, int threads) { return json{{"threads", threads}}; };
+    b.validate = [out] {
+      if (!fs::exists(out)) throw Error(out.string() + " missing");
+    };
+    r.add(std::move(b));
+    return r;
+  };
+  Runner r = make(false, false);
+  const PipelineSummary s = r.run([](const PipelineSummary&) {});
+  ASSERT_EQ(s.stages.size(), 2u);
+  EXPECT_EQ(s.stages[0].name + ":" + s.stages[0].status, "here:ran");
+  EXPECT_EQ(s.stages[1].name + ":" + s.stages[1].status, "beside:ran");
+  EXPECT_EQ(read(dir / "here.out"), "overlapped");
+  EXPECT_EQ(read(dir / "beside.out"), "threads=2\n");  // all threads, as when alone
+
+  // The child fails: the error names it and its log; the next run redoes the child alone.
+  fs::remove(dir / "here.out");
+  fs::remove(dir / "beside.out");
+  fs::remove(dir / "child.started");
+  Runner bad = make(true, false);
+  const std::string msg = error_of([&] { bad.run([](const PipelineSummary&) {}); });
+  EXPECT_NE(msg.find("pipeline stage 'beside' failed: child process exited with status 4"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("kaputt"), std::string::npos) << msg;
+  Runner again = make(false, false);
+  const PipelineSummary s2 = again.run([](const PipelineSummary&) {});
+  EXPECT_EQ(s2.stages[0].status, "skipped");
+  EXPECT_EQ(s2.stages[1].status, "ran");
+  EXPECT_EQ(read(dir / "beside.out"), "in process");  // alone, so in this process
+
+  // A stage that needs the one before it does not start beside it.
+  fs::remove(dir / "here.out");
+  fs::remove(dir / "child.started");
+  Runner dependent = make(false, true);
+  const PipelineSummary s3 = dependent.run([](const PipelineSummary&) {});
+  EXPECT_EQ(read(dir / "here.out"), "alone");
+  EXPECT_EQ(s3.stages[1].status, "ran");
 }

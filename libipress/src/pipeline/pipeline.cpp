@@ -312,6 +312,9 @@ class Experiment {
     Stage s;
     s.name = s.key = "pretrain-ast";
     s.outputs = {generic};
+    // It reads no demonstration (its corpus is synthesised): it runs beside collect, with all
+    // threads as when alone (the same checkpoint).
+    s.beside_previous = true;
     std::function<ast::PretrainOptions(bool, int)> make = [this](bool, int t) {
       ast::PretrainOptions a = p.pretrain;
       a.out = generic.string();

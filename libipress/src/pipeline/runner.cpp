@@ -228,6 +228,12 @@ PipelineSummary Runner::run(const std::function<void(const PipelineSummary&)>& o
         if (stages_[one.front().index].command) run_children(inv, one, 1);
         else run_here(inv, one.front());
       }
+    } else if (todo.size() == 1 && j == todo.front().index + 1 && runs_beside(todo.front().index, j)) {
+      // the next stage needs none of this one's outputs: it runs beside it as a child
+      Pending next;
+      if (prepare(inv, j, &next)) run_beside(inv, todo.front(), next);
+      else run_here(inv, todo.front());
+      i = j + 1;
     } else if (todo.size() == 1) {
       run_here(inv, todo.front());  // alone: in this process with all threads
     } else if (!todo.empty()) {
@@ -376,6 +382,56 @@ void Runner::run_here(Invocation& inv, Pending& pd) {
     pd.error = e.what();
   }
   if (!finish(inv, pd, Invocation::seconds_since(ts))) fail(pd);
+}
+
+bool Runner::runs_beside(size_t current, size_t next) const {
+  if (next >= stages_.size() || slots(2) < 2) return false;
+  const Stage& a = stages_[current];
+  const Stage& b = stages_[next];
+  return b.beside_previous && b.command && b.group.empty() &&
+         std::find(b.after.begin(), b.after.end(), a.name) == b.after.end();
+}
+
+void Runner::run_beside(Invocation& inv, Pending& here, Pending& child) {
+  Stage& c = stages_[child.index];
+  std::vector<std::string> args = process_words(c);
+  const std::vector<std::string> command = c.command(child.resume, threads_);
+  args.insert(args.end(), command.begin(), command.end());
+  std::printf("\n   running %s beside %s, with %d thread%s (its output in %s)\n", c.name.c_str(),
+              stages_[here.index].name.c_str(), threads_, threads_ == 1 ? "" : "s", rel(c.child_log).c_str());
+  std::fflush(stdout);
+  double child_seconds = 0;
+  std::thread worker([&] {
+    const auto ts = std::chrono::steady_clock::now();
+    try {
+      const int rc = run_child(o_.executable, args, c.child_log, o_.launcher);
+      if (rc != 0)
+        child.error = "child process exited with status " + std::to_string(rc) + " (log " + c.child_log.string() +
+                      "):" + log_tail(c.child_log);
+    } catch (const std::exception& e) {
+      child.error = e.what();
+    }
+    child_seconds = Invocation::seconds_since(ts);
+  });
+  // This process's stage; if it stops or fails, the child is asked to stop too (SIGTERM: it saves
+  // what it can) and waited for, and its record stays "started" for the next run.
+  const auto ts = std::chrono::steady_clock::now();
+  std::string stop;
+  try {
+    const kernels::MatmulPrecisionScope precision(stage_precision(stages_[here.index]));
+    stages_[here.index].run(here.resume);
+  } catch (const Interrupted& e) {
+    stop = e.what();
+  } catch (const std::exception& e) {
+    here.error = e.what();
+  }
+  const double seconds = Invocation::seconds_since(ts);
+  if (!stop.empty() || !here.error.empty()) signal_children(SIGTERM);
+  worker.join();
+  if (!stop.empty()) stopped(inv, here, stop);
+  if (!finish(inv, here, seconds)) fail(here);
+  if (stop_requested()) stopped(inv, child, "stopped by a signal");
+  if (!finish(inv, child, child_seconds)) fail(child);
 }
 
 void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots) {

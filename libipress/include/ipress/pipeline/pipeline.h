@@ -29,7 +29,8 @@
 // any fingerprint (results are the same for the same thread count; a resumed run may use another).
 // Per-stage seeds are derived from the run seed (runs::episode_seed(seed, stage number)).
 //
-// Parallel stages: with an executable (the CLI) and more than one thread, the two feature caches,
+// Parallel stages: with an executable (the CLI) and more than one thread, pretrain-ast (which reads
+// no demonstration) runs as a child process with all threads beside collect; the two feature caches,
 // then the trainings, then the evaluations run parallel_training at a time as `ipress features` /
 // `train-policy` / `evaluate` child processes (the next one starting when one ends), the threads
 // split evenly, their output in <output>.stdout.log; a group with a single stage to run runs it in

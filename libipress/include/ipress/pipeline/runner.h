@@ -14,7 +14,9 @@
 // Child slots: with an executable and parallel > 1, consecutive stages of one group that have
 // a command run as child processes, `parallel` at a time, the threads split between them, each
 // one's output in its child_log; outcomes are reported in stage order. A group with one stage to
-// run runs it in this process with all threads.
+// run runs it in this process with all threads. A stage marked beside_previous that does not
+// depend on the stage before it starts as a child process, with all threads, while that one runs
+// in this process (pipeline: pretrain-ast beside collect).
 // Errors: the first failing stage's message, prefixed with its name; the stages not yet started
 // stay for the next attempt.
 #include <cstdint>
@@ -58,6 +60,11 @@ struct Stage {
   /// (kernels::matmul_precision()). In this process the stage runs under a MatmulPrecisionScope;
   /// as a child, `--matmul-precision P` goes before its subcommand. Part of the fingerprint.
   std::string matmul_precision;
+  /// May run beside the stage before it, which it must not depend on (not in `after`): when that
+  /// one runs in this process and this one has a command, this one starts at once as a child
+  /// process with all threads (the thread count it has alone), and the run goes on when both
+  /// have finished. Needs child slots (RunnerOptions::parallel > 1, no launcher).
+  bool beside_previous = false;
 };
 
 struct RunnerOptions {
@@ -99,6 +106,10 @@ class Runner {
   /// "started", so the next run resumes the stage).
   [[noreturn]] void stopped(Invocation& inv, Pending& pending, const std::string& why);
   void run_here(Invocation& inv, Pending& pending);
+  /// Whether stage `next` starts beside stage `current` (Stage::beside_previous).
+  bool runs_beside(size_t current, size_t next) const;
+  /// `here` in this process and `child` as a child process at once; both finish in stage order.
+  void run_beside(Invocation& inv, Pending& here, Pending& child);
   /// The child slots a group gets when `todo` of its stages run.
   int slots(size_t todo) const;
   /// A group's stages as child processes, `slots` at a time.
