@@ -100,6 +100,16 @@ struct Fake {
 
 using V = std::vector<std::string>;
 
+// A runner of 2 threads whose child processes are /bin/sh, two at a time.
+Runner sh_runner(const fs::path& dir) {
+  RunnerOptions o;
+  o.out = dir.string();
+  o.threads = 2;
+  o.executable = "/bin/sh";
+  o.parallel = 2;
+  return Runner(o);
+}
+
 }  // namespace
 
 TEST(PipelineRunner, SkipsWhatIsUpToDateAndRerunsWhatIsStale) {
@@ -182,12 +192,7 @@ TEST(PipelineRunner, ChildSlotsRunAGroupAtOnceAndReportInStageOrder) {
   const fs::path dir = tmp.file("run");
   fs::create_directories(dir);
   auto make = [&](int fail_at) {
-    RunnerOptions o;
-    o.out = dir.string();
-    o.threads = 2;
-    o.executable = "/bin/sh";
-    o.parallel = 2;
-    Runner r(o);
+    Runner r = sh_runner(dir);
     for (int k = 0; k < 3; ++k) {
       const std::string name = "job " + std::to_string(k);
       Stage s;
@@ -242,12 +247,7 @@ TEST(PipelineRunner, AStageBesideThePreviousOneRunsAtTheSameTime) {
   const fs::path dir = tmp.file("run");
   fs::create_directories(dir);
   auto make = [&](bool child_fails, bool child_depends) {
-    RunnerOptions o;
-    o.out = dir.string();
-    o.threads = 2;
-    o.executable = "/bin/sh";
-    o.parallel = 2;
-    Runner r(o);
+    Runner r = sh_runner(dir);
     Stage a;
     a.name = a.key = "here";
     a.outputs = {dir / "here.out"};

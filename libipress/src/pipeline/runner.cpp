@@ -57,6 +57,11 @@ kernels::MatmulPrecision stage_precision(const Stage& s) {
   return s.matmul_precision.empty() ? kernels::matmul_precision() : kernels::parse_matmul_precision(s.matmul_precision);
 }
 
+/// The error of a child that exited with status rc, with its log's last lines.
+std::string child_failure(int rc, const fs::path& log) {
+  return "child process exited with status " + std::to_string(rc) + " (log " + log.string() + "):" + log_tail(log);
+}
+
 }  // namespace
 
 std::string utc_now() {
@@ -405,9 +410,7 @@ void Runner::run_beside(Invocation& inv, Pending& here, Pending& child) {
     const auto ts = std::chrono::steady_clock::now();
     try {
       const int rc = run_child(o_.executable, args, c.child_log, o_.launcher);
-      if (rc != 0)
-        child.error = "child process exited with status " + std::to_string(rc) + " (log " + c.child_log.string() +
-                      "):" + log_tail(c.child_log);
+      if (rc != 0) child.error = child_failure(rc, c.child_log);
     } catch (const std::exception& e) {
       child.error = e.what();
     }
@@ -462,8 +465,7 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
       std::string error;
       try {
         const int rc = run_child(o_.executable, args, log, o_.launcher);
-        if (rc != 0)
-          error = "child process exited with status " + std::to_string(rc) + " (log " + log.string() + "):" + log_tail(log);
+        if (rc != 0) error = child_failure(rc, log);
       } catch (const std::exception& e) {
         error = e.what();
       }
