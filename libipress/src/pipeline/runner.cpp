@@ -399,9 +399,7 @@ bool Runner::runs_beside(size_t current, size_t next) const {
 
 void Runner::run_beside(Invocation& inv, Pending& here, Pending& child) {
   Stage& c = stages_[child.index];
-  std::vector<std::string> args = process_words(c);
-  const std::vector<std::string> command = c.command(child.resume, threads_);
-  args.insert(args.end(), command.begin(), command.end());
+  const std::vector<std::string> args = child_args(c, child.resume, threads_);
   std::printf("\n   running %s beside %s, with %d thread%s (its output in %s)\n", c.name.c_str(),
               stages_[here.index].name.c_str(), threads_, threads_ == 1 ? "" : "s", rel(c.child_log).c_str());
   std::fflush(stdout);
@@ -453,9 +451,7 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
   const Pending* failed = nullptr;
   auto start = [&](size_t w) {
     Stage& s = stages_[todo[w].index];
-    std::vector<std::string> args = process_words(s);
-    const std::vector<std::string> command = s.command(todo[w].resume, each);
-    args.insert(args.end(), command.begin(), command.end());
+    const std::vector<std::string> args = child_args(s, todo[w].resume, each);
     std::printf("   started %s\n", s.name.c_str());
     std::fflush(stdout);
     ++active;
@@ -516,6 +512,13 @@ void Runner::run_children(Invocation& inv, std::vector<Pending>& todo, int slots
 std::vector<std::string> Runner::process_words(const Stage& s) {
   if (s.matmul_precision.empty()) return {};
   return {"--matmul-precision", kernels::to_string(stage_precision(s))};
+}
+
+std::vector<std::string> Runner::child_args(const Stage& s, bool resume, int threads) {
+  std::vector<std::string> args = process_words(s);
+  const std::vector<std::string> command = s.command(resume, threads);
+  args.insert(args.end(), command.begin(), command.end());
+  return args;
 }
 
 std::string Runner::rel(const fs::path& p) const {

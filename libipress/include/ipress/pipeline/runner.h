@@ -118,6 +118,8 @@ class Runner {
   std::string fingerprint(const Stage& s);
   /// The words between the executable and the stage's command (`--matmul-precision P`).
   static std::vector<std::string> process_words(const Stage& s);
+  /// A child process's arguments after the executable: process_words, then the stage's command.
+  static std::vector<std::string> child_args(const Stage& s, bool resume, int threads);
   static StageRecord read_record(const fs::path& p);
   /// "" when the stage can be skipped, else why it must run.
   std::string up_to_date(const Stage& s, const StageRecord& rec, const std::string& fp, const std::set<std::string>& ran);
